@@ -14,6 +14,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     std::fs::write(out.join("waterbed_descriptor.bin"), fds.encode_to_vec())?;
     tonic_prost_build::configure()
+        // JSON output of service replies (`waterbed demo --json`); the SVG
+        // bytes are left out of it.
+        .type_attribute(".waterbed.v1", "#[derive(serde::Serialize)]")
+        .field_attribute(".waterbed.v1.Figure.svg", "#[serde(skip)]")
         .build_client(true)
         .build_server(true)
         .compile_fds(fds)?;

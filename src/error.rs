@@ -19,6 +19,12 @@ pub enum Error {
     /// A numerical routine failed to converge (never expected on valid input).
     #[error("numerical failure in {what}: {reason}")]
     Numerical { what: String, reason: String },
+    /// The caller cancelled the work (a dropped call or stream).
+    #[error("cancelled: {reason}")]
+    Cancelled { reason: String },
+    /// The caller's deadline passed before the work finished.
+    #[error("deadline exceeded: {reason}")]
+    DeadlineExceeded { reason: String },
 }
 
 impl Error {
@@ -41,6 +47,15 @@ impl Error {
             what: what.into(),
             reason: reason.into(),
         }
+    }
+
+    /// Whether the error means "stop now" (cancelled or out of time) rather
+    /// than a problem with one candidate.
+    pub fn is_interrupt(&self) -> bool {
+        matches!(
+            self,
+            Error::Cancelled { .. } | Error::DeadlineExceeded { .. }
+        )
     }
 
     /// The same error with `prefix` put in front of its field path,

@@ -1,5 +1,10 @@
-//! `waterbed demo`: analyses a built-in X-29-class pitch loop and prints a
-//! readable summary.
+//! `waterbed demo`: the whole product on built-in X-29-class data. It starts
+//! the gRPC server in-process on an ephemeral loopback port and acts as its
+//! client: Analyze (the hand-tuned loop and its distance to the limit),
+//! DesignStream (live progress, then the optimized controller) and a small
+//! Envelope of built-in flight conditions (p_u ≈ 0.5 … 5 rad/s) with its
+//! point-cloud fit; it prints a readable summary (or, with `--json`, the
+//! replies as JSON) and exits 0.
 //!
 //! The loop: short-period airframe (Eq. 9) with Z_α = −1.2 1/s, M_α = 18 1/s²,
 //! M_q = −1 1/s, Z_δ = −0.15 1/s, M_δ = 25 1/s² (unstable pole p_u ≈ 3.1 rad/s,
@@ -8,13 +13,18 @@
 //! second-order lead controller (k_p = 0.18, k_i = 1.9 1/s, lead zero 12 rad/s,
 //! pole 60 rad/s) — the kind of design the optimizer is meant to improve.
 
-use std::fmt::Write as _;
+use std::io::Write as _;
 
-use super::{run_design, to_json, AnalyzeOutput, CliError, DesignJob};
-use crate::analysis::{analyze, AnalysisOptions, AnalysisReport, MarginSide};
-use crate::design::DesignReport;
-use crate::limits::{limit_report, HardwareLimits, LimitReport, Omega1Source};
+use super::render::{
+    render_case, render_case_header, render_design, render_envelope_summary, render_limit,
+    render_progress, render_table,
+};
+use super::serve::{connect, runtime, start_in_process};
+use super::{to_json, CliError, DesignJob};
+use crate::limits::HardwareLimits;
 use crate::lti::{BlockSpec, LoopSpec, OpenLoop, OutputSpec, Poly, ShortPeriodSpec};
+use crate::service::pb::waterbed_client::WaterbedClient;
+use crate::service::{convert, pb, ServerConfig};
 
 /// Controller gains of the demo loop: (k_p, k_i 1/s, lead zero rad/s, lead pole rad/s).
 pub const DEMO_CONTROLLER: (f64, f64, f64, f64) = (0.18, 1.9, 12.0, 60.0);
@@ -129,303 +139,212 @@ pub fn demo_design_job() -> Result<DesignJob, CliError> {
     })
 }
 
-/// The demo's full output: analysis and limit report of the hand-tuned loop,
-/// then the optimized design.
+/// Conditions in the demo's envelope.
+pub const DEMO_ENVELOPE_CASES: usize = 10;
+
+fn rpc(method: &'static str) -> impl Fn(tonic::Status) -> CliError {
+    move |s| CliError {
+        code: 1,
+        message: format!("{method}: {} ({:?})", s.message(), s.code()),
+    }
+}
+
+/// The demo's replies, for `--json`.
 #[derive(serde::Serialize)]
 struct DemoOutput {
-    #[serde(flatten)]
-    hand_tuned: AnalyzeOutput,
-    design: DesignReport,
+    analysis: pb::AnalysisReport,
+    design_progress: Vec<pb::DesignProgress>,
+    design: Option<pb::DesignReport>,
+    envelope_cases: Vec<pb::CaseResult>,
+    envelope: Option<pb::EnvelopeSummary>,
+}
+
+/// Prints a line now (the demo shows progress live), unless `quiet`.
+fn say(quiet: bool, text: &str) {
+    if !quiet {
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{text}");
+        let _ = out.flush();
+    }
 }
 
 pub(super) fn run_demo(json: bool) -> Result<String, CliError> {
-    let l = demo_loop()?;
-    let plant = demo_plant()?;
-    let report = analyze(&l, &AnalysisOptions::default())?;
-    let limit = limit_report(&l, &report, Some(&plant), &demo_hardware(), None)?;
-    let design = run_design(&demo_design_job()?)?;
-    if json {
-        return to_json(
-            &DemoOutput {
-                hand_tuned: AnalyzeOutput {
-                    analysis: report,
-                    limit: Some(limit),
-                },
-                design,
-            },
-            true,
-        );
-    }
-    let mut out = render_table(&report);
-    out.push_str(&render_limit(&limit));
-    out.push_str(&render_design(&design, report.ms));
-    Ok(out)
-}
+    runtime()?.block_on(async {
+        let (addr, _stop) = start_in_process(ServerConfig::default()).await?;
+        let mut client = WaterbedClient::new(connect(&addr.to_string()).await?);
+        let hw = demo_hardware();
+        say(json, &format!(
+            "waterbed demo — in-process gRPC server on {addr}; X-29-class pitch loop (PI + 2nd-order lead, Eq. 13 actuator, 25 ms delay)"
+        ));
+        say(json, &"=".repeat(100));
 
-/// A readable summary of a design report, beside the hand-tuned M_s.
-pub fn render_design(d: &DesignReport, hand_ms: f64) -> String {
-    let mut out = String::new();
-    let c = &d.controller;
-    let _ = writeln!(out);
-    let _ = writeln!(
-        out,
-        "Optimized design (PI + 2nd-order lead; |L| ≤ 1 above {} rad/s, Stein's line below Ω₁ = {} rad/s)",
-        d.constraints.bandwidth_cap, d.constraints.omega_1
-    );
-    let _ = writeln!(
-        out,
-        "  k_p = {:.5}, k_i = {:.5} 1/s, lead zero {} rad/s, lead pole {} rad/s",
-        c.kp,
-        c.ki,
-        c.lead_zero.map_or("-".into(), |z| format!("{z:.4}")),
-        c.lead_pole.map_or("-".into(), |p| format!("{p:.4}"))
-    );
-    let _ = writeln!(
-        out,
-        "  M_s = {:.4} (hand-tuned {:.4}), closed loop {}",
-        d.ms,
-        hand_ms,
-        if d.analysis.closed_loop_stable {
-            "stable"
-        } else {
-            "UNSTABLE"
+        // 1. Analyze the hand-tuned loop, with the limit section.
+        let analysis = client
+            .analyze(pb::AnalyzeRequest {
+                r#loop: Some(convert::loop_message(&demo_loop_spec())),
+                grid: None,
+                limits: Some(pb::AnalyzeLimits {
+                    actuator_bandwidth: hw.actuator_bandwidth,
+                    structural_mode: hw.structural_mode,
+                    sample_rate_hz: hw.sample_rate_hz,
+                    ..Default::default()
+                }),
+                plots: false,
+            })
+            .await
+            .map_err(rpc("Analyze"))?
+            .into_inner();
+        say(json, &format!("Analyze (hand-tuned controller)\n{}", render_table(&analysis)));
+        if let Some(l) = &analysis.limit {
+            say(json, &render_limit(l));
         }
-    );
-    for m in d.analysis.gain_margins.iter().filter(|m| m.critical) {
-        let _ = writeln!(out, "  gain margin {:+.2} dB at {:.3} rad/s", m.db, m.freq);
-    }
-    for p in d.analysis.phase_margins.iter().filter(|p| p.critical) {
-        let _ = writeln!(out, "  phase margin {:.2}° at {:.3} rad/s", p.deg, p.freq);
-    }
-    if let Some(l) = &d.limit {
-        let opt = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.4}"));
-        let _ = writeln!(
-            out,
-            "  Stein's M_s {} (ratio {}), floor {}",
-            opt(l.stein_ms),
-            opt(l.ratio),
-            opt(l.floor.as_ref().map(|f| f.ms_floor))
-        );
-    }
-    let t = &d.totals;
-    let _ = writeln!(
-        out,
-        "  convergence: {} outer evaluations, {} SOCP solves, {} stability checks, {:.1} ms — {}",
-        t.outer_evaluations, t.socp_solves, t.stability_checks, d.elapsed_ms, d.reason
-    );
-    out
-}
 
-/// A readable summary of the distance-to-limit report.
-pub fn render_limit(r: &LimitReport) -> String {
-    let mut out = String::new();
-    let opt = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.4}"));
-    let _ = writeln!(out);
-    let _ = writeln!(out, "Distance to the Bode-integral limit (Stein's Eq. 12c)");
-    let _ = writeln!(
-        out,
-        "  Σ Re p_u                    {:.4} rad/s",
-        r.sum_unstable_real
-    );
-    let _ = writeln!(
-        out,
-        "  Ω₁ performance bandwidth    {:.4} rad/s ({})",
-        r.omega_1,
-        match r.omega_1_source {
-            Omega1Source::Given => "given",
-            Omega1Source::Estimated => "estimated from |S|",
-        }
-    );
-    if let Some(h) = &r.omega_a.hardware {
-        let _ = writeln!(
-            out,
-            "  Ω_a hardware                {:.4} rad/s (binding: {:?})",
-            h.value, h.source
-        );
-    }
-    let _ = writeln!(
-        out,
-        "  Ω_a effective               {} rad/s (puts this loop on Stein's curve)",
-        opt(r.omega_a.effective)
-    );
-    let _ = writeln!(
-        out,
-        "  Ω_a fitted (Eq. 11)         {} rad/s",
-        opt(r.omega_a.fitted.as_ref().map(|f| f.omega_a))
-    );
-    let _ = writeln!(
-        out,
-        "  Stein's M_s                 {}   (with Ω_a = {} rad/s)",
-        opt(r.stein_ms),
-        opt(r.omega_a.value_for_stein)
-    );
-    let _ = writeln!(
-        out,
-        "  achieved M_s                {:.4}   ratio {}, log ratio {}",
-        r.achieved_ms,
-        opt(r.ratio),
-        opt(r.log_ratio)
-    );
-    if let Some(f) = &r.floor {
-        let _ = writeln!(
-            out,
-            "  rigorous floor (any LTI controller)  M_s ≥ {:.4}, M_t ≥ {:.4}",
-            f.ms_floor, f.mt_floor
-        );
-    }
-    let d = &r.decomposition;
-    let _ = writeln!(out, "  ∫ ln|S| by band (achieved vs Stein's Eq. 12b):");
-    let stein = d.stein.as_ref();
-    let _ = writeln!(
-        out,
-        "    [0, Ω₁]     {:>9.4}   vs {}",
-        d.achieved_low,
-        opt(stein.map(|s| s.low))
-    );
-    let _ = writeln!(
-        out,
-        "    [Ω₁, Ω_a]   {:>9}   vs {}",
-        opt(d.achieved_mid),
-        opt(stein.map(|s| s.mid))
-    );
-    let _ = writeln!(
-        out,
-        "    [Ω_a, ∞)    {:>9}   vs {}",
-        opt(d.achieved_high),
-        opt(stein.map(|s| s.high))
-    );
-    for w in &r.warnings {
-        let _ = writeln!(out, "  note: {w}");
-    }
-    out
-}
-
-/// A readable summary of an analysis report.
-pub fn render_table(r: &AnalysisReport) -> String {
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "waterbed demo — X-29-class pitch loop (PI + 2nd-order lead, Eq. 13 actuator, 25 ms delay)"
-    );
-    let _ = writeln!(out, "{}", "=".repeat(88));
-    let poles: Vec<String> = r
-        .open_loop_unstable_poles
-        .iter()
-        .map(|p| format!("{:+.4}{:+.4}j", p[0], p[1]))
-        .collect();
-    let _ = writeln!(
-        out,
-        "unstable open-loop poles     {}   (Σ Re p_u = {:.4} rad/s)",
-        poles.join(", "),
-        r.sum_unstable_real
-    );
-    let _ = writeln!(
-        out,
-        "closed loop                  {} (by {})",
-        if r.closed_loop_stable {
-            "STABLE"
-        } else {
-            "UNSTABLE"
-        },
-        match r.stability_method {
-            crate::analysis::StabilityMethod::Nyquist => "Nyquist winding, exact delay",
-            crate::analysis::StabilityMethod::ClosedLoopPoles => "closed-loop poles",
-        }
-    );
-    let _ = writeln!(out);
-    let _ = writeln!(
-        out,
-        "gain margins ({} phase crossovers; critical ones marked *):",
-        r.gain_margins.len()
-    );
-    let _ = writeln!(
-        out,
-        "  {:>3} {:>12} {:>10} {:>14}  side",
-        "", "factor", "dB", "ω_pc rad/s"
-    );
-    for m in r
-        .gain_margins
-        .iter()
-        .filter(|m| m.critical || m.db.abs() < 40.0)
-    {
-        let _ = writeln!(
-            out,
-            "  {:>3} {:>12.4} {:>+10.2} {:>14.4}  {}",
-            if m.critical { "*" } else { "" },
-            m.factor,
-            m.db,
-            m.freq,
-            match m.side {
-                MarginSide::Lower => "lower",
-                MarginSide::Upper => "upper",
+        // 2. DesignStream: live progress, then the report.
+        say(json, &format!(
+            "DesignStream: PI + 2nd-order lead, cap {DEMO_BANDWIDTH_CAP} rad/s, Ω₁ = {DEMO_OMEGA_1} rad/s (live; iterations that improve the best design)"
+        ));
+        let mut stream = client
+            .design_stream(convert::design_request(&demo_design_job()?))
+            .await
+            .map_err(rpc("DesignStream"))?
+            .into_inner();
+        let (mut progress, mut design) = (Vec::new(), None::<pb::DesignReport>);
+        let mut shown_ms = None;
+        while let Some(ev) = stream.message().await.map_err(rpc("DesignStream"))? {
+            match ev.event {
+                Some(pb::design_event::Event::Progress(p)) => {
+                    // Only the iterations that improve the best design.
+                    if p.ms != shown_ms {
+                        say(json, &render_progress(&p));
+                        shown_ms = p.ms;
+                    }
+                    progress.push(p);
+                }
+                Some(pb::design_event::Event::Report(r)) => design = Some(r),
+                None => {}
             }
-        );
+        }
+        let design = design.ok_or_else(|| CliError {
+            code: 1,
+            message: "DesignStream ended without a report".into(),
+        })?;
+        say(json, &format!("  … {} progress events in all", progress.len()));
+        say(json, &render_design(&design, analysis.ms));
+
+        // 3. A small envelope, each condition designed, results as they finish.
+        say(json, &format!(
+            "\nEnvelope: {DEMO_ENVELOPE_CASES} built-in flight conditions, p_u 0.5–5 rad/s, each designed (pi_lead, cap {ENVELOPE_BANDWIDTH_CAP} rad/s), in parallel"
+        ));
+        say(json, &render_case_header());
+        let job = synthetic_envelope(DEMO_ENVELOPE_CASES, 0.5, 5.0)?;
+        let mut stream = client
+            .envelope(convert::envelope_request(&job))
+            .await
+            .map_err(rpc("Envelope"))?
+            .into_inner();
+        let (mut cases, mut summary) = (Vec::new(), None);
+        while let Some(ev) = stream.message().await.map_err(rpc("Envelope"))? {
+            match ev.event {
+                Some(pb::envelope_event::Event::Case(c)) => {
+                    say(json, &render_case(&c));
+                    cases.push(c);
+                }
+                Some(pb::envelope_event::Event::Summary(s)) => summary = Some(s),
+                None => {}
+            }
+        }
+        if let Some(s) = &summary {
+            say(json, &render_envelope_summary(s));
+        }
+        if json {
+            return to_json(
+                &DemoOutput {
+                    analysis,
+                    design_progress: progress,
+                    design: Some(design),
+                    envelope_cases: cases,
+                    envelope: summary,
+                },
+                true,
+            );
+        }
+        Ok(String::new())
+    })
+}
+
+/// Bandwidth cap of the synthetic envelope designs, rad/s.
+pub const ENVELOPE_BANDWIDTH_CAP: f64 = 10.0;
+/// Ω₁ of the synthetic envelope designs, rad/s.
+pub const ENVELOPE_OMEGA_1: f64 = 1.0;
+
+/// `n` synthetic X-59-sized flight conditions with the unstable pole p_u
+/// spread evenly over [p_min, p_max] rad/s (p_u = 0: a statically stable
+/// condition): short-period derivatives (Eq. 9) varied deterministically
+/// across the envelope (Z_α ∈ [−1.4, −0.6] 1/s, M_q ∈ [−1.6, −0.6] 1/s,
+/// M_δ ∈ [8, 30] 1/s², Z_δ = −0.1 1/s) with M_α solved so that p_u is the
+/// unstable root, the Eq. 13 actuator, the 50 rad/s gyro lag and a 25 ms
+/// delay; each designed as PI + pitch-rate lead (`pi_lead`) under a
+/// [`ENVELOPE_BANDWIDTH_CAP`] cap with Ω₁ = [`ENVELOPE_OMEGA_1`].
+pub fn synthetic_envelope(
+    n: usize,
+    p_min: f64,
+    p_max: f64,
+) -> Result<super::EnvelopeJob, CliError> {
+    if n == 0 || !(p_min.is_finite() && p_max.is_finite() && 0.0 <= p_min && p_min <= p_max) {
+        return Err(CliError::input(format!(
+            "synthetic envelope: need n ≥ 1 and 0 ≤ p_min ≤ p_max (got {n}, {p_min}, {p_max})"
+        )));
     }
-    let hidden = r
-        .gain_margins
-        .iter()
-        .filter(|m| !m.critical && m.db.abs() >= 40.0)
-        .count();
-    if hidden > 0 {
-        let _ = writeln!(
-            out,
-            "      … and {hidden} more beyond ±40 dB (delay-induced crossovers; see --json)"
-        );
-    }
-    let _ = writeln!(out, "phase margins:");
-    let _ = writeln!(
-        out,
-        "  {:>3} {:>12} {:>14} {:>16}",
-        "", "deg", "ω_gc rad/s", "delay margin s"
-    );
-    for m in &r.phase_margins {
-        let _ = writeln!(
-            out,
-            "  {:>3} {:>12.2} {:>14.4} {:>16.4}",
-            if m.critical { "*" } else { "" },
-            m.deg,
-            m.freq,
-            m.delay_margin
-        );
-    }
-    let _ = writeln!(out);
-    let freq = |f: Option<f64>| f.map_or("∞".to_string(), |w| format!("{w:.4} rad/s"));
-    let _ = writeln!(
-        out,
-        "peak sensitivity M_s          {:.4} at {}   (s_m = 1/M_s = {:.4})",
-        r.ms,
-        freq(r.ms_freq),
-        r.stability_margin
-    );
-    let _ = writeln!(
-        out,
-        "peak compl. sensitivity M_t   {:.4} at {}",
-        r.mt,
-        freq(r.mt_freq)
-    );
-    let g = &r.guaranteed;
-    let _ = writeln!(
-        out,
-        "guaranteed by M_s (Eq. 7)     upper GM ≥ {} dB, lower GM ≤ {:+.2} dB, PM ≥ {:.2}°",
-        g.gain_margin_upper_db
-            .map_or("∞".to_string(), |v| format!("{v:+.2}")),
-        g.gain_margin_lower_db,
-        g.phase_margin_deg
-    );
-    if let Some(b) = &r.bode_integral {
-        let _ = writeln!(out);
-        let _ = writeln!(out, "Bode sensitivity integral (Eq. 8): ∫₀^∞ ln|S(jω)| dω");
-        let _ = writeln!(out, "  numeric   {:.10}", b.numeric);
-        let _ = writeln!(out, "  theory    {:.10}   {}", b.theory, b.formula);
-        let _ = writeln!(out, "  rel. err  {:.2e}", b.relative_error);
-        let _ = writeln!(
-            out,
-            "  areas     +{:.4} (amplification) / {:.4} (reduction)",
-            b.positive_area, b.negative_area
-        );
-    }
-    for w in &r.warnings {
-        let _ = writeln!(out, "warning: {w}");
-    }
-    out
+    // Low-discrepancy fractions (golden-ratio sequence): deterministic,
+    // evenly spread variations.
+    let frac = |i: usize, k: f64| ((i as f64 + 1.0) * k).fract();
+    let cases: Vec<serde_json::Value> = (0..n)
+        .map(|i| {
+            let p = if n == 1 {
+                p_min
+            } else {
+                p_min + (p_max - p_min) * i as f64 / (n - 1) as f64
+            };
+            let z_alpha = -1.4 + 0.8 * frac(i, 0.618_033_988_75);
+            let m_q = -1.6 + 1.0 * frac(i, 0.754_877_666_25);
+            let m_delta = 8.0 + 22.0 * frac(i, 0.569_840_290_99);
+            let m_alpha = if p < 1e-3 {
+                z_alpha * m_q - 1.0
+            } else {
+                p * p - (z_alpha + m_q) * p + z_alpha * m_q
+            };
+            let plant = LoopSpec {
+                blocks: vec![
+                    eq13_actuator(),
+                    BlockSpec::ShortPeriod(ShortPeriodSpec {
+                        z_alpha,
+                        z_q: 0.0,
+                        m_alpha,
+                        m_q,
+                        z_delta: -0.1,
+                        m_delta,
+                        output: OutputSpec::Q,
+                    }),
+                    BlockSpec::Tf {
+                        num: vec![1.0],
+                        den: vec![1.0 / 50.0, 1.0],
+                    },
+                    BlockSpec::Delay(0.025),
+                ],
+            };
+            serde_json::json!({"name": format!("fc{i:04} p_u={p:.3}"), "plant": plant})
+        })
+        .collect();
+    let job = serde_json::json!({
+        "cases": cases,
+        "limits": {"bandwidth_cap": ENVELOPE_BANDWIDTH_CAP, "actuator_bandwidth": 20.2},
+        "design": {
+            "controller": {"structure": "pi_lead", "lead_zero": [0.5, 30.0], "lead_ratio_max": 20.0},
+            "omega_1": ENVELOPE_OMEGA_1,
+        },
+    });
+    serde_json::from_value(job).map_err(|e| CliError {
+        code: 1,
+        message: format!("built-in envelope job: {e}"),
+    })
 }

@@ -139,82 +139,92 @@ impl DesignJob {
     /// The validated problem; errors name the JSON field.
     pub fn to_problem(&self) -> Result<DesignProblem, Error> {
         let plant = self.plant.to_open_loop("plant")?;
-        let cap = self.limits.bandwidth_cap;
-        let c = &self.design.controller;
-        let lead = matches!(c.structure, StructureKind::PiLead | StructureKind::PiLead2);
-        if !lead {
-            if c.lead_zero.is_some() {
-                return Err(Error::invalid(
-                    "design.controller.lead_zero",
-                    "only applies to the pi_lead and pi_lead2 structures",
-                ));
-            }
-            if c.lead_ratio_max.is_some() {
-                return Err(Error::invalid(
-                    "design.controller.lead_ratio_max",
-                    "only applies to the pi_lead and pi_lead2 structures",
-                ));
-            }
-        }
-        if c.structure != StructureKind::Pid && c.tf.is_some() {
+        design_problem(plant, &self.limits, &self.design)
+    }
+}
+
+/// The problem of designing `plant`'s controller under `limits` and
+/// `design` (the sections of a design job; envelopes and sweeps share them).
+pub fn design_problem(
+    plant: crate::lti::OpenLoop,
+    limits: &DesignLimitsSpec,
+    design: &DesignSection,
+) -> Result<DesignProblem, Error> {
+    let cap = limits.bandwidth_cap;
+    let c = &design.controller;
+    let lead = matches!(c.structure, StructureKind::PiLead | StructureKind::PiLead2);
+    if !lead {
+        if c.lead_zero.is_some() {
             return Err(Error::invalid(
-                "design.controller.tf",
-                "only applies to the pid structure",
+                "design.controller.lead_zero",
+                "only applies to the pi_lead and pi_lead2 structures",
             ));
         }
-        let [z_min, z_max] = c.lead_zero.unwrap_or([cap / 100.0, cap]);
-        let r_max = c.lead_ratio_max.unwrap_or(DEFAULT_LEAD_RATIO_MAX);
-        let structure = match c.structure {
-            StructureKind::Pi => Structure::Pi,
-            StructureKind::PiLead | StructureKind::PiLead2 => Structure::PiLead {
-                order: if c.structure == StructureKind::PiLead {
-                    1
-                } else {
-                    2
-                },
-                z_min,
-                z_max,
-                r_max,
-            },
-            StructureKind::Pid => Structure::Pid {
-                tf: c.tf.unwrap_or(0.1 / cap),
-            },
-        };
-        let o = &self.design.optimizer;
-        Ok(DesignProblem {
-            plant,
-            structure,
-            limits: DesignLimits {
-                bandwidth_cap: cap,
-                structural_modes: self.limits.structural_modes.clone(),
-                hardware: HardwareLimits {
-                    actuator_bandwidth: self.limits.actuator_bandwidth,
-                    structural_mode: self.limits.structural_mode,
-                    sample_rate_hz: self.limits.sample_rate_hz,
-                    available_bandwidth: self.limits.available_bandwidth,
-                    sample_divisor: None,
-                },
-            },
-            spec: DesignSpec {
-                objective: self.design.objective,
-                omega_1: self.design.omega_1,
-                ms_max: self.design.ms_max,
-                mt_max: self.design.mt_max,
-                gain_bounds: c.gain_bounds.unwrap_or_default(),
-            },
-            options: OptimizerOptions {
-                outer: o.outer,
-                max_iters: o.max_iters.unwrap_or(match o.outer {
-                    OuterMethod::NelderMead => DEFAULT_MAX_ITERS,
-                    OuterMethod::ParticleSwarm => DEFAULT_PSO_ITERS,
-                }),
-                tol: o.tol.unwrap_or(DEFAULT_TOL),
-                seed: o.seed.unwrap_or(0),
-                multistart: o.multistart.unwrap_or(DEFAULT_MULTISTART),
-                ..OptimizerOptions::default()
-            },
-        })
+        if c.lead_ratio_max.is_some() {
+            return Err(Error::invalid(
+                "design.controller.lead_ratio_max",
+                "only applies to the pi_lead and pi_lead2 structures",
+            ));
+        }
     }
+    if c.structure != StructureKind::Pid && c.tf.is_some() {
+        return Err(Error::invalid(
+            "design.controller.tf",
+            "only applies to the pid structure",
+        ));
+    }
+    let [z_min, z_max] = c.lead_zero.unwrap_or([cap / 100.0, cap]);
+    let r_max = c.lead_ratio_max.unwrap_or(DEFAULT_LEAD_RATIO_MAX);
+    let structure = match c.structure {
+        StructureKind::Pi => Structure::Pi,
+        StructureKind::PiLead | StructureKind::PiLead2 => Structure::PiLead {
+            order: if c.structure == StructureKind::PiLead {
+                1
+            } else {
+                2
+            },
+            z_min,
+            z_max,
+            r_max,
+        },
+        StructureKind::Pid => Structure::Pid {
+            tf: c.tf.unwrap_or(0.1 / cap),
+        },
+    };
+    let o = &design.optimizer;
+    Ok(DesignProblem {
+        plant,
+        structure,
+        limits: DesignLimits {
+            bandwidth_cap: cap,
+            structural_modes: limits.structural_modes.clone(),
+            hardware: HardwareLimits {
+                actuator_bandwidth: limits.actuator_bandwidth,
+                structural_mode: limits.structural_mode,
+                sample_rate_hz: limits.sample_rate_hz,
+                available_bandwidth: limits.available_bandwidth,
+                sample_divisor: None,
+            },
+        },
+        spec: DesignSpec {
+            objective: design.objective,
+            omega_1: design.omega_1,
+            ms_max: design.ms_max,
+            mt_max: design.mt_max,
+            gain_bounds: c.gain_bounds.unwrap_or_default(),
+        },
+        options: OptimizerOptions {
+            outer: o.outer,
+            max_iters: o.max_iters.unwrap_or(match o.outer {
+                OuterMethod::NelderMead => DEFAULT_MAX_ITERS,
+                OuterMethod::ParticleSwarm => DEFAULT_PSO_ITERS,
+            }),
+            tol: o.tol.unwrap_or(DEFAULT_TOL),
+            seed: o.seed.unwrap_or(0),
+            multistart: o.multistart.unwrap_or(DEFAULT_MULTISTART),
+            ..OptimizerOptions::default()
+        },
+    })
 }
 
 /// Validates the job and designs the controller.

@@ -4,7 +4,11 @@
 mod analyze;
 mod demo;
 mod design;
+mod envelope;
 mod limit;
+mod plot;
+mod render;
+mod serve;
 
 use std::io::Read;
 use std::process::ExitCode;
@@ -14,17 +18,22 @@ use clap::{Parser, Subcommand};
 pub use analyze::{analyze_job, run_analyze, AnalyzeJob, AnalyzeLimits, AnalyzeOutput, GridSpec};
 pub use demo::{
     demo_airframe, demo_design_job, demo_hardware, demo_loop, demo_loop_spec, demo_plant,
-    eq13_actuator, pi_lead2, render_design, render_limit, render_table, DEMO_BANDWIDTH_CAP,
-    DEMO_CONTROLLER, DEMO_OMEGA_1,
+    eq13_actuator, pi_lead2, synthetic_envelope, DEMO_BANDWIDTH_CAP, DEMO_CONTROLLER, DEMO_OMEGA_1,
 };
 pub use design::{
-    run_design, ControllerSpec, DesignJob, DesignLimitsSpec, DesignSection, OptimizerSpec,
+    design_problem, run_design, ControllerSpec, DesignJob, DesignLimitsSpec, DesignSection,
+    OptimizerSpec,
+};
+pub use envelope::{
+    default_workers, run_envelope_job, run_sweep_job, CaseSpec, EnvelopeJob, SweepJob,
+    SweepSection, SweepVariableSpec,
 };
 pub use limit::{
     run_fit_cloud, run_fit_prototype, run_floor, run_limit_report, run_stein, FitCloudJob,
     FitPrototypeJob, FitPrototypeOutput, FloorJob, LimitReportJob, SolvedFor, SteinJob,
     SteinOutput,
 };
+pub use plot::{plot_analyze, plot_design, plot_fit_cloud, run_plot, stein_curves};
 
 /// Robust flight-control loops for statically unstable aircraft, and their
 /// distance to the Bode-integral limit.
@@ -44,6 +53,10 @@ pub enum Command {
         /// Indent the JSON output.
         #[arg(long)]
         pretty: bool,
+        /// Also write SVG figures (and their data as JSON) into DIR; their
+        /// paths go to stderr.
+        #[arg(long, value_name = "DIR")]
+        plot: Option<std::path::PathBuf>,
     },
     /// Design the PI / lead / PID controller with the smallest M_s under the
     /// limits (JSON job file, `-` reads stdin); prints a JSON report.
@@ -53,18 +66,82 @@ pub enum Command {
         /// Indent the JSON output.
         #[arg(long)]
         pretty: bool,
+        /// Also write SVG figures (and their data as JSON) into DIR; their
+        /// paths go to stderr.
+        #[arg(long, value_name = "DIR")]
+        plot: Option<std::path::PathBuf>,
     },
     /// Distance to the Bode-integral limit: Stein's estimate, fits, floors, report.
     Limit {
         #[command(subcommand)]
         command: LimitCommand,
     },
+    /// Many flight conditions (JSON job, `-` reads stdin): each designed or
+    /// analysed, in parallel, then the (p_u, M_s) cloud fit; prints JSON.
+    Envelope {
+        /// Path of the job file, or `-` for standard input.
+        file: String,
+        /// Indent the JSON output.
+        #[arg(long)]
+        pretty: bool,
+    },
+    /// The trade-off curve: one design per Ω₁ (or bandwidth cap) value
+    /// beside Stein's estimate and the floor (JSON job); prints JSON.
+    Sweep {
+        /// Path of the job file, or `-` for standard input.
+        file: String,
+        /// Indent the JSON output.
+        #[arg(long)]
+        pretty: bool,
+    },
     /// Serve the gRPC API `waterbed.v1.Waterbed` (with health and reflection)
-    /// until Ctrl-C.
+    /// until SIGINT or SIGTERM, then drain. Logs go to stderr
+    /// (`WATERBED_LOG=debug` for more).
     Serve {
         /// Address to listen on.
         #[arg(long, default_value = "127.0.0.1:50051")]
         addr: std::net::SocketAddr,
+        /// Jobs computed at once (default: the machine's cores).
+        #[arg(long)]
+        workers: Option<usize>,
+        /// Seconds in-flight calls may take to finish after a shutdown
+        /// signal before they are cancelled.
+        #[arg(long, default_value_t = 10.0)]
+        drain_secs: f64,
+    },
+    /// Load test against a running server (or an in-process one): requests/s
+    /// and p50/p99 latency of Analyze and Design with 1, 8 and 64 clients.
+    Load {
+        /// Server address; without it an in-process server is started on
+        /// an ephemeral loopback port.
+        #[arg(long)]
+        addr: Option<String>,
+        /// Seconds per (method, clients) cell.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Comma-separated concurrent client counts.
+        #[arg(long, default_value = "1,8,64")]
+        clients: String,
+        /// Also time an Envelope of this many synthetic X-59-sized
+        /// conditions (0: skip).
+        #[arg(long, default_value_t = 0)]
+        envelope: usize,
+    },
+    /// Re-render SVG figures from a saved JSON file: figure data written by
+    /// `--plot`, a design report, a fit-cloud job or output, an analyze or
+    /// design job (computed first), or {"tradeoff": [...]}.
+    Plot {
+        /// The JSON file (`-` reads stdin).
+        file: String,
+        /// Directory for the SVG files.
+        #[arg(long, value_name = "DIR")]
+        out: std::path::PathBuf,
+        /// Only these figures (comma-separated names, e.g. convergence,nyquist).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<String>,
+        /// Stein curve OMEGA_1:OMEGA_A (rad/s) for cloud figures; repeatable.
+        #[arg(long, value_name = "OMEGA_1:OMEGA_A")]
+        stein: Vec<String>,
     },
     /// Analyse the built-in X-29-class loop and print a readable summary.
     Demo {
@@ -101,6 +178,13 @@ pub enum LimitCommand {
         file: String,
         #[arg(long)]
         pretty: bool,
+        /// Also write the cloud figure (and its data) into DIR.
+        #[arg(long, value_name = "DIR")]
+        plot: Option<std::path::PathBuf>,
+        /// Stein curve OMEGA_1:OMEGA_A (rad/s) in the figure; repeatable
+        /// (default: Fig. 4(b)'s Ω_a = 40 with Ω₁ = 0.3, 1, 3, 10).
+        #[arg(long, value_name = "OMEGA_1:OMEGA_A")]
+        stein: Vec<String>,
     },
     /// Ideal (Eq. 11) and realizable (Eq. 16) prototype fits of {"loop": ...}.
     FitPrototype {
@@ -141,7 +225,9 @@ impl CliError {
 impl From<crate::Error> for CliError {
     fn from(e: crate::Error) -> Self {
         let code = match e {
-            crate::Error::Numerical { .. } => 1,
+            crate::Error::Numerical { .. }
+            | crate::Error::Cancelled { .. }
+            | crate::Error::DeadlineExceeded { .. } => 1,
             _ => 2,
         };
         CliError {
@@ -184,37 +270,57 @@ pub(crate) fn to_json<T: serde::Serialize>(value: &T, pretty: bool) -> Result<St
 /// Runs one command; the binary maps the result to an exit code.
 pub fn run(cli: Cli) -> Result<String, CliError> {
     match cli.command {
-        Command::Analyze { file, pretty } => {
+        Command::Analyze { file, pretty, plot } => {
             let text = read_input(&file)?;
             let job: AnalyzeJob = parse_json(&text, &file)?;
             let report = run_analyze(&job)?;
+            if let Some(dir) = &plot {
+                plot_analyze(&job, &report, dir)?;
+            }
             to_json(&report, pretty)
         }
-        Command::Design { file, pretty } => {
+        Command::Design { file, pretty, plot } => {
             let job: DesignJob = parse_json(&read_input(&file)?, &file)?;
-            to_json(&run_design(&job)?, pretty)
+            let report = run_design(&job)?;
+            if let Some(dir) = &plot {
+                plot_design(&job, &report, dir)?;
+            }
+            to_json(&report, pretty)
         }
+        Command::Plot {
+            file,
+            out,
+            only,
+            stein,
+        } => run_plot(&file, &out, &only, &stein),
         Command::Limit { command } => run_limit(command),
-        Command::Serve { addr } => run_serve(addr),
+        Command::Envelope { file, pretty } => {
+            let job: EnvelopeJob = parse_json(&read_input(&file)?, &file)?;
+            to_json(
+                &run_envelope_job(&job, &crate::design::RunControl::new())?,
+                pretty,
+            )
+        }
+        Command::Sweep { file, pretty } => {
+            let job: SweepJob = parse_json(&read_input(&file)?, &file)?;
+            to_json(
+                &run_sweep_job(&job, &crate::design::RunControl::new(), |_| {})?,
+                pretty,
+            )
+        }
+        Command::Serve {
+            addr,
+            workers,
+            drain_secs,
+        } => serve::run_serve(addr, workers, drain_secs),
+        Command::Load {
+            addr,
+            seconds,
+            clients,
+            envelope,
+        } => serve::run_load(addr.as_deref(), seconds, &clients, envelope),
         Command::Demo { json } => demo::run_demo(json),
     }
-}
-
-fn run_serve(addr: std::net::SocketAddr) -> Result<String, CliError> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()
-        .map_err(|e| CliError {
-            code: 1,
-            message: format!("cannot start the runtime: {e}"),
-        })?;
-    runtime
-        .block_on(crate::service::serve(addr))
-        .map_err(|e| CliError {
-            code: 1,
-            message: format!("serve {addr}: {e}"),
-        })?;
-    Ok(String::new())
 }
 
 fn run_limit(command: LimitCommand) -> Result<String, CliError> {
@@ -237,7 +343,19 @@ fn run_limit(command: LimitCommand) -> Result<String, CliError> {
             };
             to_json(&run_stein(&job)?, pretty)
         }
-        LimitCommand::FitCloud { file, pretty } => to_json(&run_fit_cloud(&job(&file)?)?, pretty),
+        LimitCommand::FitCloud {
+            file,
+            pretty,
+            plot,
+            stein,
+        } => {
+            let job: FitCloudJob = job(&file)?;
+            let fit = run_fit_cloud(&job)?;
+            if let Some(dir) = &plot {
+                plot_fit_cloud(&job, &fit, &stein_curves(&stein)?, dir)?;
+            }
+            to_json(&fit, pretty)
+        }
         LimitCommand::FitPrototype { file, pretty } => {
             to_json(&run_fit_prototype(&job(&file)?)?, pretty)
         }

@@ -16,6 +16,7 @@
 
 use num_complex::Complex64;
 
+use super::control::RunControl;
 use super::problem::{DesignProblem, Objective, VERIFY_TOL};
 use super::socp::{CapRow, SensRow, Socp, SocpObjective};
 use super::structure::Structure;
@@ -70,6 +71,8 @@ pub struct Workspace<'a> {
     pub modes: Vec<(f64, Complex64, f64, [Complex64; 3])>,
     pub theta: Vec<f64>,
     pub counters: Counters,
+    /// Cancellation, deadline and progress of the run.
+    pub control: RunControl,
 }
 
 /// The grid values of one iterate.
@@ -123,6 +126,7 @@ impl<'a> Workspace<'a> {
             modes: Vec::new(),
             theta: Vec::new(),
             counters: Counters::default(),
+            control: RunControl::default(),
         };
         ws.insert(&w);
         for m in &problem.limits.structural_modes {
@@ -537,6 +541,9 @@ pub fn run_ccp(
                     },
                 },
             };
+            // Between SOCP solves: the point where a cancelled or
+            // out-of-time design stops.
+            ws.control.check()?;
             ws.counters.socp_solves += 1;
             let t_s = std::time::Instant::now();
             let solved = socp.solve()?;

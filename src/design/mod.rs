@@ -18,15 +18,22 @@
 //! [`report`] is the output.
 
 pub mod ccp;
+pub mod control;
+pub mod envelope;
 pub mod outer;
 pub mod problem;
 pub mod report;
 pub mod socp;
 pub mod start;
 pub mod structure;
+pub mod sweep;
 
 use std::time::Instant;
 
+pub use control::{Progress, RunControl};
+pub use envelope::{
+    run_envelope, CaseMode, CaseResult, EnvelopeCase, EnvelopeOutcome, MAX_ENVELOPE_CASES,
+};
 pub use outer::OuterEval;
 pub use problem::{
     DesignLimits, DesignProblem, DesignSpec, GainBounds, Objective, OptimizerOptions, OuterMethod,
@@ -35,6 +42,7 @@ pub use problem::{
 };
 pub use report::{ConstraintReport, ControllerReport, DesignReport, Totals};
 pub use structure::{Structure, StructureKind};
+pub use sweep::{sweep, SweepPoint, SweepVariable, MAX_SWEEP_VALUES};
 
 use crate::error::Result;
 use crate::limits::limit_report;
@@ -48,9 +56,18 @@ pub const FINAL_INNER_TOL: f64 = 1e-10;
 /// `limits.` and `design.`), infeasible specifications (precondition, with
 /// the plant's unstable pole and rigorous floor), numerical failures.
 pub fn design(problem: &DesignProblem) -> Result<DesignReport> {
+    design_with(problem, &RunControl::default())
+}
+
+/// [`design`] under `control`: stops with [`crate::Error::Cancelled`] or
+/// [`crate::Error::DeadlineExceeded`] within one SOCP solve of the flag or
+/// the deadline, and reports [`Progress`] once per outer iteration.
+pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<DesignReport> {
     let t0 = Instant::now();
     problem.validate()?;
-    let ws = Workspace::new(problem);
+    control.check()?;
+    let mut ws = Workspace::new(problem);
+    ws.control = control.clone();
     let search = Search::new(ws, t0, SEARCH_INNER_TOL);
     let (best, outer_iterations, outer_runs, mut converged, mut reason) =
         if problem.structure.n_theta() == 0 {
@@ -65,6 +82,16 @@ pub fn design(problem: &DesignProblem) -> Result<DesignReport> {
                     )
                 }));
             }
+            control.report(&Progress {
+                phase: "inner_only",
+                run: 0,
+                iteration: 0,
+                theta: Vec::new(),
+                ms: Some(e.j),
+                ki: e.x.get(1).copied(),
+                evaluations: 1,
+                elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
+            });
             (e, 0, 0, true, "no outer parameters (θ empty)".to_string())
         } else {
             let o = outer_search(&search, &problem.options)?;

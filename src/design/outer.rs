@@ -16,9 +16,11 @@
 //! order.
 
 use std::cell::{Cell, RefCell};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use argmin::core::{CostFunction, Executor, State, TerminationReason};
+use argmin::core::observers::{Observe, ObserverMode};
+use argmin::core::{CostFunction, Executor, State, TerminationReason, KV};
 use argmin::solver::neldermead::NelderMead;
 use argmin::solver::particleswarm::ParticleSwarm;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
@@ -26,6 +28,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Serialize;
 
 use super::ccp::{ki_objective, run_ccp, InnerStep, Workspace};
+use super::control::{Progress, RunControl};
 use super::problem::{Objective, OptimizerOptions, OuterMethod, PSO_PARTICLES};
 use super::start::{find_start, Start};
 use crate::error::{Error, Result};
@@ -94,6 +97,64 @@ pub struct Search<'a> {
     pub inner_tol: f64,
     /// The current outer run and phase (for the trace).
     pub phase: Cell<(usize, &'static str)>,
+    /// Best design so far and the interrupt, shared with the progress
+    /// observer (argmin wants observers `'static`).
+    pub shared: Arc<Mutex<SharedBest>>,
+}
+
+/// What the progress observer needs from the search.
+#[derive(Debug, Clone, Default)]
+pub struct SharedBest {
+    pub theta: Vec<f64>,
+    pub ms: Option<f64>,
+    pub ki: Option<f64>,
+    pub cost: Option<f64>,
+    pub evaluations: u64,
+    /// Set when the observer stopped the run (cancelled, deadline).
+    pub interrupt: Option<Error>,
+}
+
+/// argmin observer: one [`Progress`] per outer iteration, and the
+/// cancellation / deadline check that stops the executor.
+struct ProgressObserver {
+    control: RunControl,
+    shared: Arc<Mutex<SharedBest>>,
+    t0: Instant,
+    phase: &'static str,
+    run: usize,
+}
+
+impl<I: State> Observe<I> for ProgressObserver {
+    fn observe_iter(
+        &mut self,
+        state: &I,
+        _kv: &KV,
+    ) -> std::result::Result<(), argmin::core::Error> {
+        let mut shared = self
+            .shared
+            .lock()
+            .map_err(|_| argmin::core::Error::msg("progress state poisoned"))?;
+        if let Err(e) = self.control.check() {
+            let msg = e.to_string();
+            shared.interrupt = Some(e);
+            return Err(argmin::core::Error::msg(msg));
+        }
+        if self.control.on_progress() {
+            let p = Progress {
+                phase: self.phase,
+                run: self.run,
+                iteration: state.get_iter(),
+                theta: shared.theta.clone(),
+                ms: shared.ms,
+                ki: shared.ki,
+                evaluations: shared.evaluations,
+                elapsed_ms: self.t0.elapsed().as_secs_f64() * 1e3,
+            };
+            drop(shared);
+            self.control.report(&p);
+        }
+        Ok(())
+    }
 }
 
 impl<'a> Search<'a> {
@@ -107,7 +168,28 @@ impl<'a> Search<'a> {
             t0,
             inner_tol,
             phase: Cell::new((0, "nelder_mead")),
+            shared: Arc::new(Mutex::new(SharedBest::default())),
         }
+    }
+
+    /// The observer of one argmin run in the current phase.
+    fn observer(&self) -> ProgressObserver {
+        let (run, phase) = self.phase.get();
+        ProgressObserver {
+            control: self.ws.borrow().control.clone(),
+            shared: self.shared.clone(),
+            t0: self.t0,
+            phase,
+            run,
+        }
+    }
+
+    /// The error that stopped an argmin run: an interrupt or a hard error
+    /// recorded by the cost function or the observer, if any.
+    fn stop_error(&self) -> Option<Error> {
+        let from_cost = self.error.borrow_mut().take();
+        let from_observer = self.shared.lock().ok().and_then(|mut s| s.interrupt.take());
+        from_cost.or(from_observer)
     }
 
     /// A start at θ: the nearest cached designs first, then the sweep.
@@ -260,6 +342,15 @@ impl<'a> Search<'a> {
                 run: self.phase.get().0,
             },
         };
+        if let Ok(mut sh) = self.shared.lock() {
+            sh.evaluations += 1;
+            if ev.cost < PENALTY && sh.cost.is_none_or(|c| ev.cost < c) {
+                sh.cost = Some(ev.cost);
+                sh.theta = ev.theta.clone();
+                sh.ms = Some(ev.j);
+                sh.ki = ev.x.get(1).copied();
+            }
+        }
         self.cache.borrow_mut().push(ev.clone());
         Ok(ev)
     }
@@ -295,10 +386,17 @@ impl CostFunction for &Search<'_> {
         match self.evaluate(y) {
             Ok(e) => Ok(e.cost),
             Err(e) => {
+                // Cancelled or out of time: stop argmin now (the error is
+                // picked up from `self.error`); any other error ends the
+                // search after it, with the θ penalised meanwhile.
+                let stop = e.is_interrupt().then(|| e.to_string());
                 if self.error.borrow().is_none() {
                     *self.error.borrow_mut() = Some(e);
                 }
-                Ok(PENALTY)
+                match stop {
+                    Some(msg) => Err(argmin::core::Error::msg(msg)),
+                    None => Ok(PENALTY),
+                }
             }
         }
     }
@@ -371,11 +469,12 @@ fn nm_run(
         .map_err(numerical)?;
     let res = Executor::new(search, solver)
         .configure(|s| s.max_iters(max_iters))
-        .run()
-        .map_err(numerical)?;
-    if let Some(e) = search.error.borrow_mut().take() {
+        .add_observer(search.observer(), ObserverMode::Always)
+        .run();
+    if let Some(e) = search.stop_error() {
         return Err(e);
     }
+    let res = res.map_err(numerical)?;
     let state = res.state();
     let iterations = state.get_iter();
     let (converged, reason) = match state.get_termination_reason() {
@@ -543,11 +642,12 @@ pub fn particle_swarm(
         .with_rng_generator(Xoshiro256PlusPlus::seed_from_u64(seed));
     let res = Executor::new(search, solver)
         .configure(|s| s.max_iters(max_iters))
-        .run()
-        .map_err(numerical)?;
-    if let Some(e) = search.error.borrow_mut().take() {
+        .add_observer(search.observer(), ObserverMode::Always)
+        .run();
+    if let Some(e) = search.stop_error() {
         return Err(e);
     }
+    let res = res.map_err(numerical)?;
     let swarm_iters = res.state().get_iter();
     let swarm_best = best_or_infeasible(search)?;
     search.phase.set((1, "polish"));

@@ -106,6 +106,7 @@ pub fn find_start(ws: &mut Workspace) -> Result<Start> {
         if ws.counters.stability_checks - checks0 >= MAX_CHECKS {
             break;
         }
+        ws.control.check()?;
         if ws.is_stable(&x) {
             return Ok(Start {
                 signs: signs_of(&x),

@@ -11,12 +11,14 @@ use crate::analysis::{
     StabilityMethod,
 };
 use crate::cli::{
-    AnalyzeJob, AnalyzeLimits, AnalyzeOutput, DesignJob, FitCloudJob, FitPrototypeJob,
-    FitPrototypeOutput, GridSpec, SteinJob, SteinOutput,
+    AnalyzeJob, AnalyzeLimits, AnalyzeOutput, CaseSpec, DesignJob, DesignLimitsSpec, DesignSection,
+    EnvelopeJob, FitCloudJob, FitPrototypeJob, FitPrototypeOutput, GridSpec, SteinJob, SteinOutput,
+    SweepJob, SweepSection, SweepVariableSpec,
 };
 use crate::design::{
-    ConstraintReport, ControllerReport, DesignReport, GainBounds, Objective, OuterMethod,
-    StructuralModeBound, StructureKind, Totals,
+    CaseMode, CaseResult, ConstraintReport, ControllerReport, DesignReport, EnvelopeOutcome,
+    GainBounds, Objective, OuterMethod, Progress, StructuralModeBound, StructureKind, SweepPoint,
+    Totals,
 };
 use crate::error::{Error, Result};
 use crate::limits::{
@@ -163,10 +165,24 @@ fn range(r: &Option<pb::Range>) -> Option<[f64; 2]> {
 }
 
 pub fn design_job(r: &pb::DesignRequest) -> Result<DesignJob> {
-    use crate::cli::{ControllerSpec, DesignLimitsSpec, DesignSection, OptimizerSpec};
     let plant = loop_spec(r.plant.as_ref(), "plant")?;
-    let lim = r.limits.as_ref().ok_or_else(|| missing("limits"))?;
-    let d = r.design.as_ref().ok_or_else(|| missing("design"))?;
+    let (limits, design) = design_sections(r.limits.as_ref(), r.design.as_ref())?;
+    Ok(DesignJob {
+        plant,
+        limits,
+        design,
+    })
+}
+
+/// The `limits` and `design` sections of a design, sweep or envelope
+/// request.
+pub fn design_sections(
+    lim: Option<&pb::DesignLimits>,
+    d: Option<&pb::DesignSection>,
+) -> Result<(DesignLimitsSpec, DesignSection)> {
+    use crate::cli::{ControllerSpec, OptimizerSpec};
+    let lim = lim.ok_or_else(|| missing("limits"))?;
+    let d = d.ok_or_else(|| missing("design"))?;
     let c = d
         .controller
         .as_ref()
@@ -203,9 +219,8 @@ pub fn design_job(r: &pb::DesignRequest) -> Result<DesignJob> {
             ))
         }
     };
-    Ok(DesignJob {
-        plant,
-        limits: DesignLimitsSpec {
+    Ok((
+        DesignLimitsSpec {
             bandwidth_cap: lim.bandwidth_cap,
             actuator_bandwidth: lim.actuator_bandwidth,
             structural_mode: lim.structural_mode,
@@ -220,7 +235,7 @@ pub fn design_job(r: &pb::DesignRequest) -> Result<DesignJob> {
                 })
                 .collect(),
         },
-        design: DesignSection {
+        DesignSection {
             controller: ControllerSpec {
                 structure,
                 lead_zero: range(&c.lead_zero),
@@ -245,6 +260,63 @@ pub fn design_job(r: &pb::DesignRequest) -> Result<DesignJob> {
                     .multistart
                     .map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
             },
+        },
+    ))
+}
+
+/// An envelope request as the CLI's envelope job.
+pub fn envelope_job(r: &pb::EnvelopeRequest, workers: usize) -> Result<EnvelopeJob> {
+    let cases = r
+        .cases
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            Ok(CaseSpec {
+                name: (!c.name.is_empty()).then(|| c.name.clone()),
+                plant: loop_spec(c.plant.as_ref(), &format!("cases[{i}].plant"))?,
+                controller: match &c.controller {
+                    Some(k) => Some(loop_spec(Some(k), &format!("cases[{i}].controller"))?),
+                    None => None,
+                },
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let (limits, design) = match (&r.limits, &r.design) {
+        (None, None) => (None, None),
+        (l, d) => {
+            let (l, d) = design_sections(l.as_ref(), d.as_ref())?;
+            (Some(l), Some(d))
+        }
+    };
+    Ok(EnvelopeJob {
+        cases,
+        limits,
+        design,
+        workers: Some(workers),
+    })
+}
+
+/// A sweep request as the CLI's sweep job; field paths under `base.`.
+pub fn sweep_job(r: &pb::SweepRequest) -> Result<SweepJob> {
+    let base = r.base.as_ref().ok_or_else(|| missing("base"))?;
+    let job = design_job(base).map_err(|e| e.within("base"))?;
+    let variable = match pb::SweepVariable::try_from(r.variable) {
+        Ok(pb::SweepVariable::Unspecified | pb::SweepVariable::Omega1) => SweepVariableSpec::Omega1,
+        Ok(pb::SweepVariable::BandwidthCap) => SweepVariableSpec::BandwidthCap,
+        Err(_) => {
+            return Err(Error::invalid(
+                "variable",
+                format!("unknown value {}", r.variable),
+            ))
+        }
+    };
+    Ok(SweepJob {
+        plant: job.plant,
+        limits: job.limits,
+        design: job.design,
+        sweep: SweepSection {
+            variable,
+            values: r.values.clone(),
         },
     })
 }
@@ -325,6 +397,7 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
         }),
         warnings: a.warnings.clone(),
         limit: limit.map(limit_report),
+        figures: Vec::new(),
     }
 }
 
@@ -373,7 +446,7 @@ pub fn realizable_fit(f: &RealizableFit) -> pb::RealizableFit {
     }
 }
 
-fn floor(f: &SensitivityFloor) -> pb::SensitivityFloor {
+pub fn floor(f: &SensitivityFloor) -> pb::SensitivityFloor {
     pb::SensitivityFloor {
         ms_floor: f.ms_floor,
         ms_theorem: f.ms_theorem.clone(),
@@ -386,9 +459,9 @@ fn floor(f: &SensitivityFloor) -> pb::SensitivityFloor {
     }
 }
 
-pub fn limit_report(r: &LimitReport) -> pb::LimitReport {
+pub fn limit_report(r: &LimitReport) -> pb::DistanceReport {
     let d = &r.decomposition;
-    pb::LimitReport {
+    pb::DistanceReport {
         sum_unstable_real: r.sum_unstable_real,
         omega_1: r.omega_1,
         omega_1_source: json_name(&r.omega_1_source),
@@ -426,8 +499,8 @@ pub fn limit_report(r: &LimitReport) -> pb::LimitReport {
     }
 }
 
-pub fn stein_report(s: &SteinOutput) -> pb::SteinReport {
-    pb::SteinReport {
+pub fn stein_report(s: &SteinOutput) -> pb::LimitReport {
+    pb::LimitReport {
         p_u: s.p_u,
         omega_1: s.omega_1,
         omega_a: s.omega_a,
@@ -435,6 +508,7 @@ pub fn stein_report(s: &SteinOutput) -> pb::SteinReport {
         solved_for: json_name(&s.solved_for),
         terms: Some(stein_terms(&s.terms)),
         guaranteed: Some(guaranteed(&s.guaranteed)),
+        floor: None,
     }
 }
 
@@ -459,6 +533,7 @@ pub fn cloud_fit(f: &CloudFit) -> pb::CloudFit {
         lower: Some(cloud_line(&f.lower)),
         upper: Some(cloud_line(&f.upper)),
         warnings: f.warnings.clone(),
+        figures: Vec::new(),
     }
 }
 
@@ -519,21 +594,67 @@ fn totals(t: &Totals) -> pb::DesignTotals {
     }
 }
 
-/// The design's trace as progress events.
-pub fn design_progress(r: &DesignReport) -> Vec<pb::DesignProgress> {
-    r.trace
-        .iter()
-        .enumerate()
-        .map(|(i, e)| pb::DesignProgress {
-            index: i as u64,
-            theta: e.theta.clone(),
-            ms: e.ms,
-            ki: e.ki,
-            elapsed_ms: e.elapsed_us as f64 / 1e3,
-            run: e.run as u64,
-            phase: e.phase.to_string(),
-        })
-        .collect()
+/// One live progress event of a design (`index`: its position in the
+/// stream).
+pub fn design_progress(p: &Progress, index: u64) -> pb::DesignProgress {
+    pb::DesignProgress {
+        index,
+        theta: p.theta.clone(),
+        ms: p.ms,
+        ki: p.ki,
+        elapsed_ms: p.elapsed_ms,
+        run: p.run as u64,
+        phase: p.phase.to_string(),
+        iteration: p.iteration,
+        evaluations: p.evaluations,
+    }
+}
+
+pub fn sweep_point(p: &SweepPoint) -> pb::SweepPoint {
+    pb::SweepPoint {
+        index: p.index as u64,
+        value: p.value,
+        omega_1: p.omega_1,
+        bandwidth_cap: p.bandwidth_cap,
+        ms: p.ms,
+        stein_ms: p.stein_ms,
+        floor: p.floor,
+        report: p.report.as_ref().map(design_report),
+        error: p.error.clone().unwrap_or_default(),
+        figures: Vec::new(),
+    }
+}
+
+pub fn case_result(c: &CaseResult) -> pb::CaseResult {
+    pb::CaseResult {
+        index: c.index as u64,
+        name: c.name.clone(),
+        mode: match c.mode {
+            CaseMode::Analyzed => pb::CaseMode::Analyzed,
+            CaseMode::Designed => pb::CaseMode::Designed,
+        } as i32,
+        p_u: c.p_u,
+        ms: c.ms,
+        mt: c.mt,
+        closed_loop_stable: c.closed_loop_stable,
+        gain_margin_upper_db: c.gain_margin_upper_db,
+        gain_margin_lower_db: c.gain_margin_lower_db,
+        phase_margin_deg: c.phase_margin_deg,
+        controller: c.controller.as_ref().map(controller),
+        error: c.error.clone().unwrap_or_default(),
+        elapsed_ms: c.elapsed_ms,
+    }
+}
+
+pub fn envelope_summary(o: &EnvelopeOutcome) -> pb::EnvelopeSummary {
+    pb::EnvelopeSummary {
+        cases: o.cases.len() as u64,
+        failed: o.cases.iter().filter(|c| c.error.is_some()).count() as u64,
+        fit: o.fit.as_ref().map(cloud_fit),
+        warnings: o.warnings.clone(),
+        elapsed_ms: o.elapsed_ms,
+        figures: Vec::new(),
+    }
 }
 
 pub fn design_report(r: &DesignReport) -> pb::DesignReport {
@@ -549,6 +670,7 @@ pub fn design_report(r: &DesignReport) -> pb::DesignReport {
         totals: Some(totals(&r.totals)),
         elapsed_ms: r.elapsed_ms,
         warnings: r.warnings.clone(),
+        figures: Vec::new(),
     }
 }
 
@@ -601,19 +723,56 @@ pub fn loop_message(l: &LoopSpec) -> pb::Loop {
 
 /// A design job as a proto request (inverse of [`design_job`]).
 pub fn design_request(j: &DesignJob) -> pb::DesignRequest {
-    let r = |v: Option<[f64; 2]>| v.map(|[lo, hi]| pb::Range { lo, hi });
-    let c = &j.design.controller;
-    let o = &j.design.optimizer;
+    let (limits, design) = design_sections_message(&j.limits, &j.design);
     pb::DesignRequest {
         plant: Some(loop_message(&j.plant)),
-        limits: Some(pb::DesignLimits {
-            bandwidth_cap: j.limits.bandwidth_cap,
-            actuator_bandwidth: j.limits.actuator_bandwidth,
-            structural_mode: j.limits.structural_mode,
-            sample_rate_hz: j.limits.sample_rate_hz,
-            available_bandwidth: j.limits.available_bandwidth,
-            structural_modes: j
-                .limits
+        limits: Some(limits),
+        design: Some(design),
+        plots: false,
+    }
+}
+
+/// An envelope job as a proto request (inverse of [`envelope_job`]).
+pub fn envelope_request(j: &EnvelopeJob) -> pb::EnvelopeRequest {
+    let (limits, design) = match (&j.limits, &j.design) {
+        (Some(l), Some(d)) => {
+            let (l, d) = design_sections_message(l, d);
+            (Some(l), Some(d))
+        }
+        _ => (None, None),
+    };
+    pb::EnvelopeRequest {
+        cases: j
+            .cases
+            .iter()
+            .map(|c| pb::EnvelopeCase {
+                name: c.name.clone().unwrap_or_default(),
+                plant: Some(loop_message(&c.plant)),
+                controller: c.controller.as_ref().map(loop_message),
+            })
+            .collect(),
+        limits,
+        design,
+        plots: false,
+    }
+}
+
+/// The `limits` and `design` sections as proto messages.
+pub fn design_sections_message(
+    limits: &DesignLimitsSpec,
+    design: &DesignSection,
+) -> (pb::DesignLimits, pb::DesignSection) {
+    let r = |v: Option<[f64; 2]>| v.map(|[lo, hi]| pb::Range { lo, hi });
+    let c = &design.controller;
+    let o = &design.optimizer;
+    (
+        pb::DesignLimits {
+            bandwidth_cap: limits.bandwidth_cap,
+            actuator_bandwidth: limits.actuator_bandwidth,
+            structural_mode: limits.structural_mode,
+            sample_rate_hz: limits.sample_rate_hz,
+            available_bandwidth: limits.available_bandwidth,
+            structural_modes: limits
                 .structural_modes
                 .iter()
                 .map(|m| pb::StructuralModeBound {
@@ -621,8 +780,8 @@ pub fn design_request(j: &DesignJob) -> pb::DesignRequest {
                     max_gain_db: m.max_gain_db,
                 })
                 .collect(),
-        }),
-        design: Some(pb::DesignSection {
+        },
+        pb::DesignSection {
             controller: Some(pb::ControllerSpec {
                 structure: structure(c.structure) as i32,
                 lead_zero: r(c.lead_zero),
@@ -634,13 +793,13 @@ pub fn design_request(j: &DesignJob) -> pb::DesignRequest {
                     kd: r(g.kd),
                 }),
             }),
-            objective: match j.design.objective {
+            objective: match design.objective {
                 Objective::MinMs => pb::Objective::MinMs,
                 Objective::MaxKi => pb::Objective::MaxKi,
             } as i32,
-            omega_1: j.design.omega_1,
-            ms_max: j.design.ms_max,
-            mt_max: j.design.mt_max,
+            omega_1: design.omega_1,
+            ms_max: design.ms_max,
+            mt_max: design.mt_max,
             optimizer: Some(pb::OptimizerSpec {
                 outer: match o.outer {
                     OuterMethod::NelderMead => pb::OuterMethod::NelderMead,
@@ -651,8 +810,8 @@ pub fn design_request(j: &DesignJob) -> pb::DesignRequest {
                 seed: o.seed,
                 multistart: o.multistart.map(|n| n as u64),
             }),
-        }),
-    }
+        },
+    )
 }
 
 #[cfg(test)]

@@ -2,6 +2,7 @@
 //! [`pb`], proto ↔ domain conversion at the edge in [`convert`] (the domain
 //! code never sees prost types), the tonic server in [`server`].
 
+pub mod calls;
 pub mod convert;
 pub mod server;
 
@@ -15,4 +16,7 @@ pub mod pb {
         include_bytes!(concat!(env!("OUT_DIR"), "/waterbed_descriptor.bin"));
 }
 
-pub use server::{serve, serve_with_shutdown, WaterbedService, MAX_GRID_POINTS};
+pub use calls::{Metrics, ServerConfig};
+pub use server::{
+    serve, serve_service, serve_with_shutdown, shutdown_signal, WaterbedService, MAX_GRID_POINTS,
+};

@@ -1,23 +1,32 @@
-//! The tonic server: each RPC converts its request at the edge, runs the
-//! domain code on the blocking pool (`spawn_blocking`: the work is
-//! CPU-bound) and maps [`crate::Error`] onto gRPC status codes:
-//! `InvalidInput` → INVALID_ARGUMENT, `Precondition` → FAILED_PRECONDITION
-//! (both with the field path), `Numerical` → INTERNAL; requests over the
-//! size limits → RESOURCE_EXHAUSTED. The standard `grpc.health.v1` health
-//! service reports SERVING, and server reflection lists our service.
+//! The tonic server. Each RPC converts its request at the edge
+//! ([`super::convert`]), checks the request limits (RESOURCE_EXHAUSTED),
+//! runs the domain code on a worker ([`super::calls`]: concurrency limit,
+//! cancellation when the client goes away, our own deadline, logs) and maps
+//! [`crate::Error`] onto status codes. Streams send each event as the work
+//! produces it. The standard `grpc.health.v1` health service reports
+//! SERVING, and server reflection lists our service. The server keeps no
+//! state between calls: replicas behind a gRPC load balancer scale it out.
 
 use std::net::SocketAddr;
+use std::pin::Pin;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::task::{Context, Poll};
 
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
-use tonic::{Request, Response, Status};
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::{TcpListenerStream, UnboundedReceiverStream};
+use tokio_stream::Stream;
+use tonic::{Code, Request, Response, Status};
 
+use super::calls::{status, Call, CancelOnDrop, Metrics, ServerConfig, Shared};
 use super::convert;
 use super::pb;
 use super::pb::waterbed_server::{Waterbed, WaterbedServer};
-use crate::cli::{run_fit_prototype, run_stein, CliError};
-use crate::limits::fit_cloud;
-use crate::Error;
+use crate::cli::{run_fit_prototype, run_stein, run_sweep_job, CliError};
+use crate::design::{design_with, MAX_ENVELOPE_CASES, MAX_SWEEP_VALUES};
+use crate::limits::{fit_cloud, plant_floor};
+use crate::lti::MAX_ORDER;
 
 /// Largest grid (and point cloud) a request may ask for.
 pub const MAX_GRID_POINTS: u64 = crate::lti::MAX_GRID_POINTS as u64;
@@ -25,16 +34,29 @@ pub const MAX_GRID_POINTS: u64 = crate::lti::MAX_GRID_POINTS as u64;
 /// Largest encoded request accepted, bytes.
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
-/// The `waterbed.v1.Waterbed` implementation; it keeps no state between calls.
-#[derive(Debug, Default, Clone)]
-pub struct WaterbedService;
+/// The `waterbed.v1.Waterbed` implementation; it keeps no state between
+/// calls (only the worker limit and counters).
+#[derive(Debug, Clone)]
+pub struct WaterbedService {
+    shared: Arc<Shared>,
+}
 
-/// Domain error → status, keeping the field path in the message.
-pub fn status(e: Error) -> Status {
-    match e {
-        Error::InvalidInput { .. } => Status::invalid_argument(e.to_string()),
-        Error::Precondition { .. } => Status::failed_precondition(e.to_string()),
-        Error::Numerical { .. } => Status::internal(e.to_string()),
+impl Default for WaterbedService {
+    fn default() -> Self {
+        Self::new(ServerConfig::default())
+    }
+}
+
+impl WaterbedService {
+    pub fn new(config: ServerConfig) -> Self {
+        WaterbedService {
+            shared: Arc::new(Shared::new(config)),
+        }
+    }
+
+    /// The server's counters (active jobs, cancellations, checks …).
+    pub fn metrics(&self) -> Arc<Metrics> {
+        self.shared.metrics.clone()
     }
 }
 
@@ -54,97 +76,232 @@ fn cli_status(e: CliError) -> Status {
     }
 }
 
-fn check_points(field: &str, points: u64) -> Result<(), Status> {
-    if points > MAX_GRID_POINTS {
+fn check_count(field: &str, n: u64, limit: u64, what: &str) -> Result<(), Status> {
+    if n > limit {
         return Err(Status::resource_exhausted(format!(
-            "{field}: {points} points requested; the limit is {MAX_GRID_POINTS}"
+            "{field}: {n} {what} requested; the limit is {limit}"
         )));
     }
     Ok(())
 }
 
-/// Runs CPU-bound work on the blocking pool.
-async fn blocking<T, F>(f: F) -> Result<T, Status>
-where
-    T: Send + 'static,
-    F: FnOnce() -> Result<T, Status> + Send + 'static,
-{
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| Status::internal(format!("worker failed: {e}")))?
+fn check_points(field: &str, points: u64) -> Result<(), Status> {
+    check_count(field, points, MAX_GRID_POINTS, "points")
 }
 
-/// The events of `DesignStream`: progress, then the report.
-pub type DesignEventStream = std::pin::Pin<
-    Box<dyn tokio_stream::Stream<Item = Result<pb::DesignEvent, Status>> + Send + 'static>,
->;
+/// Order of each block and of the whole loop ≤ [`MAX_ORDER`].
+fn check_order(l: Option<&pb::Loop>, path: &str) -> Result<(), Status> {
+    use pb::block::Kind;
+    let Some(l) = l else { return Ok(()) };
+    let limit = MAX_ORDER as u64;
+    let mut total = 0u64;
+    for (i, b) in l.blocks.iter().enumerate() {
+        let (field, order) = match &b.kind {
+            Some(Kind::Tf(tf)) => (
+                "tf.den",
+                tf.den.len().max(tf.num.len()).saturating_sub(1) as u64,
+            ),
+            Some(Kind::Zpk(z)) => ("zpk.poles", z.poles.len().max(z.zeros.len()) as u64),
+            Some(Kind::Ss(ss)) => ("ss.a", ss.a.len() as u64),
+            Some(Kind::ShortPeriod(_)) => ("short_period", 2),
+            _ => continue,
+        };
+        check_count(
+            &format!("{path}.blocks[{i}].{field}"),
+            order,
+            limit,
+            "states (order)",
+        )?;
+        total += order;
+    }
+    check_count(path, total, limit, "states (loop order)")
+}
 
-fn run_design_request(r: &pb::DesignRequest) -> Result<crate::design::DesignReport, Status> {
-    let job = convert::design_job(r).map_err(status)?;
-    let problem = job.to_problem().map_err(status)?;
-    crate::design::design(&problem).map_err(status)
+/// The final `Result` of a call, logged with its code; successful replies
+/// carry the request id in `x-request-id`.
+fn respond<T>(call: &Call, out: Result<T, Status>) -> Result<Response<T>, Status> {
+    call.finish(out.as_ref().map_or_else(Status::code, |_| Code::Ok));
+    let id = tonic::metadata::MetadataValue::try_from(call.id.as_str()).ok();
+    match out {
+        Ok(v) => {
+            let mut r = Response::new(v);
+            if let Some(id) = id {
+                r.metadata_mut().insert("x-request-id", id);
+            }
+            Ok(r)
+        }
+        Err(mut s) => {
+            if let Some(id) = id {
+                s.metadata_mut().insert("x-request-id", id);
+            }
+            Err(s)
+        }
+    }
+}
+
+/// A response stream that cancels its call's work when tonic drops it (the
+/// client cancelled or disconnected).
+pub struct GuardedStream<T> {
+    inner: UnboundedReceiverStream<Result<T, Status>>,
+    _guard: CancelOnDrop,
+}
+
+impl<T> Stream for GuardedStream<T> {
+    type Item = Result<T, Status>;
+    fn poll_next(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Self::Item>> {
+        Pin::new(&mut self.inner).poll_next(cx)
+    }
+}
+
+/// Spawns `work` (which sends events on the channel and returns its last
+/// event or an error) and returns the guarded stream of its events.
+fn stream_of<T, F, Fut>(call: Call, work: F) -> Response<GuardedStream<T>>
+where
+    T: Send + 'static,
+    F: FnOnce(Arc<Call>, mpsc::UnboundedSender<Result<T, Status>>) -> Fut + Send + 'static,
+    Fut: std::future::Future<Output = Result<T, Status>> + Send + 'static,
+{
+    let (tx, rx) = mpsc::unbounded_channel();
+    let guard = call.guard();
+    let call = Arc::new(call);
+    tokio::spawn(async move {
+        let out = work(call.clone(), tx.clone()).await;
+        call.finish(out.as_ref().map_or_else(Status::code, |_| Code::Ok));
+        // A closed channel means the client has gone: nothing to tell.
+        let _ = tx.send(out);
+    });
+    Response::new(GuardedStream {
+        inner: UnboundedReceiverStream::new(rx),
+        _guard: guard,
+    })
+}
+
+/// Validation failures of a stream request, before any work: logged and
+/// returned as the call's status.
+fn reject<T>(call: &Call, s: Status) -> Result<T, Status> {
+    call.finish(s.code());
+    Err(s)
 }
 
 #[tonic::async_trait]
 impl Waterbed for WaterbedService {
-    type DesignStreamStream = DesignEventStream;
+    type DesignStreamStream = GuardedStream<pb::DesignEvent>;
+    type SweepStream = GuardedStream<pb::SweepPoint>;
+    type EnvelopeStream = GuardedStream<pb::EnvelopeEvent>;
 
     async fn analyze(
         &self,
         request: Request<pb::AnalyzeRequest>,
     ) -> Result<Response<pb::AnalysisReport>, Status> {
-        let r = request.into_inner();
-        if let Some(g) = &r.grid {
-            check_points("grid.points", g.points)?;
+        let call = self.shared.begin("Analyze", &request);
+        let _guard = call.guard();
+        let out = async {
+            let r = request.into_inner();
+            if let Some(g) = &r.grid {
+                check_points("grid.points", g.points)?;
+            }
+            check_order(r.r#loop.as_ref(), "loop")?;
+            let job = convert::analyze_job(&r).map_err(status)?;
+            let out = call.run(move |_| crate::cli::analyze_job(&job)).await?;
+            Ok(convert::analyze_output(&out))
         }
-        let job = convert::analyze_job(&r).map_err(status)?;
-        let out = blocking(move || crate::cli::analyze_job(&job).map_err(status)).await?;
-        Ok(Response::new(convert::analyze_output(&out)))
+        .await;
+        respond(&call, out)
     }
 
     async fn limit(
         &self,
         request: Request<pb::LimitRequest>,
-    ) -> Result<Response<pb::SteinReport>, Status> {
-        let job = convert::stein_job(request.get_ref());
-        let out = run_stein(&job).map_err(cli_status)?;
-        Ok(Response::new(convert::stein_report(&out)))
+    ) -> Result<Response<pb::LimitReport>, Status> {
+        let call = self.shared.begin("Limit", &request);
+        let out = async {
+            let r = request.into_inner();
+            check_order(r.plant.as_ref(), "plant")?;
+            let plant = match &r.plant {
+                Some(p) => Some(
+                    convert::loop_spec(Some(p), "plant")
+                        .and_then(|s| s.to_open_loop("plant"))
+                        .map_err(status)?,
+                ),
+                None => None,
+            };
+            let mut job = convert::stein_job(&r);
+            if let (None, Some(p)) = (job.p_u, &plant) {
+                job.p_u = Some(
+                    crate::analysis::unstable_poles(p)
+                        .iter()
+                        .map(|z| z.re)
+                        .sum(),
+                );
+            }
+            let out = run_stein(&job).map_err(cli_status)?;
+            let mut report = convert::stein_report(&out);
+            if let Some(p) = plant {
+                let f = call.run(move |_| plant_floor(&p)).await?;
+                report.floor = Some(convert::floor(&f));
+            }
+            Ok(report)
+        }
+        .await;
+        respond(&call, out)
     }
 
     async fn fit_cloud(
         &self,
         request: Request<pb::FitCloudRequest>,
     ) -> Result<Response<pb::CloudFit>, Status> {
-        check_points("points", request.get_ref().points.len() as u64)?;
-        let job = convert::fit_cloud_job(request.get_ref());
-        let fit = blocking(move || fit_cloud(&job.points).map_err(status)).await?;
-        Ok(Response::new(convert::cloud_fit(&fit)))
+        let call = self.shared.begin("FitCloud", &request);
+        let _guard = call.guard();
+        let out = async {
+            check_points("points", request.get_ref().points.len() as u64)?;
+            let job = convert::fit_cloud_job(request.get_ref());
+            let fit = call.run(move |_| fit_cloud(&job.points)).await?;
+            Ok(convert::cloud_fit(&fit))
+        }
+        .await;
+        respond(&call, out)
     }
 
     async fn fit_prototype(
         &self,
         request: Request<pb::FitPrototypeRequest>,
     ) -> Result<Response<pb::PrototypeFit>, Status> {
-        let r = request.into_inner();
-        if let Some(g) = &r.frequencies {
-            check_points("frequencies.points", g.points)?;
+        let call = self.shared.begin("FitPrototype", &request);
+        let _guard = call.guard();
+        let out = async {
+            let r = request.into_inner();
+            if let Some(g) = &r.frequencies {
+                check_points("frequencies.points", g.points)?;
+            }
+            check_order(r.r#loop.as_ref(), "loop")?;
+            let job = convert::fit_prototype_job(&r).map_err(status)?;
+            // Typed validation of the loop first, so its errors keep their kind.
+            job.loop_spec.to_open_loop("loop").map_err(status)?;
+            let out = call
+                .run(move |_| Ok(run_fit_prototype(&job)))
+                .await?
+                .map_err(cli_status)?;
+            Ok(convert::prototype_fit(&out))
         }
-        let job = convert::fit_prototype_job(&r).map_err(status)?;
-        // Typed validation of the loop first, so its errors keep their kind.
-        job.loop_spec.to_open_loop("loop").map_err(status)?;
-        let out = blocking(move || run_fit_prototype(&job).map_err(cli_status)).await?;
-        Ok(Response::new(convert::prototype_fit(&out)))
+        .await;
+        respond(&call, out)
     }
 
     async fn design(
         &self,
         request: Request<pb::DesignRequest>,
     ) -> Result<Response<pb::DesignReport>, Status> {
-        // Field errors before any work.
-        convert::design_job(request.get_ref()).map_err(status)?;
-        let r = request.into_inner();
-        let report = blocking(move || run_design_request(&r)).await?;
-        Ok(Response::new(convert::design_report(&report)))
+        let call = self.shared.begin("Design", &request);
+        let _guard = call.guard();
+        let out = async {
+            check_order(request.get_ref().plant.as_ref(), "plant")?;
+            let job = convert::design_job(request.get_ref()).map_err(status)?;
+            let problem = job.to_problem().map_err(status)?;
+            let report = call.run(move |c| design_with(&problem, &c)).await?;
+            Ok(convert::design_report(&report))
+        }
+        .await;
+        respond(&call, out)
     }
 
     async fn design_stream(
@@ -152,25 +309,123 @@ impl Waterbed for WaterbedService {
         request: Request<pb::DesignRequest>,
     ) -> Result<Response<Self::DesignStreamStream>, Status> {
         use pb::design_event::Event;
-        convert::design_job(request.get_ref()).map_err(status)?;
-        let r = request.into_inner();
-        let report = blocking(move || run_design_request(&r)).await?;
-        let events: Vec<Result<pb::DesignEvent, Status>> = convert::design_progress(&report)
-            .into_iter()
-            .map(Event::Progress)
-            .chain([Event::Report(convert::design_report(&report))])
-            .map(|e| Ok(pb::DesignEvent { event: Some(e) }))
-            .collect();
-        Ok(Response::new(Box::pin(tokio_stream::iter(events))))
+        let call = self.shared.begin("DesignStream", &request);
+        if let Err(s) = check_order(request.get_ref().plant.as_ref(), "plant") {
+            return reject(&call, s);
+        }
+        let problem = match convert::design_job(request.get_ref()).and_then(|j| j.to_problem()) {
+            Ok(p) => p,
+            Err(e) => return reject(&call, status(e)),
+        };
+        Ok(stream_of(call, move |call, tx| async move {
+            let report = call
+                .run(move |control| {
+                    let sent = AtomicU64::new(0);
+                    let control = control.with_progress(move |p| {
+                        let i = sent.fetch_add(1, Ordering::Relaxed);
+                        let e = Event::Progress(convert::design_progress(p, i));
+                        let _ = tx.send(Ok(pb::DesignEvent { event: Some(e) }));
+                    });
+                    design_with(&problem, &control)
+                })
+                .await?;
+            Ok(pb::DesignEvent {
+                event: Some(Event::Report(convert::design_report(&report))),
+            })
+        }))
+    }
+
+    async fn sweep(
+        &self,
+        request: Request<pb::SweepRequest>,
+    ) -> Result<Response<Self::SweepStream>, Status> {
+        let call = self.shared.begin("Sweep", &request);
+        let r = request.get_ref();
+        let checked = check_count(
+            "values",
+            r.values.len() as u64,
+            MAX_SWEEP_VALUES as u64,
+            "values",
+        )
+        .and_then(|_| check_order(r.base.as_ref().and_then(|b| b.plant.as_ref()), "base.plant"));
+        if let Err(s) = checked {
+            return reject(&call, s);
+        }
+        let job = match convert::sweep_job(r) {
+            Ok(j) => j,
+            Err(e) => return reject(&call, status(e)),
+        };
+        Ok(stream_of(call, move |call, tx| async move {
+            let last = call
+                .run(move |control| {
+                    let mut last = None;
+                    run_sweep_job(&job, &control, |p| {
+                        // Every point but the last now; the last is the
+                        // stream's final event.
+                        if let Some(prev) = last.replace(convert::sweep_point(p)) {
+                            let _ = tx.send(Ok(prev));
+                        }
+                    })?;
+                    Ok(last)
+                })
+                .await?;
+            last.ok_or_else(|| Status::invalid_argument("values: no values to sweep"))
+        }))
+    }
+
+    async fn envelope(
+        &self,
+        request: Request<pb::EnvelopeRequest>,
+    ) -> Result<Response<Self::EnvelopeStream>, Status> {
+        use pb::envelope_event::Event;
+        let call = self.shared.begin("Envelope", &request);
+        let r = request.get_ref();
+        let mut checked = check_count(
+            "cases",
+            r.cases.len() as u64,
+            MAX_ENVELOPE_CASES as u64,
+            "cases",
+        );
+        for (i, c) in r.cases.iter().enumerate() {
+            checked = checked
+                .and_then(|_| check_order(c.plant.as_ref(), &format!("cases[{i}].plant")))
+                .and_then(|_| {
+                    check_order(c.controller.as_ref(), &format!("cases[{i}].controller"))
+                });
+        }
+        if let Err(s) = checked {
+            return reject(&call, s);
+        }
+        let workers = self.shared.config.workers.max(1);
+        let job = match convert::envelope_job(r, workers).and_then(|j| j.to_domain().map(|_| j)) {
+            Ok(j) => j,
+            Err(e) => return reject(&call, status(e)),
+        };
+        Ok(stream_of(call, move |call, tx| async move {
+            let outcome = call
+                .run(move |control| {
+                    let (cases, template) = job.to_domain()?;
+                    crate::design::run_envelope(&cases, template.as_ref(), workers, &control, |c| {
+                        let e = Event::Case(convert::case_result(c));
+                        let _ = tx.send(Ok(pb::EnvelopeEvent { event: Some(e) }));
+                    })
+                })
+                .await?;
+            Ok(pb::EnvelopeEvent {
+                event: Some(Event::Summary(convert::envelope_summary(&outcome))),
+            })
+        }))
     }
 }
 
-/// Serves on an already bound listener until `shutdown` resolves, then
-/// drains in-flight calls. Health reports SERVING for the whole server and
-/// for `waterbed.v1.Waterbed`; reflection serves our descriptor set and the
-/// health one.
-pub async fn serve_with_shutdown<F>(
+/// Serves `service` on an already bound listener until `shutdown`
+/// resolves; then stops accepting, lets in-flight calls finish for the
+/// configured drain time, cancels what is left and returns. Health reports
+/// SERVING for the whole server and for `waterbed.v1.Waterbed`; reflection
+/// serves our descriptor set and the health one.
+pub async fn serve_service<F>(
     listener: TcpListener,
+    service: WaterbedService,
     shutdown: F,
 ) -> Result<(), Box<dyn std::error::Error + Send + Sync>>
 where
@@ -184,28 +439,94 @@ where
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()?;
-    let waterbed = WaterbedServer::new(WaterbedService)
+    let shared = service.shared.clone();
+    let waterbed = WaterbedServer::new(service)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
-    tonic::transport::Server::builder()
+    let (signalled_tx, signalled_rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tonic::transport::Server::builder()
         .add_service(health_service)
         .add_service(reflection)
         .add_service(waterbed)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
-        .await?;
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+            shutdown.await;
+            let _ = signalled_tx.send(());
+        });
+    tokio::pin!(server);
+    tokio::select! {
+        r = &mut server => return Ok(r?),
+        _ = signalled_rx => {}
+    }
+    let drain = shared.config.drain;
+    tracing::info!(
+        drain_s = drain.as_secs_f64(),
+        "shutting down: draining in-flight calls"
+    );
+    match tokio::time::timeout(drain, &mut server).await {
+        Ok(r) => r?,
+        Err(_) => {
+            let n = shared.cancel_all();
+            tracing::warn!(
+                calls = n,
+                "drain time over: cancelling the calls still running"
+            );
+            // Cancelled work stops within one SOCP solve; give the
+            // cancelled calls a moment to send their status.
+            if tokio::time::timeout(std::time::Duration::from_secs(2), &mut server)
+                .await
+                .is_err()
+            {
+                tracing::warn!("calls still open after cancellation; exiting anyway");
+            }
+        }
+    }
     Ok(())
 }
 
-/// Binds `addr` and serves until Ctrl-C (SIGINT).
-pub async fn serve(addr: SocketAddr) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
-    let listener = TcpListener::bind(addr).await?;
-    eprintln!(
-        "waterbed: serving waterbed.v1.Waterbed on {}",
-        listener.local_addr()?
-    );
-    serve_with_shutdown(listener, async {
+/// [`serve_service`] with the default configuration.
+pub async fn serve_with_shutdown<F>(
+    listener: TcpListener,
+    shutdown: F,
+) -> Result<(), Box<dyn std::error::Error + Send + Sync>>
+where
+    F: std::future::Future<Output = ()> + Send,
+{
+    serve_service(listener, WaterbedService::default(), shutdown).await
+}
+
+/// Resolves at SIGINT (Ctrl-C) or SIGTERM.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
         let _ = tokio::signal::ctrl_c().await;
-        eprintln!("waterbed: shutting down");
-    })
-    .await
+    }
+}
+
+/// Binds `addr` and serves until SIGINT or SIGTERM, then drains.
+pub async fn serve(
+    addr: SocketAddr,
+    config: ServerConfig,
+) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    let listener = TcpListener::bind(addr).await?;
+    tracing::info!(
+        addr = %listener.local_addr()?,
+        workers = config.workers,
+        "serving waterbed.v1.Waterbed"
+    );
+    serve_service(listener, WaterbedService::new(config), shutdown_signal()).await
 }
