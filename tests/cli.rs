@@ -130,14 +130,41 @@ fn demo_prints_a_table_and_json() {
             "demo output lacks {needle:?}:\n{text}"
         );
     }
+    // The demo is a gRPC client of an in-process server: it shows each RPC.
+    for needle in [
+        "in-process gRPC server on 127.0.0.1:",
+        "DesignStream",
+        "Optimized design",
+        "Envelope",
+        "point-cloud fit",
+    ] {
+        assert!(
+            text.contains(needle),
+            "demo output lacks {needle:?}:\n{text}"
+        );
+    }
     let out = waterbed(&["demo", "--json"], None);
+    assert!(out.status.success());
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(r["closed_loop_stable"], true);
-    let pu = r["open_loop_unstable_poles"][0][0].as_f64().unwrap();
+    let a = &r["analysis"];
+    assert_eq!(a["closed_loop_stable"], true);
+    let pu = a["open_loop_unstable_poles"][0]["re"].as_f64().unwrap();
     assert!(
         (2.5..3.5).contains(&pu),
         "X-29-class p_u ≈ 3 rad/s, got {pu}"
     );
+    // Live progress, then a design better than the hand-tuned loop.
+    let progress = r["design_progress"].as_array().unwrap();
+    assert!(progress.len() > 5);
+    let design_ms = r["design"]["ms"].as_f64().unwrap();
+    assert!(design_ms < a["ms"].as_f64().unwrap());
+    // The envelope: every case, then the fit over them.
+    let cases = r["envelope_cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 10);
+    let pus: Vec<f64> = cases.iter().map(|c| c["p_u"].as_f64().unwrap()).collect();
+    assert!(pus.iter().any(|&p| p <= 0.5 + 1e-12) && pus.iter().any(|&p| p >= 5.0 - 1e-12));
+    assert_eq!(r["envelope"]["cases"], 10);
+    assert!(r["envelope"]["fit"]["mean"]["omega_a"].as_f64().unwrap() > 0.0);
 }
 
 /// Each case: job text, expected fragment of the error message.
@@ -439,7 +466,7 @@ fn analyze_with_limits_adds_the_limit_section() {
 fn demo_reports_the_distance_to_the_limit() {
     let out = waterbed(&["demo", "--json"], None);
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert!(r["limit"]["stein_ms"].as_f64().unwrap() > 1.0);
+    assert!(r["analysis"]["limit"]["stein_ms"].as_f64().unwrap() > 1.0);
     let text = String::from_utf8(waterbed(&["demo"], None).stdout).unwrap();
     assert!(
         text.contains("Stein's M_s") && text.contains("rigorous floor"),
@@ -502,4 +529,63 @@ fn design_runs_from_a_job_file_and_rejects_infeasible_specs() {
     let out = waterbed(&["design", "-"], Some(&bad.to_string()));
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown field `colour`"));
+}
+
+#[test]
+fn envelope_and_sweep_run_from_job_files() {
+    let mut job =
+        serde_json::to_value(waterbed::cli::synthetic_envelope(4, 0.5, 3.0).unwrap()).unwrap();
+    job["workers"] = serde_json::json!(2);
+    let out = waterbed(&["envelope", "-"], Some(&job.to_string()));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cases = r["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 4);
+    for (i, c) in cases.iter().enumerate() {
+        assert_eq!(c["index"], i, "in index order");
+        assert_eq!(c["mode"], "designed");
+        assert_eq!(c["closed_loop_stable"], true);
+    }
+    assert!(r["fit"]["upper"]["omega_a"].as_f64().unwrap() > 0.0);
+    // A case without a controller and no design section: exit 2, the field.
+    let bad = serde_json::json!({"cases": [job["cases"][0].clone()]});
+    let out = waterbed(&["envelope", "-"], Some(&bad.to_string()));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cases[0].controller"));
+
+    let mut sweep = serde_json::to_value(waterbed::cli::demo_design_job().unwrap()).unwrap();
+    sweep["sweep"] = serde_json::json!({"variable": "bandwidth_cap", "values": [5.0, 6.5]});
+    let out = waterbed(&["sweep", "-"], Some(&sweep.to_string()));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let points = r.as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    // A wider cap can only help: M_s does not grow.
+    let (a, b) = (
+        points[0]["ms"].as_f64().unwrap(),
+        points[1]["ms"].as_f64().unwrap(),
+    );
+    assert!(b <= a * (1.0 + 1e-6), "{b} > {a}");
+    assert_eq!(points[1]["bandwidth_cap"], 6.5);
+    sweep["sweep"]["values"] = serde_json::json!([]);
+    let out = waterbed(&["sweep", "-"], Some(&sweep.to_string()));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("sweep.values"));
+}
+
+#[test]
+fn serve_rejects_bad_flags_with_exit_code_2() {
+    let out = waterbed(&["serve", "--workers", "0"], None);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--workers"));
+    let out = waterbed(&["serve", "--drain-secs", "-1"], None);
+    assert_eq!(out.status.code(), Some(2));
 }

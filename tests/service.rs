@@ -69,6 +69,7 @@ async fn every_rpc_matches_the_library() {
             sample_rate_hz: lim.sample_rate_hz,
             ..Default::default()
         }),
+        plots: false,
     };
     let got = client.analyze(request).await.unwrap().into_inner();
     let want = waterbed::cli::run_analyze(&job).unwrap();
@@ -87,6 +88,7 @@ async fn every_rpc_matches_the_library() {
             omega_1: Some(3.0),
             omega_a: Some(40.0),
             ms: None,
+            plant: None,
         })
         .await
         .unwrap()
@@ -106,12 +108,44 @@ async fn every_rpc_matches_the_library() {
             omega_1: Some(3.0),
             omega_a: None,
             ms: Some(got.stein_ms),
+            plant: None,
         })
         .await
         .unwrap()
         .into_inner();
     assert_eq!(inv.solved_for, "omega_a");
     assert!((inv.omega_a - 40.0).abs() < 1e-9);
+    assert!(inv.floor.is_none());
+
+    // Limit with a plant: p_u from the plant, and its rigorous floors.
+    let plant = waterbed::cli::demo_plant().unwrap();
+    let mut plant_spec = demo_loop_spec();
+    plant_spec.blocks.remove(0);
+    let got = client
+        .limit(pb::LimitRequest {
+            omega_1: Some(2.0),
+            omega_a: Some(20.2),
+            plant: Some(convert::loop_message(&plant_spec)),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let p_u: f64 = waterbed::analysis::unstable_poles(&plant)
+        .iter()
+        .map(|p| p.re)
+        .sum();
+    assert_eq!(got.p_u, p_u);
+    let want = run_stein(&SteinJob {
+        p_u: Some(p_u),
+        omega_1: Some(2.0),
+        omega_a: Some(20.2),
+        ms: None,
+    })
+    .unwrap();
+    assert_eq!(got.stein_ms, want.stein_ms);
+    let floor = waterbed::limits::plant_floor(&plant).unwrap();
+    assert_eq!(got.floor, Some(convert::floor(&floor)));
 
     // FitCloud.
     let points = [(1.51, 1.3), (2.86, 1.8), (5.12, 2.7), (3.5, 2.0)];
@@ -121,6 +155,7 @@ async fn every_rpc_matches_the_library() {
                 .iter()
                 .map(|&(p_u, ms)| pb::CloudPoint { p_u, ms })
                 .collect(),
+            plots: false,
         })
         .await
         .unwrap()
@@ -236,6 +271,7 @@ async fn status_codes_name_the_field() {
                 points: 1_000_000,
             }),
             limits: None,
+            plots: false,
         })
         .await
         .unwrap_err();
@@ -269,6 +305,109 @@ async fn status_codes_name_the_field() {
         "{}",
         e.message()
     );
+
+    // A block over the order limit: RESOURCE_EXHAUSTED naming the block.
+    let mut lp = convert::loop_message(&demo_loop_spec());
+    let mut den = vec![0.0; 302];
+    den[0] = 1.0;
+    den[301] = 1.0;
+    lp.blocks[3].kind = Some(pb::block::Kind::Tf(pb::Tf {
+        num: vec![1.0],
+        den,
+    }));
+    let e = client
+        .analyze(pb::AnalyzeRequest {
+            r#loop: Some(lp),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(
+        e.message().starts_with("loop.blocks[3].tf.den"),
+        "{}",
+        e.message()
+    );
+
+    // An envelope over 10⁴ cases, a sweep over 1000 values.
+    let e = client
+        .envelope(pb::EnvelopeRequest {
+            cases: vec![pb::EnvelopeCase::default(); 10_001],
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+    assert!(e.message().starts_with("cases: 10001"), "{}", e.message());
+    let e = client
+        .sweep(pb::SweepRequest {
+            base: Some(convert::design_request(&demo_design_job().unwrap())),
+            values: vec![1.0; 1001],
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
+
+    // Envelope and sweep field paths.
+    let e = client
+        .envelope(pb::EnvelopeRequest {
+            cases: vec![pb::EnvelopeCase {
+                name: "no plant".into(),
+                plant: None,
+                controller: None,
+            }],
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert!(
+        e.message().starts_with("cases[0].plant: missing"),
+        "{}",
+        e.message()
+    );
+    let e = client
+        .sweep(pb::SweepRequest {
+            base: Some(convert::design_request(&demo_design_job().unwrap())),
+            values: vec![1.0, -2.0],
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert!(
+        e.message().starts_with("sweep.values[1]"),
+        "{}",
+        e.message()
+    );
+
+    // Specs no controller can meet: the reason and the plant's floors.
+    let mut job = demo_design_job().unwrap();
+    job.design.controller.gain_bounds = Some(waterbed::design::GainBounds {
+        kp: Some([1e-6, 2e-6]),
+        ki: Some([1e-6, 2e-6]),
+        kd: None,
+    });
+    let e = client
+        .design(convert::design_request(&job))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::FailedPrecondition, "{e:?}");
+    assert!(e.message().contains("floor"), "{}", e.message());
+
+    // The request id comes back.
+    let mut request = tonic::Request::new(pb::LimitRequest {
+        p_u: Some(1.0),
+        omega_1: Some(1.0),
+        omega_a: Some(10.0),
+        ..Default::default()
+    });
+    request
+        .metadata_mut()
+        .insert("x-request-id", "test-42".parse().unwrap());
+    let r = client.limit(request).await.unwrap();
+    assert_eq!(r.metadata().get("x-request-id").unwrap(), "test-42");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -335,15 +474,39 @@ async fn design_stream_sends_progress_then_the_report() {
     let Event::Report(report) = last else {
         panic!("the last event must be the report");
     };
-    assert_eq!(report.ms, want.ms);
-    assert_eq!(progress.len(), want.trace.len());
-    for (i, (e, t)) in progress.iter().zip(&want.trace).enumerate() {
+    let mut expected = convert::design_report(&want);
+    expected.elapsed_ms = report.elapsed_ms;
+    assert_eq!(report, &expected, "the streamed report is the library's");
+    // One progress event per outer (argmin) iteration, in order.
+    assert_eq!(progress.len() as u64, want.totals.outer_iterations);
+    let mut best = f64::INFINITY;
+    let mut elapsed = 0.0;
+    for (i, e) in progress.iter().enumerate() {
         let Event::Progress(p) = e else {
             panic!("event {i} is not progress");
         };
         assert_eq!(p.index, i as u64);
-        assert_eq!((&p.theta, p.ms), (&t.theta, t.ms));
+        assert!(p.elapsed_ms >= elapsed, "elapsed goes back at {i}");
+        elapsed = p.elapsed_ms;
+        let ms = p.ms.expect("the demo design is stable from the first θ");
+        assert!(ms <= best, "best M_s grows at event {i}: {ms} > {best}");
+        best = ms;
+        // The reported θ is one the search evaluated, with that M_s.
+        assert!(
+            want.trace
+                .iter()
+                .any(|t| t.theta == p.theta && t.ms == Some(ms)),
+            "event {i}: θ {:?} with M_s {ms} not in the trace",
+            p.theta
+        );
+        assert_eq!(p.phase, "nelder_mead");
     }
+    // The final verification polishes the grid optimum of the search.
+    assert!(
+        (report.ms - best).abs() <= 1e-3 * best,
+        "{} vs {best}",
+        report.ms
+    );
     // Bad input fails the call before any event.
     let mut job = demo_design_job().unwrap();
     job.design.omega_1 = 10.0;
@@ -352,4 +515,142 @@ async fn design_stream_sends_progress_then_the_report() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::FailedPrecondition);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sweep_streams_one_design_per_value_in_order() {
+    let (addr, _stop) = start().await;
+    let mut client = WaterbedClient::new(channel(addr).await);
+    let job = demo_design_job().unwrap();
+    // 9 rad/s is beyond the 6.5 rad/s cap: that point fails, the sweep goes on.
+    let values = vec![0.5, 1.0, 2.0, 9.0];
+    let mut stream = client
+        .sweep(pb::SweepRequest {
+            base: Some(convert::design_request(&job)),
+            variable: pb::SweepVariable::Omega1 as i32,
+            values: values.clone(),
+            plots: false,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut points = Vec::new();
+    while let Some(p) = stream.message().await.unwrap() {
+        points.push(p);
+    }
+    let sweep_job = waterbed::cli::SweepJob {
+        plant: job.plant.clone(),
+        limits: job.limits.clone(),
+        design: job.design,
+        sweep: waterbed::cli::SweepSection {
+            variable: waterbed::cli::SweepVariableSpec::Omega1,
+            values: values.clone(),
+        },
+    };
+    let want =
+        waterbed::cli::run_sweep_job(&sweep_job, &waterbed::design::RunControl::new(), |_| {})
+            .unwrap();
+    assert_eq!(points.len(), values.len());
+    for (i, (got, want)) in points.iter().zip(&want).enumerate() {
+        assert_eq!(got.index, i as u64, "in order");
+        assert_eq!(got.value, values[i]);
+        assert_eq!(got.omega_1, values[i]);
+        assert_eq!(got.ms, want.ms);
+        assert_eq!(got.stein_ms, want.stein_ms);
+        assert_eq!(got.floor, want.floor);
+        assert!(got.floor.unwrap() >= 1.0);
+    }
+    // Feasible points: achieved M_s rises with Ω₁ and stays at or above the
+    // floor; Stein's estimate rises too (Eq. 12c).
+    for w in points[..3].windows(2) {
+        assert!(w[1].ms.unwrap() >= w[0].ms.unwrap() * (1.0 - 1e-6));
+        assert!(w[1].stein_ms.unwrap() > w[0].stein_ms.unwrap());
+    }
+    let last = &points[3];
+    assert!(last.ms.is_none() && last.report.is_none());
+    assert!(last.error.contains("omega_1"), "{}", last.error);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn envelope_streams_each_case_then_the_cloud_fit() {
+    use pb::envelope_event::Event;
+    let (addr, _stop) = start().await;
+    let mut client = WaterbedClient::new(channel(addr).await);
+    let mut job = waterbed::cli::synthetic_envelope(6, 0.5, 4.0).unwrap();
+    // One case brings its own controller: analysed, not designed.
+    let mut plant = demo_loop_spec();
+    let controller = plant.blocks.remove(0);
+    job.cases.push(waterbed::cli::CaseSpec {
+        name: Some("hand-tuned demo".into()),
+        plant,
+        controller: Some(waterbed::lti::LoopSpec {
+            blocks: vec![controller],
+        }),
+    });
+    let mut stream = client
+        .envelope(convert::envelope_request(&job))
+        .await
+        .unwrap()
+        .into_inner();
+    let mut events = Vec::new();
+    while let Some(e) = stream.message().await.unwrap() {
+        events.push(e.event.unwrap());
+    }
+    let (last, cases) = events.split_last().unwrap();
+    let Event::Summary(summary) = last else {
+        panic!("the last event must be the summary");
+    };
+    let want = waterbed::cli::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
+    assert_eq!(cases.len(), job.cases.len());
+    let mut seen = vec![false; cases.len()];
+    for e in cases {
+        let Event::Case(c) = e else {
+            panic!("only cases before the summary")
+        };
+        let i = c.index as usize;
+        assert!(!seen[i], "case {i} twice");
+        seen[i] = true;
+        let w = &want.cases[i];
+        assert_eq!(c.name, w.name);
+        assert_eq!(c.p_u, w.p_u);
+        assert_eq!(c.ms, w.ms, "case {i}");
+        assert_eq!(c.closed_loop_stable, Some(true), "case {i}: {}", c.error);
+    }
+    let hand = cases
+        .iter()
+        .find_map(|e| match e {
+            Event::Case(c) if c.name == "hand-tuned demo" => Some(c.clone()),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(hand.mode, pb::CaseMode::Analyzed as i32);
+    let direct =
+        waterbed::analysis::analyze(&waterbed::cli::demo_loop().unwrap(), &Default::default())
+            .unwrap();
+    let ms = hand.ms.unwrap();
+    assert!(
+        (ms - direct.ms).abs() <= 1e-12 * direct.ms,
+        "{ms} vs {}",
+        direct.ms
+    );
+    // The fit is the library's fit of the streamed points.
+    let points: Vec<CloudPoint> = want
+        .cases
+        .iter()
+        .map(|c| CloudPoint {
+            p_u: c.p_u,
+            ms: c.ms.unwrap(),
+        })
+        .collect();
+    let fit = waterbed::limits::fit_cloud(&points).unwrap();
+    assert_eq!(summary.fit, Some(convert::cloud_fit(&fit)));
+    assert_eq!((summary.cases, summary.failed), (7, 0));
+    // The upper line bounds every point, the lower one sits below all.
+    let f = summary.fit.as_ref().unwrap();
+    let (lo, hi) = (f.lower.as_ref().unwrap(), f.upper.as_ref().unwrap());
+    for p in &points {
+        let y = p.ms.ln();
+        assert!(y <= hi.a * p.p_u + hi.b + 1e-9);
+        assert!(y >= lo.a * p.p_u + lo.b - 1e-9);
+    }
 }

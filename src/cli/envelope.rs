@@ -17,9 +17,10 @@
 use serde::{Deserialize, Serialize};
 
 use super::design::{design_problem, DesignLimitsSpec, DesignSection};
+use crate::design::sweep::validate_values;
 use crate::design::{
-    run_envelope, sweep, EnvelopeCase, EnvelopeOutcome, RunControl, SweepPoint, SweepVariable,
-    MAX_ENVELOPE_CASES,
+    run_envelope, sweep, DesignProblem, EnvelopeCase, EnvelopeOutcome, RunControl, SweepPoint,
+    SweepVariable, MAX_ENVELOPE_CASES,
 };
 use crate::lti::{LoopSpec, OpenLoop};
 use crate::Error;
@@ -163,28 +164,25 @@ pub struct SweepJob {
     pub sweep: SweepSection,
 }
 
+impl SweepJob {
+    /// The validated base problem, variable and values (errors name
+    /// `sweep.values[i]`, `design.…`, `limits.…`).
+    pub fn to_domain(&self) -> Result<(DesignProblem, SweepVariable, Vec<f64>), Error> {
+        let plant: OpenLoop = self.plant.to_open_loop("plant")?;
+        let base = design_problem(plant, &self.limits, &self.design)?;
+        let variable: SweepVariable = self.sweep.variable.into();
+        validate_values(variable, &self.sweep.values).map_err(|e| e.within("sweep"))?;
+        base.validate()?;
+        Ok((base, variable, self.sweep.values.clone()))
+    }
+}
+
 /// Runs the sweep job, calling `on_point` as each design finishes.
 pub fn run_sweep_job(
     job: &SweepJob,
     control: &RunControl,
     on_point: impl FnMut(&SweepPoint),
 ) -> Result<Vec<SweepPoint>, Error> {
-    let plant: OpenLoop = job.plant.to_open_loop("plant")?;
-    let base = design_problem(plant, &job.limits, &job.design)?;
-    sweep(
-        &base,
-        job.sweep.variable.into(),
-        &job.sweep.values,
-        control,
-        on_point,
-    )
-    .map_err(|e| match e {
-        Error::InvalidInput { field, reason } if field.starts_with("values") => {
-            Error::InvalidInput {
-                field: format!("sweep.{field}"),
-                reason,
-            }
-        }
-        e => e,
-    })
+    let (base, variable, values) = job.to_domain()?;
+    sweep(&base, variable, &values, control, on_point)
 }

@@ -57,16 +57,9 @@ pub struct SweepPoint {
     pub error: Option<String>,
 }
 
-/// Designs `base` once per value (in order), calling `on_point` as each
-/// finishes. An infeasible value gives a point with `error` set and the
-/// sweep goes on; invalid input and interrupts stop it.
-pub fn sweep(
-    base: &DesignProblem,
-    variable: SweepVariable,
-    values: &[f64],
-    control: &RunControl,
-    mut on_point: impl FnMut(&SweepPoint),
-) -> Result<Vec<SweepPoint>> {
+/// 1 to [`MAX_SWEEP_VALUES`] positive finite values (errors name
+/// `values[i]`).
+pub fn validate_values(variable: SweepVariable, values: &[f64]) -> Result<()> {
     if values.is_empty() {
         return Err(Error::invalid("values", "give at least one value to sweep"));
     }
@@ -90,6 +83,20 @@ pub fn sweep(
             ));
         }
     }
+    Ok(())
+}
+
+/// Designs `base` once per value (in order), calling `on_point` as each
+/// finishes. An infeasible value gives a point with `error` set and the
+/// sweep goes on; invalid input and interrupts stop it.
+pub fn sweep(
+    base: &DesignProblem,
+    variable: SweepVariable,
+    values: &[f64],
+    control: &RunControl,
+    mut on_point: impl FnMut(&SweepPoint),
+) -> Result<Vec<SweepPoint>> {
+    validate_values(variable, values)?;
     base.validate()?;
     let floor = plant_floor(&base.plant).ok().map(|f| f.ms_floor);
     let mut points = Vec::with_capacity(values.len());

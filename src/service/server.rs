@@ -313,7 +313,10 @@ impl Waterbed for WaterbedService {
         if let Err(s) = check_order(request.get_ref().plant.as_ref(), "plant") {
             return reject(&call, s);
         }
-        let problem = match convert::design_job(request.get_ref()).and_then(|j| j.to_problem()) {
+        let problem = match convert::design_job(request.get_ref())
+            .and_then(|j| j.to_problem())
+            .and_then(|p| p.validate().map(|_| p))
+        {
             Ok(p) => p,
             Err(e) => return reject(&call, status(e)),
         };
@@ -351,7 +354,7 @@ impl Waterbed for WaterbedService {
         if let Err(s) = checked {
             return reject(&call, s);
         }
-        let job = match convert::sweep_job(r) {
+        let job = match convert::sweep_job(r).and_then(|j| j.to_domain().map(|_| j)) {
             Ok(j) => j,
             Err(e) => return reject(&call, status(e)),
         };
