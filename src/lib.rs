@@ -8,6 +8,7 @@
 //! - [`analysis`]: margins, peaks, closed-loop stability, Bode integral;
 //! - [`limits`]: Stein's estimate, prototype and point-cloud fits, M_s floors, the distance-to-limit report;
 //! - [`design`]: PI/lead/PID design minimising M_s under a bandwidth cap (Clarabel SOCPs, argmin outer search);
+//! - [`plot`]: SVG figures of analyses, limits and designs (plotters, pure Rust);
 //! - [`cli`]: the `waterbed` command line (JSON in, JSON or tables out);
 //! - [`service`]: the gRPC service `waterbed.v1.Waterbed` (tonic).
 //!
@@ -23,6 +24,7 @@ pub mod error;
 pub mod limits;
 pub mod lti;
 pub mod numerics;
+pub mod plot;
 pub mod service;
 
 pub use error::{Error, Result};

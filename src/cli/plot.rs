@@ -1,0 +1,290 @@
+//! `--plot DIR` of `analyze`, `design` and `limit fit-cloud`, and
+//! `waterbed plot FILE.json --out DIR`: SVG figures ([`crate::plot`]).
+//!
+//! `--plot DIR` writes the figures of the run as `DIR/<name>.svg` and their
+//! data as `DIR/<command>.figures.json`, and prints the paths to stderr
+//! (stdout keeps the JSON report). `waterbed plot` reads, by its keys:
+//! - figure data saved by `--plot` (`"format": "waterbed-figures/1"`):
+//!   re-rendered without recomputing;
+//! - a design report (`"trace"`): the convergence figures;
+//! - `{"runs": [{"label": .., "report": <design report>}, ...]}`: the
+//!   convergence of several designs (e.g. one per optimizer), one line each;
+//! - a fit-cloud job (`{"points": [...]}`): fitted, then the cloud figure;
+//!   a fit-cloud output (`"mean"`, `"lower"`, `"upper"`): its lines only;
+//! - an analyze job (`"loop"`) or a design job (`"plant"`, `"design"`):
+//!   computed, then plotted;
+//! - `{"tradeoff": [{"omega_1", "ms"?, "stein"?, "floor"?}, ...]}`: the
+//!   trade-off curve.
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use super::{parse_json, read_input, AnalyzeJob, AnalyzeOutput, CliError, DesignJob, FitCloudJob};
+use crate::design::DesignReport;
+use crate::limits::{fit_cloud, CloudFit};
+use crate::plot::{
+    analysis_figure_data, cloud_data, design_figure_data, render_cloud, render_convergence,
+    tradeoff_figure, write_figure_data, write_figures, CloudData, CloudLineData, ConvergenceData,
+    DesignTrace, Figure, FigureData, SteinCurve, TracePoint, TradeoffPoint, STEIN_FIG4B,
+};
+
+/// Parses `--stein OMEGA_1:OMEGA_A` values (rad/s); none gives Stein's
+/// Fig. 4(b) curves.
+pub fn stein_curves(specs: &[String]) -> Result<Vec<SteinCurve>, CliError> {
+    if specs.is_empty() {
+        return Ok(STEIN_FIG4B.to_vec());
+    }
+    specs
+        .iter()
+        .map(|s| {
+            let bad = || {
+                CliError::input(format!(
+                    "--stein: {s:?} is not OMEGA_1:OMEGA_A (two positive numbers in rad/s, e.g. 3:40)"
+                ))
+            };
+            let (a, b) = s.split_once(':').ok_or_else(bad)?;
+            let o1: f64 = a.trim().parse().map_err(|_| bad())?;
+            let oa: f64 = b.trim().parse().map_err(|_| bad())?;
+            if !(o1.is_finite() && o1 >= 0.0 && oa.is_finite() && oa > 0.0) {
+                return Err(bad());
+            }
+            Ok(SteinCurve {
+                omega_1: o1,
+                omega_a: oa,
+            })
+        })
+        .collect()
+}
+
+fn keep(figures: Vec<Figure>, only: &[String]) -> Result<Vec<Figure>, CliError> {
+    if only.is_empty() {
+        return Ok(figures);
+    }
+    for name in only {
+        if !figures.iter().any(|f| &f.name == name) {
+            let have: Vec<&str> = figures.iter().map(|f| f.name.as_str()).collect();
+            return Err(CliError::input(format!(
+                "--only: no figure {name:?} in this input (it has: {})",
+                have.join(", ")
+            )));
+        }
+    }
+    Ok(figures
+        .into_iter()
+        .filter(|f| only.contains(&f.name))
+        .collect())
+}
+
+fn write(
+    dir: &Path,
+    figures: &[Figure],
+    data: Option<(&str, &FigureData)>,
+) -> Result<(), CliError> {
+    for p in write_figures(dir, figures)? {
+        eprintln!("wrote {}", p.display());
+    }
+    if let Some((stem, data)) = data {
+        let p = write_figure_data(dir, stem, data)?;
+        eprintln!("wrote {}", p.display());
+    }
+    for f in figures {
+        for w in &f.warnings {
+            eprintln!("warning: {}: {w}", f.name);
+        }
+    }
+    Ok(())
+}
+
+fn analyze_data(job: &AnalyzeJob, out: &AnalyzeOutput) -> Result<FigureData, CliError> {
+    let l = job.loop_spec.to_open_loop("loop")?;
+    let (o1, oa) = match &out.limit {
+        Some(r) => (Some(r.omega_1), r.omega_a.value_for_stein),
+        None => (None, None),
+    };
+    Ok(analysis_figure_data(&l, &out.analysis, o1, oa)?)
+}
+
+/// `waterbed analyze --plot DIR`: `sensitivity` and `nyquist` (Ω₁ and Ω_a
+/// from the limit section when the job has limits).
+pub fn plot_analyze(job: &AnalyzeJob, out: &AnalyzeOutput, dir: &Path) -> Result<(), CliError> {
+    let data = analyze_data(job, out)?;
+    write(dir, &data.render()?, Some(("analyze", &data)))
+}
+
+/// `waterbed design --plot DIR`: `sensitivity`, `nyquist` of the designed
+/// loop, `convergence` and `convergence_time`.
+pub fn plot_design(job: &DesignJob, report: &DesignReport, dir: &Path) -> Result<(), CliError> {
+    let problem = job.to_problem()?;
+    let data = design_figure_data(&problem, report)?;
+    write(dir, &data.render()?, Some(("design", &data)))
+}
+
+/// `waterbed limit fit-cloud --plot DIR`: `cloud`.
+pub fn plot_fit_cloud(
+    job: &FitCloudJob,
+    fit: &CloudFit,
+    stein: &[SteinCurve],
+    dir: &Path,
+) -> Result<(), CliError> {
+    let data = FigureData {
+        cloud: Some(cloud_data(&job.points, Some(fit), stein)?),
+        ..FigureData::default()
+    };
+    write(dir, &data.render()?, Some(("fit-cloud", &data)))
+}
+
+/// A saved design report: only what the convergence figures need.
+#[derive(Deserialize)]
+struct SavedReport {
+    trace: Vec<TracePoint>,
+    #[serde(default)]
+    ms: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SavedRun {
+    label: String,
+    report: SavedReport,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SavedRuns {
+    runs: Vec<SavedRun>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TradeoffFile {
+    tradeoff: Vec<TradeoffPoint>,
+}
+
+#[derive(Deserialize)]
+struct SavedLine {
+    a: f64,
+    b: f64,
+    #[serde(default)]
+    omega_1: Option<f64>,
+    omega_a: f64,
+}
+
+#[derive(Deserialize)]
+struct SavedCloudFit {
+    mean: SavedLine,
+    lower: SavedLine,
+    upper: SavedLine,
+}
+
+fn convergence(title: &str, designs: Vec<DesignTrace>) -> Result<Vec<Figure>, CliError> {
+    Ok(render_convergence(&ConvergenceData {
+        title: title.into(),
+        designs,
+    })?)
+}
+
+/// `waterbed plot FILE --out DIR [--only NAMES] [--stein O1:OA ...]`.
+pub fn run_plot(
+    file: &str,
+    out: &Path,
+    only: &[String],
+    stein: &[String],
+) -> Result<String, CliError> {
+    let text = read_input(file)?;
+    let value: serde_json::Value = parse_json(&text, file)?;
+    let Some(obj) = value.as_object() else {
+        return Err(CliError::input(format!(
+            "{file}: expected a JSON object (figure data, design report, job or tradeoff file)"
+        )));
+    };
+    let has = |k: &str| obj.contains_key(k);
+    let mut data: Option<(&str, FigureData)> = None;
+    let figures = if has("format") {
+        let d: FigureData = parse_json(&text, file)?;
+        d.render()?
+    } else if has("tradeoff") {
+        let t: TradeoffFile = parse_json(&text, file)?;
+        vec![tradeoff_figure(&t.tradeoff)?]
+    } else if has("runs") {
+        let r: SavedRuns = parse_json(&text, file)?;
+        convergence(
+            "Design convergence",
+            r.runs
+                .into_iter()
+                .map(|r| DesignTrace {
+                    label: r.label,
+                    trace: r.report.trace,
+                    final_ms: r.report.ms,
+                })
+                .collect(),
+        )?
+    } else if has("trace") {
+        let r: SavedReport = parse_json(&text, file)?;
+        convergence(
+            "Design convergence",
+            vec![DesignTrace {
+                label: String::new(),
+                trace: r.trace,
+                final_ms: r.ms,
+            }],
+        )?
+    } else if has("mean") && has("lower") && has("upper") {
+        let f: SavedCloudFit = parse_json(&text, file)?;
+        let line = |name: &str, l: SavedLine| CloudLineData {
+            name: name.into(),
+            a: l.a,
+            b: l.b,
+            omega_1: l.omega_1,
+            omega_a: l.omega_a,
+        };
+        let d = CloudData {
+            title: "Fitted Eq. 12c lines (cf. Grauer Figs. 7, 10)".into(),
+            points: Vec::new(),
+            lines: vec![
+                line("mean", f.mean),
+                line("lower", f.lower),
+                line("upper", f.upper),
+            ],
+            stein: stein_curves(stein)?,
+        };
+        vec![render_cloud(&d)?]
+    } else if has("points") {
+        let job: FitCloudJob = parse_json(&text, file)?;
+        let fit = fit_cloud(&job.points)?;
+        let d = FigureData {
+            cloud: Some(cloud_data(&job.points, Some(&fit), &stein_curves(stein)?)?),
+            ..FigureData::default()
+        };
+        let figs = d.render()?;
+        data = Some(("fit-cloud", d));
+        figs
+    } else if has("loop") {
+        let job: AnalyzeJob = parse_json(&text, file)?;
+        let report = super::run_analyze(&job)?;
+        let d = analyze_data(&job, &report)?;
+        let figs = d.render()?;
+        data = Some(("analyze", d));
+        figs
+    } else if has("plant") && has("design") {
+        let job: DesignJob = parse_json(&text, file)?;
+        let report = super::run_design(&job)?;
+        let d = design_figure_data(&job.to_problem()?, &report)?;
+        let figs = d.render()?;
+        data = Some(("design", d));
+        figs
+    } else {
+        return Err(CliError::input(format!(
+            "{file}: not figure data (\"format\"), a design report (\"trace\"), {{\"runs\": [...]}}, \
+             a fit-cloud job or output, an analyze job (\"loop\"), a design job (\"plant\", \"design\") \
+             or {{\"tradeoff\": [...]}}"
+        )));
+    };
+    let figures = keep(figures, only)?;
+    let data = data
+        .as_ref()
+        .filter(|_| only.is_empty())
+        .map(|(s, d)| (*s, d));
+    write(out, &figures, data)?;
+    Ok(String::new())
+}

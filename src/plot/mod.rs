@@ -1,0 +1,237 @@
+//! SVG figures of analyses, limits and designs (issue 6), pure Rust
+//! (plotters' SVG backend; no fonts or system libraries).
+//!
+//! One file per figure kind, each with a `*_data` function (compute what is
+//! drawn, serialisable), a `render_*` function (draw saved data) and a
+//! `*_figure` convenience doing both:
+//! - [`sensitivity`]: |S(jω)| in dB with the Eq. 11 and Eq. 16 prototypes,
+//!   M_s, Ω₁ and Ω_a (Grauer Figs. 6, 9);
+//! - [`nyquist`]: L(jω) with the unit circle, −1, the s_m disk and the
+//!   margin points (Fig. 3);
+//! - [`cloud`]: M_s against p_u with Stein's curves and the fitted lines
+//!   (Figs. 4(b), 7, 10);
+//! - [`convergence`]: M_s of a design against outer evaluation, inner
+//!   iteration and wall time;
+//! - [`tradeoff`]: achieved M_s against Ω₁ beside Stein's estimate and the floor.
+//!
+//! Every figure is 800 × 500 px, axes labelled with units, one legend below
+//! the plot, styles distinct in greyscale (see [`common`]). [`FigureData`]
+//! gathers the data of several figures; the CLI saves it beside the SVGs so
+//! `waterbed plot` can re-render a run without recomputing it.
+
+pub mod cloud;
+pub mod common;
+pub mod convergence;
+pub mod nyquist;
+pub mod sensitivity;
+pub mod tradeoff;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+pub use cloud::{
+    cloud_data, cloud_figure, render_cloud, CloudData, CloudLineData, SteinCurve, STEIN_FIG4B,
+};
+pub use common::{Figure, Mark, PanelInfo, SeriesInfo, SeriesKind, HEIGHT, WIDTH};
+pub use convergence::{
+    convergence_data, convergence_figures, design_trace, render_convergence, ConvergenceData,
+    DesignTrace, InnerPoint, TracePoint,
+};
+pub use nyquist::{
+    nyquist_data, nyquist_figure, render_nyquist, GainMarginPoint, NyquistData, NyquistPlotOptions,
+    PhaseMarginPoint,
+};
+pub use sensitivity::{
+    render_sensitivity, sensitivity_data, sensitivity_figure, IdealCurve, RealizableCurve,
+    SensitivityData, SensitivityPlotOptions,
+};
+pub use tradeoff::{tradeoff_figure, TradeoffPoint};
+
+use crate::analysis::AnalysisReport;
+use crate::design::{DesignProblem, DesignReport};
+use crate::error::{Error, Result};
+use crate::lti::OpenLoop;
+
+/// Value of [`FigureData::format`].
+pub const FIGURE_DATA_FORMAT: &str = "waterbed-figures/1";
+
+/// The data of several figures, as saved by `--plot` (`<command>.figures.json`)
+/// and read back by `waterbed plot`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FigureData {
+    /// Always [`FIGURE_DATA_FORMAT`].
+    pub format: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensitivity: Option<SensitivityData>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nyquist: Option<NyquistData>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cloud: Option<CloudData>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub convergence: Option<ConvergenceData>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tradeoff: Option<Vec<TradeoffPoint>>,
+}
+
+impl Default for FigureData {
+    fn default() -> Self {
+        FigureData {
+            format: FIGURE_DATA_FORMAT.into(),
+            sensitivity: None,
+            nyquist: None,
+            cloud: None,
+            convergence: None,
+            tradeoff: None,
+        }
+    }
+}
+
+impl FigureData {
+    /// Renders every figure the data holds, in the order sensitivity,
+    /// nyquist, cloud, convergence (two), tradeoff. Errors name the section.
+    pub fn render(&self) -> Result<Vec<Figure>> {
+        if self.format != FIGURE_DATA_FORMAT {
+            return Err(Error::invalid(
+                "format",
+                format!(
+                    "is {:?}; this version reads {FIGURE_DATA_FORMAT:?}",
+                    self.format
+                ),
+            ));
+        }
+        let mut out = Vec::new();
+        if let Some(d) = &self.sensitivity {
+            out.push(render_sensitivity(d).map_err(|e| e.within("sensitivity"))?);
+        }
+        if let Some(d) = &self.nyquist {
+            out.push(render_nyquist(d).map_err(|e| e.within("nyquist"))?);
+        }
+        if let Some(d) = &self.cloud {
+            out.push(render_cloud(d).map_err(|e| e.within("cloud"))?);
+        }
+        if let Some(d) = &self.convergence {
+            out.extend(render_convergence(d).map_err(|e| e.within("convergence"))?);
+        }
+        if let Some(d) = &self.tradeoff {
+            out.push(tradeoff_figure(d)?);
+        }
+        if out.is_empty() {
+            return Err(Error::invalid(
+                "format",
+                "the figure data holds no figure (sensitivity, nyquist, cloud, convergence, tradeoff)",
+            ));
+        }
+        Ok(out)
+    }
+}
+
+/// Sensitivity and Nyquist data of an analysed loop; Ω₁ and Ω_a (rad/s)
+/// for the vertical lines default to the fitted ideal prototype's.
+pub fn analysis_figure_data(
+    l: &OpenLoop,
+    report: &AnalysisReport,
+    omega_1: Option<f64>,
+    omega_a: Option<f64>,
+) -> Result<FigureData> {
+    let opts = SensitivityPlotOptions {
+        omega_1,
+        omega_a,
+        ..SensitivityPlotOptions::default()
+    };
+    Ok(FigureData {
+        sensitivity: Some(sensitivity_data(l, report, &opts)?),
+        nyquist: Some(nyquist_data(l, report, &NyquistPlotOptions::default())?),
+        ..FigureData::default()
+    })
+}
+
+/// `sensitivity` and `nyquist` figures of an analysed loop (see
+/// [`analysis_figure_data`]).
+pub fn analysis_figures(
+    l: &OpenLoop,
+    report: &AnalysisReport,
+    omega_1: Option<f64>,
+    omega_a: Option<f64>,
+) -> Result<Vec<Figure>> {
+    analysis_figure_data(l, report, omega_1, omega_a)?.render()
+}
+
+/// The designed open loop: the report's controller on the problem's plant.
+pub fn design_open_loop(problem: &DesignProblem, report: &DesignReport) -> Result<OpenLoop> {
+    let c = &report.controller;
+    let mut x = vec![c.kp, c.ki];
+    x.extend(c.kd);
+    let theta: Vec<f64> = c.lead_zero.into_iter().chain(c.lead_pole).collect();
+    let mut blocks = vec![problem
+        .structure
+        .to_block(&x, &theta)
+        .map_err(|e| e.within("controller"))?];
+    blocks.extend(problem.plant.blocks().iter().cloned());
+    OpenLoop::new(blocks)
+}
+
+/// Sensitivity, Nyquist and convergence data of a design (Ω₁ the design's,
+/// Ω_a the one behind Stein's estimate in its limit report).
+pub fn design_figure_data(problem: &DesignProblem, report: &DesignReport) -> Result<FigureData> {
+    let l = design_open_loop(problem, report)?;
+    let omega_a = report
+        .limit
+        .as_ref()
+        .and_then(|r| r.omega_a.value_for_stein);
+    let mut data = analysis_figure_data(
+        &l,
+        &report.analysis,
+        Some(report.constraints.omega_1),
+        omega_a,
+    )?;
+    if let Some(s) = &mut data.sensitivity {
+        s.title = "Designed loop: sensitivity magnitude (cf. Grauer Figs. 6, 9)".into();
+    }
+    data.convergence = Some(convergence_data(&[("", report)])?);
+    Ok(data)
+}
+
+/// All figures of a design: `sensitivity`, `nyquist`, `convergence`,
+/// `convergence_time`.
+pub fn design_figures(problem: &DesignProblem, report: &DesignReport) -> Result<Vec<Figure>> {
+    design_figure_data(problem, report)?.render()
+}
+
+fn io_error(path: &Path, e: std::io::Error) -> Error {
+    Error::invalid(path.display().to_string(), format!("cannot write: {e}"))
+}
+
+/// Writes `<dir>/<name>.svg` for each figure (creating `dir`); returns the paths.
+pub fn write_figures(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
+    let mut paths = Vec::with_capacity(figures.len());
+    for f in figures {
+        if f.name.is_empty()
+            || !f
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            return Err(Error::invalid(
+                "figure.name",
+                format!("{:?} is not a plain file stem", f.name),
+            ));
+        }
+        let p = dir.join(format!("{}.svg", f.name));
+        std::fs::write(&p, &f.svg).map_err(|e| io_error(&p, e))?;
+        paths.push(p);
+    }
+    Ok(paths)
+}
+
+/// Writes the figure data as `<dir>/<stem>.figures.json`; returns the path.
+pub fn write_figure_data(dir: &Path, stem: &str, data: &FigureData) -> Result<PathBuf> {
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
+    let p = dir.join(format!("{stem}.figures.json"));
+    let text =
+        serde_json::to_string(data).map_err(|e| Error::numerical("figure data", e.to_string()))?;
+    std::fs::write(&p, text).map_err(|e| io_error(&p, e))?;
+    Ok(p)
+}

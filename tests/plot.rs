@@ -1,0 +1,637 @@
+//! SVG figures (issue 6): every figure is well-formed XML, carries the
+//! series its metadata promises (counted in the SVG by their unique
+//! colours), keeps the drawn data inside the axis window, and never
+//! contains NaN; the CLI's `--plot` and `waterbed plot` write them.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use waterbed::analysis::{analyze, AnalysisOptions};
+use waterbed::cli::{demo_design_job, demo_loop, run_design};
+use waterbed::limits::{fit_cloud, CloudPoint};
+use waterbed::plot::{
+    analysis_figures, cloud_figure, convergence_figures, design_figures, tradeoff_figure,
+    write_figures, Figure, FigureData, Mark, SeriesKind, TradeoffPoint, STEIN_FIG4B,
+};
+
+/// Per colour: polylines and their points, circles, polygons, rects.
+#[derive(Default, Debug)]
+struct Counts {
+    polylines: usize,
+    polyline_points: usize,
+    circles: usize,
+    polygons: usize,
+}
+
+fn parse_counts(svg: &str) -> HashMap<String, Counts> {
+    let doc = roxmltree::Document::parse(svg).expect("SVG is well-formed XML");
+    assert_eq!(doc.root_element().tag_name().name(), "svg");
+    let mut m: HashMap<String, Counts> = HashMap::new();
+    for n in doc.descendants().filter(|n| n.is_element()) {
+        match n.tag_name().name() {
+            "polyline" => {
+                let c = m
+                    .entry(n.attribute("stroke").unwrap_or("").to_string())
+                    .or_default();
+                c.polylines += 1;
+                c.polyline_points += n
+                    .attribute("points")
+                    .unwrap_or("")
+                    .split_whitespace()
+                    .count();
+            }
+            "circle" => {
+                let fill = n.attribute("fill").unwrap_or("none");
+                let key = if fill == "none" {
+                    n.attribute("stroke").unwrap_or("")
+                } else {
+                    fill
+                };
+                m.entry(key.to_string()).or_default().circles += 1;
+            }
+            "polygon" => {
+                m.entry(n.attribute("fill").unwrap_or("").to_string())
+                    .or_default()
+                    .polygons += 1;
+            }
+            _ => {}
+        }
+    }
+    m
+}
+
+fn texts(svg: &str) -> Vec<String> {
+    let doc = roxmltree::Document::parse(svg).expect("well-formed");
+    doc.descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .map(|n| n.text().unwrap_or("").trim().to_string())
+        .collect()
+}
+
+/// The checks every figure must pass.
+fn check_figure(f: &Figure) {
+    assert!(!f.svg.contains("NaN"), "{}: NaN in the SVG", f.name);
+    assert!(
+        !f.svg.to_lowercase().contains("inf\""),
+        "{}: inf in the SVG",
+        f.name
+    );
+    let doc = roxmltree::Document::parse(&f.svg).expect("well-formed");
+    let root = doc.root_element();
+    assert_eq!(root.attribute("width"), Some("800"));
+    assert_eq!(root.attribute("height"), Some("500"));
+    let counts = parse_counts(&f.svg);
+    let labels = texts(&f.svg);
+    assert!(
+        labels.iter().any(|t| t == &f.title),
+        "{}: title drawn",
+        f.name
+    );
+    let mut colours = Vec::new();
+    for p in &f.panels {
+        assert!(
+            labels.contains(&p.x_label),
+            "{}: x label {}",
+            f.name,
+            p.x_label
+        );
+        assert!(
+            labels.contains(&p.y_label),
+            "{}: y label {}",
+            f.name,
+            p.y_label
+        );
+        assert!(p.x_range[0] < p.x_range[1] && p.y_range[0] < p.y_range[1]);
+        for s in &p.series {
+            assert!(
+                !colours.contains(&s.colour),
+                "{}: colour {} reused",
+                f.name,
+                s.colour
+            );
+            colours.push(s.colour.clone());
+            if let Some([x0, x1, y0, y1]) = s.bounds {
+                let tol = |r: [f64; 2]| 1e-9 * (r[1] - r[0]).abs().max(1e-300) + 1e-12;
+                let (tx, ty) = (tol(p.x_range), tol(p.y_range));
+                assert!(
+                    x0 >= p.x_range[0] * (1.0 - 1e-12) - tx
+                        && x1 <= p.x_range[1] * (1.0 + 1e-12) + tx
+                        && y0 >= p.y_range[0] - ty.max(1e-9 * p.y_range[0].abs())
+                        && y1 <= p.y_range[1] + ty.max(1e-9 * p.y_range[1].abs()),
+                    "{}: series {:?} bounds {:?} outside window {:?} × {:?}",
+                    f.name,
+                    s.label,
+                    s.bounds,
+                    p.x_range,
+                    p.y_range
+                );
+            }
+            let c = counts.get(&s.colour);
+            let legend = usize::from(s.in_legend);
+            match s.kind {
+                SeriesKind::Line if s.points == 0 => {
+                    // Entirely outside the window: nothing drawn, no legend.
+                    assert!(!s.in_legend && c.is_none_or(|c| c.polylines == 0));
+                }
+                SeriesKind::Line => {
+                    let c = c.unwrap_or_else(|| panic!("{}: no element of {:?}", f.name, s.label));
+                    assert_eq!(
+                        c.polylines,
+                        s.segments + legend,
+                        "{}: polylines of {:?}",
+                        f.name,
+                        s.label
+                    );
+                    assert_eq!(
+                        c.polyline_points,
+                        s.points + 2 * legend,
+                        "{}: points of {:?}",
+                        f.name,
+                        s.label
+                    );
+                    if let (Some(d), true) = (&s.dash, s.points > 0) {
+                        let want = format!("stroke=\"{}\" stroke-dasharray=\"{d}\"", s.colour);
+                        assert!(f.svg.contains(&want), "{}: dash of {:?}", f.name, s.label);
+                    }
+                }
+                SeriesKind::Markers if s.mark == Some(Mark::Circle) && s.points > 0 => {
+                    let c = c.expect("markers drawn");
+                    assert_eq!(c.circles, s.points + legend, "{}: {:?}", f.name, s.label);
+                }
+                SeriesKind::Markers if s.points > 0 && s.mark != Some(Mark::Square) => {
+                    let c = c.expect("markers drawn");
+                    assert_eq!(c.polygons, s.points + legend, "{}: {:?}", f.name, s.label);
+                }
+                _ => {}
+            }
+            if s.in_legend {
+                assert!(
+                    labels.contains(&s.label),
+                    "{}: legend {:?}",
+                    f.name,
+                    s.label
+                );
+            }
+        }
+    }
+}
+
+fn series<'a>(f: &'a Figure, prefix: &str) -> &'a waterbed::plot::SeriesInfo {
+    f.series()
+        .find(|s| s.label.starts_with(prefix))
+        .unwrap_or_else(|| panic!("{}: no series {prefix:?}", f.name))
+}
+
+fn x29_points() -> Vec<CloudPoint> {
+    [
+        (1.51, 1.3),
+        (1.52, 1.3),
+        (2.86, 1.8),
+        (3.05, 1.7),
+        (5.12, 2.7),
+        (5.18, 2.0),
+    ]
+    .iter()
+    .map(|&(p_u, ms)| CloudPoint { p_u, ms })
+    .collect()
+}
+
+#[test]
+fn analysis_figures_carry_sensitivity_prototypes_and_nyquist() {
+    let l = demo_loop().expect("demo loop");
+    let r = analyze(&l, &AnalysisOptions::default()).expect("analysis");
+    let figs = analysis_figures(&l, &r, Some(2.0), Some(20.2)).expect("figures");
+    let names: Vec<&str> = figs.iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(names, ["sensitivity", "nyquist"]);
+    for f in &figs {
+        check_figure(f);
+    }
+    let s = &figs[0];
+    let p = &s.panels[0];
+    assert!(p.x_log && !p.y_log);
+    assert!(p.x_range[0] <= 0.1 && p.x_range[1] >= 100.0);
+    assert_eq!(series(s, "|S(jω)|").points, 600);
+    assert!(series(s, "ideal prototype, Eq. 11").points >= 4);
+    assert!(series(s, "realizable prototype, Eq. 16").points > 100);
+    assert!(series(s, "|T(jω)|").points > 100);
+    assert_eq!(series(s, "Ω₁ = 2 rad/s").points, 2);
+    assert_eq!(series(s, "Ωa = 20.2 rad/s").points, 2);
+    let m = series(s, "M_s = ");
+    assert_eq!(m.points, 1);
+    let [_, _, y, _] = m.bounds.expect("M_s marked");
+    assert!((y - 20.0 * r.ms.log10()).abs() < 1e-9);
+
+    let n = &figs[1];
+    let p = &n.panels[0];
+    // Equal scales: the window contains the unit circle and the s_m disk.
+    assert!(p.x_range[0] <= -2.0 && p.x_range[1] >= 1.0);
+    assert!(p.y_range[0] <= -1.0 && p.y_range[1] >= 1.0);
+    let curve = series(n, "L(jω), ω > 0");
+    assert!(curve.points > 100 && curve.segments >= 1);
+    assert_eq!(series(n, "unit circle").points, 361);
+    assert_eq!(series(n, "critical point").points, 1);
+    let gm = r
+        .gain_margins
+        .iter()
+        .filter(|g| 1.0 / g.factor < 1.0)
+        .count();
+    assert!(series(n, "gain-margin points").points >= gm.min(1));
+    assert_eq!(
+        series(n, "phase-margin points").points,
+        r.phase_margins.len()
+    );
+    assert!(series(n, "disk |1 + L|").points >= 3);
+}
+
+#[test]
+fn cloud_figure_has_points_fits_stein_curves_and_eq7_lines() {
+    let pts = x29_points();
+    let fit = fit_cloud(&pts).expect("fit");
+    let f = cloud_figure(&pts, Some(&fit), &STEIN_FIG4B).expect("figure");
+    check_figure(&f);
+    assert_eq!(series(&f, "linear models").points, 6);
+    for name in ["mean fit", "lower fit", "upper fit"] {
+        assert!(series(&f, name).points > 10, "{name}");
+    }
+    let stein = f
+        .series()
+        .filter(|s| s.label.starts_with("Stein, Eq. 12c"))
+        .count();
+    assert_eq!(stein, 4);
+    let six_db = series(&f, "M_s = 2.005");
+    let [_, _, y, _] = six_db.bounds.expect("drawn");
+    assert!((y - 2.0048).abs() < 1e-3);
+    let pm = series(&f, "M_s = 1.307");
+    let [_, _, y, _] = pm.bounds.expect("drawn");
+    assert!((y - 1.3066).abs() < 1e-3);
+    // Every point lies inside the window.
+    let p = &f.panels[0];
+    for q in &pts {
+        assert!(q.p_u >= p.x_range[0] && q.p_u <= p.x_range[1]);
+        assert!(q.ms >= p.y_range[0] && q.ms <= p.y_range[1]);
+    }
+}
+
+#[test]
+fn bad_inputs_are_errors_naming_the_field_not_panics() {
+    let e = cloud_figure(
+        &[CloudPoint {
+            p_u: f64::NAN,
+            ms: 1.2,
+        }],
+        None,
+        &[],
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("points[0].p_u"), "{e}");
+    let e = cloud_figure(&[], None, &[]).unwrap_err();
+    assert!(e.to_string().contains("points"), "{e}");
+    let e = tradeoff_figure(&[TradeoffPoint {
+        omega_1: -1.0,
+        ms: Some(1.5),
+        stein: None,
+        floor: None,
+    }])
+    .unwrap_err();
+    assert!(e.to_string().contains("tradeoff[0].omega_1"), "{e}");
+    assert!(tradeoff_figure(&[]).is_err());
+    let e = convergence_figures(&[]).unwrap_err();
+    assert!(e.to_string().contains("designs"), "{e}");
+}
+
+#[test]
+fn tradeoff_skips_missing_values_and_never_writes_nan() {
+    let pts = [
+        TradeoffPoint {
+            omega_1: 1.0,
+            ms: Some(1.4),
+            stein: Some(1.3),
+            floor: Some(1.1),
+        },
+        TradeoffPoint {
+            omega_1: 2.0,
+            ms: Some(f64::NAN),
+            stein: Some(1.45),
+            floor: Some(1.1),
+        },
+        TradeoffPoint {
+            omega_1: 3.0,
+            ms: Some(1.9),
+            stein: None,
+            floor: Some(1.1),
+        },
+    ];
+    let f = tradeoff_figure(&pts).expect("figure");
+    check_figure(&f);
+    assert_eq!(series(&f, "achieved M_s (designs), points").points, 2);
+    assert_eq!(series(&f, "Stein's estimate, Eq. 12c, points").points, 2);
+    assert_eq!(series(&f, "rigorous floor of the plant, points").points, 3);
+    assert_eq!(f.warnings.len(), 1);
+}
+
+#[test]
+fn design_figures_include_convergence_against_iteration_and_time() {
+    let job = demo_design_job().expect("job");
+    let report = run_design(&job).map_err(|e| e.message).expect("design");
+    let problem = job.to_problem().expect("problem");
+    let figs = design_figures(&problem, &report).expect("figures");
+    let names: Vec<&str> = figs.iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(
+        names,
+        ["sensitivity", "nyquist", "convergence", "convergence_time"]
+    );
+    for f in &figs {
+        check_figure(f);
+    }
+    let c = &figs[2];
+    assert_eq!(c.panels.len(), 2);
+    let stable = report.trace.iter().filter(|e| e.ms.is_some()).count();
+    let dots = &c.panels[0].series[0];
+    assert_eq!(dots.kind, SeriesKind::Markers);
+    // Every stable evaluation is a dot unless it is above the clipped window.
+    assert!(dots.points >= 1 && dots.points <= stable);
+    let best = series(c, "Nelder–Mead: best so far");
+    let [_, _, lo, _] = best.bounds.expect("drawn");
+    let min_ms = report
+        .trace
+        .iter()
+        .filter_map(|e| e.ms)
+        .fold(f64::INFINITY, f64::min);
+    assert!((lo - min_ms).abs() < 1e-12);
+    let inner_steps: usize = report.trace.iter().map(|e| e.inner.len()).sum();
+    let inner_dots = &c.panels[1].series[1];
+    assert_eq!(inner_dots.points, inner_steps);
+    let t = &figs[3];
+    assert!(t.panels[0].x_range[1] >= report.trace.last().expect("trace").elapsed_us as f64 / 1e3);
+
+    // Two labelled designs: one best-so-far line each.
+    let figs = convergence_figures(&[("first", &report), ("second", &report)]).expect("figs");
+    let lines = figs[0]
+        .series()
+        .filter(|s| s.label.ends_with("best so far"))
+        .count();
+    assert_eq!(lines, 2);
+}
+
+#[test]
+fn figure_data_round_trips_through_json() {
+    let l = demo_loop().expect("demo loop");
+    let r = analyze(&l, &AnalysisOptions::default()).expect("analysis");
+    let data = waterbed::plot::analysis_figure_data(&l, &r, None, None).expect("data");
+    let text = serde_json::to_string(&data).expect("serialise");
+    assert!(!text.contains("NaN") && !text.contains("null,null"));
+    let back: FigureData = serde_json::from_str(&text).expect("parse");
+    let a = data.render().expect("render");
+    let b = back.render().expect("render again");
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.name, y.name);
+        assert_eq!(x.panels.len(), y.panels.len());
+        for (p, q) in x.panels.iter().zip(&y.panels) {
+            let np: Vec<usize> = p.series.iter().map(|s| s.points).collect();
+            let nq: Vec<usize> = q.series.iter().map(|s| s.points).collect();
+            assert_eq!(np, nq, "{}", x.name);
+        }
+    }
+    let dir = tmp("write");
+    let paths = write_figures(&dir, &a).expect("write");
+    assert_eq!(paths.len(), 2);
+    for p in paths {
+        assert!(p.exists());
+    }
+}
+
+// ------------------------------------------------------------------ CLI
+
+fn waterbed(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_waterbed"))
+        .args(args)
+        .output()
+        .expect("binary runs")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("waterbed-plot-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("tmp dir");
+    d
+}
+
+fn svg_ok(path: &Path) {
+    let s = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    roxmltree::Document::parse(&s).expect("well-formed SVG");
+    assert!(!s.contains("NaN"));
+}
+
+const CLOUD: &str = r#"{"points": [{"p_u": 1.51, "ms": 1.3}, {"p_u": 2.86, "ms": 1.8},
+                                   {"p_u": 5.12, "ms": 2.7}, {"p_u": 5.18, "ms": 2.0}]}"#;
+
+#[test]
+fn cli_plot_flags_write_svgs_and_keep_stdout_json() {
+    let dir = tmp("flags");
+    let job = dir.join("analyze.json");
+    std::fs::write(
+        &job,
+        r#"{"loop": {"blocks": [{"tf": {"num": [4.0, 8.0], "den": [1.0, -1.0, 0.0]}},
+                               {"tf": {"num": [20.0], "den": [1.0, 20.0]}}]}}"#,
+    )
+    .expect("write job");
+    let plain = waterbed(&["analyze", job.to_str().expect("utf-8")]);
+    let out_dir = dir.join("a");
+    let with = waterbed(&[
+        "analyze",
+        job.to_str().expect("utf-8"),
+        "--plot",
+        out_dir.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        with.status.success(),
+        "{}",
+        String::from_utf8_lossy(&with.stderr)
+    );
+    assert_eq!(plain.stdout, with.stdout, "stdout JSON unchanged by --plot");
+    let err = String::from_utf8_lossy(&with.stderr);
+    for f in ["sensitivity.svg", "nyquist.svg", "analyze.figures.json"] {
+        assert!(err.contains(f), "stderr names {f}: {err}");
+        assert!(out_dir.join(f).exists());
+    }
+    svg_ok(&out_dir.join("sensitivity.svg"));
+    svg_ok(&out_dir.join("nyquist.svg"));
+
+    // Re-render the saved data without recomputing, only one figure.
+    let re = dir.join("re");
+    let out = waterbed(&[
+        "plot",
+        out_dir
+            .join("analyze.figures.json")
+            .to_str()
+            .expect("utf-8"),
+        "--out",
+        re.to_str().expect("utf-8"),
+        "--only",
+        "nyquist",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.stdout.is_empty());
+    assert!(re.join("nyquist.svg").exists() && !re.join("sensitivity.svg").exists());
+    assert_eq!(
+        std::fs::read_to_string(re.join("nyquist.svg")).expect("read"),
+        std::fs::read_to_string(out_dir.join("nyquist.svg")).expect("read"),
+        "re-rendered figure identical"
+    );
+
+    // fit-cloud --plot with chosen Stein curves.
+    let cloud = dir.join("cloud.json");
+    std::fs::write(&cloud, CLOUD).expect("write");
+    let c_dir = dir.join("c");
+    let out = waterbed(&[
+        "limit",
+        "fit-cloud",
+        cloud.to_str().expect("utf-8"),
+        "--plot",
+        c_dir.to_str().expect("utf-8"),
+        "--stein",
+        "3:40",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert!(v.get("mean").is_some());
+    svg_ok(&c_dir.join("cloud.svg"));
+    let svg = std::fs::read_to_string(c_dir.join("cloud.svg")).expect("read");
+    assert!(svg.contains("Ω₁ = 3, Ωa = 40 rad/s"));
+}
+
+#[test]
+fn cli_plot_subcommand_reads_jobs_reports_and_tradeoff_files() {
+    let dir = tmp("sub");
+    // A fit-cloud job: fitted, then plotted.
+    let cloud = dir.join("cloud.json");
+    std::fs::write(&cloud, CLOUD).expect("write");
+    let out = waterbed(&[
+        "plot",
+        cloud.to_str().expect("utf-8"),
+        "--out",
+        dir.join("c").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    svg_ok(&dir.join("c/cloud.svg"));
+    // A fit-cloud output: its lines.
+    let fit = waterbed(&["limit", "fit-cloud", cloud.to_str().expect("utf-8")]);
+    let fit_file = dir.join("fit.json");
+    std::fs::write(&fit_file, &fit.stdout).expect("write");
+    let out = waterbed(&[
+        "plot",
+        fit_file.to_str().expect("utf-8"),
+        "--out",
+        dir.join("f").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    svg_ok(&dir.join("f/cloud.svg"));
+    // A trade-off file.
+    let t = dir.join("t.json");
+    std::fs::write(
+        &t,
+        r#"{"tradeoff": [{"omega_1": 1, "ms": 1.4, "stein": 1.3, "floor": 1.1},
+                         {"omega_1": 2, "ms": null, "stein": 1.5, "floor": 1.1},
+                         {"omega_1": 3, "ms": 1.8, "stein": 1.7, "floor": 1.1}]}"#,
+    )
+    .expect("write");
+    let out = waterbed(&[
+        "plot",
+        t.to_str().expect("utf-8"),
+        "--out",
+        dir.join("t").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    svg_ok(&dir.join("t/tradeoff.svg"));
+    // A design report (as `waterbed design` prints it): convergence.
+    let job = demo_design_job().expect("job");
+    let report = run_design(&job).map_err(|e| e.message).expect("design");
+    let rep = dir.join("report.json");
+    std::fs::write(&rep, serde_json::to_string(&report).expect("json")).expect("write");
+    let out = waterbed(&[
+        "plot",
+        rep.to_str().expect("utf-8"),
+        "--out",
+        dir.join("d").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    svg_ok(&dir.join("d/convergence.svg"));
+    svg_ok(&dir.join("d/convergence_time.svg"));
+}
+
+#[test]
+fn cli_plot_bad_input_exits_2_with_a_message() {
+    let dir = tmp("bad");
+    let f = dir.join("x.json");
+    std::fs::write(&f, r#"{"something": 1}"#).expect("write");
+    let out_dir = dir.join("o");
+    let out = waterbed(&[
+        "plot",
+        f.to_str().expect("utf-8"),
+        "--out",
+        out_dir.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not figure data"));
+
+    std::fs::write(&f, r#"{"tradeoff": [{"omega_1": -2, "ms": 1.5}]}"#).expect("write");
+    let out = waterbed(&[
+        "plot",
+        f.to_str().expect("utf-8"),
+        "--out",
+        out_dir.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("tradeoff[0].omega_1"));
+
+    let cloud = dir.join("cloud.json");
+    std::fs::write(&cloud, CLOUD).expect("write");
+    let out = waterbed(&[
+        "limit",
+        "fit-cloud",
+        cloud.to_str().expect("utf-8"),
+        "--plot",
+        out_dir.to_str().expect("utf-8"),
+        "--stein",
+        "oops",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--stein"));
+
+    let out = waterbed(&[
+        "plot",
+        cloud.to_str().expect("utf-8"),
+        "--out",
+        out_dir.to_str().expect("utf-8"),
+        "--only",
+        "nyquist",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--only"));
+}
