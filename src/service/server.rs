@@ -457,8 +457,10 @@ where
         });
     tokio::pin!(server);
     tokio::select! {
-        r = &mut server => return Ok(r?),
+        // The signal first: the drain below is then always logged.
+        biased;
         _ = signalled_rx => {}
+        r = &mut server => return Ok(r?),
     }
     let drain = shared.config.drain;
     tracing::info!(
@@ -504,15 +506,18 @@ pub async fn shutdown_signal() {
         use tokio::signal::unix::{signal, SignalKind};
         match signal(SignalKind::terminate()) {
             Ok(mut term) => {
+                tracing::debug!("waiting for SIGINT or SIGTERM");
                 tokio::select! {
                     _ = tokio::signal::ctrl_c() => {}
                     _ = term.recv() => {}
                 }
             }
-            Err(_) => {
+            Err(e) => {
+                tracing::warn!(error = %e, "cannot listen for SIGTERM; only SIGINT stops the server");
                 let _ = tokio::signal::ctrl_c().await;
             }
         }
+        tracing::info!("shutdown signal received");
     }
     #[cfg(not(unix))]
     {
