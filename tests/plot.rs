@@ -361,7 +361,20 @@ fn design_figures_include_convergence_against_iteration_and_time() {
     assert!((lo - min_ms).abs() < 1e-12);
     let inner_steps: usize = report.trace.iter().map(|e| e.inner.len()).sum();
     let inner_dots = &c.panels[1].series[1];
-    assert_eq!(inner_dots.points, inner_steps);
+    // Every CCP step is a dot, except cold-start bounds above twice the
+    // lowest one (clipped).
+    let low = report
+        .trace
+        .iter()
+        .flat_map(|e| e.inner.iter().map(|s| s.ms))
+        .fold(f64::INFINITY, f64::min);
+    let shown = report
+        .trace
+        .iter()
+        .flat_map(|e| e.inner.iter())
+        .filter(|s| s.ms <= 2.0 * low)
+        .count();
+    assert!(inner_dots.points >= shown && inner_dots.points <= inner_steps);
     let t = &figs[3];
     assert!(t.panels[0].x_range[1] >= report.trace.last().expect("trace").elapsed_us as f64 / 1e3);
 

@@ -413,7 +413,8 @@ pub fn num(v: f64) -> String {
     }
 }
 
-/// Tick label of a log axis: 0.01, 0.1, 1, 10, 100 (powers of ten only).
+/// Tick label of a log axis: powers of ten as 0.01 … 1000 (1eN beyond),
+/// other ticks (narrow ranges) as plain numbers.
 fn log_tick(v: f64) -> String {
     let e = v.log10();
     if (e - e.round()).abs() < 1e-6 {
@@ -424,7 +425,7 @@ fn log_tick(v: f64) -> String {
             format!("1e{e}")
         }
     } else {
-        String::new()
+        num(v)
     }
 }
 

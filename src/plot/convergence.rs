@@ -278,8 +278,10 @@ pub fn render_convergence(d: &ConvergenceData) -> Result<Vec<Figure>> {
             },
         });
     }
+    // As for the outer panel: up to twice the lowest bound (cold starts
+    // far above it are clipped).
     let y_inner = finite_range(inner_ms.iter().copied().filter(|v| *v > 0.0))
-        .map(|[a, b]| [a / 1.05, b * 1.05])
+        .map(|[a, b]| [a, b.min(2.0 * a).max(a * 1.02)])
         .unwrap_or(y_outer);
     let mut panels = vec![Panel {
         caption: Some("outer search (dots: each evaluation)".into()),
@@ -289,18 +291,13 @@ pub fn render_convergence(d: &ConvergenceData) -> Result<Vec<Figure>> {
         notes: Vec::new(),
         equal_aspect: false,
     }];
-    let y_inner_log = y_inner[1] / y_inner[0] > 3.0;
     panels.push(Panel {
         caption: Some("inner convex-concave steps (one line per evaluation)".into()),
         x: Axis::linear(
             "inner CCP step (SOCP solve), cumulative",
             [0.0, inner_len as f64 + 1.0],
         ),
-        y: if y_inner_log {
-            Axis::log("M_s bound", y_inner)
-        } else {
-            Axis::linear("M_s bound", pad(y_inner, 0.02))
-        },
+        y: Axis::linear("M_s bound", pad(y_inner, 0.05)),
         series: inner,
         notes: Vec::new(),
         equal_aspect: false,
