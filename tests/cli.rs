@@ -143,7 +143,11 @@ fn demo_prints_a_table_and_json() {
             "demo output lacks {needle:?}:\n{text}"
         );
     }
-    let out = waterbed(&["demo", "--json"], None);
+    let dir = std::env::temp_dir().join(format!("waterbed-demo-test-{}", std::process::id()));
+    let out = waterbed(
+        &["demo", "--json", "--figures", dir.to_str().unwrap()],
+        None,
+    );
     assert!(out.status.success());
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let a = &r["analysis"];
@@ -164,6 +168,13 @@ fn demo_prints_a_table_and_json() {
     let pus: Vec<f64> = cases.iter().map(|c| c["p_u"].as_f64().unwrap()).collect();
     assert!(pus.iter().any(|&p| p <= 0.5 + 1e-12) && pus.iter().any(|&p| p >= 5.0 - 1e-12));
     assert_eq!(r["envelope"]["cases"], 10);
+    // The figures of the run, in the folder it names.
+    let figures = r["figures"].as_array().unwrap();
+    assert_eq!(figures.len(), 7, "{figures:?}");
+    for f in figures {
+        let svg = std::fs::read_to_string(f.as_str().unwrap()).unwrap();
+        assert!(svg.contains("<svg") && !svg.contains("NaN"));
+    }
     assert!(r["envelope"]["fit"]["mean"]["omega_a"].as_f64().unwrap() > 0.0);
 }
 

@@ -654,3 +654,102 @@ async fn envelope_streams_each_case_then_the_cloud_fit() {
         assert!(y >= lo.a * p.p_u + lo.b - 1e-9);
     }
 }
+
+/// Every figure is a well-formed SVG document without NaN.
+fn check_figures(figures: &[pb::Figure], names: &[&str]) {
+    let got: Vec<&str> = figures.iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(got, names);
+    for f in figures {
+        let text = std::str::from_utf8(&f.svg).unwrap();
+        let doc = roxmltree::Document::parse(text).unwrap();
+        assert_eq!(doc.root_element().tag_name().name(), "svg", "{}", f.name);
+        assert!(!text.contains("NaN"), "{}", f.name);
+        // Drawn series: at least one polyline/path per figure.
+        let drawn = doc
+            .descendants()
+            .filter(|n| matches!(n.tag_name().name(), "polyline" | "path"))
+            .count();
+        assert!(drawn > 0, "{}: nothing drawn", f.name);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn plots_flag_returns_the_figures() {
+    use pb::envelope_event::Event;
+    let (addr, _stop) = start().await;
+    let mut client = WaterbedClient::new(channel(addr).await);
+    let report = client
+        .analyze(pb::AnalyzeRequest {
+            r#loop: Some(convert::loop_message(&demo_loop_spec())),
+            plots: true,
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    check_figures(&report.figures, &["sensitivity", "nyquist"]);
+    // Without the flag: no figures, same numbers.
+    let plain = client
+        .analyze(pb::AnalyzeRequest {
+            r#loop: Some(convert::loop_message(&demo_loop_spec())),
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(plain.figures.is_empty());
+    assert_eq!(plain.ms, report.ms);
+
+    let mut request = convert::design_request(&demo_design_job().unwrap());
+    request.plots = true;
+    let d = client.design(request).await.unwrap().into_inner();
+    check_figures(
+        &d.figures,
+        &["sensitivity", "nyquist", "convergence", "convergence_time"],
+    );
+
+    let fit = client
+        .fit_cloud(pb::FitCloudRequest {
+            points: [(1.51, 1.3), (2.86, 1.8), (5.12, 2.7), (3.5, 2.0)]
+                .iter()
+                .map(|&(p_u, ms)| pb::CloudPoint { p_u, ms })
+                .collect(),
+            plots: true,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    check_figures(&fit.figures, &["cloud"]);
+
+    let mut request =
+        convert::envelope_request(&waterbed::cli::synthetic_envelope(3, 1.0, 3.0).unwrap());
+    request.plots = true;
+    let mut stream = client.envelope(request).await.unwrap().into_inner();
+    let mut summary = None;
+    while let Some(e) = stream.message().await.unwrap() {
+        if let Some(Event::Summary(s)) = e.event {
+            summary = Some(s);
+        }
+    }
+    check_figures(&summary.unwrap().figures, &["cloud"]);
+
+    let mut stream = client
+        .sweep(pb::SweepRequest {
+            base: Some(convert::design_request(&demo_design_job().unwrap())),
+            values: vec![1.0, 2.0],
+            plots: true,
+            ..Default::default()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut points = Vec::new();
+    while let Some(p) = stream.message().await.unwrap() {
+        points.push(p);
+    }
+    assert!(
+        points[0].figures.is_empty(),
+        "the figure comes with the last point"
+    );
+    check_figures(&points[1].figures, &["tradeoff"]);
+}

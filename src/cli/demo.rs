@@ -157,6 +157,8 @@ struct DemoOutput {
     design: Option<pb::DesignReport>,
     envelope_cases: Vec<pb::CaseResult>,
     envelope: Option<pb::EnvelopeSummary>,
+    /// The SVG files written.
+    figures: Vec<String>,
 }
 
 /// Prints a line now (the demo shows progress live), unless `quiet`.
@@ -168,7 +170,34 @@ fn say(quiet: bool, text: &str) {
     }
 }
 
-pub(super) fn run_demo(json: bool) -> Result<String, CliError> {
+/// Writes the figures of one reply as `<dir>/<prefix>_<name>.svg`.
+fn save(
+    dir: &std::path::Path,
+    prefix: &str,
+    figures: &[pb::Figure],
+    saved: &mut Vec<String>,
+) -> Result<(), CliError> {
+    std::fs::create_dir_all(dir).map_err(|e| CliError {
+        code: 1,
+        message: format!("{}: cannot create the figure folder: {e}", dir.display()),
+    })?;
+    for f in figures {
+        let path = dir.join(format!("{prefix}_{}.svg", f.name));
+        std::fs::write(&path, &f.svg).map_err(|e| CliError {
+            code: 1,
+            message: format!("{}: cannot write: {e}", path.display()),
+        })?;
+        saved.push(path.display().to_string());
+    }
+    Ok(())
+}
+
+pub(super) fn run_demo(
+    json: bool,
+    figures: Option<std::path::PathBuf>,
+) -> Result<String, CliError> {
+    let dir = figures.unwrap_or_else(|| std::env::temp_dir().join("waterbed-demo"));
+    let mut saved = Vec::new();
     runtime()?.block_on(async {
         let (addr, _stop) = start_in_process(ServerConfig::default()).await?;
         let mut client = WaterbedClient::new(connect(&addr.to_string()).await?);
@@ -189,11 +218,12 @@ pub(super) fn run_demo(json: bool) -> Result<String, CliError> {
                     sample_rate_hz: hw.sample_rate_hz,
                     ..Default::default()
                 }),
-                plots: false,
+                plots: true,
             })
             .await
             .map_err(rpc("Analyze"))?
             .into_inner();
+        save(&dir, "hand_tuned", &analysis.figures, &mut saved)?;
         say(json, &format!("Analyze (hand-tuned controller)\n{}", render_table(&analysis)));
         if let Some(l) = &analysis.limit {
             say(json, &render_limit(l));
@@ -203,8 +233,10 @@ pub(super) fn run_demo(json: bool) -> Result<String, CliError> {
         say(json, &format!(
             "DesignStream: PI + 2nd-order lead, cap {DEMO_BANDWIDTH_CAP} rad/s, Ω₁ = {DEMO_OMEGA_1} rad/s (live; iterations that improve the best design)"
         ));
+        let mut request = convert::design_request(&demo_design_job()?);
+        request.plots = true;
         let mut stream = client
-            .design_stream(convert::design_request(&demo_design_job()?))
+            .design_stream(request)
             .await
             .map_err(rpc("DesignStream"))?
             .into_inner();
@@ -229,6 +261,7 @@ pub(super) fn run_demo(json: bool) -> Result<String, CliError> {
             message: "DesignStream ended without a report".into(),
         })?;
         say(json, &format!("  … {} progress events in all", progress.len()));
+        save(&dir, "design", &design.figures, &mut saved)?;
         say(json, &render_design(&design, analysis.ms));
 
         // 3. A small envelope, each condition designed, results as they finish.
@@ -237,8 +270,10 @@ pub(super) fn run_demo(json: bool) -> Result<String, CliError> {
         ));
         say(json, &render_case_header());
         let job = synthetic_envelope(DEMO_ENVELOPE_CASES, 0.5, 5.0)?;
+        let mut request = convert::envelope_request(&job);
+        request.plots = true;
         let mut stream = client
-            .envelope(convert::envelope_request(&job))
+            .envelope(request)
             .await
             .map_err(rpc("Envelope"))?
             .into_inner();
@@ -255,7 +290,9 @@ pub(super) fn run_demo(json: bool) -> Result<String, CliError> {
         }
         if let Some(s) = &summary {
             say(json, &render_envelope_summary(s));
+            save(&dir, "envelope", &s.figures, &mut saved)?;
         }
+        say(json, &format!("\nFigures of this run ({}): {}", dir.display(), saved.join(", ")));
         if json {
             return to_json(
                 &DemoOutput {
@@ -264,6 +301,7 @@ pub(super) fn run_demo(json: bool) -> Result<String, CliError> {
                     design: Some(design),
                     envelope_cases: cases,
                     envelope: summary,
+                    figures: saved,
                 },
                 true,
             );

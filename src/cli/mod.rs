@@ -145,9 +145,13 @@ pub enum Command {
     },
     /// Analyse the built-in X-29-class loop and print a readable summary.
     Demo {
-        /// Print the JSON report instead of the table.
+        /// Print the replies as JSON instead of the tables.
         #[arg(long)]
         json: bool,
+        /// Directory for the figures of the run (default:
+        /// `waterbed-demo` in the system's temporary directory).
+        #[arg(long, value_name = "DIR")]
+        figures: Option<std::path::PathBuf>,
     },
 }
 
@@ -319,7 +323,7 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
             clients,
             envelope,
         } => serve::run_load(addr.as_deref(), seconds, &clients, envelope),
-        Command::Demo { json } => demo::run_demo(json),
+        Command::Demo { json, figures } => demo::run_demo(json, figures),
     }
 }
 

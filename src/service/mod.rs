@@ -4,6 +4,7 @@
 
 pub mod calls;
 pub mod convert;
+pub mod figures;
 pub mod server;
 
 /// Code generated from `proto/waterbed/v1/waterbed.proto` by build.rs.

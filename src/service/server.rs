@@ -21,6 +21,7 @@ use tonic::{Code, Request, Response, Status};
 
 use super::calls::{status, Call, CancelOnDrop, Metrics, ServerConfig, Shared};
 use super::convert;
+use super::figures;
 use super::pb;
 use super::pb::waterbed_server::{Waterbed, WaterbedServer};
 use crate::cli::{run_fit_prototype, run_stein, run_sweep_job, CliError};
@@ -176,6 +177,18 @@ where
     })
 }
 
+/// A design reply with its figures (when asked for).
+fn design_reply(
+    report: &crate::design::DesignReport,
+    figures: Option<crate::Result<Vec<crate::plot::Figure>>>,
+) -> pb::DesignReport {
+    let mut reply = convert::design_report(report);
+    if let Some(f) = figures {
+        reply.figures = figures::or_warning(f, &mut reply.warnings);
+    }
+    reply
+}
+
 /// Validation failures of a stream request, before any work: logged and
 /// returned as the call's status.
 fn reject<T>(call: &Call, s: Status) -> Result<T, Status> {
@@ -202,8 +215,19 @@ impl Waterbed for WaterbedService {
             }
             check_order(r.r#loop.as_ref(), "loop")?;
             let job = convert::analyze_job(&r).map_err(status)?;
-            let out = call.run(move |_| crate::cli::analyze_job(&job)).await?;
-            Ok(convert::analyze_output(&out))
+            let plots = r.plots;
+            let (out, figures) = call
+                .run(move |_| {
+                    let out = crate::cli::analyze_job(&job)?;
+                    let figures = plots.then(|| figures::analyze(&job, &out));
+                    Ok((out, figures))
+                })
+                .await?;
+            let mut report = convert::analyze_output(&out);
+            if let Some(f) = figures {
+                report.figures = figures::or_warning(f, &mut report.warnings);
+            }
+            Ok(report)
         }
         .await;
         respond(&call, out)
@@ -255,8 +279,19 @@ impl Waterbed for WaterbedService {
         let out = async {
             check_points("points", request.get_ref().points.len() as u64)?;
             let job = convert::fit_cloud_job(request.get_ref());
-            let fit = call.run(move |_| fit_cloud(&job.points)).await?;
-            Ok(convert::cloud_fit(&fit))
+            let plots = request.get_ref().plots;
+            let (fit, figures) = call
+                .run(move |_| {
+                    let fit = fit_cloud(&job.points)?;
+                    let figures = plots.then(|| figures::cloud(&job.points, &fit));
+                    Ok((fit, figures))
+                })
+                .await?;
+            let mut reply = convert::cloud_fit(&fit);
+            if let Some(f) = figures {
+                reply.figures = figures::or_warning(f, &mut reply.warnings);
+            }
+            Ok(reply)
         }
         .await;
         respond(&call, out)
@@ -297,8 +332,15 @@ impl Waterbed for WaterbedService {
             check_order(request.get_ref().plant.as_ref(), "plant")?;
             let job = convert::design_job(request.get_ref()).map_err(status)?;
             let problem = job.to_problem().map_err(status)?;
-            let report = call.run(move |c| design_with(&problem, &c)).await?;
-            Ok(convert::design_report(&report))
+            let plots = request.get_ref().plots;
+            let (report, figures) = call
+                .run(move |c| {
+                    let report = design_with(&problem, &c)?;
+                    let figures = plots.then(|| figures::design(&problem, &report));
+                    Ok((report, figures))
+                })
+                .await?;
+            Ok(design_reply(&report, figures))
         }
         .await;
         respond(&call, out)
@@ -320,8 +362,9 @@ impl Waterbed for WaterbedService {
             Ok(p) => p,
             Err(e) => return reject(&call, status(e)),
         };
+        let plots = request.get_ref().plots;
         Ok(stream_of(call, move |call, tx| async move {
-            let report = call
+            let (report, figures) = call
                 .run(move |control| {
                     let sent = AtomicU64::new(0);
                     let control = control.with_progress(move |p| {
@@ -329,11 +372,13 @@ impl Waterbed for WaterbedService {
                         let e = Event::Progress(convert::design_progress(p, i));
                         let _ = tx.send(Ok(pb::DesignEvent { event: Some(e) }));
                     });
-                    design_with(&problem, &control)
+                    let report = design_with(&problem, &control)?;
+                    let figures = plots.then(|| figures::design(&problem, &report));
+                    Ok((report, figures))
                 })
                 .await?;
             Ok(pb::DesignEvent {
-                event: Some(Event::Report(convert::design_report(&report))),
+                event: Some(Event::Report(design_reply(&report, figures))),
             })
         }))
     }
@@ -358,17 +403,28 @@ impl Waterbed for WaterbedService {
             Ok(j) => j,
             Err(e) => return reject(&call, status(e)),
         };
+        // The trade-off figure plots M_s against Ω₁: only for Ω₁ sweeps.
+        let plots = r.plots && job.sweep.variable == crate::cli::SweepVariableSpec::Omega1;
         Ok(stream_of(call, move |call, tx| async move {
             let last = call
                 .run(move |control| {
                     let mut last = None;
-                    run_sweep_job(&job, &control, |p| {
+                    let points = run_sweep_job(&job, &control, |p| {
                         // Every point but the last now; the last is the
                         // stream's final event.
                         if let Some(prev) = last.replace(convert::sweep_point(p)) {
                             let _ = tx.send(Ok(prev));
                         }
                     })?;
+                    if let (true, Some(l)) = (plots, last.as_mut()) {
+                        l.figures = figures::sweep(&points).map_or_else(
+                            |e| {
+                                tracing::warn!(error = %e, "trade-off figure not drawn");
+                                Vec::new()
+                            },
+                            |f| figures::to_pb(&f),
+                        );
+                    }
                     Ok(last)
                 })
                 .await?;
@@ -400,6 +456,7 @@ impl Waterbed for WaterbedService {
             return reject(&call, s);
         }
         let workers = self.shared.config.workers.max(1);
+        let plots = r.plots;
         let job = match convert::envelope_job(r, workers).and_then(|j| j.to_domain().map(|_| j)) {
             Ok(j) => j,
             Err(e) => return reject(&call, status(e)),
@@ -414,8 +471,13 @@ impl Waterbed for WaterbedService {
                     })
                 })
                 .await?;
+            let mut summary = convert::envelope_summary(&outcome);
+            if plots {
+                summary.figures =
+                    figures::or_warning(figures::envelope(&outcome), &mut summary.warnings);
+            }
             Ok(pb::EnvelopeEvent {
-                event: Some(Event::Summary(convert::envelope_summary(&outcome))),
+                event: Some(Event::Summary(summary)),
             })
         }))
     }

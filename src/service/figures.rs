@@ -1,0 +1,82 @@
+//! The `plots` flag of the requests: the figures of [`crate::plot`] made
+//! beside the computation and returned as SVG documents (`Figure.svg`,
+//! UTF-8 bytes). A figure that cannot be drawn adds a warning to the reply
+//! instead of failing the call: the numbers are the product.
+
+use super::pb;
+use crate::cli::{AnalyzeJob, AnalyzeOutput};
+use crate::design::{DesignProblem, DesignReport, EnvelopeOutcome, SweepPoint};
+use crate::error::Result;
+use crate::limits::{CloudFit, CloudPoint};
+use crate::plot::{
+    analysis_figures, cloud_figure, design_figures, tradeoff_figure, Figure, TradeoffPoint,
+    STEIN_FIG4B,
+};
+
+/// Figures as proto messages.
+pub fn to_pb(figures: &[Figure]) -> Vec<pb::Figure> {
+    figures
+        .iter()
+        .map(|f| pb::Figure {
+            name: f.name.clone(),
+            svg: f.svg.clone().into_bytes(),
+        })
+        .collect()
+}
+
+/// Figures, or the warning that says why there are none.
+pub fn or_warning(figures: Result<Vec<Figure>>, warnings: &mut Vec<String>) -> Vec<pb::Figure> {
+    match figures {
+        Ok(f) => to_pb(&f),
+        Err(e) => {
+            warnings.push(format!("figures not drawn: {e}"));
+            Vec::new()
+        }
+    }
+}
+
+/// `sensitivity` and `nyquist` of an analysed loop (Ω₁ and Ω_a from its
+/// limit section when there is one).
+pub fn analyze(job: &AnalyzeJob, out: &AnalyzeOutput) -> Result<Vec<Figure>> {
+    let l = job.loop_spec.to_open_loop("loop")?;
+    let (o1, oa) = match &out.limit {
+        Some(r) => (Some(r.omega_1), r.omega_a.value_for_stein),
+        None => (None, None),
+    };
+    analysis_figures(&l, &out.analysis, o1, oa)
+}
+
+/// `sensitivity`, `nyquist`, `convergence`, `convergence_time` of a design.
+pub fn design(problem: &DesignProblem, report: &DesignReport) -> Result<Vec<Figure>> {
+    design_figures(problem, report)
+}
+
+/// `cloud`: the points, the fitted lines and Stein's Fig. 4(b) curves.
+pub fn cloud(points: &[CloudPoint], fit: &CloudFit) -> Result<Vec<Figure>> {
+    Ok(vec![cloud_figure(points, Some(fit), &STEIN_FIG4B)?])
+}
+
+/// `cloud` of an envelope's stable cases.
+pub fn envelope(o: &EnvelopeOutcome) -> Result<Vec<Figure>> {
+    let points: Vec<CloudPoint> = o
+        .cases
+        .iter()
+        .filter(|c| c.closed_loop_stable == Some(true))
+        .filter_map(|c| c.ms.map(|ms| CloudPoint { p_u: c.p_u, ms }))
+        .collect();
+    Ok(vec![cloud_figure(&points, o.fit.as_ref(), &STEIN_FIG4B)?])
+}
+
+/// `tradeoff` of a sweep over Ω₁.
+pub fn sweep(points: &[SweepPoint]) -> Result<Vec<Figure>> {
+    let t: Vec<TradeoffPoint> = points
+        .iter()
+        .map(|p| TradeoffPoint {
+            omega_1: p.omega_1,
+            ms: p.ms,
+            stein: p.stein_ms,
+            floor: p.floor,
+        })
+        .collect();
+    Ok(vec![tradeoff_figure(&t)?])
+}
