@@ -23,6 +23,8 @@ fn field(e: &Error) -> String {
     match e {
         Error::InvalidInput { field, .. } | Error::Precondition { field, .. } => field.clone(),
         Error::Numerical { what, .. } => format!("numerical:{what}"),
+        Error::Cancelled { .. } => "cancelled".into(),
+        Error::DeadlineExceeded { .. } => "deadline".into(),
     }
 }
 
