@@ -424,6 +424,21 @@ fn waterbed(args: &[&str]) -> Output {
         .expect("binary runs")
 }
 
+/// `waterbed plot FILE --out DIR` succeeds.
+fn plot_ok(file: &std::path::Path, out: &std::path::Path) {
+    let run = waterbed(&[
+        "plot",
+        file.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("waterbed-plot-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -529,33 +544,13 @@ fn cli_plot_subcommand_reads_jobs_reports_and_tradeoff_files() {
     // A fit-cloud job: fitted, then plotted.
     let cloud = dir.join("cloud.json");
     std::fs::write(&cloud, CLOUD).expect("write");
-    let out = waterbed(&[
-        "plot",
-        cloud.to_str().expect("utf-8"),
-        "--out",
-        dir.join("c").to_str().expect("utf-8"),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    plot_ok(&cloud, &dir.join("c"));
     svg_ok(&dir.join("c/cloud.svg"));
     // A fit-cloud output: its lines.
     let fit = waterbed(&["limit", "fit-cloud", cloud.to_str().expect("utf-8")]);
     let fit_file = dir.join("fit.json");
     std::fs::write(&fit_file, &fit.stdout).expect("write");
-    let out = waterbed(&[
-        "plot",
-        fit_file.to_str().expect("utf-8"),
-        "--out",
-        dir.join("f").to_str().expect("utf-8"),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    plot_ok(&fit_file, &dir.join("f"));
     svg_ok(&dir.join("f/cloud.svg"));
     // A trade-off file.
     let t = dir.join("t.json");
@@ -566,34 +561,14 @@ fn cli_plot_subcommand_reads_jobs_reports_and_tradeoff_files() {
                          {"omega_1": 3, "ms": 1.8, "stein": 1.7, "floor": 1.1}]}"#,
     )
     .expect("write");
-    let out = waterbed(&[
-        "plot",
-        t.to_str().expect("utf-8"),
-        "--out",
-        dir.join("t").to_str().expect("utf-8"),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    plot_ok(&t, &dir.join("t"));
     svg_ok(&dir.join("t/tradeoff.svg"));
     // A design report (as `waterbed design` prints it): convergence.
     let job = demo_design_job().expect("job");
     let report = run_design(&job).map_err(|e| e.message).expect("design");
     let rep = dir.join("report.json");
     std::fs::write(&rep, serde_json::to_string(&report).expect("json")).expect("write");
-    let out = waterbed(&[
-        "plot",
-        rep.to_str().expect("utf-8"),
-        "--out",
-        dir.join("d").to_str().expect("utf-8"),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    plot_ok(&rep, &dir.join("d"));
     svg_ok(&dir.join("d/convergence.svg"));
     svg_ok(&dir.join("d/convergence_time.svg"));
 }

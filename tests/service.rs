@@ -39,6 +39,12 @@ async fn channel(addr: SocketAddr) -> Channel {
         .unwrap()
 }
 
+/// The status has `code` and its message starts with the field path `field`.
+fn assert_status(e: &tonic::Status, code: Code, field: &str) {
+    assert_eq!(e.code(), code, "{e:?}");
+    assert!(e.message().starts_with(field), "{}", e.message());
+}
+
 fn demo_limits() -> AnalyzeLimits {
     AnalyzeLimits {
         actuator_bandwidth: Some(20.2),
@@ -220,12 +226,7 @@ async fn status_codes_name_the_field() {
         })
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
-    assert!(
-        e.message().starts_with("loop.blocks[2].tf.den"),
-        "{}",
-        e.message()
-    );
+    assert_status(&e, Code::InvalidArgument, "loop.blocks[2].tf.den");
 
     // A block with no kind, and a missing loop.
     lp.blocks[1].kind = None;
@@ -236,18 +237,12 @@ async fn status_codes_name_the_field() {
         })
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::InvalidArgument);
-    assert!(
-        e.message().starts_with("loop.blocks[1]:"),
-        "{}",
-        e.message()
-    );
+    assert_status(&e, Code::InvalidArgument, "loop.blocks[1]:");
     let e = client
         .analyze(pb::AnalyzeRequest::default())
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::InvalidArgument);
-    assert!(e.message().starts_with("loop: missing"), "{}", e.message());
+    assert_status(&e, Code::InvalidArgument, "loop: missing");
 
     // Stein with too few inputs names the proto field, not the CLI flag.
     let e = client
@@ -258,8 +253,7 @@ async fn status_codes_name_the_field() {
         })
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::InvalidArgument);
-    assert!(e.message().starts_with("omega_a"), "{}", e.message());
+    assert_status(&e, Code::InvalidArgument, "omega_a");
 
     // A grid over the limit: RESOURCE_EXHAUSTED.
     let e = client
@@ -275,8 +269,7 @@ async fn status_codes_name_the_field() {
         })
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::ResourceExhausted);
-    assert!(e.message().starts_with("grid.points"), "{}", e.message());
+    assert_status(&e, Code::ResourceExhausted, "grid.points");
 
     // Ω₁ beyond the bandwidth cap: no controller can meet it.
     let mut job = demo_design_job().unwrap();
@@ -285,8 +278,7 @@ async fn status_codes_name_the_field() {
         .design(convert::design_request(&job))
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::FailedPrecondition, "{e:?}");
-    assert!(e.message().starts_with("design.omega_1"), "{}", e.message());
+    assert_status(&e, Code::FailedPrecondition, "design.omega_1");
 
     // No structure chosen.
     let mut request = convert::design_request(&demo_design_job().unwrap());
@@ -299,12 +291,7 @@ async fn status_codes_name_the_field() {
         .unwrap()
         .structure = 0;
     let e = client.design(request).await.unwrap_err();
-    assert_eq!(e.code(), Code::InvalidArgument);
-    assert!(
-        e.message().starts_with("design.controller.structure"),
-        "{}",
-        e.message()
-    );
+    assert_status(&e, Code::InvalidArgument, "design.controller.structure");
 
     // A block over the order limit: RESOURCE_EXHAUSTED naming the block.
     let mut lp = convert::loop_message(&demo_loop_spec());
@@ -322,12 +309,7 @@ async fn status_codes_name_the_field() {
         })
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
-    assert!(
-        e.message().starts_with("loop.blocks[3].tf.den"),
-        "{}",
-        e.message()
-    );
+    assert_status(&e, Code::ResourceExhausted, "loop.blocks[3].tf.den");
 
     // An envelope over 10⁴ cases, a sweep over 1000 values.
     let e = client
@@ -337,8 +319,7 @@ async fn status_codes_name_the_field() {
         })
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
-    assert!(e.message().starts_with("cases: 10001"), "{}", e.message());
+    assert_status(&e, Code::ResourceExhausted, "cases: 10001");
     let e = client
         .sweep(pb::SweepRequest {
             base: Some(convert::design_request(&demo_design_job().unwrap())),
@@ -361,12 +342,7 @@ async fn status_codes_name_the_field() {
         })
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::InvalidArgument);
-    assert!(
-        e.message().starts_with("cases[0].plant: missing"),
-        "{}",
-        e.message()
-    );
+    assert_status(&e, Code::InvalidArgument, "cases[0].plant: missing");
     let e = client
         .sweep(pb::SweepRequest {
             base: Some(convert::design_request(&demo_design_job().unwrap())),
@@ -375,12 +351,7 @@ async fn status_codes_name_the_field() {
         })
         .await
         .unwrap_err();
-    assert_eq!(e.code(), Code::InvalidArgument);
-    assert!(
-        e.message().starts_with("sweep.values[1]"),
-        "{}",
-        e.message()
-    );
+    assert_status(&e, Code::InvalidArgument, "sweep.values[1]");
 
     // Specs no controller can meet: the reason and the plant's floors.
     let mut job = demo_design_job().unwrap();

@@ -133,10 +133,7 @@ pub fn demo_design_job() -> Result<DesignJob, CliError> {
             "omega_1": DEMO_OMEGA_1,
         },
     });
-    serde_json::from_value(job).map_err(|e| CliError {
-        code: 1,
-        message: format!("built-in design job: {e}"),
-    })
+    built_in("design job", job)
 }
 
 /// Conditions in the demo's envelope.
@@ -381,8 +378,16 @@ pub fn synthetic_envelope(
             "omega_1": ENVELOPE_OMEGA_1,
         },
     });
+    built_in("envelope job", job)
+}
+
+/// A built-in job from its JSON (an error here is ours, exit code 1).
+fn built_in<T: serde::de::DeserializeOwned>(
+    what: &str,
+    job: serde_json::Value,
+) -> Result<T, CliError> {
     serde_json::from_value(job).map_err(|e| CliError {
         code: 1,
-        message: format!("built-in envelope job: {e}"),
+        message: format!("built-in {what}: {e}"),
     })
 }
