@@ -600,3 +600,44 @@ fn serve_rejects_bad_flags_with_exit_code_2() {
     let out = waterbed(&["serve", "--drain-secs", "-1"], None);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn load_drives_an_in_process_server() {
+    let out = waterbed(
+        &[
+            "load",
+            "--seconds",
+            "0.3",
+            "--clients",
+            "1,2",
+            "--envelope",
+            "4",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    // One row per (method, clients) with requests served and none failed.
+    for method in ["Analyze", "Design"] {
+        for clients in ["1", "2"] {
+            let row = text
+                .lines()
+                .find(|l| {
+                    let f: Vec<&str> = l.split_whitespace().collect();
+                    f.len() == 7 && f[0] == method && f[1] == clients
+                })
+                .unwrap_or_else(|| panic!("no {method} × {clients} row:\n{text}"));
+            let f: Vec<&str> = row.split_whitespace().collect();
+            assert!(f[2].parse::<usize>().unwrap() > 0, "{row}");
+            assert_eq!(f[3], "0", "errors in {row}");
+        }
+    }
+    assert!(text.contains("Envelope of 4 synthetic"), "{text}");
+    assert!(text.contains("4 results"), "{text}");
+    let out = waterbed(&["load", "--clients", "0"], None);
+    assert_eq!(out.status.code(), Some(2));
+}
