@@ -15,7 +15,7 @@ use std::task::{Context, Poll};
 
 use tokio::net::TcpListener;
 use tokio::sync::mpsc;
-use tokio_stream::wrappers::{TcpListenerStream, UnboundedReceiverStream};
+use tokio_stream::wrappers::UnboundedReceiverStream;
 use tokio_stream::Stream;
 use tonic::{Code, Request, Response, Status};
 
@@ -509,11 +509,14 @@ where
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
     let (signalled_tx, signalled_rx) = tokio::sync::oneshot::channel::<()>();
+    let incoming = tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true));
     let server = tonic::transport::Server::builder()
         .add_service(health_service)
         .add_service(reflection)
         .add_service(waterbed)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+        // TCP_NODELAY: small replies must not wait for Nagle's algorithm and
+        // the peer's delayed ACK (~40 ms per call otherwise).
+        .serve_with_incoming_shutdown(incoming, async move {
             shutdown.await;
             let _ = signalled_tx.send(());
         });
