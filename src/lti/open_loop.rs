@@ -120,7 +120,7 @@ impl OpenLoop {
     pub fn response(&self, w: f64) -> Complex64 {
         let v = self.factored.at_jw(w);
         if self.delay > 0.0 {
-            let (sin, cos) = (w * self.delay).sin_cos();
+            let (sin, cos) = crate::numerics::trig::sin_cos(w * self.delay);
             v * Complex64::new(cos, -sin)
         } else {
             v
@@ -129,7 +129,24 @@ impl OpenLoop {
 
     /// L(jω) on every frequency of `w`.
     pub fn response_on(&self, w: &[f64]) -> Vec<Complex64> {
-        w.iter().map(|&wk| self.response(wk)).collect()
+        let mut out = vec![Complex64::new(0.0, 0.0); w.len()];
+        self.response_into(w, &mut out);
+        out
+    }
+
+    /// L(jω) on every frequency of `w`, written to `out` (same length; extra
+    /// entries of a longer `out` are left alone). Identical values to
+    /// [`OpenLoop::response`], computed several frequencies at a time.
+    pub fn response_into(&self, w: &[f64], out: &mut [Complex64]) {
+        let n = w.len().min(out.len());
+        let (w, out) = (&w[..n], &mut out[..n]);
+        self.factored.at_jw_into(w, out);
+        if self.delay > 0.0 {
+            for (v, &wk) in out.iter_mut().zip(w) {
+                let (sin, cos) = crate::numerics::trig::sin_cos(wk * self.delay);
+                *v *= Complex64::new(cos, -sin);
+            }
+        }
     }
 
     /// Combined numerator of the rational part (all block gains included).

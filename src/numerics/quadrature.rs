@@ -72,6 +72,37 @@ pub fn gauss_kronrod_adaptive<F: FnMut(f64) -> f64>(
     gauss_kronrod_bounded(&mut f, a, b, abs_tol, rel_tol, max_depth, usize::MAX)
 }
 
+/// G7–K15 on one panel [a, b] with the integrand evaluated at all 15 nodes
+/// in one call (`f(nodes, values)`, e.g. a vectorised frequency response):
+/// (K15 value, |K15 − G7|). The same rule as every panel of
+/// [`gauss_kronrod_bounded`].
+pub fn kronrod15_batch<F: FnMut(&[f64; 15], &mut [f64; 15])>(
+    f: &mut F,
+    a: f64,
+    b: f64,
+) -> (f64, f64) {
+    let c = 0.5 * (a + b);
+    let h = 0.5 * (b - a);
+    let mut x = [c; 15];
+    for j in 0..7 {
+        x[2 * j] = c - h * XGK[j];
+        x[2 * j + 1] = c + h * XGK[j];
+    }
+    let mut y = [0.0; 15];
+    f(&x, &mut y);
+    let fc = y[14];
+    let mut k = WGK[7] * fc;
+    let mut g = WG[3] * fc;
+    for j in 0..7 {
+        let s = y[2 * j] + y[2 * j + 1];
+        k += WGK[j] * s;
+        if j % 2 == 1 {
+            g += WG[j / 2] * s;
+        }
+    }
+    (k * h, (k - g) * h)
+}
+
 /// [`gauss_kronrod_adaptive`] with a cap on the number of evaluations.
 pub fn gauss_kronrod_bounded<F: FnMut(f64) -> f64>(
     mut f: F,
