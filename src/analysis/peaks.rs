@@ -32,25 +32,45 @@ pub struct Peaks {
 /// `resonances` (rad/s; e.g. closed-loop pole frequencies) that a grid could
 /// straddle, plus the limits ω → 0 and ω → ∞.
 pub fn peak_sensitivity(l: &OpenLoop, g: &GridResponse, resonances: &[f64]) -> Peaks {
-    // |1 + L|² and |L|² on the grid, computed once for both peaks.
-    let f2: Vec<f64> = g.l.iter().map(|v| (1.0 + v).norm_sqr()).collect();
-    let l2: Vec<f64> = g.l.iter().map(|v| v.norm_sqr()).collect();
     // |S| = 1/|1 + L| and |T| = 1/|1 + 1/L|: both peaks are the reciprocal
-    // distance of a curve 1 + v (v = L or 1/L) to the origin.
-    let inv: Vec<Complex64> = g.l.iter().map(|v| 1.0 / v).collect();
-    let s_vals: Vec<f64> = f2.iter().map(|f| 1.0 / f.sqrt()).collect();
-    let t_vals: Vec<f64> = f2.iter().zip(&l2).map(|(f, l)| (l / f).sqrt()).collect();
-    let s_top = s_vals.iter().cloned().fold(0.0f64, f64::max);
-    let t_top = t_vals.iter().cloned().fold(0.0f64, f64::max);
-    let s_bounds = interval_bounds(&g.l, s_top);
-    let t_bounds = interval_bounds(&inv, t_top);
+    // distance of a curve 1 + v (v = L or 1/L) to the origin. The squared
+    // distances |1 + L|² and |1 + 1/L|² = |1 + L|²/|L|², computed once:
+    // the grid search needs no square root per point.
+    let n = g.l.len();
+    let mut s_d2 = Vec::with_capacity(n);
+    let mut t_d2 = Vec::with_capacity(n);
+    let mut inv = Vec::with_capacity(n);
+    for v in &g.l {
+        let f2 = (1.0 + v).norm_sqr();
+        s_d2.push(f2);
+        t_d2.push(f2 / v.norm_sqr());
+        inv.push(1.0 / v);
+    }
+    let s_top = grid_top(&s_d2);
+    let t_top = grid_top(&t_d2);
+    let s_bounds = interval_bounds(&g.l, &s_d2, s_top.0);
+    let t_bounds = interval_bounds(&inv, &t_d2, t_top.0);
     let s_mag = |v: Complex64| 1.0 / modulus(1.0 + v);
     let t_mag = |v: Complex64| (v.norm_sqr() / (1.0 + v).norm_sqr()).sqrt();
     // With more integrators than differentiators |L(0)| = ∞: S(0) = 0, T(0) = 1.
     Peaks {
-        ms: peak_of(l, g, resonances, s_mag, &s_vals, &s_bounds, 0.0),
-        mt: peak_of(l, g, resonances, t_mag, &t_vals, &t_bounds, 1.0),
+        ms: peak_of(l, g, resonances, s_mag, s_top, &s_bounds, 0.0),
+        mt: peak_of(l, g, resonances, t_mag, t_top, &t_bounds, 1.0),
     }
+}
+
+/// (max over the grid of 1/√d2, its index): the first smallest squared
+/// distance (NaN and ∞ never win; (0, 0) when nothing is finite).
+fn grid_top(d2: &[f64]) -> (f64, usize) {
+    let mut best = f64::INFINITY;
+    let mut k_best = 0;
+    for (k, &d) in d2.iter().enumerate() {
+        if d < best {
+            best = d;
+            k_best = k;
+        }
+    }
+    (1.0 / best.sqrt(), k_best)
 }
 
 /// Most grid intervals refined per peak (a safeguard; a typical loop needs 1–4).
@@ -64,13 +84,16 @@ const MAX_REFINED_INTERVALS: usize = 256;
 /// stretches get tight bounds and stretches where a delay turns L by up to
 /// 45° per step (the auto grid's limit) get wide ones; then
 /// |1 + v| ≥ (distance of the chord to 0) − bulge on the interval.
-fn interval_bounds(v: &[Complex64], top: f64) -> Vec<f64> {
+///
+/// Intervals whose bound cannot exceed `top` (the best grid value) get 0
+/// instead: only bounds above `top` are ever used. `d2` holds |1 + v|².
+fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<f64> {
     let n = v.len();
-    let chords: Vec<Complex64> = (0..n.saturating_sub(1)).map(|k| v[k + 1] - v[k]).collect();
+    let chord = |k: usize| v[k + 1] - v[k];
     // tan(θ/4) of the turn θ between chords k and k + 1, from the product
     // p = b·ā (|p| cos θ = Re p, |p| sin θ = Im p) without trigonometry.
     let quarter_tan = |k: usize| -> f64 {
-        let p = chords[k + 1] * chords[k].conj();
+        let p = chord(k + 1) * chord(k).conj();
         let m = modulus(p);
         if !(m > 0.0 && m.is_finite()) {
             return 0.0;
@@ -82,19 +105,29 @@ fn interval_bounds(v: &[Complex64], top: f64) -> Vec<f64> {
         let half = p.im.abs() / denom; // tan(θ/2)
         half / (1.0 + (1.0 + half * half).sqrt())
     };
-    (0..chords.len())
+    let c = 1.0 / top;
+    let n_chords = n.saturating_sub(1);
+    (0..n_chords)
         .map(|k| {
-            let (fa, fb) = (1.0 + v[k], 1.0 + v[k + 1]);
-            let len = modulus(chords[k]);
+            let ch = chord(k);
+            let len2 = ch.norm_sqr();
+            let m2 = d2[k].min(d2[k + 1]);
             // Quick screen: an arc that turns less than 180° stays within
-            // 1.5 chord lengths of its ends, so most intervals are dismissed
-            // without the turning angles.
-            let quick = modulus(fa).min(modulus(fb)) - 1.5 * len;
-            if quick > 0.0 && 1.0 / quick <= top {
-                return 1.0 / quick;
+            // 1.5 chord lengths of its ends, so an interval with
+            // min|1 + v| − 1.5·len ≥ 1/top cannot beat the grid. Checked first
+            // without square roots, (a + b)² ≤ 2a² + 2b² making the squared
+            // test sufficient, then exactly.
+            if m2 >= 2.0 * (c * c + 2.25 * len2) {
+                return 0.0;
             }
+            let len = len2.sqrt();
+            let quick = m2.sqrt() - 1.5 * len;
+            if quick > 0.0 && 1.0 / quick <= top {
+                return 0.0;
+            }
+            let (fa, fb) = (1.0 + v[k], 1.0 + v[k + 1]);
             let before = if k > 0 { quarter_tan(k - 1) } else { 0.0 };
-            let after = if k + 1 < chords.len() {
+            let after = if k + 1 < n_chords {
                 quarter_tan(k)
             } else {
                 0.0
@@ -122,19 +155,19 @@ fn chord_distance_sqr(a: Complex64, b: Complex64) -> f64 {
     (a + d * t).norm_sqr()
 }
 
-/// Supremum of `mag(L(jω))` given its grid values `vals` and an upper bound
-/// of it on each grid interval.
+/// Supremum of `mag(L(jω))` given its largest grid value and index
+/// `grid_top` and an upper bound of it on each grid interval.
 #[allow(clippy::too_many_arguments)]
 fn peak_of<M: Fn(Complex64) -> f64>(
     l: &OpenLoop,
     g: &GridResponse,
     resonances: &[f64],
     mag: M,
-    vals: &[f64],
+    grid_top: (f64, usize),
     bounds: &[f64],
     at_infinite_gain: f64,
 ) -> Peak {
-    let n = vals.len();
+    let n = g.w.len();
     let f = |x: f64| mag(l.response(x.exp()));
     let mut best = Peak {
         value: 0.0,
@@ -154,10 +187,7 @@ fn peak_of<M: Fn(Complex64) -> f64>(
     }
     let l_inf = l.response(1e6 * g.w[n - 1]);
     consider(&mut best, mag(l_inf), None);
-    let (top, k_top) = vals.iter().enumerate().fold(
-        (0.0, 0),
-        |acc, (k, &v)| if v > acc.0 { (v, k) } else { acc },
-    );
+    let (top, k_top) = grid_top;
     consider(&mut best, top, Some(g.w[k_top]));
     // Branch and bound: the intervals whose bound exceeds the best grid
     // value are refined by Brent's maximiser, most promising first, until no
