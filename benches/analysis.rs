@@ -7,8 +7,8 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use waterbed::analysis::{
-    analyze, bode_integral, closed_loop_stability, crossovers, peak_sensitivity, AnalysisOptions,
-    GridResponse,
+    analyze, bode_integral, closed_loop_stability, closed_loop_stability_on, crossovers,
+    peak_sensitivity, AnalysisOptions, GridResponse,
 };
 use waterbed::lti::FrequencyGrid;
 
@@ -38,6 +38,9 @@ fn bench(c: &mut Criterion) {
     // The parts of the full analysis, on the automatic grid.
     let auto = FrequencyGrid::auto(&l, 60);
     let g = GridResponse::new(&l, &auto);
+    c.bench_function("part_nyquist_stability_on_grid", |b| {
+        b.iter(|| black_box(closed_loop_stability_on(&l, black_box(&g))))
+    });
     c.bench_function("part_crossovers", |b| {
         b.iter(|| black_box(crossovers(&l, black_box(&g))))
     });

@@ -155,3 +155,72 @@ fn biproper_loop_has_no_integral_but_a_warning() {
     assert!(r.bode_integral.is_none());
     assert!(r.warnings.iter().any(|w| w.contains("strictly proper")));
 }
+
+/// The numerical part's error estimate is honest: the distance to theory is
+/// within it (plus rounding), on loops that exercise the grid rule, its
+/// refinement and the Gauss–Kronrod fallback.
+#[test]
+fn error_estimate_bounds_the_actual_error() {
+    let loops = [
+        ("demo", waterbed::cli::demo_loop().unwrap()),
+        (
+            "unstable rd3 delay",
+            tf_loop(
+                &[
+                    (&[4.0, 8.0], &[1.0, -3.0]),
+                    (&[1.0], &[1.0 / 40.0, 1.0]),
+                    (&[1.0], &[1.0 / 80.0, 1.0]),
+                ],
+                0.01,
+            ),
+        ),
+        // Lightly damped modes (ζ down to 0.005): narrow features of ln|S|
+        // that the grid must refine.
+        ("ζ 0.02", tf_loop(&[(&[50.0], &[1.0, 0.4, 100.0])], 0.0)),
+        ("ζ 0.005", tf_loop(&[(&[50.0], &[1.0, 0.1, 100.0])], 0.0)),
+        (
+            "ζ 0.02, high gain",
+            tf_loop(&[(&[5000.0], &[1.0, 0.4, 100.0])], 0.0),
+        ),
+        (
+            "ζ 0.05 with delay",
+            tf_loop(&[(&[18.0], &[1.0, 0.3, 9.0])], 0.01),
+        ),
+    ];
+    for (name, l) in &loops {
+        let r = report(l);
+        assert!(r.closed_loop_stable, "{name}");
+        let b = r.bode_integral.as_ref().expect("strictly proper");
+        let err = (b.numeric - b.theory).abs();
+        assert!(
+            err <= b.error_estimate + 1e-12 * b.theory.abs().max(b.positive_area),
+            "{name}: error {err:e} above estimate {:e}",
+            b.error_estimate
+        );
+        assert!(b.relative_error <= 1e-6, "{name}: {:e}", b.relative_error);
+    }
+}
+
+/// A grid that is not log-uniform (user-given) takes the adaptive
+/// Gauss–Kronrod path for the whole range, to the same accuracy.
+#[test]
+fn non_uniform_grid_falls_back_to_gauss_kronrod() {
+    use waterbed::analysis::{analyze, AnalysisOptions};
+    use waterbed::lti::FrequencyGrid;
+    let l = waterbed::cli::demo_loop().unwrap();
+    let mut w: Vec<f64> = (0..400).map(|k| 0.01 * 1.03f64.powi(k)).collect();
+    // Break the uniformity near the start.
+    w[2] *= 1.01;
+    let opts = AnalysisOptions {
+        grid: Some(FrequencyGrid::custom(w).unwrap()),
+        points_per_decade: None,
+    };
+    let r = analyze(&l, &opts).unwrap();
+    let b = r.bode_integral.expect("strictly proper");
+    assert!(b.relative_error <= 1e-6, "{:e}", b.relative_error);
+    let pu = r.open_loop_unstable_poles[0][0];
+    assert!((b.theory - PI * pu).abs() <= 1e-12 * b.theory.abs());
+    assert!(
+        (b.positive_area + b.negative_area - b.numeric).abs() <= 1e-12 * b.positive_area.max(1.0)
+    );
+}

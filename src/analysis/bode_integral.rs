@@ -6,27 +6,47 @@
 //!   ∫₀^∞ ln|S(jω)| dω = π Σ Re p_u;
 //! - relative degree 1 without delay: π Σ Re p_u − (π/2)·lim_{s→∞} s·L(s).
 //!
-//! Numerics: adaptive Gauss–Kronrod on [0, Ω] split at the sign changes of
-//! ln|S| and at the grid's decades, and a closed-form tail on [Ω, ∞) from
-//! the expansion of L at infinity, L = e^{−sτ} Σ aₖ s^{−k}, and
-//! ln|S| = −Re ln(1 + L) = Σ_m (−1)^m Re(L^m)/m, integrated term by term with
-//! generalised exponential integrals (exact for the oscillating delay terms).
-//! Ω is at least 4× the largest pole modulus (where the expansion converges
-//! geometrically) and has |L(jΩ)| ≤ 0.1; up to ten powers of L (until the
-//! remainder is below 1e-16) and all expansion terms above 1e-22 of the
-//! largest are kept, so the tail is exact to rounding. Panels (a factor of
-//! two in ω, at most half a delay period) are integrated to 1e-10 absolute
-//! (relative to the larger of |theory| and the integrand's area) or 1e-9
-//! relative — in practice the total
-//! agrees with theory to ~1e-12; `error_estimate` reports the Gauss–Kronrod
-//! error bound.
+//! Numerics, in t = ln ω (ω dω = e^t dt makes the log grid uniform):
+//! - on the analysis grid's log-uniform part, panels of 8 grid intervals
+//!   integrated by Romberg's R(3,3) from the values of L the grid already
+//!   holds; a panel is accepted when |R(k,k) − R(k−1,k−1)| (the same rule on
+//!   the subgrid of every other node, a conservative estimate) is below
+//!   1e-9 × scale, scale being the larger of |theory| and the integrand's
+//!   area. Otherwise its spacing is halved (L at the midpoints, R(4,4), then
+//!   R(5,5)), and a panel still failing goes to adaptive Gauss–Kronrod.
+//!   Panels containing a given split frequency (the M_s peak, the gain
+//!   crossovers, lightly damped modes) are also checked there: the panel's
+//!   interpolant must match ln|S|, so a feature narrower than the grid
+//!   spacing forces refinement;
+//! - [0, ω_first] by Gauss–Kronrod in u = ln(ω_first/ω), and any part of
+//!   [ω_first, Ω] beyond the grid's uniform part (or a whole non-uniform
+//!   grid) by adaptive Gauss–Kronrod split at the sign changes of ln|S|, at
+//!   the split frequencies and every factor of two in ω (at most half a
+//!   delay period), each piece to 1e-11 × scale absolute or 1e-10 relative;
+//! - [Ω, ∞) in closed form from the expansion of L at infinity,
+//!   L = e^{−sτ} Σ aₖ s^{−k}, and ln|S| = −Re ln(1 + L) = Σ_m (−1)^m Re(L^m)/m,
+//!   integrated term by term with generalised exponential integrals (exact
+//!   for the oscillating delay terms). Ω is at least 4× the largest pole
+//!   modulus (where the expansion converges geometrically), has
+//!   |L(jΩ)| ≤ 0.1 and is a panel boundary of the grid when the grid reaches
+//!   that far; up to ten powers of L and all expansion terms above 1e-22 of
+//!   the largest are kept.
+//!
+//! `error_estimate` is the sum of the panels' estimates, the Gauss–Kronrod
+//! error bounds and the bound on the tail's truncated powers. The total is
+//! within it (tests/bode_integral.rs checks this on resonant, delayed and
+//! unstable loops); on the demo loop the estimate is ~6e-9 relative and the
+//! actual error ~4e-12, far inside the 1e-6 promised.
 
+use num_complex::Complex64;
 use serde::Serialize;
 
 use super::sensitivity::{ln_sensitivity, ln_sensitivity_of};
-use super::GridResponse;
+use super::{modulus, GridResponse};
 use crate::lti::OpenLoop;
-use crate::numerics::{brent_root, expint_imag, gauss_kronrod_bounded};
+use crate::numerics::{
+    brent_root, expint_imag, gauss_kronrod_bounded, kronrod15_batch, QuadratureResult,
+};
 use crate::{Error, Result};
 
 /// The integral, its theoretical value and how the "dirt" is distributed.
@@ -111,123 +131,224 @@ pub fn bode_integral(
         formula.push_str("; closed loop unstable: the identity does not apply");
     }
 
-    // Tail start Ω.
+    // Tail start Ω: at least 4× the largest pole modulus (where the
+    // expansion at infinity converges geometrically) with |L(jΩ)| ≤ 0.1.
+    // On the grid's log-uniform prefix Ω is the first panel boundary that
+    // qualifies (the tail is exact wherever it starts), so the whole finite
+    // part lies on the grid.
     let r_max = l.poles().iter().map(|p| p.norm()).fold(0.0f64, f64::max);
-    let mut omega = (4.0 * r_max).max(g.w[0] * 10.0).max(1e-9);
-    for _ in 0..200 {
-        if l.response(omega).norm() <= TAIL_LOOP_GAIN {
-            break;
-        }
-        omega *= 1.5;
-    }
-
-    let h = |w: f64| ln_sensitivity(l, w);
-
-    // Sign changes of ln|S| from the grid (and its extension up to Ω): the
-    // scan keeps 1 − |1 + L|², which has the sign of ln|S|, and needs no log.
-    let sign_of = |v: num_complex::Complex64| 1.0 - (1.0 + v).norm_sqr();
-    let mut w_scan: Vec<f64> = g.w.iter().copied().filter(|&w| w < omega).collect();
-    let mut h_scan: Vec<f64> =
-        g.w.iter()
-            .zip(&g.l)
-            .filter(|(w, _)| **w < omega)
-            .map(|(_, v)| sign_of(*v))
-            .collect();
-    let mut w_ext = w_scan.last().copied().unwrap_or(g.w[0]);
-    while w_ext < omega {
-        w_ext = (w_ext * 10f64.powf(0.05)).min(omega);
-        w_scan.push(w_ext);
-        h_scan.push(sign_of(l.response(w_ext)));
-    }
-    if w_scan.is_empty() {
-        w_scan.push(omega);
-        h_scan.push(sign_of(l.response(omega)));
-    }
-    // Panels: a factor of 2 in frequency (at most half a delay period wide),
-    // split at the sign changes of ln|S| and at the given frequencies.
-    let w_first = w_scan[0];
-    let mut breaks: Vec<f64> = Vec::new();
-    let max_width = if tau > 0.0 { pi / tau } else { f64::INFINITY };
-    let mut w = w_first;
-    while w < omega {
-        breaks.push(w);
-        w = (2.0 * w).min(w + max_width);
-    }
-    for k in 0..w_scan.len() - 1 {
-        let (a, b) = (h_scan[k], h_scan[k + 1]);
-        if a.is_finite() && b.is_finite() && a.signum() != b.signum() && a != 0.0 && b != 0.0 {
-            if let Some(x) = brent_root(|x| h(x.exp()), w_scan[k].ln(), w_scan[k + 1].ln(), 1e-13) {
-                breaks.push(x.exp());
+    let omega_min = (4.0 * r_max).max(g.w[0] * 10.0).max(1e-9);
+    let uniform = uniform_prefix(&g.w);
+    let on_grid = (PANEL..=uniform)
+        .step_by(PANEL)
+        .find(|&m| g.w[m] >= omega_min && modulus(g.l[m]) <= TAIL_LOOP_GAIN);
+    let (omega, grid_end) = match on_grid {
+        Some(m) => (g.w[m], m),
+        None => {
+            let mut omega = omega_min;
+            for _ in 0..200 {
+                if l.response(omega).norm() <= TAIL_LOOP_GAIN {
+                    break;
+                }
+                omega *= 1.5;
             }
-        }
-    }
-    breaks.extend(
-        split_at
-            .iter()
-            .copied()
-            .filter(|&w| w > w_first && w < omega),
-    );
-    breaks.push(omega);
-    breaks.sort_by(f64::total_cmp);
-    breaks.dedup_by(|a, b| (*a - *b).abs() <= 1e-14 * b.abs());
-
-    // Tolerances are relative to the size of the integrand: the larger of
-    // |theory| and a trapezoidal estimate of ∫|ln|S|| dω on the grid (so a
-    // loop with a tiny gain, whose areas are tiny, is integrated as
-    // accurately as any other).
-    let area_estimate: f64 =
-        g.w.windows(2)
-            .zip(g.l.windows(2))
-            .map(|(w, v)| {
-                let ha = ln_sensitivity_of(v[0]).abs();
-                let hb = ln_sensitivity_of(v[1]).abs();
-                0.5 * (ha + hb) * (w[1] - w[0])
-            })
-            .sum();
-    let scale = theory.abs().max(area_estimate).max(f64::MIN_POSITIVE);
-    let mut positive = 0.0;
-    let mut negative = 0.0;
-    let mut evaluations = 0;
-    let mut error_estimate = 0.0;
-    let mut add = |q: crate::numerics::QuadratureResult| {
-        evaluations += q.evaluations;
-        error_estimate += q.error;
-        if q.value >= 0.0 {
-            positive += q.value;
-        } else {
-            negative += q.value;
+            // Whole panels of the uniform prefix below Ω.
+            let end = (0..=uniform)
+                .step_by(PANEL)
+                .take_while(|&m| g.w[m] <= omega)
+                .last()
+                .unwrap_or(0);
+            (omega, end)
         }
     };
+
+    let h = |w: f64| ln_sensitivity(l, w);
+    // ln|S| on the grid up to Ω (each value once: the rule, the sign scan
+    // and the scale below all use it).
+    let n_scan = g.w.partition_point(|&w| w <= omega);
+    let h_grid: Vec<f64> = g.l[..n_scan]
+        .iter()
+        .map(|&v| ln_sensitivity_of(v))
+        .collect();
+
+    // Tolerances are relative to the size of the integrand: the larger of
+    // |theory| and a trapezoidal estimate of ∫|ln|S|| dω on the grid below Ω
+    // (so a loop with a tiny gain, whose areas are tiny, is integrated as
+    // accurately as any other).
+    let area_estimate: f64 = (1..n_scan)
+        .map(|k| 0.5 * (h_grid[k - 1].abs() + h_grid[k].abs()) * (g.w[k] - g.w[k - 1]))
+        .sum();
+    let scale = theory.abs().max(area_estimate).max(f64::MIN_POSITIVE);
+    let max_width = if tau > 0.0 { pi / tau } else { f64::INFINITY };
+
+    let mut acc = Areas::default();
     // [0, ω_first] with ω = ω_first·e^{−u}: the (integrable) logarithmic
     // singularity of an integrator loop becomes an exponentially small tail.
-    for pair in [0.0, 1.0, 3.0, 7.0, 15.0, 40.0].windows(2) {
-        let g = |u: f64| {
+    let w_first = g.w[0].min(omega);
+    // Each panel is first tried as one G7–K15 with its 15 frequencies
+    // evaluated together; a panel that fails the tolerance test (the same
+    // test as the adaptive routine's first step) goes to the adaptive routine.
+    let low = |u: &[f64; 15], out: &mut [f64; 15]| {
+        let mut w = [0.0; 15];
+        for (wi, &ui) in w.iter_mut().zip(u) {
+            *wi = w_first * (-ui).exp();
+        }
+        let mut v = [Complex64::new(0.0, 0.0); 15];
+        l.response_into(&w, &mut v);
+        for ((o, &wi), &vi) in out.iter_mut().zip(&w).zip(&v) {
+            *o = ln_sensitivity_of(vi) * wi;
+        }
+    };
+    let mut low = low;
+    for pair in [0.0, 3.0, 8.0, 14.0, 24.0, 40.0].windows(2) {
+        let (value, err) = kronrod15_batch(&mut low, pair[0], pair[1]);
+        let abs_tol = 1e-12 * scale;
+        if value.is_finite() && err.abs() <= abs_tol.max(1e-10 * value.abs()) {
+            acc.add(QuadratureResult {
+                value,
+                error: err.abs(),
+                evaluations: 15,
+            });
+            continue;
+        }
+        let f = |u: f64| {
             let w = w_first * (-u).exp();
             h(w) * w
         };
-        add(gauss_kronrod_bounded(
-            g,
-            pair[0],
-            pair[1],
-            1e-12 * scale,
-            1e-10,
-            30,
-            MAX_EVALS,
+        acc.evaluations += 15;
+        acc.add(gauss_kronrod_bounded(
+            f, pair[0], pair[1], abs_tol, 1e-10, 30, MAX_EVALS,
         ));
     }
-    for pair in breaks.windows(2) {
-        let (a, b) = (pair[0], pair[1]);
-        add(gauss_kronrod_bounded(
-            h,
-            a,
-            b,
-            1e-11 * scale,
-            1e-10,
-            50,
-            MAX_EVALS,
-        ));
+    // The grid part, panel by panel.
+    let mut splits: Vec<f64> = split_at
+        .iter()
+        .copied()
+        .filter(|&w| w.is_finite() && w > w_first && w < omega)
+        .collect();
+    splits.sort_by(f64::total_cmp);
+    if grid_end > 0 {
+        let step = (g.w[1] / g.w[0]).ln();
+        let f_grid: Vec<f64> = (0..=grid_end).map(|k| h_grid[k] * g.w[k]).collect();
+        // Buffers reused across panels (the loop is allocation-free once
+        // they have grown to the finest level used).
+        let mut inside: Vec<f64> = Vec::new();
+        let (mut w_nodes, mut l_nodes, mut f) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut w2, mut l2, mut f2) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut mids, mut l_mids) = (Vec::new(), Vec::new());
+        for p0 in (0..grid_end).step_by(PANEL) {
+            let (wa, wb) = (g.w[p0], g.w[p0 + PANEL]);
+            inside.clear();
+            inside.extend(splits.iter().copied().filter(|&w| w > wa && w < wb));
+            w_nodes.clear();
+            w_nodes.extend_from_slice(&g.w[p0..=p0 + PANEL]);
+            l_nodes.clear();
+            l_nodes.extend_from_slice(&g.l[p0..=p0 + PANEL]);
+            f.clear();
+            f.extend_from_slice(&f_grid[p0..=p0 + PANEL]);
+            let mut h_step = step;
+            let mut done = false;
+            for level in 0..=MAX_LEVEL {
+                let accepted = romberg(&f, h_step).filter(|q| {
+                    q.error <= PANEL_TOL * scale
+                        && inside.iter().all(|&ws| {
+                            // A feature the peak search found (e.g. a narrow
+                            // resonance) must be visible to the panel's
+                            // nodes: their interpolant must match the
+                            // integrand there.
+                            let x = (ws / wa).ln() / h_step;
+                            let block = ((x / PANEL as f64) as usize).min(f.len() / PANEL - 1);
+                            let fb = &f[block * PANEL..=(block + 1) * PANEL];
+                            let xb = x - (block * PANEL) as f64;
+                            let miss = (interpolate(fb, xb) - h(ws) * ws).abs()
+                                * (f.len() - 1) as f64
+                                * h_step;
+                            acc.evaluations += 1;
+                            miss <= PANEL_TOL * scale
+                        })
+                });
+                if let Some(q) = accepted {
+                    acc.add_panel(&f, h_step, q);
+                    done = true;
+                    break;
+                }
+                if level == MAX_LEVEL {
+                    break;
+                }
+                // Halve the spacing: L at the geometric midpoints (uniform
+                // in t), evaluated together.
+                mids.clear();
+                mids.extend(w_nodes.windows(2).map(|p| (p[0] * p[1]).sqrt()));
+                l_mids.clear();
+                l_mids.resize(mids.len(), Complex64::new(0.0, 0.0));
+                l.response_into(&mids, &mut l_mids);
+                acc.evaluations += mids.len();
+                let n = w_nodes.len();
+                w2.clear();
+                l2.clear();
+                f2.clear();
+                for k in 0..n {
+                    w2.push(w_nodes[k]);
+                    l2.push(l_nodes[k]);
+                    f2.push(f[k]);
+                    if k + 1 < n {
+                        w2.push(mids[k]);
+                        l2.push(l_mids[k]);
+                        f2.push(ln_sensitivity_of(l_mids[k]) * mids[k]);
+                    }
+                }
+                std::mem::swap(&mut w_nodes, &mut w2);
+                std::mem::swap(&mut l_nodes, &mut l2);
+                std::mem::swap(&mut f, &mut f2);
+                h_step *= 0.5;
+            }
+            if !done {
+                let h_nodes: Vec<f64> = l_nodes.iter().map(|&v| ln_sensitivity_of(v)).collect();
+                integrate_gk(&h, &w_nodes, &h_nodes, &inside, max_width, scale, &mut acc);
+            }
+        }
     }
-    let tail = tail_integral(l, omega, r, tau, scale);
+    // Above the grid's log-uniform part (or the whole range for a grid that
+    // has none): adaptive Gauss–Kronrod, the nodes of the scan being the grid
+    // points in range extended by 20 per decade up to Ω.
+    let w_rest = g.w[grid_end].min(omega);
+    if w_rest < omega {
+        let k0 = grid_end.min(n_scan);
+        let mut w_scan: Vec<f64> = g.w[k0..n_scan].to_vec();
+        let mut h_scan: Vec<f64> = h_grid[k0..n_scan].to_vec();
+        if w_scan.first() != Some(&w_rest) {
+            w_scan.insert(0, w_rest);
+            h_scan.insert(0, h(w_rest));
+        }
+        let mut w_ext = w_scan.last().copied().unwrap_or(w_rest);
+        while w_ext < omega {
+            w_ext = (w_ext * 10f64.powf(0.05)).min(omega);
+            w_scan.push(w_ext);
+            h_scan.push(h(w_ext));
+        }
+        let rest_splits: Vec<f64> = splits
+            .iter()
+            .copied()
+            .filter(|&w| w > w_rest && w < omega)
+            .collect();
+        integrate_gk(
+            &h,
+            &w_scan,
+            &h_scan,
+            &rest_splits,
+            max_width,
+            scale,
+            &mut acc,
+        );
+    }
+    let Areas {
+        mut positive,
+        mut negative,
+        evaluations,
+        error: error_estimate,
+    } = acc;
+    let (tail, tail_remainder) = tail_integral(l, omega, r, tau, scale);
+    let error_estimate = error_estimate + tail_remainder;
     if tail >= 0.0 {
         positive += tail;
     } else {
@@ -264,8 +385,299 @@ pub fn bode_integral(
     })
 }
 
+/// Intervals per grid panel: 8, for Romberg's table up to R(3,3).
+const PANEL: usize = 8;
+/// A grid panel is accepted when its error estimate is below this × scale.
+const PANEL_TOL: f64 = 1e-9;
+/// Halvings of a grid panel's spacing before it is handed to Gauss–Kronrod.
+const MAX_LEVEL: usize = 2;
+
+/// Running totals of the numerical part.
+#[derive(Default)]
+struct Areas {
+    positive: f64,
+    negative: f64,
+    error: f64,
+    evaluations: usize,
+}
+
+impl Areas {
+    fn add(&mut self, q: QuadratureResult) {
+        self.evaluations += q.evaluations;
+        self.error += q.error;
+        if q.value >= 0.0 {
+            self.positive += q.value;
+        } else {
+            self.negative += q.value;
+        }
+    }
+
+    /// An accepted grid panel (values `f` at nodes `step` apart in t = ln ω,
+    /// integral `q`): a panel of one sign goes to its area whole; across a
+    /// sign change the positive part is that of the interpolating
+    /// polynomials of its blocks of 9 nodes (whose error is of the order of
+    /// the rule's), the negative part the rest, so that the two areas still
+    /// add up to the value.
+    fn add_panel(&mut self, f: &[f64], step: f64, q: QuadratureResult) {
+        self.error += q.error;
+        if f.iter().all(|&v| v >= 0.0) {
+            self.positive += q.value;
+        } else if f.iter().all(|&v| v <= 0.0) {
+            self.negative += q.value;
+        } else {
+            let p: f64 = (0..f.len() / PANEL)
+                .map(|b| positive_part(&f[b * PANEL..=(b + 1) * PANEL]) * step)
+                .sum();
+            self.positive += p;
+            self.negative += q.value - p;
+        }
+    }
+}
+
+/// Number of intervals from the start of `w` over which the grid is
+/// uniform in ln ω (ratio constant to 1e-12: the rule's weights then hold
+/// to that accuracy); 0 if the first two intervals already differ.
+fn uniform_prefix(w: &[f64]) -> usize {
+    if w.len() < 3 {
+        return w.len().saturating_sub(1);
+    }
+    let ratio = w[1] / w[0];
+    let mut k = 1;
+    while k + 1 < w.len() && (w[k + 1] - w[k] * ratio).abs() <= 1e-12 * w[k + 1] {
+        k += 1;
+    }
+    k
+}
+
+/// Romberg's table on 2^k + 1 equispaced values (k ≥ 3, spacing `step`):
+/// R(k, k) (exact for polynomials of degree 2k + 1), with |R(k,k) − R(k−1,k−1)|
+/// as the error estimate: the difference from the same construction on the
+/// subgrid of every other node, i.e. the error of a rule one order lower on
+/// twice the spacing — conservative wherever the integrand is resolved, and
+/// not fooled by an accidental agreement of two rules on the same nodes
+/// (|R(k,k) − R(k,k−1)| is, on oscillating stretches). `None` for non-finite
+/// values.
+fn romberg(f: &[f64], step: f64) -> Option<QuadratureResult> {
+    let n = f.len() - 1;
+    debug_assert!(n.is_power_of_two() && n >= PANEL);
+    let k = n.trailing_zeros() as usize;
+    // Trapezoidal sums, coarsest first: spacing n·step, n·step/2, …, step.
+    let ends = 0.5 * (f[0] + f[n]);
+    let mut row = [0.0f64; 16];
+    let mut prev = [0.0f64; 16];
+    let mut interior = 0.0;
+    let mut value_lower = 0.0;
+    let mut value = 0.0;
+    for i in 0..=k {
+        let stride = n >> i;
+        // New nodes at this level: odd multiples of the stride.
+        if i > 0 {
+            let mut j = stride;
+            while j < n {
+                interior += f[j];
+                j += 2 * stride;
+            }
+        }
+        row[0] = (ends + interior) * (stride as f64 * step);
+        // R(i, m) = (4^m R(i, m−1) − R(i−1, m−1)) / (4^m − 1), written as
+        // R(i, m−1) + (R(i, m−1) − R(i−1, m−1))/(4^m − 1) with the reciprocals
+        // tabulated (a division per entry dominated the whole rule).
+        const INV_4M1: [f64; 16] = {
+            let mut t = [0.0; 16];
+            let mut m = 1;
+            let mut p = 4.0;
+            while m < 16 {
+                t[m] = 1.0 / (p - 1.0);
+                p *= 4.0;
+                m += 1;
+            }
+            t
+        };
+        for m in 1..=i {
+            row[m] = row[m - 1] + (row[m - 1] - prev[m - 1]) * INV_4M1[m];
+        }
+        value_lower = value;
+        value = row[i];
+        prev[..=i].copy_from_slice(&row[..=i]);
+    }
+    let error = (value - value_lower).abs();
+    (value.is_finite() && error.is_finite()).then_some(QuadratureResult {
+        value,
+        error,
+        evaluations: 0,
+    })
+}
+
+/// The interpolating polynomial of 9 values at nodes 0, 1, …, 8 in Newton
+/// form (forward differences Δᵏf₀): p(x) = f₀ + x(Δf₀ + (x−1)/2·(Δ²f₀ + …)).
+struct Newton9([f64; PANEL + 1]);
+
+impl Newton9 {
+    fn new(f: &[f64]) -> Self {
+        let mut d = [0.0; PANEL + 1];
+        d.copy_from_slice(&f[..=PANEL]);
+        for k in 1..=PANEL {
+            for j in (k..=PANEL).rev() {
+                d[j] -= d[j - 1];
+            }
+        }
+        Newton9(d)
+    }
+
+    #[inline]
+    fn at(&self, x: f64) -> f64 {
+        const INV: [f64; PANEL + 1] = [
+            0.0,
+            1.0,
+            1.0 / 2.0,
+            1.0 / 3.0,
+            1.0 / 4.0,
+            1.0 / 5.0,
+            1.0 / 6.0,
+            1.0 / 7.0,
+            1.0 / 8.0,
+        ];
+        let mut p = self.0[PANEL];
+        for k in (1..=PANEL).rev() {
+            p = self.0[k - 1] + (x - (k - 1) as f64) * INV[k] * p;
+        }
+        p
+    }
+}
+
+/// The polynomial through the 9 values `f` at nodes 0..8, at x ∈ [0, 8].
+fn interpolate(f: &[f64], x: f64) -> f64 {
+    Newton9::new(f).at(x)
+}
+
+/// ∫₀⁸ max(p, 0) dx for the interpolating polynomial p of 9 values: p's
+/// roots are located between nodes of opposite sign (regula falsi with the
+/// Illinois modification, to 1e-13 of a node spacing), and p is integrated
+/// exactly (5-point Gauss–Legendre, degree 9) between them.
+fn positive_part(f: &[f64]) -> f64 {
+    const X: [f64; 5] = [
+        -0.906_179_845_938_664,
+        -0.538_469_310_105_683,
+        0.0,
+        0.538_469_310_105_683,
+        0.906_179_845_938_664,
+    ];
+    const W: [f64; 5] = [
+        0.236_926_885_056_189,
+        0.478_628_670_499_366,
+        0.568_888_888_888_889,
+        0.478_628_670_499_366,
+        0.236_926_885_056_189,
+    ];
+    let poly = Newton9::new(f);
+    let p = |x: f64| poly.at(x);
+    let gauss = |a: f64, b: f64| {
+        let (c, r) = (0.5 * (a + b), 0.5 * (b - a));
+        r * X
+            .iter()
+            .zip(&W)
+            .map(|(&x, &w)| w * p(c + r * x))
+            .sum::<f64>()
+    };
+    let mut total = 0.0;
+    let mut start = 0.0;
+    for j in 0..PANEL {
+        if (f[j] > 0.0 && f[j + 1] < 0.0) || (f[j] < 0.0 && f[j + 1] > 0.0) {
+            let (mut a, mut b) = (j as f64, j as f64 + 1.0);
+            let (mut fa, mut fb) = (f[j], f[j + 1]);
+            let mut side = 0;
+            let mut x = a;
+            for _ in 0..60 {
+                x = (a * fb - b * fa) / (fb - fa);
+                let fx = p(x);
+                if (fx > 0.0) == (fa > 0.0) {
+                    a = x;
+                    fa = fx;
+                    if side == -1 {
+                        fb *= 0.5;
+                    }
+                    side = -1;
+                } else {
+                    b = x;
+                    fb = fx;
+                    if side == 1 {
+                        fa *= 0.5;
+                    }
+                    side = 1;
+                }
+                if b - a <= 1e-13 || fx == 0.0 {
+                    break;
+                }
+            }
+            total += gauss(start, x).max(0.0);
+            start = x;
+        }
+    }
+    total + gauss(start, PANEL as f64).max(0.0)
+}
+
+/// ∫ ln|S| over [scan_w[0], scan_w[last]] by adaptive Gauss–Kronrod on
+/// pieces of at most a factor of 2 in ω (and half a delay period), split at
+/// the sign changes of ln|S| between the scan nodes (`scan_h` = ln|S| there;
+/// polished by Brent's method in ln ω) and at `splits`. Each piece to
+/// 1e-11·scale absolute or 1e-10 relative.
+fn integrate_gk<H: Fn(f64) -> f64>(
+    h: &H,
+    scan_w: &[f64],
+    scan_h: &[f64],
+    splits: &[f64],
+    max_width: f64,
+    scale: f64,
+    acc: &mut Areas,
+) {
+    let (a, b) = (scan_w[0], scan_w[scan_w.len() - 1]);
+    let mut breaks: Vec<f64> = Vec::new();
+    let mut w = a;
+    while w < b {
+        breaks.push(w);
+        w = (2.0 * w).min(w + max_width);
+    }
+    for k in 0..scan_w.len() - 1 {
+        let (ha, hb) = (scan_h[k], scan_h[k + 1]);
+        if ha.is_finite() && hb.is_finite() && ha.signum() != hb.signum() && ha != 0.0 && hb != 0.0
+        {
+            let mut evals = 0;
+            let root = brent_root(
+                |x| {
+                    evals += 1;
+                    h(x.exp())
+                },
+                scan_w[k].ln(),
+                scan_w[k + 1].ln(),
+                1e-13,
+            );
+            acc.evaluations += evals;
+            if let Some(x) = root {
+                breaks.push(x.exp());
+            }
+        }
+    }
+    breaks.extend(splits.iter().copied().filter(|&w| w > a && w < b));
+    breaks.push(b);
+    breaks.sort_by(f64::total_cmp);
+    breaks.dedup_by(|x, y| (*x - *y).abs() <= 1e-14 * y.abs());
+    for pair in breaks.windows(2) {
+        acc.add(gauss_kronrod_bounded(
+            h,
+            pair[0],
+            pair[1],
+            1e-11 * scale,
+            1e-10,
+            50,
+            MAX_EVALS,
+        ));
+    }
+}
+
 /// ∫_Ω^∞ ln|S(jω)| dω from the expansion of L at infinity (see module docs).
-fn tail_integral(l: &OpenLoop, omega: f64, r: usize, tau: f64, scale: f64) -> f64 {
+/// Returns the value and a bound on the truncation of the series in powers
+/// of L (|L(jΩ)|^{m+1}·Ω/(m + 1) after m powers).
+fn tail_integral(l: &OpenLoop, omega: f64, r: usize, tau: f64, scale: f64) -> (f64, f64) {
     // Powers of L needed: the remainder after m terms is below
     // |L(jΩ)|^{m+1}·Ω/(m + 1), so stop once that is negligible.
     let l_omega = l.response(omega).norm();
@@ -312,7 +724,8 @@ fn tail_integral(l: &OpenLoop, omega: f64, r: usize, tau: f64, scale: f64) -> f6
             total += sign * (b * jpow(k) * ek).re;
         }
     }
-    total * omega
+    let remainder = l_omega.powi(powers as i32 + 1) * omega / (powers + 1) as f64;
+    (total * omega, remainder)
 }
 
 /// Coefficients âₖ with L_rational(jω) = Σ âₖ (j u)^{−k}, u = ω/Ω, computed by

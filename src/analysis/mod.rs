@@ -19,7 +19,9 @@ pub use margins::{crossovers, GainMargin, MarginSide, Margins, PhaseMargin};
 pub use peaks::{guaranteed_margins, peak_sensitivity, GuaranteedMargins, Peak, Peaks};
 pub use report::{analyze, AnalysisOptions, AnalysisReport, GridInfo};
 pub use sensitivity::{complementary_sensitivity, ln_sensitivity, ln_sensitivity_of, sensitivity};
-pub use stability::{closed_loop_stability, unstable_poles, Stability, StabilityMethod};
+pub use stability::{
+    closed_loop_stability, closed_loop_stability_on, unstable_poles, Stability, StabilityMethod,
+};
 
 use num_complex::Complex64;
 

@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 use super::{
-    bode_integral, closed_loop_stability, crossovers, guaranteed_margins, peak_sensitivity,
+    bode_integral, closed_loop_stability_on, crossovers, guaranteed_margins, peak_sensitivity,
     unstable_poles, BodeIntegral, GainMargin, GridResponse, GuaranteedMargins, PhaseMargin,
     StabilityMethod,
 };
@@ -108,7 +108,7 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
 
     let pu = unstable_poles(l);
     let sum_re: f64 = pu.iter().map(|p| p.re).sum::<f64>() + 0.0;
-    let stability = closed_loop_stability(l)?;
+    let stability = closed_loop_stability_on(l, &g)?;
     warnings.extend(stability.warnings.iter().cloned());
     if !stability.stable {
         warnings.push(
@@ -131,8 +131,12 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
     if peaks.ms.freq.is_none() {
         warnings.push("M_s is approached only as ω → ∞".into());
     }
+    // Split (and check the grid's resolution) at the peak, the gain
+    // crossovers and the lightly damped modes, where ln|S| can have features
+    // narrower than the grid spacing.
     let mut split: Vec<f64> = peaks.ms.freq.into_iter().collect();
     split.extend(margins.phase_margins.iter().map(|m| m.freq));
+    split.extend(resonances.iter().copied());
     let bode = match bode_integral(l, &g, sum_re, stability.stable, &split) {
         Ok(b) => Some(b),
         Err(e) => {

@@ -10,6 +10,7 @@
 use num_complex::Complex64;
 use serde::Serialize;
 
+use super::GridResponse;
 use crate::lti::OpenLoop;
 use crate::Result;
 
@@ -52,10 +53,23 @@ pub struct Stability {
 /// zero in the right half plane (or on the axis) stays in the closed loop:
 /// such a loop is never reported stable.
 pub fn closed_loop_stability(l: &OpenLoop) -> Result<Stability> {
+    stability(l, None)
+}
+
+/// [`closed_loop_stability`] reusing the samples of L on a grid `g` for the
+/// Nyquist sweep of a loop with a delay (the same verdict, fewer evaluations):
+/// the grid's points replace the sweep's initial samples where the grid is
+/// at least as dense (steps ≤ a tenth of a decade), and the sweep refines
+/// between them exactly as it does between its own samples.
+pub fn closed_loop_stability_on(l: &OpenLoop, g: &GridResponse) -> Result<Stability> {
+    stability(l, Some(g))
+}
+
+fn stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability> {
     let mut st = if l.delay() == 0.0 {
         rational_stability(l)?
     } else {
-        nyquist_stability(l)
+        nyquist_stability(l, g)
     };
     if l.delay() > 0.0 && l.cancellations().iter().any(|c| c.unstable) {
         st.stable = false;
@@ -89,14 +103,29 @@ fn rational_stability(l: &OpenLoop) -> Result<Stability> {
     })
 }
 
+/// Ratio of consecutive initial samples of the sweep on the axis: ten per decade.
+const SWEEP_RATIO: f64 = 1.258_925_411_794_167_3 * (1.0 + 1e-9);
+
 /// Maximum number of evaluations of L in the Nyquist sweep before giving up
 /// (a closed-loop pole on the axis makes 1 + L vanish on the contour).
 const NYQUIST_MAX_EVALS: usize = 400_000;
 
-fn nyquist_stability(l: &OpenLoop) -> Stability {
+fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Stability {
     let mut warnings = Vec::new();
     let p_rhp = unstable_poles(l).len();
-    let f = |s: Complex64| 1.0 + l.eval(s);
+    // On the axis L(jω) by the fast path (`response`); on the indentations
+    // the general complex evaluation.
+    let f = |seg: &Segment, t: f64| match seg {
+        Segment::Axis { .. } => 1.0 + l.response(t),
+        Segment::Arc { .. } => 1.0 + l.eval(seg.point(t)),
+    };
+    // Grid samples usable as initial samples: only where the grid is at
+    // least as dense as the sweep's own ten points per decade.
+    let grid = g.filter(|g| {
+        g.w.len() >= 2
+            && g.w.len() == g.l.len()
+            && g.w.windows(2).all(|p| p[1] <= p[0] * SWEEP_RATIO)
+    });
     // Open-loop poles on the axis at ω ≥ 0 (conjugates are covered by symmetry).
     let mut axis: Vec<f64> = l
         .poles()
@@ -110,7 +139,7 @@ fn nyquist_stability(l: &OpenLoop) -> Stability {
     // Indentation radius: well inside every pole/zero spacing near the axis.
     let eps = |w0: f64| 1e-6 * corner_lo.min(if w0 > 0.0 { w0 } else { f64::INFINITY });
 
-    let mut tracker = WindingTracker::new(NYQUIST_MAX_EVALS, resonance_samples(l));
+    let mut tracker = WindingTracker::new(l, NYQUIST_MAX_EVALS, resonance_samples(l));
     // Start point.
     let has_origin_pole = axis.first().is_some_and(|&w| w == 0.0);
     let mut path: Vec<Segment> = Vec::new();
@@ -154,7 +183,7 @@ fn nyquist_stability(l: &OpenLoop) -> Stability {
 
     let mut first: Option<Complex64> = None;
     for seg in &path {
-        tracker.segment(&f, seg);
+        tracker.segment(&f, seg, grid);
         first = first.or(tracker.first);
     }
     // Unwrapped change of arg(1 + L) along the half contour: from the first
@@ -210,6 +239,7 @@ fn sweep_end(l: &OpenLoop, from: f64) -> f64 {
     w
 }
 
+#[derive(Clone, Copy)]
 enum Segment {
     /// s = jω for ω in [from, to].
     Axis { from: f64, to: f64 },
@@ -248,9 +278,18 @@ impl Segment {
             Segment::Axis { from, to } => {
                 if from > 0.0 {
                     let n = (((to / from).log10() * 10.0).ceil() as usize).clamp(4, 4000);
-                    (0..=n)
-                        .map(|k| from * (to / from).powf(k as f64 / n as f64))
-                        .collect()
+                    // Successive products instead of a power per sample: the
+                    // positions only need to be increasing and end exactly on
+                    // `to` (the drift over ≤ 4000 products is ~1e-13 relative).
+                    let q = (to / from).powf(1.0 / n as f64);
+                    let mut out = Vec::with_capacity(n + 1);
+                    let mut w = from;
+                    for _ in 0..n {
+                        out.push(w);
+                        w *= q;
+                    }
+                    out.push(to);
+                    out
                 } else {
                     (0..=16).map(|k| to * k as f64 / 16.0).collect()
                 }
@@ -265,7 +304,8 @@ impl Segment {
 /// Follows 1 + L along the contour and counts its signed crossings of the
 /// negative real axis (counter-clockwise +1): the winding number without a
 /// single arctangent.
-struct WindingTracker {
+struct WindingTracker<'a> {
+    l: &'a OpenLoop,
     evals: usize,
     max_evals: usize,
     exhausted: bool,
@@ -303,9 +343,10 @@ fn resonance_samples(l: &OpenLoop) -> Vec<f64> {
     out
 }
 
-impl WindingTracker {
-    fn new(max_evals: usize, extra: Vec<f64>) -> Self {
+impl<'a> WindingTracker<'a> {
+    fn new(l: &'a OpenLoop, max_evals: usize, extra: Vec<f64>) -> Self {
         WindingTracker {
+            l,
             evals: 0,
             max_evals,
             exhausted: false,
@@ -332,23 +373,98 @@ impl WindingTracker {
 
     /// Follows f along the segment, starting from the previous segment's last
     /// sample (the segments join at the same point up to the indentation).
-    fn segment<F: Fn(Complex64) -> Complex64>(&mut self, f: &F, seg: &Segment) {
-        let mut samples = seg.initial_samples();
-        if let Segment::Axis { from, to } = *seg {
-            samples.extend(self.extra.iter().copied().filter(|&w| w > from && w < to));
-            samples.sort_by(f64::total_cmp);
+    /// On the axis, `grid` (frequencies, L there) supplies the initial
+    /// samples inside its range in place of the segment's own.
+    fn segment<F: Fn(&Segment, f64) -> Complex64>(
+        &mut self,
+        f: &F,
+        seg: &Segment,
+        grid: Option<&GridResponse>,
+    ) {
+        // (parameter, 1 + L if already known), in increasing order: the
+        // segment's own samples below the grid, the grid's inside the
+        // segment, its own above the grid; merged with the resonance samples.
+        let own = seg.initial_samples();
+        let mut base: Vec<(f64, Option<Complex64>)> = Vec::with_capacity(own.len());
+        match (*seg, grid) {
+            (Segment::Axis { from, to }, Some(g)) => {
+                let (g_lo, g_hi) = (g.w[0], g.w[g.w.len() - 1]);
+                let k0 = g.w.partition_point(|&w| w <= from);
+                let k1 = g.w.partition_point(|&w| w < to);
+                base.extend(
+                    own.iter()
+                        .filter(|&&t| t < g_lo || t == from)
+                        .map(|&t| (t, None)),
+                );
+                base.extend((k0..k1).map(|k| (g.w[k], Some(1.0 + g.l[k]))));
+                base.extend(
+                    own.iter()
+                        .filter(|&&t| !(t < g_lo || t == from) && (t > g_hi || t == to))
+                        .map(|&t| (t, None)),
+                );
+            }
+            _ => base.extend(own.iter().map(|&t| (t, None))),
         }
-        let f0 = f(seg.point(samples[0]));
-        self.evals += 1;
+        let extra: &[f64] = match *seg {
+            Segment::Axis { from, to } => {
+                let i0 = self.extra.partition_point(|&w| w <= from);
+                let i1 = self.extra.partition_point(|&w| w < to);
+                &self.extra[i0..i1]
+            }
+            Segment::Arc { .. } => &[],
+        };
+        let mut samples: Vec<(f64, Option<Complex64>)> =
+            Vec::with_capacity(base.len() + extra.len());
+        let mut i = 0;
+        for &b in &base {
+            while i < extra.len() && extra[i] < b.0 {
+                samples.push((extra[i], None));
+                i += 1;
+            }
+            samples.push(b);
+        }
+        samples.extend(extra[i..].iter().map(|&w| (w, None)));
+        // The missing values: on the axis all at once (the vectorised
+        // response), on an arc one by one.
+        let missing: Vec<f64> = samples
+            .iter()
+            .filter(|s| s.1.is_none())
+            .map(|s| s.0)
+            .collect();
+        let mut fresh = vec![Complex64::new(0.0, 0.0); missing.len()];
+        match *seg {
+            Segment::Axis { .. } => {
+                self.l.response_into(&missing, &mut fresh);
+                for v in fresh.iter_mut() {
+                    *v += 1.0;
+                }
+            }
+            Segment::Arc { .. } => {
+                for (v, &t) in fresh.iter_mut().zip(&missing) {
+                    *v = f(seg, t);
+                }
+            }
+        }
+        self.evals += missing.len();
+        let mut next = fresh.into_iter();
+        let mut value = |v: Option<Complex64>| {
+            v.or_else(|| next.next())
+                .unwrap_or(Complex64::new(f64::NAN, 0.0))
+        };
+        let f0 = value(samples[0].1);
         match self.last {
             Some(p) => self.step(p, f0),
             None => self.first = Some(f0),
         }
-        let (mut ta, mut fa) = (samples[0], f0);
-        for &tb in &samples[1..] {
-            let fb = f(seg.point(tb));
-            self.evals += 1;
-            self.refine(f, seg, ta, tb, fa, fb, 0);
+        let (mut ta, mut fa) = (samples[0].0, f0);
+        for &(tb, known) in &samples[1..] {
+            let fb = value(known);
+            // Most steps are short: test here, recurse only when not.
+            if (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr()) {
+                self.step(fa, fb);
+            } else {
+                self.refine(f, seg, ta, tb, fa, fb, 0);
+            }
             ta = tb;
             fa = fb;
         }
@@ -356,7 +472,7 @@ impl WindingTracker {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn refine<F: Fn(Complex64) -> Complex64>(
+    fn refine<F: Fn(&Segment, f64) -> Complex64>(
         &mut self,
         f: &F,
         seg: &Segment,
@@ -376,7 +492,7 @@ impl WindingTracker {
             return;
         }
         let tm = seg.midpoint(ta, tb);
-        let fm = f(seg.point(tm));
+        let fm = f(seg, tm);
         self.evals += 1;
         self.refine(f, seg, ta, tm, fa, fm, depth + 1);
         self.refine(f, seg, tm, tb, fm, fb, depth + 1);
