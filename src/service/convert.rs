@@ -31,6 +31,11 @@ fn missing(field: &str) -> Error {
     Error::invalid(field, "missing")
 }
 
+/// An enum field holding a number the proto does not define.
+fn unknown_value(field: &str, v: i32) -> Error {
+    Error::invalid(field, format!("unknown value {v}"))
+}
+
 /// The JSON name of a serde unit enum (`"nyquist"`, `"hardware"`, ...).
 fn json_name<T: Serialize>(v: &T) -> String {
     serde_json::to_value(v)
@@ -201,23 +206,13 @@ pub fn design_sections(
     let objective = match pb::Objective::try_from(d.objective) {
         Ok(pb::Objective::Unspecified | pb::Objective::MinMs) => Objective::MinMs,
         Ok(pb::Objective::MaxKi) => Objective::MaxKi,
-        Err(_) => {
-            return Err(Error::invalid(
-                "design.objective",
-                format!("unknown value {}", d.objective),
-            ))
-        }
+        Err(_) => return Err(unknown_value("design.objective", d.objective)),
     };
     let opt = d.optimizer.unwrap_or_default();
     let outer = match pb::OuterMethod::try_from(opt.outer) {
         Ok(pb::OuterMethod::Unspecified | pb::OuterMethod::NelderMead) => OuterMethod::NelderMead,
         Ok(pb::OuterMethod::ParticleSwarm) => OuterMethod::ParticleSwarm,
-        Err(_) => {
-            return Err(Error::invalid(
-                "design.optimizer.outer",
-                format!("unknown value {}", opt.outer),
-            ))
-        }
+        Err(_) => return Err(unknown_value("design.optimizer.outer", opt.outer)),
     };
     Ok((
         DesignLimitsSpec {
@@ -303,12 +298,7 @@ pub fn sweep_job(r: &pb::SweepRequest) -> Result<SweepJob> {
     let variable = match pb::SweepVariable::try_from(r.variable) {
         Ok(pb::SweepVariable::Unspecified | pb::SweepVariable::Omega1) => SweepVariableSpec::Omega1,
         Ok(pb::SweepVariable::BandwidthCap) => SweepVariableSpec::BandwidthCap,
-        Err(_) => {
-            return Err(Error::invalid(
-                "variable",
-                format!("unknown value {}", r.variable),
-            ))
-        }
+        Err(_) => return Err(unknown_value("variable", r.variable)),
     };
     Ok(SweepJob {
         plant: job.plant,
