@@ -457,14 +457,21 @@ impl Waterbed for WaterbedService {
         }
         let workers = self.shared.config.workers.max(1);
         let plots = r.plots;
-        let job = match convert::envelope_job(r, workers).and_then(|j| j.to_domain().map(|_| j)) {
+        let job = match convert::envelope_job(r, workers) {
             Ok(j) => j,
             Err(e) => return reject(&call, status(e)),
+        };
+        // Building up to 10⁴ models (their poles) is CPU work: off the
+        // executor, once, before the stream starts (field errors fail the
+        // call itself).
+        let (cases, template) = match tokio::task::spawn_blocking(move || job.to_domain()).await {
+            Ok(Ok(d)) => d,
+            Ok(Err(e)) => return reject(&call, status(e)),
+            Err(e) => return reject(&call, Status::internal(format!("worker failed: {e}"))),
         };
         Ok(stream_of(call, move |call, tx| async move {
             let outcome = call
                 .run(move |control| {
-                    let (cases, template) = job.to_domain()?;
                     crate::design::run_envelope(&cases, template.as_ref(), workers, &control, |c| {
                         let e = Event::Case(convert::case_result(c));
                         let _ = tx.send(Ok(pb::EnvelopeEvent { event: Some(e) }));
