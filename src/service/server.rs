@@ -241,29 +241,31 @@ impl Waterbed for WaterbedService {
         let out = async {
             let r = request.into_inner();
             check_order(r.plant.as_ref(), "plant")?;
-            let plant = match &r.plant {
-                Some(p) => Some(
-                    convert::loop_spec(Some(p), "plant")
-                        .and_then(|s| s.to_open_loop("plant"))
-                        .map_err(status)?,
-                ),
+            let spec = match &r.plant {
+                Some(p) => Some(convert::loop_spec(Some(p), "plant").map_err(status)?),
                 None => None,
             };
+            // The plant's poles and floors: CPU work, on a worker.
+            let plant = call
+                .run(move |_| match spec {
+                    Some(s) => {
+                        let p = s.to_open_loop("plant")?;
+                        let p_u: f64 = crate::analysis::unstable_poles(&p)
+                            .iter()
+                            .map(|z| z.re)
+                            .sum();
+                        Ok(Some((p_u, plant_floor(&p)?)))
+                    }
+                    None => Ok(None),
+                })
+                .await?;
             let mut job = convert::stein_job(&r);
-            if let (None, Some(p)) = (job.p_u, &plant) {
-                job.p_u = Some(
-                    crate::analysis::unstable_poles(p)
-                        .iter()
-                        .map(|z| z.re)
-                        .sum(),
-                );
+            if let (None, Some((p_u, _))) = (job.p_u, &plant) {
+                job.p_u = Some(*p_u);
             }
             let out = run_stein(&job).map_err(cli_status)?;
             let mut report = convert::stein_report(&out);
-            if let Some(p) = plant {
-                let f = call.run(move |_| plant_floor(&p)).await?;
-                report.floor = Some(convert::floor(&f));
-            }
+            report.floor = plant.map(|(_, f)| convert::floor(&f));
             Ok(report)
         }
         .await;
