@@ -189,6 +189,19 @@ fn design_reply(
     reply
 }
 
+/// Validation that builds models (pole finding: CPU work) off the async
+/// executor, before a stream starts; no worker permit is taken.
+async fn off_executor<T, F>(f: F) -> Result<T, Status>
+where
+    T: Send + 'static,
+    F: FnOnce() -> crate::Result<T> + Send + 'static,
+{
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| Status::internal(format!("worker failed: {e}")))?
+        .map_err(status)
+}
+
 /// Validation failures of a stream request, before any work: logged and
 /// returned as the call's status.
 fn reject<T>(call: &Call, s: Status) -> Result<T, Status> {
@@ -312,10 +325,13 @@ impl Waterbed for WaterbedService {
             }
             check_order(r.r#loop.as_ref(), "loop")?;
             let job = convert::fit_prototype_job(&r).map_err(status)?;
-            // Typed validation of the loop first, so its errors keep their kind.
-            job.loop_spec.to_open_loop("loop").map_err(status)?;
             let out = call
-                .run(move |_| Ok(run_fit_prototype(&job)))
+                .run(move |_| {
+                    // Typed validation of the loop first, so its errors keep
+                    // their kind.
+                    job.loop_spec.to_open_loop("loop")?;
+                    Ok(run_fit_prototype(&job))
+                })
                 .await?
                 .map_err(cli_status)?;
             Ok(convert::prototype_fit(&out))
@@ -333,10 +349,10 @@ impl Waterbed for WaterbedService {
         let out = async {
             check_order(request.get_ref().plant.as_ref(), "plant")?;
             let job = convert::design_job(request.get_ref()).map_err(status)?;
-            let problem = job.to_problem().map_err(status)?;
             let plots = request.get_ref().plots;
             let (report, figures) = call
                 .run(move |c| {
+                    let problem = job.to_problem()?;
                     let report = design_with(&problem, &c)?;
                     let figures = plots.then(|| figures::design(&problem, &report));
                     Ok((report, figures))
@@ -357,12 +373,20 @@ impl Waterbed for WaterbedService {
         if let Err(s) = check_order(request.get_ref().plant.as_ref(), "plant") {
             return reject(&call, s);
         }
-        let problem = match convert::design_job(request.get_ref())
-            .and_then(|j| j.to_problem())
-            .and_then(|p| p.validate().map(|_| p))
-        {
+        let problem = match convert::design_job(request.get_ref()) {
+            Ok(job) => {
+                off_executor(move || {
+                    let p = job.to_problem()?;
+                    p.validate()?;
+                    Ok(p)
+                })
+                .await
+            }
+            Err(e) => Err(status(e)),
+        };
+        let problem = match problem {
             Ok(p) => p,
-            Err(e) => return reject(&call, status(e)),
+            Err(s) => return reject(&call, s),
         };
         let plots = request.get_ref().plots;
         Ok(stream_of(call, move |call, tx| async move {
@@ -401,9 +425,13 @@ impl Waterbed for WaterbedService {
         if let Err(s) = checked {
             return reject(&call, s);
         }
-        let job = match convert::sweep_job(r).and_then(|j| j.to_domain().map(|_| j)) {
+        let job = match convert::sweep_job(r) {
+            Ok(job) => off_executor(move || job.to_domain().map(|_| job)).await,
+            Err(e) => Err(status(e)),
+        };
+        let job = match job {
             Ok(j) => j,
-            Err(e) => return reject(&call, status(e)),
+            Err(s) => return reject(&call, s),
         };
         // The trade-off figure plots M_s against Ω₁: only for Ω₁ sweeps.
         let plots = r.plots && job.sweep.variable == crate::cli::SweepVariableSpec::Omega1;
@@ -466,10 +494,9 @@ impl Waterbed for WaterbedService {
         // Building up to 10⁴ models (their poles) is CPU work: off the
         // executor, once, before the stream starts (field errors fail the
         // call itself).
-        let (cases, template) = match tokio::task::spawn_blocking(move || job.to_domain()).await {
-            Ok(Ok(d)) => d,
-            Ok(Err(e)) => return reject(&call, status(e)),
-            Err(e) => return reject(&call, Status::internal(format!("worker failed: {e}"))),
+        let (cases, template) = match off_executor(move || job.to_domain()).await {
+            Ok(d) => d,
+            Err(s) => return reject(&call, s),
         };
         Ok(stream_of(call, move |call, tx| async move {
             let outcome = call
