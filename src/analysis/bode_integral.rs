@@ -774,16 +774,24 @@ fn scaled_expansion(l: &OpenLoop, omega: f64, k_max: usize) -> Vec<f64> {
 
 /// Truncated product of two series in u^{−k}; terms below 1e-22 of the
 /// largest are dropped (they cannot affect the tail at f64 precision).
+///
+/// Only the range of `b` between its first and last non-zero term is
+/// visited (the zero terms outside it contribute nothing; the sums are the
+/// same, term by term and in the same order).
 fn convolve(a: &[f64], b: &[f64], k_max: usize) -> Vec<f64> {
     let mut out = vec![0.0; k_max + 1];
+    let (Some(j0), Some(j1)) = (
+        b.iter().position(|&x| x != 0.0),
+        b.iter().rposition(|&x| x != 0.0),
+    ) else {
+        return out;
+    };
     for (i, &ai) in a.iter().enumerate() {
-        if ai == 0.0 {
+        if ai == 0.0 || i + j0 > k_max {
             continue;
         }
-        for (j, &bj) in b.iter().enumerate() {
-            if i + j > k_max {
-                break;
-            }
+        let j_end = j1.min(k_max - i);
+        for (j, &bj) in b.iter().enumerate().take(j_end + 1).skip(j0) {
             if bj != 0.0 {
                 out[i + j] += ai * bj;
             }
