@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use super::{modulus, GridResponse};
 use crate::lti::OpenLoop;
-use crate::numerics::brent_root;
+use crate::numerics::brent_root_from;
 
 /// Relative tolerance in ω to which crossover frequencies are polished.
 pub const CROSSOVER_RTOL: f64 = 1e-12;
@@ -81,7 +81,8 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
         let (wa, wb) = (g.w[k], g.w[k + 1]);
         // Phase crossover bracket: Im L changes sign with Re L < 0 at an end.
         if a.im.signum() != b.im.signum() && (a.re < 0.0 || b.re < 0.0) {
-            if let Some(w) = polish(&sin_phase, wa, wb) {
+            let (fa, fb) = (a.im / modulus(a), b.im / modulus(b));
+            if let Some(w) = polish(&sin_phase, wa, wb, fa, fb) {
                 let v = l.response(w);
                 if v.re < 0.0 && (v.im / v.norm()).abs() < 1e-6 {
                     gms.push(gain_margin(v, w));
@@ -91,7 +92,8 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
         // Gain crossover bracket: |L| − 1 changes sign.
         let (ma, mb) = (a.norm_sqr() - 1.0, b.norm_sqr() - 1.0);
         if ma.is_finite() && mb.is_finite() && ma.signum() != mb.signum() {
-            if let Some(w) = polish(&log_mag, wa, wb) {
+            let (fa, fb) = (0.5 * a.norm_sqr().ln(), 0.5 * b.norm_sqr().ln());
+            if let Some(w) = polish(&log_mag, wa, wb, fa, fb) {
                 let v = l.response(w);
                 if (v.norm() - 1.0).abs() < 1e-6 {
                     pms.push(phase_margin(v, w));
@@ -106,9 +108,10 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
     }
 }
 
-/// Root of `f` in [wa, wb], solved in ln ω.
-fn polish<F: Fn(f64) -> f64>(f: &F, wa: f64, wb: f64) -> Option<f64> {
-    let x = brent_root(|x| f(x.exp()), wa.ln(), wb.ln(), CROSSOVER_RTOL)?;
+/// Root of `f` in [wa, wb], solved in ln ω; `fa`, `fb` are f(wa), f(wb)
+/// (from the grid's samples: no re-evaluation).
+fn polish<F: Fn(f64) -> f64>(f: &F, wa: f64, wb: f64, fa: f64, fb: f64) -> Option<f64> {
+    let x = brent_root_from(|x| f(x.exp()), wa.ln(), wb.ln(), fa, fb, CROSSOVER_RTOL)?;
     Some(x.exp())
 }
 

@@ -13,5 +13,5 @@ pub mod trig;
 pub use quadrature::{
     gauss_kronrod_adaptive, gauss_kronrod_bounded, kronrod15_batch, QuadratureResult,
 };
-pub use roots::{brent_maximize, brent_root};
+pub use roots::{brent_maximize, brent_root, brent_root_from};
 pub use special::{cos_integral, expint_imag, expint_imag_k, sin_integral};

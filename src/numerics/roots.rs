@@ -6,8 +6,22 @@
 /// Stops when the bracket is narrower than `2·(xtol + 4ε|x|)`; returns `None`
 /// if the end values do not bracket a sign change or are not finite.
 pub fn brent_root<F: FnMut(f64) -> f64>(mut f: F, a: f64, b: f64, xtol: f64) -> Option<f64> {
+    let (fa, fb) = (f(a), f(b));
+    brent_root_from(f, a, b, fa, fb, xtol)
+}
+
+/// [`brent_root`] with the end values `fa = f(a)` and `fb = f(b)` already
+/// known (e.g. from a grid scan): two evaluations fewer.
+pub fn brent_root_from<F: FnMut(f64) -> f64>(
+    mut f: F,
+    a: f64,
+    b: f64,
+    fa: f64,
+    fb: f64,
+    xtol: f64,
+) -> Option<f64> {
     let (mut a, mut b) = (a, b);
-    let (mut fa, mut fb) = (f(a), f(b));
+    let (mut fa, mut fb) = (fa, fb);
     if !fa.is_finite() || !fb.is_finite() {
         return None;
     }
