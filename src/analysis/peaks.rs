@@ -36,16 +36,12 @@ pub fn peak_sensitivity(l: &OpenLoop, g: &GridResponse, resonances: &[f64]) -> P
     // distance of a curve 1 + v (v = L or 1/L) to the origin. The squared
     // distances |1 + L|² and |1 + 1/L|² = |1 + L|²/|L|², computed once:
     // the grid search needs no square root per point.
-    let n = g.l.len();
-    let mut s_d2 = Vec::with_capacity(n);
-    let mut t_d2 = Vec::with_capacity(n);
-    let mut inv = Vec::with_capacity(n);
-    for v in &g.l {
-        let f2 = (1.0 + v).norm_sqr();
-        s_d2.push(f2);
-        t_d2.push(f2 / v.norm_sqr());
-        inv.push(1.0 / v);
-    }
+    // 1/L = conj(L)/|L|² and |1 + 1/L|² = |1 + L|²/|L|²: one division per
+    // point; each array in its own (vectorisable) pass.
+    let s_d2: Vec<f64> = g.l.iter().map(|v| (1.0 + v).norm_sqr()).collect();
+    let r: Vec<f64> = g.l.iter().map(|v| 1.0 / v.norm_sqr()).collect();
+    let t_d2: Vec<f64> = s_d2.iter().zip(&r).map(|(f2, r)| f2 * r).collect();
+    let inv: Vec<Complex64> = g.l.iter().zip(&r).map(|(v, &r)| v.conj() * r).collect();
     let s_top = grid_top(&s_d2);
     let t_top = grid_top(&t_d2);
     let s_bounds = interval_bounds(&g.l, &s_d2, s_top.0);
