@@ -94,7 +94,7 @@ impl FrequencyGrid {
         // The range is valid by construction (0 < lo ≤ hi).
         let (a, b) = (w_min.ln(), w_max.ln());
         let step = (b - a) / (points - 1) as f64;
-        let log: Vec<f64> = (0..points).map(|k| (a + step * k as f64).exp()).collect();
+        let log = log_spaced(a, step, points);
         if tau == 0.0 {
             return FrequencyGrid { w: log };
         }
@@ -132,6 +132,31 @@ impl FrequencyGrid {
     pub fn last(&self) -> f64 {
         self.w[self.w.len() - 1]
     }
+}
+
+/// exp(a + k·step) for k = 0..points: exactly computed exponentials at every
+/// eighth point and at the last, the points between as that value times
+/// exp(j·step), j < 8 (within ~2 ulp of the exponential, so the ratio of
+/// neighbours stays constant to ~1e-15) at about a quarter of the cost.
+fn log_spaced(a: f64, step: f64, points: usize) -> Vec<f64> {
+    const BLOCK: usize = 8;
+    let mut ratio = [1.0; BLOCK];
+    for (j, r) in ratio.iter_mut().enumerate().skip(1) {
+        *r = (step * j as f64).exp();
+    }
+    let mut w = Vec::with_capacity(points);
+    let mut k = 0;
+    while k < points {
+        let base = (a + step * k as f64).exp();
+        for r in ratio.iter().take(points - k) {
+            w.push(base * r);
+        }
+        k += BLOCK;
+    }
+    if points > 1 {
+        w[points - 1] = (a + step * (points - 1) as f64).exp();
+    }
+    w
 }
 
 /// (slowest, fastest) characteristic frequency of a loop, rad/s.
