@@ -135,7 +135,7 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Stability {
         .collect();
     axis.sort_by(f64::total_cmp);
     axis.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs().max(1.0));
-    let (corner_lo, _) = crate::lti::characteristic_range(l);
+    let (corner_lo, corner_hi) = crate::lti::characteristic_range(l);
     // Indentation radius: well inside every pole/zero spacing near the axis.
     let eps = |w0: f64| 1e-6 * corner_lo.min(if w0 > 0.0 { w0 } else { f64::INFINITY });
 
@@ -175,7 +175,7 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Stability {
     }
     // End of the numerical sweep: |L| < 1/2 from there on, so 1 + L stays in
     // the right half plane and its remaining winding is the principal angle.
-    let w_end = sweep_end(l, w_start);
+    let w_end = sweep_end(l, corner_hi, w_start);
     path.push(Segment::Axis {
         from: w_start,
         to: w_end,
@@ -227,8 +227,8 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Stability {
 
 /// A frequency beyond which |L(jω)| < 1/2 (checked on a fine log grid up to
 /// 100× that point, the loop being strictly proper with its corners below).
-fn sweep_end(l: &OpenLoop, from: f64) -> f64 {
-    let (_, hi) = crate::lti::characteristic_range(l);
+/// `hi` is the loop's highest characteristic frequency.
+fn sweep_end(l: &OpenLoop, hi: f64, from: f64) -> f64 {
     let mut w = (100.0 * hi).max(from * 2.0).max(1e-6);
     for _ in 0..60 {
         if l.response(w).norm() < 0.25 {
