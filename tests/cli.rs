@@ -29,17 +29,22 @@ fn analyze_stdin(json: &str) -> Output {
     waterbed(&["analyze", "-"], Some(json))
 }
 
-#[test]
-fn analyze_reports_the_contract_fields() {
-    let job = r#"{"loop": {"blocks": [{"tf": {"num": [0, 0, 4.0], "den": [0, 1.0, 2.0, 1.0]}}]},
-                 "grid": {"w_min": 0.001, "w_max": 1000.0, "points": 2000}}"#;
-    let out = analyze_stdin(job);
+/// The run succeeded; its stdout as JSON.
+fn json_of(out: &std::process::Output) -> serde_json::Value {
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn analyze_reports_the_contract_fields() {
+    let job = r#"{"loop": {"blocks": [{"tf": {"num": [0, 0, 4.0], "den": [0, 1.0, 2.0, 1.0]}}]},
+                 "grid": {"w_min": 0.001, "w_max": 1000.0, "points": 2000}}"#;
+    let out = analyze_stdin(job);
+    let r = json_of(&out);
     for key in [
         "open_loop_unstable_poles",
         "closed_loop_stable",
@@ -98,12 +103,7 @@ fn analyze_reads_a_file_and_all_block_kinds() {
         {"delay": 0.01}]}}"#;
     std::fs::write(&path, job).unwrap();
     let out = waterbed(&["analyze", path.to_str().unwrap(), "--pretty"], None);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = json_of(&out);
     assert_eq!(r["stability_method"], "nyquist");
     assert_eq!(r["open_loop_unstable_poles"].as_array().unwrap().len(), 1);
 }
@@ -343,12 +343,7 @@ fn limit_stein_and_its_inverses() {
         ],
         None,
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = json_of(&out);
     let ms = r["stein_ms"].as_f64().unwrap();
     assert!((ms - ((6.0 * std::f64::consts::PI + 3.0) / 40.0).exp()).abs() < 1e-12);
     assert_eq!(format!("{ms:.4}"), "1.7267");
@@ -392,12 +387,7 @@ fn limit_fit_cloud_brackets_the_table_2_points() {
     let job = r#"{"points": [{"p_u": 1.51, "ms": 1.3}, {"p_u": 1.52, "ms": 1.3}, {"p_u": 2.86, "ms": 1.8},
                              {"p_u": 3.05, "ms": 1.7}, {"p_u": 5.12, "ms": 2.7}, {"p_u": 5.18, "ms": 2.0}]}"#;
     let out = waterbed(&["limit", "fit-cloud", "-"], Some(job));
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = json_of(&out);
     let line = |name: &str, pu: f64| {
         let (a, b) = (
             r[name]["a"].as_f64().unwrap(),
@@ -434,12 +424,7 @@ fn analyze_with_limits_adds_the_limit_section() {
     .unwrap();
     job["limits"] = serde_json::json!({"actuator_bandwidth": 20.2, "structural_mode": 70.0, "sample_rate_hz": 40.0});
     let out = analyze_stdin(&job.to_string());
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = json_of(&out);
     let limit = &r["limit"];
     for key in [
         "sum_unstable_real",
@@ -489,12 +474,7 @@ fn demo_reports_the_distance_to_the_limit() {
 fn design_runs_from_a_job_file_and_rejects_infeasible_specs() {
     let job = serde_json::to_string(&waterbed::cli::demo_design_job().unwrap()).unwrap();
     let out = waterbed(&["design", "-"], Some(&job));
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = json_of(&out);
     for key in [
         "controller",
         "ms",
@@ -548,12 +528,7 @@ fn envelope_and_sweep_run_from_job_files() {
         serde_json::to_value(waterbed::cli::synthetic_envelope(4, 0.5, 3.0).unwrap()).unwrap();
     job["workers"] = serde_json::json!(2);
     let out = waterbed(&["envelope", "-"], Some(&job.to_string()));
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = json_of(&out);
     let cases = r["cases"].as_array().unwrap();
     assert_eq!(cases.len(), 4);
     for (i, c) in cases.iter().enumerate() {
@@ -571,12 +546,7 @@ fn envelope_and_sweep_run_from_job_files() {
     let mut sweep = serde_json::to_value(waterbed::cli::demo_design_job().unwrap()).unwrap();
     sweep["sweep"] = serde_json::json!({"variable": "bandwidth_cap", "values": [5.0, 6.5]});
     let out = waterbed(&["sweep", "-"], Some(&sweep.to_string()));
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = json_of(&out);
     let points = r.as_array().unwrap();
     assert_eq!(points.len(), 2);
     // A wider cap can only help: M_s does not grow.

@@ -424,6 +424,15 @@ fn waterbed(args: &[&str]) -> Output {
         .expect("binary runs")
 }
 
+/// The run succeeded (else its stderr is the message).
+fn assert_ok(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// `waterbed plot FILE --out DIR` succeeds.
 fn plot_ok(file: &std::path::Path, out: &std::path::Path) {
     let run = waterbed(&[
@@ -432,11 +441,7 @@ fn plot_ok(file: &std::path::Path, out: &std::path::Path) {
         "--out",
         out.to_str().expect("utf-8"),
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    assert_ok(&run);
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -473,11 +478,7 @@ fn cli_plot_flags_write_svgs_and_keep_stdout_json() {
         "--plot",
         out_dir.to_str().expect("utf-8"),
     ]);
-    assert!(
-        with.status.success(),
-        "{}",
-        String::from_utf8_lossy(&with.stderr)
-    );
+    assert_ok(&with);
     assert_eq!(plain.stdout, with.stdout, "stdout JSON unchanged by --plot");
     let err = String::from_utf8_lossy(&with.stderr);
     for f in ["sensitivity.svg", "nyquist.svg", "analyze.figures.json"] {
@@ -500,11 +501,7 @@ fn cli_plot_flags_write_svgs_and_keep_stdout_json() {
         "--only",
         "nyquist",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     assert!(out.stdout.is_empty());
     assert!(re.join("nyquist.svg").exists() && !re.join("sensitivity.svg").exists());
     assert_eq!(
@@ -526,11 +523,7 @@ fn cli_plot_flags_write_svgs_and_keep_stdout_json() {
         "--stein",
         "3:40",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
     assert!(v.get("mean").is_some());
     svg_ok(&c_dir.join("cloud.svg"));
