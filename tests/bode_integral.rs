@@ -224,3 +224,83 @@ fn non_uniform_grid_falls_back_to_gauss_kronrod() {
         (b.positive_area + b.negative_area - b.numeric).abs() <= 1e-12 * b.positive_area.max(1.0)
     );
 }
+
+/// The positive and negative areas against an independent reference: dense
+/// adaptive Gauss–Kronrod of ∫ max(ln|S|, 0) dω and ∫ ln|S| dω on [0, Ω]
+/// (Ω = the reported tail start). The closed-form tail beyond Ω is one
+/// number and counts to the area of its sign, as documented.
+#[test]
+fn areas_match_a_dense_reference() {
+    use waterbed::analysis::ln_sensitivity;
+    use waterbed::numerics::gauss_kronrod_bounded;
+    let loops = [
+        ("demo", waterbed::cli::demo_loop().unwrap()),
+        (
+            "unstable rd3 delay",
+            tf_loop(
+                &[
+                    (&[4.0, 8.0], &[1.0, -3.0]),
+                    (&[1.0], &[1.0 / 40.0, 1.0]),
+                    (&[1.0], &[1.0 / 80.0, 1.0]),
+                ],
+                0.01,
+            ),
+        ),
+        ("stable rd2", tf_loop(&[(&[10.0], &[1.0, 3.0, 2.0])], 0.0)),
+        ("ζ 0.02", tf_loop(&[(&[50.0], &[1.0, 0.4, 100.0])], 0.0)),
+    ];
+    for (name, l) in &loops {
+        let r = report(l);
+        let b = r.bode_integral.as_ref().expect("strictly proper");
+        let omega = b.tail_start;
+        // In t = ln ω from ω = 1e-12 (below it |∫ ln|S|| < 1e-10) to Ω, in
+        // 4000 pieces, each to 1e-15 absolute.
+        let (t0, t1) = ((1e-12f64).ln(), omega.ln());
+        let pieces = 4000;
+        let (mut positive, mut total) = (0.0, 0.0);
+        for i in 0..pieces {
+            let a = t0 + (t1 - t0) * i as f64 / pieces as f64;
+            let c = t0 + (t1 - t0) * (i + 1) as f64 / pieces as f64;
+            let f = |t: f64| ln_sensitivity(l, t.exp()) * t.exp();
+            positive +=
+                gauss_kronrod_bounded(|t| f(t).max(0.0), a, c, 1e-15, 1e-14, 40, 1 << 20).value;
+            total += gauss_kronrod_bounded(f, a, c, 1e-15, 1e-14, 40, 1 << 20).value;
+        }
+        let tail = b.numeric - total;
+        if tail >= 0.0 {
+            positive += tail;
+        }
+        let negative = b.numeric - positive;
+        let scale = b.positive_area.max(-b.negative_area);
+        assert!(
+            (b.positive_area - positive).abs() <= 1e-8 * scale,
+            "{name}: positive area {} vs reference {positive} ({:.1e} rel)",
+            b.positive_area,
+            (b.positive_area - positive).abs() / scale
+        );
+        assert!(
+            (b.negative_area - negative).abs() <= 1e-8 * scale,
+            "{name}: negative area {} vs reference {negative}",
+            b.negative_area
+        );
+    }
+}
+
+/// The demo loop takes the one-rule path over the grid (few evaluations
+/// beyond the grid's); a resonance with ζ = 0.005, narrower than the grid
+/// spacing, forces the panel-by-panel refinement — both within 1e-6.
+#[test]
+fn grid_rule_and_its_fallback() {
+    let demo = report(&waterbed::cli::demo_loop().unwrap());
+    let b = demo.bode_integral.as_ref().expect("strictly proper");
+    assert!(b.evaluations < 150, "demo: {} evaluations", b.evaluations);
+    assert!(b.relative_error <= 1e-8, "demo: {:e}", b.relative_error);
+    let sharp = report(&tf_loop(&[(&[50.0], &[1.0, 0.1, 100.0])], 0.0));
+    let b = sharp.bode_integral.as_ref().expect("strictly proper");
+    assert!(
+        b.evaluations > 150,
+        "ζ 0.005: {} evaluations",
+        b.evaluations
+    );
+    assert!(b.relative_error <= 1e-6, "ζ 0.005: {:e}", b.relative_error);
+}

@@ -7,17 +7,26 @@
 //! - relative degree 1 without delay: π Σ Re p_u − (π/2)·lim_{s→∞} s·L(s).
 //!
 //! Numerics, in t = ln ω (ω dω = e^t dt makes the log grid uniform):
-//! - on the analysis grid's log-uniform part, panels of 8 grid intervals
-//!   integrated by Romberg's R(3,3) from the values of L the grid already
-//!   holds; a panel is accepted when |R(k,k) − R(k−1,k−1)| (the same rule on
-//!   the subgrid of every other node, a conservative estimate) is below
-//!   1e-9 × scale, scale being the larger of |theory| and the integrand's
-//!   area. Otherwise its spacing is halved (L at the midpoints, R(4,4), then
-//!   R(5,5)), and a panel still failing goes to adaptive Gauss–Kronrod.
-//!   Panels containing a given split frequency (the M_s peak, the gain
-//!   crossovers, lightly damped modes) are also checked there: the panel's
-//!   interpolant must match ln|S|, so a feature narrower than the grid
-//!   spacing forces refinement;
+//! - on the analysis grid's log-uniform part up to Ω, first one rule over
+//!   all of it: Gregory's corrected trapezoidal rule (order-8 end
+//!   corrections) on the values of L the grid already holds. ω·ln|S| is
+//!   analytic in a strip around the real t axis, where the trapezoidal rule
+//!   converges exponentially and all of its error sits at the two ends, which
+//!   the corrections remove; the error estimate is |G_h − G_2h| (the same
+//!   rule on every other node, whose error dominates the difference). It is
+//!   accepted when that is below 1e-7 × scale (scale being the larger of
+//!   |theory| and the integrand's area) and the nodes match ln|S| at the
+//!   split frequencies (the M_s peak, the gain crossovers, lightly damped
+//!   modes: a feature narrower than the spacing would be invisible to both
+//!   rules). On the demo loop this needs no evaluation beyond the grid's
+//!   and the split checks, with an actual error of ~1e-10 relative;
+//! - otherwise panel by panel: 8 grid intervals integrated by Romberg's
+//!   R(3,3), accepted when |R(k,k) − R(k−1,k−1)| (the same rule on the
+//!   subgrid of every other node, a conservative estimate) is below
+//!   1e-9 × scale and the panel's interpolant matches ln|S| at the split
+//!   frequencies inside it. Otherwise its spacing is halved (L at the
+//!   midpoints, R(4,4), then R(5,5)), and a panel still failing goes to
+//!   adaptive Gauss–Kronrod;
 //! - [0, ω_first] by Gauss–Kronrod in u = ln(ω_first/ω), and any part of
 //!   [ω_first, Ω] beyond the grid's uniform part (or a whole non-uniform
 //!   grid) by adaptive Gauss–Kronrod split at the sign changes of ln|S|, at
@@ -32,11 +41,17 @@
 //!   that far; up to ten powers of L and all expansion terms above 1e-22 of
 //!   the largest are kept.
 //!
-//! `error_estimate` is the sum of the panels' estimates, the Gauss–Kronrod
-//! error bounds and the bound on the tail's truncated powers. The total is
-//! within it (tests/bode_integral.rs checks this on resonant, delayed and
-//! unstable loops); on the demo loop the estimate is ~6e-9 relative and the
-//! actual error ~4e-12, far inside the 1e-6 promised.
+//! `error_estimate` is the sum of the grid rule's (or the panels')
+//! estimates, the Gauss–Kronrod error bounds and the bound on the tail's
+//! truncated powers. The total is within it (tests/bode_integral.rs checks
+//! this on resonant, delayed and unstable loops); on the demo loop the
+//! estimate is ~3e-8 relative and the actual error ~1.3e-10, far inside the
+//! 1e-6 promised.
+//!
+//! The positive and negative areas split the same total: on the grid rule's
+//! range, runs of panels without a negative node by Gregory's rule, panels
+//! where ln|S| changes sign by the positive part of their interpolating
+//! polynomial (within ~4e-9 of a dense reference on the demo loop).
 
 use num_complex::Complex64;
 use serde::Serialize;
@@ -227,9 +242,25 @@ pub fn bode_integral(
         .filter(|&w| w.is_finite() && w > w_first && w < omega)
         .collect();
     splits.sort_by(f64::total_cmp);
-    if grid_end > 0 {
+    let mut grid_done = false;
+    let (step, f_grid) = if grid_end > 0 {
         let step = (g.w[1] / g.w[0]).ln();
         let f_grid: Vec<f64> = (0..=grid_end).map(|k| h_grid[k] * g.w[k]).collect();
+        (step, f_grid)
+    } else {
+        (0.0, Vec::new())
+    };
+    if grid_end >= GREGORY_MIN_INTERVALS {
+        let ln_s = |w: f64| h(w) * w;
+        if let Some(part) = grid_by_gregory(&f_grid, step, g.w[0], &splits, ln_s, scale) {
+            acc.evaluations += part.evaluations;
+            acc.error += part.error;
+            acc.positive += part.positive;
+            acc.negative += part.value - part.positive;
+            grid_done = true;
+        }
+    }
+    if grid_end > 0 && !grid_done {
         // Buffers reused across panels (the loop is allocation-free once
         // they have grown to the finest level used).
         let mut inside: Vec<f64> = Vec::new();
@@ -383,6 +414,156 @@ pub fn bode_integral(
         error_estimate,
         evaluations,
     })
+}
+
+/// The grid part by one rule: Gregory's corrected trapezoidal rule on all of
+/// the grid's log-uniform nodes up to Ω.
+struct GridPart {
+    value: f64,
+    /// ∫ max(f, 0) over the same range.
+    positive: f64,
+    error: f64,
+    evaluations: usize,
+}
+
+/// Gregory's end-correction coefficients γ₁ … γ₈: the trapezoidal rule
+/// minus h·Σₖ γₖ (∇ᵏfₙ + (−1)ᵏ Δᵏf₀) is exact for polynomials of degree ≤ 8
+/// on any number n ≥ 8 of intervals.
+const GREGORY: [f64; 8] = [
+    1.0 / 12.0,
+    1.0 / 24.0,
+    19.0 / 720.0,
+    3.0 / 160.0,
+    863.0 / 60480.0,
+    275.0 / 24192.0,
+    33953.0 / 3628800.0,
+    8183.0 / 1036800.0,
+];
+
+/// Fewest grid intervals for the Gregory rule: its half-density companion
+/// (the error estimate) needs 16 intervals for the order-8 corrections at
+/// both ends not to overlap.
+const GREGORY_MIN_INTERVALS: usize = 32;
+
+/// The Gregory rule is accepted when |G_h − G_2h| is below this × scale.
+const GREGORY_TOL: f64 = 1e-7;
+
+/// Gregory's rule on `f[0], f[stride], f[2·stride], …` (the length minus one
+/// a multiple of `stride`, at least 8 intervals), nodes `step·stride` apart.
+///
+/// Why it suits ln|S| on a log grid: in t = ln ω the integrand is analytic in
+/// a strip around the real axis (half-width about the damping angle of the
+/// nearest pole of S), where the plain trapezoidal rule converges like
+/// exp(−2π·width/h) — far faster than any fixed-order rule — and all of its
+/// error sits at the two ends, which the corrections remove to O(h¹⁰).
+fn gregory(f: &[f64], stride: usize, step: f64) -> f64 {
+    let n = (f.len() - 1) / stride;
+    debug_assert!(n >= GREGORY.len() && (f.len() - 1).is_multiple_of(stride));
+    let at = |i: usize| f[i * stride];
+    let mut sum = 0.5 * (at(0) + at(n));
+    for i in 1..n {
+        sum += at(i);
+    }
+    // Forward differences at the start (Δᵏf₀) and, on the reversed values at
+    // the end, (−1)ᵏ∇ᵏfₙ: one difference table each.
+    const Q: usize = GREGORY.len();
+    let mut a = [0.0; Q + 1];
+    let mut b = [0.0; Q + 1];
+    for i in 0..=Q {
+        a[i] = at(i);
+        b[i] = at(n - i);
+    }
+    let mut correction = 0.0;
+    for (k, gamma) in GREGORY.iter().enumerate().map(|(i, g)| (i + 1, g)) {
+        for j in 0..=Q - k {
+            a[j] = a[j + 1] - a[j];
+            b[j] = b[j + 1] - b[j];
+        }
+        let sign = if k % 2 == 1 { -1.0 } else { 1.0 };
+        correction += gamma * sign * (a[0] + b[0]);
+    }
+    (sum - correction) * step * stride as f64
+}
+
+/// The grid part [w₀, Ω] (`f` = ω·ln|S| at the log-uniform nodes, `step`
+/// apart in ln ω, from `w0`) by [`gregory`], with |G_h − G_2h| (the same rule
+/// on every other node, whose error dominates the difference) as the error
+/// estimate. `None` — the caller then integrates panel by panel — when the
+/// estimate exceeds [`GREGORY_TOL`]·scale or when at a split frequency (the
+/// M_s peak, a gain crossover, a lightly damped mode) the nodes miss the
+/// integrand: a feature narrower than the spacing that neither rule sees.
+fn grid_by_gregory<F: Fn(f64) -> f64>(
+    f: &[f64],
+    step: f64,
+    w0: f64,
+    splits: &[f64],
+    f_at: F,
+    scale: f64,
+) -> Option<GridPart> {
+    let n = f.len() - 1;
+    if n < GREGORY_MIN_INTERVALS || !n.is_multiple_of(PANEL) || f.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let tol = GREGORY_TOL * scale;
+    let value = gregory(f, 1, step);
+    let error = (value - gregory(f, 2, step)).abs();
+    if error.is_nan() || error > tol {
+        return None;
+    }
+    let mut evaluations = 0;
+    for &ws in splits {
+        let x = (ws / w0).ln() / step;
+        if !(x > 0.0 && x < n as f64) {
+            continue;
+        }
+        let block = ((x / PANEL as f64) as usize).min(n / PANEL - 1) * PANEL;
+        let miss = (interpolate(&f[block..=block + PANEL], x - block as f64) - f_at(ws)).abs();
+        evaluations += 1;
+        // A missed bump narrower than a step moves the integral by at most
+        // about miss·step.
+        if miss.is_nan() || miss * step > tol {
+            return None;
+        }
+    }
+    Some(GridPart {
+        value,
+        positive: positive_area(f, step),
+        error,
+        evaluations,
+    })
+}
+
+/// ∫ max(f, 0) for node values `f` spaced `step` (length minus one a
+/// multiple of [`PANEL`]): runs of panels with no negative node by Gregory's
+/// rule (Romberg's R(3,3) for a run of one panel), panels with both signs by
+/// [`positive_part`] of their interpolating polynomial.
+fn positive_area(f: &[f64], step: f64) -> f64 {
+    let panels = (f.len() - 1) / PANEL;
+    let nodes = |p: usize| &f[p * PANEL..=(p + 1) * PANEL];
+    let mut total = 0.0;
+    let mut p = 0;
+    while p < panels {
+        if nodes(p).iter().all(|&v| v <= 0.0) {
+            p += 1;
+            continue;
+        }
+        if nodes(p).iter().any(|&v| v < 0.0) {
+            total += positive_part(nodes(p)) * step;
+            p += 1;
+            continue;
+        }
+        let start = p;
+        while p < panels && nodes(p).iter().all(|&v| v >= 0.0) {
+            p += 1;
+        }
+        let run = &f[start * PANEL..=p * PANEL];
+        total += if p - start >= 2 {
+            gregory(run, 1, step)
+        } else {
+            romberg(run, step).map_or(0.0, |q| q.value)
+        };
+    }
+    total
 }
 
 /// Intervals per grid panel: 8, for Romberg's table up to R(3,3).
@@ -552,8 +733,10 @@ fn interpolate(f: &[f64], x: f64) -> f64 {
 
 /// ∫₀⁸ max(p, 0) dx for the interpolating polynomial p of 9 values: p's
 /// roots are located between nodes of opposite sign (regula falsi with the
-/// Illinois modification, to 1e-13 of a node spacing), and p is integrated
-/// exactly (5-point Gauss–Legendre, degree 9) between them.
+/// Illinois modification, until a step moves the root by less than 1e-9 of
+/// a node spacing: p vanishes at the root, so an error δ there changes the
+/// area only by ~½|p'|δ²), and p is integrated exactly (5-point
+/// Gauss–Legendre, degree 9) between them.
 fn positive_part(f: &[f64]) -> f64 {
     const X: [f64; 5] = [
         -0.906_179_845_938_664,
@@ -588,6 +771,7 @@ fn positive_part(f: &[f64]) -> f64 {
             let mut side = 0;
             let mut x = a;
             for _ in 0..60 {
+                let previous = x;
                 x = (a * fb - b * fa) / (fb - fa);
                 let fx = p(x);
                 if (fx > 0.0) == (fa > 0.0) {
@@ -605,7 +789,7 @@ fn positive_part(f: &[f64]) -> f64 {
                     }
                     side = 1;
                 }
-                if b - a <= 1e-13 || fx == 0.0 {
+                if (x - previous).abs() <= 1e-9 || b - a <= 1e-9 || fx == 0.0 {
                     break;
                 }
             }
@@ -807,5 +991,70 @@ fn prune(v: &mut [f64]) {
         if x.abs() < 1e-22 * big {
             *x = 0.0;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Gregory's rule with its order-8 corrections is exact for polynomials
+    /// of degree ≤ 8 on any number of intervals from 8 up.
+    #[test]
+    fn gregory_is_exact_for_degree_eight() {
+        for n in [8usize, 16, 33, 100] {
+            for degree in 0..=8 {
+                let (a, step) = (-0.7, 0.05);
+                let f: Vec<f64> = (0..=n)
+                    .map(|k| (a + step * k as f64).powi(degree))
+                    .collect();
+                let b = a + step * n as f64;
+                let exact = (b.powi(degree + 1) - a.powi(degree + 1)) / (degree + 1) as f64;
+                let got = gregory(&f, 1, step);
+                assert!(
+                    (got - exact).abs() <= 1e-13 * exact.abs().max(1.0),
+                    "n {n}, degree {degree}: {got} vs {exact}"
+                );
+            }
+        }
+        // Every other node: the same rule on twice the spacing.
+        let f: Vec<f64> = (0..=64).map(|k| (0.1 * k as f64).powi(5)).collect();
+        let exact = 6.4f64.powi(6) / 6.0;
+        assert!((gregory(&f, 2, 0.1) - exact).abs() <= 1e-12 * exact);
+    }
+
+    /// On an analytic integrand it converges far faster than its order: the
+    /// trapezoidal rule's interior error is exponentially small, the ends are
+    /// corrected to O(h¹⁰); and |G_h − G_2h| bounds the error of G_h.
+    #[test]
+    fn gregory_converges_on_an_analytic_integrand() {
+        // ∫₀³ 1/(1 + t²) dt = atan 3 (poles at ±j).
+        let exact = 3.0f64.atan();
+        let n = 96;
+        let step = 3.0 / n as f64;
+        let f: Vec<f64> = (0..=n)
+            .map(|k| 1.0 / (1.0 + (step * k as f64).powi(2)))
+            .collect();
+        let fine = gregory(&f, 1, step);
+        let coarse = gregory(&f, 2, step);
+        assert!((fine - exact).abs() <= 1e-11, "{:e}", fine - exact);
+        assert!((fine - exact).abs() <= (fine - coarse).abs());
+    }
+
+    /// ∫ max(f, 0) over runs of one sign and panels where f changes sign.
+    #[test]
+    fn positive_area_of_a_sine() {
+        // f = sin t on [0, 3π] (positive on [0, π] and [2π, 3π]): area 4.
+        let n = 8 * 30;
+        let step = 3.0 * std::f64::consts::PI / n as f64;
+        let f: Vec<f64> = (0..=n).map(|k| (step * k as f64).sin()).collect();
+        let got = positive_area(&f, step);
+        assert!((got - 4.0).abs() <= 1e-9, "{got}");
+        // All negative: nothing; all positive: the whole integral.
+        let neg: Vec<f64> = f.iter().map(|v| -v.abs() - 1.0).collect();
+        assert_eq!(positive_area(&neg, step), 0.0);
+        let pos: Vec<f64> = f.iter().map(|v| v + 2.0).collect();
+        let whole = gregory(&pos, 1, step);
+        assert!((positive_area(&pos, step) - whole).abs() <= 1e-14 * whole);
     }
 }
