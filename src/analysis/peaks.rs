@@ -103,41 +103,41 @@ fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<f64> {
     };
     let c = 1.0 / top;
     let n_chords = n.saturating_sub(1);
-    (0..n_chords)
-        .map(|k| {
-            let ch = chord(k);
-            let len2 = ch.norm_sqr();
-            let m2 = d2[k].min(d2[k + 1]);
-            // Quick screen: an arc that turns less than 180° stays within
-            // 1.5 chord lengths of its ends, so an interval with
-            // min|1 + v| − 1.5·len ≥ 1/top cannot beat the grid. Checked first
-            // without square roots, (a + b)² ≤ 2a² + 2b² making the squared
-            // test sufficient, then exactly.
-            if m2 >= 2.0 * (c * c + 2.25 * len2) {
-                return 0.0;
-            }
-            let len = len2.sqrt();
-            let quick = m2.sqrt() - 1.5 * len;
-            if quick > 0.0 && 1.0 / quick <= top {
-                return 0.0;
-            }
-            let (fa, fb) = (1.0 + v[k], 1.0 + v[k + 1]);
-            let before = if k > 0 { quarter_tan(k - 1) } else { 0.0 };
-            let after = if k + 1 < n_chords {
-                quarter_tan(k)
-            } else {
-                0.0
-            };
-            let bulge = (1.5 * before.max(after) / 2.0 + 1e-3) * len;
-            let low = chord_distance_sqr(fa, fb).sqrt() - bulge;
-            let b = 1.0 / low.max(1e-300);
-            if b.is_finite() {
-                b
-            } else {
-                f64::MAX
-            }
+    // Screen: an arc that turns less than 180° stays within 1.5 chord
+    // lengths of its ends, so an interval with min|1 + v| − 1.5·len ≥ 1/top
+    // cannot beat the grid. First without square roots, in one branch-free
+    // (vectorisable) pass — (a + b)² ≤ 2a² + 2b² makes the squared test
+    // sufficient — then exactly on the few intervals left.
+    let (c2, n_pts) = (c * c, n_chords + 1);
+    let screened: Vec<bool> = v[..n_chords]
+        .iter()
+        .zip(&v[1..n_pts])
+        .zip(d2[..n_chords].iter().zip(&d2[1..n_pts]))
+        .map(|((a, b), (da, db))| {
+            let (dx, dy) = (b.re - a.re, b.im - a.im);
+            let (near, far) = (da.min(*db), 2.0 * (c2 + 2.25 * (dx * dx + dy * dy)));
+            near < far || near.is_nan() || far.is_nan()
         })
-        .collect()
+        .collect();
+    let mut out = vec![0.0; n_chords];
+    for k in (0..n_chords).filter(|&k| screened[k]) {
+        let len = chord(k).norm_sqr().sqrt();
+        if d2[k].min(d2[k + 1]).sqrt() - 1.5 * len >= c {
+            continue;
+        }
+        let (fa, fb) = (1.0 + v[k], 1.0 + v[k + 1]);
+        let before = if k > 0 { quarter_tan(k - 1) } else { 0.0 };
+        let after = if k + 1 < n_chords {
+            quarter_tan(k)
+        } else {
+            0.0
+        };
+        let bulge = (1.5 * before.max(after) / 2.0 + 1e-3) * len;
+        let low = chord_distance_sqr(fa, fb).sqrt() - bulge;
+        let b = 1.0 / low.max(1e-300);
+        out[k] = if b.is_finite() { b } else { f64::MAX };
+    }
+    out
 }
 
 /// Squared distance from the origin to the segment [a, b].
