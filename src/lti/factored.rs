@@ -222,6 +222,27 @@ impl Factored {
     /// (same length): the same arithmetic, identical results, about 1.5×
     /// faster per point.
     pub fn at_jw_into(&self, w: &[f64], out: &mut [Complex64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor supports AVX2 (detected just above), the
+            // only requirement of `at_jw_into_avx2`.
+            unsafe { self.at_jw_into_avx2(w, out) };
+            return;
+        }
+        self.at_jw_into_lanes(w, out);
+    }
+
+    /// [`Factored::at_jw_into`] compiled for AVX2: the same operations in
+    /// the same order (no fused multiply-adds), so the same values, on
+    /// four-wide vectors.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn at_jw_into_avx2(&self, w: &[f64], out: &mut [Complex64]) {
+        self.at_jw_into_lanes(w, out);
+    }
+
+    #[inline(always)]
+    fn at_jw_into_lanes(&self, w: &[f64], out: &mut [Complex64]) {
         debug_assert_eq!(w.len(), out.len());
         let mut wc = w.chunks_exact(LANES);
         let mut oc = out.chunks_exact_mut(LANES);

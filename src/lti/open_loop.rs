@@ -142,9 +142,19 @@ impl OpenLoop {
         let (w, out) = (&w[..n], &mut out[..n]);
         self.factored.at_jw_into(w, out);
         if self.delay > 0.0 {
-            for (v, &wk) in out.iter_mut().zip(w) {
-                let (sin, cos) = crate::numerics::trig::sin_cos(wk * self.delay);
-                *v *= Complex64::new(cos, -sin);
+            // The delay's rotation in blocks: phases, then their sines and
+            // cosines in one vectorisable pass, then the products.
+            const BLOCK: usize = 64;
+            let (mut x, mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK], [0.0; BLOCK]);
+            for (wb, ob) in w.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
+                let m = wb.len();
+                for (xk, &wk) in x.iter_mut().zip(wb) {
+                    *xk = wk * self.delay;
+                }
+                crate::numerics::trig::sin_cos_into(&x[..m], &mut sin[..m], &mut cos[..m]);
+                for ((v, &s), &c) in ob.iter_mut().zip(&sin).zip(&cos) {
+                    *v *= Complex64::new(c, -s);
+                }
             }
         }
     }

@@ -38,11 +38,65 @@ const C6: f64 = -1.135_964_755_778_819_482_65e-11;
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
     // Large or non-finite (NaN fails every comparison) arguments: libm.
-    if x.is_nan() || x.abs() > FAST_MAX {
+    if !in_fast_range(x) {
         return x.sin_cos();
     }
-    let nf = (x * INV_PIO2 + ROUNDER) - ROUNDER;
-    let n = nf as i64;
+    sin_cos_reduced(x)
+}
+
+/// Whether [`sin_cos`] takes its fast path at x.
+#[inline(always)]
+fn in_fast_range(x: f64) -> bool {
+    x.abs() <= FAST_MAX
+}
+
+/// sin and cos of each `x[i]` into `sin[i]`, `cos[i]` (all three the same
+/// length): identical values to [`sin_cos`], computed without a branch per
+/// element so that the compiler can use vector instructions.
+pub fn sin_cos_into(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor supports AVX2 (detected just above), the only
+        // requirement of `sin_cos_into_avx2`.
+        unsafe { sin_cos_into_avx2(x, sin, cos) };
+        return;
+    }
+    sin_cos_into_lanes(x, sin, cos);
+}
+
+/// [`sin_cos_into`] compiled for AVX2 (the same operations, so the same
+/// values, on four-wide vectors).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sin_cos_into_avx2(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    sin_cos_into_lanes(x, sin, cos);
+}
+
+#[inline(always)]
+fn sin_cos_into_lanes(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    debug_assert!(x.len() == sin.len() && x.len() == cos.len());
+    if x.iter().all(|&v| in_fast_range(v)) {
+        for ((&v, s), c) in x.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
+            (*s, *c) = sin_cos_reduced(v);
+        }
+    } else {
+        for ((&v, s), c) in x.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
+            (*s, *c) = sin_cos(v);
+        }
+    }
+}
+
+/// The fast path for |x| ≤ [`FAST_MAX`], branch-free: the quadrant comes
+/// from the low bits of the rounded x·2/π and selects and negates the
+/// kernels by bit masks (a `match` on it is an unpredictable branch when x
+/// sweeps a frequency grid).
+#[inline(always)]
+fn sin_cos_reduced(x: f64) -> (f64, f64) {
+    let shifted = x * INV_PIO2 + ROUNDER;
+    // ROUNDER's low mantissa bits are zero, so those of `shifted` hold n
+    // modulo 4 (two's complement for negative n).
+    let q = shifted.to_bits() & 3;
+    let nf = shifted - ROUNDER;
     // x − n·pio2_1 is exact (n·pio2_1 has ≤ 50 bits, and the two are within a
     // factor of 2 of each other, Sterbenz); the tail term is off by ~n·1e-27.
     let r = (x - nf * PIO2_1) - nf * PIO2_1T;
@@ -52,12 +106,17 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     let hz = 0.5 * z;
     let w = 1.0 - hz;
     let c = w + (((1.0 - w) - hz) + cr);
-    match n & 3 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
-    }
+    // Quadrant 0: (s, c); 1: (c, −s); 2: (−s, −c); 3: (−c, s).
+    let swap = 0u64.wrapping_sub(q & 1);
+    let (sb, cb) = (s.to_bits(), c.to_bits());
+    let sin_bits = (cb & swap) | (sb & !swap);
+    let cos_bits = (sb & swap) | (cb & !swap);
+    let sin_sign = (q & 2) << 62;
+    let cos_sign = ((q + 1) & 2) << 62;
+    (
+        f64::from_bits(sin_bits ^ sin_sign),
+        f64::from_bits(cos_bits ^ cos_sign),
+    )
 }
 
 #[cfg(test)]
@@ -89,6 +148,31 @@ mod tests {
             }
         }
         assert!(worst <= 2.3e-16, "worst {worst:e}");
+        // The batch form gives the same bits, inside and outside the fast range.
+        let xs = [
+            -3.0,
+            -1e-300,
+            0.0,
+            0.7,
+            2.0,
+            4.0,
+            1e4,
+            -7.5e4,
+            2e5,
+            f64::NAN,
+        ];
+        let (mut s, mut c) = ([0.0; 10], [0.0; 10]);
+        sin_cos_into(&xs, &mut s, &mut c);
+        for (i, &x) in xs.iter().enumerate() {
+            let (s1, c1) = sin_cos(x);
+            assert_eq!(
+                (s[i].to_bits(), c[i].to_bits()),
+                (s1.to_bits(), c1.to_bits()),
+                "{x}"
+            );
+        }
+        sin_cos_into(&xs[..9], &mut s[..9], &mut c[..9]);
+        assert_eq!(s[8], 2e5f64.sin());
         assert_eq!(sin_cos(1e300), 1e300f64.sin_cos());
         assert!(sin_cos(f64::NAN).0.is_nan());
     }
