@@ -92,6 +92,21 @@ fn loop_strategy(with_delay: bool) -> impl Strategy<Value = RandomLoop> {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 256, max_global_rejects: 100_000, ..ProptestConfig::default() })]
 
+    /// The batched response (vector kernels, chosen at run time) gives the
+    /// same bits as the one-frequency path, from 1e-6 to 1e7 rad/s (delay
+    /// phases up to the end of the fast sin_cos range and beyond).
+    #[test]
+    fn batched_response_equals_the_scalar_one(rl in loop_strategy(true), n in 1usize..300) {
+        let l = rl.open_loop();
+        let w: Vec<f64> = (0..n).map(|k| 1e-6 * 10f64.powf(13.0 * k as f64 / n as f64)).collect();
+        let batch = l.response_on(&w);
+        for (&wk, v) in w.iter().zip(&batch) {
+            let one = l.response(wk);
+            prop_assert!(v.re.to_bits() == one.re.to_bits() && v.im.to_bits() == one.im.to_bits(),
+                "at {wk}: batch {v} vs {one}");
+        }
+    }
+
     #[test]
     fn sensitivity_plus_complementary_is_one(rl in loop_strategy(true), w in 1e-3f64..1e3) {
         let l = rl.open_loop();
