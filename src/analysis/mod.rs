@@ -18,7 +18,9 @@ pub use bode_integral::{bode_integral, BodeIntegral};
 pub use margins::{crossovers, GainMargin, MarginSide, Margins, PhaseMargin};
 pub use peaks::{guaranteed_margins, peak_sensitivity, GuaranteedMargins, Peak, Peaks};
 pub use report::{analyze, AnalysisOptions, AnalysisReport, GridInfo};
-pub use sensitivity::{complementary_sensitivity, ln_sensitivity, ln_sensitivity_of, sensitivity};
+pub use sensitivity::{
+    complementary_sensitivity, ln_sensitivity, ln_sensitivity_into, ln_sensitivity_of, sensitivity,
+};
 pub use stability::{
     closed_loop_stability, closed_loop_stability_on, unstable_poles, Stability, StabilityMethod,
 };

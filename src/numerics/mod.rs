@@ -5,13 +5,15 @@
 //! thousands of times per analysis (argmin's executor and state are built for
 //! outer optimisation loops, where its overhead does not matter).
 
+pub mod log;
 mod quadrature;
 mod roots;
 mod special;
 pub mod trig;
 
 pub use quadrature::{
-    gauss_kronrod_adaptive, gauss_kronrod_bounded, kronrod15_batch, QuadratureResult,
+    gauss_kronrod_adaptive, gauss_kronrod_bounded, kronrod15_batch, kronrod15_nodes,
+    QuadratureResult,
 };
 pub use roots::{brent_maximize, brent_root, brent_root_from};
 pub use special::{cos_integral, expint_imag, expint_imag_k, sin_integral};

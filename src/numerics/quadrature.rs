@@ -72,6 +72,19 @@ pub fn gauss_kronrod_adaptive<F: FnMut(f64) -> f64>(
     gauss_kronrod_bounded(&mut f, a, b, abs_tol, rel_tol, max_depth, usize::MAX)
 }
 
+/// The 15 Kronrod nodes of [a, b] in the order [`kronrod15_batch`] passes
+/// them: pairs c ∓ h·x_j, then the centre.
+pub fn kronrod15_nodes(a: f64, b: f64) -> [f64; 15] {
+    let c = 0.5 * (a + b);
+    let h = 0.5 * (b - a);
+    let mut x = [c; 15];
+    for j in 0..7 {
+        x[2 * j] = c - h * XGK[j];
+        x[2 * j + 1] = c + h * XGK[j];
+    }
+    x
+}
+
 /// G7–K15 on one panel [a, b] with the integrand evaluated at all 15 nodes
 /// in one call (`f(nodes, values)`, e.g. a vectorised frequency response):
 /// (K15 value, |K15 − G7|). The same rule as every panel of
@@ -81,13 +94,8 @@ pub fn kronrod15_batch<F: FnMut(&[f64; 15], &mut [f64; 15])>(
     a: f64,
     b: f64,
 ) -> (f64, f64) {
-    let c = 0.5 * (a + b);
     let h = 0.5 * (b - a);
-    let mut x = [c; 15];
-    for j in 0..7 {
-        x[2 * j] = c - h * XGK[j];
-        x[2 * j + 1] = c + h * XGK[j];
-    }
+    let x = kronrod15_nodes(a, b);
     let mut y = [0.0; 15];
     f(&x, &mut y);
     let fc = y[14];
