@@ -38,8 +38,9 @@
 //!   for the oscillating delay terms). Ω is at least 4× the largest pole
 //!   modulus (where the expansion converges geometrically), has
 //!   |L(jΩ)| ≤ 0.1 and is a panel boundary of the grid when the grid reaches
-//!   that far; up to ten powers of L and all expansion terms above 1e-22 of
-//!   the largest are kept.
+//!   that far; up to ten powers of L and, in each, the expansion terms above
+//!   1e-16 of its largest are kept (the smaller ones are below the rounding
+//!   of the largest term's contribution: each term's weight is at most 1).
 //!
 //! `error_estimate` is the sum of the grid rule's (or the panels')
 //! estimates, the Gauss–Kronrod error bounds and the bound on the tail's
@@ -56,11 +57,12 @@
 use num_complex::Complex64;
 use serde::Serialize;
 
-use super::sensitivity::{ln_sensitivity, ln_sensitivity_of};
+use super::sensitivity::{ln_sensitivity, ln_sensitivity_into, ln_sensitivity_of};
 use super::{modulus, GridResponse};
 use crate::lti::OpenLoop;
 use crate::numerics::{
-    brent_root, expint_imag, gauss_kronrod_bounded, kronrod15_batch, QuadratureResult,
+    brent_root, expint_imag, gauss_kronrod_bounded, kronrod15_batch, kronrod15_nodes,
+    QuadratureResult,
 };
 use crate::{Error, Result};
 
@@ -181,10 +183,8 @@ pub fn bode_integral(
     // ln|S| on the grid up to Ω (each value once: the rule, the sign scan
     // and the scale below all use it).
     let n_scan = g.w.partition_point(|&w| w <= omega);
-    let h_grid: Vec<f64> = g.l[..n_scan]
-        .iter()
-        .map(|&v| ln_sensitivity_of(v))
-        .collect();
+    let mut h_grid = vec![0.0; n_scan];
+    ln_sensitivity_into(&g.l[..n_scan], &mut h_grid);
 
     // Tolerances are relative to the size of the integrand: the larger of
     // |theory| and a trapezoidal estimate of ∫|ln|S|| dω on the grid below Ω
@@ -203,19 +203,31 @@ pub fn bode_integral(
     // Each panel is first tried as one G7–K15 with its 15 frequencies
     // evaluated together; a panel that fails the tolerance test (the same
     // test as the adaptive routine's first step) goes to the adaptive routine.
-    let low = |u: &[f64; 15], out: &mut [f64; 15]| {
-        let mut w = [0.0; 15];
-        for (wi, &ui) in w.iter_mut().zip(u) {
-            *wi = w_first * (-ui).exp();
+    // The panels are fixed, so are e^{−u} at their nodes: computed once.
+    static LOW_EXP: std::sync::OnceLock<[[f64; 15]; LOW_PANELS.len() - 1]> =
+        std::sync::OnceLock::new();
+    let low_exp = LOW_EXP.get_or_init(|| {
+        let mut t = [[0.0; 15]; LOW_PANELS.len() - 1];
+        for (row, pair) in t.iter_mut().zip(LOW_PANELS.windows(2)) {
+            for (e, u) in row.iter_mut().zip(kronrod15_nodes(pair[0], pair[1])) {
+                *e = (-u).exp();
+            }
         }
-        let mut v = [Complex64::new(0.0, 0.0); 15];
-        l.response_into(&w, &mut v);
-        for ((o, &wi), &vi) in out.iter_mut().zip(&w).zip(&v) {
-            *o = ln_sensitivity_of(vi) * wi;
-        }
-    };
-    let mut low = low;
-    for pair in [0.0, 3.0, 8.0, 14.0, 24.0, 40.0].windows(2) {
+        t
+    });
+    for (pair, exp_u) in LOW_PANELS.windows(2).zip(low_exp) {
+        let mut low = |_u: &[f64; 15], out: &mut [f64; 15]| {
+            let mut w = [0.0; 15];
+            for (wi, &e) in w.iter_mut().zip(exp_u) {
+                *wi = w_first * e;
+            }
+            let mut v = [Complex64::new(0.0, 0.0); 15];
+            l.response_into(&w, &mut v);
+            ln_sensitivity_into(&v, out);
+            for (o, &wi) in out.iter_mut().zip(&w) {
+                *o *= wi;
+            }
+        };
         let (value, err) = kronrod15_batch(&mut low, pair[0], pair[1]);
         let abs_tol = 1e-12 * scale;
         if value.is_finite() && err.abs() <= abs_tol.max(1e-10 * value.abs()) {
@@ -566,6 +578,11 @@ fn positive_area(f: &[f64], step: f64) -> f64 {
     total
 }
 
+/// Panels of [0, ω_first] in u = ln(ω_first/ω): the integrand decays like
+/// e^{−u}, so wider panels further down (beyond u = 40 it is below 1e-17 of
+/// its size at ω_first).
+const LOW_PANELS: [f64; 6] = [0.0, 3.0, 8.0, 14.0, 24.0, 40.0];
+
 /// Intervals per grid panel: 8, for Romberg's table up to R(3,3).
 const PANEL: usize = 8;
 /// A grid panel is accepted when its error estimate is below this × scale.
@@ -707,24 +724,71 @@ impl Newton9 {
 
     #[inline]
     fn at(&self, x: f64) -> f64 {
-        const INV: [f64; PANEL + 1] = [
-            0.0,
-            1.0,
-            1.0 / 2.0,
-            1.0 / 3.0,
-            1.0 / 4.0,
-            1.0 / 5.0,
-            1.0 / 6.0,
-            1.0 / 7.0,
-            1.0 / 8.0,
-        ];
         let mut p = self.0[PANEL];
         for k in (1..=PANEL).rev() {
-            p = self.0[k - 1] + (x - (k - 1) as f64) * INV[k] * p;
+            p = self.0[k - 1] + (x - (k - 1) as f64) * NEWTON_INV[k] * p;
         }
         p
     }
+
+    /// p(x) and p'(x), by the same recurrence differentiated.
+    #[inline]
+    fn with_derivative(&self, x: f64) -> (f64, f64) {
+        let (mut p, mut dp) = (self.0[PANEL], 0.0);
+        for k in (1..=PANEL).rev() {
+            let c = NEWTON_INV[k];
+            dp = c * p + (x - (k - 1) as f64) * c * dp;
+            p = self.0[k - 1] + (x - (k - 1) as f64) * c * p;
+        }
+        (p, dp)
+    }
+
+    /// The root of p in [a, b] (p(a) = fa and p(b) = fb of opposite signs):
+    /// Newton's method from the chord's root, a bisection step whenever it
+    /// would leave the shrinking bracket, until a step is below 1e-9.
+    fn root_between(&self, a: f64, b: f64, fa: f64) -> f64 {
+        let (mut lo, mut hi) = (a, b);
+        let fb = self.at(b);
+        let mut x = if fa != fb {
+            a + fa / (fa - fb) * (b - a)
+        } else {
+            0.5 * (a + b)
+        };
+        for _ in 0..60 {
+            let (v, d) = self.with_derivative(x);
+            if v == 0.0 {
+                return x;
+            }
+            if (v > 0.0) == (fa > 0.0) {
+                lo = x;
+            } else {
+                hi = x;
+            }
+            let mut next = x - v / d;
+            if !(next > lo.min(hi) && next < lo.max(hi)) {
+                next = 0.5 * (lo + hi);
+            }
+            if (next - x).abs() <= 1e-9 {
+                return next;
+            }
+            x = next;
+        }
+        x
+    }
 }
+
+/// 1/k for the Newton form's recurrence.
+const NEWTON_INV: [f64; PANEL + 1] = [
+    0.0,
+    1.0,
+    1.0 / 2.0,
+    1.0 / 3.0,
+    1.0 / 4.0,
+    1.0 / 5.0,
+    1.0 / 6.0,
+    1.0 / 7.0,
+    1.0 / 8.0,
+];
 
 /// The polynomial through the 9 values `f` at nodes 0..8, at x ∈ [0, 8].
 fn interpolate(f: &[f64], x: f64) -> f64 {
@@ -732,11 +796,11 @@ fn interpolate(f: &[f64], x: f64) -> f64 {
 }
 
 /// ∫₀⁸ max(p, 0) dx for the interpolating polynomial p of 9 values: p's
-/// roots are located between nodes of opposite sign (regula falsi with the
-/// Illinois modification, until a step moves the root by less than 1e-9 of
-/// a node spacing: p vanishes at the root, so an error δ there changes the
-/// area only by ~½|p'|δ²), and p is integrated exactly (5-point
-/// Gauss–Legendre, degree 9) between them.
+/// roots are located between nodes of opposite sign (safeguarded Newton,
+/// until a step moves the root by less than 1e-9 of a node spacing: p
+/// vanishes at the root, so an error δ there changes the area only by
+/// ~½|p'|δ²), and p is integrated exactly (5-point Gauss–Legendre,
+/// degree 9) on the pieces between them where it is positive.
 fn positive_part(f: &[f64]) -> f64 {
     const X: [f64; 5] = [
         -0.906_179_845_938_664,
@@ -762,42 +826,27 @@ fn positive_part(f: &[f64]) -> f64 {
             .map(|(&x, &w)| w * p(c + r * x))
             .sum::<f64>()
     };
+    // The roots between nodes of opposite sign split [0, 8] into pieces,
+    // each holding at least one node; a piece whose nodes are all ≤ 0 adds
+    // nothing, the others their (non-negative) integral.
     let mut total = 0.0;
     let mut start = 0.0;
+    let mut first_node = 0;
+    let mut piece = |a: f64, b: f64, nodes: &[f64]| {
+        if nodes.iter().any(|&v| v > 0.0) {
+            total += gauss(a, b).max(0.0);
+        }
+    };
     for j in 0..PANEL {
         if (f[j] > 0.0 && f[j + 1] < 0.0) || (f[j] < 0.0 && f[j + 1] > 0.0) {
-            let (mut a, mut b) = (j as f64, j as f64 + 1.0);
-            let (mut fa, mut fb) = (f[j], f[j + 1]);
-            let mut side = 0;
-            let mut x = a;
-            for _ in 0..60 {
-                let previous = x;
-                x = (a * fb - b * fa) / (fb - fa);
-                let fx = p(x);
-                if (fx > 0.0) == (fa > 0.0) {
-                    a = x;
-                    fa = fx;
-                    if side == -1 {
-                        fb *= 0.5;
-                    }
-                    side = -1;
-                } else {
-                    b = x;
-                    fb = fx;
-                    if side == 1 {
-                        fa *= 0.5;
-                    }
-                    side = 1;
-                }
-                if (x - previous).abs() <= 1e-9 || b - a <= 1e-9 || fx == 0.0 {
-                    break;
-                }
-            }
-            total += gauss(start, x).max(0.0);
+            let x = poly.root_between(j as f64, j as f64 + 1.0, f[j]);
+            piece(start, x, &f[first_node..=j]);
             start = x;
+            first_node = j + 1;
         }
     }
-    total + gauss(start, PANEL as f64).max(0.0)
+    piece(start, PANEL as f64, &f[first_node..=PANEL]);
+    total
 }
 
 /// ∫ ln|S| over [scan_w[0], scan_w[last]] by adaptive Gauss–Kronrod on
@@ -956,12 +1005,12 @@ fn scaled_expansion(l: &OpenLoop, omega: f64, k_max: usize) -> Vec<f64> {
     out
 }
 
-/// Truncated product of two series in u^{−k}; terms below 1e-22 of the
-/// largest are dropped (they cannot affect the tail at f64 precision).
+/// Truncated product of two series in u^{−k}; terms below 1e-16 of the
+/// largest are dropped (see [`prune`]).
 ///
 /// Only the range of `b` between its first and last non-zero term is
-/// visited (the zero terms outside it contribute nothing; the sums are the
-/// same, term by term and in the same order).
+/// visited (the zero terms outside it contribute nothing), without a branch
+/// per term so that the inner loop vectorises.
 fn convolve(a: &[f64], b: &[f64], k_max: usize) -> Vec<f64> {
     let mut out = vec![0.0; k_max + 1];
     let (Some(j0), Some(j1)) = (
@@ -975,20 +1024,24 @@ fn convolve(a: &[f64], b: &[f64], k_max: usize) -> Vec<f64> {
             continue;
         }
         let j_end = j1.min(k_max - i);
-        for (j, &bj) in b.iter().enumerate().take(j_end + 1).skip(j0) {
-            if bj != 0.0 {
-                out[i + j] += ai * bj;
-            }
+        if j_end < j0 {
+            continue;
+        }
+        for (o, &bj) in out[i + j0..=i + j_end].iter_mut().zip(&b[j0..=j_end]) {
+            *o += ai * bj;
         }
     }
     prune(&mut out);
     out
 }
 
+/// Zeroes the terms below 1e-16 of the largest: their contributions
+/// (coefficient × a generalised exponential integral of modulus ≤ 1) are
+/// below the rounding of the largest one's.
 fn prune(v: &mut [f64]) {
     let big = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
     for x in v.iter_mut() {
-        if x.abs() < 1e-22 * big {
+        if x.abs() < 1e-16 * big {
             *x = 0.0;
         }
     }
