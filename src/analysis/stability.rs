@@ -381,10 +381,53 @@ impl<'a> WindingTracker<'a> {
         seg: &Segment,
         grid: Option<&GridResponse>,
     ) {
-        // (parameter, 1 + L if already known), in increasing order: the
-        // segment's own samples below the grid, the grid's inside the
-        // segment, its own above the grid; merged with the resonance samples.
         let own = seg.initial_samples();
+        let extra: &[f64] = match *seg {
+            Segment::Axis { from, to } => {
+                let i0 = self.extra.partition_point(|&w| w <= from);
+                let i1 = self.extra.partition_point(|&w| w < to);
+                &self.extra[i0..i1]
+            }
+            Segment::Arc { .. } => &[],
+        };
+        // The common case — an axis segment over the grid, no resonance
+        // samples to merge — straight from the grid's samples, the missing
+        // ones (below and above the grid) evaluated in two batches.
+        if let (Segment::Axis { from, to }, Some(g), true) = (*seg, grid, extra.is_empty()) {
+            let (g_lo, g_hi) = (g.w[0], g.w[g.w.len() - 1]);
+            let below = |t: f64| t < g_lo || t == from;
+            let low: Vec<f64> = own.iter().copied().filter(|&t| below(t)).collect();
+            let high: Vec<f64> = own
+                .iter()
+                .copied()
+                .filter(|&t| !below(t) && (t > g_hi || t == to))
+                .collect();
+            let k0 = g.w.partition_point(|&w| w <= from);
+            let k1 = g.w.partition_point(|&w| w < to);
+            let mut prev = None;
+            let mut values = vec![Complex64::new(0.0, 0.0); low.len().max(high.len())];
+            self.l.response_into(&low, &mut values);
+            for (&t, &v) in low.iter().zip(&values) {
+                self.advance(f, seg, &mut prev, t, 1.0 + v);
+            }
+            for k in k0..k1 {
+                self.advance(f, seg, &mut prev, g.w[k], 1.0 + g.l[k]);
+            }
+            self.l.response_into(&high, &mut values);
+            for (&t, &v) in high.iter().zip(&values) {
+                self.advance(f, seg, &mut prev, t, 1.0 + v);
+            }
+            self.evals += low.len() + high.len();
+            if let Some((_, v)) = prev {
+                self.last = Some(v);
+            }
+            return;
+        }
+        // In general: (parameter, 1 + L if already known), in increasing
+        // order: the segment's own samples below the grid, the grid's inside
+        // the segment, its own above the grid; merged with the resonance
+        // samples.
+
         let mut base: Vec<(f64, Option<Complex64>)> = Vec::with_capacity(own.len());
         match (*seg, grid) {
             (Segment::Axis { from, to }, Some(g)) => {
@@ -405,14 +448,6 @@ impl<'a> WindingTracker<'a> {
             }
             _ => base.extend(own.iter().map(|&t| (t, None))),
         }
-        let extra: &[f64] = match *seg {
-            Segment::Axis { from, to } => {
-                let i0 = self.extra.partition_point(|&w| w <= from);
-                let i1 = self.extra.partition_point(|&w| w < to);
-                &self.extra[i0..i1]
-            }
-            Segment::Arc { .. } => &[],
-        };
         let mut samples: Vec<(f64, Option<Complex64>)> =
             Vec::with_capacity(base.len() + extra.len());
         let mut i = 0;
@@ -469,6 +504,34 @@ impl<'a> WindingTracker<'a> {
             fa = fb;
         }
         self.last = Some(fa);
+    }
+
+    /// Takes the next sample (t, 1 + L) of a segment: the first joins the
+    /// previous segment's last sample, each later one is a step from the
+    /// sample before (refined when long), as in [`WindingTracker::segment`].
+    #[inline]
+    fn advance<F: Fn(&Segment, f64) -> Complex64>(
+        &mut self,
+        f: &F,
+        seg: &Segment,
+        prev: &mut Option<(f64, Complex64)>,
+        tb: f64,
+        fb: Complex64,
+    ) {
+        match *prev {
+            None => match self.last {
+                Some(p) => self.step(p, fb),
+                None => self.first = Some(fb),
+            },
+            Some((ta, fa)) => {
+                if (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr()) {
+                    self.step(fa, fb);
+                } else {
+                    self.refine(f, seg, ta, tb, fa, fb, 0);
+                }
+            }
+        }
+        *prev = Some((tb, fb));
     }
 
     #[allow(clippy::too_many_arguments)]
