@@ -81,9 +81,10 @@ const MAX_REFINED_INTERVALS: usize = 256;
 /// 45° per step (the auto grid's limit) get wide ones; then
 /// |1 + v| ≥ (distance of the chord to 0) − bulge on the interval.
 ///
-/// Intervals whose bound cannot exceed `top` (the best grid value) get 0
-/// instead: only bounds above `top` are ever used. `d2` holds |1 + v|².
-fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<f64> {
+/// Returns (bound, interval index) for the intervals whose bound exceeds
+/// `top` (the best grid value): only those can hide a higher peak. `d2`
+/// holds |1 + v|².
+fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<(f64, usize)> {
     let n = v.len();
     let chord = |k: usize| v[k + 1] - v[k];
     // tan(θ/4) of the turn θ between chords k and k + 1, from the product
@@ -109,18 +110,21 @@ fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<f64> {
     // (vectorisable) pass — (a + b)² ≤ 2a² + 2b² makes the squared test
     // sufficient — then exactly on the few intervals left.
     let (c2, n_pts) = (c * c, n_chords + 1);
-    let screened: Vec<bool> = v[..n_chords]
+    let mut survivors: Vec<usize> = Vec::new();
+    for (k, ((a, b), (da, db))) in v[..n_chords]
         .iter()
         .zip(&v[1..n_pts])
         .zip(d2[..n_chords].iter().zip(&d2[1..n_pts]))
-        .map(|((a, b), (da, db))| {
-            let (dx, dy) = (b.re - a.re, b.im - a.im);
-            let (near, far) = (da.min(*db), 2.0 * (c2 + 2.25 * (dx * dx + dy * dy)));
-            near < far || near.is_nan() || far.is_nan()
-        })
-        .collect();
-    let mut out = vec![0.0; n_chords];
-    for k in (0..n_chords).filter(|&k| screened[k]) {
+        .enumerate()
+    {
+        let (dx, dy) = (b.re - a.re, b.im - a.im);
+        let (near, far) = (da.min(*db), 2.0 * (c2 + 2.25 * (dx * dx + dy * dy)));
+        if near < far || near.is_nan() || far.is_nan() {
+            survivors.push(k);
+        }
+    }
+    let mut out = Vec::new();
+    for k in survivors {
         let len = chord(k).norm_sqr().sqrt();
         if d2[k].min(d2[k + 1]).sqrt() - 1.5 * len >= c {
             continue;
@@ -135,7 +139,10 @@ fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<f64> {
         let bulge = (1.5 * before.max(after) / 2.0 + 1e-3) * len;
         let low = chord_distance_sqr(fa, fb).sqrt() - bulge;
         let b = 1.0 / low.max(1e-300);
-        out[k] = if b.is_finite() { b } else { f64::MAX };
+        let b = if b.is_finite() { b } else { f64::MAX };
+        if b > top {
+            out.push((b, k));
+        }
     }
     out
 }
@@ -152,7 +159,8 @@ fn chord_distance_sqr(a: Complex64, b: Complex64) -> f64 {
 }
 
 /// Supremum of `mag(L(jω))` given its largest grid value and index
-/// `grid_top` and an upper bound of it on each grid interval.
+/// `grid_top` and the grid intervals whose upper bound of it exceeds that
+/// value, with those bounds (from [`interval_bounds`]).
 #[allow(clippy::too_many_arguments)]
 fn peak_of<M: Fn(Complex64) -> f64>(
     l: &OpenLoop,
@@ -160,7 +168,7 @@ fn peak_of<M: Fn(Complex64) -> f64>(
     resonances: &[f64],
     mag: M,
     grid_top: (f64, usize),
-    bounds: &[f64],
+    bounds: &[(f64, usize)],
     at_infinite_gain: f64,
 ) -> Peak {
     let n = g.w.len();
@@ -188,12 +196,7 @@ fn peak_of<M: Fn(Complex64) -> f64>(
     // Branch and bound: the intervals whose bound exceeds the best grid
     // value are refined by Brent's maximiser, most promising first, until no
     // remaining bound can beat the best value found.
-    let mut cands: Vec<(f64, usize)> = bounds
-        .iter()
-        .enumerate()
-        .filter(|(_, &b)| b > top)
-        .map(|(k, &b)| (b, k))
-        .collect();
+    let mut cands = bounds.to_vec();
     cands.sort_by(|a, b| b.0.total_cmp(&a.0));
     for (b, k) in cands.into_iter().take(MAX_REFINED_INTERVALS) {
         if b <= best.value {
