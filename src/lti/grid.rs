@@ -159,8 +159,16 @@ fn log_spaced(a: f64, step: f64, points: usize) -> Vec<f64> {
     w
 }
 
-/// (slowest, fastest) characteristic frequency of a loop, rad/s.
+/// (slowest, fastest) characteristic frequency of a loop, rad/s: the
+/// non-zero pole and zero moduli, 1/τ for a delay, and the frequencies where
+/// the low- and high-frequency asymptotes of |L| cross 1. Computed once when
+/// the loop is built.
 pub fn characteristic_range(l: &OpenLoop) -> (f64, f64) {
+    l.characteristic_range()
+}
+
+/// [`characteristic_range`] from scratch (for [`OpenLoop::new`]).
+pub(crate) fn compute_characteristic_range(l: &OpenLoop) -> (f64, f64) {
     let mut corners: Vec<f64> = l
         .poles()
         .iter()

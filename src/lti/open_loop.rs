@@ -35,6 +35,8 @@ pub struct OpenLoop {
     delay: f64,
     cancellations: Vec<Cancellation>,
     factored: Factored,
+    /// (slowest, fastest) characteristic frequency, rad/s.
+    corners: (f64, f64),
 }
 
 impl OpenLoop {
@@ -78,7 +80,7 @@ impl OpenLoop {
         }
         let cancellations = find_cancellations(&blocks);
         let factored = Factored::new(num.leading() / den.leading(), &zeros, &poles);
-        Ok(OpenLoop {
+        let mut l = OpenLoop {
             blocks,
             num,
             den,
@@ -87,7 +89,16 @@ impl OpenLoop {
             delay,
             cancellations,
             factored,
-        })
+            corners: (1.0, 1.0),
+        };
+        l.corners = super::grid::compute_characteristic_range(&l);
+        Ok(l)
+    }
+
+    /// (slowest, fastest) characteristic frequency, rad/s (see
+    /// [`super::characteristic_range`]).
+    pub fn characteristic_range(&self) -> (f64, f64) {
+        self.corners
     }
 
     pub fn blocks(&self) -> &[Block] {
@@ -144,7 +155,7 @@ impl OpenLoop {
         if self.delay > 0.0 {
             // The delay's rotation in blocks: phases, then their sines and
             // cosines in one vectorisable pass, then the products.
-            const BLOCK: usize = 64;
+            const BLOCK: usize = 16;
             let (mut x, mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK], [0.0; BLOCK]);
             for (wb, ob) in w.chunks(BLOCK).zip(out.chunks_mut(BLOCK)) {
                 let m = wb.len();
