@@ -82,8 +82,8 @@ const MAX_REFINED_INTERVALS: usize = 256;
 /// |1 + v| ≥ (distance of the chord to 0) − bulge on the interval.
 ///
 /// Returns (bound, interval index) for the intervals whose bound exceeds
-/// `top` (the best grid value): only those can hide a higher peak. `d2`
-/// holds |1 + v|².
+/// `top` (the best grid value), in increasing index: only those can hide a
+/// higher peak. `d2` holds |1 + v|².
 fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<(f64, usize)> {
     let n = v.len();
     let chord = |k: usize| v[k + 1] - v[k];
@@ -196,13 +196,24 @@ fn peak_of<M: Fn(Complex64) -> f64>(
     // Branch and bound: the intervals whose bound exceeds the best grid
     // value are refined by Brent's maximiser, most promising first, until no
     // remaining bound can beat the best value found.
+    // A candidate's neighbouring intervals that are candidates too join its
+    // bracket: a peak near a grid point is then found by one search instead
+    // of two, the first of which would crawl to its bracket's end.
     let mut cands = bounds.to_vec();
     cands.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let is_cand = |k: usize| bounds.binary_search_by_key(&k, |c| c.1).is_ok();
+    let mut covered: Vec<usize> = Vec::new();
     for (b, k) in cands.into_iter().take(MAX_REFINED_INTERVALS) {
         if b <= best.value {
             break;
         }
-        let (x, v) = brent_maximize(f, g.w[k].ln(), g.w[k + 1].ln(), PEAK_XTOL);
+        if covered.contains(&k) {
+            continue;
+        }
+        let first = if k > 0 && is_cand(k - 1) { k - 1 } else { k };
+        let last = if is_cand(k + 1) { k + 1 } else { k };
+        covered.extend(first..=last);
+        let (x, v) = brent_maximize(f, g.w[first].ln(), g.w[last + 1].ln(), PEAK_XTOL);
         consider(&mut best, v, Some(x.exp()));
     }
     for &wr in resonances.iter().filter(|w| w.is_finite() && **w > 0.0) {
