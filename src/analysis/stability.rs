@@ -103,7 +103,14 @@ fn rational_stability(l: &OpenLoop) -> Result<Stability> {
     })
 }
 
-/// Ratio of consecutive initial samples of the sweep on the axis: ten per decade.
+/// Initial samples of the sweep per decade on the axis: twelve, so that
+/// below the grid, where an integrator makes |L| ∝ 1/ω, consecutive samples
+/// already pass the step test (ratio 1.21 < 1.25; at ten per decade, 1.259,
+/// every step needed a bisection, one scalar evaluation each).
+const SWEEP_PER_DECADE: f64 = 12.0;
+
+/// Coarsest grid whose samples the sweep uses in place of its own: ten per
+/// decade.
 const SWEEP_RATIO: f64 = 1.258_925_411_794_167_3 * (1.0 + 1e-9);
 
 /// Maximum number of evaluations of L in the Nyquist sweep before giving up
@@ -271,13 +278,14 @@ impl Segment {
         }
     }
 
-    /// Initial parameter samples: ten per decade on the axis (linear from 0),
-    /// sixteen on an arc.
+    /// Initial parameter samples: [`SWEEP_PER_DECADE`] per decade on the axis
+    /// (linear from 0), sixteen on an arc.
     fn initial_samples(&self) -> Vec<f64> {
         match *self {
             Segment::Axis { from, to } => {
                 if from > 0.0 {
-                    let n = (((to / from).log10() * 10.0).ceil() as usize).clamp(4, 4000);
+                    let n =
+                        (((to / from).log10() * SWEEP_PER_DECADE).ceil() as usize).clamp(4, 4000);
                     // Successive products instead of a power per sample: the
                     // positions only need to be increasing and end exactly on
                     // `to` (the drift over ≤ 4000 products is ~1e-13 relative).
