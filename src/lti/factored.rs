@@ -249,23 +249,36 @@ impl Factored {
         for (wl, ol) in (&mut wc).zip(&mut oc) {
             let mut wa = [0.0; LANES];
             wa.copy_from_slice(wl);
-            let mut ok = [true; LANES];
-            let (nr, ni) = product_jw_lanes(&self.num_quad, &self.num_lin, &wa, self.gain, &mut ok);
-            let (dr, di) = product_jw_lanes(&self.den_quad, &self.den_lin, &wa, 1.0, &mut ok);
-            for i in 0..LANES {
-                let inv = 1.0 / (dr[i] * dr[i] + di[i] * di[i]);
-                ol[i] = Complex64::new(
-                    (nr[i] * dr[i] + ni[i] * di[i]) * inv,
-                    (ni[i] * dr[i] - nr[i] * di[i]) * inv,
-                );
-                if !ok[i] {
-                    ol[i] = self.at_jw_scaled(wa[i]);
-                }
+            ol.copy_from_slice(&self.at_jw_lanes(&wa));
+        }
+        // The last few frequencies as one more group, padded with the last
+        // of them (small batches, e.g. 15 quadrature nodes, stay vectorised).
+        let (wr, or) = (wc.remainder(), oc.into_remainder());
+        if let Some(&last) = wr.last() {
+            let mut wa = [last; LANES];
+            wa[..wr.len()].copy_from_slice(wr);
+            or.copy_from_slice(&self.at_jw_lanes(&wa)[..wr.len()]);
+        }
+    }
+
+    /// [`Factored::at_jw`] at `LANES` frequencies (the same arithmetic).
+    #[inline(always)]
+    fn at_jw_lanes(&self, wa: &[f64; LANES]) -> [Complex64; LANES] {
+        let mut ok = [true; LANES];
+        let (nr, ni) = product_jw_lanes(&self.num_quad, &self.num_lin, wa, self.gain, &mut ok);
+        let (dr, di) = product_jw_lanes(&self.den_quad, &self.den_lin, wa, 1.0, &mut ok);
+        let mut out = [Complex64::new(0.0, 0.0); LANES];
+        for i in 0..LANES {
+            let inv = 1.0 / (dr[i] * dr[i] + di[i] * di[i]);
+            out[i] = Complex64::new(
+                (nr[i] * dr[i] + ni[i] * di[i]) * inv,
+                (ni[i] * dr[i] - nr[i] * di[i]) * inv,
+            );
+            if !ok[i] {
+                out[i] = self.at_jw_scaled(wa[i]);
             }
         }
-        for (o, &x) in oc.into_remainder().iter_mut().zip(wc.remainder()) {
-            *o = self.at_jw(x);
-        }
+        out
     }
 
     /// The rescaling product for [`Factored::at_jw`]'s rare out-of-range
