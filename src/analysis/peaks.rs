@@ -106,9 +106,11 @@ fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<(f64, usize)> {
     let n_chords = n.saturating_sub(1);
     // Screen: an arc that turns less than 180° stays within 1.5 chord
     // lengths of its ends, so an interval with min|1 + v| − 1.5·len ≥ 1/top
-    // cannot beat the grid. First without square roots, in one branch-free
-    // (vectorisable) pass — (a + b)² ≤ 2a² + 2b² makes the squared test
-    // sufficient — then exactly on the few intervals left.
+    // cannot beat the grid. First without square roots — (c + 1.5·len)² is
+    // at most 2c² + 4.5·len² and at most 1.15c² + 17.25·len² (from
+    // 3c·len ≤ 1.5(0.1c² + 10·len²)), the latter tight for the short chords
+    // near a peak, so either squared test is sufficient — then exactly on the
+    // few intervals left.
     let (c2, n_pts) = (c * c, n_chords + 1);
     let mut survivors: Vec<usize> = Vec::new();
     for (k, ((a, b), (da, db))) in v[..n_chords]
@@ -118,7 +120,9 @@ fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<(f64, usize)> {
         .enumerate()
     {
         let (dx, dy) = (b.re - a.re, b.im - a.im);
-        let (near, far) = (da.min(*db), 2.0 * (c2 + 2.25 * (dx * dx + dy * dy)));
+        let len2 = dx * dx + dy * dy;
+        let near = da.min(*db);
+        let far = (2.0 * c2 + 4.5 * len2).min(1.15 * c2 + 17.25 * len2);
         if near < far || near.is_nan() || far.is_nan() {
             survivors.push(k);
         }
