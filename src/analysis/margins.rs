@@ -108,11 +108,12 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
     }
 }
 
-/// Root of `f` in [wa, wb], solved in ln ω; `fa`, `fb` are f(wa), f(wb)
-/// (from the grid's samples: no re-evaluation).
+/// Root of `f` in [wa, wb] to CROSSOVER_RTOL·wa (relative in ω); `fa`, `fb`
+/// are f(wa), f(wb) (from the grid's samples: no re-evaluation). Solved in
+/// ω itself: a grid interval spans a few per cent, where ω and ln ω are
+/// equally good variables, and no exponential is needed per step.
 fn polish<F: Fn(f64) -> f64>(f: &F, wa: f64, wb: f64, fa: f64, fb: f64) -> Option<f64> {
-    let x = brent_root_from(|x| f(x.exp()), wa.ln(), wb.ln(), fa, fb, CROSSOVER_RTOL)?;
-    Some(x.exp())
+    brent_root_from(f, wa, wb, fa, fb, CROSSOVER_RTOL * wa)
 }
 
 fn gain_margin(v: num_complex::Complex64, w: f64) -> GainMargin {

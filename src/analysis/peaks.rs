@@ -8,7 +8,7 @@ use super::{modulus, GridResponse};
 use crate::lti::OpenLoop;
 use crate::numerics::brent_maximize;
 
-/// Tolerance in ln ω of the peak refinement; the peak value is then exact to
+/// Relative tolerance in ω of the peak refinement; the peak value is then exact to
 /// far better than 1e-9 relative for any peak the grid resolves.
 pub const PEAK_XTOL: f64 = 1e-9;
 
@@ -176,7 +176,10 @@ fn peak_of<M: Fn(Complex64) -> f64>(
     at_infinite_gain: f64,
 ) -> Peak {
     let n = g.w.len();
-    let f = |x: f64| mag(l.response(x.exp()));
+    // Searched in ω itself (brackets span a few grid intervals, a few per
+    // cent, where ω and ln ω are equally good variables; no exponential per
+    // step), to PEAK_XTOL relative.
+    let f = |w: f64| mag(l.response(w));
     let mut best = Peak {
         value: 0.0,
         freq: None,
@@ -217,12 +220,13 @@ fn peak_of<M: Fn(Complex64) -> f64>(
         let first = if k > 0 && is_cand(k - 1) { k - 1 } else { k };
         let last = if is_cand(k + 1) { k + 1 } else { k };
         covered.extend(first..=last);
-        let (x, v) = brent_maximize(f, g.w[first].ln(), g.w[last + 1].ln(), PEAK_XTOL);
-        consider(&mut best, v, Some(x.exp()));
+        let (wa, wb) = (g.w[first], g.w[last + 1]);
+        let (w, v) = brent_maximize(f, wa, wb, PEAK_XTOL * wa);
+        consider(&mut best, v, Some(w));
     }
     for &wr in resonances.iter().filter(|w| w.is_finite() && **w > 0.0) {
-        let (x, v) = brent_maximize(f, (wr * 0.98).ln(), (wr * 1.02).ln(), PEAK_XTOL);
-        consider(&mut best, v, Some(x.exp()));
+        let (w, v) = brent_maximize(f, wr * 0.98, wr * 1.02, PEAK_XTOL * wr);
+        consider(&mut best, v, Some(w));
     }
     best
 }
