@@ -134,6 +134,12 @@ fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<(f64, usize)> {
             continue;
         }
         let (fa, fb) = (1.0 + v[k], 1.0 + v[k + 1]);
+        // The bulge below is at most (1.5·tan(π/4)/2 + 1e-3)·len: an interval
+        // that cannot beat the grid even with it needs no turn estimates.
+        let chord_distance = chord_distance_sqr(fa, fb).sqrt();
+        if chord_distance - 0.751 * len >= c {
+            continue;
+        }
         let before = if k > 0 { quarter_tan(k - 1) } else { 0.0 };
         let after = if k + 1 < n_chords {
             quarter_tan(k)
@@ -141,7 +147,7 @@ fn interval_bounds(v: &[Complex64], d2: &[f64], top: f64) -> Vec<(f64, usize)> {
             0.0
         };
         let bulge = (1.5 * before.max(after) / 2.0 + 1e-3) * len;
-        let low = chord_distance_sqr(fa, fb).sqrt() - bulge;
+        let low = chord_distance - bulge;
         let b = 1.0 / low.max(1e-300);
         let b = if b.is_finite() { b } else { f64::MAX };
         if b > top {
