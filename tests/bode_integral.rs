@@ -156,12 +156,11 @@ fn biproper_loop_has_no_integral_but_a_warning() {
     assert!(r.warnings.iter().any(|w| w.contains("strictly proper")));
 }
 
-/// The numerical part's error estimate is honest: the distance to theory is
-/// within it (plus rounding), on loops that exercise the grid rule, its
-/// refinement and the Gauss–Kronrod fallback.
-#[test]
-fn error_estimate_bounds_the_actual_error() {
-    let loops = [
+/// Loops that exercise the grid rule, the panel refinement and the
+/// Gauss–Kronrod fallback: the demo loop, an unstable delayed loop, lightly
+/// damped modes and a plain stable one.
+fn accuracy_loops() -> Vec<(&'static str, OpenLoop)> {
+    vec![
         ("demo", waterbed::cli::demo_loop().unwrap()),
         (
             "unstable rd3 delay",
@@ -186,7 +185,16 @@ fn error_estimate_bounds_the_actual_error() {
             "ζ 0.05 with delay",
             tf_loop(&[(&[18.0], &[1.0, 0.3, 9.0])], 0.01),
         ),
-    ];
+        ("stable rd2", tf_loop(&[(&[10.0], &[1.0, 3.0, 2.0])], 0.0)),
+    ]
+}
+
+/// The numerical part's error estimate is honest: the distance to theory is
+/// within it (plus rounding), on loops that exercise the grid rule, its
+/// refinement and the Gauss–Kronrod fallback.
+#[test]
+fn error_estimate_bounds_the_actual_error() {
+    let loops = accuracy_loops();
     for (name, l) in &loops {
         let r = report(l);
         assert!(r.closed_loop_stable, "{name}");
@@ -233,22 +241,7 @@ fn non_uniform_grid_falls_back_to_gauss_kronrod() {
 fn areas_match_a_dense_reference() {
     use waterbed::analysis::ln_sensitivity;
     use waterbed::numerics::gauss_kronrod_bounded;
-    let loops = [
-        ("demo", waterbed::cli::demo_loop().unwrap()),
-        (
-            "unstable rd3 delay",
-            tf_loop(
-                &[
-                    (&[4.0, 8.0], &[1.0, -3.0]),
-                    (&[1.0], &[1.0 / 40.0, 1.0]),
-                    (&[1.0], &[1.0 / 80.0, 1.0]),
-                ],
-                0.01,
-            ),
-        ),
-        ("stable rd2", tf_loop(&[(&[10.0], &[1.0, 3.0, 2.0])], 0.0)),
-        ("ζ 0.02", tf_loop(&[(&[50.0], &[1.0, 0.4, 100.0])], 0.0)),
-    ];
+    let loops = accuracy_loops();
     for (name, l) in &loops {
         let r = report(l);
         let b = r.bode_integral.as_ref().expect("strictly proper");
