@@ -435,7 +435,6 @@ impl<'a> WindingTracker<'a> {
         // order: the segment's own samples below the grid, the grid's inside
         // the segment, its own above the grid; merged with the resonance
         // samples.
-
         let mut base: Vec<(f64, Option<Complex64>)> = Vec::with_capacity(own.len());
         match (*seg, grid) {
             (Segment::Axis { from, to }, Some(g)) => {
