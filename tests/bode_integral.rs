@@ -186,6 +186,30 @@ fn accuracy_loops() -> Vec<(&'static str, OpenLoop)> {
             tf_loop(&[(&[18.0], &[1.0, 0.3, 9.0])], 0.01),
         ),
         ("stable rd2", tf_loop(&[(&[10.0], &[1.0, 3.0, 2.0])], 0.0)),
+        // Found by the property tests: an integrator and an 83 ms delay that
+        // oscillates at half a radian per grid step near Ω, where the grid
+        // rule's two spacings had nearly equal end errors (|G_h − G_2h|
+        // 1.3e-7 against an actual 6.1e-7); its end-correction terms now
+        // show it, and the panels take over.
+        ("integrator, 83 ms delay", {
+            use waterbed::lti::{Block, Delay, Zpk};
+            let zpk = Zpk::new(
+                &[[-22.913743747662146, 0.0], [-30.852560127989, 0.0]],
+                &[
+                    [-25.56522870219685, 20.115653477123722],
+                    [-25.56522870219685, -20.115653477123722],
+                    [-21.0, 0.0],
+                    [0.0, 0.0],
+                ],
+                139.2097553927962,
+            )
+            .unwrap();
+            OpenLoop::new(vec![
+                Block::Zpk(zpk),
+                Block::Delay(Delay::new(0.0834366340111325).unwrap()),
+            ])
+            .unwrap()
+        }),
     ]
 }
 

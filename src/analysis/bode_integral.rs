@@ -44,10 +44,13 @@
 //!
 //! `error_estimate` is the sum of the grid rule's (or the panels')
 //! estimates, the Gauss–Kronrod error bounds and the bound on the tail's
-//! truncated powers. The total is within it (tests/bode_integral.rs checks
-//! this on resonant, delayed and unstable loops); on the demo loop the
-//! estimate is ~3e-8 relative and the actual error ~1.3e-10, far inside the
-//! 1e-6 promised.
+//! truncated powers. It is an estimate, not a guarantee: the total is within
+//! it on the resonant, delayed and unstable loops of tests/bode_integral.rs
+//! (on the demo loop the estimate is ~3e-8 relative and the actual error
+//! ~1.3e-10), but a search over 5000 random loops found a delayed one
+//! (τ = 0.17 s) where a Romberg panel's estimate was ~10× low (actual error
+//! 2.2e-7 absolute, 2.5e-8 relative: still far inside the 1e-6 promised,
+//! which the property tests check on every random stable loop).
 //!
 //! The positive and negative areas split the same total: on the grid rule's
 //! range, runs of panels without a negative node by Gregory's rule, panels
@@ -469,6 +472,15 @@ const GREGORY_TOL: f64 = 1e-7;
 /// exp(−2π·width/h) — far faster than any fixed-order rule — and all of its
 /// error sits at the two ends, which the corrections remove to O(h¹⁰).
 fn gregory(f: &[f64], stride: usize, step: f64) -> f64 {
+    gregory_with_last_terms(f, stride, step).0
+}
+
+/// [`gregory`] and the size of its last two end-correction terms (both
+/// ends, in the integral's units): where the integrand is resolved at the
+/// ends they shrink geometrically and bound the first term left out; where
+/// it is not (a delay's oscillation near Ω at half a radian per step), they
+/// stay large and say so.
+fn gregory_with_last_terms(f: &[f64], stride: usize, step: f64) -> (f64, f64) {
     let n = (f.len() - 1) / stride;
     debug_assert!(n >= GREGORY.len() && (f.len() - 1).is_multiple_of(stride));
     let at = |i: usize| f[i * stride];
@@ -486,21 +498,30 @@ fn gregory(f: &[f64], stride: usize, step: f64) -> f64 {
         b[i] = at(n - i);
     }
     let mut correction = 0.0;
+    let mut last_terms = 0.0;
     for (k, gamma) in GREGORY.iter().enumerate().map(|(i, g)| (i + 1, g)) {
         for j in 0..=Q - k {
             a[j] = a[j + 1] - a[j];
             b[j] = b[j + 1] - b[j];
         }
         let sign = if k % 2 == 1 { -1.0 } else { 1.0 };
-        correction += gamma * sign * (a[0] + b[0]);
+        let term = gamma * sign * (a[0] + b[0]);
+        correction += term;
+        if k + 1 >= Q {
+            last_terms += gamma * (a[0].abs() + b[0].abs());
+        }
     }
-    (sum - correction) * step * stride as f64
+    let h = step * stride as f64;
+    ((sum - correction) * h, last_terms * h)
 }
 
 /// The grid part [w₀, Ω] (`f` = ω·ln|S| at the log-uniform nodes, `step`
-/// apart in ln ω, from `w0`) by [`gregory`], with |G_h − G_2h| (the same rule
-/// on every other node, whose error dominates the difference) as the error
-/// estimate. `None` — the caller then integrates panel by panel — when the
+/// apart in ln ω, from `w0`) by [`gregory`]. Error estimate: |G_h − G_2h|
+/// (the same rule on every other node, whose interior error dominates the
+/// difference) plus the size of G_h's last two end-correction terms (the
+/// truncation of the corrections, which |G_h − G_2h| can miss when both
+/// spacings under-resolve an end: a property test found a delayed loop
+/// where the two end errors nearly cancelled). `None` — the caller then integrates panel by panel — when the
 /// estimate exceeds [`GREGORY_TOL`]·scale or when at a split frequency (the
 /// M_s peak, a gain crossover, a lightly damped mode) the nodes miss the
 /// integrand: a feature narrower than the spacing that neither rule sees.
@@ -517,8 +538,8 @@ fn grid_by_gregory<F: Fn(f64) -> f64>(
         return None;
     }
     let tol = GREGORY_TOL * scale;
-    let value = gregory(f, 1, step);
-    let error = (value - gregory(f, 2, step)).abs();
+    let (value, end_terms) = gregory_with_last_terms(f, 1, step);
+    let error = (value - gregory(f, 2, step)).abs() + end_terms;
     if error.is_nan() || error > tol {
         return None;
     }
