@@ -764,12 +764,12 @@ impl Newton9 {
         (p, dp)
     }
 
-    /// The root of p in [a, b] (p(a) = fa and p(b) = fb of opposite signs):
-    /// Newton's method from the chord's root, a bisection step whenever it
-    /// would leave the shrinking bracket, until a step is below 1e-9.
-    fn root_between(&self, a: f64, b: f64, fa: f64) -> f64 {
+    /// The root of p in [a, b] (p(a) = fa and p(b) = fb of opposite signs,
+    /// the node values): Newton's method from the chord's root, a bisection
+    /// step whenever it would leave the shrinking bracket, until a step is
+    /// below 1e-9.
+    fn root_between(&self, a: f64, b: f64, fa: f64, fb: f64) -> f64 {
         let (mut lo, mut hi) = (a, b);
-        let fb = self.at(b);
         let mut x = if fa != fb {
             a + fa / (fa - fb) * (b - a)
         } else {
@@ -860,7 +860,7 @@ fn positive_part(f: &[f64]) -> f64 {
     };
     for j in 0..PANEL {
         if (f[j] > 0.0 && f[j + 1] < 0.0) || (f[j] < 0.0 && f[j + 1] > 0.0) {
-            let x = poly.root_between(j as f64, j as f64 + 1.0, f[j]);
+            let x = poly.root_between(j as f64, j as f64 + 1.0, f[j], f[j + 1]);
             piece(start, x, &f[first_node..=j]);
             start = x;
             first_node = j + 1;
