@@ -5,6 +5,7 @@
 //! thousands of times per analysis (argmin's executor and state are built for
 //! outer optimisation loops, where its overhead does not matter).
 
+pub mod interrupt;
 pub mod log;
 mod quadrature;
 mod roots;
