@@ -19,8 +19,8 @@ use serde::{Deserialize, Serialize};
 use super::design::{design_problem, DesignLimitsSpec, DesignSection};
 use crate::design::sweep::validate_values;
 use crate::design::{
-    run_envelope, sweep, DesignProblem, EnvelopeCase, EnvelopeOutcome, RunControl, SweepPoint,
-    SweepVariable, MAX_ENVELOPE_CASES,
+    run_envelope, sweep, CaseInput, DesignProblem, EnvelopeCase, EnvelopeOutcome, InvalidCase,
+    RunControl, SweepPoint, SweepVariable, MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS,
 };
 use crate::lti::{LoopSpec, OpenLoop};
 use crate::Error;
@@ -56,11 +56,14 @@ pub fn default_workers() -> usize {
 }
 
 impl EnvelopeJob {
-    /// The validated cases and the design template (from the first case's
-    /// plant; each case replaces it). Errors name `cases[i]...`.
+    /// The cases (each with its models, or the error that names its bad
+    /// field, `cases[i].plant…`: an invalid case is a result with `error`
+    /// set, not a failure of the job) and the design template (on the
+    /// first valid case's plant; each case replaces it). Errors name the
+    /// job-level fields.
     pub fn to_domain(
         &self,
-    ) -> Result<(Vec<EnvelopeCase>, Option<crate::design::DesignProblem>), Error> {
+    ) -> Result<(Vec<CaseInput>, Option<crate::design::DesignProblem>), Error> {
         if self.cases.is_empty() {
             return Err(Error::invalid(
                 "cases",
@@ -76,21 +79,34 @@ impl EnvelopeJob {
                 ),
             ));
         }
-        let mut cases = Vec::with_capacity(self.cases.len());
-        for (i, c) in self.cases.iter().enumerate() {
-            let plant = c.plant.to_open_loop(&format!("cases[{i}].plant"))?;
-            let controller = match &c.controller {
-                Some(k) => Some(k.to_open_loop(&format!("cases[{i}].controller"))?),
-                None => None,
-            };
-            cases.push(EnvelopeCase {
-                name: c.name.clone().unwrap_or_else(|| format!("case[{i}]")),
-                plant,
-                controller,
-            });
+        if let Some(w) = self.workers {
+            if !(1..=MAX_ENVELOPE_WORKERS).contains(&w) {
+                return Err(Error::invalid(
+                    "workers",
+                    format!("is {w}; give 1 to {MAX_ENVELOPE_WORKERS} threads"),
+                ));
+            }
         }
+        if self.design.is_none() {
+            if let Some(i) = self.cases.iter().position(|c| c.controller.is_none()) {
+                return Err(Error::invalid(
+                    format!("cases[{i}].controller"),
+                    "is absent and no `design` section was given: give a controller to analyse or `limits` and `design` to design one",
+                ));
+            }
+        }
+        let cases: Vec<CaseInput> = self
+            .cases
+            .iter()
+            .enumerate()
+            .map(|(i, c)| c.to_domain(i))
+            .collect();
         let template = match (&self.limits, &self.design) {
-            (Some(l), Some(d)) => Some(design_problem(cases[0].plant.clone(), l, d)?),
+            (Some(l), Some(d)) => match cases.iter().find_map(|c| c.as_ref().ok()) {
+                Some(first) => Some(design_problem(first.plant.clone(), l, d)?),
+                // Every case is invalid: each reports its own error.
+                None => None,
+            },
             (None, Some(_)) => {
                 return Err(Error::invalid(
                     "limits",
@@ -102,25 +118,46 @@ impl EnvelopeJob {
             }
             (None, None) => None,
         };
-        if template.is_none() {
-            if let Some(i) = cases.iter().position(|c| c.controller.is_none()) {
-                return Err(Error::invalid(
-                    format!("cases[{i}].controller"),
-                    "is absent and no `design` section was given: give a controller to analyse or `limits` and `design` to design one",
-                ));
-            }
-        }
-        if self.workers == Some(0) {
-            return Err(Error::invalid("workers", "must be at least 1"));
-        }
         Ok((cases, template))
+    }
+}
+
+impl CaseSpec {
+    /// The case's models; errors name `cases[i].plant…` or
+    /// `cases[i].controller…`.
+    fn to_domain(&self, i: usize) -> CaseInput {
+        let name = self.name.clone().unwrap_or_else(|| format!("case[{i}]"));
+        let built = self
+            .plant
+            .to_open_loop(&format!("cases[{i}].plant"))
+            .and_then(|plant| {
+                let controller = match &self.controller {
+                    Some(k) => Some(k.to_open_loop(&format!("cases[{i}].controller"))?),
+                    None => None,
+                };
+                Ok((plant, controller))
+            });
+        match built {
+            Ok((plant, controller)) => Ok(EnvelopeCase {
+                name,
+                plant,
+                controller,
+            }),
+            Err(error) => Err(InvalidCase {
+                name,
+                designed: self.controller.is_none(),
+                error,
+            }),
+        }
     }
 }
 
 /// Runs the envelope job (all cores unless `workers` says otherwise).
 pub fn run_envelope_job(job: &EnvelopeJob, control: &RunControl) -> Result<EnvelopeOutcome, Error> {
     let (cases, template) = job.to_domain()?;
-    let workers = job.workers.unwrap_or_else(default_workers);
+    let workers = job
+        .workers
+        .unwrap_or_else(|| default_workers().min(MAX_ENVELOPE_WORKERS));
     run_envelope(&cases, template.as_ref(), workers, control, |_| {})
 }
 
@@ -133,10 +170,12 @@ pub struct SweepSection {
     pub values: Vec<f64>,
 }
 
-/// The swept quantity in JSON.
+/// The swept quantity in JSON: `omega_1` (as the design job spells Ω₁;
+/// `omega1` is accepted too) or `bandwidth_cap`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SweepVariableSpec {
+    #[serde(rename = "omega_1", alias = "omega1")]
     Omega1,
     BandwidthCap,
 }

@@ -384,8 +384,16 @@ where
     };
     match run(cli) {
         Ok(out) => {
+            use std::io::Write;
+            // A reader that went away (`| head`) is not our failure.
             if !out.is_empty() {
-                println!("{out}");
+                let mut stdout = std::io::stdout().lock();
+                if let Err(e) = writeln!(stdout, "{out}").and_then(|()| stdout.flush()) {
+                    if e.kind() != std::io::ErrorKind::BrokenPipe {
+                        eprintln!("error: cannot write the output: {e}");
+                        return ExitCode::from(1);
+                    }
+                }
             }
             ExitCode::SUCCESS
         }

@@ -181,6 +181,12 @@ impl<'a> Workspace<'a> {
                     self.problem.plant.response(w)
                 }
             };
+            // At a plant pole on the imaginary axis |P| = ∞ and S = 0: no
+            // constraint binds there, and the point would put NaN in the
+            // SOCP rows and the grid's Nyquist count.
+            if !(p.re.is_finite() && p.im.is_finite()) {
+                continue;
+            }
             self.w.push(w);
             self.p.push(p);
             self.c.push(if w < o1 { o1 / w } else { 1.0 });
@@ -279,18 +285,44 @@ impl<'a> Workspace<'a> {
     /// 1 + L(jω) from the grid's first to its last frequency (≈ 0⁺ to ∞ on
     /// this grid). Unwrapping assumes steps below π; the verdict is a
     /// filter only.
+    ///
+    /// A plant pole on the imaginary axis at jω₀ (ω₀ > 0, within the
+    /// [`AXIS_TOL`](crate::analysis::stability::AXIS_TOL) of the core's check, which
+    /// leaves it out of P) is passed on the contour's indentation to its
+    /// right, which turns 1 + L by −π; the step across it is |1 + L| ≈ ∞ on
+    /// both sides with opposite directions, so its phase is taken on the
+    /// branch nearest −π per such pole.
     pub fn grid_says_stable(&self, x: &[f64]) -> bool {
+        use std::f64::consts::{PI, TAU};
+        let plant = &self.problem.plant;
+        let axis: Vec<f64> = plant
+            .poles()
+            .iter()
+            .filter(|p| {
+                p.im > 0.0 && p.re.abs() <= crate::analysis::stability::AXIS_TOL * p.norm().max(1.0)
+            })
+            .map(|p| p.im)
+            .collect();
         let mut delta = 0.0;
-        let mut prev: Option<Complex64> = None;
-        for b in &self.b {
+        let mut prev: Option<(f64, Complex64)> = None;
+        for (b, &w) in self.b.iter().zip(&self.w) {
             let v = Self::l(b, x) + 1.0;
-            if let Some(p) = prev {
-                delta += (v / p).arg();
+            if !(v.re.is_finite() && v.im.is_finite()) {
+                continue;
             }
-            prev = Some(v);
+            if let Some((pw, p)) = prev {
+                let step = (v / p).arg();
+                let crossed = axis.iter().filter(|&&w0| pw < w0 && w0 <= w).count();
+                delta += if crossed == 0 {
+                    step
+                } else {
+                    let target = -PI * crossed as f64;
+                    step - TAU * ((step - target) / TAU).round()
+                };
+            }
+            prev = Some((w, v));
         }
         let origin = |v: &[Complex64]| v.iter().filter(|p| p.norm() <= 1e-12).count() as f64;
-        let plant = &self.problem.plant;
         let integrator = if x.get(1).is_some_and(|ki| *ki != 0.0) {
             1.0
         } else {

@@ -20,6 +20,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
+use crate::numerics::interrupt;
 
 /// One outer iteration of the design search (argmin iteration of
 /// Nelder–Mead or the particle swarm).
@@ -113,7 +114,9 @@ impl RunControl {
     }
 
     /// Ok while the run may go on; [`Error::Cancelled`] once the flag is
-    /// set, [`Error::DeadlineExceeded`] once the deadline has passed.
+    /// set, [`Error::DeadlineExceeded`] once the deadline has passed —
+    /// this control's or those of the thread's installed
+    /// [`interrupt`](crate::numerics::interrupt) watch.
     pub fn check(&self) -> Result<()> {
         self.checks.fetch_add(1, Ordering::Relaxed);
         if self.is_cancelled() {
@@ -128,7 +131,7 @@ impl RunControl {
                 });
             }
         }
-        Ok(())
+        interrupt::check()
     }
 
     /// Reports one outer iteration to the hook, if any.

@@ -19,13 +19,18 @@ use super::control::RunControl;
 use super::design_with;
 use super::problem::DesignProblem;
 use super::report::ControllerReport;
-use crate::analysis::{analyze, unstable_poles, AnalysisOptions};
+use crate::analysis::{analyze, unstable_poles, AnalysisOptions, AnalysisReport};
 use crate::error::{Error, Result};
 use crate::limits::{fit_cloud, CloudFit, CloudPoint};
 use crate::lti::OpenLoop;
+use crate::numerics::interrupt;
 
 /// Largest number of cases one envelope may hold.
 pub const MAX_ENVELOPE_CASES: usize = 10_000;
+
+/// Most threads one envelope may use (`workers`); more than the machine's
+/// cores only adds switching, and each thread costs a stack.
+pub const MAX_ENVELOPE_WORKERS: usize = 256;
 
 /// One flight condition.
 #[derive(Debug, Clone)]
@@ -38,6 +43,20 @@ pub struct EnvelopeCase {
     /// otherwise the controller is designed from the template.
     pub controller: Option<OpenLoop>,
 }
+
+/// A flight condition whose models could not be built: it is reported as a
+/// result with `error` set, and the other cases go on.
+#[derive(Debug, Clone)]
+pub struct InvalidCase {
+    pub name: String,
+    /// Whether the case was to be designed (it has no controller).
+    pub designed: bool,
+    /// Names the field, e.g. `cases[3].plant.blocks[0].tf.den`.
+    pub error: Error,
+}
+
+/// A flight condition as given: its models, or why they could not be built.
+pub type CaseInput = std::result::Result<EnvelopeCase, InvalidCase>;
 
 /// How a case was handled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -53,8 +72,9 @@ pub struct CaseResult {
     pub index: usize,
     pub name: String,
     pub mode: CaseMode,
-    /// Σ Re p_u of the plant, rad/s (the cloud's abscissa).
-    pub p_u: f64,
+    /// Σ Re p_u of the plant, rad/s (the cloud's abscissa; None when the
+    /// plant could not be built).
+    pub p_u: Option<f64>,
     /// Peak sensitivity (None when the case failed).
     pub ms: Option<f64>,
     pub mt: Option<f64>,
@@ -83,42 +103,25 @@ pub struct EnvelopeOutcome {
 
 /// Runs every case (see the module docs). `template` designs the cases
 /// without a controller (its `plant` is replaced by each case's); it is
-/// required when such a case exists. `workers` ≥ 1 threads.
+/// required when such a case exists. `workers` threads, 1 to
+/// [`MAX_ENVELOPE_WORKERS`] (no more than there are cases are started).
+/// The thread's [`interrupt`] watch, if any, is carried to every case.
+/// Err only for invalid job-level input (no cases, too many, no template)
+/// and interrupts; a case that fails is a result with `error` set.
 pub fn run_envelope(
-    cases: &[EnvelopeCase],
+    cases: &[CaseInput],
     template: Option<&DesignProblem>,
     workers: usize,
     control: &RunControl,
     on_case: impl Fn(&CaseResult) + Sync,
 ) -> Result<EnvelopeOutcome> {
     let t0 = Instant::now();
-    if cases.is_empty() {
-        return Err(Error::invalid(
-            "cases",
-            "give at least one flight condition",
-        ));
-    }
-    if cases.len() > MAX_ENVELOPE_CASES {
-        return Err(Error::invalid(
-            "cases",
-            format!("{} cases; the limit is {MAX_ENVELOPE_CASES}", cases.len()),
-        ));
-    }
-    if let Some(i) = cases.iter().position(|c| c.controller.is_none()) {
-        match template {
-            None => {
-                return Err(Error::invalid(
-                    format!("cases[{i}].controller"),
-                    "is absent and no design section was given: give a controller to analyse or a design to run",
-                ))
-            }
-            Some(t) => t.validate()?,
-        }
-    }
+    check_job(cases, template, workers)?;
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(workers.max(1))
+        .num_threads(workers.clamp(1, cases.len()))
         .build()
         .map_err(|e| Error::numerical("envelope worker pool", e.to_string()))?;
+    let watch = interrupt::current();
     // The first interrupt stops the other cases.
     let interrupt: Mutex<Option<Error>> = Mutex::new(None);
     let stop = |e: Error| {
@@ -131,14 +134,16 @@ pub fn run_envelope(
             .par_iter()
             .enumerate()
             .map(|(index, case)| {
+                let _watch = watch.clone().map(interrupt::watch);
                 if interrupt.lock().map_or(true, |g| g.is_some()) {
                     return None;
                 }
-                if let Err(e) = control.check() {
-                    stop(e);
-                    return None;
-                }
-                match run_case(index, case, template, control) {
+                let out = control.check().and_then(|()| match case {
+                    Ok(c) => run_case(index, c, template, control),
+                    Err(bad) => Ok(invalid_result(index, bad)),
+                });
+                // A result computed past the interrupt may be partial.
+                match out.and_then(|r| interrupt::check().map(|()| r)) {
                     Ok(r) => {
                         on_case(&r);
                         Some(r)
@@ -155,16 +160,72 @@ pub fn run_envelope(
         return Err(e);
     }
     let cases: Vec<CaseResult> = results.into_iter().flatten().collect();
+    let (fit, warnings) = fit_stable_cases(&cases);
+    Ok(EnvelopeOutcome {
+        cases,
+        fit,
+        warnings,
+        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// The job-level checks: 1 to [`MAX_ENVELOPE_CASES`] cases, 1 to
+/// [`MAX_ENVELOPE_WORKERS`] workers, a valid template when a case is to
+/// be designed (its settings; each case's plant is checked with the case).
+fn check_job(cases: &[CaseInput], template: Option<&DesignProblem>, workers: usize) -> Result<()> {
+    if cases.is_empty() {
+        return Err(Error::invalid(
+            "cases",
+            "give at least one flight condition",
+        ));
+    }
+    if cases.len() > MAX_ENVELOPE_CASES {
+        return Err(Error::invalid(
+            "cases",
+            format!("{} cases; the limit is {MAX_ENVELOPE_CASES}", cases.len()),
+        ));
+    }
+    if !(1..=MAX_ENVELOPE_WORKERS).contains(&workers) {
+        return Err(Error::invalid(
+            "workers",
+            format!("is {workers}; give 1 to {MAX_ENVELOPE_WORKERS} threads"),
+        ));
+    }
+    let designed = |c: &CaseInput| match c {
+        Ok(c) => c.controller.is_none(),
+        Err(bad) => bad.designed,
+    };
+    if let Some(i) = cases.iter().position(designed) {
+        match template {
+            None => {
+                return Err(Error::invalid(
+                    format!("cases[{i}].controller"),
+                    "is absent and no design section was given: give a controller to analyse or a design to run",
+                ))
+            }
+            Some(t) => t.validate_settings()?,
+        }
+    }
+    Ok(())
+}
+
+/// The cloud fit over the stable cases, and the warnings of the outcome.
+fn fit_stable_cases(cases: &[CaseResult]) -> (Option<CloudFit>, Vec<String>) {
     let points: Vec<CloudPoint> = cases
         .iter()
         .filter(|c| c.closed_loop_stable == Some(true))
-        .filter_map(|c| c.ms.map(|ms| CloudPoint { p_u: c.p_u, ms }))
+        .filter_map(|c| {
+            Some(CloudPoint {
+                p_u: c.p_u?,
+                ms: c.ms?,
+            })
+        })
         .collect();
     let mut warnings = Vec::new();
     let failed = cases.iter().filter(|c| c.error.is_some()).count();
     if failed > 0 {
         warnings.push(format!(
-            "{failed} of {} cases gave no stable loop and are left out of the fit",
+            "{failed} of {} cases gave no stable loop (or were invalid) and are left out of the fit",
             cases.len()
         ));
     }
@@ -183,16 +244,34 @@ pub fn run_envelope(
         ));
         None
     };
-    Ok(EnvelopeOutcome {
-        cases,
-        fit,
-        warnings,
-        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
-    })
+    (fit, warnings)
 }
 
-/// One case; Err only for interrupts and invalid input (a case that cannot
-/// be stabilized is an Ok result with `error`).
+/// The result of a case whose models could not be built.
+fn invalid_result(index: usize, bad: &InvalidCase) -> CaseResult {
+    CaseResult {
+        index,
+        name: bad.name.clone(),
+        mode: if bad.designed {
+            CaseMode::Designed
+        } else {
+            CaseMode::Analyzed
+        },
+        p_u: None,
+        ms: None,
+        mt: None,
+        closed_loop_stable: None,
+        gain_margin_upper_db: None,
+        gain_margin_lower_db: None,
+        phase_margin_deg: None,
+        controller: None,
+        error: Some(bad.error.to_string()),
+        elapsed_ms: 0.0,
+    }
+}
+
+/// One case; Err only for interrupts (a case that is invalid or cannot be
+/// stabilized is an Ok result with `error` naming why).
 fn run_case(
     index: usize,
     case: &EnvelopeCase,
@@ -200,12 +279,17 @@ fn run_case(
     control: &RunControl,
 ) -> Result<CaseResult> {
     let t0 = Instant::now();
-    let p_u: f64 = unstable_poles(&case.plant).iter().map(|p| p.re).sum();
+    // `+ 0.0`: an empty sum is −0.0.
+    let p_u: f64 = unstable_poles(&case.plant)
+        .iter()
+        .map(|p| p.re)
+        .sum::<f64>()
+        + 0.0;
     let mut r = CaseResult {
         index,
         name: case.name.clone(),
         mode: CaseMode::Analyzed,
-        p_u,
+        p_u: Some(p_u),
         ms: None,
         mt: None,
         closed_loop_stable: None,
@@ -216,78 +300,86 @@ fn run_case(
         error: None,
         elapsed_ms: 0.0,
     };
-    let analysis = match (&case.controller, template) {
-        (Some(c), _) => {
-            let blocks: Vec<_> = case
-                .plant
-                .blocks()
-                .iter()
-                .chain(c.blocks())
-                .cloned()
-                .collect();
-            let l = OpenLoop::new(blocks).map_err(|e| e.within(&format!("cases[{index}]")))?;
-            match analyze(&l, &AnalysisOptions::default()) {
-                Ok(a) => Some(a),
-                Err(e @ Error::Precondition { .. }) => {
-                    r.error = Some(e.within(&format!("cases[{index}]")).to_string());
-                    None
-                }
-                Err(e) => return Err(e),
-            }
-        }
+    let here = format!("cases[{index}]");
+    let outcome = match (&case.controller, template) {
+        (Some(c), _) => analyze_case(&case.plant, c).map_err(|e| e.within(&here)),
         (None, Some(t)) => {
             r.mode = CaseMode::Designed;
             let mut p = t.clone();
             p.plant = case.plant.clone();
-            match design_with(&p, control) {
-                Ok(d) => {
+            design_with(&p, control)
+                .map(|d| {
                     r.controller = Some(d.controller.clone());
-                    Some(d.analysis)
-                }
-                Err(e @ Error::Precondition { .. }) => {
-                    r.error = Some(e.to_string());
-                    None
-                }
-                Err(e) if e.is_interrupt() => return Err(e),
-                Err(e) => {
-                    r.error = Some(e.to_string());
-                    None
-                }
-            }
+                    d.analysis
+                })
+                // The plant is the case's; the other fields are the job's.
+                .map_err(|e| match &e {
+                    Error::InvalidInput { field, .. } | Error::Precondition { field, .. }
+                        if field.starts_with("plant") =>
+                    {
+                        e.within(&here)
+                    }
+                    _ => e,
+                })
         }
-        (None, None) => {
-            return Err(Error::invalid(
-                format!("cases[{index}].controller"),
-                "is absent and no design section was given",
-            ))
-        }
+        (None, None) => Err(Error::invalid(
+            format!("{here}.controller"),
+            "is absent and no design section was given",
+        )),
     };
-    if let Some(a) = analysis {
-        r.ms = Some(a.ms);
-        r.mt = Some(a.mt);
-        r.closed_loop_stable = Some(a.closed_loop_stable);
-        if !a.closed_loop_stable {
-            r.error = Some("the closed loop is unstable".into());
-        }
-        use crate::analysis::MarginSide;
-        r.gain_margin_upper_db = a
-            .gain_margins
-            .iter()
-            .filter(|g| g.side == MarginSide::Upper)
-            .map(|g| g.db)
-            .reduce(f64::min);
-        r.gain_margin_lower_db = a
-            .gain_margins
-            .iter()
-            .filter(|g| g.side == MarginSide::Lower)
-            .map(|g| g.db)
-            .reduce(f64::max);
-        r.phase_margin_deg =
-            a.phase_margins
-                .iter()
-                .map(|p| p.deg)
-                .reduce(|x, y| if y.abs() < x.abs() { y } else { x });
+    match outcome {
+        Ok(a) => record_analysis(&mut r, &a),
+        Err(e) if e.is_interrupt() => return Err(e),
+        Err(e) => r.error = Some(e.to_string()),
     }
     r.elapsed_ms = t0.elapsed().as_secs_f64() * 1e3;
     Ok(r)
+}
+
+/// The loop plant · controller, analysed (errors name `plant…`/`controller`
+/// fields relative to the case).
+fn analyze_case(plant: &OpenLoop, controller: &OpenLoop) -> Result<AnalysisReport> {
+    let blocks: Vec<_> = plant
+        .blocks()
+        .iter()
+        .chain(controller.blocks())
+        .cloned()
+        .collect();
+    let l = OpenLoop::new(blocks).map_err(|e| match e {
+        // The loop's own checks (its total order) concern both models.
+        Error::InvalidInput { field, reason } if field == "blocks" => Error::invalid(
+            "controller",
+            format!("plant and controller together: {reason}"),
+        ),
+        e => e,
+    })?;
+    analyze(&l, &AnalysisOptions::default())
+}
+
+/// M_s, M_t, stability and the critical margins of an analysed case.
+fn record_analysis(r: &mut CaseResult, a: &AnalysisReport) {
+    use crate::analysis::MarginSide;
+    r.ms = Some(a.ms);
+    r.mt = Some(a.mt);
+    r.closed_loop_stable = Some(a.closed_loop_stable);
+    if !a.closed_loop_stable {
+        r.error = Some("the closed loop is unstable".into());
+    }
+    r.gain_margin_upper_db = a
+        .gain_margins
+        .iter()
+        .filter(|g| g.side == MarginSide::Upper)
+        .map(|g| g.db)
+        .reduce(f64::min);
+    r.gain_margin_lower_db = a
+        .gain_margins
+        .iter()
+        .filter(|g| g.side == MarginSide::Lower)
+        .map(|g| g.db)
+        .reduce(f64::max);
+    r.phase_margin_deg =
+        a.phase_margins
+            .iter()
+            .map(|p| p.deg)
+            .reduce(|x, y| if y.abs() < x.abs() { y } else { x });
 }

@@ -32,13 +32,14 @@ use std::time::Instant;
 
 pub use control::{Progress, RunControl};
 pub use envelope::{
-    run_envelope, CaseMode, CaseResult, EnvelopeCase, EnvelopeOutcome, MAX_ENVELOPE_CASES,
+    run_envelope, CaseInput, CaseMode, CaseResult, EnvelopeCase, EnvelopeOutcome, InvalidCase,
+    MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS,
 };
 pub use outer::OuterEval;
 pub use problem::{
     DesignLimits, DesignProblem, DesignSpec, GainBounds, Objective, OptimizerOptions, OuterMethod,
     StructuralModeBound, DEFAULT_MAX_INNER, DEFAULT_MAX_ITERS, DEFAULT_MULTISTART,
-    DEFAULT_PSO_ITERS, DEFAULT_TOL, PSO_PARTICLES, VERIFY_TOL,
+    DEFAULT_PSO_ITERS, DEFAULT_TOL, MAX_MULTISTART, MAX_OUTER_ITERS, PSO_PARTICLES, VERIFY_TOL,
 };
 pub use report::{ConstraintReport, ControllerReport, DesignReport, Totals};
 pub use structure::{Structure, StructureKind};
@@ -74,13 +75,7 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
             search.phase.set((0, "inner_only"));
             let e = search.evaluate(&[])?;
             if e.cost >= outer::PENALTY {
-                let err = search.infeasible.borrow_mut().take();
-                return Err(err.unwrap_or_else(|| {
-                    crate::Error::precondition(
-                        "design.ms_max",
-                        "no stabilizing controller meets M_s ≤ ms_max with the limits",
-                    )
-                }));
+                return Err(search.infeasibility());
             }
             control.report(&Progress {
                 phase: "inner_only",
@@ -107,6 +102,22 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
         FINAL_INNER_TOL,
         problem.options.max_inner.max(200),
     )?;
+    // With `min_ms`, `ms_max` is a requirement on the result.
+    if let (Objective::MinMs, Some(m)) = (problem.spec.objective, problem.spec.ms_max) {
+        if v.analysis.ms > m * (1.0 + VERIFY_TOL) {
+            return Err(crate::Error::precondition(
+                "design.ms_max",
+                format!(
+                    "no stabilizing {} controller found meets M_s ≤ {m} with the other limits: the smallest M_s found is {:.4} (the plant's rigorous floor is M_s ≥ {})",
+                    problem.structure.name(),
+                    v.analysis.ms,
+                    crate::limits::plant_floor(&problem.plant)
+                        .map(|f| format!("{:.4}", f.ms_floor))
+                        .unwrap_or_else(|e| format!("unknown: {e}"))
+                ),
+            ));
+        }
+    }
     if let Some(m) = problem.spec.mt_max {
         if v.analysis.mt > m * (1.0 + VERIFY_TOL) {
             return Err(crate::Error::precondition(

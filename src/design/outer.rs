@@ -93,6 +93,10 @@ pub struct Search<'a> {
     pub error: RefCell<Option<Error>>,
     /// The infeasibility error of the first θ without a stable start.
     pub infeasible: RefCell<Option<Error>>,
+    /// The smallest M_s bound reached at a θ that had a stable start but
+    /// missed `ms_max` (then `ms_max`, not the cap, is what binds), and
+    /// whether Stein's line (not the peak of |S|) set that bound.
+    pub ms_short: Cell<Option<(f64, bool)>>,
     pub t0: Instant,
     pub inner_tol: f64,
     /// The current outer run and phase (for the trace).
@@ -165,6 +169,7 @@ impl<'a> Search<'a> {
             trace: RefCell::new(Vec::new()),
             error: RefCell::new(None),
             infeasible: RefCell::new(None),
+            ms_short: Cell::new(None),
             t0,
             inner_tol,
             phase: Cell::new((0, "nelder_mead")),
@@ -290,6 +295,14 @@ impl<'a> Search<'a> {
                 Objective::MinMs => j,
                 Objective::MaxKi => {
                     if j > ms_max {
+                        if self.ms_short.get().is_none_or(|(b, _)| j < b) {
+                            let peak = ws
+                                .loop_on_grid(&x)
+                                .iter()
+                                .map(|l| 1.0 / (l + 1.0).norm())
+                                .fold(0.0, f64::max);
+                            self.ms_short.set(Some((j, j > peak * (1.0 + 1e-6))));
+                        }
                         return Ok(None);
                     }
                     let out = run_ccp(
@@ -510,15 +523,46 @@ fn best_of(search: &Search, points: &[Vec<f64>]) -> Result<Option<Evaluated>> {
 fn best_or_infeasible(search: &Search) -> Result<Evaluated> {
     match search.best() {
         Some(b) => Ok(b),
-        None => {
-            let e = search.infeasible.borrow_mut().take();
-            Err(e.unwrap_or_else(|| {
-                Error::precondition(
-                    "design",
-                    "no θ in the lead bounds admits a stabilizing controller meeting the limits",
+        None => Err(search.infeasibility()),
+    }
+}
+
+impl Search<'_> {
+    /// Why no θ gave a design: `design.ms_max` when some θ had a stable
+    /// start but missed it, else the first θ's reason (cap, gain bounds).
+    pub fn infeasibility(&self) -> Error {
+        if let Some((j, stein)) = self.ms_short.get() {
+            let ws = self.ws.borrow();
+            let p = ws.problem;
+            let floor = crate::limits::plant_floor(&p.plant)
+                .map(|f| format!("{:.4}", f.ms_floor))
+                .unwrap_or_else(|e| format!("unknown: {e}"));
+            let what = if stein {
+                format!(
+                    "Stein's performance line |S(jω)| ≤ M·ω/Ω₁ below Ω₁ = {} rad/s (Eq. 11a) binds: \
+                     the smallest M reached under the other limits is {j:.4}, above the peak of |S|; \
+                     a smaller Ω₁ relaxes it",
+                    p.spec.omega_1
                 )
-            }))
+            } else {
+                format!("the smallest M_s reached under the other limits is {j:.4}")
+            };
+            return Error::precondition(
+                "design.ms_max",
+                format!(
+                    "no stabilizing {} controller found meets M_s ≤ {}: {what} (the plant's \
+                     rigorous floor is M_s ≥ {floor})",
+                    p.structure.name(),
+                    p.spec.ms_max.unwrap_or(f64::INFINITY),
+                ),
+            );
         }
+        self.infeasible.borrow_mut().take().unwrap_or_else(|| {
+            Error::precondition(
+                "design",
+                "no θ in the lead bounds admits a stabilizing controller meeting the limits",
+            )
+        })
     }
 }
 

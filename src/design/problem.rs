@@ -19,6 +19,23 @@ pub const DEFAULT_MAX_INNER: usize = 60;
 pub const DEFAULT_MULTISTART: usize = 1;
 /// Default swarm iterations of `particle_swarm` (`max_iters` when unset).
 pub const DEFAULT_PSO_ITERS: u64 = 12;
+/// Most outer iterations per start (`design.optimizer.max_iters`): 10⁴
+/// Nelder–Mead iterations take minutes on the X-29-class plant.
+pub const MAX_OUTER_ITERS: u64 = 10_000;
+/// Most Nelder–Mead starts (`design.optimizer.multistart`); with
+/// [`MAX_OUTER_ITERS`] this bounds the work (and the trace's memory) of
+/// one design.
+pub const MAX_MULTISTART: usize = 100;
+/// Largest lead ratio p/z (`design.controller.lead_ratio_max`): a lead of
+/// ratio r adds at most asin((r − 1)/(r + 1)) of phase, 88.9° at 10⁴, and
+/// wider ratios only spread the loop's poles over more decades than the
+/// root finding resolves.
+pub const MAX_LEAD_RATIO: f64 = 1e4;
+/// The lead zero's box (`design.controller.lead_zero`) must lie within
+/// [ω_c/LEAD_ZERO_SPAN_BELOW, ω_c·LEAD_ZERO_SPAN_ABOVE]: a zero decades
+/// away from the cap does nothing near the crossover.
+pub const LEAD_ZERO_SPAN_BELOW: f64 = 1e6;
+pub const LEAD_ZERO_SPAN_ABOVE: f64 = 1e3;
 /// Particles of the swarm.
 pub const PSO_PARTICLES: usize = 10;
 /// Relative tolerance of the final verification (reported M_s against the
@@ -172,6 +189,26 @@ pub struct DesignProblem {
     pub options: OptimizerOptions,
 }
 
+/// A number for messages: plain, or in exponent form when it is very
+/// large or small (1e300 rather than 301 digits).
+fn num(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// `a ± bj` rad/s for messages.
+fn fmt_complex(z: num_complex::Complex64) -> String {
+    if z.im == 0.0 {
+        format!("{} rad/s", num(z.re))
+    } else {
+        let sign = if z.im < 0.0 { '−' } else { '+' };
+        format!("{} {sign} {}j rad/s", num(z.re), num(z.im.abs()))
+    }
+}
+
 fn positive(field: &str, v: f64, what: &str) -> Result<f64> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
@@ -187,6 +224,38 @@ impl DesignProblem {
     /// Validates the problem; errors carry the JSON field paths
     /// (`limits.bandwidth_cap`, `design.controller.lead_zero`, …).
     pub fn validate(&self) -> Result<()> {
+        self.validate_settings()?;
+        self.plant.require_proper("plant")?;
+        if let Some(c) = self.plant.cancellations().iter().find(|c| c.unstable) {
+            let zero_at = if c.zero_block == c.pole_block {
+                "a zero of the same block".to_string()
+            } else {
+                format!("a zero of plant.blocks[{}]", c.zero_block)
+            };
+            return Err(Error::precondition(
+                format!("plant.blocks[{}]", c.pole_block),
+                format!(
+                    "its pole at {} (Re ≥ 0) is cancelled by {zero_at} at {}: the mode is hidden from \
+                     L(s) but stays in the closed loop, so no controller can stabilize it; remove the \
+                     cancellation or model the mode where it is controllable",
+                    fmt_complex(c.pole),
+                    fmt_complex(c.zero),
+                ),
+            ));
+        }
+        if self.plant.relative_degree() < 1 {
+            return Err(Error::precondition(
+                "plant",
+                "the plant must be strictly proper: the PI, lead and filtered-PID controllers are biproper, and only a strictly proper plant gives |L(j∞)| = 0 so that |L| ≤ 1 can hold above the cap",
+            ));
+        }
+        Ok(())
+    }
+
+    /// [`validate`](Self::validate) without the plant: the limits, the
+    /// specification, the structure and the optimizer settings (an
+    /// envelope checks them once and each case's plant with the case).
+    pub fn validate_settings(&self) -> Result<()> {
         let cap = positive(
             "limits.bandwidth_cap",
             self.limits.bandwidth_cap,
@@ -198,6 +267,7 @@ impl DesignProblem {
             "the performance bandwidth Ω₁ (rad/s)",
         )?;
         self.structure.validate("design.controller")?;
+        self.validate_lead_box(cap)?;
         if o1 >= cap {
             return Err(Error::precondition(
                 "design.omega_1",
@@ -244,16 +314,18 @@ impl DesignProblem {
                 "is required by the max_ki objective (maximise k_i subject to M_s ≤ ms_max)",
             ));
         }
-        if self.options.max_iters == 0 {
+        let iters = self.options.max_iters;
+        if !(1..=MAX_OUTER_ITERS).contains(&iters) {
             return Err(Error::invalid(
                 "design.optimizer.max_iters",
-                "is 0; must be at least 1",
+                format!("is {iters}; give 1 to {MAX_OUTER_ITERS} outer iterations"),
             ));
         }
-        if self.options.multistart == 0 {
+        let starts = self.options.multistart;
+        if !(1..=MAX_MULTISTART).contains(&starts) {
             return Err(Error::invalid(
                 "design.optimizer.multistart",
-                "is 0; must be at least 1 (the number of Nelder–Mead starts)",
+                format!("is {starts}; give 1 to {MAX_MULTISTART} Nelder–Mead starts"),
             ));
         }
         if self.options.multistart > 1 && self.options.outer != OuterMethod::NelderMead {
@@ -271,18 +343,51 @@ impl DesignProblem {
             self.options.tol,
             "the outer tolerance",
         )?;
-        self.plant.require_proper("plant")?;
-        if self.plant.relative_degree() < 1 {
-            return Err(Error::precondition(
-                "plant",
-                "the plant must be strictly proper: the PI, lead and filtered-PID controllers are biproper, and only a strictly proper plant gives |L(j∞)| = 0 so that |L| ≤ 1 can hold above the cap",
-            ));
-        }
         Ok(())
     }
 }
 
 impl DesignProblem {
+    /// The lead box: z within [ω_c/10⁶, 10³·ω_c] and p/z ≤ 10⁴
+    /// ([`MAX_LEAD_RATIO`]), so the lead's corners stay within the
+    /// frequencies the loop is analysed at.
+    fn validate_lead_box(&self, cap: f64) -> Result<()> {
+        let Structure::PiLead {
+            z_min,
+            z_max,
+            r_max,
+            ..
+        } = self.structure
+        else {
+            return Ok(());
+        };
+        let (lo, hi) = (cap / LEAD_ZERO_SPAN_BELOW, cap * LEAD_ZERO_SPAN_ABOVE);
+        if z_min < lo || z_max > hi {
+            return Err(Error::invalid(
+                "design.controller.lead_zero",
+                format!(
+                    "is [{}, {}] rad/s; the lead zero must lie within [{}, {}] rad/s \
+                     (ω_c/10⁶ to 10³·ω_c with the bandwidth cap ω_c = {} rad/s)",
+                    num(z_min),
+                    num(z_max),
+                    num(lo),
+                    num(hi),
+                    num(cap)
+                ),
+            ));
+        }
+        if r_max > MAX_LEAD_RATIO {
+            return Err(Error::invalid(
+                "design.controller.lead_ratio_max",
+                format!(
+                    "is {}; the limit is {MAX_LEAD_RATIO} (a lead of ratio 10⁴ already adds 88.9° of phase)",
+                    num(r_max)
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// `design.controller.gain_bounds`: finite, lo ≤ hi, k_d only for
     /// `pid`, and each interval must allow a nonzero gain of some sign (the
     /// convex-concave procedure fixes every gain's sign to that of the

@@ -127,11 +127,25 @@ impl Side {
     }
 }
 
+/// Most points one fit takes (the CLI and the service alike).
+pub const MAX_CLOUD_POINTS: usize = 100_000;
+/// Largest Σ Re p_u of a point, rad/s: beyond it the bounding LPs lose
+/// their scaling (a pole at 10⁶ rad/s is far past any airframe).
+pub const MAX_CLOUD_P_U: f64 = 1e6;
+/// Largest M_s of a point (ln M_s ≤ 13.8; an M_s of 10⁶ is no design).
+pub const MAX_CLOUD_MS: f64 = 1e6;
+
 fn validate(points: &[CloudPoint]) -> Result<(Vec<f64>, Vec<f64>)> {
     if points.is_empty() {
         return Err(Error::invalid(
             "points",
             "is empty; a fit needs points from at least two models",
+        ));
+    }
+    if points.len() > MAX_CLOUD_POINTS {
+        return Err(Error::invalid(
+            "points",
+            format!("{} points; the limit is {MAX_CLOUD_POINTS}", points.len()),
         ));
     }
     let mut x = Vec::with_capacity(points.len());
@@ -150,6 +164,18 @@ fn validate(points: &[CloudPoint]) -> Result<(Vec<f64>, Vec<f64>)> {
                     "is {}; Σ Re p_u of unstable poles cannot be negative",
                     p.p_u
                 ),
+            ));
+        }
+        if p.p_u > MAX_CLOUD_P_U {
+            return Err(Error::invalid(
+                format!("points[{i}].p_u"),
+                format!("is {:e}; the limit is {MAX_CLOUD_P_U:e} rad/s", p.p_u),
+            ));
+        }
+        if p.ms > MAX_CLOUD_MS && p.ms.is_finite() {
+            return Err(Error::invalid(
+                format!("points[{i}].ms"),
+                format!("is {:e}; the limit is {MAX_CLOUD_MS:e}", p.ms),
             ));
         }
         if !p.ms.is_finite() || p.ms <= 0.0 {

@@ -36,7 +36,10 @@ pub use bandwidth::{
     effective_bandwidth, hardware_bandwidth, BandwidthCandidate, BandwidthSource,
     HardwareBandwidth, HardwareLimits, DEFAULT_SAMPLE_DIVISOR,
 };
-pub use cloud::{fit_cloud, CloudFit, CloudLine, CloudPoint, LineResiduals, ON_LINE_TOL};
+pub use cloud::{
+    fit_cloud, CloudFit, CloudLine, CloudPoint, LineResiduals, MAX_CLOUD_MS, MAX_CLOUD_POINTS,
+    MAX_CLOUD_P_U, ON_LINE_TOL,
+};
 pub use floors::{
     loop_floor, plant_floor, sensitivity_floor, BoundedFunction, FloorBasis, FloorBound,
     SensitivityFloor,

@@ -89,6 +89,7 @@ pub fn cloud_data(
             ));
         }
     }
+    check_curve_count(stein_curves.len())?;
     for (i, c) in stein_curves.iter().enumerate() {
         if !(c.omega_1.is_finite() && c.omega_1 >= 0.0) {
             return Err(Error::invalid(
@@ -134,8 +135,22 @@ pub fn cloud_data(
     })
 }
 
-/// Draws saved cloud data.
+/// Most Stein curves one cloud figure may draw (each is a legend entry).
+pub const MAX_STEIN_CURVES: usize = 32;
+
+fn check_curve_count(n: usize) -> Result<()> {
+    if n > MAX_STEIN_CURVES {
+        return Err(Error::invalid(
+            "stein",
+            format!("{n} Stein curves requested; the limit is {MAX_STEIN_CURVES} per figure"),
+        ));
+    }
+    Ok(())
+}
+
+/// Draws saved cloud data (at most [`MAX_STEIN_CURVES`] Stein curves).
 pub fn render_cloud(d: &CloudData) -> Result<Figure> {
+    check_curve_count(d.stein.len())?;
     let gm6 = ms_for_gain_margin_db(6.0)?;
     let pm45 = ms_for_phase_margin_deg(45.0)?;
     let pu_max = d

@@ -151,12 +151,19 @@ pub struct Styles {
 }
 
 impl Styles {
-    fn unique(&mut self, mut c: (u8, u8, u8)) -> RGBColor {
-        while self.used.contains(&c) {
-            c.2 = c.2.wrapping_add(1);
-        }
-        self.used.push(c);
-        RGBColor(c.0, c.1, c.2)
+    /// `c`, or the first unused colour after it in blue, then green
+    /// (2¹⁶ candidates at most: a figure never holds that many series, and
+    /// past them the colour is reused rather than searched for ever).
+    fn unique(&mut self, c: (u8, u8, u8)) -> RGBColor {
+        let pick = (0..=u16::MAX)
+            .map(|k| {
+                let [hi, lo] = k.to_be_bytes();
+                (c.0, c.1.wrapping_add(hi), c.2.wrapping_add(lo))
+            })
+            .find(|x| !self.used.contains(x))
+            .unwrap_or(c);
+        self.used.push(pick);
+        RGBColor(pick.0, pick.1, pick.2)
     }
 
     /// The next data style: colours darkest first, each with its own dash.

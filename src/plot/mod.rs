@@ -31,7 +31,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 pub use cloud::{
-    cloud_data, cloud_figure, render_cloud, CloudData, CloudLineData, SteinCurve, STEIN_FIG4B,
+    cloud_data, cloud_figure, render_cloud, CloudData, CloudLineData, SteinCurve, MAX_STEIN_CURVES,
+    STEIN_FIG4B,
 };
 pub use common::{Figure, Mark, PanelInfo, SeriesInfo, SeriesKind, HEIGHT, WIDTH};
 pub use convergence::{

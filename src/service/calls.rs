@@ -2,9 +2,17 @@
 //! on, the cancellation that follows the client, the status codes, the
 //! logs and the counters.
 //!
-//! - **Workers**: CPU-bound work runs on tokio's blocking pool, at most
-//!   `workers` jobs at once (a semaphore; further calls queue, and a queued
-//!   call whose deadline passes gets DEADLINE_EXCEEDED).
+//! - **Workers**: CPU-bound work — validation that builds models included —
+//!   runs on tokio's blocking pool, at most `workers` permits at once (a
+//!   semaphore; further calls queue, and a queued call whose deadline passes
+//!   gets DEADLINE_EXCEEDED). An envelope's threads each hold a permit.
+//! - **Interruption**: each job installs the call's
+//!   [`Watch`](crate::numerics::interrupt::Watch) (flag and deadline) on its
+//!   thread (and an envelope on each of its pool's threads), so root
+//!   finding, quadratures and sweeps that poll
+//!   [`interrupt::requested`](crate::numerics::interrupt::requested) stop,
+//!   and a result finished past the interrupt becomes CANCELLED or
+//!   DEADLINE_EXCEEDED.
 //! - **Cancellation**: each call owns a flag; a [`CancelOnDrop`] guard held
 //!   by the handler (unary calls) or by the response stream (streams) sets it
 //!   when tonic drops either — i.e. when the client goes away — and the
@@ -21,15 +29,20 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use tokio::sync::Semaphore;
+use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 use tonic::{Code, Status};
 
 use crate::design::RunControl;
+use crate::numerics::interrupt::{self, Watch};
 use crate::Error;
 
 /// The share of the client's timeout our own deadline uses, so that the
 /// answer (DEADLINE_EXCEEDED) leaves before tonic's timer (CANCELLED).
 pub const DEADLINE_FRACTION: f64 = 0.9;
+
+/// Longest wait, past the deadline, for the work to stop and give its own
+/// answer.
+pub const DEADLINE_GRACE: Duration = Duration::from_millis(100);
 
 /// Server settings.
 #[derive(Debug, Clone)]
@@ -160,7 +173,7 @@ pub struct Call {
 impl Call {
     /// The guard that cancels this call's work when dropped.
     pub fn guard(&self) -> CancelOnDrop {
-        CancelOnDrop(self.cancel.clone())
+        CancelOnDrop(Some(self.cancel.clone()))
     }
 
     /// The domain's view of this call: its flag and deadline.
@@ -182,15 +195,19 @@ impl Call {
         }
     }
 
-    /// Runs `f` on a worker (waiting for one, within the deadline). `f`
-    /// gets the call's [`RunControl`]; domain errors become statuses.
-    pub async fn run<T, F>(&self, f: F) -> Result<T, Status>
-    where
-        T: Send + 'static,
-        F: FnOnce(RunControl) -> Result<T, Error> + Send + 'static,
-    {
+    /// The thread-local watch of this call's work (its flag and deadline),
+    /// installed on every thread that computes for it.
+    pub fn watch(&self) -> Watch {
+        Watch {
+            cancel: Some(self.cancel.clone()),
+            deadline: self.deadline,
+        }
+    }
+
+    /// Waits for one worker permit, within the deadline.
+    async fn permit(&self) -> Result<OwnedSemaphorePermit, Status> {
         let permits = self.shared.permits.clone();
-        let permit = match self.deadline {
+        match self.deadline {
             Some(d) => tokio::time::timeout_at(d.into(), permits.acquire_owned())
                 .await
                 .map_err(|_| {
@@ -198,15 +215,51 @@ impl Call {
                 })?,
             None => permits.acquire_owned().await,
         }
-        .map_err(|_| Status::unavailable("the server is shutting down"))?;
+        .map_err(|_| Status::unavailable("the server is shutting down"))
+    }
+
+    /// Runs `f` on a worker (waiting for one, within the deadline). `f`
+    /// gets the call's [`RunControl`]; domain errors become statuses. The
+    /// call's [`Watch`] is installed on the worker thread, so long numerical
+    /// loops stop at the cancel or the deadline; a result computed after
+    /// either is replaced by CANCELLED or DEADLINE_EXCEEDED (it may be
+    /// partial).
+    pub async fn run<T, F>(&self, f: F) -> Result<T, Status>
+    where
+        T: Send + 'static,
+        F: FnOnce(RunControl) -> Result<T, Error> + Send + 'static,
+    {
+        self.run_wide(1, move |c, _| f(c)).await
+    }
+
+    /// [`run`](Self::run) for work that spreads over threads: it waits for
+    /// one permit, then takes up to `most - 1` more that are free at once
+    /// (never waiting for them), and `f` gets the number held — the
+    /// threads it may use — so that the server's computing threads never
+    /// exceed its worker limit.
+    pub async fn run_wide<T, F>(&self, most: usize, f: F) -> Result<T, Status>
+    where
+        T: Send + 'static,
+        F: FnOnce(RunControl, usize) -> Result<T, Error> + Send + 'static,
+    {
+        let mut permit = self.permit().await?;
+        while permit.num_permits() < most.max(1) {
+            match self.shared.permits.clone().try_acquire_owned() {
+                Ok(p) => permit.merge(p),
+                Err(_) => break,
+            }
+        }
         let metrics = self.shared.metrics.clone();
         let control = self.control();
+        let watch = self.watch();
         let span = self.span.clone();
         let job = tokio::task::spawn_blocking(move || {
+            let threads = permit.num_permits();
             let _permit = permit;
             let _e = span.enter();
             let _active = Active::new(&metrics);
-            let out = f(control);
+            let _watch = interrupt::watch(watch);
+            let out = f(control, threads).and_then(|v| interrupt::check().map(|()| v));
             match &out {
                 Err(Error::Cancelled { .. }) => {
                     metrics.cancelled.fetch_add(1, Ordering::Relaxed);
@@ -219,7 +272,34 @@ impl Call {
             }
             out
         });
-        job.await
+        let joined = match self.deadline {
+            Some(d) => {
+                tokio::pin!(job);
+                match tokio::time::timeout_at(d.into(), &mut job).await {
+                    Ok(j) => j,
+                    // Work that polls stops within a moment: its own answer
+                    // then says so. The answer leaves after at most half of
+                    // the time left before tonic's own timer (the remaining
+                    // tenth of the client's timeout), even if the work has
+                    // not seen the deadline yet (it keeps its permit until
+                    // it stops).
+                    Err(_) => {
+                        let left = d.saturating_duration_since(self.started);
+                        let grace =
+                            left.mul_f64((1.0 - DEADLINE_FRACTION) / DEADLINE_FRACTION / 2.0);
+                        tokio::time::timeout(grace.min(DEADLINE_GRACE), &mut job)
+                            .await
+                            .map_err(|_| {
+                                Status::deadline_exceeded(
+                                    "the deadline passed before the work finished",
+                                )
+                            })?
+                    }
+                }
+            }
+            None => job.await,
+        };
+        joined
             .map_err(|e| Status::internal(format!("worker failed: {e}")))?
             .map_err(status)
     }
@@ -252,11 +332,21 @@ impl Drop for Active<'_> {
 /// Sets the flag when dropped: held by whatever tonic drops when the client
 /// goes away (the handler's future, the response stream).
 #[derive(Debug)]
-pub struct CancelOnDrop(Arc<AtomicBool>);
+pub struct CancelOnDrop(Option<Arc<AtomicBool>>);
+
+impl CancelOnDrop {
+    /// Drops the guard without cancelling (the work goes on elsewhere,
+    /// e.g. in a stream that holds its own guard).
+    pub fn disarm(mut self) {
+        self.0 = None;
+    }
+}
 
 impl Drop for CancelOnDrop {
     fn drop(&mut self) {
-        self.0.store(true, Ordering::Relaxed);
+        if let Some(flag) = &self.0 {
+            flag.store(true, Ordering::Relaxed);
+        }
     }
 }
 

@@ -623,7 +623,8 @@ pub fn case_result(c: &CaseResult) -> pb::CaseResult {
             CaseMode::Analyzed => pb::CaseMode::Analyzed,
             CaseMode::Designed => pb::CaseMode::Designed,
         } as i32,
-        p_u: c.p_u,
+        // NaN when the case's plant could not be built (its `error` says why).
+        p_u: c.p_u.unwrap_or(f64::NAN),
         ms: c.ms,
         mt: c.mt,
         closed_loop_stable: c.closed_loop_stable,

@@ -62,7 +62,12 @@ pub fn envelope(o: &EnvelopeOutcome) -> Result<Vec<Figure>> {
         .cases
         .iter()
         .filter(|c| c.closed_loop_stable == Some(true))
-        .filter_map(|c| c.ms.map(|ms| CloudPoint { p_u: c.p_u, ms }))
+        .filter_map(|c| {
+            Some(CloudPoint {
+                p_u: c.p_u?,
+                ms: c.ms?,
+            })
+        })
         .collect();
     Ok(vec![cloud_figure(&points, o.fit.as_ref(), &STEIN_FIG4B)?])
 }

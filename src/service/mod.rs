@@ -3,6 +3,7 @@
 //! code never sees prost types), the tonic server in [`server`].
 
 pub mod calls;
+pub mod codes;
 pub mod convert;
 pub mod figures;
 pub mod server;

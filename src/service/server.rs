@@ -20,13 +20,14 @@ use tokio_stream::Stream;
 use tonic::{Code, Request, Response, Status};
 
 use super::calls::{status, Call, CancelOnDrop, Metrics, ServerConfig, Shared};
+use super::codes::DocumentedCodes;
 use super::convert;
 use super::figures;
 use super::pb;
 use super::pb::waterbed_server::{Waterbed, WaterbedServer};
 use crate::cli::{run_fit_prototype, run_stein, run_sweep_job, CliError};
-use crate::design::{design_with, MAX_ENVELOPE_CASES, MAX_SWEEP_VALUES};
-use crate::limits::{fit_cloud, plant_floor};
+use crate::design::{design_with, MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS, MAX_SWEEP_VALUES};
+use crate::limits::{fit_cloud, plant_floor, MAX_CLOUD_POINTS};
 use crate::lti::MAX_ORDER;
 
 /// Largest grid (and point cloud) a request may ask for.
@@ -189,17 +190,19 @@ fn design_reply(
     reply
 }
 
-/// Validation that builds models (pole finding: CPU work) off the async
-/// executor, before a stream starts; no worker permit is taken.
-async fn off_executor<T, F>(f: F) -> Result<T, Status>
+/// Validation of a stream request that builds models (pole finding: CPU
+/// work): on a worker, under the worker limit, the deadline and the
+/// cancellation, before the stream starts, so that its errors are the
+/// call's status. The guard cancels it if the client goes away meanwhile.
+async fn validate_on_worker<T, F>(call: &Call, f: F) -> Result<T, Status>
 where
     T: Send + 'static,
     F: FnOnce() -> crate::Result<T> + Send + 'static,
 {
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| Status::internal(format!("worker failed: {e}")))?
-        .map_err(status)
+    let guard = call.guard();
+    let out = call.run(move |_| f()).await;
+    guard.disarm();
+    out
 }
 
 /// Validation failures of a stream request, before any work: logged and
@@ -251,6 +254,7 @@ impl Waterbed for WaterbedService {
         request: Request<pb::LimitRequest>,
     ) -> Result<Response<pb::LimitReport>, Status> {
         let call = self.shared.begin("Limit", &request);
+        let _guard = call.guard();
         let out = async {
             let r = request.into_inner();
             check_order(r.plant.as_ref(), "plant")?;
@@ -292,7 +296,12 @@ impl Waterbed for WaterbedService {
         let call = self.shared.begin("FitCloud", &request);
         let _guard = call.guard();
         let out = async {
-            check_points("points", request.get_ref().points.len() as u64)?;
+            check_count(
+                "points",
+                request.get_ref().points.len() as u64,
+                MAX_CLOUD_POINTS as u64,
+                "points",
+            )?;
             let job = convert::fit_cloud_job(request.get_ref());
             let plots = request.get_ref().plots;
             let (fit, figures) = call
@@ -375,7 +384,7 @@ impl Waterbed for WaterbedService {
         }
         let problem = match convert::design_job(request.get_ref()) {
             Ok(job) => {
-                off_executor(move || {
+                validate_on_worker(&call, move || {
                     let p = job.to_problem()?;
                     p.validate()?;
                     Ok(p)
@@ -426,7 +435,7 @@ impl Waterbed for WaterbedService {
             return reject(&call, s);
         }
         let job = match convert::sweep_job(r) {
-            Ok(job) => off_executor(move || job.to_domain().map(|_| job)).await,
+            Ok(job) => validate_on_worker(&call, move || job.to_domain().map(|_| job)).await,
             Err(e) => Err(status(e)),
         };
         let job = match job {
@@ -469,39 +478,33 @@ impl Waterbed for WaterbedService {
         use pb::envelope_event::Event;
         let call = self.shared.begin("Envelope", &request);
         let r = request.get_ref();
-        let mut checked = check_count(
+        // Each case's order is checked with the case (a bad case is a
+        // result with `error` set; the other cases go on).
+        if let Err(s) = check_count(
             "cases",
             r.cases.len() as u64,
             MAX_ENVELOPE_CASES as u64,
             "cases",
-        );
-        for (i, c) in r.cases.iter().enumerate() {
-            checked = checked
-                .and_then(|_| check_order(c.plant.as_ref(), &format!("cases[{i}].plant")))
-                .and_then(|_| {
-                    check_order(c.controller.as_ref(), &format!("cases[{i}].controller"))
-                });
-        }
-        if let Err(s) = checked {
+        ) {
             return reject(&call, s);
         }
-        let workers = self.shared.config.workers.max(1);
+        let workers = self.shared.config.workers.clamp(1, MAX_ENVELOPE_WORKERS);
         let plots = r.plots;
         let job = match convert::envelope_job(r, workers) {
             Ok(j) => j,
             Err(e) => return reject(&call, status(e)),
         };
-        // Building up to 10⁴ models (their poles) is CPU work: off the
-        // executor, once, before the stream starts (field errors fail the
-        // call itself).
-        let (cases, template) = match off_executor(move || job.to_domain()).await {
+        // Building up to 10⁴ models (their poles) is CPU work: on a worker,
+        // once, before the stream starts (job-level errors fail the call).
+        let (cases, template) = match validate_on_worker(&call, move || job.to_domain()).await {
             Ok(d) => d,
             Err(s) => return reject(&call, s),
         };
         Ok(stream_of(call, move |call, tx| async move {
+            // As many threads as there are free workers, `workers` at most.
             let outcome = call
-                .run(move |control| {
-                    crate::design::run_envelope(&cases, template.as_ref(), workers, &control, |c| {
+                .run_wide(workers, move |control, threads| {
+                    crate::design::run_envelope(&cases, template.as_ref(), threads, &control, |c| {
                         let e = Event::Case(convert::case_result(c));
                         let _ = tx.send(Ok(pb::EnvelopeEvent { event: Some(e) }));
                     })
@@ -549,7 +552,7 @@ where
     let server = tonic::transport::Server::builder()
         .add_service(health_service)
         .add_service(reflection)
-        .add_service(waterbed)
+        .add_service(DocumentedCodes(waterbed))
         // TCP_NODELAY: small replies must not wait for Nagle's algorithm and
         // the peer's delayed ACK (~40 ms per call otherwise).
         .serve_with_incoming_shutdown(incoming, async move {
