@@ -8,6 +8,7 @@
 //! serialisable).
 
 pub mod bode_integral;
+pub mod closed_loop;
 pub mod margins;
 pub mod peaks;
 pub mod report;
@@ -22,7 +23,8 @@ pub use sensitivity::{
     complementary_sensitivity, ln_sensitivity, ln_sensitivity_into, ln_sensitivity_of, sensitivity,
 };
 pub use stability::{
-    closed_loop_stability, closed_loop_stability_on, unstable_poles, Stability, StabilityMethod,
+    argument_principle_stability, closed_loop_stability, closed_loop_stability_on, unstable_poles,
+    Stability, StabilityMethod,
 };
 
 use num_complex::Complex64;

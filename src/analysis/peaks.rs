@@ -248,8 +248,16 @@ pub struct GuaranteedMargins {
     pub phase_margin_deg: f64,
 }
 
-/// Eq. 7 bounds from M_s.
+/// Eq. 7 bounds from M_s. M_s = ∞ (a closed-loop pole on the imaginary
+/// axis) guarantees nothing: 0 dB both ways and 0°.
 pub fn guaranteed_margins(ms: f64) -> GuaranteedMargins {
+    if ms.is_infinite() {
+        return GuaranteedMargins {
+            gain_margin_upper_db: Some(0.0),
+            gain_margin_lower_db: 0.0,
+            phase_margin_deg: 0.0,
+        };
+    }
     let upper = if ms > 1.0 {
         Some(20.0 * (ms / (ms - 1.0)).log10())
     } else {

@@ -40,11 +40,12 @@ pub struct AnalysisReport {
     pub gain_margins: Vec<GainMargin>,
     /// One entry per gain crossover, in increasing frequency.
     pub phase_margins: Vec<PhaseMargin>,
-    /// M_s = max|S(jω)|.
+    /// M_s = max|S(jω)|; ∞ (JSON null, with a warning) when a closed-loop
+    /// pole lies on the imaginary axis.
     pub ms: f64,
     /// Frequency of M_s, rad/s (null when approached only as ω → ∞).
     pub ms_freq: Option<f64>,
-    /// M_t = max|T(jω)|.
+    /// M_t = max|T(jω)|; ∞ (JSON null) with M_s.
     pub mt: f64,
     /// Frequency of M_t, rad/s.
     pub mt_freq: Option<f64>,
@@ -127,7 +128,20 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
         .filter(|p| p.im > 0.0 && p.re.abs() < 0.2 * p.norm())
         .map(|p| p.im)
         .collect();
-    let peaks = peak_sensitivity(l, &g, &resonances);
+    let mut peaks = peak_sensitivity(l, &g, &resonances);
+    if stability.marginal {
+        // 1 + L vanishes on the axis: |S| and |T| are unbounded there.
+        let freq = stability.marginal_freq.or(peaks.ms.freq);
+        peaks.ms = crate::analysis::Peak {
+            value: f64::INFINITY,
+            freq,
+        };
+        peaks.mt = peaks.ms;
+        warnings.push(format!(
+            "M_s = ∞ (null): a closed-loop pole lies on the imaginary axis{}, so |S(jω)| is unbounded and no margin is guaranteed",
+            freq.map_or(String::new(), |w| format!(" at ω ≈ {w:.6} rad/s"))
+        ));
+    }
     if peaks.ms.freq.is_none() {
         warnings.push("M_s is approached only as ω → ∞".into());
     }

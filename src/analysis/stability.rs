@@ -1,18 +1,29 @@
 //! Unstable open-loop poles and closed-loop stability.
 //!
-//! Rational loops: the closed-loop poles are the roots of den(s) + num(s).
+//! Rational loops: the closed-loop poles with certified inclusion disks
+//! ([`super::closed_loop`]); when a disk component meets the imaginary axis
+//! the argument principle decides (and the report says so).
 //! Loops with a delay: the Nyquist criterion, counting the winding of
 //! 1 + L(s) along the imaginary axis with small indentations to the right of
-//! open-loop poles on the axis (integrators, undamped modes), sampled
-//! adaptively until every step of 1 + L is short against its distance to the
-//! origin.
+//! open-loop poles on the axis (integrators, undamped modes).
+//!
+//! The sweep only needs to resolve the curve where it can cross the negative
+//! real axis, that is where |L(jω)| > 1, and |L| does not depend on the
+//! delay: a step on which a Lipschitz bound of ln|L| proves |L| < 1 is
+//! accepted as it stands, whatever the delay turns on it; on a step where
+//! it proves |L| > 1 the crossings are counted from the unwrapped phase
+//! (the rational part's change plus −τ·Δω), so the work inside such a band
+//! does not grow with τ either. Elsewhere steps are refined until 1 + L
+//! moves by less than a quarter of its distance to the origin.
 
 use num_complex::Complex64;
 use serde::Serialize;
 
+use super::closed_loop::closed_loop_poles;
 use super::GridResponse;
 use crate::lti::OpenLoop;
-use crate::Result;
+use crate::numerics::interrupt;
+use crate::{Error, Result};
 
 /// Poles with |Re p| ≤ this × max(1, |p|) are treated as on the imaginary axis.
 pub const AXIS_TOL: f64 = 1e-9;
@@ -41,8 +52,13 @@ pub enum StabilityMethod {
 pub struct Stability {
     pub stable: bool,
     pub method: StabilityMethod,
-    /// Closed-loop poles (rational loops only).
+    /// Closed-loop poles (rational loops only), conjugate pairs exact.
     pub closed_loop_poles: Vec<Complex64>,
+    /// A closed-loop pole lies on the imaginary axis to working precision
+    /// (1 + L(jω) vanishes within its rounding error): M_s = ∞.
+    pub marginal: bool,
+    /// Frequency of that pole, rad/s, when known.
+    pub marginal_freq: Option<f64>,
     /// Number of closed-loop poles in the closed right half plane (for the
     /// Nyquist method, Z = P − (winding of the half contour)/π).
     pub unstable_count: usize,
@@ -67,9 +83,9 @@ pub fn closed_loop_stability_on(l: &OpenLoop, g: &GridResponse) -> Result<Stabil
 
 fn stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability> {
     let mut st = if l.delay() == 0.0 {
-        rational_stability(l)?
+        rational_stability(l, g)?
     } else {
-        nyquist_stability(l, g)
+        nyquist_stability(l, g)?
     };
     if l.delay() > 0.0 && l.cancellations().iter().any(|c| c.unstable) {
         st.stable = false;
@@ -81,26 +97,79 @@ fn stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability> {
     Ok(st)
 }
 
-fn rational_stability(l: &OpenLoop) -> Result<Stability> {
-    let char_poly = l.den().add(l.num());
+/// Closed-loop stability of L by the argument principle alone (the winding
+/// of 1 + L(jω) along the indented imaginary axis), for loops with or
+/// without a delay: the method loops with a delay use, and an independent
+/// check of the certified closed-loop poles of a rational loop.
+pub fn argument_principle_stability(l: &OpenLoop) -> Result<Stability> {
+    nyquist_stability(l, None)
+}
+
+fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability> {
     let mut warnings = Vec::new();
-    if char_poly.degree() < l.den().degree() {
+    let improper = l.den().add(l.num()).degree() < l.den().degree();
+    if improper {
         warnings.push(
             "1 + L(∞) = 0: the closed loop is improper (the feedback is not well posed)".into(),
         );
     }
-    let poles = char_poly.roots()?;
-    let unstable = poles
-        .iter()
-        .filter(|p| p.re >= -AXIS_TOL * p.norm().max(1.0))
-        .count();
-    Ok(Stability {
-        stable: unstable == 0 && warnings.is_empty(),
-        method: StabilityMethod::ClosedLoopPoles,
-        closed_loop_poles: poles,
-        unstable_count: unstable,
-        warnings,
-    })
+    let cl = match closed_loop_poles(l) {
+        Ok(cl) => cl,
+        Err(e) if !e.is_interrupt() => {
+            let mut st = nyquist_stability(l, g)?;
+            st.warnings.insert(
+                0,
+                format!("closed-loop poles not computed ({e}): stability decided by the argument principle"),
+            );
+            return Ok(st);
+        }
+        Err(e) => return Err(e),
+    };
+    interrupt::check()?;
+    let cert = cl.certificate();
+    if cert.uncertain == 0 && !improper {
+        return Ok(Stability {
+            stable: cert.unstable == 0,
+            method: StabilityMethod::ClosedLoopPoles,
+            closed_loop_poles: cl.poles,
+            marginal: false,
+            marginal_freq: None,
+            unstable_count: cert.unstable,
+            warnings,
+        });
+    }
+    if improper {
+        return Ok(Stability {
+            stable: false,
+            method: StabilityMethod::ClosedLoopPoles,
+            closed_loop_poles: cl.poles,
+            marginal: false,
+            marginal_freq: None,
+            unstable_count: cert.unstable,
+            warnings,
+        });
+    }
+    // A component of inclusion disks meets the imaginary axis: the poles
+    // alone cannot tell the side; the winding can.
+    let mut st = nyquist_stability(l, g)?;
+    warnings.push(format!(
+        "{} closed-loop pole(s) lie within their error bound of the imaginary axis: \
+         stability decided by the argument principle",
+        cert.uncertain
+    ));
+    warnings.append(&mut st.warnings);
+    st.warnings = warnings;
+    st.closed_loop_poles = cl.poles;
+    if st.marginal && st.marginal_freq.is_none() {
+        st.marginal_freq = st
+            .closed_loop_poles
+            .iter()
+            .zip(&cl.radii)
+            .filter(|(p, r)| p.re.abs() <= **r)
+            .map(|(p, _)| p.im.abs())
+            .reduce(f64::min);
+    }
+    Ok(st)
 }
 
 /// Initial samples of the sweep per decade on the axis: twelve, so that
@@ -117,7 +186,7 @@ const SWEEP_RATIO: f64 = 1.258_925_411_794_167_3 * (1.0 + 1e-9);
 /// (a closed-loop pole on the axis makes 1 + L vanish on the contour).
 const NYQUIST_MAX_EVALS: usize = 400_000;
 
-fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Stability {
+fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability> {
     let mut warnings = Vec::new();
     let p_rhp = unstable_poles(l).len();
     // On the axis L(jω) by the fast path (`response`); on the indentations
@@ -192,44 +261,93 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Stability {
     for seg in &path {
         tracker.segment(&f, seg, grid);
         first = first.or(tracker.first);
+        if tracker.interrupted {
+            break;
+        }
     }
-    // Unwrapped change of arg(1 + L) along the half contour: from the first
-    // sample to the last (principal values) plus a full turn per crossing of
-    // the negative real axis; the last sample lies in the right half plane
-    // (|L| < 1/4), from where 1 + L goes to 1 without crossing it again.
-    let principal = |z: Complex64| Complex64::new(z.re, z.im + 0.0).arg();
-    let total = match first {
-        Some(f0) => -principal(f0) + 2.0 * std::f64::consts::PI * tracker.crossings as f64,
-        None => 0.0,
-    };
+    interrupt::check()?;
+    if tracker.out_of_budget {
+        return Err(Error::precondition(
+            "loop",
+            format!(
+                "the Nyquist sweep needs more than {NYQUIST_MAX_EVALS} evaluations of L \
+                 (where |L(jω)| > 1 the delay of {} s turns the phase too fast to follow): \
+                 closed-loop stability not decided",
+                l.delay()
+            ),
+        ));
+    }
     if tracker.exhausted {
         warnings.push(
-            "1 + L(jω) passes through or very near the origin: a closed-loop pole lies on the imaginary axis"
+            "1 + L(jω) passes through the origin within its rounding error: a closed-loop pole lies on the imaginary axis (marginal stability)"
                 .into(),
         );
-        return Stability {
+        return Ok(Stability {
             stable: false,
             method: StabilityMethod::Nyquist,
             closed_loop_poles: Vec::new(),
-            unstable_count: 1,
+            marginal: true,
+            marginal_freq: tracker.origin_freq,
+            unstable_count: 0,
             warnings,
-        };
+        });
     }
-    let half_turns = total / std::f64::consts::PI;
+    // Unwrapped change of arg(1 + L) along the half contour in half-turns:
+    // from the first sample to the last (principal values) plus two per
+    // crossing of the negative real axis; the last sample lies in the right
+    // half plane (|L| < 1/4), from where 1 + L goes to 1 without crossing it
+    // again. Crossings are an interval where the delay turns the phase
+    // faster than rounding lets the sweep follow.
+    let principal = |z: Complex64| Complex64::new(z.re, z.im + 0.0).arg();
+    let base = first.map_or(0.0, |f0| -principal(f0) / std::f64::consts::PI);
+    let (n_lo, n_hi) = (base + 2.0 * tracker.crossings_lo, base + 2.0 * tracker.crossings_hi);
+    let p = p_rhp as f64;
+    if n_lo != n_hi {
+        let (z_lo, z_hi) = (p - n_hi, p - n_lo);
+        if z_lo >= 0.5 {
+            warnings.push(format!(
+                "the delay of {} s turns the phase of L faster than the sweep can resolve where |L(jω)| > 1: \
+                 at least {z_lo:.0} closed-loop poles in the right half plane (the exact count is not resolved)",
+                l.delay()
+            ));
+            return Ok(Stability {
+                stable: false,
+                method: StabilityMethod::Nyquist,
+                closed_loop_poles: Vec::new(),
+                marginal: false,
+                marginal_freq: None,
+                unstable_count: z_lo.min(usize::MAX as f64) as usize,
+                warnings,
+            });
+        }
+        return Err(Error::precondition(
+            "loop",
+            format!(
+                "the delay of {} s turns the phase of L faster than the sweep can resolve where |L(jω)| > 1: \
+                 between {:.0} and {:.0} closed-loop poles in the right half plane; stability not decided",
+                l.delay(),
+                z_lo.max(0.0),
+                z_hi
+            ),
+        ));
+    }
+    let half_turns = n_lo;
     let n = half_turns.round();
     if (half_turns - n).abs() > 1e-3 {
         warnings.push(format!(
             "Nyquist winding {half_turns:.4} half-turns is not an integer: result uncertain"
         ));
     }
-    let z = p_rhp as i64 - n as i64;
-    Stability {
-        stable: z == 0 && (half_turns - n).abs() <= 1e-3,
+    let z = p - n;
+    Ok(Stability {
+        stable: z == 0.0 && (half_turns - n).abs() <= 1e-3,
         method: StabilityMethod::Nyquist,
         closed_loop_poles: Vec::new(),
-        unstable_count: z.max(0) as usize,
+        marginal: false,
+        marginal_freq: None,
+        unstable_count: z.max(0.0).min(usize::MAX as f64) as usize,
         warnings,
-    }
+    })
 }
 
 /// A frequency beyond which |L(jω)| < 1/2 (checked on a fine log grid up to
@@ -311,19 +429,65 @@ impl Segment {
 
 /// Follows 1 + L along the contour and counts its signed crossings of the
 /// negative real axis (counter-clockwise +1): the winding number without a
-/// single arctangent.
+/// single arctangent on the steps that 1 + L resolves.
 struct WindingTracker<'a> {
     l: &'a OpenLoop,
+    /// The loop's delay, s.
+    tau: f64,
+    /// Open-loop poles and zeros (for the Lipschitz bound of ln|L|).
+    roots: Vec<Complex64>,
+    /// Relative rounding error of a computed L(jω) (16(n + m + 2) ulp).
+    eta: f64,
     evals: usize,
     max_evals: usize,
+    /// 1 + L passes through the origin within rounding (at `origin_freq`).
     exhausted: bool,
+    origin_freq: Option<f64>,
+    /// The evaluation budget ran out before the contour was resolved.
+    out_of_budget: bool,
+    /// An interruption was requested; the sweep stopped.
+    interrupted: bool,
     /// First and latest sample of 1 + L.
     first: Option<Complex64>,
     last: Option<Complex64>,
-    crossings: i64,
+    /// Net crossings, enclosed in [lo, hi] (equal unless the delay turns
+    /// faster than the sweep can resolve somewhere); f64 because a huge
+    /// delay makes the count exceed any integer type.
+    crossings_lo: f64,
+    crossings_hi: f64,
     /// Extra frequencies (sorted) every axis segment samples: the
     /// neighbourhoods of open-loop poles and zeros near the axis.
     extra: Vec<f64>,
+}
+
+/// What a Lipschitz bound of ln|L| proves on a step of the axis.
+enum Band {
+    /// |L| < 1 on the whole step: 1 + L stays in the right half plane.
+    Below,
+    /// |L| > 1 on the whole step.
+    Above,
+    /// Neither.
+    Mixed,
+}
+
+/// Deepest bisection of one step (2⁻⁴⁸ of it: the resolution of f64 in ω).
+const MAX_DEPTH: u32 = 48;
+
+/// Largest delay rotation τ·Δω, rad, of a step accepted from its chord:
+/// well below π, so that the chord cannot alias whole turns.
+const MAX_STEP_ROTATION: f64 = 1.0;
+
+/// (floor, ceil) of the number of odd multiples of π a continuous phase
+/// crosses (net, counter-clockwise positive) when it changes by Δ ∈ [lo, hi]
+/// from an unknown start.
+fn turns_enclosure(lo: f64, hi: f64) -> (f64, f64) {
+    let tau = std::f64::consts::TAU;
+    ((lo / tau).floor(), (hi / tau).ceil())
+}
+
+/// Number of odd multiples of π at or below φ, offset: steps by one at each.
+fn odd_pi_index(phi: f64) -> f64 {
+    ((phi + std::f64::consts::PI) / std::f64::consts::TAU).floor()
 }
 
 /// Frequencies that resolve every lightly damped open-loop pole and zero:
@@ -353,14 +517,23 @@ fn resonance_samples(l: &OpenLoop) -> Vec<f64> {
 
 impl<'a> WindingTracker<'a> {
     fn new(l: &'a OpenLoop, max_evals: usize, extra: Vec<f64>) -> Self {
+        let roots: Vec<Complex64> = l.poles().iter().chain(l.zeros()).copied().collect();
+        let eta = 16.0 * f64::EPSILON * (roots.len() + 2) as f64;
         WindingTracker {
             l,
+            tau: l.delay(),
+            roots,
+            eta,
             evals: 0,
             max_evals,
             exhausted: false,
+            origin_freq: None,
+            out_of_budget: false,
+            interrupted: false,
             first: None,
             last: None,
-            crossings: 0,
+            crossings_lo: 0.0,
+            crossings_hi: 0.0,
             extra,
         }
     }
@@ -374,7 +547,149 @@ impl<'a> WindingTracker<'a> {
             let t = a.im / (a.im - b.im);
             let x = a.re + t * (b.re - a.re);
             if x < 0.0 {
-                self.crossings += if ua { 1 } else { -1 };
+                let d = if ua { 1.0 } else { -1.0 };
+                self.crossings_lo += d;
+                self.crossings_hi += d;
+            }
+        }
+    }
+
+    /// Whether a step from ta to tb turns the delay slowly enough to be
+    /// accepted from its chord.
+    #[inline]
+    fn slow(&self, seg: &Segment, ta: f64, tb: f64) -> bool {
+        match seg {
+            Segment::Axis { .. } => self.tau * (tb - ta) <= MAX_STEP_ROTATION,
+            Segment::Arc { .. } => true,
+        }
+    }
+
+    /// Accepts the step (ta, fa) → (tb, fb) when 1 + L moves by less than a
+    /// quarter of its distance to the origin, refines it otherwise.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn take<F: Fn(&Segment, f64) -> Complex64>(
+        &mut self,
+        f: &F,
+        seg: &Segment,
+        ta: f64,
+        tb: f64,
+        fa: Complex64,
+        fb: Complex64,
+    ) {
+        if (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr()) && self.slow(seg, ta, tb)
+        {
+            self.step(fa, fb);
+        } else {
+            self.refine(f, seg, ta, tb, fa, fb, 0);
+        }
+    }
+
+    /// Classifies the axis step [a, b] (rad/s) with L = la, lb at its ends:
+    /// |d ln|L(jω)|/dω| ≤ B = Σ 1/dist(root, j[a, b]) over the poles and
+    /// zeros, so ln|L| lies within (ℓa + ℓb)/2 ± B·(b − a)/2 on the step.
+    fn band(&self, a: f64, b: f64, la: Complex64, lb: Complex64) -> Band {
+        let (ma, mb) = (la.norm(), lb.norm());
+        if !(ma.is_finite() && mb.is_finite()) {
+            return Band::Mixed;
+        }
+        let mut slope = 0.0;
+        for r in &self.roots {
+            let dy = if r.im < a {
+                a - r.im
+            } else if r.im > b {
+                r.im - b
+            } else {
+                0.0
+            };
+            slope += 1.0 / r.re.hypot(dy);
+        }
+        let mid = 0.5 * (ma.ln() + mb.ln());
+        let half = 0.5 * slope * (b - a);
+        // A margin of the rounding of L keeps |L| = 1 exactly out of both.
+        if mid + half < -self.eta {
+            Band::Below
+        } else if mid - half > self.eta {
+            Band::Above
+        } else {
+            Band::Mixed
+        }
+    }
+
+    /// Counts the crossings on an axis step on which |L| > 1 throughout from
+    /// the unwrapped phase of L: the rational part's change (principal, when
+    /// its chord is short) minus τ·Δω. Returns false (refine) when the
+    /// rational part moves too much for its principal change to be trusted.
+    fn count_by_phase(&mut self, a: f64, b: f64, la: Complex64, lb: Complex64) -> bool {
+        let rational = |t: f64, v: Complex64| {
+            let (sin, cos) = crate::numerics::trig::sin_cos(t * self.tau);
+            v * Complex64::new(cos, sin)
+        };
+        let (ra, rb) = (rational(a, la), rational(b, lb));
+        if (rb - ra).norm_sqr() > 0.0625 * ra.norm_sqr().min(rb.norm_sqr()) {
+            return false;
+        }
+        let d_phase = (rb / ra).arg() - self.tau * (b - a);
+        // Rounding of the delay's phase at the two ends and of τ·Δω.
+        let err = 4.0 * f64::EPSILON * self.tau * (a + b) + 1e-9;
+        if err < 0.25 {
+            let (pa, pb) = (la.arg(), lb.arg());
+            let wraps = ((pa + d_phase - pb) / std::f64::consts::TAU).round();
+            let n = odd_pi_index(pb + std::f64::consts::TAU * wraps) - odd_pi_index(pa);
+            self.crossings_lo += n;
+            self.crossings_hi += n;
+        } else {
+            let (lo, hi) = turns_enclosure(d_phase - err, d_phase + err);
+            self.crossings_lo += lo;
+            self.crossings_hi += hi;
+        }
+        true
+    }
+
+    /// A step refined to the resolution limit (or out of budget) without
+    /// being accepted. On the axis with the delay slow and L's chord short,
+    /// 1 + L is near the origin: the crossing is decided from the signs of
+    /// Im(1 + L) (exact from Im L) and the crossing point against the
+    /// rounding of 1 + L; within it, the origin is on the contour. With the
+    /// delay turning faster than the step can be resolved, the count is
+    /// enclosed.
+    fn unresolved(&mut self, seg: &Segment, ta: f64, tb: f64, fa: Complex64, fb: Complex64) {
+        if self.evals >= self.max_evals {
+            self.out_of_budget = true;
+            return;
+        }
+        let (la, lb) = (fa - 1.0, fb - 1.0);
+        let chord_short = (lb - la).norm_sqr() <= 0.0625 * la.norm_sqr().min(lb.norm_sqr());
+        if self.slow(seg, ta, tb) && chord_short {
+            if fa.im != 0.0 && fb.im != 0.0 && (fa.im > 0.0) == (fb.im > 0.0) {
+                return;
+            }
+            let t = if fa.im == fb.im { 0.5 } else { fa.im / (fa.im - fb.im) };
+            let x = fa.re + t * (fb.re - fa.re);
+            let err = 4.0 * self.eta * la.norm().max(lb.norm()) + f64::EPSILON;
+            if x < -err {
+                self.step(fa, fb);
+            } else if x <= err {
+                self.exhausted = true;
+                if let Segment::Axis { .. } = seg {
+                    self.origin_freq.get_or_insert(0.5 * (ta + tb));
+                }
+            }
+            return;
+        }
+        match seg {
+            Segment::Axis { .. } => {
+                let rot = self.tau * (tb - ta);
+                // The rational part is resolved at this depth; half a turn
+                // of slack for it and the phase rounding.
+                let err = std::f64::consts::PI + 4.0 * f64::EPSILON * self.tau * (ta + tb);
+                let (lo, hi) = turns_enclosure(-rot - err, -rot + err);
+                self.crossings_lo += lo.min(0.0);
+                self.crossings_hi += hi.max(0.0);
+            }
+            Segment::Arc { .. } => {
+                self.exhausted = true;
+                self.step(fa, fb);
             }
         }
     }
@@ -502,11 +817,7 @@ impl<'a> WindingTracker<'a> {
         for &(tb, known) in &samples[1..] {
             let fb = value(known);
             // Most steps are short: test here, recurse only when not.
-            if (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr()) {
-                self.step(fa, fb);
-            } else {
-                self.refine(f, seg, ta, tb, fa, fb, 0);
-            }
+            self.take(f, seg, ta, tb, fa, fb);
             ta = tb;
             fa = fb;
         }
@@ -530,13 +841,7 @@ impl<'a> WindingTracker<'a> {
                 Some(p) => self.step(p, fb),
                 None => self.first = Some(fb),
             },
-            Some((ta, fa)) => {
-                if (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr()) {
-                    self.step(fa, fb);
-                } else {
-                    self.refine(f, seg, ta, tb, fa, fb, 0);
-                }
-            }
+            Some((ta, fa)) => self.take(f, seg, ta, tb, fa, fb),
         }
         *prev = Some((tb, fb));
     }
@@ -552,13 +857,33 @@ impl<'a> WindingTracker<'a> {
         fb: Complex64,
         depth: u32,
     ) {
+        if self.interrupted || self.out_of_budget {
+            return;
+        }
         // Accept a step shorter than a quarter of the distance to the origin.
         let short = (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr());
-        if short || depth >= 48 || self.evals >= self.max_evals {
-            if !short {
-                self.exhausted = true;
-            }
+        if short && self.slow(seg, ta, tb) {
             self.step(fa, fb);
+            return;
+        }
+        if let Segment::Axis { .. } = seg {
+            let (la, lb) = (fa - 1.0, fb - 1.0);
+            match self.band(ta, tb, la, lb) {
+                Band::Below => return,
+                Band::Above => {
+                    if self.count_by_phase(ta, tb, la, lb) {
+                        return;
+                    }
+                }
+                Band::Mixed => {}
+            }
+        }
+        if depth >= MAX_DEPTH || self.evals >= self.max_evals {
+            self.unresolved(seg, ta, tb, fa, fb);
+            return;
+        }
+        if self.evals % 4096 == 0 && interrupt::requested() {
+            self.interrupted = true;
             return;
         }
         let tm = seg.midpoint(ta, tb);

@@ -1,0 +1,541 @@
+//! Closed-loop poles of a rational loop under negative feedback, with
+//! certified inclusion disks.
+//!
+//! The poles are the roots of f(s) = D(s)·(1 + L(s)) = D(s) + k·Z(s), where
+//! D = Π(s − pᵢ) and Z = Π(s − zⱼ) are monic products over the open-loop
+//! poles and zeros and k is the loop's gain. f is never expanded into
+//! coefficients (at order 50–200 those do not determine the roots): it is
+//! evaluated as a product of linear factors, with a running power-of-two
+//! exponent so that neither D nor L over- or underflows, and its logarithmic
+//! derivative is f'/f = (σ_p + L·σ_z)/(1 + L) with σ_p = Σ 1/(s − pᵢ) and
+//! σ_z = Σ 1/(s − zⱼ).
+//!
+//! The roots are found by the Aberth–Ehrlich simultaneous iteration from
+//! starting points on circles given by the Newton polygon of the
+//! characteristic coefficients (only their magnitudes are used, which are
+//! reliable even where the coefficients are not), at most [`MAX_SWEEPS`]
+//! sweeps. Each root zᵢ then gets an inclusion radius
+//! rᵢ = n·|f(zᵢ)| / (|lead f|·Π_{j≠i}|zᵢ − zⱼ|) with |f(zᵢ)| replaced by an
+//! upper bound that includes the rounding of its evaluation: the disks
+//! contain all n roots and each connected component of k disks exactly k
+//! (Braess–Hadeler; Carstensen, "Inclusion of the roots of a polynomial based
+//! on Gerschgorin's theorem", Numer. Math. 59, 1991). The certificate is
+//! relative to the loop's poles, zeros and gain as stored (their own error is
+//! that of the blocks' root finding).
+
+use num_complex::Complex64;
+
+use crate::lti::OpenLoop;
+use crate::numerics::interrupt;
+use crate::{Error, Result};
+
+/// Most Aberth–Ehrlich sweeps (each updates every unconverged root once).
+/// Typical loops converge in 5–15 sweeps, order-200 lag chains in ~40.
+pub const MAX_SWEEPS: usize = 300;
+
+/// Unit roundoff of f64.
+const EPS: f64 = f64::EPSILON * 0.5;
+
+/// Closed-loop poles with their inclusion disks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClosedLoopPoles {
+    /// The poles, conjugate pairs exact, real poles with zero imaginary part.
+    pub poles: Vec<Complex64>,
+    /// Inclusion radius of each pole, rad/s (∞ where no bound could be
+    /// given, e.g. two iterates that coincide).
+    pub radii: Vec<f64>,
+    /// Component index of each pole: disks that overlap (transitively) share
+    /// an index; a component of k disks holds exactly k poles.
+    pub component: Vec<usize>,
+    /// Sweeps taken.
+    pub sweeps: usize,
+    /// Every iterate's correction fell to rounding level within the cap.
+    pub converged: bool,
+}
+
+/// What the inclusion disks certify about the closed right half plane.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Certificate {
+    /// Poles certified in the open left half plane.
+    pub stable: usize,
+    /// Poles certified in the open right half plane.
+    pub unstable: usize,
+    /// Poles whose component meets the imaginary axis: not decided here.
+    pub uncertain: usize,
+}
+
+impl ClosedLoopPoles {
+    /// Classifies each component of disks: left of the axis, right of it,
+    /// or meeting it.
+    pub fn certificate(&self) -> Certificate {
+        let mut c = Certificate {
+            stable: 0,
+            unstable: 0,
+            uncertain: 0,
+        };
+        let n_comp = self.component.iter().copied().max().map_or(0, |m| m + 1);
+        for k in 0..n_comp {
+            let (mut lo, mut hi, mut count) = (f64::INFINITY, f64::NEG_INFINITY, 0);
+            for i in 0..self.poles.len() {
+                if self.component[i] == k {
+                    lo = lo.min(self.poles[i].re - self.radii[i]);
+                    hi = hi.max(self.poles[i].re + self.radii[i]);
+                    count += 1;
+                }
+            }
+            if hi < 0.0 {
+                c.stable += count;
+            } else if lo > 0.0 {
+                c.unstable += count;
+            } else {
+                c.uncertain += count;
+            }
+        }
+        c
+    }
+}
+
+/// A complex number times 2^exp: products of hundreds of factors without
+/// overflow or underflow.
+#[derive(Debug, Clone, Copy)]
+struct Scaled {
+    v: Complex64,
+    exp: i32,
+}
+
+impl Scaled {
+    fn new(v: Complex64) -> Self {
+        let mut s = Scaled { v, exp: 0 };
+        s.renormalise();
+        s
+    }
+
+    #[inline]
+    fn mul(&mut self, z: Complex64) {
+        self.v *= z;
+        let m = self.v.norm_sqr();
+        if !(1e-200..=1e200).contains(&m) {
+            self.renormalise();
+        }
+    }
+
+    #[inline]
+    fn div(&mut self, z: Complex64) {
+        self.v /= z;
+        let m = self.v.norm_sqr();
+        if !(1e-200..=1e200).contains(&m) {
+            self.renormalise();
+        }
+    }
+
+    fn renormalise(&mut self) {
+        let m = self.v.re.abs().max(self.v.im.abs());
+        if m == 0.0 || !m.is_finite() {
+            return;
+        }
+        let e = m.log2().floor() as i32;
+        self.v *= 2f64.powi(-e);
+        self.exp += e;
+    }
+
+    /// ln|value|.
+    fn ln_abs(&self) -> f64 {
+        self.v.norm().ln() + self.exp as f64 * std::f64::consts::LN_2
+    }
+
+    /// The value as a plain f64 complex (∞ or 0 when out of range).
+    fn value(&self) -> Complex64 {
+        // Two steps so that an exponent beyond ±1023 saturates smoothly.
+        let half = self.exp / 2;
+        self.v * 2f64.powi(half) * 2f64.powi(self.exp - half)
+    }
+}
+
+/// The loop's rational part as roots and gain.
+struct Characteristic<'a> {
+    poles: &'a [Complex64],
+    zeros: &'a [Complex64],
+    gain: f64,
+    /// Leading coefficient of f (1 for a strictly proper loop, 1 + k for a
+    /// biproper one).
+    lead: f64,
+}
+
+/// Values of the characteristic function at one point.
+struct Evaluation {
+    /// f'/f.
+    log_derivative: Complex64,
+    /// ln|D(s)|.
+    ln_d: f64,
+    /// ln|L(s)|.
+    ln_l: f64,
+    /// |1 + L(s)| as computed.
+    one_plus_l: f64,
+}
+
+impl Characteristic<'_> {
+    /// f'/f and the magnitudes at s; `None` when s hits a pole or zero
+    /// exactly (the caller nudges s).
+    fn at(&self, s: Complex64) -> Option<Evaluation> {
+        let mut sig_p = Complex64::new(0.0, 0.0);
+        let mut sig_z = Complex64::new(0.0, 0.0);
+        let mut d = Scaled::new(Complex64::new(1.0, 0.0));
+        let mut n = Scaled::new(Complex64::new(self.gain, 0.0));
+        for &p in self.poles {
+            let f = s - p;
+            if f.re == 0.0 && f.im == 0.0 {
+                return None;
+            }
+            sig_p += 1.0 / f;
+            d.mul(f);
+        }
+        for &z in self.zeros {
+            let f = s - z;
+            if f.re == 0.0 && f.im == 0.0 {
+                return None;
+            }
+            sig_z += 1.0 / f;
+            n.mul(f);
+        }
+        let ln_d = d.ln_abs();
+        let mut ratio = n;
+        ratio.div(d.v);
+        ratio.exp -= d.exp;
+        let ln_l = ratio.ln_abs();
+        let (log_derivative, one_plus_l) = if ln_l <= 0.0 {
+            let l = ratio.value();
+            ((sig_p + l * sig_z) / (1.0 + l), (1.0 + l).norm())
+        } else {
+            // |L| > 1: divide through by L (1/L may underflow to 0, harmlessly).
+            let mut inv = Scaled::new(Complex64::new(1.0, 0.0));
+            inv.div(ratio.v);
+            inv.exp -= ratio.exp;
+            let li = inv.value();
+            let w = (sig_p * li + sig_z) / (li + 1.0);
+            (w, (1.0 + li).norm() * ln_l.exp())
+        };
+        Some(Evaluation {
+            log_derivative,
+            ln_d,
+            ln_l,
+            one_plus_l,
+        })
+    }
+}
+
+/// Closed-loop poles of a loop without delay (the roots of den + num), each
+/// with a certified inclusion disk. Errors (precondition) for a loop with a
+/// delay, whose closed loop has infinitely many poles.
+pub fn closed_loop_poles(l: &OpenLoop) -> Result<ClosedLoopPoles> {
+    if l.delay() > 0.0 {
+        return Err(Error::precondition(
+            "loop",
+            "a loop with a delay has infinitely many closed-loop poles",
+        ));
+    }
+    let poles = l.poles();
+    let zeros = l.zeros();
+    let n = poles.len();
+    let gain = l.num().leading() / l.den().leading();
+    if !gain.is_finite() || poles.iter().chain(zeros).any(|p| !p.is_finite()) {
+        return Err(Error::numerical(
+            "closed-loop poles",
+            "an open-loop pole, zero or the gain is not a finite number",
+        ));
+    }
+    let lead = if zeros.len() == n { 1.0 + gain } else { 1.0 };
+    if n == 0 {
+        return Ok(ClosedLoopPoles {
+            poles: Vec::new(),
+            radii: Vec::new(),
+            component: Vec::new(),
+            sweeps: 0,
+            converged: true,
+        });
+    }
+    let ch = Characteristic {
+        poles,
+        zeros,
+        gain,
+        lead,
+    };
+    let char_poly = l.den().add(l.num());
+    let mut z = initial_guesses(char_poly.coeffs(), n);
+    let (sweeps, converged) = aberth(&ch, &mut z);
+    make_conjugate(&mut z);
+    let radii = inclusion_radii(&ch, &z);
+    let component = components(&z, &radii);
+    Ok(ClosedLoopPoles {
+        poles: z,
+        radii,
+        component,
+        sweeps,
+        converged,
+    })
+}
+
+/// Starting points: for each edge of the upper convex hull of
+/// (k, ln|aₖ|) (aₖ the coefficient of sᵏ), as many points as the edge spans
+/// on the circle of the edge's radius, at angles offset so that no two
+/// circles align and none lies on the real axis (Bini 1996).
+fn initial_guesses(desc: &[f64], n: usize) -> Vec<Complex64> {
+    let deg = desc.len().saturating_sub(1);
+    // Ascending, log magnitudes; zero coefficients skipped.
+    let pts: Vec<(usize, f64)> = (0..=deg)
+        .filter_map(|k| {
+            let a = desc[deg - k].abs();
+            (a > 0.0 && a.is_finite()).then(|| (k, a.ln()))
+        })
+        .collect();
+    let mut hull: Vec<(usize, f64)> = Vec::with_capacity(pts.len());
+    for &p in &pts {
+        while hull.len() >= 2 {
+            let (a, b) = (hull[hull.len() - 2], hull[hull.len() - 1]);
+            // Drop b if it lies on or below the chord a → p.
+            let cross = (b.0 - a.0) as f64 * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0) as f64;
+            if cross >= 0.0 {
+                hull.pop();
+            } else {
+                break;
+            }
+        }
+        hull.push(p);
+    }
+    let mut out = Vec::with_capacity(n);
+    let offset = 0.7;
+    let first_r = if hull.len() >= 2 {
+        ((hull[0].1 - hull[1].1) / (hull[1].0 - hull[0].0) as f64).exp()
+    } else {
+        1.0
+    };
+    // Roots at the origin (lowest coefficients zero): near it.
+    if let Some(&(k0, _)) = hull.first() {
+        for t in 0..k0 {
+            let th = std::f64::consts::TAU * t as f64 / k0 as f64 + offset;
+            out.push(Complex64::from_polar(1e-3 * first_r, th));
+        }
+    }
+    for w in hull.windows(2) {
+        let (i, j) = (w[0].0, w[1].0);
+        let m = j - i;
+        let r = ((w[0].1 - w[1].1) / m as f64).exp();
+        let r = if r.is_finite() && r > 0.0 { r } else { 1.0 };
+        for t in 0..m {
+            let th = std::f64::consts::TAU * (t as f64 / m as f64 + i as f64 / n as f64) + offset;
+            out.push(Complex64::from_polar(r, th));
+        }
+    }
+    // The characteristic degree is n unless 1 + L(∞) = 0 (then fewer
+    // coefficients exist): pad far out.
+    let far = out.iter().map(|z| z.norm()).fold(first_r, f64::max);
+    while out.len() < n {
+        let th = std::f64::consts::TAU * out.len() as f64 / n as f64 + offset;
+        out.push(Complex64::from_polar(2.0 * far, th));
+    }
+    out.truncate(n);
+    out
+}
+
+/// Aberth–Ehrlich iteration in place (Gauss–Seidel order); returns (sweeps,
+/// converged). A root is done when its correction is below 4 ulp of it, or
+/// when it stops shrinking at the level of the evaluation noise (1e-10
+/// relative: clusters of nearly repeated poles).
+fn aberth(ch: &Characteristic, z: &mut [Complex64]) -> (usize, bool) {
+    let n = z.len();
+    let mut done = vec![false; n];
+    let mut last = vec![f64::INFINITY; n];
+    for sweep in 1..=MAX_SWEEPS {
+        if interrupt::requested() {
+            return (sweep, false);
+        }
+        let mut all = true;
+        for i in 0..n {
+            if done[i] {
+                continue;
+            }
+            let zi = z[i];
+            let Some(e) = ch.at(zi) else {
+                // On a pole or zero exactly: step off it.
+                z[i] = zi * (1.0 + 1e-8) + Complex64::new(0.0, 1e-300);
+                all = false;
+                continue;
+            };
+            let g = e.log_derivative;
+            let mut a = Complex64::new(0.0, 0.0);
+            for (j, &zj) in z.iter().enumerate() {
+                if j != i {
+                    let d = zi - zj;
+                    if d.re != 0.0 || d.im != 0.0 {
+                        a += 1.0 / d;
+                    }
+                }
+            }
+            let denom = g - a;
+            if !(denom.re.is_finite() && denom.im.is_finite()) || denom.norm_sqr() == 0.0 {
+                // f(zᵢ) = 0 to working precision (g = ∞) or a degenerate step.
+                done[i] = g.norm_sqr().is_infinite() || e.one_plus_l == 0.0;
+                all &= done[i];
+                continue;
+            }
+            let corr = 1.0 / denom;
+            let next = zi - corr;
+            if !(next.re.is_finite() && next.im.is_finite()) {
+                all = false;
+                continue;
+            }
+            z[i] = next;
+            let c = corr.norm();
+            let size = next.norm();
+            if c <= 4.0 * EPS * size || (c <= 1e-10 * size && c >= 0.5 * last[i]) || c == 0.0 {
+                done[i] = true;
+            } else {
+                all = false;
+            }
+            last[i] = c;
+        }
+        if all {
+            return (sweep, true);
+        }
+    }
+    (MAX_SWEEPS, false)
+}
+
+/// Conjugate-exact output: each root in the upper half plane is paired with
+/// the nearest unpaired one in the lower; the pair is replaced by its
+/// symmetric average; unpaired roots are real (their imaginary part is
+/// rounding noise) and get Im = 0.
+fn make_conjugate(z: &mut [Complex64]) {
+    let n = z.len();
+    let mut paired = vec![false; n];
+    let mut order: Vec<usize> = (0..n).filter(|&i| z[i].im > 0.0).collect();
+    order.sort_by(|&a, &b| z[b].im.total_cmp(&z[a].im));
+    for i in order {
+        let target = z[i].conj();
+        let best = (0..n)
+            .filter(|&j| !paired[j] && j != i && z[j].im < 0.0)
+            .min_by(|&a, &b| (z[a] - target).norm().total_cmp(&(z[b] - target).norm()));
+        if let Some(j) = best {
+            // Pair only genuine mirror images (else the two are real roots
+            // perturbed off the axis, handled below).
+            if (z[j] - target).norm() < z[i].im {
+                let avg = 0.5 * (z[i] + z[j].conj());
+                z[i] = avg;
+                z[j] = avg.conj();
+                paired[i] = true;
+                paired[j] = true;
+            }
+        }
+    }
+    for (zi, p) in z.iter_mut().zip(&paired) {
+        if !p {
+            zi.im = 0.0;
+        }
+    }
+}
+
+/// Inclusion radius of each root (see the module doc): n·|f(zᵢ)|ᵇᵒᵘⁿᵈ /
+/// (|lead|·Π_{j≠i}|zᵢ − zⱼ|). The bound on |f| = |D|·|1 + L| adds to the
+/// computed |1 + L| the rounding of L (16(n + m + 2) ulp relative: one
+/// rounding per factor and per product, doubled) and one ulp.
+fn inclusion_radii(ch: &Characteristic, z: &[Complex64]) -> Vec<f64> {
+    let n = z.len();
+    let eta = 16.0 * EPS * (ch.poles.len() + ch.zeros.len() + 2) as f64;
+    z.iter()
+        .enumerate()
+        .map(|(i, &zi)| {
+            let Some(e) = ch.at(zi) else {
+                // On an open-loop pole: f = k·Z there, bound it directly.
+                return f64::INFINITY;
+            };
+            let mut sep = Scaled::new(Complex64::new(1.0, 0.0));
+            for (j, &zj) in z.iter().enumerate() {
+                if j != i {
+                    let d = zi - zj;
+                    if d.re == 0.0 && d.im == 0.0 {
+                        return f64::INFINITY;
+                    }
+                    sep.mul(d);
+                }
+            }
+            let bound = e.one_plus_l + eta * e.ln_l.exp() + EPS;
+            let ln_r =
+                (n as f64).ln() + e.ln_d + bound.ln() - ch.lead.abs().ln() - sep.ln_abs();
+            let r = ln_r.exp();
+            if r.is_nan() {
+                f64::INFINITY
+            } else {
+                r
+            }
+        })
+        .collect()
+}
+
+/// Connected components of the overlap graph of the disks (union–find,
+/// O(n²)); returns a component index per disk, numbered from 0.
+fn components(z: &[Complex64], r: &[f64]) -> Vec<usize> {
+    let n = z.len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            if (z[i] - z[j]).norm() <= r[i] + r[j] || !(r[i] + r[j]).is_finite() {
+                let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+                if a != b {
+                    parent[a] = b;
+                }
+            }
+        }
+    }
+    let mut label = vec![usize::MAX; n];
+    let mut next = 0;
+    let mut out = vec![0; n];
+    for i in 0..n {
+        let root = find(&mut parent, i);
+        if label[root] == usize::MAX {
+            label[root] = next;
+            next += 1;
+        }
+        out[i] = label[root];
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lti::{Block, TransferFunction};
+
+    fn tf(num: &[f64], den: &[f64]) -> OpenLoop {
+        OpenLoop::new(vec![Block::Tf(TransferFunction::new(num, den).unwrap())]).unwrap()
+    }
+
+    #[test]
+    fn second_order_closed_form() {
+        // 2/(s² + 2s + 2) → s² + 2s + 4: −1 ± j√3.
+        let cl = closed_loop_poles(&tf(&[2.0], &[1.0, 2.0, 2.0])).unwrap();
+        assert!(cl.converged);
+        let mut p = cl.poles.clone();
+        p.sort_by(|a, b| a.im.total_cmp(&b.im));
+        assert!((p[0] - Complex64::new(-1.0, -3f64.sqrt())).norm() < 1e-15);
+        assert_eq!(p[0], p[1].conj());
+        let c = cl.certificate();
+        assert_eq!((c.stable, c.unstable, c.uncertain), (2, 0, 0));
+        for (pi, ri) in p.iter().zip(&cl.radii) {
+            assert!(*ri < 1e-13 && *ri >= (pi - Complex64::new(-1.0, pi.im.signum() * 3f64.sqrt())).norm());
+        }
+    }
+
+    #[test]
+    fn unstable_and_biproper() {
+        // (s + 3)/(s − 1)·(−0.5): 1 + L = 0 ↔ (s − 1) − 0.5(s + 3) = 0.5s − 2.5 → s = 5.
+        let cl = closed_loop_poles(&tf(&[-0.5, -1.5], &[1.0, -1.0])).unwrap();
+        assert!((cl.poles[0] - 5.0).norm() < 1e-14);
+        assert_eq!(cl.certificate().unstable, 1);
+    }
+}
