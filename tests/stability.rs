@@ -419,3 +419,18 @@ fn stability_decision_times() {
     let r = analyze(&demo, &AnalysisOptions::default()).expect("analysis");
     println!("demo full analysis: {:.1} µs (stable {})", t.elapsed().as_secs_f64() * 1e6, r.closed_loop_stable);
 }
+
+#[test]
+fn debug_cases() {
+    if std::env::var("WB_DEBUG").is_err() {
+        return;
+    }
+    for (what, l) in [
+        ("tiny", with_delay(vec![tf(&[0.5], &[1.0, 1.0])], 1e-200)),
+        ("K", OpenLoop::new(vec![tf(&[1e10], &[1.0, 2.0, 1.0])]).unwrap()),
+    ] {
+        eprintln!("== {what}");
+        let r = argument_principle_stability(&l);
+        eprintln!("{r:?}");
+    }
+}

@@ -211,7 +211,7 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         .collect();
     axis.sort_by(f64::total_cmp);
     axis.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs().max(1.0));
-    let (corner_lo, corner_hi) = crate::lti::characteristic_range(l);
+    let (corner_lo, corner_hi) = rational_corners(l);
     // Indentation radius: well inside every pole/zero spacing near the axis.
     let eps = |w0: f64| 1e-6 * corner_lo.min(if w0 > 0.0 { w0 } else { f64::INFINITY });
 
@@ -271,10 +271,16 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
             "loop",
             format!(
                 "the Nyquist sweep needs more than {NYQUIST_MAX_EVALS} evaluations of L \
-                 (where |L(jω)| > 1 the delay of {} s turns the phase too fast to follow): \
+                 (where |L(jω)| > 1 the delay of {:e} s turns the phase too fast to follow): \
                  closed-loop stability not decided",
                 l.delay()
             ),
+        ));
+    }
+    if let Some(t) = tracker.undefined {
+        return Err(Error::numerical(
+            "Nyquist sweep",
+            format!("L(jω) is not a finite number near ω = {t:e} rad/s: closed-loop stability not decided"),
         ));
     }
     if tracker.exhausted {
@@ -306,7 +312,7 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         let (z_lo, z_hi) = (p - n_hi, p - n_lo);
         if z_lo >= 0.5 {
             warnings.push(format!(
-                "the delay of {} s turns the phase of L faster than the sweep can resolve where |L(jω)| > 1: \
+                "the delay of {:e} s turns the phase of L faster than the sweep can resolve where |L(jω)| > 1: \
                  at least {z_lo:.0} closed-loop poles in the right half plane (the exact count is not resolved)",
                 l.delay()
             ));
@@ -323,7 +329,7 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         return Err(Error::precondition(
             "loop",
             format!(
-                "the delay of {} s turns the phase of L faster than the sweep can resolve where |L(jω)| > 1: \
+                "the delay of {:e} s turns the phase of L faster than the sweep can resolve where |L(jω)| > 1: \
                  between {:.0} and {:.0} closed-loop poles in the right half plane; stability not decided",
                 l.delay(),
                 z_lo.max(0.0),
@@ -348,6 +354,42 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         unstable_count: z.max(0.0).min(usize::MAX as f64) as usize,
         warnings,
     })
+}
+
+/// (slowest, fastest) characteristic frequency of the loop's rational part,
+/// rad/s: the non-zero pole and zero moduli and the frequency where the
+/// high-frequency asymptote of |L| crosses 1. Unlike
+/// [`crate::lti::characteristic_range`] it leaves out 1/τ: the winding
+/// depends on the delay only where |L| > 1, which the rational part alone
+/// locates, and a tiny delay would otherwise push the sweep to 100/τ.
+fn rational_corners(l: &OpenLoop) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi: f64 = 0.0;
+    for m in l.poles().iter().chain(l.zeros()).map(|z| z.norm()) {
+        if m > 1e-300 && m.is_finite() {
+            lo = lo.min(m);
+            hi = hi.max(m);
+        }
+    }
+    let r = l.relative_degree();
+    if r > 0 {
+        let a = l.expansion_at_infinity(r as usize + 1);
+        let c = a[r as usize].abs().powf(1.0 / r as f64);
+        if c > 0.0 && c.is_finite() {
+            lo = lo.min(c);
+            hi = hi.max(c);
+        }
+    }
+    // Integrators only (no finite corner): the loop's own crossover from
+    // the shared range.
+    if !(lo.is_finite() && hi > 0.0) {
+        let (a, b) = crate::lti::characteristic_range(l);
+        return (a.min(1.0), b.max(1.0));
+    }
+    let (a, _) = crate::lti::characteristic_range(l);
+    // The low-frequency asymptote's crossover (integrators) is in the shared
+    // range's lower end; 1/τ only lowers it for a huge delay, harmlessly.
+    (lo.min(a), hi)
 }
 
 /// A frequency beyond which |L(jω)| < 1/2 (checked on a fine log grid up to
@@ -391,7 +433,8 @@ impl Segment {
     /// Parameter half way between a and b (geometric on the axis).
     fn midpoint(&self, a: f64, b: f64) -> f64 {
         match *self {
-            Segment::Axis { .. } if a > 0.0 => (a * b).sqrt(),
+            // √a·√b: a·b overflows beyond 1e154.
+            Segment::Axis { .. } if a > 0.0 => a.sqrt() * b.sqrt(),
             _ => 0.5 * (a + b),
         }
     }
@@ -447,6 +490,8 @@ struct WindingTracker<'a> {
     out_of_budget: bool,
     /// An interruption was requested; the sweep stopped.
     interrupted: bool,
+    /// L(jω) evaluated to a non-finite value at this parameter.
+    undefined: Option<f64>,
     /// First and latest sample of 1 + L.
     first: Option<Complex64>,
     last: Option<Complex64>,
@@ -530,6 +575,7 @@ impl<'a> WindingTracker<'a> {
             origin_freq: None,
             out_of_budget: false,
             interrupted: false,
+            undefined: None,
             first: None,
             last: None,
             crossings_lo: 0.0,
@@ -857,7 +903,11 @@ impl<'a> WindingTracker<'a> {
         fb: Complex64,
         depth: u32,
     ) {
-        if self.interrupted || self.out_of_budget {
+        if self.interrupted || self.out_of_budget || self.undefined.is_some() {
+            return;
+        }
+        if !(fa.re.is_finite() && fa.im.is_finite() && fb.re.is_finite() && fb.im.is_finite()) {
+            self.undefined = Some(if fa.re.is_finite() { tb } else { ta });
             return;
         }
         // Accept a step shorter than a quarter of the distance to the origin.
@@ -879,6 +929,9 @@ impl<'a> WindingTracker<'a> {
             }
         }
         if depth >= MAX_DEPTH || self.evals >= self.max_evals {
+            if std::env::var("WB_DEBUG").is_ok() && self.evals % 1000 < 3 {
+                eprintln!("unresolved depth {depth} evals {} t [{ta:e}, {tb:e}] f {fa} {fb}", self.evals);
+            }
             self.unresolved(seg, ta, tb, fa, fb);
             return;
         }
