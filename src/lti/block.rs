@@ -29,6 +29,10 @@ pub struct TransferFunction {
     den: Poly,
     poles: Vec<Complex64>,
     zeros: Vec<Complex64>,
+    /// Whether the sections built from `poles` and `zeros` reproduce
+    /// num/den (see [`verify_sections`]); otherwise the loop evaluates this
+    /// block from its coefficients.
+    factorable: bool,
 }
 
 impl TransferFunction {
@@ -58,14 +62,29 @@ impl TransferFunction {
                 ));
             }
         }
-        let poles = den_p.roots().map_err(|e| e.within("tf.den"))?;
-        let zeros = num_p.roots().map_err(|e| e.within("tf.num"))?;
+        let poles = den_p.root_model().map_err(|e| e.within("tf.den"))?;
+        let zeros = num_p.root_model().map_err(|e| e.within("tf.num"))?;
+        let gain = num_p.leading() / den_p.leading();
+        let native = |s: Complex64| ratio_with_bound(&num_p, &den_p, s);
+        let factorable = verify_sections(
+            gain,
+            &zeros.roots,
+            &poles.roots,
+            zeros.verified && poles.verified,
+            native,
+        );
         Ok(TransferFunction {
             num: num_p,
             den: den_p,
-            poles,
-            zeros,
+            poles: poles.roots,
+            zeros: zeros.roots,
+            factorable,
         })
+    }
+
+    /// Whether the loop may evaluate this block from its poles and zeros.
+    pub fn factorable(&self) -> bool {
+        self.factorable
     }
 
     pub fn num(&self) -> &Poly {
@@ -84,13 +103,134 @@ impl TransferFunction {
 
 /// num(s)/den(s) evaluated stably for any |s|.
 pub(crate) fn ratio(num: &Poly, den: &Poly, s: Complex64) -> Complex64 {
+    use super::factored::complex_div;
     if s.norm() <= 1.0 {
-        num.eval(s) / den.eval(s)
+        complex_div(num.eval(s), den.eval(s))
+    } else {
+        let z = complex_div(Complex64::new(1.0, 0.0), s);
+        let excess = den.degree() as i32 - num.degree() as i32;
+        complex_div(num.eval_reversed(z), den.eval_reversed(z)) * z.powi(excess)
+    }
+}
+
+/// Value of p at s with a bound on its rounding error: (p(s), bound), by
+/// Horner in s for |s| ≤ 1 and on the reversed coefficients in z = 1/s
+/// otherwise (then the value is z^deg·p(s)). The bound is the a priori
+/// complex Horner bound 2·γ_{2n+1}·Σ|cₖ||s|^{n−k} (Higham, *Accuracy and
+/// Stability of Numerical Algorithms*, 2nd ed., §5.1 and §3.6).
+fn horner_with_bound(p: &Poly, s: Complex64, reversed: bool) -> (Complex64, f64) {
+    let mut acc = Complex64::new(0.0, 0.0);
+    let mut mu = 0.0f64;
+    let r = s.norm();
+    let step = |acc: &mut Complex64, mu: &mut f64, c: f64| {
+        *acc = *acc * s + c;
+        *mu = *mu * r + c.abs();
+    };
+    if reversed {
+        for &c in p.coeffs().iter().rev() {
+            step(&mut acc, &mut mu, c);
+        }
+    } else {
+        for &c in p.coeffs() {
+            step(&mut acc, &mut mu, c);
+        }
+    }
+    let n = p.degree() as f64;
+    let u = f64::EPSILON / 2.0;
+    let gamma = (2.0 * n + 1.0) * u / (1.0 - (2.0 * n + 1.0) * u);
+    (acc, 2.0 * gamma * mu)
+}
+
+/// [`ratio`] with a bound on its relative rounding error (∞ where either
+/// polynomial is not evaluated to a meaningful relative accuracy).
+pub(crate) fn ratio_with_bound(num: &Poly, den: &Poly, s: Complex64) -> (Complex64, f64) {
+    use super::factored::complex_div;
+    let (value, rel) = if s.norm() <= 1.0 {
+        let (n, bn) = horner_with_bound(num, s, false);
+        let (d, bd) = horner_with_bound(den, s, false);
+        (complex_div(n, d), bn / n.norm() + bd / d.norm())
     } else {
         let z = 1.0 / s;
         let excess = den.degree() as i32 - num.degree() as i32;
-        num.eval_reversed(z) / den.eval_reversed(z) * z.powi(excess)
+        let (n, bn) = horner_with_bound(num, z, true);
+        let (d, bd) = horner_with_bound(den, z, true);
+        (
+            complex_div(n, d) * z.powi(excess),
+            bn / n.norm() + bd / d.norm(),
+        )
+    };
+    let rel = if rel.is_finite() { rel } else { f64::INFINITY };
+    (value, rel)
+}
+
+/// Largest relative rounding bound at which a native evaluation serves as
+/// the reference for [`verify_sections`].
+const PROBE_ACCURACY: f64 = 1e-12;
+/// Largest relative difference between the sections and the reference
+/// accepted at a probe frequency.
+const SECTION_TOL: f64 = 1e-10;
+
+/// Probe frequencies (rad/s) for [`verify_sections`]: the moduli of the
+/// roots and half and twice them, and a logarithmic sweep from a tenth of
+/// the smallest to ten times the largest (at most ~130 points).
+fn probe_frequencies(zeros: &[Complex64], poles: &[Complex64]) -> Vec<f64> {
+    let mut mods: Vec<f64> = zeros
+        .iter()
+        .chain(poles)
+        .map(|r| r.norm())
+        .filter(|m| *m > 0.0 && m.is_finite())
+        .collect();
+    mods.sort_by(f64::total_cmp);
+    mods.dedup_by(|a, b| (*a - *b).abs() <= 1e-3 * *b);
+    let mut w = Vec::new();
+    let stride = mods.len().div_ceil(30).max(1);
+    for m in mods.iter().step_by(stride) {
+        w.extend([0.5 * m, *m, 2.0 * m]);
     }
+    let (lo, hi) = match (mods.first(), mods.last()) {
+        (Some(&a), Some(&b)) => (0.1 * a, 10.0 * b),
+        _ => (0.1, 10.0),
+    };
+    let k = 40;
+    let ratio = (hi / lo).max(1.0).ln();
+    for i in 0..=k {
+        w.push(lo * (ratio * i as f64 / k as f64).exp());
+    }
+    w.retain(|x| x.is_finite() && *x > 0.0);
+    w
+}
+
+/// Whether k·Π(s − zᵢ)/Π(s − pᵢ), evaluated by the loop's sections
+/// ([`super::Factored`]), equals the block's native evaluation `native`
+/// (value, relative error bound) within [`SECTION_TOL`] at every probe
+/// frequency where the native value is accurate to [`PROBE_ACCURACY`].
+/// With no accurate probe the roots are trusted only if `roots_verified`
+/// (their backward error passed, [`crate::numerics::polyroots`]).
+pub(crate) fn verify_sections<F: Fn(Complex64) -> (Complex64, f64)>(
+    gain: f64,
+    zeros: &[Complex64],
+    poles: &[Complex64],
+    roots_verified: bool,
+    native: F,
+) -> bool {
+    let f = super::Factored::new(gain, zeros, poles);
+    let mut checked = 0usize;
+    for w in probe_frequencies(zeros, poles) {
+        let s = Complex64::new(0.0, w);
+        let (want, bound) = native(s);
+        if bound > PROBE_ACCURACY || !want.re.is_finite() || !want.im.is_finite() {
+            continue;
+        }
+        let got = f.at(s);
+        if want.norm() == 0.0 {
+            continue;
+        }
+        checked += 1;
+        if !((got - want).norm() <= (SECTION_TOL + bound) * want.norm()) {
+            return false;
+        }
+    }
+    checked > 0 || roots_verified
 }
 
 /// Zero-pole-gain model k·Π(s − zᵢ)/Π(s − pᵢ).
@@ -314,6 +454,18 @@ impl Block {
             Block::Zpk(z) => &z.zeros,
             Block::Ss(ss) => ss.zeros(),
             Block::Delay(_) => &[],
+        }
+    }
+
+    /// Whether the loop may evaluate this block from its poles and zeros
+    /// (always for zpk; for tf and ss when the sections were verified
+    /// against the native evaluation). Delays are never factored.
+    pub fn factorable(&self) -> bool {
+        match self {
+            Block::Tf(tf) => tf.factorable,
+            Block::Zpk(_) => true,
+            Block::Ss(ss) => ss.factorable(),
+            Block::Delay(_) => false,
         }
     }
 

@@ -297,24 +297,66 @@ impl Factored {
 
     #[inline]
     fn product<F: Fn(Section) -> Complex64>(&self, f: F) -> Complex64 {
+        // Numerator and denominator each kept in range by powers of two
+        // (exact), their exponents accumulated separately: neither
+        // overflows even when a section value or the gain is near 1e300.
         let mut n = Complex64::new(self.gain, 0.0);
         let mut d = Complex64::new(1.0, 0.0);
+        let (mut en, mut ed) = (0i32, 0i32);
         let len = self.num.len().max(self.den.len());
         for i in 0..len {
             if let Some(&s) = self.num.get(i) {
-                n *= f(s);
+                n = rescale(n * rescale(f(s), &mut en), &mut en);
             }
             if let Some(&s) = self.den.get(i) {
-                d *= f(s);
-            }
-            // Keep both products in range for high orders at extreme ω.
-            let m = d.norm_sqr();
-            if !(1e-200..=1e200).contains(&m) && m != 0.0 {
-                let scale = 1.0 / m.sqrt();
-                n *= scale;
-                d *= scale;
+                d = rescale(d * rescale(f(s), &mut ed), &mut ed);
             }
         }
-        n / d
+        let q = complex_div(n, d);
+        scale_by_power_of_two(q, en - ed)
+    }
+}
+
+/// `v`·2^{−k} with k chosen so max(|re|, |im|) is of order one, k added to
+/// `e`; unchanged when already within [2^−400, 2^400] or zero.
+#[inline]
+fn rescale(v: Complex64, e: &mut i32) -> Complex64 {
+    let m = v.re.abs().max(v.im.abs());
+    if m == 0.0 || !m.is_finite() || (1e-120..=1e120).contains(&m) {
+        return v;
+    }
+    let k = m.log2().round() as i32;
+    *e += k;
+    scale_by_power_of_two(v, -k)
+}
+
+/// v·2^k (exact unless the result leaves the f64 range).
+fn scale_by_power_of_two(v: Complex64, k: i32) -> Complex64 {
+    let mut v = v;
+    let mut k = k;
+    while k > 1000 {
+        v *= 2f64.powi(1000);
+        k -= 1000;
+    }
+    while k < -1000 {
+        v *= 2f64.powi(-1000);
+        k += 1000;
+    }
+    v * 2f64.powi(k)
+}
+
+/// a/b by Smith's algorithm (no overflow of |b|² for |b| up to f64::MAX).
+pub(crate) fn complex_div(a: Complex64, b: Complex64) -> Complex64 {
+    if b.re.abs() >= b.im.abs() {
+        if b.re == 0.0 {
+            return a / b;
+        }
+        let r = b.im / b.re;
+        let t = 1.0 / (b.re + b.im * r);
+        Complex64::new((a.re + a.im * r) * t, (a.im - a.re * r) * t)
+    } else {
+        let r = b.re / b.im;
+        let t = 1.0 / (b.re * r + b.im);
+        Complex64::new((a.re * r + a.im) * t, (a.im * r - a.re) * t)
     }
 }

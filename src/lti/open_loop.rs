@@ -34,7 +34,11 @@ pub struct OpenLoop {
     zeros: Vec<Complex64>,
     delay: f64,
     cancellations: Vec<Cancellation>,
+    /// The factorable blocks' sections (see [`Block::factorable`]).
     factored: Factored,
+    /// Blocks evaluated natively (tf/ss whose computed roots do not
+    /// reproduce them), multiplied into the factored value in this order.
+    native: Vec<usize>,
     /// (slowest, fastest) characteristic frequency, rad/s.
     corners: (f64, f64),
 }
@@ -79,7 +83,7 @@ impl OpenLoop {
             ));
         }
         let cancellations = find_cancellations(&blocks);
-        let factored = Factored::new(num.leading() / den.leading(), &zeros, &poles);
+        let (factored, native) = factor_blocks(&blocks);
         let mut l = OpenLoop {
             blocks,
             num,
@@ -89,6 +93,7 @@ impl OpenLoop {
             delay,
             cancellations,
             factored,
+            native,
             corners: (1.0, 1.0),
         };
         l.corners = super::grid::compute_characteristic_range(&l);
@@ -107,7 +112,10 @@ impl OpenLoop {
 
     /// L(s) at complex s: the factored rational part times e^{−sτ}.
     pub fn eval(&self, s: Complex64) -> Complex64 {
-        let v = self.factored.at(s);
+        let mut v = self.factored.at(s);
+        for &i in &self.native {
+            v *= self.blocks[i].eval(s);
+        }
         if self.delay > 0.0 {
             v * (-s * self.delay).exp()
         } else {
@@ -129,7 +137,10 @@ impl OpenLoop {
     /// L(jω), ω in rad/s (exact delay e^{−jωτ}).
     #[inline]
     pub fn response(&self, w: f64) -> Complex64 {
-        let v = self.factored.at_jw(w);
+        let mut v = self.factored.at_jw(w);
+        if !self.native.is_empty() {
+            v = self.times_native(v, w);
+        }
         if self.delay > 0.0 {
             let (sin, cos) = crate::numerics::trig::sin_cos(w * self.delay);
             v * Complex64::new(cos, -sin)
@@ -152,6 +163,11 @@ impl OpenLoop {
         let n = w.len().min(out.len());
         let (w, out) = (&w[..n], &mut out[..n]);
         self.factored.at_jw_into(w, out);
+        if !self.native.is_empty() {
+            for (v, &wk) in out.iter_mut().zip(w) {
+                *v = self.times_native(*v, wk);
+            }
+        }
         if self.delay > 0.0 {
             // The delay's rotation in blocks: phases, then their sines and
             // cosines in one vectorisable pass, then the products.
@@ -168,6 +184,25 @@ impl OpenLoop {
                 }
             }
         }
+    }
+
+    /// `v` times the natively evaluated blocks at jω (the same operations
+    /// in the scalar and the batched response, so the same bits).
+    #[cold]
+    #[inline(never)]
+    fn times_native(&self, v: Complex64, w: f64) -> Complex64 {
+        let s = super::jw(w);
+        let mut v = v;
+        for &i in &self.native {
+            v *= self.blocks[i].eval(s);
+        }
+        v
+    }
+
+    /// Indices of the blocks evaluated from their own definition rather than
+    /// from computed roots (their roots did not reproduce them to 1e-10).
+    pub fn natively_evaluated(&self) -> &[usize] {
+        &self.native
     }
 
     /// Combined numerator of the rational part (all block gains included).
@@ -244,6 +279,31 @@ impl OpenLoop {
         }
         out
     }
+}
+
+/// Sections of the factorable blocks (gain: the ratio of their leading
+/// coefficients) and the indices of the others (delays excluded: the loop
+/// applies the total delay itself).
+fn factor_blocks(blocks: &[Block]) -> (Factored, Vec<usize>) {
+    let (mut num_lead, mut den_lead) = (1.0f64, 1.0f64);
+    let mut zeros = Vec::new();
+    let mut poles = Vec::new();
+    let mut native = Vec::new();
+    for (i, b) in blocks.iter().enumerate() {
+        if matches!(b, Block::Delay(_)) {
+            continue;
+        }
+        if !b.factorable() {
+            native.push(i);
+            continue;
+        }
+        let (n, d) = b.rational();
+        num_lead *= n.leading();
+        den_lead *= d.leading();
+        zeros.extend_from_slice(b.zeros());
+        poles.extend_from_slice(b.poles());
+    }
+    (Factored::new(num_lead / den_lead, &zeros, &poles), native)
 }
 
 fn find_cancellations(blocks: &[Block]) -> Vec<Cancellation> {

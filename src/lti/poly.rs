@@ -1,10 +1,10 @@
 //! Real polynomials in descending coefficient order (MATLAB / python-control
 //! convention): `[a0, a1, …, an]` is a0·sⁿ + a1·sⁿ⁻¹ + … + an.
 
-use nalgebra::{linalg::balancing::balance_parlett_reinsch, DMatrix, Schur};
 use num_complex::Complex64;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::numerics::polyroots::{root_model, RootModel};
 
 /// A real polynomial, descending coefficients, leading coefficient non-zero
 /// (the zero polynomial is `[0.0]`).
@@ -120,115 +120,28 @@ impl Poly {
         Poly::new(&self.coeffs.iter().map(|c| c * k).collect::<Vec<_>>())
     }
 
-    /// Roots: eigenvalues of the balanced companion matrix (nalgebra's Schur
-    /// decomposition), each polished by Newton steps on the original
-    /// coefficients while they reduce |p|. Zero roots are split off exactly.
-    /// Complex roots come in exact conjugate pairs.
+    /// Roots, each repeated by its multiplicity, complex ones in exact
+    /// conjugate pairs; zero roots split off exactly. See
+    /// [`crate::numerics::polyroots`]: Newton-polygon scaling, eigenvalues of
+    /// the balanced companion matrix (bounded balancing and QR), Newton
+    /// polish, and multiple roots recognised when the rebuilt polynomial
+    /// matches the coefficients within rounding. Always terminates; errors
+    /// only on a root beyond the f64 range or a QR iteration at its cap.
     pub fn roots(&self) -> Result<Vec<Complex64>> {
-        let mut c = self.coeffs.clone();
-        let mut roots = Vec::with_capacity(self.degree());
-        while c.len() > 1 && c[c.len() - 1] == 0.0 {
-            c.pop();
-            roots.push(Complex64::new(0.0, 0.0));
-        }
-        let n = c.len() - 1;
-        if n == 0 {
-            return Ok(roots);
-        }
-        if n == 1 {
-            roots.push(Complex64::new(-c[1] / c[0], 0.0));
-            return Ok(roots);
-        }
-        if n == 2 {
-            roots.extend(quadratic_roots(c[0], c[1], c[2]));
-            return Ok(roots);
-        }
-        let mut m = DMatrix::<f64>::zeros(n, n);
-        for j in 0..n {
-            m[(0, j)] = -c[j + 1] / c[0];
-        }
-        for i in 1..n {
-            m[(i, i - 1)] = 1.0;
-        }
-        balance_parlett_reinsch(&mut m);
-        let schur = Schur::try_new(m, f64::EPSILON, 10_000).ok_or_else(|| {
-            Error::numerical("polynomial roots", "Schur iteration did not converge")
-        })?;
-        let eig = schur.complex_eigenvalues();
-        let trimmed = Poly { coeffs: c };
-        let mut found: Vec<Complex64> = eig.iter().map(|&z| trimmed.polish(z)).collect();
-        enforce_conjugates(&mut found);
-        roots.extend(found);
-        Ok(roots)
+        Ok(self.root_model()?.roots)
     }
 
-    /// Newton refinement of an approximate root; keeps the best iterate.
-    fn polish(&self, z0: Complex64) -> Complex64 {
-        let mut z = z0;
-        let (mut pz, _) = self.eval_with_derivative(z);
-        for _ in 0..8 {
-            let (p, dp) = self.eval_with_derivative(z);
-            if dp.norm() == 0.0 || p.norm() == 0.0 {
-                break;
-            }
-            let cand = z - p / dp;
-            let pc = self.eval(cand);
-            if pc.norm() < pz.norm() {
-                z = cand;
-                pz = pc;
-            } else {
-                break;
-            }
-        }
-        z
-    }
-}
-
-/// Roots of a·s² + b·s + c without cancellation.
-fn quadratic_roots(a: f64, b: f64, c: f64) -> [Complex64; 2] {
-    let disc = b * b - 4.0 * a * c;
-    if disc >= 0.0 {
-        let q = -0.5 * (b + b.signum() * disc.sqrt());
-        let q = if q == 0.0 { -0.5 * disc.sqrt() } else { q };
-        let r1 = q / a;
-        let r2 = if q != 0.0 { c / q } else { 0.0 };
-        [Complex64::new(r1, 0.0), Complex64::new(r2, 0.0)]
-    } else {
-        let re = -b / (2.0 * a);
-        let im = (-disc).sqrt() / (2.0 * a.abs());
-        [Complex64::new(re, im), Complex64::new(re, -im)]
-    }
-}
-
-/// Snap nearly-real roots to the real axis and make complex ones exact
-/// conjugate pairs (they are, in exact arithmetic, for real coefficients).
-fn enforce_conjugates(roots: &mut [Complex64]) {
-    for r in roots.iter_mut() {
-        if r.im.abs() <= 1e-12 * r.norm().max(1e-300) {
-            r.im = 0.0;
-        }
-    }
-    let mut used = vec![false; roots.len()];
-    for i in 0..roots.len() {
-        if used[i] || roots[i].im <= 0.0 {
-            continue;
-        }
-        // Pair with the closest unused root in the lower half plane.
-        let target = roots[i].conj();
-        let best = (0..roots.len())
-            .filter(|&j| j != i && !used[j] && roots[j].im < 0.0)
-            .min_by(|&a, &b| {
-                (roots[a] - target)
-                    .norm()
-                    .total_cmp(&(roots[b] - target).norm())
+    /// [`Poly::roots`] with the backward error of the chosen roots.
+    pub fn root_model(&self) -> Result<RootModel> {
+        if self.is_zero() {
+            return Ok(RootModel {
+                roots: Vec::new(),
+                backward_error: 0.0,
+                verified: true,
+                clustered: false,
             });
-        if let Some(j) = best {
-            let avg = 0.5 * (roots[i] + roots[j].conj());
-            roots[i] = avg;
-            roots[j] = avg.conj();
-            used[i] = true;
-            used[j] = true;
         }
+        root_model(&self.coeffs)
     }
 }
 

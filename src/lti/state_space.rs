@@ -1,6 +1,6 @@
 //! SISO state-space model ẋ = Ax + Bu, y = Cx + Du.
 
-use nalgebra::{linalg::balancing::balance_parlett_reinsch, DMatrix, DVector, Schur};
+use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
 
 use super::block::{check_finite, MAX_ORDER};
@@ -20,23 +20,97 @@ pub struct StateSpace {
     zeros: Vec<Complex64>,
     num: Poly,
     den: Poly,
+    /// Whether the sections built from `poles` and `zeros` reproduce the
+    /// Hessenberg evaluation (otherwise the loop evaluates this block
+    /// natively).
+    factorable: bool,
 }
 
+/// Eigenvalues by [`crate::numerics::eigen::eigenvalues`] (own balancing,
+/// QR capped at 10 000 iterations), with clusters of eigenvalues (Jordan
+/// structure, computed as rings of radius ~ε^{1/m}) replaced by their
+/// centroid when the characteristic polynomial rebuilt from the computed
+/// eigenvalues is reproduced within rounding
+/// ([`crate::numerics::polyroots::roots_with_multiplicity`]).
 fn eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64>> {
-    if m.nrows() == 0 {
-        return Ok(Vec::new());
+    let raw = crate::numerics::eigen::eigenvalues(m, what)?;
+    if raw.len() < 2 {
+        return Ok(raw);
     }
-    let mut m = m;
-    balance_parlett_reinsch(&mut m);
-    let schur = Schur::try_new(m, f64::EPSILON, 10_000)
-        .ok_or_else(|| Error::numerical(what, "Schur iteration did not converge"))?;
-    let mut ev: Vec<Complex64> = schur.complex_eigenvalues().iter().copied().collect();
-    for z in ev.iter_mut() {
-        if z.im.abs() <= 1e-12 * z.norm() {
-            z.im = 0.0;
+    let charpoly = Poly::from_roots(&raw);
+    if charpoly.coeffs().iter().any(|c| !c.is_finite()) {
+        return Ok(raw);
+    }
+    Ok(crate::numerics::polyroots::roots_with_multiplicity(charpoly.coeffs(), raw).roots)
+}
+
+/// Numerator and zeros of C(sI − A)⁻¹B for D = 0 from the zero dynamics:
+/// with r the relative degree (the first k with C·A^{k−1}·B ≠ 0, relative
+/// to ‖C‖·‖A‖^{k−1}·‖B‖ at 1e-12) and g = C·A^{r−1}·B, the matrix
+/// A_z = A − B·(C·A^{r−1}·A)/g has the n − r invariant zeros and an r-fold
+/// eigenvalue at 0 (a nilpotent block on span{C, …, C·A^{r−1}}); the r
+/// computed eigenvalues of smallest modulus are dropped. num = g·Π(s − zᵢ).
+fn strictly_proper_zeros(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    c: &DVector<f64>,
+) -> Result<(Poly, Vec<Complex64>)> {
+    let n = a.nrows();
+    let identically_zero = || {
+        Error::invalid(
+            "ss",
+            "C(sI − A)⁻¹B + D is identically zero (uncontrollable or unobservable from the output)",
+        )
+    };
+    let norm_a = a.norm().max(f64::MIN_POSITIVE);
+    let scale = c.norm() * b.norm();
+    // v = A^{k−1}B/‖A‖^{k−1}; Markov parameter C·A^{k−1}·B = (C·v)·‖A‖^{k−1}.
+    let mut v = b.clone();
+    let mut r = 0usize;
+    for k in 1..=n {
+        if (c.dot(&v)).abs() > 1e-12 * scale {
+            r = k;
+            break;
         }
+        v = a * &v / norm_a;
     }
-    Ok(ev)
+    if r == 0 {
+        return Err(identically_zero());
+    }
+    // g = C·A^{r−1}·B and the row u = C·A^{r−1}, both unscaled.
+    let mut u = c.transpose();
+    for _ in 1..r {
+        u = &u * a;
+    }
+    let g = (&u * b)[(0, 0)];
+    if !g.is_finite() || g == 0.0 {
+        return Err(Error::invalid(
+            "ss",
+            "the first non-zero Markov parameter C·A^(r−1)·B is out of the f64 range; rescale the model",
+        ));
+    }
+    if r == n {
+        return Ok((Poly::constant(g), Vec::new()));
+    }
+    let az = a - b * (&u * a) / g;
+    let mut ev = crate::numerics::eigen::eigenvalues(az, "ss zeros")?;
+    ev.sort_by(|x, y| x.norm().total_cmp(&y.norm()));
+    let mut zeros: Vec<Complex64> = ev.split_off(r);
+    crate::numerics::polyroots::enforce_conjugates(&mut zeros);
+    let num = Poly::from_roots(&zeros).scale(g);
+    if num.coeffs().iter().any(|x| !x.is_finite()) {
+        return Err(Error::invalid(
+            "ss",
+            "the numerator overflows f64; rescale the model",
+        ));
+    }
+    Ok((num, zeros))
+}
+
+/// Nominal relative accuracy of the Hessenberg evaluation at a probe
+/// frequency: 64·(n + 1)·ε (backward stable solve, well-conditioned probes).
+fn nominal_accuracy(n: usize) -> f64 {
+    64.0 * (n as f64 + 1.0) * f64::EPSILON
 }
 
 impl StateSpace {
@@ -122,31 +196,9 @@ impl StateSpace {
             let zeros = eigenvalues(az, "ss zeros")?;
             (Poly::from_roots(&zeros).scale(d), zeros)
         } else {
-            let abc = &am - &bm * cm.transpose();
-            let p1 = Poly::from_roots(&eigenvalues(abc, "ss zeros")?);
-            let mut num = p1.add(&den.scale(-1.0));
-            // Drop coefficients that are cancellation noise relative to the terms.
-            let scale = p1
-                .coeffs()
-                .iter()
-                .chain(den.coeffs())
-                .fold(0.0f64, |m, c| m.max(c.abs()));
-            let cs: Vec<f64> = num
-                .coeffs()
-                .iter()
-                .map(|&c| if c.abs() <= 1e-13 * scale { 0.0 } else { c })
-                .collect();
-            num = Poly::new(&cs);
-            if num.is_zero() {
-                return Err(Error::invalid(
-                    "ss",
-                    "C(sI − A)⁻¹B + D is identically zero (uncontrollable or unobservable from the output)",
-                ));
-            }
-            let zeros = num.roots()?;
-            (num, zeros)
+            strictly_proper_zeros(&am, &bm, &cm)?
         };
-        Ok(StateSpace {
+        let mut ss = StateSpace {
             h,
             bq,
             cq,
@@ -155,7 +207,20 @@ impl StateSpace {
             zeros,
             num,
             den,
-        })
+            factorable: false,
+        };
+        let gain = ss.num.leading() / ss.den.leading();
+        let acc = nominal_accuracy(n);
+        ss.factorable = gain.is_finite()
+            && super::block::verify_sections(gain, &ss.zeros, &ss.poles, false, |s| {
+                (ss.eval(s), acc)
+            });
+        Ok(ss)
+    }
+
+    /// Whether the loop may evaluate this block from its poles and zeros.
+    pub fn factorable(&self) -> bool {
+        self.factorable
     }
 
     pub fn order(&self) -> usize {

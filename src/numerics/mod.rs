@@ -5,8 +5,11 @@
 //! thousands of times per analysis (argmin's executor and state are built for
 //! outer optimisation loops, where its overhead does not matter).
 
+pub mod balance;
+pub mod eigen;
 pub mod interrupt;
 pub mod log;
+pub mod polyroots;
 mod quadrature;
 mod roots;
 mod special;
