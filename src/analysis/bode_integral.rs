@@ -64,8 +64,8 @@ use super::sensitivity::{ln_sensitivity, ln_sensitivity_into, ln_sensitivity_of}
 use super::{modulus, GridResponse};
 use crate::lti::OpenLoop;
 use crate::numerics::{
-    brent_root, expint_imag, gauss_kronrod_bounded, kronrod15_batch, kronrod15_nodes,
-    QuadratureResult,
+    brent_root, expint_imag, gauss_kronrod_adaptive, gauss_kronrod_bounded, interrupt,
+    kronrod15_batch, kronrod15_nodes, QuadratureResult,
 };
 use crate::{Error, Result};
 
@@ -93,6 +93,10 @@ pub struct BodeIntegral {
     pub error_estimate: f64,
     /// Integrand evaluations used.
     pub evaluations: usize,
+    /// What the computation approximated (a huge delay's oscillation),
+    /// for the report's warnings; not part of the serialised result.
+    #[serde(skip)]
+    pub notes: Vec<String>,
 }
 
 /// Powers of L kept in the tail expansion of ln(1 + L); with |L(jΩ)| ≤ 0.1
@@ -105,6 +109,16 @@ const TAIL_LOOP_GAIN: f64 = 0.1;
 /// Evaluation budget of the numerical part (a safeguard against a
 /// near-singular integrand; a normal loop needs a few thousand).
 const MAX_EVALS: usize = 2_000_000;
+/// Delay half-periods π/τ below Ω integrated numerically (Gauss–Kronrod
+/// pieces of at most one each); beyond ω_first + this·π/τ the integrand is
+/// replaced by its period mean (see [`averaged_part`]).
+const MAX_DELAY_PIECES: f64 = 4096.0;
+/// Above this delay phase ω·τ (rad), e^{−jωτ} is not known in double
+/// precision: oscillating terms are bounded rather than summed.
+const MAX_KNOWN_DELAY_PHASE: f64 = 1e12;
+/// Pieces of at most a delay half-period [`integrate_gk`] may cut (a safety
+/// net: the callers keep far below it).
+const MAX_GK_PIECES: f64 = 65_536.0;
 
 /// ∫₀^∞ ln|S(jω)| dω for a strictly proper loop. `sum_re_pu` is Σ Re p_u,
 /// `split_at` frequencies (rad/s, e.g. peaks) where the integrand should be
@@ -156,14 +170,24 @@ pub fn bode_integral(
     // On the grid's log-uniform prefix Ω is the first panel boundary that
     // qualifies (the tail is exact wherever it starts), so the whole finite
     // part lies on the grid.
+    // The rules below need the grid's log-uniform lattice: the points the
+    // automatic grid adds (resonance ladders) are left out of it; they are
+    // split frequencies of the integrand (`split_at`) all the same.
+    let prefix = uniform_prefix(&g.w);
+    let lattice = log_lattice(g, prefix, tau);
+    let lat: &GridResponse = lattice.as_ref().unwrap_or(g);
     let r_max = l.poles().iter().map(|p| p.norm()).fold(0.0f64, f64::max);
     let omega_min = (4.0 * r_max).max(g.w[0] * 10.0).max(1e-9);
-    let uniform = uniform_prefix(&g.w);
+    let uniform = if lattice.is_some() {
+        uniform_prefix(&lat.w)
+    } else {
+        prefix
+    };
     let on_grid = (PANEL..=uniform)
         .step_by(PANEL)
-        .find(|&m| g.w[m] >= omega_min && modulus(g.l[m]) <= TAIL_LOOP_GAIN);
-    let (omega, grid_end) = match on_grid {
-        Some(m) => (g.w[m], m),
+        .find(|&m| lat.w[m] >= omega_min && modulus(lat.l[m]) <= TAIL_LOOP_GAIN);
+    let (omega, mut grid_end) = match on_grid {
+        Some(m) => (lat.w[m], m),
         None => {
             let mut omega = omega_min;
             for _ in 0..200 {
@@ -175,17 +199,30 @@ pub fn bode_integral(
             // Whole panels of the uniform prefix below Ω.
             let end = (0..=uniform)
                 .step_by(PANEL)
-                .take_while(|&m| g.w[m] <= omega)
+                .take_while(|&m| lat.w[m] <= omega)
                 .last()
                 .unwrap_or(0);
             (omega, end)
         }
     };
+    // A delay that turns more than MAX_DELAY_PIECES half-periods below Ω:
+    // numerically up to ω_s only, the rest from its period mean.
+    let w_start = g.w[0].min(omega);
+    let averaged_from = (tau > 0.0 && tau * (omega - w_start) > MAX_DELAY_PIECES * pi)
+        .then(|| w_start + MAX_DELAY_PIECES * pi / tau);
+    let num_end = averaged_from.unwrap_or(omega);
+    if averaged_from.is_some() {
+        grid_end = (0..=uniform)
+            .step_by(PANEL)
+            .take_while(|&m| lat.w[m] <= num_end)
+            .last()
+            .unwrap_or(0);
+    }
 
     let h = |w: f64| ln_sensitivity(l, w);
     // ln|S| on the grid up to Ω (each value once: the rule, the sign scan
     // and the scale below all use it).
-    let n_scan = g.w.partition_point(|&w| w <= omega);
+    let n_scan = g.w.partition_point(|&w| w <= num_end);
     let mut h_grid = vec![0.0; n_scan];
     ln_sensitivity_into(&g.l[..n_scan], &mut h_grid);
 
@@ -196,13 +233,18 @@ pub fn bode_integral(
     let area_estimate: f64 = (1..n_scan)
         .map(|k| 0.5 * (h_grid[k - 1].abs() + h_grid[k].abs()) * (g.w[k] - g.w[k - 1]))
         .sum();
-    let scale = theory.abs().max(area_estimate).max(f64::MIN_POSITIVE);
+    let averaged = averaged_from.map(|ws| averaged_part(l, g, ws, omega, tau));
+    let scale = theory
+        .abs()
+        .max(area_estimate)
+        .max(averaged.as_ref().map_or(0.0, |a| a.size))
+        .max(f64::MIN_POSITIVE);
     let max_width = if tau > 0.0 { pi / tau } else { f64::INFINITY };
 
     let mut acc = Areas::default();
     // [0, ω_first] with ω = ω_first·e^{−u}: the (integrable) logarithmic
     // singularity of an integrator loop becomes an exponentially small tail.
-    let w_first = g.w[0].min(omega);
+    let w_first = g.w[0].min(num_end);
     // Each panel is first tried as one G7–K15 with its 15 frequencies
     // evaluated together; a panel that fails the tolerance test (the same
     // test as the adaptive routine's first step) goes to the adaptive routine.
@@ -228,7 +270,7 @@ pub fn bode_integral(
             l.response_into(&w, &mut v);
             ln_sensitivity_into(&v, out);
             for (o, &wi) in out.iter_mut().zip(&w) {
-                *o *= wi;
+                *o = low_integrand(*o, wi);
             }
         };
         let (value, err) = kronrod15_batch(&mut low, pair[0], pair[1]);
@@ -243,7 +285,7 @@ pub fn bode_integral(
         }
         let f = |u: f64| {
             let w = w_first * (-u).exp();
-            h(w) * w
+            low_integrand(h(w), w)
         };
         acc.evaluations += 15;
         acc.add(gauss_kronrod_bounded(
@@ -254,20 +296,26 @@ pub fn bode_integral(
     let mut splits: Vec<f64> = split_at
         .iter()
         .copied()
-        .filter(|&w| w.is_finite() && w > w_first && w < omega)
+        .filter(|&w| w.is_finite() && w > w_first && w < num_end)
         .collect();
     splits.sort_by(f64::total_cmp);
     let mut grid_done = false;
     let (step, f_grid) = if grid_end > 0 {
-        let step = (g.w[1] / g.w[0]).ln();
-        let f_grid: Vec<f64> = (0..=grid_end).map(|k| h_grid[k] * g.w[k]).collect();
+        let step = (lat.w[1] / lat.w[0]).ln();
+        let f_grid: Vec<f64> = if lattice.is_some() {
+            (0..=grid_end)
+                .map(|k| ln_sensitivity_of(lat.l[k]) * lat.w[k])
+                .collect()
+        } else {
+            (0..=grid_end).map(|k| h_grid[k] * g.w[k]).collect()
+        };
         (step, f_grid)
     } else {
         (0.0, Vec::new())
     };
     if grid_end >= GREGORY_MIN_INTERVALS {
         let ln_s = |w: f64| h(w) * w;
-        if let Some(part) = grid_by_gregory(&f_grid, step, g.w[0], &splits, ln_s, scale) {
+        if let Some(part) = grid_by_gregory(&f_grid, step, lat.w[0], &splits, ln_s, scale) {
             acc.evaluations += part.evaluations;
             acc.error += part.error;
             acc.positive += part.positive;
@@ -283,13 +331,16 @@ pub fn bode_integral(
         let (mut w2, mut l2, mut f2) = (Vec::new(), Vec::new(), Vec::new());
         let (mut mids, mut l_mids) = (Vec::new(), Vec::new());
         for p0 in (0..grid_end).step_by(PANEL) {
-            let (wa, wb) = (g.w[p0], g.w[p0 + PANEL]);
+            if interrupt::requested() {
+                break;
+            }
+            let (wa, wb) = (lat.w[p0], lat.w[p0 + PANEL]);
             inside.clear();
             inside.extend(splits.iter().copied().filter(|&w| w > wa && w < wb));
             w_nodes.clear();
-            w_nodes.extend_from_slice(&g.w[p0..=p0 + PANEL]);
+            w_nodes.extend_from_slice(&lat.w[p0..=p0 + PANEL]);
             l_nodes.clear();
-            l_nodes.extend_from_slice(&g.l[p0..=p0 + PANEL]);
+            l_nodes.extend_from_slice(&lat.l[p0..=p0 + PANEL]);
             f.clear();
             f.extend_from_slice(&f_grid[p0..=p0 + PANEL]);
             let mut h_step = step;
@@ -357,9 +408,9 @@ pub fn bode_integral(
     // Above the grid's log-uniform part (or the whole range for a grid that
     // has none): adaptive Gauss–Kronrod, the nodes of the scan being the grid
     // points in range extended by 20 per decade up to Ω.
-    let w_rest = g.w[grid_end].min(omega);
-    if w_rest < omega {
-        let k0 = grid_end.min(n_scan);
+    let w_rest = lat.w[grid_end].min(num_end);
+    if w_rest < num_end {
+        let k0 = g.w.partition_point(|&w| w < w_rest).min(n_scan);
         let mut w_scan: Vec<f64> = g.w[k0..n_scan].to_vec();
         let mut h_scan: Vec<f64> = h_grid[k0..n_scan].to_vec();
         if w_scan.first() != Some(&w_rest) {
@@ -367,15 +418,15 @@ pub fn bode_integral(
             h_scan.insert(0, h(w_rest));
         }
         let mut w_ext = w_scan.last().copied().unwrap_or(w_rest);
-        while w_ext < omega {
-            w_ext = (w_ext * 10f64.powf(0.05)).min(omega);
+        while w_ext < num_end {
+            w_ext = (w_ext * 10f64.powf(0.05)).min(num_end);
             w_scan.push(w_ext);
             h_scan.push(h(w_ext));
         }
         let rest_splits: Vec<f64> = splits
             .iter()
             .copied()
-            .filter(|&w| w > w_rest && w < omega)
+            .filter(|&w| w > w_rest && w < num_end)
             .collect();
         integrate_gk(
             &h,
@@ -394,7 +445,23 @@ pub fn bode_integral(
         error: error_estimate,
     } = acc;
     let (tail, tail_remainder) = tail_integral(l, omega, r, tau, scale);
-    let error_estimate = error_estimate + tail_remainder;
+    let mut error_estimate = error_estimate + tail_remainder;
+    let mut notes = Vec::new();
+    if let (Some(a), Some(ws)) = (&averaged, averaged_from) {
+        positive += a.positive;
+        negative += a.value - a.positive;
+        error_estimate += a.error;
+        notes.push(format!(
+            "Bode integral: the delay turns about {:.3e} times between {ws:.6e} rad/s and the \
+             tail start {omega:.6e} rad/s; there ln|S| is integrated as its mean over a delay \
+             period plus the closed-form antiderivative of its oscillation at both ends \
+             (error O(1/τ²), estimate {:.1e}), and the positive and negative areas from their \
+             period means (error O(1/τ))",
+            tau * (omega - ws) / (2.0 * pi),
+            a.error
+        ));
+    }
+    let evaluations = evaluations + averaged.as_ref().map_or(0, |a| a.evaluations);
     if tail >= 0.0 {
         positive += tail;
     } else {
@@ -428,7 +495,239 @@ pub fn bode_integral(
         tail_start: omega,
         error_estimate,
         evaluations,
+        notes,
     })
+}
+
+/// The part [ω_s, Ω] of a loop whose delay turns too often there to be
+/// integrated numerically.
+struct Averaged {
+    value: f64,
+    positive: f64,
+    error: f64,
+    evaluations: usize,
+    /// ∫|mean of ln|S|| + positive area: the size of this part, for the
+    /// tolerances of the others.
+    size: f64,
+}
+
+/// ∫_{ω_s}^{Ω} ln|S(jω)| dω for L = R·e^{−jωτ} with τ large against the
+/// scales of R: with z = R(jω) and θ = ωτ, ln|S| = −ln|1 + z e^{−jθ}| is the
+/// period mean −ln max(1, |z|) (Jensen's formula) plus an oscillation of
+/// zero mean whose antiderivative, z frozen, is
+/// O = −Im Li₂(−z e^{−jθ})/τ for |z| ≤ 1 and Im Li₂(−e^{jθ}/z)/τ for |z| > 1
+/// (term by term from the series of ln(1 + x)); it is continuous where
+/// |z| = 1. So the integral is ∫ mean dω + O(Ω) − O(ω_s) up to terms of
+/// order |R'/R|/τ², estimated from Σ 1/|jω − p| over the poles and zeros
+/// at both ends and the gain crossovers. Where ω·τ > [`MAX_KNOWN_DELAY_PHASE`]
+/// O is bounded (|O| ≤ Li₂(min(|z|, 1/|z|))/τ) instead.
+///
+/// The positive area is ∫ of the period mean of max(ln|S|, 0)
+/// ([`mean_positive_part`]), exact to O(1/τ). The means are integrated by
+/// adaptive Gauss–Kronrod on pieces of a factor of 2 in ω, split where
+/// |L| = 1 and |L| = 2 (their kinks), to 1e-10 relative.
+fn averaged_part(l: &OpenLoop, g: &GridResponse, ws: f64, omega: f64, tau: f64) -> Averaged {
+    let mag = |w: f64| l.response(w).norm();
+    // Breaks: factors of 2, the grid points' brackets of |L| = 1 and 2.
+    let mut breaks = Vec::new();
+    let mut w = ws;
+    while w < omega {
+        breaks.push(w);
+        w *= 2.0;
+    }
+    let k0 = g.w.partition_point(|&w| w <= ws);
+    let k1 = g.w.partition_point(|&w| w < omega);
+    let mut scan: Vec<(f64, f64)> = vec![(ws, mag(ws))];
+    scan.extend((k0..k1).map(|k| (g.w[k], modulus(g.l[k]))));
+    scan.push((omega, mag(omega)));
+    let mut evaluations = 2;
+    let mut kinks = Vec::new();
+    for pair in scan.windows(2) {
+        let ((wa, ma), (wb, mb)) = (pair[0], pair[1]);
+        for level in [1.0, 2.0] {
+            if (ma < level) != (mb < level) && ma.is_finite() && mb.is_finite() {
+                let root = brent_root(
+                    |x: f64| {
+                        evaluations += 1;
+                        (mag(x.exp()) / level).ln()
+                    },
+                    wa.ln(),
+                    wb.ln(),
+                    1e-13,
+                );
+                if let Some(x) = root {
+                    kinks.push((x.exp(), level));
+                }
+            }
+        }
+    }
+    breaks.extend(kinks.iter().map(|k| k.0));
+    breaks.push(omega);
+    breaks.sort_by(f64::total_cmp);
+    breaks.dedup_by(|x, y| (*x - *y).abs() <= 1e-14 * y.abs());
+    let mean = |w: f64| -mag(w).ln().max(0.0);
+    let (mut value, mut positive, mut error) = (0.0, 0.0, 0.0);
+    for pair in breaks.windows(2) {
+        if interrupt::requested() {
+            break;
+        }
+        let (a, b) = (pair[0], pair[1]);
+        let abs_tol = 1e-13 * (b - a);
+        let m = gauss_kronrod_bounded(mean, a, b, abs_tol, 1e-10, 30, MAX_EVALS);
+        let p = gauss_kronrod_bounded(
+            |w| mean_positive_part(mag(w)),
+            a,
+            b,
+            abs_tol,
+            1e-10,
+            30,
+            MAX_EVALS,
+        );
+        value += m.value;
+        positive += p.value;
+        error += m.error + p.error;
+        evaluations += m.evaluations + p.evaluations;
+    }
+    let size = value.abs() + positive;
+    // The oscillation's antiderivative at both ends, and the estimate of
+    // the next order (|R'/R|/τ² at the ends and the gain crossovers).
+    let ends = [(ws, -1.0), (omega, 1.0)];
+    let mut corrections = 0.0;
+    for (w, sign) in ends {
+        let v = l.response(w);
+        let o = oscillation_antiderivative(v, tau);
+        if w * tau <= MAX_KNOWN_DELAY_PHASE && o.is_finite() {
+            corrections += sign * o;
+        } else {
+            // |O| ≤ Li₂(min(|z|, 1/|z|))/τ ≤ (π²/6)/τ.
+            let r = v.norm();
+            let bound = li2_real(r.min(1.0 / r));
+            error += if bound.is_finite() {
+                bound
+            } else {
+                li2_real(1.0)
+            } / tau;
+        }
+    }
+    value += corrections;
+    let slope = |w: f64| -> f64 {
+        l.poles()
+            .iter()
+            .chain(l.zeros())
+            .map(|p| 1.0 / (Complex64::new(0.0, w) - p).norm())
+            .filter(|x| x.is_finite())
+            .sum()
+    };
+    let second_order: f64 = [ws, omega]
+        .into_iter()
+        .chain(kinks.iter().filter(|k| k.1 == 1.0).map(|k| k.0))
+        .map(|w| 4.0 * slope(w) / (tau * tau))
+        .sum();
+    Averaged {
+        value,
+        positive,
+        error: error + second_order,
+        evaluations,
+        size,
+    }
+}
+
+/// The antiderivative of ln|S| − mean over a delay period at L(jω) = v (z
+/// frozen), see [`averaged_part`].
+fn oscillation_antiderivative(v: Complex64, tau: f64) -> f64 {
+    let r = v.norm();
+    if r <= 1.0 {
+        -im_li2(-v) / tau
+    } else {
+        // 1/v as conj(v)/|v|/|v|: |v|² may overflow.
+        im_li2(-(v.conj() / r) / r) / tau
+    }
+}
+
+/// Im Li₂(x) for |x| ≤ 1 from Li₂(x) = −∫₀¹ ln(1 − x·t)/t dt: the integrand's
+/// imaginary part −arg(1 − x·t)/t is smooth (Re(1 − x·t) ≥ 0) and bounded by
+/// |Im x|·π/2 … integrated by adaptive Gauss–Kronrod to 1e-13.
+fn im_li2(x: Complex64) -> f64 {
+    let f = |t: f64| {
+        let arg = (Complex64::new(1.0, 0.0) - x * t).arg();
+        -arg / t
+    };
+    gauss_kronrod_adaptive(f, 0.0, 1.0, 1e-13, 1e-12, 40).value
+}
+
+/// Li₂(r) = Σ r^k/k² for real 0 ≤ r ≤ 1 (a bound on |Li₂| over the circle
+/// |x| = r); at most 2000 terms, the remainder then below r^2000/2000².
+fn li2_real(r: f64) -> f64 {
+    let r = r.clamp(0.0, 1.0);
+    let mut sum = 0.0;
+    let mut p = 1.0;
+    for k in 1..=2000 {
+        p *= r;
+        let term = p / (k * k) as f64;
+        sum += term;
+        if term < 1e-17 * sum {
+            break;
+        }
+    }
+    sum
+}
+
+/// (1/2π)∫ max(−ln|1 + r·e^{jφ}|, 0) dφ over a period: the mean of the
+/// positive part of ln|S| over a delay period at |L| = r. Zero for r ≥ 2;
+/// else −ln|1 + r·e^{jφ}| > 0 where cos φ < −r/2, and with ψ = π − φ,
+/// |1 + r·e^{jφ}|² = (1 − r)² + 4r·sin²(ψ/2) (no cancellation near r = 1,
+/// where the integrand has an integrable log singularity at ψ = 0).
+/// Adaptive Gauss–Kronrod to 1e-12 absolute.
+fn mean_positive_part(r: f64) -> f64 {
+    if !(r > 0.0 && r < 2.0) {
+        return 0.0;
+    }
+    let psi1 = std::f64::consts::PI - (-0.5 * r).acos();
+    let f = |psi: f64| {
+        let s = (0.5 * psi).sin();
+        -0.5 * ((1.0 - r) * (1.0 - r) + 4.0 * r * s * s).ln()
+    };
+    gauss_kronrod_adaptive(f, 0.0, psi1, 1e-12, 1e-10, 40).value / std::f64::consts::PI
+}
+
+/// The grid's log-uniform lattice when the grid holds extra points inside
+/// it (the automatic grid's resonance ladders): the points on w₀·ρᵏ
+/// (ρ = w₁/w₀, to 1e-12 relative) from the start up to the first lattice
+/// interval across which a delay's phase moves more than π/4 (where the
+/// automatic grid adds the delay's points: from there on the rules cannot
+/// use the lattice anyway). `prefix` is [`uniform_prefix`] of the grid.
+/// `None` when the grid has no such extra points.
+fn log_lattice(g: &GridResponse, prefix: usize, tau: f64) -> Option<GridResponse> {
+    let w = &g.w;
+    let n = w.len();
+    if n < 3 || prefix + 1 >= n {
+        return None;
+    }
+    let ratio = w[1] / w[0];
+    let max_step = if tau > 0.0 {
+        std::f64::consts::FRAC_PI_4 / tau * (1.0 + 1e-9)
+    } else {
+        f64::INFINITY
+    };
+    let mut lw = w[..=prefix].to_vec();
+    let mut ll = g.l[..=prefix].to_vec();
+    let mut next = w[prefix] * ratio;
+    if next - w[prefix] > max_step {
+        return None;
+    }
+    for k in prefix + 1..n {
+        if (w[k] - next).abs() <= 1e-12 * next {
+            lw.push(w[k]);
+            ll.push(g.l[k]);
+            next = w[k] * ratio;
+            if next - w[k] > max_step {
+                break;
+            }
+        } else if w[k] > next {
+            break;
+        }
+    }
+    (lw.len() > prefix + 1).then_some(GridResponse { w: lw, l: ll })
 }
 
 /// The grid part by one rule: Gregory's corrected trapezoidal rule on all of
@@ -597,6 +896,18 @@ fn positive_area(f: &[f64], step: f64) -> f64 {
         };
     }
     total
+}
+
+/// ω·ln|S(jω)| on [0, ω_first]; where L overflows (an integrator loop far
+/// below 1e-280 rad/s) its limit 0: |ω·ln|S|| ≤ ω·(m·|ln ω| + |ln c|) is
+/// below 1e-270 there.
+#[inline]
+fn low_integrand(h: f64, w: f64) -> f64 {
+    if h.is_finite() || w > 1e-280 {
+        h * w
+    } else {
+        0.0
+    }
 }
 
 /// Panels of [0, ω_first] in u = ln(ω_first/ω): the integrand decays like
@@ -885,6 +1196,7 @@ fn integrate_gk<H: Fn(f64) -> f64>(
     acc: &mut Areas,
 ) {
     let (a, b) = (scan_w[0], scan_w[scan_w.len() - 1]);
+    let max_width = max_width.max((b - a) / MAX_GK_PIECES);
     let mut breaks: Vec<f64> = Vec::new();
     let mut w = a;
     while w < b {
@@ -915,7 +1227,10 @@ fn integrate_gk<H: Fn(f64) -> f64>(
     breaks.push(b);
     breaks.sort_by(f64::total_cmp);
     breaks.dedup_by(|x, y| (*x - *y).abs() <= 1e-14 * y.abs());
-    for pair in breaks.windows(2) {
+    for (i, pair) in breaks.windows(2).enumerate() {
+        if i % 64 == 63 && interrupt::requested() {
+            break;
+        }
         acc.add(gauss_kronrod_bounded(
             h,
             pair[0],
@@ -951,6 +1266,10 @@ fn tail_integral(l: &OpenLoop, omega: f64, r: usize, tau: f64, scale: f64) -> (f
     prune(&mut a);
     let mut power = a.clone(); // coefficients of L^m, in u^{-k}
     let mut total = 0.0;
+    // Beyond MAX_KNOWN_DELAY_PHASE the delay's terms are bounded:
+    // |Ω·E_k(jσ)| ≤ 2Ω/σ.
+    let phase_known = tau * omega <= MAX_KNOWN_DELAY_PHASE;
+    let mut bound = 0.0;
     for m in 1..=powers {
         if m > 1 {
             power = convolve(&power, &a, k_max);
@@ -958,6 +1277,11 @@ fn tail_integral(l: &OpenLoop, omega: f64, r: usize, tau: f64, scale: f64) -> (f
         let last = power.iter().rposition(|&b| b != 0.0).unwrap_or(0);
         let sign = if m % 2 == 0 { 1.0 } else { -1.0 } / m as f64;
         let sigma = m as f64 * tau * omega; // e^{−jmωτ} = e^{−jσu}
+        if sigma > 0.0 && !phase_known {
+            let sum: f64 = power.iter().map(|b| b.abs()).sum();
+            bound += 2.0 * sum / (m as f64 * sigma);
+            continue;
+        }
         let e = if sigma > 0.0 {
             expint_imag(last.max(1), sigma)
         } else {
@@ -979,7 +1303,7 @@ fn tail_integral(l: &OpenLoop, omega: f64, r: usize, tau: f64, scale: f64) -> (f
         }
     }
     let remainder = l_omega.powi(powers as i32 + 1) * omega / (powers + 1) as f64;
-    (total * omega, remainder)
+    (total * omega, remainder + bound * omega)
 }
 
 /// Coefficients âₖ with L_rational(jω) = Σ âₖ (j u)^{−k}, u = ω/Ω, computed by

@@ -1,14 +1,18 @@
 //! Every gain and phase crossover of L(jω) and the margins they give.
 //!
 //! Crossings are bracketed on the frequency grid and polished by Brent's
-//! method in ln ω to 1e-12 relative (well within the 1e-10 promised). A
+//! method in ω to 1e-12 relative (well within the 1e-10 promised). A
 //! phase crossover at ω = 0 is included when L(0) is finite and negative.
+//! Where the grid does not resolve a delay's phase, phase crossovers are
+//! counted and reported in `warnings` instead (see [`crossovers`]).
 
 use serde::Serialize;
 
 use super::{modulus, GridResponse};
+use num_complex::Complex64;
+
 use crate::lti::OpenLoop;
-use crate::numerics::brent_root_from;
+use crate::numerics::{brent_root_from, interrupt};
 
 /// Relative tolerance in ω to which crossover frequencies are polished.
 pub const CROSSOVER_RTOL: f64 = 1e-12;
@@ -57,13 +61,59 @@ pub struct PhaseMargin {
 pub struct Margins {
     pub gain_margins: Vec<GainMargin>,
     pub phase_margins: Vec<PhaseMargin>,
+    /// What the search could not do: stretches where the grid does not
+    /// resolve the delay (their phase crossovers are counted, not
+    /// enumerated) and phase margins whose delay phase ω·τ is beyond double
+    /// precision.
+    pub warnings: Vec<String>,
+}
+
+/// A grid interval is taken to resolve the delay when the delay's phase
+/// moves by at most this across it (rad): the automatic grid's steps are at
+/// most π/4, and a phase that moves less than π with the rational part's few
+/// degrees crosses the negative real axis at most once.
+const RESOLVED_DELAY_STEP: f64 = std::f64::consts::FRAC_PI_2;
+
+/// Relative uncertainty of a computed frequency (a few ulp): the delay's
+/// phase at ω is known to ±ω·τ times this.
+const FREQ_UNCERTAINTY: f64 = 1e-15;
+
+/// Largest uncertainty of the delay's phase at a gain crossover (rad) for
+/// which its phase margin is reported without a warning (0.006°).
+const PHASE_UNCERTAINTY_MAX: f64 = 1e-4;
+
+/// Grid intervals between interruption polls.
+const POLL_INTERVALS: usize = 4096;
+
+/// Largest number of unresolved stretches described one by one in the
+/// warnings (the rest are summed in one more).
+const MAX_STRETCH_WARNINGS: usize = 8;
+
+/// A run of grid intervals where the delay's phase is not resolved.
+struct Stretch {
+    from: f64,
+    to: f64,
+    /// Phase crossovers in the run (estimated from the unwrapped phase).
+    crossings: f64,
+    /// Range of |L| at the grid points of the run.
+    mag_min: f64,
+    mag_max: f64,
 }
 
 /// Finds all phase crossovers (sign changes of Im L / |L| with Re L < 0) and
 /// all gain crossovers (sign changes of ln|L|) on the grid, polishes each.
+///
+/// With a delay, phase crossovers are searched only in grid intervals
+/// across which the delay's phase moves at most π/2 (elsewhere they are
+/// counted, from the unwrapped phase, and reported in `warnings` with the
+/// range of gain margins they would give); gain crossovers everywhere (|L|
+/// does not depend on the delay). Crossings are polished to
+/// [`CROSSOVER_RTOL`] relative and, with a delay, to 1e-10/τ absolute (the
+/// delay's phase to 1e-10 rad where double precision allows).
 pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
     let mut gms = Vec::new();
     let mut pms = Vec::new();
+    let tau = l.delay();
 
     // ω = 0: a loop that starts on the negative real axis.
     let l0 = l.response(0.0);
@@ -76,13 +126,34 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
         v.im / modulus(v)
     };
     let log_mag = |w: f64| 0.5 * l.response(w).norm_sqr().ln();
+    let xtol = |wa: f64| {
+        if tau > 0.0 {
+            (CROSSOVER_RTOL * wa).min(1e-10 / tau)
+        } else {
+            CROSSOVER_RTOL * wa
+        }
+    };
+    let mut stretches: Vec<Stretch> = Vec::new();
+    // Grid points where L(jω) is not finite: (count, lowest, highest ω).
+    let mut not_finite = (0usize, f64::INFINITY, 0.0f64);
+    for (&w, v) in g.w.iter().zip(&g.l) {
+        if !(v.re.is_finite() && v.im.is_finite()) {
+            not_finite = (not_finite.0 + 1, not_finite.1.min(w), not_finite.2.max(w));
+        }
+    }
     for k in 0..g.w.len().saturating_sub(1) {
+        if k % POLL_INTERVALS == POLL_INTERVALS - 1 && interrupt::requested() {
+            break;
+        }
         let (a, b) = (g.l[k], g.l[k + 1]);
         let (wa, wb) = (g.w[k], g.w[k + 1]);
-        // Phase crossover bracket: Im L changes sign with Re L < 0 at an end.
-        if a.im.signum() != b.im.signum() && (a.re < 0.0 || b.re < 0.0) {
+        let resolved = tau == 0.0 || tau * (wb - wa) <= RESOLVED_DELAY_STEP;
+        if !resolved {
+            add_to_stretch(&mut stretches, wa, wb, a, b, tau);
+        } else if a.im.signum() != b.im.signum() && (a.re < 0.0 || b.re < 0.0) {
+            // Phase crossover bracket: Im L changes sign with Re L < 0 at an end.
             let (fa, fb) = (a.im / modulus(a), b.im / modulus(b));
-            if let Some(w) = polish(&sin_phase, wa, wb, fa, fb) {
+            if let Some(w) = brent_root_from(sin_phase, wa, wb, fa, fb, xtol(wa)) {
                 let v = l.response(w);
                 if v.re < 0.0 && (v.im / v.norm()).abs() < 1e-6 {
                     gms.push(gain_margin(v, w));
@@ -93,7 +164,7 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
         let (ma, mb) = (a.norm_sqr() - 1.0, b.norm_sqr() - 1.0);
         if ma.is_finite() && mb.is_finite() && ma.signum() != mb.signum() {
             let (fa, fb) = (0.5 * a.norm_sqr().ln(), 0.5 * b.norm_sqr().ln());
-            if let Some(w) = polish(&log_mag, wa, wb, fa, fb) {
+            if let Some(w) = brent_root_from(log_mag, wa, wb, fa, fb, xtol(wa)) {
                 let v = l.response(w);
                 if (v.norm() - 1.0).abs() < 1e-6 {
                     pms.push(phase_margin(v, w));
@@ -102,21 +173,136 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
         }
     }
     mark_critical(&mut gms, &mut pms);
+    let mut warnings = stretch_warnings(&stretches, &gms);
+    if not_finite.0 > 0 {
+        warnings.push(format!(
+            "L(jω) is not finite at {} grid points between {:.6e} and {:.6e} rad/s: crossovers \
+             next to them are not searched",
+            not_finite.0, not_finite.1, not_finite.2
+        ));
+    }
+    if tau > 0.0 {
+        for m in &pms {
+            let spread = m.freq * tau * FREQ_UNCERTAINTY;
+            if spread > PHASE_UNCERTAINTY_MAX {
+                warnings.push(format!(
+                    "phase margin at {:.6e} rad/s: the delay's phase there, ω·τ = {:.3e} rad, \
+                     is known only to ±{:.1e} rad in double precision; its phase and delay \
+                     margins are not meaningful",
+                    m.freq,
+                    m.freq * tau,
+                    spread
+                ));
+            }
+        }
+    }
     Margins {
         gain_margins: gms,
         phase_margins: pms,
+        warnings,
     }
 }
 
-/// Root of `f` in [wa, wb] to CROSSOVER_RTOL·wa (relative in ω); `fa`, `fb`
-/// are f(wa), f(wb) (from the grid's samples: no re-evaluation). Solved in
-/// ω itself: a grid interval spans a few per cent, where ω and ln ω are
-/// equally good variables, and no exponential is needed per step.
-fn polish<F: Fn(f64) -> f64>(f: &F, wa: f64, wb: f64, fa: f64, fb: f64) -> Option<f64> {
-    brent_root_from(f, wa, wb, fa, fb, CROSSOVER_RTOL * wa)
+/// Adds the unresolved interval [wa, wb] (L = a, b at its ends) to the last
+/// stretch when it continues it, else starts a new one. The crossings are
+/// counted from the phase φ = ∠R − ω·τ (R the rational part, whose phase
+/// moves little across a grid interval): one per 2π that φ passes.
+fn add_to_stretch(
+    stretches: &mut Vec<Stretch>,
+    wa: f64,
+    wb: f64,
+    a: Complex64,
+    b: Complex64,
+    tau: f64,
+) {
+    let rational = |v: Complex64, w: f64| {
+        let (sin, cos) = crate::numerics::trig::sin_cos(w * tau);
+        v * Complex64::new(cos, sin)
+    };
+    let (ra, rb) = (rational(a, wa), rational(b, wb));
+    let turn = (rb / ra).arg();
+    let drop = tau * (wb - wa) - if turn.is_finite() { turn } else { 0.0 };
+    // Phase below the level −π at the start, in [0, 2π).
+    let above = (a.arg() + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI);
+    let two_pi = 2.0 * std::f64::consts::PI;
+    let crossings = if drop >= above {
+        ((drop - above) / two_pi).floor() + 1.0
+    } else {
+        0.0
+    };
+    let (ma, mb) = (a.norm(), b.norm());
+    match stretches.last_mut() {
+        Some(s) if s.to == wa => {
+            s.to = wb;
+            s.crossings += crossings;
+            s.mag_min = s.mag_min.min(mb);
+            s.mag_max = s.mag_max.max(mb);
+        }
+        _ => stretches.push(Stretch {
+            from: wa,
+            to: wb,
+            crossings,
+            mag_min: ma.min(mb),
+            mag_max: ma.max(mb),
+        }),
+    }
 }
 
-fn gain_margin(v: num_complex::Complex64, w: f64) -> GainMargin {
+/// The warnings for the unresolved stretches: how many phase crossovers each
+/// holds, the gain margins they would give, and whether any could be nearer
+/// to 0 dB than the critical margins reported (judged by |L| at the grid
+/// points of the stretch).
+fn stretch_warnings(stretches: &[Stretch], gms: &[GainMargin]) -> Vec<String> {
+    let critical = |side: MarginSide| {
+        gms.iter()
+            .find(|m| m.critical && m.side == side)
+            .map(|m| m.factor)
+    };
+    let (lower, upper) = (critical(MarginSide::Lower), critical(MarginSide::Upper));
+    let db = |mag: f64| -20.0 * mag.log10();
+    let mut out = Vec::new();
+    let mut rest = (0.0, 0usize);
+    for s in stretches.iter().filter(|s| s.crossings > 0.0) {
+        if out.len() >= MAX_STRETCH_WARNINGS {
+            rest.0 += s.crossings;
+            rest.1 += 1;
+            continue;
+        }
+        // Upper side: |L| < 1, nearest = largest |L|; lower: |L| > 1,
+        // nearest = smallest |L|.
+        // |L| equal to 1e-12 is a margin equal to 1e-10 dB: not nearer.
+        let nearer_upper =
+            s.mag_min < 1.0 && upper.is_none_or(|f| s.mag_max.min(1.0) > (1.0 + 1e-12) / f);
+        let nearer_lower =
+            s.mag_max > 1.0 && lower.is_none_or(|f| s.mag_min.max(1.0) < (1.0 - 1e-12) / f);
+        let verdict = if nearer_upper || nearer_lower {
+            "some of them may be nearer to 0 dB than the critical margins reported"
+        } else {
+            "none nearer to 0 dB than the critical margins reported"
+        };
+        out.push(format!(
+            "the delay turns about {:.3e} times between {:.6e} and {:.6e} rad/s, where the \
+             grid does not resolve its phase: those ~{:.3e} phase crossovers (gain margins \
+             from {:.4} dB to {:.4} dB; {verdict}) are not enumerated",
+            s.crossings,
+            s.from,
+            s.to,
+            s.crossings,
+            db(s.mag_max),
+            db(s.mag_min),
+        ));
+    }
+    if rest.1 > 0 {
+        out.push(format!(
+            "and about {:.3e} more phase crossovers in {} more stretches where the grid does not \
+             resolve the delay are not enumerated",
+            rest.0, rest.1
+        ));
+    }
+    out
+}
+
+fn gain_margin(v: Complex64, w: f64) -> GainMargin {
     let factor = 1.0 / v.norm();
     GainMargin {
         factor,
@@ -131,7 +317,7 @@ fn gain_margin(v: num_complex::Complex64, w: f64) -> GainMargin {
     }
 }
 
-fn phase_margin(v: num_complex::Complex64, w: f64) -> PhaseMargin {
+fn phase_margin(v: Complex64, w: f64) -> PhaseMargin {
     let mut deg = 180.0 + v.arg().to_degrees();
     if deg > 180.0 {
         deg -= 360.0;

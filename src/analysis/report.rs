@@ -117,6 +117,7 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
     }
 
     let margins = crossovers(l, &g);
+    warnings.extend(margins.warnings.iter().cloned());
     // Lightly damped closed-loop poles and open-loop poles/zeros near the axis
     // are candidate peak locations a grid could miss.
     let resonances: Vec<f64> = stability
@@ -138,7 +139,10 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
     split.extend(margins.phase_margins.iter().map(|m| m.freq));
     split.extend(resonances.iter().copied());
     let bode = match bode_integral(l, &g, sum_re, stability.stable, &split) {
-        Ok(b) => Some(b),
+        Ok(b) => {
+            warnings.extend(b.notes.iter().cloned());
+            Some(b)
+        }
         Err(e) => {
             warnings.push(format!("Bode integral not computed: {e}"));
             None

@@ -58,8 +58,9 @@ fn kronrod15<F: FnMut(f64) -> f64>(f: &mut F, a: f64, b: f64) -> (f64, f64) {
 /// ∫ₐᵇ f by adaptive bisection of G7–K15 panels until the estimated error of
 /// every panel is below `max(abs_tol, rel_tol·|panel|)·max(panel width / (b − a), 10⁻³)`,
 /// or `max_depth` bisections are reached, or `max_evals` evaluations are
-/// spent (the remaining panels are then accepted as they are; `error` says
-/// how good the result is). Intended for smooth (analytic) integrands; split
+/// spent, or an interruption is requested (polled every 64 panels; the
+/// remaining panels are then accepted as they are; `error` says how good the
+/// result is). Intended for smooth (analytic) integrands; split
 /// the interval at kinks and peaks before calling.
 pub fn gauss_kronrod_adaptive<F: FnMut(f64) -> f64>(
     mut f: F,
@@ -133,7 +134,12 @@ pub fn gauss_kronrod_bounded<F: FnMut(f64) -> f64>(
     // Explicit stack: (a, b, depth).
     let mut stack: Vec<(f64, f64, u32)> = Vec::with_capacity(64);
     stack.push((a, b, 0));
+    let mut panels = 0usize;
     while let Some((lo, hi, depth)) = stack.pop() {
+        panels += 1;
+        // A coarse poll; an interrupted integration accepts its remaining
+        // panels as they are (the caller reports the interruption).
+        let stop = panels.is_multiple_of(64) && crate::numerics::interrupt::requested();
         let (value, err) = kronrod15(&mut f, lo, hi);
         result.evaluations += 15;
         let share = (hi - lo) / width;
@@ -142,6 +148,7 @@ pub fn gauss_kronrod_bounded<F: FnMut(f64) -> f64>(
             || depth >= max_depth
             || !value.is_finite()
             || result.evaluations >= max_evals
+            || stop
         {
             result.value += value;
             result.error += err.abs();
