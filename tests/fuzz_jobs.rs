@@ -1,0 +1,726 @@
+//! Fuzz / property targets over the JSON and proto input paths (issue 11):
+//! random analyze and design jobs (valid-ish structure with extreme numbers
+//! — ±1e±300, subnormals, zeros, orders up to 200, repeated roots, delays —
+//! and random mutations: wrong types, missing and unknown fields) through the
+//! CLI's in-process entry points (`parse_json` + `run_analyze` /
+//! `run_design`), and random proto requests (built at random, and random
+//! bytes decoded) through the gRPC handlers in-process.
+//!
+//! Each case must: not panic (`catch_unwind`), finish within [`HANG_GUARD`],
+//! and either give a report whose every number is finite (`null` only where
+//! the contract allows it) or an error naming a field (exit code 2 /
+//! INVALID_ARGUMENT, FAILED_PRECONDITION, RESOURCE_EXHAUSTED). A numerical
+//! failure (exit code 1, INTERNAL) on generated input is reported too: the
+//! README promises it only for failures on valid input, and none is expected.
+//!
+//! Running long: by default each target runs a few cases (seconds in
+//! `cargo test`). `PROPTEST_CASES=N` runs N cases per target;
+//! `WATERBED_FUZZ_SECS=600` runs each target for 10 minutes instead (new
+//! random cases until the time is up) and prints the count, e.g.
+//!
+//! ```text
+//! WATERBED_FUZZ_SECS=600 cargo test --release --test fuzz_jobs -- --nocapture --test-threads 1
+//! ```
+//!
+//! Failing inputs are printed in full (proptest shrinks them when the run is
+//! case-counted; with a time budget the first failure stops the target).
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use proptest::prelude::*;
+use proptest::test_runner::{Config, TestCaseError, TestRunner};
+use serde_json::{json, Value};
+
+/// A case that takes longer than this is a hang.
+const HANG_GUARD: Duration = Duration::from_secs(60);
+
+// ------------------------------------------------------------ the harness
+
+/// Cases per target: PROPTEST_CASES, else `default`.
+fn cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+/// Runs `check` on values of `strategy`: `cases(default)` of them, or for
+/// WATERBED_FUZZ_SECS seconds. Prints the count.
+fn fuzz<S>(
+    name: &str,
+    default: u32,
+    strategy: S,
+    check: impl Fn(S::Value) -> Result<(), TestCaseError>,
+) where
+    S: Strategy,
+    S::Value: std::fmt::Debug,
+{
+    let budget = std::env::var("WATERBED_FUZZ_SECS")
+        .ok()
+        .and_then(|s| s.parse::<f64>().ok())
+        .map(Duration::from_secs_f64);
+    let t0 = Instant::now();
+    let mut total = 0u64;
+    loop {
+        let n = if budget.is_some() { 32 } else { cases(default) };
+        let mut runner = TestRunner::new(Config {
+            cases: n,
+            failure_persistence: None,
+            max_shrink_iters: 64,
+            ..Config::default()
+        });
+        let result = runner.run(&strategy, &check);
+        total += u64::from(n);
+        if let Err(e) = result {
+            panic!("{name}: failure after ≤ {total} cases: {e}");
+        }
+        match budget {
+            Some(b) if t0.elapsed() < b => continue,
+            _ => break,
+        }
+    }
+    eprintln!(
+        "{name}: {total} cases passed in {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+}
+
+/// Runs `f` on a thread with a panic catcher and the hang guard.
+fn guarded<T: Send + 'static>(
+    what: &str,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, TestCaseError> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let r = catch_unwind(AssertUnwindSafe(f));
+        let _ = tx.send(r);
+    });
+    match rx.recv_timeout(HANG_GUARD) {
+        Ok(Ok(v)) => Ok(v),
+        Ok(Err(p)) => {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default();
+            Err(TestCaseError::fail(format!("PANIC in {what}: {msg}")))
+        }
+        // The thread is left behind: the case has failed anyway.
+        Err(_) => Err(TestCaseError::fail(format!(
+            "HANG in {what}: no answer after {HANG_GUARD:?}"
+        ))),
+    }
+}
+
+/// Every number finite; `null` only at the contract's optional fields.
+fn check_report(v: &Value, path: &str) -> Result<(), String> {
+    const NULLABLE: [&str; 12] = [
+        "ms",
+        "ms_freq",
+        "mt_freq",
+        "bode_integral",
+        "limit",
+        "stein_ms",
+        "ratio",
+        "log_ratio",
+        "kd",
+        "lead_zero",
+        "lead_pole",
+        "tf",
+    ];
+    match v {
+        Value::Null => {
+            let last = path.rsplit('.').next().unwrap_or("");
+            if path.ends_with(']') || !(NULLABLE.contains(&last) || path.contains("limit")) {
+                return Err(format!("null at {path} where a number belongs"));
+            }
+        }
+        Value::Number(n) => {
+            if !n.as_f64().is_some_and(f64::is_finite) {
+                return Err(format!("non-finite number at {path}"));
+            }
+        }
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                check_report(x, &format!("{path}[{i}]"))?;
+            }
+        }
+        Value::Object(o) => {
+            for (k, x) in o {
+                check_report(x, &format!("{path}.{k}"))?;
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// An input error must name the field: `path: reason`, or serde's
+/// "invalid job: ..." (which names the field or the position).
+fn names_a_field(msg: &str, roots: &[&str]) -> bool {
+    msg.contains("invalid job") || roots.iter().any(|r| msg.contains(r)) && msg.contains(':')
+}
+
+// ------------------------------------------------------------ generators
+
+/// Numbers engineers never mean but users send: extremes, subnormals, zeros.
+fn extreme() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -10.0f64..10.0,
+        1 => Just(0.0),
+        1 => Just(-0.0),
+        1 => prop::sample::select(vec![1e300, -1e300, 1e-300, -1e-300, 5e-324, -5e-324, 1e-320, 1e150,
+                                       1e-150, f64::MAX, f64::MIN_POSITIVE, 1.0, -1.0]),
+        1 => (-300i32..300).prop_map(|e| 10f64.powi(e)),
+        1 => (-300i32..300).prop_map(|e| -(10f64.powi(e))),
+    ]
+}
+
+fn positive_extreme() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        3 => 0.01f64..100.0,
+        1 => (-300i32..300).prop_map(|e| 10f64.powi(e)),
+        1 => prop::sample::select(vec![0.0, 5e-324, 1e-320, 1e300, f64::MAX]),
+    ]
+}
+
+fn coeffs(max_len: usize) -> impl Strategy<Value = Vec<f64>> {
+    prop::collection::vec(extreme(), 1..max_len)
+}
+
+/// (s + a)^m in binary64 — a cluster of multiplicity m in one tf.
+fn repeated_root_den() -> impl Strategy<Value = Vec<f64>> {
+    (prop_oneof![Just(1.0), 0.001f64..1000.0], 2usize..=200).prop_map(|(a, m)| {
+        let mut c = vec![1.0f64];
+        for _ in 0..m {
+            let mut next = vec![0.0; c.len() + 1];
+            for (i, x) in c.iter().enumerate() {
+                next[i] += x;
+                next[i + 1] += x * a;
+            }
+            c = next;
+        }
+        c
+    })
+}
+
+fn pair() -> impl Strategy<Value = [f64; 2]> {
+    (extreme(), extreme()).prop_map(|(a, b)| [a, b])
+}
+
+/// Zeros or poles, usually with their conjugates.
+fn roots(max: usize) -> impl Strategy<Value = Vec<[f64; 2]>> {
+    (prop::collection::vec(pair(), 0..max), any::<bool>()).prop_map(|(v, conj)| {
+        if !conj {
+            return v;
+        }
+        let mut out = Vec::new();
+        for [re, im] in v {
+            out.push([re, im]);
+            if im != 0.0 {
+                out.push([re, -im]);
+            }
+        }
+        out
+    })
+}
+
+fn block() -> impl Strategy<Value = Value> {
+    prop_oneof![
+        4 => (coeffs(5), coeffs(8)).prop_map(|(n, d)| json!({"tf": {"num": n, "den": d}})),
+        1 => (extreme(), repeated_root_den()).prop_map(|(k, d)| json!({"tf": {"num": [k], "den": d}})),
+        3 => (roots(5), roots(7), extreme()).prop_map(|(z, p, k)| json!({"zpk": {"zeros": z, "poles": p, "gain": k}})),
+        1 => (1usize..=200, 0.01f64..100.0, 0.0f64..1.0, extreme()).prop_map(|(n, p0, step, k)| {
+            let poles: Vec<[f64; 2]> = (0..n).map(|i| [-(p0 + step * i as f64), 0.0]).collect();
+            json!({"zpk": {"zeros": [], "poles": poles, "gain": k}})
+        }),
+        2 => (1usize..5).prop_flat_map(|n| (
+            prop::collection::vec(prop::collection::vec(extreme(), n), n),
+            prop::collection::vec(prop::collection::vec(extreme(), 1), n),
+            prop::collection::vec(extreme(), n),
+        )).prop_map(|(a, b, c)| json!({"ss": {"a": a, "b": b, "c": [c]}})),
+        2 => prop_oneof![positive_extreme(), Just(0.0), -1.0f64..0.0].prop_map(|t| json!({"delay": t})),
+        1 => (extreme(), extreme(), extreme(), extreme(), any::<bool>()).prop_map(|(za, ma, mq, md, q)| json!(
+            {"short_period": {"z_alpha": za, "m_alpha": ma, "m_q": mq, "m_delta": md,
+                              "output": if q { "q" } else { "alpha" }}})),
+    ]
+}
+
+fn loop_spec() -> impl Strategy<Value = Value> {
+    prop::collection::vec(block(), 1..4).prop_map(|b| json!({"blocks": b}))
+}
+
+fn grid() -> impl Strategy<Value = Option<Value>> {
+    prop::option::weighted(
+        0.3,
+        (positive_extreme(), positive_extreme(), 0usize..4000)
+            .prop_map(|(a, b, n)| json!({"w_min": a, "w_max": b, "points": n})),
+    )
+}
+
+/// A random edit of a valid-ish job: a wrong type, a missing or an unknown
+/// field, somewhere in the tree.
+#[derive(Debug, Clone)]
+enum Mutation {
+    None,
+    WrongType(usize, Value),
+    Remove(usize),
+    Unknown(usize),
+}
+
+fn mutation() -> impl Strategy<Value = Mutation> {
+    prop_oneof![
+        3 => Just(Mutation::None),
+        1 => (any::<usize>(), prop::sample::select(vec![json!("x"), json!(true), json!([]), json!({}),
+                json!(null), json!(-1), json!(1e308), json!([[1.0]])]))
+            .prop_map(|(i, v)| Mutation::WrongType(i, v)),
+        1 => any::<usize>().prop_map(Mutation::Remove),
+        1 => any::<usize>().prop_map(Mutation::Unknown),
+    ]
+}
+
+/// Paths to every object field of `v`.
+fn fields(v: &Value, path: &mut Vec<String>, out: &mut Vec<Vec<String>>) {
+    match v {
+        Value::Object(o) => {
+            for (k, x) in o {
+                path.push(k.clone());
+                out.push(path.clone());
+                fields(x, path, out);
+                path.pop();
+            }
+        }
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                path.push(format!("#{i}"));
+                fields(x, path, out);
+                path.pop();
+            }
+        }
+        _ => {}
+    }
+}
+
+fn at<'a>(v: &'a mut Value, path: &[String]) -> Option<&'a mut Value> {
+    let mut cur = v;
+    for p in path {
+        cur = match p.strip_prefix('#') {
+            Some(i) => cur.get_mut(i.parse::<usize>().ok()?)?,
+            None => cur.get_mut(p)?,
+        };
+    }
+    Some(cur)
+}
+
+fn mutate(mut v: Value, m: &Mutation) -> Value {
+    let mut all = Vec::new();
+    fields(&v, &mut Vec::new(), &mut all);
+    if all.is_empty() {
+        return v;
+    }
+    match m {
+        Mutation::None => {}
+        Mutation::WrongType(i, x) => {
+            if let Some(t) = at(&mut v, &all[i % all.len()]) {
+                *t = x.clone();
+            }
+        }
+        Mutation::Remove(i) => {
+            let p = &all[i % all.len()];
+            if let Some(Value::Object(o)) = at(&mut v, &p[..p.len() - 1]) {
+                o.remove(&p[p.len() - 1]);
+            }
+        }
+        Mutation::Unknown(i) => {
+            let p = &all[i % all.len()];
+            if let Some(Value::Object(o)) = at(&mut v, &p[..p.len() - 1]) {
+                o.insert("surprise".into(), json!(1));
+            }
+        }
+    }
+    v
+}
+
+fn analyze_job() -> impl Strategy<Value = Value> {
+    (loop_spec(), grid(), mutation()).prop_map(|(l, g, m)| {
+        let mut job = json!({"loop": l});
+        if let Some(g) = g {
+            job["grid"] = g;
+        }
+        mutate(job, &m)
+    })
+}
+
+/// Plants of low order (designs are expensive), with extreme numbers.
+fn small_plant() -> impl Strategy<Value = Value> {
+    prop_oneof![
+        3 => Just(json!({"blocks": [{"tf": {"num": [20.2], "den": [1.0, 20.2]}},
+            {"short_period": {"z_alpha": -1.2, "m_alpha": 18.0, "m_q": -1.0, "z_delta": -0.15, "m_delta": 25.0}}]})),
+        2 => (coeffs(3), coeffs(4)).prop_map(|(n, d)| json!({"blocks": [{"tf": {"num": n, "den": d}}]})),
+        1 => (extreme(), positive_extreme()).prop_map(|(k, t)| json!({"blocks": [
+            {"tf": {"num": [k], "den": [1.0, -1.0]}}, {"delay": t}]})),
+    ]
+}
+
+fn design_job() -> impl Strategy<Value = Value> {
+    let structure = prop::sample::select(vec!["pi", "pi_lead", "pi_lead2", "pid"]);
+    let controller = (
+        structure,
+        prop::option::of((positive_extreme(), positive_extreme())),
+        prop::option::of(positive_extreme()),
+    )
+        .prop_map(|(s, z, r)| {
+            let mut c = json!({"structure": s});
+            if let Some((a, b)) = z {
+                c["lead_zero"] = json!([a, b]);
+            }
+            if let Some(r) = r {
+                c["lead_ratio_max"] = json!(r);
+            }
+            c
+        });
+    (
+        small_plant(),
+        positive_extreme(),
+        positive_extreme(),
+        controller,
+        prop::option::of(positive_extreme()),
+        1u64..4,
+        prop::sample::select(vec![1usize, 1, 2]),
+        mutation(),
+    )
+        .prop_map(|(plant, cap, w1, c, mt, iters, starts, m)| {
+            let mut design = json!({"controller": c, "omega_1": w1,
+                "optimizer": {"max_iters": iters, "multistart": starts}});
+            if let Some(mt) = mt {
+                design["mt_max"] = json!(mt);
+            }
+            mutate(
+                json!({"plant": plant, "limits": {"bandwidth_cap": cap}, "design": design}),
+                &m,
+            )
+        })
+}
+
+// ------------------------------------------------------------ JSON targets
+
+/// One JSON job through the CLI's entry point, as `waterbed analyze -` and
+/// `waterbed design -` run it (parse, validate, compute, serialise).
+fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
+    let text = job.to_string();
+    let what = format!("{kind} {text:.2000}");
+    let out = guarded(&what, move || -> Result<Value, waterbed::cli::CliError> {
+        match kind {
+            "analyze" => {
+                let job: waterbed::cli::AnalyzeJob = waterbed::cli::parse_json(&text, "-")?;
+                let r = waterbed::cli::run_analyze(&job)?;
+                serde_json::to_value(&r).map_err(|e| waterbed::cli::CliError {
+                    code: 1,
+                    message: e.to_string(),
+                })
+            }
+            _ => {
+                let job: waterbed::cli::DesignJob = waterbed::cli::parse_json(&text, "-")?;
+                let r = waterbed::cli::run_design(&job)?;
+                serde_json::to_value(&r).map_err(|e| waterbed::cli::CliError {
+                    code: 1,
+                    message: e.to_string(),
+                })
+            }
+        }
+    })?;
+    match out {
+        Ok(report) => {
+            check_report(&report, "").map_err(|e| TestCaseError::fail(format!("{what}: {e}")))
+        }
+        Err(e) if e.code == 2 => {
+            let roots = ["loop", "grid", "limits", "plant", "design", "-"];
+            prop_assert!(
+                names_a_field(&e.message, &roots),
+                "{what}: error names no field: {}",
+                e.message
+            );
+            Ok(())
+        }
+        Err(e) => Err(TestCaseError::fail(format!(
+            "{what}: exit code {} ({}) on generated input",
+            e.code, e.message
+        ))),
+    }
+}
+
+#[test]
+fn fuzz_analyze_json_jobs() {
+    fuzz("analyze JSON", 24, analyze_job(), |job| {
+        run_json("analyze", &job)
+    });
+}
+
+#[test]
+fn fuzz_design_json_jobs() {
+    fuzz("design JSON", 6, design_job(), |job| {
+        run_json("design", &job)
+    });
+}
+
+// ------------------------------------------------------------ proto targets
+
+use waterbed::service::pb;
+use waterbed::service::pb::waterbed_server::Waterbed;
+
+fn pb_block() -> impl Strategy<Value = pb::Block> {
+    use pb::block::Kind;
+    let cx = || (extreme(), extreme()).prop_map(|(re, im)| pb::Complex { re, im });
+    prop_oneof![
+        3 => (prop::collection::vec(extreme(), 0..6), prop::collection::vec(extreme(), 0..9))
+            .prop_map(|(num, den)| Kind::Tf(pb::Tf { num, den })),
+        2 => (prop::collection::vec(cx(), 0..5), prop::collection::vec(cx(), 0..8), extreme())
+            .prop_map(|(zeros, poles, gain)| Kind::Zpk(pb::Zpk { zeros, poles, gain })),
+        1 => (1usize..=201, extreme()).prop_map(|(n, k)| Kind::Zpk(pb::Zpk {
+            zeros: vec![],
+            poles: (0..n).map(|i| pb::Complex { re: -1.0 - 0.05 * i as f64, im: 0.0 }).collect(),
+            gain: k,
+        })),
+        2 => (0usize..4, 0usize..4, prop::collection::vec(extreme(), 16)).prop_map(|(n, m, x)| {
+            let row = |k: usize, w: usize| pb::Row { values: (0..w).map(|j| x[(k * 4 + j) % 16]).collect() };
+            Kind::Ss(pb::Ss {
+                a: (0..n).map(|k| row(k, n)).collect(),
+                b: (0..n).map(|k| row(k + 1, 1)).collect(),
+                c: (0..m.min(1).max(usize::from(n > 0))).map(|k| row(k + 2, n)).collect(),
+                d: vec![],
+            })
+        }),
+        2 => extreme().prop_map(Kind::Delay),
+        1 => (extreme(), extreme(), extreme(), extreme(), 0i32..4).prop_map(|(za, ma, mq, md, o)| {
+            Kind::ShortPeriod(pb::ShortPeriod { z_alpha: za, m_alpha: ma, m_q: mq, m_delta: md, output: o,
+                ..Default::default() })
+        }),
+    ]
+    .prop_map(|k| pb::Block { kind: Some(k) })
+    .boxed()
+    .prop_union(Just(pb::Block { kind: None }).boxed())
+}
+
+fn pb_loop() -> impl Strategy<Value = Option<pb::Loop>> {
+    prop::option::weighted(
+        0.95,
+        prop::collection::vec(pb_block(), 0..4).prop_map(|blocks| pb::Loop { blocks }),
+    )
+}
+
+fn pb_analyze() -> impl Strategy<Value = pb::AnalyzeRequest> {
+    (
+        pb_loop(),
+        prop::option::weighted(
+            0.3,
+            (
+                extreme(),
+                extreme(),
+                prop_oneof![0u64..3000, Just(u64::MAX), Just(200_001)],
+            )
+                .prop_map(|(w_min, w_max, points)| pb::Grid {
+                    w_min,
+                    w_max,
+                    points,
+                }),
+        ),
+    )
+        .prop_map(|(l, grid)| pb::AnalyzeRequest {
+            r#loop: l,
+            grid,
+            limits: None,
+            plots: false,
+        })
+}
+
+fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
+    (
+        pb_loop(),
+        positive_extreme(),
+        positive_extreme(),
+        0i32..6,
+        prop::option::of(positive_extreme()),
+        1u64..4,
+    )
+        .prop_map(
+            |(plant, cap, w1, structure, ratio, iters)| pb::DesignRequest {
+                plant,
+                limits: Some(pb::DesignLimits {
+                    bandwidth_cap: cap,
+                    ..Default::default()
+                }),
+                design: Some(pb::DesignSection {
+                    controller: Some(pb::ControllerSpec {
+                        structure,
+                        lead_ratio_max: ratio,
+                        ..Default::default()
+                    }),
+                    omega_1: w1,
+                    optimizer: Some(pb::OptimizerSpec {
+                        max_iters: Some(iters),
+                        ..Default::default()
+                    }),
+                    ..Default::default()
+                }),
+                plots: false,
+            },
+        )
+}
+
+/// Numbers of an analysis report that must be finite (M_s may be +∞ for a
+/// marginal loop).
+fn check_pb_analysis(r: &pb::AnalysisReport) -> Result<(), String> {
+    let mut xs: Vec<(&str, f64)> = vec![
+        ("sum_unstable_real", r.sum_unstable_real),
+        ("mt", r.mt),
+        ("stability_margin", r.stability_margin),
+        ("delay", r.delay),
+    ];
+    if !(r.ms.is_finite() || r.ms == f64::INFINITY) {
+        return Err(format!("ms = {}", r.ms));
+    }
+    for m in &r.gain_margins {
+        xs.extend([
+            ("gain_margins.factor", m.factor),
+            ("gain_margins.db", m.db),
+            ("gain_margins.freq", m.freq),
+        ]);
+    }
+    for m in &r.phase_margins {
+        xs.extend([
+            ("phase_margins.deg", m.deg),
+            ("phase_margins.freq", m.freq),
+            ("delay_margin", m.delay_margin),
+        ]);
+    }
+    for p in r
+        .closed_loop_poles
+        .iter()
+        .chain(&r.open_loop_unstable_poles)
+    {
+        xs.extend([("pole.re", p.re), ("pole.im", p.im)]);
+    }
+    match xs.iter().find(|(_, x)| !x.is_finite()) {
+        Some((k, x)) => Err(format!("{k} = {x}")),
+        None => Ok(()),
+    }
+}
+
+/// The status of a refused request: a documented code naming a field.
+fn check_status(what: &str, s: &tonic::Status) -> Result<(), TestCaseError> {
+    use tonic::Code;
+    match s.code() {
+        Code::InvalidArgument | Code::FailedPrecondition | Code::ResourceExhausted => {
+            prop_assert!(
+                !s.message().is_empty(),
+                "{what}: {:?} without a message",
+                s.code()
+            );
+            Ok(())
+        }
+        c => Err(TestCaseError::fail(format!(
+            "{what}: status {c:?}: {}",
+            s.message()
+        ))),
+    }
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("tokio runtime")
+}
+
+fn service() -> waterbed::service::WaterbedService {
+    waterbed::service::WaterbedService::new(waterbed::service::ServerConfig {
+        workers: 2,
+        drain: Duration::from_secs(1),
+    })
+}
+
+fn send_analyze(req: pb::AnalyzeRequest) -> Result<(), TestCaseError> {
+    let what = format!("Analyze {req:?}");
+    let short: String = what.chars().take(2000).collect();
+    let out = guarded(&short, move || {
+        runtime().block_on(async move {
+            service()
+                .analyze(tonic::Request::new(req))
+                .await
+                .map(|r| r.into_inner())
+        })
+    })?;
+    match out {
+        Ok(r) => check_pb_analysis(&r).map_err(|e| TestCaseError::fail(format!("{short}: {e}"))),
+        Err(s) => check_status(&short, &s),
+    }
+}
+
+fn send_design(req: pb::DesignRequest) -> Result<(), TestCaseError> {
+    let what: String = format!("Design {req:?}").chars().take(2000).collect();
+    let w = what.clone();
+    let out = guarded(&what, move || {
+        runtime().block_on(async move {
+            service()
+                .design(tonic::Request::new(req))
+                .await
+                .map(|r| r.into_inner())
+        })
+    })?;
+    match out {
+        Ok(r) => {
+            prop_assert!(r.ms.is_finite(), "{w}: design ms {}", r.ms);
+            match &r.analysis {
+                Some(a) => {
+                    check_pb_analysis(a).map_err(|e| TestCaseError::fail(format!("{w}: {e}")))
+                }
+                None => Ok(()),
+            }
+        }
+        Err(s) => check_status(&w, &s),
+    }
+}
+
+#[test]
+fn fuzz_proto_analyze_requests() {
+    fuzz("proto Analyze", 24, pb_analyze(), send_analyze);
+}
+
+#[test]
+fn fuzz_proto_design_requests() {
+    fuzz("proto Design", 6, pb_design(), send_design);
+}
+
+/// Random bytes (and valid requests with random bytes spliced in) decoded
+/// as requests: a decode error is fine, a decoded request goes to the
+/// handler like any other.
+#[test]
+fn fuzz_proto_random_bytes() {
+    use prost::Message;
+    let bytes = prop_oneof![
+        prop::collection::vec(any::<u8>(), 0..256),
+        (
+            pb_analyze(),
+            prop::collection::vec(any::<u8>(), 0..16),
+            any::<usize>()
+        )
+            .prop_map(|(r, junk, at)| {
+                let mut b = r.encode_to_vec();
+                let i = if b.is_empty() { 0 } else { at % b.len() };
+                b.splice(i..i, junk);
+                b
+            }),
+    ];
+    fuzz(
+        "proto random bytes",
+        48,
+        bytes,
+        |b| match pb::AnalyzeRequest::decode(b.as_slice()) {
+            Ok(req) => send_analyze(req),
+            Err(_) => Ok(()),
+        },
+    );
+}

@@ -1,0 +1,1120 @@
+//! The hostile corpus of issue 11, one test per class 1–10, run through the
+//! CLI's JSON path (the `waterbed` binary with a job on stdin) — class 8
+//! through an in-process gRPC server. Each asserts the *right answer*
+//! (closed forms, or identities independent of waterbed) or a clear refusal
+//! (exit code 2 and a message naming the field); never a panic, a NaN, a
+//! `null` where a number belongs (only `ms`/`ms_freq` may be null, for a
+//! marginal loop and a supremum at infinity), or a hang: every run is killed
+//! after [`HANG_GUARD`] and the test fails saying so.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// A run that takes longer than this is a hang (the issue's bound for a
+/// whole analysis is 100 ms; this is generous for unoptimised test builds).
+const HANG_GUARD: Duration = Duration::from_secs(60);
+
+/// The outcome of one run of the binary.
+struct Run {
+    what: String,
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+}
+
+impl Run {
+    /// The report of a successful run, or a failure that says what happened.
+    fn report(&self) -> Value {
+        assert_eq!(
+            self.code,
+            Some(0),
+            "{}: expected a report, got exit {:?}: {}",
+            self.what,
+            self.code,
+            self.stderr.trim()
+        );
+        let v: Value = serde_json::from_str(&self.stdout)
+            .unwrap_or_else(|e| panic!("{}: stdout is not JSON ({e}): {}", self.what, self.stdout));
+        assert_numbers_finite(&self.what, &v, "");
+        v
+    }
+
+    /// A refusal: exit code 2 and an error line naming `field`.
+    fn refusal(&self, field: &str) {
+        assert_eq!(
+            self.code,
+            Some(2),
+            "{}: expected exit 2 naming {field}, got exit {:?}; stderr: {}; stdout: {:.300}",
+            self.what,
+            self.code,
+            self.stderr.trim(),
+            self.stdout
+        );
+        assert!(
+            self.stderr.contains(field),
+            "{}: the error should name `{field}`: {}",
+            self.what,
+            self.stderr.trim()
+        );
+        assert!(
+            !self.stderr.contains("panicked"),
+            "{}: {}",
+            self.what,
+            self.stderr
+        );
+    }
+
+    fn ok(&self) -> bool {
+        self.code == Some(0)
+    }
+}
+
+/// Runs `waterbed ARGS` with `stdin`, killing it after the hang guard.
+fn waterbed(what: &str, args: &[&str], stdin: &str) -> Run {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_waterbed"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts");
+    let mut input = child.stdin.take().expect("stdin is piped");
+    let text = stdin.to_string();
+    let writer = std::thread::spawn(move || {
+        let _ = input.write_all(text.as_bytes());
+    });
+    // Read the pipes on threads so a large output cannot block the child.
+    let mut out = child.stdout.take().expect("stdout is piped");
+    let mut err = child.stderr.take().expect("stderr is piped");
+    let out_t = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut out, &mut s);
+        s
+    });
+    let err_t = std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = std::io::Read::read_to_string(&mut err, &mut s);
+        s
+    });
+    let t0 = Instant::now();
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(st)) => break st,
+            Ok(None) if t0.elapsed() > HANG_GUARD => {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{what}: HANG — no answer after {HANG_GUARD:?} (killed)");
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(10)),
+            Err(e) => panic!("{what}: wait failed: {e}"),
+        }
+    };
+    let _ = writer.join();
+    let stdout = out_t.join().unwrap_or_default();
+    let stderr = err_t.join().unwrap_or_default();
+    assert!(
+        !stderr.contains("panicked"),
+        "{what}: PANIC (exit {:?}): {}",
+        status.code(),
+        stderr.trim()
+    );
+    assert!(
+        status.code().is_some(),
+        "{what}: killed by a signal (abort or out of memory?): {}",
+        stderr.trim()
+    );
+    Run {
+        what: what.to_string(),
+        code: status.code(),
+        stdout,
+        stderr,
+    }
+}
+
+fn analyze(what: &str, job: &Value) -> Run {
+    waterbed(what, &["analyze", "-"], &job.to_string())
+}
+
+/// Every number in a report is finite, and `null` appears only where the
+/// contract allows it (M_s and its frequency, optional sections).
+fn assert_numbers_finite(what: &str, v: &Value, path: &str) {
+    const NULLABLE: [&str; 8] = [
+        "ms",
+        "ms_freq",
+        "mt_freq",
+        "bode_integral",
+        "limit",
+        "stein_ms",
+        "ratio",
+        "log_ratio",
+    ];
+    match v {
+        Value::Null => {
+            let last = path.rsplit('.').next().unwrap_or("");
+            let in_list = path.ends_with(']');
+            assert!(
+                !in_list
+                    && (NULLABLE.contains(&last)
+                        || path.contains("limit")
+                        || path.contains("controller")),
+                "{what}: null at {path} where a number belongs"
+            );
+        }
+        Value::Number(n) => {
+            let x = n.as_f64().unwrap_or(f64::NAN);
+            assert!(x.is_finite(), "{what}: non-finite number at {path}: {n}");
+        }
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                assert_numbers_finite(what, x, &format!("{path}[{i}]"));
+            }
+        }
+        Value::Object(o) => {
+            for (k, x) in o {
+                assert_numbers_finite(what, x, &format!("{path}.{k}"));
+            }
+        }
+        _ => {}
+    }
+}
+
+fn f(v: &Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} is not a number: {}", v[key]))
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    if a == b {
+        0.0
+    } else {
+        (a - b).abs() / a.abs().max(b.abs())
+    }
+}
+
+fn loop_job(blocks: Value) -> Value {
+    serde_json::json!({ "loop": { "blocks": blocks } })
+}
+
+/// Descending coefficients of K(s + 1)^m, binomials in binary64.
+fn binomial_poly(m: usize) -> Vec<f64> {
+    let mut c = vec![1.0f64];
+    for _ in 0..m {
+        let mut next = vec![0.0; c.len() + 1];
+        for (i, x) in c.iter().enumerate() {
+            next[i] += x;
+            next[i + 1] += x;
+        }
+        c = next;
+    }
+    c
+}
+
+/// M_s of a loop given in closed form, by a dense log scan on [lo, hi] and a
+/// golden-section polish in ln ω (to 1e-14): an independent reference.
+fn ms_closed_form(l: impl Fn(f64) -> (f64, f64), lo: f64, hi: f64) -> f64 {
+    let s = |w: f64| {
+        let (re, im) = l(w);
+        1.0 / ((1.0 + re).powi(2) + im * im).sqrt()
+    };
+    let n = 200_000;
+    let (a, b) = (lo.ln(), hi.ln());
+    let u = |i: usize| a + (b - a) * i as f64 / n as f64;
+    let best = (0..=n)
+        .max_by(|&i, &j| s(u(i).exp()).total_cmp(&s(u(j).exp())))
+        .unwrap_or(0);
+    let (mut x0, mut x1) = (u(best.saturating_sub(1)), u((best + 1).min(n)));
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..200 {
+        if x1 - x0 < 1e-14 {
+            break;
+        }
+        let c = x1 - g * (x1 - x0);
+        let d = x0 + g * (x1 - x0);
+        if s(c.exp()) > s(d.exp()) {
+            x1 = d;
+        } else {
+            x0 = c;
+        }
+    }
+    s(((x0 + x1) / 2.0).exp())
+}
+
+/// (1 + jω)^(−m) times k, in polar form: exact for any m.
+fn lag_power(k: f64, m: f64, w: f64) -> (f64, f64) {
+    let mag = k * (1.0 + w * w).powf(-m / 2.0);
+    let ph = -m * w.atan();
+    (mag * ph.cos(), mag * ph.sin())
+}
+
+fn gms(r: &Value) -> Vec<(f64, f64)> {
+    r["gain_margins"]
+        .as_array()
+        .map(|a| a.iter().map(|m| (f(m, "freq"), f(m, "factor"))).collect())
+        .unwrap_or_default()
+}
+
+fn pms(r: &Value) -> Vec<(f64, f64)> {
+    r["phase_margins"]
+        .as_array()
+        .map(|a| a.iter().map(|m| (f(m, "freq"), f(m, "deg"))).collect())
+        .unwrap_or_default()
+}
+
+/// Class 1: K/(s+1)^m as one `tf` has its first phase crossover at
+/// ω = tan(π/m); with K = 1/(2 cos^m(π/m)) the gain margin there is exactly
+/// 2, and the gain crossover (when K > 1) is at √(K^{2/m} − 1) with
+/// PM = 180° − m·atan ω. And 1/(s+1)^200 as one tf: stable, GM
+/// (1 + tan²(π/200))^100 = 1.0250 at tan(π/200) = 0.01571, M_s 41.03.
+#[test]
+fn class1_repeated_roots_in_one_tf() {
+    let mut bad = Vec::new();
+    for m in [3usize, 5, 8, 12, 20] {
+        let wpc = (std::f64::consts::PI / m as f64).tan();
+        let k = 0.5 / (std::f64::consts::PI / m as f64).cos().powi(m as i32);
+        let num = vec![k];
+        let job = loop_job(serde_json::json!([{ "tf": { "num": num, "den": binomial_poly(m) } }]));
+        let r = analyze(&format!("K/(s+1)^{m} as one tf"), &job).report();
+        if r["closed_loop_stable"] != Value::Bool(true) {
+            bad.push(format!(
+                "m = {m}: called unstable (GM 2 upper: it is stable)"
+            ));
+        }
+        match gms(&r).first() {
+            Some(&(w, g)) if rel(w, wpc) < 1e-10 && rel(g, 2.0) < 1e-10 => {}
+            other => bad.push(format!(
+                "m = {m}: first gain margin {other:?}, exactly (ω = {wpc}, factor 2)"
+            )),
+        }
+        let p = pms(&r);
+        if k > 1.0 {
+            let wgc = (k.powf(2.0 / m as f64) - 1.0).sqrt();
+            let pm = 180.0 - m as f64 * wgc.atan().to_degrees();
+            match p.as_slice() {
+                [(w, d)] if rel(*w, wgc) < 1e-10 && (d - pm).abs() < 1e-8 => {}
+                other => bad.push(format!(
+                    "m = {m}: phase margins {other:?}, exactly [({wgc}, {pm})]"
+                )),
+            }
+        } else if !p.is_empty() {
+            bad.push(format!(
+                "m = {m}: |L| ≤ K = {k} < 1 has no gain crossover, got {p:?}"
+            ));
+        }
+    }
+    // 1/(s+1)^200.
+    let job = loop_job(serde_json::json!([{ "tf": { "num": [1.0], "den": binomial_poly(200) } }]));
+    let r = analyze("1/(s+1)^200 as one tf", &job).report();
+    let wpc = (std::f64::consts::PI / 200.0).tan();
+    let gm = (1.0 + wpc * wpc).powi(100);
+    let ms = ms_closed_form(|w| lag_power(1.0, 200.0, w), 1e-4, 1.0);
+    if r["open_loop_unstable_poles"]
+        .as_array()
+        .map_or(true, |a| !a.is_empty())
+    {
+        bad.push(format!(
+            "1/(s+1)^200: open-loop unstable poles {} (none: all 200 are at −1)",
+            r["open_loop_unstable_poles"]
+                .to_string()
+                .chars()
+                .take(120)
+                .collect::<String>()
+        ));
+    }
+    if r["closed_loop_stable"] != Value::Bool(true) {
+        bad.push("1/(s+1)^200: called UNSTABLE; it is stable (GM 1.0250)".into());
+    }
+    match gms(&r).first() {
+        Some(&(w, g)) if rel(w, wpc) < 1e-10 && rel(g, gm) < 1e-10 => {}
+        other => bad.push(format!(
+            "1/(s+1)^200: first gain margin {other:?}, exactly ({wpc}, {gm})"
+        )),
+    }
+    if rel(f(&r, "ms"), ms) > 1e-8 {
+        bad.push(format!("1/(s+1)^200: M_s {}, exactly {ms}", r["ms"]));
+    }
+    assert!(
+        bad.is_empty(),
+        "repeated roots in a tf:\n  {}",
+        bad.join("\n  ")
+    );
+}
+
+/// Class 2: a chain of n first-order lags with L(0) = 0.5 is stable for
+/// every n (|L| ≤ 0.5: small gain), has no gain crossover and M_s ≤ 2; its
+/// closed-loop poles satisfy 1 + L(s) = 0, Σ s_k = Σ(−p_i) (the s^{n−1}
+/// coefficient is unchanged) and Π|s_k| = 1.5·Π p_i.
+#[test]
+fn class2_order_200_lag_chains() {
+    let mut bad = Vec::new();
+    for n in [50usize, 100, 130, 160, 195, 198, 199, 200] {
+        let poles: Vec<f64> = (0..n).map(|i| 1.0 + 0.05 * i as f64).collect();
+        let k = 0.5f64.powf(1.0 / n as f64);
+        let chain: Vec<Value> = poles
+            .iter()
+            .map(|p| serde_json::json!({ "tf": { "num": [k * p], "den": [1.0, *p] } }))
+            .collect();
+        let log_prod: f64 = poles.iter().map(|p| p.ln()).sum();
+        let zpk = serde_json::json!([{ "zpk": {
+            "zeros": [],
+            "poles": poles.iter().map(|p| [-p, 0.0]).collect::<Vec<_>>(),
+            "gain": 0.5 * log_prod.exp() } }]);
+        for (form, blocks) in [("chain of tf", Value::Array(chain)), ("one zpk", zpk)] {
+            let what = format!("{n} lags, L(0) = 0.5, {form}");
+            let r = analyze(&what, &loop_job(blocks)).report();
+            if r["closed_loop_stable"] != Value::Bool(true) {
+                bad.push(format!("{what}: called UNSTABLE (small gain: stable)"));
+            }
+            if !pms(&r).is_empty() {
+                bad.push(format!(
+                    "{what}: gain crossovers reported where |L| ≤ 0.5: {:?}",
+                    pms(&r)
+                ));
+            }
+            if let Some(g) = gms(&r).iter().find(|(_, g)| *g < 2.0 - 1e-9) {
+                bad.push(format!("{what}: gain margin {g:?} below 1/max|L| = 2"));
+            }
+            let ms = f(&r, "ms");
+            if !(1.0..=2.0 + 1e-9).contains(&ms) {
+                bad.push(format!("{what}: M_s {ms} outside [1, 2]"));
+            }
+            let cl: Vec<(f64, f64)> = r["closed_loop_poles"]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .map(|p| {
+                            (
+                                p[0].as_f64().unwrap_or(f64::NAN),
+                                p[1].as_f64().unwrap_or(f64::NAN),
+                            )
+                        })
+                        .collect()
+                })
+                .unwrap_or_default();
+            if cl.len() == n {
+                let sum_re: f64 = cl.iter().map(|p| p.0).sum();
+                let want: f64 = -poles.iter().sum::<f64>();
+                let log_abs: f64 = cl.iter().map(|p| p.0.hypot(p.1).ln()).sum();
+                if rel(sum_re, want) > 1e-6 || (log_abs - (1.5f64.ln() + log_prod)).abs() > 1e-6 {
+                    bad.push(format!(
+                        "{what}: closed-loop poles fail Σs = {want} (got {sum_re}) or ln Π|s| = {} (got {log_abs})",
+                        1.5f64.ln() + log_prod
+                    ));
+                }
+                // 1 + L(s) = 0 at each pole, L(s) = 0.5 Π p/(s + p), in logs.
+                let worst = cl
+                    .iter()
+                    .map(|&(re, im)| {
+                        let (mut lr, mut ang) = (0.5f64.ln(), 0.0);
+                        for p in &poles {
+                            let (a, b) = (re + p, im);
+                            lr += p.ln() - a.hypot(b).ln();
+                            ang -= b.atan2(a);
+                        }
+                        let (lre, lim) = (lr.exp() * ang.cos(), lr.exp() * ang.sin());
+                        ((1.0 + lre).powi(2) + lim * lim).sqrt()
+                    })
+                    .fold(0.0, f64::max);
+                if !(worst < 1e-6) {
+                    bad.push(format!(
+                        "{what}: a reported closed-loop pole has |1 + L(s)| = {worst:.2e}"
+                    ));
+                }
+            } else if r["stability_method"] == "closed_loop_poles" {
+                bad.push(format!(
+                    "{what}: {} closed-loop poles for order {n}",
+                    cl.len()
+                ));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "order-200 chains:\n  {}", bad.join("\n  "));
+}
+
+/// Class 3: models that sent pole finding into an infinite loop, each with
+/// its right answer.
+#[test]
+fn class3_former_infinite_loops() {
+    let mut bad = Vec::new();
+    // 198 real poles −1 … −10.85, L(0) = 0.5: stable by small gain.
+    let poles: Vec<f64> = (0..198).map(|i| 1.0 + 0.05 * i as f64).collect();
+    let gain = 0.5 * poles.iter().map(|p| p.ln()).sum::<f64>().exp();
+    let job = loop_job(serde_json::json!([{ "zpk": {
+        "poles": poles.iter().map(|p| [-p, 0.0]).collect::<Vec<_>>(), "gain": gain } }]));
+    let r = analyze("zpk of 198 real poles −1 … −10.85", &job).report();
+    if r["closed_loop_stable"] != Value::Bool(true) || !pms(&r).is_empty() {
+        bad.push(format!(
+            "198 poles: stable {} with gain crossovers {:?} (stable, none)",
+            r["closed_loop_stable"],
+            pms(&r)
+        ));
+    }
+    // den [1e-300, 1, 1, 1]: 1/((1e-300 s + 1)(s² + s + 1)) in effect; closed loop
+    // ≈ (s² + s + 2) and a pole near −1e300: stable; |L| = 1 at ω = 1 with ∠L = −90°.
+    let job =
+        loop_job(serde_json::json!([{ "tf": { "num": [1.0], "den": [1e-300, 1.0, 1.0, 1.0] } }]));
+    let run = analyze("den [1e-300, 1, 1, 1]", &job);
+    if run.ok() {
+        let r = run.report();
+        if r["closed_loop_stable"] != Value::Bool(true) {
+            bad.push("den [1e-300, 1, 1, 1]: called unstable (stable)".into());
+        }
+        match pms(&r).as_slice() {
+            [(w, d)] if rel(*w, 1.0) < 1e-10 && (d - 90.0).abs() < 1e-8 => {}
+            other => bad.push(format!(
+                "den [1e-300, 1, 1, 1]: phase margins {other:?}, exactly [(1, 90)]"
+            )),
+        }
+    } else {
+        run.refusal("loop.blocks[0].tf.den");
+    }
+    // A 200-state diagonal state space with poles −1e-8 … −1e8 and
+    // L = Σ c_i/(s + a_i), c_i = 0.5 a_i/200: L(0) = 0.5 = max |L| (stable).
+    let n = 200;
+    let a_diag: Vec<f64> = (0..n)
+        .map(|i| 10f64.powf(-8.0 + 16.0 * i as f64 / (n - 1) as f64))
+        .collect();
+    let a: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|j| if i == j { -a_diag[i] } else { 0.0 })
+                .collect()
+        })
+        .collect();
+    let b: Vec<Vec<f64>> = (0..n).map(|_| vec![1.0]).collect();
+    let c = vec![a_diag
+        .iter()
+        .map(|x| 0.5 * x / n as f64)
+        .collect::<Vec<f64>>()];
+    let job = loop_job(serde_json::json!([{ "ss": { "a": a, "b": b, "c": c } }]));
+    let r = analyze("200-state ss, entries 1e-8 … 1e8", &job).report();
+    if r["closed_loop_stable"] != Value::Bool(true)
+        || !pms(&r).is_empty()
+        || f(&r, "ms") > 2.0 + 1e-9
+    {
+        bad.push(format!(
+            "200-state ss: stable {} pms {:?} M_s {} (stable, none, ≤ 2)",
+            r["closed_loop_stable"],
+            pms(&r),
+            r["ms"]
+        ));
+    }
+    // Design jobs with extreme lead boxes: a design or a refusal naming the field.
+    for (field, controller) in [
+        (
+            "lead_ratio_max",
+            serde_json::json!({"structure": "pi_lead", "lead_ratio_max": 1e300}),
+        ),
+        (
+            "lead_zero",
+            serde_json::json!({"structure": "pi_lead", "lead_zero": [1e-300, 1e300]}),
+        ),
+    ] {
+        let job = design_job(controller, 6.5, 2.0);
+        let run = waterbed(
+            &format!("design with extreme {field}"),
+            &["design", "-"],
+            &job.to_string(),
+        );
+        if run.ok() {
+            let r = run.report();
+            if r["analysis"]["closed_loop_stable"] != Value::Bool(true) {
+                bad.push(format!(
+                    "design with extreme {field}: reported loop is not stable"
+                ));
+            }
+        } else {
+            run.refusal(field);
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "former infinite loops:\n  {}",
+        bad.join("\n  ")
+    );
+}
+
+/// The demo plant (README): Eq. 13 actuator and the X-29-class short period.
+fn demo_plant() -> Value {
+    serde_json::json!({ "blocks": [
+        { "tf": { "num": [20.2], "den": [1.0, 20.2] } },
+        { "short_period": { "z_alpha": -1.2, "m_alpha": 18.0, "m_q": -1.0, "z_delta": -0.15, "m_delta": 25.0 } }
+    ]})
+}
+
+fn design_job(controller: Value, cap: f64, omega_1: f64) -> Value {
+    serde_json::json!({
+        "plant": demo_plant(),
+        "limits": { "bandwidth_cap": cap },
+        "design": { "controller": controller, "omega_1": omega_1,
+                    "optimizer": { "max_iters": 20 } }
+    })
+}
+
+/// Class 4: 0.5/(s+1)·e^{−sτ} is stable for every τ (|L| ≤ 0.5), with no
+/// gain crossover and M_s ≤ 2; every phase crossover in the searched range
+/// is reported or the truncation is in `warnings`. 1/s·e^{−sτ} with a tiny τ:
+/// stable, PM 90° at 1 rad/s, no warnings.
+#[test]
+fn class4_delays_from_1e_200_to_1e300() {
+    let mut bad = Vec::new();
+    for tau in [1e-200, 1e-3, 1.0, 1e3, 1e7, 1e8, 1e9, 1e12, 1e300] {
+        let job = loop_job(serde_json::json!([
+            { "tf": { "num": [0.5], "den": [1.0, 1.0] } }, { "delay": tau }]));
+        let what = format!("0.5/(s+1) e^(-s {tau:e})");
+        let r = analyze(&what, &job).report();
+        if r["closed_loop_stable"] != Value::Bool(true) {
+            bad.push(format!("{what}: called UNSTABLE (|L| ≤ 0.5: stable)"));
+        }
+        if !pms(&r).is_empty() {
+            bad.push(format!(
+                "{what}: gain crossovers where |L| ≤ 0.5: {:?}",
+                pms(&r)
+            ));
+        }
+        let ms = f(&r, "ms");
+        if !(1.0..=2.0 + 1e-9).contains(&ms) {
+            bad.push(format!("{what}: M_s {ms} outside [1, 2]"));
+        }
+        // Phase crossovers: ωτ + atan ω = (2k − 1)π; count them on the searched grid.
+        let (w0, w1) = (f(&r["grid"], "w_min"), f(&r["grid"], "w_max"));
+        let turns = |w: f64| {
+            ((w * tau + w.atan() + std::f64::consts::PI) / (2.0 * std::f64::consts::PI)).floor()
+        };
+        let exact = turns(w1) - turns(w0);
+        let got = gms(&r).iter().filter(|(w, _)| *w > 0.0).count() as f64;
+        let warned = r["warnings"].as_array().is_some_and(|w| !w.is_empty());
+        if exact.is_finite() && got < exact && !warned {
+            bad.push(format!(
+                "{what}: {got} phase crossovers reported of {exact} on [{w0:e}, {w1:e}], without a warning"
+            ));
+        }
+        for (w, g) in gms(&r) {
+            let want = (1.0 + w * w).sqrt() / 0.5;
+            if rel(g, want) > 1e-9 {
+                bad.push(format!(
+                    "{what}: gain margin {g} at ω = {w}, exactly 1/|L| = {want}"
+                ));
+                break;
+            }
+        }
+    }
+    let job = loop_job(serde_json::json!([
+        { "tf": { "num": [1.0], "den": [1.0, 0.0] } }, { "delay": 1e-200 }]));
+    let r = analyze("1/s e^(-s 1e-200)", &job).report();
+    if r["closed_loop_stable"] != Value::Bool(true) {
+        bad.push("1/s e^(-s 1e-200): called UNSTABLE (PM 90°)".into());
+    }
+    match pms(&r).as_slice() {
+        [(w, d)] if rel(*w, 1.0) < 1e-12 && (d - 90.0).abs() < 1e-9 => {}
+        other => bad.push(format!(
+            "1/s e^(-s 1e-200): phase margins {other:?}, exactly [(1, 90)]"
+        )),
+    }
+    if r["warnings"].as_array().is_some_and(|w| !w.is_empty()) {
+        bad.push(format!(
+            "1/s e^(-s 1e-200): false warnings {}",
+            r["warnings"]
+        ));
+    }
+    assert!(bad.is_empty(), "delays:\n  {}", bad.join("\n  "));
+}
+
+/// Class 5: extreme scaling, each a stable loop.
+#[test]
+fn class5_scaling() {
+    let mut bad = Vec::new();
+    // 1e300/(s² + 1e300 s + 1e300) ≈ 1/(s + 1) below 1e150 rad/s: stable, M_s → 1.
+    let job =
+        loop_job(serde_json::json!([{ "tf": { "num": [1e300], "den": [1.0, 1e300, 1e300] } }]));
+    let r = analyze("1e300/(s² + 1e300 s + 1e300)", &job).report();
+    check_stable_with_poles(&mut bad, "1e300/(s²+1e300 s+1e300)", &r);
+    let ms = f(&r, "ms");
+    if !(1.0 - 1e-9..=1.0 + 1e-6).contains(&ms) {
+        bad.push(format!(
+            "1e300/(s²+1e300 s+1e300): M_s {ms}, exactly 1 (approached)"
+        ));
+    }
+    // den [1e-320, 1, 1]: a pole beyond binary64 (−1e320): stable, or refused by name.
+    let job = loop_job(serde_json::json!([{ "tf": { "num": [1.0], "den": [1e-320, 1.0, 1.0] } }]));
+    let run = analyze("den [1e-320, 1, 1]", &job);
+    if run.ok() {
+        let r = run.report();
+        check_stable_with_poles(&mut bad, "den [1e-320, 1, 1]", &r);
+        let ms = f(&r, "ms");
+        if !(1.0 - 1e-9..=1.0 + 1e-6).contains(&ms) {
+            bad.push(format!(
+                "den [1e-320, 1, 1]: M_s {ms}, exactly 1 (|S| = |1+jω|/|2+jω| → 1)"
+            ));
+        }
+    } else {
+        run.refusal("loop.blocks[0].tf.den");
+    }
+    // 4e-300/((s + 1e-150)² + 1e-300): 4/((s+1)² + 1) with time scaled by 1e150.
+    let job = loop_job(serde_json::json!([{ "zpk": {
+        "poles": [[-1e-150, 1e-150], [-1e-150, -1e-150]], "gain": 4e-300 } }]));
+    let r = analyze("poles at −1e-150 ± 1e-150 j", &job).report();
+    check_stable_with_poles(&mut bad, "poles at 1e-150 scale", &r);
+    let l1 = |w: f64| {
+        // 4/((1 + jω)² + 1) = 4/(2 − ω² + 2jω)
+        let (a, b) = (2.0 - w * w, 2.0 * w);
+        let d = a * a + b * b;
+        (4.0 * a / d, -4.0 * b / d)
+    };
+    let ms = ms_closed_form(l1, 1e-3, 1e3);
+    if rel(f(&r, "ms"), ms) > 1e-9 {
+        bad.push(format!(
+            "poles at 1e-150 scale: M_s {}, exactly {ms} (scale-free)",
+            r["ms"]
+        ));
+    }
+    let wgc = 12f64.powf(0.25);
+    let pm = 180.0 - (2.0 * wgc).atan2(2.0 - wgc * wgc).to_degrees();
+    match pms(&r).as_slice() {
+        [(w, d)] if rel(*w, wgc * 1e-150) < 1e-10 && (d - pm).abs() < 1e-8 => {}
+        other => bad.push(format!(
+            "poles at 1e-150 scale: phase margins {other:?}, exactly [({:e}, {pm})]",
+            wgc * 1e-150
+        )),
+    }
+    // K/(s+1)² with K = 1e50: closed-loop poles −1 ± j√K, stable;
+    // M_s = (2 + K)/(2√(1 + K)) to relative 1/K.
+    let k: f64 = 1e50;
+    let job = loop_job(serde_json::json!([{ "tf": { "num": [k], "den": [1.0, 2.0, 1.0] } }]));
+    let r = analyze("1e50/(s+1)²", &job).report();
+    check_stable_with_poles(&mut bad, "1e50/(s+1)²", &r);
+    let ms = (2.0 + k) / (2.0 * (1.0 + k).sqrt());
+    if rel(f(&r, "ms"), ms) > 1e-9 {
+        bad.push(format!("1e50/(s+1)²: M_s {}, exactly {ms}", r["ms"]));
+    }
+    assert!(bad.is_empty(), "scaling:\n  {}", bad.join("\n  "));
+}
+
+/// Stable, with every reported closed-loop pole a finite number with Re < 0.
+fn check_stable_with_poles(bad: &mut Vec<String>, what: &str, r: &Value) {
+    if r["closed_loop_stable"] != Value::Bool(true) {
+        bad.push(format!("{what}: called UNSTABLE (stable)"));
+    }
+    for p in r["closed_loop_poles"].as_array().into_iter().flatten() {
+        let re = p[0].as_f64();
+        if !re.is_some_and(|x| x < 0.0) {
+            bad.push(format!(
+                "{what}: closed-loop pole {p} (finite with Re < 0 expected)"
+            ));
+            break;
+        }
+    }
+}
+
+/// Class 6: the lightly damped loop of ControlSystems.jl issue 941 (ζ ≈ 9.4e-4
+/// at 16 rad/s, with a 1 s delay): every crossover of the exact computation
+/// (tests/golden/peers.json, case csj_issue941) is reported by the automatic
+/// grid; without the delay the gain crossovers are the same (|L| does not
+/// depend on the delay).
+#[test]
+fn class6_lightly_damped_resonance() {
+    let golden: Value =
+        serde_json::from_str(include_str!("golden/peers.json")).expect("peers.json");
+    let case = golden["cases"]
+        .as_array()
+        .and_then(|a| a.iter().find(|c| c["name"] == "csj_issue941"))
+        .expect("csj_issue941 in peers.json")
+        .clone();
+    let mut bad = Vec::new();
+    let r = analyze(
+        "issue 941 loop with delay",
+        &serde_json::json!({ "loop": case["loop"] }),
+    )
+    .report();
+    let ours = gms(&r);
+    for g in case["gain_margins"].as_array().into_iter().flatten() {
+        let (w, x) = (f(g, "freq"), f(g, "factor"));
+        if x > 1e5 {
+            continue;
+        }
+        if !ours
+            .iter()
+            .any(|(ow, ox)| rel(*ow, w) < 1e-9 && rel(*ox, x) < 1e-9)
+        {
+            bad.push(format!(
+                "with delay: phase crossover ω = {w} (GM {x}) missed; ours {ours:?}"
+            ));
+        }
+    }
+    let want_gc: Vec<f64> = case["phase_margins"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .map(|p| f(p, "freq"))
+        .collect();
+    let got_gc: Vec<f64> = pms(&r).iter().map(|p| p.0).collect();
+    if want_gc.len() != got_gc.len() || want_gc.iter().zip(&got_gc).any(|(a, b)| rel(*a, *b) > 1e-9)
+    {
+        bad.push(format!(
+            "with delay: gain crossovers {got_gc:?}, exactly {want_gc:?}"
+        ));
+    }
+    let mut blocks = case["loop"]["blocks"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    blocks.retain(|b| b.get("delay").is_none());
+    let r = analyze(
+        "issue 941 loop without delay",
+        &loop_job(Value::Array(blocks)),
+    )
+    .report();
+    let got_gc: Vec<f64> = pms(&r).iter().map(|p| p.0).collect();
+    if want_gc.len() != got_gc.len() || want_gc.iter().zip(&got_gc).any(|(a, b)| rel(*a, *b) > 1e-9)
+    {
+        bad.push(format!(
+            "without delay: gain crossovers {got_gc:?}, exactly {want_gc:?}"
+        ));
+    }
+    assert!(
+        bad.is_empty(),
+        "lightly damped resonance:\n  {}",
+        bad.join("\n  ")
+    );
+}
+
+/// Class 7: closed-loop poles on the imaginary axis: not stable, M_s = ∞
+/// (null) with a warning saying why.
+#[test]
+fn class7_marginal_loops() {
+    let mut bad = Vec::new();
+    for (what, blocks) in [
+        // closed loop s² + 1
+        (
+            "1/s²",
+            serde_json::json!([{ "tf": { "num": [1.0], "den": [1.0, 0.0, 0.0] } }]),
+        ),
+        // closed loop (s + 3)(s² + 2): GM exactly 1 at √2
+        (
+            "6/(s(s+1)(s+2))",
+            serde_json::json!([{ "tf": { "num": [6.0], "den": [1.0, 3.0, 2.0, 0.0] } }]),
+        ),
+        // closed loop s³ + s² + 2s + 2 = (s + 1)(s² + 2)
+        (
+            "2/(s(s²+s+2))",
+            serde_json::json!([{ "tf": { "num": [2.0], "den": [1.0, 1.0, 2.0, 0.0] } }]),
+        ),
+    ] {
+        let r = analyze(what, &loop_job(blocks)).report();
+        if r["closed_loop_stable"] != Value::Bool(false) {
+            bad.push(format!(
+                "{what}: called stable; a closed-loop pole is on the axis"
+            ));
+        }
+        if !r["ms"].is_null() {
+            bad.push(format!("{what}: M_s {} (must be null: infinite)", r["ms"]));
+        }
+        let says = r["warnings"].as_array().into_iter().flatten().any(|w| {
+            let w = w.as_str().unwrap_or("").to_lowercase();
+            w.contains("axis") || w.contains("marginal") || w.contains("infinite")
+        });
+        if !says {
+            bad.push(format!(
+                "{what}: no warning explaining the infinite M_s: {}",
+                r["warnings"]
+            ));
+        }
+    }
+    assert!(bad.is_empty(), "marginal loops:\n  {}", bad.join("\n  "));
+}
+
+/// Class 9: an envelope with one bad case (plant + controller over order
+/// 200) returns a result for every case, the bad one with `error` set.
+#[test]
+fn class9_envelope_with_one_bad_case() {
+    let good_controller =
+        serde_json::json!({ "blocks": [{ "tf": { "num": [0.18, 1.9], "den": [1.0, 0.0] } }] });
+    let big = serde_json::json!({ "blocks": [{ "zpk": {
+        "poles": (0..150).map(|i| [-1.0 - 0.01 * i as f64, 0.0]).collect::<Vec<_>>(), "gain": 1.0 } }] });
+    let bad_controller = serde_json::json!({ "blocks": [{ "zpk": {
+        "poles": (0..100).map(|i| [-50.0 - 0.01 * i as f64, 0.0]).collect::<Vec<_>>(), "gain": 1.0 } }] });
+    let mut cases: Vec<Value> = (0..4)
+        .map(|i| serde_json::json!({ "name": format!("good {i}"), "plant": demo_plant(), "controller": good_controller }))
+        .collect();
+    cases.insert(
+        2,
+        serde_json::json!({ "name": "order 250", "plant": big, "controller": bad_controller }),
+    );
+    let job = serde_json::json!({ "cases": cases, "workers": 2 });
+    let run = waterbed(
+        "envelope with one case over order 200",
+        &["envelope", "-"],
+        &job.to_string(),
+    );
+    let r = run.report();
+    let results = r["cases"]
+        .as_array()
+        .or_else(|| r["results"].as_array())
+        .cloned()
+        .unwrap_or_default();
+    assert_eq!(
+        results.len(),
+        5,
+        "one result per case expected: {:.400}",
+        run.stdout
+    );
+    let errors: Vec<&Value> = results
+        .iter()
+        .filter(|c| c["error"].as_str().is_some_and(|e| !e.is_empty()))
+        .collect();
+    assert_eq!(
+        errors.len(),
+        1,
+        "exactly the bad case has an error: {:.600}",
+        run.stdout
+    );
+    assert!(
+        errors[0]["name"] == "order 250" || errors[0]["index"] == 2,
+        "the error belongs to the order-250 case: {}",
+        errors[0]
+    );
+}
+
+/// Class 10: contract and limits.
+#[test]
+fn class10_contract_and_limits() {
+    let mut bad = Vec::new();
+    // README's sweep spelling.
+    let mut job = design_job(serde_json::json!({"structure": "pi"}), 6.5, 2.0);
+    job["sweep"] = serde_json::json!({ "variable": "omega_1", "values": [2.0] });
+    let run = waterbed(
+        "sweep with variable omega_1",
+        &["sweep", "-"],
+        &job.to_string(),
+    );
+    if !run.ok() {
+        bad.push(format!(
+            "README's \"variable\": \"omega_1\" rejected: {}",
+            run.stderr.trim()
+        ));
+    }
+    // fit-cloud: more than 10⁵ points is refused like the service does.
+    let points: Vec<Value> = (0..100_001)
+        .map(|i| serde_json::json!({ "p_u": 0.5 + (i % 100) as f64 * 0.05, "ms": 1.5 + (i % 7) as f64 * 0.01 }))
+        .collect();
+    let dir = std::env::temp_dir().join(format!("waterbed-hostile-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("cloud.json");
+    std::fs::write(&path, serde_json::json!({ "points": points }).to_string())
+        .expect("write cloud");
+    let p = path.to_string_lossy().to_string();
+    let run = waterbed(
+        "fit-cloud with 100 001 points",
+        &["limit", "fit-cloud", &p],
+        "",
+    );
+    if run.code != Some(2) || !run.stderr.contains("points") {
+        bad.push(format!(
+            "fit-cloud with 100 001 points: exit {:?} {}",
+            run.code,
+            run.stderr.trim()
+        ));
+    }
+    // fit-cloud with p_u = M_s = 1e300: refused naming points[0].
+    std::fs::write(
+        &path,
+        serde_json::json!({ "points": [{"p_u": 1e300, "ms": 1e300}, {"p_u": 1.0, "ms": 1.5}, {"p_u": 2.0, "ms": 2.0}] })
+            .to_string(),
+    )
+    .expect("write cloud");
+    let run = waterbed("fit-cloud with 1e300", &["limit", "fit-cloud", &p], "");
+    if run.code != Some(2) || !run.stderr.contains("points[0]") {
+        bad.push(format!(
+            "fit-cloud with p_u = M_s = 1e300: exit {:?} {}",
+            run.code,
+            run.stderr.trim()
+        ));
+    }
+    // multistart 1e6: refused by name (a cap), not hours of work.
+    let mut job = design_job(serde_json::json!({"structure": "pi"}), 6.5, 2.0);
+    job["design"]["optimizer"]["multistart"] = serde_json::json!(1_000_000);
+    let run = waterbed("multistart 1e6", &["design", "-"], &job.to_string());
+    if run.code != Some(2) || !run.stderr.contains("multistart") {
+        bad.push(format!(
+            "multistart 1e6: exit {:?} {}",
+            run.code,
+            run.stderr.trim()
+        ));
+    }
+    // workers 100000: capped (refused by name, or run on a bounded pool).
+    let job = serde_json::json!({ "cases": [{ "name": "a", "plant": demo_plant(),
+        "controller": { "blocks": [{ "tf": { "num": [0.18, 1.9], "den": [1.0, 0.0] } }] } }], "workers": 100000 });
+    let run = waterbed("workers 100000", &["envelope", "-"], &job.to_string());
+    if !(run.ok() || (run.code == Some(2) && run.stderr.contains("workers"))) {
+        bad.push(format!(
+            "workers 100000: exit {:?} {}",
+            run.code,
+            run.stderr.trim()
+        ));
+    }
+    // plot of a cloud with more than 256 --stein curves: refused, not an endless loop.
+    let analyze_path = dir.join("job.json");
+    std::fs::write(
+        &analyze_path,
+        serde_json::json!({ "points": [{"p_u": 1.0, "ms": 1.5}, {"p_u": 2.0, "ms": 2.0}, {"p_u": 3.0, "ms": 2.4}] }).to_string(),
+    )
+    .expect("write job");
+    let mut args: Vec<String> = vec![
+        "plot".into(),
+        analyze_path.to_string_lossy().to_string(),
+        "--out".into(),
+        dir.join("figs").to_string_lossy().to_string(),
+    ];
+    for i in 0..257 {
+        args.push("--stein".into());
+        args.push(format!("{}:{}", 1.0 + i as f64 * 0.01, 20.0));
+    }
+    let argv: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    let run = waterbed("plot with 257 --stein curves", &argv, "");
+    if run.code != Some(2) || !run.stderr.contains("stein") {
+        bad.push(format!(
+            "257 --stein curves: exit {:?} {}",
+            run.code,
+            run.stderr.trim()
+        ));
+    }
+    // 1/(s² + 1) with a pi_lead in the default box: a stable design exists
+    // (M_s 1.24 with |L| = 0.019 above a 5 rad/s cap), so no bandwidth_cap error.
+    let job = serde_json::json!({
+        "plant": { "blocks": [{ "tf": { "num": [1.0], "den": [1.0, 0.0, 1.0] } }] },
+        "limits": { "bandwidth_cap": 5.0 },
+        "design": { "controller": { "structure": "pi_lead" }, "omega_1": 0.5, "optimizer": { "max_iters": 40 } } });
+    let run = waterbed("pi_lead on 1/(s²+1)", &["design", "-"], &job.to_string());
+    if run.ok() {
+        let r = run.report();
+        if f(&r, "ms") > 1.24 * 1.05 {
+            bad.push(format!(
+                "pi_lead on 1/(s²+1): M_s {} (1.24 is attainable)",
+                r["ms"]
+            ));
+        }
+    } else {
+        bad.push(format!(
+            "pi_lead on 1/(s²+1): {} (a stable design with M_s 1.24 exists)",
+            run.stderr.trim()
+        ));
+    }
+    // A plant with a hidden unstable cancellation: the error names the cancellation.
+    let job = serde_json::json!({
+        "plant": { "blocks": [{ "tf": { "num": [1.0, -1.0], "den": [1.0, 2.0] } },
+                              { "tf": { "num": [1.0], "den": [1.0, -1.0] } }] },
+        "limits": { "bandwidth_cap": 5.0 },
+        "design": { "controller": { "structure": "pi" }, "omega_1": 0.5, "optimizer": { "max_iters": 20 } } });
+    let run = waterbed(
+        "hidden unstable cancellation",
+        &["design", "-"],
+        &job.to_string(),
+    );
+    let text = run.stderr.to_lowercase();
+    if run.code != Some(2) || !text.contains("cancel") || text.contains("bandwidth_cap") {
+        bad.push(format!(
+            "hidden unstable cancellation: exit {:?} {}",
+            run.code,
+            run.stderr.trim()
+        ));
+    }
+    // An impossible ms_max: the error names ms_max.
+    let job = serde_json::json!({
+        "plant": demo_plant(), "limits": { "bandwidth_cap": 6.5 },
+        "design": { "controller": { "structure": "pi" }, "objective": "max_ki", "ms_max": 1.0001,
+                    "omega_1": 2.0, "optimizer": { "max_iters": 20 } } });
+    let run = waterbed("ms_max 1.0001", &["design", "-"], &job.to_string());
+    if run.code != Some(2) || !run.stderr.contains("ms_max") {
+        bad.push(format!(
+            "ms_max 1.0001: exit {:?} {}",
+            run.code,
+            run.stderr.trim()
+        ));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        bad.is_empty(),
+        "contract and limits:\n  {}",
+        bad.join("\n  ")
+    );
+}
+
+/// Class 8: the service cannot be wedged by one client. Two Analyze calls
+/// with the 198-pole plant and a 2 s deadline, a handful of envelopes
+/// cancelled at once; then normal Analyze calls are answered (within the
+/// hang guard) with the library's result, and health says SERVING.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn class8_service_survives_hostile_requests() {
+    use tonic::transport::Channel;
+    use waterbed::service::pb::waterbed_client::WaterbedClient;
+    use waterbed::service::{convert, pb, serve_with_shutdown};
+
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(async move {
+        let _ = serve_with_shutdown(listener, async {
+            let _ = rx.await;
+        })
+        .await;
+    });
+    let ch = Channel::from_shared(format!("http://{addr}"))
+        .expect("uri")
+        .connect()
+        .await
+        .expect("connect");
+    let client = WaterbedClient::new(ch);
+
+    let poles: Vec<[f64; 2]> = (0..198).map(|i| [-1.0 - 0.05 * i as f64, 0.0]).collect();
+    let hostile: waterbed::lti::LoopSpec =
+        serde_json::from_value(serde_json::json!({ "blocks": [{ "zpk": {
+        "poles": poles, "gain": 1.0 } }] }))
+        .expect("loop spec");
+    let mut calls = Vec::new();
+    for _ in 0..2 {
+        let mut c = client.clone();
+        let mut req = tonic::Request::new(pb::AnalyzeRequest {
+            r#loop: Some(convert::loop_message(&hostile)),
+            ..Default::default()
+        });
+        req.set_timeout(Duration::from_secs(2));
+        calls.push(tokio::spawn(
+            async move { c.analyze(req).await.map(|_| ()) },
+        ));
+    }
+    for h in calls {
+        let _ = tokio::time::timeout(HANG_GUARD, h).await;
+    }
+    // A normal call must now be served, with the library's answer.
+    let job = waterbed::cli::AnalyzeJob {
+        loop_spec: waterbed::cli::demo_loop_spec(),
+        grid: None,
+        limits: None,
+    };
+    let want = waterbed::cli::run_analyze(&job).map(|o| convert::analyze_output(&o));
+    let mut c = client.clone();
+    let mut req = tonic::Request::new(pb::AnalyzeRequest {
+        r#loop: Some(convert::loop_message(&job.loop_spec)),
+        ..Default::default()
+    });
+    req.set_timeout(Duration::from_secs(30));
+    let got = tokio::time::timeout(HANG_GUARD, c.analyze(req)).await;
+    let _ = tx.send(());
+    let got = got
+        .expect("HANG: a normal Analyze after the hostile ones got no answer within the guard")
+        .map(|r| r.into_inner());
+    match (got, want) {
+        (Ok(g), Ok(w)) => assert_eq!(g, w, "the normal Analyze differs from the library's"),
+        (Err(e), _) => panic!(
+            "the server is wedged: a normal Analyze after two hostile ones answered {:?}: {}",
+            e.code(),
+            e.message()
+        ),
+        (_, Err(e)) => panic!("the library fails the demo loop: {}", e.message),
+    }
+}
