@@ -611,3 +611,180 @@ fn load_drives_an_in_process_server() {
     let out = waterbed(&["load", "--clients", "0"], None);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// Exit code 2 and a message that starts with `field` (after `error: `).
+fn assert_refused(out: &Output, field: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.starts_with(&format!("error: {field}")), "{err}");
+}
+
+#[test]
+fn envelope_with_bad_cases_returns_every_case() {
+    // Case 1: plant and controller together above order 200; case 2: a
+    // product of coefficients that overflows; case 3: a zero denominator.
+    let (kp, ki, z, p) = waterbed::cli::DEMO_CONTROLLER;
+    let controller = serde_json::json!({"blocks": [waterbed::cli::pi_lead2(kp, ki, z, p)]});
+    let plant = serde_json::json!({"blocks": [{"tf": {"num": [1.0], "den": [1.0, 1.0]}},
+                                               {"tf": {"num": [1.0], "den": [0.05, 1.0]}}]});
+    let chain: Vec<[f64; 2]> = (0..200).map(|i| [-1.0 - 0.01 * i as f64, 0.0]).collect();
+    let job = serde_json::json!({"cases": [
+        {"plant": plant, "controller": controller},
+        {"plant": plant, "controller": {"blocks": [{"zpk": {"zeros": [], "poles": chain, "gain": 1.0}}]}},
+        {"plant": {"blocks": [{"tf": {"num": [1e300], "den": [1.0, 1.0]}}]},
+         "controller": {"blocks": [{"tf": {"num": [1e300], "den": [1.0, 1.0]}}]}},
+        {"plant": {"blocks": [{"tf": {"num": [1.0], "den": [0.0, 0.0]}}]}, "controller": controller},
+        {"plant": plant, "controller": controller}
+    ]});
+    let out = waterbed(&["envelope", "-"], Some(&job.to_string()));
+    let r = json_of(&out);
+    let cases = r["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 5);
+    for i in [0, 4] {
+        assert!(cases[i]["error"].is_null(), "{}", cases[i]);
+        assert!(cases[i]["ms"].as_f64().unwrap() > 1.0);
+    }
+    let error = |i: usize| cases[i]["error"].as_str().unwrap().to_string();
+    assert!(
+        error(1).starts_with("cases[1].controller: plant and controller together: total order 202"),
+        "{}",
+        error(1)
+    );
+    assert!(
+        error(2).starts_with("cases[2].controller") && error(2).contains("overflows"),
+        "{}",
+        error(2)
+    );
+    assert!(
+        error(3).starts_with("cases[3].plant.blocks[0].tf.den"),
+        "{}",
+        error(3)
+    );
+    assert!(cases[3]["p_u"].is_null());
+    assert!(r["warnings"][0]
+        .as_str()
+        .unwrap()
+        .starts_with("3 of 5 cases"));
+    // Threads are capped.
+    let mut job = job;
+    job["workers"] = serde_json::json!(100_000);
+    assert_refused(
+        &waterbed(&["envelope", "-"], Some(&job.to_string())),
+        "workers",
+    );
+}
+
+#[test]
+fn cli_limits_match_the_service() {
+    // fit-cloud: 10⁵ points at most (the service's limit), finite scales.
+    let points: Vec<_> = (0..100_001)
+        .map(|i| serde_json::json!({"p_u": 1.0 + i as f64 * 1e-5, "ms": 1.5}))
+        .collect();
+    let job = serde_json::json!({"points": points}).to_string();
+    assert_refused(
+        &waterbed(&["limit", "fit-cloud", "-"], Some(&job)),
+        "points: 100001 points; the limit is 100000",
+    );
+    let job = r#"{"points": [{"p_u": 1e300, "ms": 1e300}, {"p_u": 1, "ms": 1.5}, {"p_u": 2, "ms": 1.8}]}"#;
+    assert_refused(
+        &waterbed(&["limit", "fit-cloud", "-"], Some(job)),
+        "points[0].p_u",
+    );
+    let job = r#"{"points": [{"p_u": 1, "ms": 1e300}, {"p_u": 2, "ms": 1.8}]}"#;
+    assert_refused(
+        &waterbed(&["limit", "fit-cloud", "-"], Some(job)),
+        "points[0].ms",
+    );
+    // Stein curves per figure.
+    let dir = std::env::temp_dir().join(format!("waterbed-cli-curves-{}", std::process::id()));
+    let cloud = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/jobs/x29_cloud.json");
+    let mut args = vec!["limit", "fit-cloud", cloud, "--plot", dir.to_str().unwrap()];
+    let curves: Vec<String> = (1..=33).map(|i| format!("1:{i}")).collect();
+    for c in &curves {
+        args.push("--stein");
+        args.push(c);
+    }
+    assert_refused(
+        &waterbed(&args, None),
+        "stein: 33 Stein curves requested; the limit is 32",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn design_caps_and_the_constraint_that_binds() {
+    let job = serde_json::to_value(waterbed::cli::demo_design_job().unwrap()).unwrap();
+    let run = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut j = job.clone();
+        edit(&mut j);
+        waterbed(&["design", "-"], Some(&j.to_string()))
+    };
+    let out = run(&|j| j["design"]["optimizer"]["multistart"] = serde_json::json!(1_000_000));
+    assert_refused(
+        &out,
+        "design.optimizer.multistart: is 1000000; give 1 to 100",
+    );
+    let out = run(&|j| j["design"]["optimizer"]["max_iters"] = serde_json::json!(1_000_000_000u64));
+    assert_refused(&out, "design.optimizer.max_iters");
+    let out = run(&|j| j["design"]["controller"]["lead_ratio_max"] = serde_json::json!(1e300));
+    assert_refused(&out, "design.controller.lead_ratio_max: is 1e300");
+    let out = run(&|j| j["design"]["controller"]["lead_zero"] = serde_json::json!([1e-300, 1e300]));
+    assert_refused(&out, "design.controller.lead_zero: is [1e-300, 1e300]");
+    // An M_s no controller reaches is blamed on ms_max, not on the cap.
+    let out = run(&|j| j["design"]["ms_max"] = serde_json::json!(1.0001));
+    assert_refused(&out, "design.ms_max");
+    let out = run(&|j| {
+        j["design"]["ms_max"] = serde_json::json!(1.0001);
+        j["design"]["objective"] = serde_json::json!("max_ki");
+    });
+    assert_refused(&out, "design.ms_max");
+    // A hidden unstable mode: (s − 2) cancels 1/(s − 2).
+    let out = run(&|j| {
+        let blocks = j["plant"]["blocks"].as_array_mut().unwrap();
+        blocks.push(serde_json::json!({"tf": {"num": [1.0, -2.0], "den": [1.0, 3.0]}}));
+        blocks.push(serde_json::json!({"tf": {"num": [1.0], "den": [1.0, -2.0]}}));
+    });
+    let n = job["plant"]["blocks"].as_array().unwrap().len();
+    assert_refused(
+        &out,
+        &format!("plant.blocks[{}]: its pole at 2 rad/s", n + 1),
+    );
+    // README's sweep spelling.
+    let mut sweep = job.clone();
+    sweep["sweep"] = serde_json::json!({"variable": "omega_1", "values": [1.5]});
+    let r = json_of(&waterbed(&["sweep", "-"], Some(&sweep.to_string())));
+    assert_eq!(r[0]["omega_1"], 1.5);
+    sweep["sweep"]["variable"] = serde_json::json!("omega1");
+    let r = json_of(&waterbed(&["sweep", "-"], Some(&sweep.to_string())));
+    assert_eq!(r[0]["omega_1"], 1.5);
+}
+
+#[test]
+fn undamped_plant_designs_under_the_cap() {
+    // 1/(s² + 1): poles on the imaginary axis. The design's grid skips
+    // the resonance (|P| = ∞, S = 0 there) and its Nyquist count passes
+    // the poles on the indentation; the closed loop is checked here from
+    // the reported gains by Routh–Hurwitz on
+    // s(s/p + 1)(s² + 1) + (k_p s + k_i)(s/z + 1).
+    let job = r#"{"plant": {"blocks": [{"tf": {"num": [1.0], "den": [1.0, 0.0, 1.0]}}]},
+                  "limits": {"bandwidth_cap": 5.0},
+                  "design": {"controller": {"structure": "pi_lead"}, "omega_1": 1.0}}"#;
+    let r = json_of(&waterbed(&["design", "-"], Some(job)));
+    let c = &r["controller"];
+    let (kp, ki) = (c["kp"].as_f64().unwrap(), c["ki"].as_f64().unwrap());
+    let (z, p) = (
+        c["lead_zero"].as_f64().unwrap(),
+        c["lead_pole"].as_f64().unwrap(),
+    );
+    // a4 s⁴ + a3 s³ + a2 s² + a1 s + a0.
+    let a = [1.0 / p, 1.0, 1.0 / p + kp / z, 1.0 + kp + ki / z, ki];
+    let b1 = (a[1] * a[2] - a[0] * a[3]) / a[1];
+    let c1 = (b1 * a[3] - a[1] * a[4]) / b1;
+    assert!(
+        a.iter().all(|v| *v > 0.0) && b1 > 0.0 && c1 > 0.0,
+        "{a:?} {b1} {c1}"
+    );
+    assert_eq!(r["analysis"]["closed_loop_stable"], true);
+    assert!(r["constraints"]["max_gain_above_cap"].as_f64().unwrap() <= 1.0 + 1e-6);
+    assert!(r["ms"].as_f64().unwrap() < 1.24, "{}", r["ms"]);
+}
