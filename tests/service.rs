@@ -583,7 +583,7 @@ async fn envelope_streams_each_case_then_the_cloud_fit() {
         seen[i] = true;
         let w = &want.cases[i];
         assert_eq!(c.name, w.name);
-        assert_eq!(c.p_u, w.p_u);
+        assert_eq!(Some(c.p_u), w.p_u);
         assert_eq!(c.ms, w.ms, "case {i}");
         assert_eq!(c.closed_loop_stable, Some(true), "case {i}: {}", c.error);
     }
@@ -609,7 +609,7 @@ async fn envelope_streams_each_case_then_the_cloud_fit() {
         .cases
         .iter()
         .map(|c| CloudPoint {
-            p_u: c.p_u,
+            p_u: c.p_u.unwrap(),
             ms: c.ms.unwrap(),
         })
         .collect();
