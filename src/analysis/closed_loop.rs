@@ -95,6 +95,18 @@ impl ClosedLoopPoles {
     }
 }
 
+/// 1/z without overflow or underflow of |z|² (num-complex divides by
+/// |z|², which leaves the range for |z| beyond 1e154 or below 1e-154).
+#[inline]
+fn recip(z: Complex64) -> Complex64 {
+    let m = z.re.abs().max(z.im.abs());
+    if m == 0.0 || !m.is_finite() {
+        return Complex64::new(1.0, 0.0) / z;
+    }
+    let w = z / m;
+    w.conj() / (w.norm_sqr() * m)
+}
+
 /// A complex number times 2^exp: products of hundreds of factors without
 /// overflow or underflow.
 #[derive(Debug, Clone, Copy)]
@@ -121,7 +133,7 @@ impl Scaled {
 
     #[inline]
     fn div(&mut self, z: Complex64) {
-        self.v /= z;
+        self.v *= recip(z);
         let m = self.v.norm_sqr();
         if !(1e-200..=1e200).contains(&m) {
             self.renormalise();
@@ -186,7 +198,7 @@ impl Characteristic<'_> {
             if f.re == 0.0 && f.im == 0.0 {
                 return None;
             }
-            sig_p += 1.0 / f;
+            sig_p += recip(f);
             d.mul(f);
         }
         for &z in self.zeros {
@@ -194,7 +206,7 @@ impl Characteristic<'_> {
             if f.re == 0.0 && f.im == 0.0 {
                 return None;
             }
-            sig_z += 1.0 / f;
+            sig_z += recip(f);
             n.mul(f);
         }
         let ln_d = d.ln_abs();
@@ -221,6 +233,22 @@ impl Characteristic<'_> {
             one_plus_l,
         })
     }
+}
+
+/// L(s) of the loop's rational part as a product of linear factors over
+/// its poles and zeros with a running exponent: finite wherever the value
+/// is, however large |s| or the roots (the factored form's quadratic
+/// sections overflow beyond |s| ≈ 1e154). Slower than
+/// [`OpenLoop::eval`]; for the points where that overflows.
+pub(crate) fn rational_value(l: &OpenLoop, s: Complex64) -> Complex64 {
+    let mut v = Scaled::new(Complex64::new(l.num().leading() / l.den().leading(), 0.0));
+    for &z in l.zeros() {
+        v.mul(s - z);
+    }
+    for &p in l.poles() {
+        v.div(s - p);
+    }
+    v.value()
 }
 
 /// Closed-loop poles of a loop without delay (the roots of den + num), each
@@ -338,7 +366,7 @@ fn initial_guesses(desc: &[f64], n: usize) -> Vec<Complex64> {
 
 /// Aberth–Ehrlich iteration in place (Gauss–Seidel order); returns (sweeps,
 /// converged). A root is done when its correction is below 4 ulp of it, or
-/// when it stops shrinking at the level of the evaluation noise (1e-10
+/// when it stops shrinking at the level of the evaluation noise (1e-12
 /// relative: clusters of nearly repeated poles).
 fn aberth(ch: &Characteristic, z: &mut [Complex64]) -> (usize, bool) {
     let n = z.len();
@@ -366,7 +394,7 @@ fn aberth(ch: &Characteristic, z: &mut [Complex64]) -> (usize, bool) {
                 if j != i {
                     let d = zi - zj;
                     if d.re != 0.0 || d.im != 0.0 {
-                        a += 1.0 / d;
+                        a += recip(d);
                     }
                 }
             }
@@ -377,7 +405,7 @@ fn aberth(ch: &Characteristic, z: &mut [Complex64]) -> (usize, bool) {
                 all &= done[i];
                 continue;
             }
-            let corr = 1.0 / denom;
+            let corr = recip(denom);
             let next = zi - corr;
             if !(next.re.is_finite() && next.im.is_finite()) {
                 all = false;
@@ -386,7 +414,7 @@ fn aberth(ch: &Characteristic, z: &mut [Complex64]) -> (usize, bool) {
             z[i] = next;
             let c = corr.norm();
             let size = next.norm();
-            if c <= 4.0 * EPS * size || (c <= 1e-10 * size && c >= 0.5 * last[i]) || c == 0.0 {
+            if c <= 4.0 * EPS * size || (c <= 1e-12 * size && c >= 0.5 * last[i]) || c == 0.0 {
                 done[i] = true;
             } else {
                 all = false;
@@ -458,8 +486,7 @@ fn inclusion_radii(ch: &Characteristic, z: &[Complex64]) -> Vec<f64> {
                 }
             }
             let bound = e.one_plus_l + eta * e.ln_l.exp() + EPS;
-            let ln_r =
-                (n as f64).ln() + e.ln_d + bound.ln() - ch.lead.abs().ln() - sep.ln_abs();
+            let ln_r = (n as f64).ln() + e.ln_d + bound.ln() - ch.lead.abs().ln() - sep.ln_abs();
             let r = ln_r.exp();
             if r.is_nan() {
                 f64::INFINITY
@@ -527,7 +554,10 @@ mod tests {
         let c = cl.certificate();
         assert_eq!((c.stable, c.unstable, c.uncertain), (2, 0, 0));
         for (pi, ri) in p.iter().zip(&cl.radii) {
-            assert!(*ri < 1e-13 && *ri >= (pi - Complex64::new(-1.0, pi.im.signum() * 3f64.sqrt())).norm());
+            assert!(
+                *ri < 1e-13
+                    && *ri >= (pi - Complex64::new(-1.0, pi.im.signum() * 3f64.sqrt())).norm()
+            );
         }
     }
 

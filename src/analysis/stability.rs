@@ -19,7 +19,7 @@
 use num_complex::Complex64;
 use serde::Serialize;
 
-use super::closed_loop::closed_loop_poles;
+use super::closed_loop::{self, closed_loop_poles};
 use super::GridResponse;
 use crate::lti::OpenLoop;
 use crate::numerics::interrupt;
@@ -191,9 +191,12 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
     let p_rhp = unstable_poles(l).len();
     // On the axis L(jω) by the fast path (`response`); on the indentations
     // the general complex evaluation.
-    let f = |seg: &Segment, t: f64| match seg {
-        Segment::Axis { .. } => 1.0 + l.response(t),
-        Segment::Arc { .. } => 1.0 + l.eval(seg.point(t)),
+    let f = |seg: &Segment, t: f64| {
+        let v = match seg {
+            Segment::Axis { .. } => l.response(t),
+            Segment::Arc { .. } => l.eval(seg.point(t)),
+        };
+        1.0 + finite_value(l, seg.point(t), v)
     };
     // Grid samples usable as initial samples: only where the grid is at
     // least as dense as the sweep's own ten points per decade.
@@ -306,7 +309,10 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
     // faster than rounding lets the sweep follow.
     let principal = |z: Complex64| Complex64::new(z.re, z.im + 0.0).arg();
     let base = first.map_or(0.0, |f0| -principal(f0) / std::f64::consts::PI);
-    let (n_lo, n_hi) = (base + 2.0 * tracker.crossings_lo, base + 2.0 * tracker.crossings_hi);
+    let (n_lo, n_hi) = (
+        base + 2.0 * tracker.crossings_lo,
+        base + 2.0 * tracker.crossings_hi,
+    );
     let p = p_rhp as f64;
     if n_lo != n_hi {
         let (z_lo, z_hi) = (p - n_hi, p - n_lo);
@@ -354,6 +360,22 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         unstable_count: z.max(0.0).min(usize::MAX as f64) as usize,
         warnings,
     })
+}
+
+/// `v` = L(s) when finite, otherwise L(s) from the overflow-free product
+/// of linear factors (beyond |s| ≈ 1e154 the factored form overflows).
+#[inline]
+fn finite_value(l: &OpenLoop, s: Complex64, v: Complex64) -> Complex64 {
+    if v.re.is_finite() && v.im.is_finite() {
+        return v;
+    }
+    let r = closed_loop::rational_value(l, s);
+    if l.delay() > 0.0 {
+        let (sin, cos) = crate::numerics::trig::sin_cos(s.im * l.delay());
+        r * Complex64::new(cos, -sin) * (-s.re * l.delay()).exp()
+    } else {
+        r
+    }
 }
 
 /// (slowest, fastest) characteristic frequency of the loop's rational part,
@@ -530,9 +552,11 @@ fn turns_enclosure(lo: f64, hi: f64) -> (f64, f64) {
     ((lo / tau).floor(), (hi / tau).ceil())
 }
 
-/// Number of odd multiples of π at or below φ, offset: steps by one at each.
+/// Number of odd multiples of π strictly below φ, offset: steps by one
+/// just past each, so that a phase of exactly π (1 + L on the negative real
+/// axis) is still on the upper side, as in [`WindingTracker::step`].
 fn odd_pi_index(phi: f64) -> f64 {
-    ((phi + std::f64::consts::PI) / std::f64::consts::TAU).floor()
+    ((phi + std::f64::consts::PI) / std::f64::consts::TAU).ceil() - 1.0
 }
 
 /// Frequencies that resolve every lightly damped open-loop pole and zero:
@@ -623,7 +647,8 @@ impl<'a> WindingTracker<'a> {
         fa: Complex64,
         fb: Complex64,
     ) {
-        if (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr()) && self.slow(seg, ta, tb)
+        if (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr())
+            && self.slow(seg, ta, tb)
         {
             self.step(fa, fb);
         } else {
@@ -710,7 +735,11 @@ impl<'a> WindingTracker<'a> {
             if fa.im != 0.0 && fb.im != 0.0 && (fa.im > 0.0) == (fb.im > 0.0) {
                 return;
             }
-            let t = if fa.im == fb.im { 0.5 } else { fa.im / (fa.im - fb.im) };
+            let t = if fa.im == fb.im {
+                0.5
+            } else {
+                fa.im / (fa.im - fb.im)
+            };
             let x = fa.re + t * (fb.re - fa.re);
             let err = 4.0 * self.eta * la.norm().max(lb.norm()) + f64::EPSILON;
             if x < -err {
@@ -777,6 +806,7 @@ impl<'a> WindingTracker<'a> {
             let mut values = vec![Complex64::new(0.0, 0.0); low.len().max(high.len())];
             self.l.response_into(&low, &mut values);
             for (&t, &v) in low.iter().zip(&values) {
+                let v = finite_value(self.l, Complex64::new(0.0, t), v);
                 self.advance(f, seg, &mut prev, t, 1.0 + v);
             }
             for k in k0..k1 {
@@ -784,6 +814,7 @@ impl<'a> WindingTracker<'a> {
             }
             self.l.response_into(&high, &mut values);
             for (&t, &v) in high.iter().zip(&values) {
+                let v = finite_value(self.l, Complex64::new(0.0, t), v);
                 self.advance(f, seg, &mut prev, t, 1.0 + v);
             }
             self.evals += low.len() + high.len();
@@ -838,8 +869,8 @@ impl<'a> WindingTracker<'a> {
         match *seg {
             Segment::Axis { .. } => {
                 self.l.response_into(&missing, &mut fresh);
-                for v in fresh.iter_mut() {
-                    *v += 1.0;
+                for (v, &t) in fresh.iter_mut().zip(&missing) {
+                    *v = 1.0 + finite_value(self.l, Complex64::new(0.0, t), *v);
                 }
             }
             Segment::Arc { .. } => {
@@ -929,9 +960,6 @@ impl<'a> WindingTracker<'a> {
             }
         }
         if depth >= MAX_DEPTH || self.evals >= self.max_evals {
-            if std::env::var("WB_DEBUG").is_ok() && self.evals % 1000 < 3 {
-                eprintln!("unresolved depth {depth} evals {} t [{ta:e}, {tb:e}] f {fa} {fb}", self.evals);
-            }
             self.unresolved(seg, ta, tb, fa, fb);
             return;
         }
