@@ -715,15 +715,15 @@ fn log_lattice(g: &GridResponse, prefix: usize, tau: f64) -> Option<GridResponse
     if next - w[prefix] > max_step {
         return None;
     }
-    for k in prefix + 1..n {
-        if (w[k] - next).abs() <= 1e-12 * next {
-            lw.push(w[k]);
-            ll.push(g.l[k]);
-            next = w[k] * ratio;
-            if next - w[k] > max_step {
+    for (&wk, &lk) in w[prefix + 1..].iter().zip(&g.l[prefix + 1..]) {
+        if (wk - next).abs() <= 1e-12 * next {
+            lw.push(wk);
+            ll.push(lk);
+            next = wk * ratio;
+            if next - wk > max_step {
                 break;
             }
-        } else if w[k] > next {
+        } else if wk > next {
             break;
         }
     }
