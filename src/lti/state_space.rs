@@ -45,8 +45,7 @@ fn eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64>> {
 }
 
 /// Numerator and zeros of C(sI − A)⁻¹B for D = 0 from the zero dynamics:
-/// with r the relative degree (the first k with C·A^{k−1}·B ≠ 0, relative
-/// to ‖C‖·‖A‖^{k−1}·‖B‖ at 1e-12) and g = C·A^{r−1}·B, the matrix
+/// with r the relative degree (the first k with C·A^{k−1}·B ≠ 0) and g = C·A^{r−1}·B, the matrix
 /// A_z = A − B·(C·A^{r−1}·A)/g has the n − r invariant zeros and an r-fold
 /// eigenvalue at 0 (a nilpotent block on span{C, …, C·A^{r−1}}); the r
 /// computed eigenvalues of smallest modulus are dropped. num = g·Π(s − zᵢ).
@@ -62,17 +61,24 @@ fn strictly_proper_zeros(
             "C(sI − A)⁻¹B + D is identically zero (uncontrollable or unobservable from the output)",
         )
     };
-    let norm_a = a.norm().max(f64::MIN_POSITIVE);
-    let scale = c.norm() * b.norm();
-    // v = A^{k−1}B/‖A‖^{k−1}; Markov parameter C·A^{k−1}·B = (C·v)·‖A‖^{k−1}.
+    // v ∝ A^{k−1}B, renormalised each step (no overflow or underflow at
+    // order 200). Only an exactly zero C·v counts as zero: structural zeros
+    // are computed exactly, and a tiny non-zero Markov parameter is a real
+    // zero far out (≈ −C·A^r·B / C·A^{r−1}·B), not noise to be dropped —
+    // a relative test would misjudge a Jordan chain, whose C·A^{n−1}·B is
+    // 2^−200 of ‖C‖·‖A^{n−1}·B‖.
     let mut v = b.clone();
     let mut r = 0usize;
     for k in 1..=n {
-        if (c.dot(&v)).abs() > 1e-12 * scale {
+        let nv = v.norm();
+        if nv == 0.0 || !nv.is_finite() {
+            break;
+        }
+        if c.dot(&v) != 0.0 {
             r = k;
             break;
         }
-        v = a * &v / norm_a;
+        v = a * &v / nv;
     }
     if r == 0 {
         return Err(identically_zero());

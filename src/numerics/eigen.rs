@@ -77,9 +77,11 @@ pub fn eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64>> {
 /// eigenvalues preserved to rounding) break the symmetry.
 fn schur_eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex64>> {
     let n = m.nrows();
+    // A start whose eigenvalues are not all finite counts as failed.
     let attempt = |a: DMatrix<f64>| {
         Schur::try_new(a, f64::EPSILON, MAX_QR_ITERATIONS)
             .map(|s| s.complex_eigenvalues().iter().copied().collect::<Vec<_>>())
+            .filter(|ev| ev.iter().all(|z| z.re.is_finite() && z.im.is_finite()))
     };
     if let Some(ev) = attempt(m.clone()) {
         return Some(ev);

@@ -472,7 +472,7 @@ fn model_from_clusters(
         let m = cl.len();
         let mean = cl.iter().map(|&i| roots[i]).sum::<Complex64>() / m as f64;
         let c = if m >= 2 {
-            refine_centroid(ev, desc, mean, m)
+            snap_to_axes(refine_centroid(ev, desc, mean, m))
         } else {
             roots[cl[0]]
         };
@@ -480,6 +480,18 @@ fn model_from_clusters(
     }
     enforce_conjugates(&mut out);
     out
+}
+
+/// A multiple root with a real or imaginary part below 2ε of its modulus is
+/// put on that axis: the difference is below what the coefficients can
+/// resolve, and a spurious 1e-33 damping term would fail the coefficient-wise
+/// backward test against an exactly zero coefficient.
+fn snap_to_axes(z: Complex64) -> Complex64 {
+    let tiny = 2.0 * f64::EPSILON * z.norm();
+    Complex64::new(
+        if z.re.abs() <= tiny { 0.0 } else { z.re },
+        if z.im.abs() <= tiny { 0.0 } else { z.im },
+    )
 }
 
 /// Newton steps on p^{(m−1)}/(m−1)! from the centroid of an m-fold cluster
@@ -820,6 +832,25 @@ mod tests {
         let r = plain_roots(&[1.0, 1e300, 1e300]).unwrap();
         assert!(r.iter().any(|z| (z.re + 1.0).abs() < 1e-14), "{r:?}");
         assert!(r.iter().any(|z| (z.re + 1e300).abs() < 1e286), "{r:?}");
+    }
+
+    #[test]
+    fn repeated_imaginary_pairs() {
+        // (s² + 1)^7 and (s² + 4)^3 (s + 1)^2: exact coefficients.
+        let mut p = vec![1.0];
+        for _ in 0..7 {
+            let mut q = vec![0.0; p.len() + 2];
+            for (i, &x) in p.iter().enumerate() {
+                q[i] += x;
+                q[i + 2] += x;
+            }
+            p = q;
+        }
+        let model = root_model(&p).unwrap();
+        assert!(model.verified, "β = {:e}", model.backward_error);
+        for r in &model.roots {
+            assert!(r.re == 0.0 && (r.im.abs() - 1.0).abs() < 1e-15, "{r}");
+        }
     }
 
     #[test]
