@@ -521,16 +521,16 @@ fn components(z: &[Complex64], r: &[f64]) -> Vec<usize> {
     }
     let mut label = vec![usize::MAX; n];
     let mut next = 0;
-    let mut out = vec![0; n];
-    for i in 0..n {
-        let root = find(&mut parent, i);
-        if label[root] == usize::MAX {
-            label[root] = next;
-            next += 1;
-        }
-        out[i] = label[root];
-    }
-    out
+    (0..n)
+        .map(|i| {
+            let root = find(&mut parent, i);
+            if label[root] == usize::MAX {
+                label[root] = next;
+                next += 1;
+            }
+            label[root]
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -963,7 +963,7 @@ impl<'a> WindingTracker<'a> {
             self.unresolved(seg, ta, tb, fa, fb);
             return;
         }
-        if self.evals % 4096 == 0 && interrupt::requested() {
+        if self.evals.is_multiple_of(4096) && interrupt::requested() {
             self.interrupted = true;
             return;
         }
