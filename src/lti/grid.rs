@@ -377,8 +377,10 @@ fn delay_windows(
             anchors.push((0.0, w));
         }
         if k > start {
+            // Changes within 1e-10 (relative) are rounding, not an extremum.
+            let tol = 1e-10 * mag[k];
             let (d0, d1) = (mag[k] - mag[k - 1], mag[k + 1] - mag[k]);
-            if d0 * d1 < 0.0 {
+            if (d0 > tol && d1 < -tol) || (d0 < -tol && d1 > tol) {
                 anchors.push((
                     mag[k].ln().abs(),
                     extremum(&base[k - 1..=k + 1], &mag[k - 1..=k + 1]),
