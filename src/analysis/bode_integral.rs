@@ -32,6 +32,15 @@
 //!   grid) by adaptive Gauss–Kronrod split at the sign changes of ln|S|, at
 //!   the split frequencies and every factor of two in ω (at most half a
 //!   delay period), each piece to 1e-11 × scale absolute or 1e-10 relative;
+//! - with a delay that turns more than 4096 half-periods below Ω, only
+//!   [0, ω_s] (ω_s = ω_first + 4096·π/τ) numerically, and [ω_s, Ω] as the
+//!   integrand's mean over a delay period, −ln max(1, |L|) (Jensen's
+//!   formula), plus the closed-form antiderivative of its oscillation
+//!   (a dilogarithm) at both ends: exact to O(|L'/L|/τ²), never more than
+//!   a few thousand evaluations whatever τ (see `averaged_part`); the areas
+//!   there from the period mean of max(ln|S|, 0), exact to O(1/τ). A
+//!   warning says so. Where ω·τ exceeds 1e12 (e^{−jωτ} not known in double
+//!   precision) the oscillating terms are bounded, not summed;
 //! - [Ω, ∞) in closed form from the expansion of L at infinity,
 //!   L = e^{−sτ} Σ aₖ s^{−k}, and ln|S| = −Re ln(1 + L) = Σ_m (−1)^m Re(L^m)/m,
 //!   integrated term by term with generalised exponential integrals (exact
