@@ -722,7 +722,7 @@ fn design_caps_and_the_constraint_that_binds() {
     let out = run(&|j| j["design"]["optimizer"]["multistart"] = serde_json::json!(1_000_000));
     assert_refused(
         &out,
-        "design.optimizer.multistart: is 1000000; give 1 to 100",
+        "design.optimizer.multistart: is 1000000; must be at least 1 and at most 100",
     );
     let out = run(&|j| j["design"]["optimizer"]["max_iters"] = serde_json::json!(1_000_000_000u64));
     assert_refused(&out, "design.optimizer.max_iters");

@@ -318,14 +318,14 @@ impl DesignProblem {
         if !(1..=MAX_OUTER_ITERS).contains(&iters) {
             return Err(Error::invalid(
                 "design.optimizer.max_iters",
-                format!("is {iters}; give 1 to {MAX_OUTER_ITERS} outer iterations"),
+                format!("is {iters}; must be at least 1 and at most {MAX_OUTER_ITERS} (outer iterations per start)"),
             ));
         }
         let starts = self.options.multistart;
         if !(1..=MAX_MULTISTART).contains(&starts) {
             return Err(Error::invalid(
                 "design.optimizer.multistart",
-                format!("is {starts}; give 1 to {MAX_MULTISTART} Nelder–Mead starts"),
+                format!("is {starts}; must be at least 1 and at most {MAX_MULTISTART} (the number of Nelder–Mead starts)"),
             ));
         }
         if self.options.multistart > 1 && self.options.outer != OuterMethod::NelderMead {
