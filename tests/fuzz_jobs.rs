@@ -116,7 +116,9 @@ fn guarded<T: Send + 'static>(
 
 /// Every number finite; `null` only at the contract's optional fields.
 fn check_report(v: &Value, path: &str) -> Result<(), String> {
-    const NULLABLE: [&str; 12] = [
+    // gain_margin_upper_db: unbounded (null) for M_s ≤ 1, by contract.
+    const NULLABLE: [&str; 13] = [
+        "gain_margin_upper_db",
         "ms",
         "ms_freq",
         "mt_freq",
