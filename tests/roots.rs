@@ -18,6 +18,9 @@ use proptest::prelude::*;
 use waterbed::analysis::{analyze, AnalysisOptions, MarginSide};
 use waterbed::lti::{Block, OpenLoop, Poly, StateSpace, TransferFunction, Zpk};
 
+/// Factors (re, im ≥ 0, multiplicity) of a polynomial with integer roots.
+type Factors = Vec<(i64, i64, usize)>;
+
 /// Descending coefficients of Π (s − rᵢ)^{mᵢ} for real roots and conjugate
 /// pairs given by (re, im ≥ 0, multiplicity), in exact integer arithmetic;
 /// `None` unless every coefficient is an integer below 2^53 (so exact in
@@ -181,7 +184,7 @@ fn two_hundred_fold_lag_as_one_tf() {
 /// against the product of its factors, 1e-3…1e3 rad/s.
 #[test]
 fn clustered_tf_responses_equal_the_product_form() {
-    let cases: Vec<(Vec<(i64, i64, usize)>, Vec<(i64, i64, usize)>)> = vec![
+    let cases: Vec<(Factors, Factors)> = vec![
         (vec![], vec![(-1, 0, 12)]),
         (vec![(-3, 0, 4)], vec![(-1, 0, 5), (-2, 0, 7)]),
         (vec![(-1, 2, 3)], vec![(-1, 0, 5), (-1, 1, 4)]),

@@ -226,7 +226,9 @@ pub(crate) fn verify_sections<F: Fn(Complex64) -> (Complex64, f64)>(
             continue;
         }
         checked += 1;
-        if !((got - want).norm() <= (SECTION_TOL + bound) * want.norm()) {
+        // A NaN difference fails too.
+        let within = (got - want).norm() <= (SECTION_TOL + bound) * want.norm();
+        if !within {
             return false;
         }
     }

@@ -14,7 +14,7 @@ pub const MAX_QR_ITERATIONS: usize = 10_000;
 
 /// Nearest power of two to x > 0 (finite), as 2^k.
 pub(crate) fn power_of_two_near(x: f64) -> f64 {
-    if !(x > 0.0) || !x.is_finite() {
+    if x.is_nan() || x <= 0.0 || !x.is_finite() {
         return 1.0;
     }
     let e = x.log2().round().clamp(-1000.0, 1000.0) as i32;

@@ -557,8 +557,8 @@ fn spanning_tree(roots: &[Complex64]) -> Vec<(f64, usize, usize)> {
         return edges;
     }
     in_tree[0] = true;
-    for j in 1..n {
-        best[j] = (dist(0, j), 0);
+    for (j, b) in best.iter_mut().enumerate().skip(1) {
+        *b = (dist(0, j), 0);
     }
     for _ in 1..n {
         let next = (0..n)
