@@ -182,7 +182,8 @@ fn extreme_scaling_is_stable_with_finite_poles() {
 /// den [1e-320, 1, 1] has a pole ≈ −1e320 beyond f64. Both closed loops are
 /// stable (poles ≈ −2 and ≈ −1e300; ≈ −2 and ≈ −1e320). Until src/lti
 /// represents them, stability is refused with an error rather than answered
-/// wrongly (checked here), and the full check below is ignored.
+/// wrongly or flagged "not established" (checked here), and the full check
+/// below is ignored.
 #[test]
 fn unrepresentable_open_loop_poles_are_refused_not_misjudged() {
     for den in [[1.0, 1e300, 1e300], [1e-320, 1.0, 1.0]] {
@@ -192,10 +193,16 @@ fn unrepresentable_open_loop_poles_are_refused_not_misjudged() {
             let st = closed_loop_stability(&l).expect("decided");
             assert!(st.stable, "den {den:?}: called unstable");
         } else {
-            assert!(
-                closed_loop_stability(&l).is_err(),
-                "den {den:?}: a verdict from non-finite poles"
-            );
+            // Never "stable" on poles that are not numbers: an error, or
+            // "not stable" with a warning that says why.
+            if let Ok(st) = closed_loop_stability(&l) {
+                assert!(!st.stable, "den {den:?}: stable from non-finite poles");
+                assert!(
+                    st.warnings.iter().any(|w| w.contains("not finite")),
+                    "den {den:?}: {:?}",
+                    st.warnings
+                );
+            }
         }
     }
 }

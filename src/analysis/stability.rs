@@ -116,12 +116,17 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
     let cl = match closed_loop_poles(l) {
         Ok(cl) => cl,
         Err(e) if !e.is_interrupt() => {
-            let mut st = nyquist_stability(l, g)?;
-            st.warnings.insert(
-                0,
-                format!("closed-loop poles not computed ({e}): stability decided by the argument principle"),
-            );
-            return Ok(st);
+            return match nyquist_stability(l, g) {
+                Ok(mut st) => {
+                    st.warnings.insert(
+                        0,
+                        format!("closed-loop poles not computed ({e}): stability decided by the argument principle"),
+                    );
+                    Ok(st)
+                }
+                Err(n) if !n.is_interrupt() => coefficient_stability(l, &format!("{e}; {n}")),
+                Err(n) => Err(n),
+            };
         }
         Err(e) => return Err(e),
     };
@@ -170,6 +175,34 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
             .reduce(f64::min);
     }
     Ok(st)
+}
+
+/// Last resort when the loop's stored poles or zeros are not finite numbers
+/// (neither the certified poles nor the sweep can use them): the roots of
+/// den + num, with a warning that says why. Reliable at low order only.
+fn coefficient_stability(l: &OpenLoop, why: &str) -> Result<Stability> {
+    let poles = l.den().add(l.num()).roots()?;
+    if poles.iter().any(|p| !p.is_finite()) {
+        return Err(Error::numerical(
+            "closed-loop stability",
+            format!("no method applies ({why})"),
+        ));
+    }
+    let unstable = poles
+        .iter()
+        .filter(|p| p.re >= -AXIS_TOL * p.norm().max(1.0))
+        .count();
+    Ok(Stability {
+        stable: unstable == 0,
+        method: StabilityMethod::ClosedLoopPoles,
+        closed_loop_poles: poles,
+        marginal: false,
+        marginal_freq: None,
+        unstable_count: unstable,
+        warnings: vec![format!(
+            "stability from the roots of den + num (coefficient form, reliable at low order only): {why}"
+        )],
+    })
 }
 
 /// Initial samples of the sweep per decade on the axis: twelve, so that
@@ -281,10 +314,21 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         ));
     }
     if let Some(t) = tracker.undefined {
-        return Err(Error::numerical(
-            "Nyquist sweep",
-            format!("L(jω) is not a finite number near ω = {t:e} rad/s: closed-loop stability not decided"),
+        // Not established as stable (the verdict callers that only ask
+        // "stable?" need), with the reason.
+        warnings.push(format!(
+            "L(jω) is not a finite number near ω = {t:e} rad/s (an open-loop pole, zero or gain is not finite): \
+             closed-loop stability not established"
         ));
+        return Ok(Stability {
+            stable: false,
+            method: StabilityMethod::Nyquist,
+            closed_loop_poles: Vec::new(),
+            marginal: false,
+            marginal_freq: None,
+            unstable_count: 0,
+            warnings,
+        });
     }
     if tracker.exhausted {
         warnings.push(
