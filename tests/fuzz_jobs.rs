@@ -34,7 +34,7 @@ use proptest::test_runner::{Config, TestCaseError, TestRunner};
 use serde_json::{json, Value};
 
 /// A case that takes longer than this is a hang.
-const HANG_GUARD: Duration = Duration::from_secs(60);
+const HANG_GUARD: Duration = Duration::from_secs(30);
 
 // ------------------------------------------------------------ the harness
 
@@ -68,7 +68,10 @@ fn fuzz<S>(
         let mut runner = TestRunner::new(Config {
             cases: n,
             failure_persistence: None,
-            max_shrink_iters: 64,
+            // A hanging case costs the whole guard per shrink step: bound the
+            // shrinking by time (ms) as well as by steps.
+            max_shrink_iters: 32,
+            max_shrink_time: 90_000,
             ..Config::default()
         });
         let result = runner.run(&strategy, &check);

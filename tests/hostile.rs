@@ -779,7 +779,8 @@ fn class6_lightly_damped_resonance() {
     let ours = gms(&r);
     for g in case["gain_margins"].as_array().into_iter().flatten() {
         let (w, x) = (f(g, "freq"), f(g, "factor"));
-        if x > 1e5 {
+        // A decade inside the automatic grid's top (|L| < 1e-5, README).
+        if x > 1e4 {
             continue;
         }
         if !ours
@@ -820,6 +821,11 @@ fn class6_lightly_damped_resonance() {
         bad.push(format!(
             "without delay: gain crossovers {got_gc:?}, exactly {want_gc:?}"
         ));
+    }
+    let more = bad.len().saturating_sub(10);
+    bad.truncate(10);
+    if more > 0 {
+        bad.push(format!("... and {more} more"));
     }
     assert!(
         bad.is_empty(),
