@@ -142,10 +142,8 @@ fn check_report(v: &Value, path: &str) -> Result<(), String> {
                 return Err(format!("null at {path} where a number belongs"));
             }
         }
-        Value::Number(n) => {
-            if !n.as_f64().is_some_and(f64::is_finite) {
-                return Err(format!("non-finite number at {path}"));
-            }
+        Value::Number(n) if !n.as_f64().is_some_and(f64::is_finite) => {
+            return Err(format!("non-finite number at {path}"));
         }
         Value::Array(a) => {
             for (i, x) in a.iter().enumerate() {

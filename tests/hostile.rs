@@ -337,7 +337,7 @@ fn class1_repeated_roots_in_one_tf() {
     let ms = ms_closed_form(|w| lag_power(1.0, 200.0, w), 1e-4, 1.0);
     if r["open_loop_unstable_poles"]
         .as_array()
-        .map_or(true, |a| !a.is_empty())
+        .is_none_or(|a| !a.is_empty())
     {
         bad.push(format!(
             "1/(s+1)^200: open-loop unstable poles {} (none: all 200 are at −1)",
@@ -444,7 +444,8 @@ fn class2_order_200_lag_chains() {
                             ((1.0 + lre).powi(2) + lim * lim).sqrt()
                         })
                         .fold(0.0, f64::max);
-                    if !(worst < 1e-6) {
+                    // NaN counts as a failure too.
+                    if worst.is_nan() || worst >= 1e-6 {
                         bad.push(format!(
                             "{what}: a reported closed-loop pole has |1 + L(s)| = {worst:.2e}"
                         ));
