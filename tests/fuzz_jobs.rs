@@ -65,7 +65,7 @@ fn fuzz<S>(
     let mut total = 0u64;
     loop {
         let n = if budget.is_some() { 32 } else { cases(default) };
-        let mut runner = TestRunner::new(Config {
+        let config = Config {
             cases: n,
             failure_persistence: None,
             // A hanging case costs the whole guard per shrink step: bound the
@@ -73,7 +73,19 @@ fn fuzz<S>(
             max_shrink_iters: 32,
             max_shrink_time: 90_000,
             ..Config::default()
-        });
+        };
+        // The short default run (CI) draws the same cases every time; a
+        // timed run explores with fresh randomness.
+        let mut runner = if budget.is_some() {
+            TestRunner::new(config)
+        } else {
+            TestRunner::new_with_rng(
+                config,
+                proptest::test_runner::TestRng::deterministic_rng(
+                    proptest::test_runner::RngAlgorithm::ChaCha,
+                ),
+            )
+        };
         let result = runner.run(&strategy, &check);
         total += u64::from(n);
         if let Err(e) = result {
@@ -119,11 +131,15 @@ fn guarded<T: Send + 'static>(
 
 /// Every number finite; `null` only at the contract's optional fields.
 fn check_report(v: &Value, path: &str) -> Result<(), String> {
-    // gain_margin_upper_db: unbounded (null) for M_s ≤ 1, by contract.
-    const NULLABLE: [&str; 13] = [
+    // gain_margin_upper_db: unbounded (null) for M_s ≤ 1, by contract; `mt`
+    // is infinite exactly when `ms` is (marginal loops); `mt_max` is an
+    // optional design constraint.
+    const NULLABLE: [&str; 15] = [
         "gain_margin_upper_db",
         "ms",
         "ms_freq",
+        "mt",
+        "mt_max",
         "mt_freq",
         "bode_integral",
         "limit",

@@ -185,43 +185,22 @@ fn extreme_scaling_is_stable_with_finite_poles() {
 /// wrongly or flagged "not established" (checked here), and the full check
 /// below is ignored.
 #[test]
-fn unrepresentable_open_loop_poles_are_refused_not_misjudged() {
-    for den in [[1.0, 1e300, 1e300], [1e-320, 1.0, 1.0]] {
-        let num = [den[2]];
-        let l = OpenLoop::new(vec![tf(&num, &den)]).expect("loop");
-        if l.poles().iter().all(|p| p.is_finite()) {
-            let st = closed_loop_stability(&l).expect("decided");
-            assert!(st.stable, "den {den:?}: called unstable");
-        } else {
-            // Never "stable" on poles that are not numbers: an error, or
-            // "not stable" with a warning that says why.
-            if let Ok(st) = closed_loop_stability(&l) {
-                assert!(!st.stable, "den {den:?}: stable from non-finite poles");
-                assert!(
-                    st.warnings.iter().any(|w| w.contains("not finite")),
-                    "den {den:?}: {:?}",
-                    st.warnings
-                );
-            }
-        }
-    }
-}
-
-#[test]
-#[ignore = "needs src/lti to represent the poles of 1e300/(s² + 1e300 s + 1e300) and den [1e-320, 1, 1]"]
-fn extreme_coefficients_are_stable() {
-    for den in [[1.0, 1e300, 1e300], [1e-320, 1.0, 1.0]] {
-        let num = [den[2]];
-        let l = OpenLoop::new(vec![tf(&num, &den)]).expect("loop");
-        let st = closed_loop_stability(&l).expect("decided");
-        assert!(st.stable, "den {den:?}: called unstable");
-        assert_conjugate_exact(&st.closed_loop_poles);
-        let near_two = st
-            .closed_loop_poles
-            .iter()
-            .any(|p| (p + 2.0).norm() < 1e-12);
-        assert!(near_two, "den {den:?}: {:?}", st.closed_loop_poles);
-    }
+fn extreme_coefficients_are_stable_or_refused() {
+    // 1e300/(s² + 1e300 s + 1e300): poles ≈ −1 and −1e300, closed-loop
+    // poles ≈ −2 and −1e300 (char. polynomial s² + 1e300 s + 2e300).
+    let l = OpenLoop::new(vec![tf(&[1e300], &[1.0, 1e300, 1e300])]).expect("loop");
+    let st = closed_loop_stability(&l).expect("decided");
+    assert!(st.stable, "1e300 loop called unstable");
+    assert_conjugate_exact(&st.closed_loop_poles);
+    let near_two = st
+        .closed_loop_poles
+        .iter()
+        .any(|p| (p + 2.0).norm() < 1e-12);
+    assert!(near_two, "{:?}", st.closed_loop_poles);
+    // den [1e-320, 1, 1] has a root near −1e320, beyond f64: refused with
+    // the field named, never judged on a non-finite pole.
+    let err = TransferFunction::new(&[1.0], &[1e-320, 1.0, 1.0]).expect_err("refused");
+    assert!(err.to_string().starts_with("tf.den:"), "{err}");
 }
 
 #[test]

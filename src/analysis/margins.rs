@@ -117,8 +117,16 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
 
     // ω = 0: a loop that starts on the negative real axis.
     let l0 = l.response(0.0);
+    // Phase crossovers where |L| underflows f64 (gain margins beyond ~6000
+    // dB, whose factor is not representable): (count, lowest ω).
+    let mut beyond_range = (0usize, f64::INFINITY);
     if l0.re.is_finite() && l0.im.abs() <= 1e-12 * l0.norm() && l0.re < 0.0 {
-        gms.push(gain_margin(l0, 0.0));
+        let m = gain_margin(l0, 0.0);
+        if m.factor.is_finite() {
+            gms.push(m);
+        } else {
+            beyond_range = (1, 0.0);
+        }
     }
 
     let sin_phase = |w: f64| {
@@ -156,7 +164,12 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
             if let Some(w) = brent_root_from(sin_phase, wa, wb, fa, fb, xtol(wa)) {
                 let v = l.response(w);
                 if v.re < 0.0 && (v.im / v.norm()).abs() < 1e-6 {
-                    gms.push(gain_margin(v, w));
+                    let m = gain_margin(v, w);
+                    if m.factor.is_finite() {
+                        gms.push(m);
+                    } else {
+                        beyond_range = (beyond_range.0 + 1, beyond_range.1.min(w));
+                    }
                 }
             }
         }
@@ -179,6 +192,13 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
             "L(jω) is not finite at {} grid points between {:.6e} and {:.6e} rad/s: crossovers \
              next to them are not searched",
             not_finite.0, not_finite.1, not_finite.2
+        ));
+    }
+    if beyond_range.0 > 0 {
+        warnings.push(format!(
+            "{} phase crossovers from {:.6e} rad/s up, where |L| is below the f64 range \
+             (gain margins beyond 6000 dB), are not listed",
+            beyond_range.0, beyond_range.1
         ));
     }
     if tau > 0.0 {

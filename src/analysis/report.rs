@@ -106,6 +106,9 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
         ),
     };
     let g = GridResponse::new(l, &grid);
+    if opts.grid.is_none() && l.delay() > 0.0 {
+        warnings.extend(grid_top_warning(l, &g));
+    }
 
     let pu = unstable_poles(l);
     let sum_re: f64 = pu.iter().map(|p| p.re).sum::<f64>() + 0.0;
@@ -186,5 +189,27 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
             points: grid.len(),
         },
         warnings,
+    })
+}
+
+/// With a delay the automatic grid stops at 100× the fastest corner even
+/// where |L| is still above [`crate::lti::NEGLIGIBLE_GAIN`] (a loop of
+/// relative degree 1 falls slowly). When the delay turns far enough between
+/// the top and the frequency where |L| reaches that level (estimated from
+/// |L| ∝ ω^−r, r the relative degree) to put phase crossovers there, those
+/// are not enumerated, and this says so; a tiny delay gives no warning.
+fn grid_top_warning(l: &OpenLoop, g: &GridResponse) -> Option<String> {
+    let (&w_top, &l_top) = (g.w.last()?, g.l.last()?);
+    let mag = l_top.norm();
+    let r = l.relative_degree().max(1) as f64;
+    let w_negligible = w_top * (mag / crate::lti::NEGLIGIBLE_GAIN).powf(1.0 / r);
+    let turns = l.delay() * (w_negligible - w_top);
+    (mag > crate::lti::NEGLIGIBLE_GAIN && turns >= std::f64::consts::FRAC_PI_2).then(|| {
+        format!(
+            "the automatic grid ends at {w_top:.6e} rad/s where |L| = {mag:.3e}: the delay's \
+             phase crossovers above it (gain margins from {:.2} dB up) are not enumerated; \
+             give a grid to search them",
+            -20.0 * mag.log10()
+        )
     })
 }

@@ -27,6 +27,9 @@ use crate::numerics::brent_maximize;
 
 /// Points per decade of the working grid.
 pub const GRID_PER_DECADE: usize = 50;
+
+/// Most points of the default design grid (bounded work for any plant).
+const MAX_DESIGN_GRID: usize = 20_000;
 /// Backtracking halvings before a step is abandoned.
 const MAX_HALVINGS: usize = 10;
 /// Re-solves with added violators per CCP step.
@@ -101,9 +104,14 @@ impl<'a> Workspace<'a> {
         let w_lo = lo / 100.0;
         let w_hi = (cap * 100.0).max(hi * 3.0);
         // (`max(2)`: a problem that skipped validation still gets a grid.)
-        let n = (((w_hi / w_lo).log10() * GRID_PER_DECADE as f64).ceil() as usize + 1).max(2);
+        // Logarithms, not their ratio (w_hi/w_lo may overflow); at most
+        // MAX_DESIGN_GRID points whatever the plant's range.
+        let decades = w_hi.log10() - w_lo.log10();
+        let wanted = (decades * GRID_PER_DECADE as f64).ceil();
+        let n = (wanted.min(MAX_DESIGN_GRID as f64) as usize + 1).max(2);
+        let (a, b) = (w_lo.ln(), w_hi.ln());
         let mut w: Vec<f64> = (0..n)
-            .map(|i| w_lo * (w_hi / w_lo).powf(i as f64 / (n - 1) as f64))
+            .map(|i| (a + (b - a) * i as f64 / (n - 1) as f64).exp())
             .collect();
         w.push(cap);
         w.push(o1);

@@ -139,8 +139,12 @@ impl FrequencyGrid {
                 }
             }
         }
-        let decades = (w_max / w_min).log10();
-        let points = ((decades * per_decade as f64).ceil() as usize + 1).clamp(50, MAX_GRID_POINTS);
+        // Difference of logarithms: w_max/w_min itself may overflow (up to 1e600).
+        let decades = w_max.log10() - w_min.log10();
+        let wanted = (decades * per_decade as f64)
+            .ceil()
+            .min(MAX_GRID_POINTS as f64);
+        let points = (wanted as usize + 1).clamp(50, MAX_GRID_POINTS);
         // The range is valid by construction (0 < w_min < w_max).
         let (a, b) = (w_min.ln(), w_max.ln());
         let step = (b - a) / (points - 1) as f64;

@@ -15,7 +15,9 @@ mod state_space;
 
 pub use block::{Block, Delay, PitchOutput, ShortPeriod, TransferFunction, Zpk, MAX_ORDER};
 pub use factored::Factored;
-pub use grid::{characteristic_range, FrequencyGrid, MAX_GRID_POINTS};
+pub use grid::{
+    characteristic_range, FrequencyGrid, MAX_AUTO_POINTS, MAX_GRID_POINTS, NEGLIGIBLE_GAIN,
+};
 pub use open_loop::{Cancellation, OpenLoop, CANCELLATION_TOL};
 pub use poly::{pade_delay, Poly};
 pub use spec::{BlockSpec, LoopSpec, OutputSpec, ShortPeriodSpec};

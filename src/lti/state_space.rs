@@ -99,6 +99,13 @@ fn strictly_proper_zeros(
         return Ok((Poly::constant(g), Vec::new()));
     }
     let az = a - b * (&u * a) / g;
+    if az.iter().any(|x| !x.is_finite()) {
+        // A tiny g puts zeros beyond the f64 range (≈ −C·A^r·B/g).
+        return Err(Error::invalid(
+            "ss",
+            "the zero dynamics A − B·C·A^r/(C·A^(r−1)·B) overflow f64 (zeros out of range); rescale the model",
+        ));
+    }
     let mut ev = crate::numerics::eigen::eigenvalues(az, "ss zeros")?;
     ev.sort_by(|x, y| x.norm().total_cmp(&y.norm()));
     let mut zeros: Vec<Complex64> = ev.split_off(r);
