@@ -208,7 +208,9 @@ fn resonance_points_leave_a_well_damped_grid_alone() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    // A fixed seed: CI draws the same cases every run (reproducible);
+    // another seed here explores further.
+    #![proptest_config(ProptestConfig { cases: 48, rng_seed: proptest::test_runner::RngSeed::Fixed(0x57a7e), ..ProptestConfig::default() })]
 
     /// Random lightly damped modes (ζ from 1e-6 to 0.3), gains putting the
     /// peak around 0 dB, a lag and a random delay: every gain and phase

@@ -432,7 +432,9 @@ fn factor_strategy() -> impl Strategy<Value = Vec<(i64, i64, usize)>> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    // A fixed seed: CI draws the same cases every run (reproducible);
+    // another seed here explores further.
+    #![proptest_config(ProptestConfig { cases: 96, rng_seed: proptest::test_runner::RngSeed::Fixed(0x57a7e), ..ProptestConfig::default() })]
 
     #[test]
     fn clustered_roots_give_the_product_response(

@@ -366,7 +366,9 @@ fn min_return_difference(l: &OpenLoop) -> f64 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(300))]
+    // A fixed seed: CI draws the same cases every run (reproducible);
+    // another seed here explores further.
+    #![proptest_config(ProptestConfig { cases: 300, rng_seed: proptest::test_runner::RngSeed::Fixed(0x57a7e), ..ProptestConfig::default() })]
 
     /// Certified closed-loop poles and the argument principle agree on
     /// random rational loops (open-loop poles on either side of the axis).

@@ -293,9 +293,15 @@ impl Evaluator {
 
     /// Newton refinement of an approximate root; keeps the best iterate.
     fn polish(&self, z0: Complex64) -> Complex64 {
+        self.polish_steps(z0, POLISH_STEPS)
+    }
+
+    /// [`Self::polish`] with at most `steps` Newton steps, each kept only
+    /// while it lowers |p|.
+    fn polish_steps(&self, z0: Complex64, steps: usize) -> Complex64 {
         let mut z = z0;
         let (mut lz, mut step) = self.newton(z);
-        for _ in 0..POLISH_STEPS {
+        for _ in 0..steps {
             if !step.re.is_finite() || !step.im.is_finite() || lz == f64::NEG_INFINITY {
                 break;
             }
@@ -509,23 +515,7 @@ fn refine_centroid(ev: &Evaluator, _desc: &[f64], z0: Complex64, m: usize) -> Co
     if qe.degree() == 0 {
         return z0;
     }
-    let mut z = z0;
-    let (mut lz, mut step) = qe.newton(z);
-    for _ in 0..CENTROID_STEPS {
-        if !step.re.is_finite() || !step.im.is_finite() || lz == f64::NEG_INFINITY {
-            break;
-        }
-        let cand = z - step;
-        let (lc, sc) = qe.newton(cand);
-        if lc < lz {
-            z = cand;
-            lz = lc;
-            step = sc;
-        } else {
-            break;
-        }
-    }
-    z
+    qe.polish_steps(z0, CENTROID_STEPS)
 }
 
 /// C(n, k) in f64 (exact for the small values, ≤ 1e59 for n ≤ 200).
