@@ -147,11 +147,11 @@ fn ss_badly_scaled(n: usize) -> serde_json::Value {
     serde_json::json!([{"ss": {"a": a, "b": b, "c": [c]}}])
 }
 
-fn build(blocks: &serde_json::Value) -> OpenLoop {
+/// The loop, or the error of a model that is refused (printed, not timed).
+fn build(blocks: &serde_json::Value) -> Result<OpenLoop, waterbed::Error> {
     let spec: LoopSpec = serde_json::from_value(serde_json::json!({ "blocks": blocks }))
         .expect("the bench's loops are well formed");
     spec.to_open_loop("loop")
-        .expect("the bench's loops are valid")
 }
 
 fn bench(c: &mut Criterion) {
@@ -159,7 +159,13 @@ fn bench(c: &mut Criterion) {
     let cases = cases();
     println!("peak heap and one-shot time of the full analysis (model built once):");
     for (name, blocks) in &cases {
-        let l = build(blocks);
+        let l = match build(blocks) {
+            Ok(l) => l,
+            Err(e) => {
+                println!("  {name:28} refused: {e}");
+                continue;
+            }
+        };
         let base = IN_USE.load(Ordering::Relaxed);
         PEAK.store(base, Ordering::Relaxed);
         let t = Instant::now();
@@ -175,7 +181,7 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("hardest");
     group.sample_size(10);
     for (name, blocks) in &cases {
-        let l = build(blocks);
+        let Ok(l) = build(blocks) else { continue };
         group.bench_function(format!("build_{name}"), |b| {
             b.iter(|| black_box(build(blocks)))
         });
