@@ -376,14 +376,20 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
                 warnings,
             });
         }
+        // The upper end of the interval can overflow (a delay of 1e300 s
+        // turns ~1e300 times): say so rather than print a non-number.
+        let upper = if z_hi.is_finite() {
+            format!("{z_hi:.0}")
+        } else {
+            "more than f64 can count".to_string()
+        };
         return Err(Error::precondition(
             "loop",
             format!(
                 "the delay of {:e} s turns the phase of L faster than the sweep can resolve where |L(jω)| > 1: \
-                 between {:.0} and {:.0} closed-loop poles in the right half plane; stability not decided",
+                 between {:.0} and {upper} closed-loop poles in the right half plane; stability not decided",
                 l.delay(),
                 z_lo.max(0.0),
-                z_hi
             ),
         ));
     }
