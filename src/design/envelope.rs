@@ -247,17 +247,13 @@ fn fit_stable_cases(cases: &[CaseResult]) -> (Option<CloudFit>, Vec<String>) {
     (fit, warnings)
 }
 
-/// The result of a case whose models could not be built.
-fn invalid_result(index: usize, bad: &InvalidCase) -> CaseResult {
+/// A case result with nothing computed yet.
+fn blank_result(index: usize, name: &str, mode: CaseMode, p_u: Option<f64>) -> CaseResult {
     CaseResult {
         index,
-        name: bad.name.clone(),
-        mode: if bad.designed {
-            CaseMode::Designed
-        } else {
-            CaseMode::Analyzed
-        },
-        p_u: None,
+        name: name.to_string(),
+        mode,
+        p_u,
         ms: None,
         mt: None,
         closed_loop_stable: None,
@@ -265,8 +261,21 @@ fn invalid_result(index: usize, bad: &InvalidCase) -> CaseResult {
         gain_margin_lower_db: None,
         phase_margin_deg: None,
         controller: None,
-        error: Some(bad.error.to_string()),
+        error: None,
         elapsed_ms: 0.0,
+    }
+}
+
+/// The result of a case whose models could not be built.
+fn invalid_result(index: usize, bad: &InvalidCase) -> CaseResult {
+    let mode = if bad.designed {
+        CaseMode::Designed
+    } else {
+        CaseMode::Analyzed
+    };
+    CaseResult {
+        error: Some(bad.error.to_string()),
+        ..blank_result(index, &bad.name, mode, None)
     }
 }
 
@@ -285,21 +294,7 @@ fn run_case(
         .map(|p| p.re)
         .sum::<f64>()
         + 0.0;
-    let mut r = CaseResult {
-        index,
-        name: case.name.clone(),
-        mode: CaseMode::Analyzed,
-        p_u: Some(p_u),
-        ms: None,
-        mt: None,
-        closed_loop_stable: None,
-        gain_margin_upper_db: None,
-        gain_margin_lower_db: None,
-        phase_margin_deg: None,
-        controller: None,
-        error: None,
-        elapsed_ms: 0.0,
-    };
+    let mut r = blank_result(index, &case.name, CaseMode::Analyzed, Some(p_u));
     let here = format!("cases[{index}]");
     let outcome = match (&case.controller, template) {
         (Some(c), _) => analyze_case(&case.plant, c).map_err(|e| e.within(&here)),
