@@ -713,6 +713,46 @@ fn class5_scaling() {
             )),
         }
     });
+    sub_case(&mut bad, |bad| {
+        // Short period with M_α = 1e300 (found by fuzzing: the Householder
+        // norms of the Hessenberg reduction overflowed and L was NaN):
+        // L = 25(s + 1.2)/(s² + 2.2 s + 1.2 − 1e300), poles ≈ ±1e150; the
+        // closed loop s² + 27.2 s + 31.2 − 1e300 keeps a root near +1e150.
+        let job = loop_job(serde_json::json!([{ "short_period": {
+            "z_alpha": -1.2, "m_alpha": 1e300, "m_q": -1.0, "m_delta": 25.0, "output": "q" } }]));
+        let r = analyze("short period, M_α = 1e300", &job).report();
+        if r["closed_loop_stable"] != Value::Bool(false) {
+            bad.push("short period, M_α = 1e300: called stable (a root near +1e150)".into());
+        }
+        match r["open_loop_unstable_poles"].as_array().map(Vec::as_slice) {
+            Some([p]) if rel(p[0].as_f64().unwrap_or(0.0), 1e150) < 1e-12 => {}
+            other => bad.push(format!(
+                "short period, M_α = 1e300: open-loop unstable poles {other:?}, exactly [1e150]"
+            )),
+        }
+        // L(0) = 30/(1.2 − 1e300): the upper gain margin factor is 1e300/30.
+        match gms(&r).as_slice() {
+            [(w, k)] if *w == 0.0 && rel(*k, 1e300 / 30.0) < 1e-12 => {}
+            other => bad.push(format!(
+                "short period, M_α = 1e300: gain margins {other:?}, exactly [(0, {:e})]",
+                1e300 / 30.0
+            )),
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // ss with entries ±1e300: 1e300/(s + 1e300) ≈ 1 up to 1e300 rad/s;
+        // the closed-loop pole is −2e300 and |S| rises from 1/2 to 1.
+        let job = loop_job(serde_json::json!([{ "ss": {
+            "a": [[-1e300]], "b": [[1e300]], "c": [[1.0]] } }]));
+        let r = analyze("ss a = −1e300, b = 1e300", &job).report();
+        check_stable_with_poles(bad, "ss a = −1e300, b = 1e300", &r);
+        if rel(f(&r, "ms"), 1.0) > 1e-12 {
+            bad.push(format!(
+                "ss a = −1e300, b = 1e300: M_s {}, exactly 1 (approached)",
+                r["ms"]
+            ));
+        }
+    });
     assert!(bad.is_empty(), "scaling:\n  {}", bad.join("\n  "));
 }
 

@@ -399,9 +399,13 @@ fn aberth(ch: &Characteristic, z: &mut [Complex64]) -> (usize, bool) {
                 }
             }
             let denom = g - a;
-            if !(denom.re.is_finite() && denom.im.is_finite()) || denom.norm_sqr() == 0.0 {
+            // Componentwise tests: |·|² under- and overflows for roots
+            // beyond 1e±154.
+            if !(denom.re.is_finite() && denom.im.is_finite())
+                || (denom.re == 0.0 && denom.im == 0.0)
+            {
                 // f(zᵢ) = 0 to working precision (g = ∞) or a degenerate step.
-                done[i] = g.norm_sqr().is_infinite() || e.one_plus_l == 0.0;
+                done[i] = !(g.re.is_finite() && g.im.is_finite()) || e.one_plus_l == 0.0;
                 all &= done[i];
                 continue;
             }

@@ -40,14 +40,34 @@ pub fn peak_sensitivity(l: &OpenLoop, g: &GridResponse, resonances: &[f64]) -> P
     // point; each array in its own (vectorisable) pass.
     let s_d2: Vec<f64> = g.l.iter().map(|v| (1.0 + v).norm_sqr()).collect();
     let r: Vec<f64> = g.l.iter().map(|v| 1.0 / v.norm_sqr()).collect();
-    let t_d2: Vec<f64> = s_d2.iter().zip(&r).map(|(f2, r)| f2 * r).collect();
     let inv: Vec<Complex64> = g.l.iter().zip(&r).map(|(v, &r)| v.conj() * r).collect();
+    // Where |L|² overflows, |1 + L|²·(1/|L|²) is ∞·0: use |1 + 1/L|² itself.
+    let t_d2: Vec<f64> = s_d2
+        .iter()
+        .zip(&r)
+        .zip(&inv)
+        .map(|((f2, r), u)| {
+            let d2 = f2 * r;
+            if d2.is_nan() {
+                (1.0 + u).norm_sqr()
+            } else {
+                d2
+            }
+        })
+        .collect();
     let s_top = grid_top(&s_d2);
     let t_top = grid_top(&t_d2);
     let s_bounds = interval_bounds(&g.l, &s_d2, s_top.0);
     let t_bounds = interval_bounds(&inv, &t_d2, t_top.0);
     let s_mag = |v: Complex64| 1.0 / modulus(1.0 + v);
-    let t_mag = |v: Complex64| (v.norm_sqr() / (1.0 + v).norm_sqr()).sqrt();
+    let t_mag = |v: Complex64| {
+        let t2 = v.norm_sqr() / (1.0 + v).norm_sqr();
+        if t2.is_finite() {
+            t2.sqrt()
+        } else {
+            modulus(v) / modulus(1.0 + v)
+        }
+    };
     // With more integrators than differentiators |L(0)| = ∞: S(0) = 0, T(0) = 1.
     Peaks {
         ms: peak_of(l, g, resonances, s_mag, s_top, &s_bounds, 0.0),
@@ -181,7 +201,6 @@ fn peak_of<M: Fn(Complex64) -> f64>(
     bounds: &[(f64, usize)],
     at_infinite_gain: f64,
 ) -> Peak {
-    let n = g.w.len();
     // Searched in ω itself (brackets span a few grid intervals, a few per
     // cent, where ω and ln ω are equally good variables; no exponential per
     // step), to PEAK_XTOL relative.
@@ -202,8 +221,7 @@ fn peak_of<M: Fn(Complex64) -> f64>(
     } else {
         consider(&mut best, at_infinite_gain, Some(0.0));
     }
-    let l_inf = l.response(1e6 * g.w[n - 1]);
-    consider(&mut best, mag(l_inf), None);
+    consider(&mut best, mag(limit_at_infinity(l)), None);
     let (top, k_top) = grid_top;
     consider(&mut best, top, Some(g.w[k_top]));
     // Branch and bound: the intervals whose bound exceeds the best grid
@@ -235,6 +253,22 @@ fn peak_of<M: Fn(Complex64) -> f64>(
         consider(&mut best, v, Some(w));
     }
     best
+}
+
+/// The value of L on the imaginary axis as ω → ∞, exactly: 0 for a strictly
+/// proper loop, the ratio k of leading coefficients for a biproper one; with
+/// a delay (L winds on the circle |L| = |k|) the point −|k| of that circle,
+/// where both |S| and |T| take their supremum.
+fn limit_at_infinity(l: &OpenLoop) -> Complex64 {
+    if l.relative_degree() > 0 {
+        return Complex64::new(0.0, 0.0);
+    }
+    let k = l.num().leading() / l.den().leading();
+    if l.delay() > 0.0 {
+        Complex64::new(-k.abs(), 0.0)
+    } else {
+        Complex64::new(k, 0.0)
+    }
 }
 
 /// Margins guaranteed by a peak sensitivity M_s (the paper's Eq. 7).

@@ -327,7 +327,7 @@ impl Zpk {
                 v *= s - z;
             }
             if let Some(p) = self.poles.get(i) {
-                v /= s - p;
+                v = super::factored::complex_div(v, s - p);
             }
         }
         v

@@ -4,14 +4,21 @@ use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
 
 use super::block::{check_finite, MAX_ORDER};
+use super::factored::complex_div;
 use super::poly::Poly;
 use crate::error::{Error, Result};
 
 /// SISO state space, evaluated as C(sI − A)⁻¹B + D through the Hessenberg
-/// form A = Q·H·Qᵀ computed once: each frequency costs one O(n²) Hessenberg
-/// solve instead of an O(n³) factorisation.
+/// form computed once: each frequency costs one O(n²) Hessenberg solve
+/// instead of an O(n³) factorisation.
+///
+/// The Hessenberg form is taken of the normalised, balanced matrix
+/// A = u·D·(Q·H·Qᵀ)·D⁻¹ (u and D powers of two, so exact): entries up to
+/// f64::MAX neither overflow the Householder norms nor spoil the solve.
 #[derive(Debug, Clone)]
 pub struct StateSpace {
+    /// Power of two near max|Aᵢⱼ|: H is of order one, s is divided by it.
+    unit: f64,
     h: DMatrix<f64>,
     bq: DVector<f64>,
     cq: DVector<f64>,
@@ -70,15 +77,17 @@ fn strictly_proper_zeros(
     let mut v = b.clone();
     let mut r = 0usize;
     for k in 1..=n {
-        let nv = v.norm();
+        // max |vᵢ|, not ‖v‖₂: squares of entries near 1e300 overflow.
+        let nv = v.amax();
         if nv == 0.0 || !nv.is_finite() {
             break;
         }
+        v /= nv;
         if c.dot(&v) != 0.0 {
             r = k;
             break;
         }
-        v = a * &v / nv;
+        v = a * &v;
     }
     if r == 0 {
         return Err(identically_zero());
@@ -118,6 +127,28 @@ fn strictly_proper_zeros(
         ));
     }
     Ok((num, zeros))
+}
+
+/// (u, H, Qᵀ·D⁻¹·B, Qᵀ·D·C) with A/u = D·Q·H·Qᵀ·D⁻¹: u the power of two
+/// nearest max|Aᵢⱼ|, D the balancing of A/u
+/// ([`crate::numerics::balance::balance`]), Q·H·Qᵀ its Hessenberg form.
+fn hessenberg_realisation(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    c: &DVector<f64>,
+) -> (f64, DMatrix<f64>, DVector<f64>, DVector<f64>) {
+    let n = a.nrows();
+    if n == 0 {
+        return (1.0, DMatrix::zeros(0, 0), b.clone(), c.clone());
+    }
+    let big = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let unit = crate::numerics::eigen::power_of_two_near(big);
+    let mut ab = a / unit;
+    let scale = crate::numerics::balance::balance(&mut ab).scale;
+    let bb = DVector::from_fn(n, |i, _| b[i] / scale[i]);
+    let cb = DVector::from_fn(n, |i, _| c[i] * scale[i]);
+    let (q, h) = ab.hessenberg().unpack();
+    (unit, h, q.transpose() * bb, q.transpose() * cb)
 }
 
 /// Nominal relative accuracy of the Hessenberg evaluation at a probe
@@ -191,13 +222,7 @@ impl StateSpace {
         let am = DMatrix::from_fn(n, n, |i, j| a[i][j]);
         let bm = DVector::from_fn(n, |i, _| b[i][0]);
         let cm = DVector::from_fn(n, |j, _| c[0][j]);
-        let (q, h) = if n > 0 {
-            am.clone().hessenberg().unpack()
-        } else {
-            (DMatrix::zeros(0, 0), DMatrix::zeros(0, 0))
-        };
-        let bq = q.transpose() * &bm;
-        let cq = q.transpose() * &cm;
+        let (unit, h, bq, cq) = hessenberg_realisation(&am, &bm, &cm);
 
         let poles = eigenvalues(am.clone(), "ss.a eigenvalues")?;
         let den = Poly::from_roots(&poles);
@@ -212,6 +237,7 @@ impl StateSpace {
             strictly_proper_zeros(&am, &bm, &cm)?
         };
         let mut ss = StateSpace {
+            unit,
             h,
             bq,
             cq,
@@ -262,6 +288,8 @@ impl StateSpace {
         if n == 0 {
             return Complex64::new(self.d, 0.0);
         }
+        // C(sI − u·H)⁻¹B = C((s/u)I − H)⁻¹B / u, exactly (u a power of two).
+        let s = s / self.unit;
         // M = sI − H, row-major, plus right-hand side.
         let mut m = vec![Complex64::new(0.0, 0.0); n * n];
         let mut rhs: Vec<Complex64> = self.bq.iter().map(|&b| Complex64::new(b, 0.0)).collect();
@@ -273,18 +301,19 @@ impl StateSpace {
         }
         for k in 0..n - 1 {
             // Pivot between rows k and k+1 (the only non-zero below the diagonal).
-            if m[(k + 1) * n + k].norm_sqr() > m[k * n + k].norm_sqr() {
+            // |re| + |im| compares without overflowing where |z|² would.
+            if m[(k + 1) * n + k].l1_norm() > m[k * n + k].l1_norm() {
                 for j in k..n {
                     m.swap(k * n + j, (k + 1) * n + j);
                 }
                 rhs.swap(k, k + 1);
             }
             let pivot = m[k * n + k];
-            if pivot.norm_sqr() == 0.0 {
+            if pivot.l1_norm() == 0.0 {
                 continue;
             }
-            let f = m[(k + 1) * n + k] / pivot;
-            if f.norm_sqr() != 0.0 {
+            let f = complex_div(m[(k + 1) * n + k], pivot);
+            if f.l1_norm() != 0.0 {
                 for j in k..n {
                     let v = m[k * n + j];
                     m[(k + 1) * n + j] -= f * v;
@@ -299,13 +328,13 @@ impl StateSpace {
             for j in i + 1..n {
                 acc -= m[i * n + j] * rhs[j];
             }
-            rhs[i] = acc / m[i * n + i];
+            rhs[i] = complex_div(acc, m[i * n + i]);
         }
-        let mut y = Complex64::new(self.d, 0.0);
+        let mut y = Complex64::new(0.0, 0.0);
         for (c, x) in self.cq.iter().zip(&rhs) {
             y += c * x;
         }
-        y
+        y / self.unit + self.d
     }
 }
 
