@@ -98,6 +98,11 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
             c.pole_block, c.pole.re, c.pole.im, c.zero_block, c.zero.re, c.zero.im
         ));
     }
+    for (i, b) in l.blocks().iter().enumerate() {
+        for note in b.notes() {
+            warnings.push(format!("blocks[{i}] ({}): {note}", b.kind()));
+        }
+    }
     let grid = match &opts.grid {
         Some(g) => g.clone(),
         None => FrequencyGrid::auto(

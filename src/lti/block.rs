@@ -490,6 +490,15 @@ impl Block {
         }
     }
 
+    /// Notes on how the block's poles were computed (ss only), for the
+    /// analysis report's warnings.
+    pub fn notes(&self) -> &[String] {
+        match self {
+            Block::Ss(ss) => ss.notes(),
+            _ => &[],
+        }
+    }
+
     /// Short name used in messages: `tf`, `zpk`, `ss`, `delay`.
     pub fn kind(&self) -> &'static str {
         match self {

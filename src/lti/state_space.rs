@@ -31,6 +31,9 @@ pub struct StateSpace {
     /// Hessenberg evaluation (otherwise the loop evaluates this block
     /// natively).
     factorable: bool,
+    /// What was done to the eigenvalues beyond binary64 (clusters refined,
+    /// eigenvalues at rounding level taken as 0), for the report.
+    notes: Vec<String>,
 }
 
 /// Eigenvalues by [`crate::numerics::eigen::eigenvalues`] (own balancing,
@@ -49,6 +52,80 @@ fn eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64>> {
         return Ok(raw);
     }
     Ok(crate::numerics::polyroots::roots_with_multiplicity(charpoly.coeffs(), raw).roots)
+}
+
+/// Poles of the block: eigenvalues of A ([`eigenvalues`]), then clusters
+/// near the imaginary axis recomputed in double-double arithmetic
+/// ([`crate::numerics::refine_clusters_near_axis`]: the sign of their real
+/// parts decides the count of unstable poles), then eigenvalues within
+/// rounding of 0 — |λ| ≤ 8nε‖A‖_F, the backward error of the computation —
+/// set to exactly 0 (integrators: a double integrator's eigenvalues come out
+/// ±1e-14, which would put a spurious phase crossover near ω = 0).
+fn poles_of(a: &DMatrix<f64>) -> Result<(Vec<Complex64>, Vec<String>)> {
+    let mut notes = Vec::new();
+    let ev = eigenvalues(a.clone(), "ss.a eigenvalues")?;
+    let n = a.nrows();
+    if n == 0 {
+        return Ok((ev, notes));
+    }
+    // Tolerances relative to the balanced matrix (an exact similarity): the
+    // norm of an unbalanced A says nothing about its eigenvalues' accuracy.
+    let a = &balanced(a);
+    let r = crate::numerics::refine_clusters_near_axis(a, &ev);
+    if r.unresolved > 0 {
+        notes.push(format!(
+            "{} cluster(s) of nearly equal eigenvalues near the imaginary axis are as computed in binary64 (order above {} or cluster too large): the signs of their real parts, and with them the count of unstable poles, are not certain",
+            r.unresolved,
+            crate::numerics::MAX_REFINED_ORDER
+        ));
+    }
+    let big = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let frob = if big > 0.0 {
+        big * a.iter().map(|x| (x / big) * (x / big)).sum::<f64>().sqrt()
+    } else {
+        0.0
+    };
+    let tol = 8.0 * n as f64 * f64::EPSILON * frob;
+    let zero = Complex64::new(0.0, 0.0);
+    let mut out = r.eigenvalues;
+    for z in out.iter_mut() {
+        if z.norm() <= tol {
+            *z = zero;
+        }
+    }
+    // Notes only for what changed the binary64 eigenvalues.
+    let refined = (0..n)
+        .filter(|&i| out[i] != ev[i] && out[i] != zero)
+        .count();
+    let snapped = (0..n).filter(|&i| out[i] == zero && ev[i] != zero).count();
+    if refined > 0 {
+        notes.push(format!(
+            "{refined} eigenvalue(s) of A in clusters near the imaginary axis recomputed in double-double arithmetic (binary64 cannot separate them)"
+        ));
+    }
+    if snapped > 0 {
+        notes.push(format!(
+            "{snapped} eigenvalue(s) of A within rounding of 0 (|λ| ≤ {tol:.1e}) taken as exactly 0 (integrators)"
+        ));
+    }
+    Ok((out, notes))
+}
+
+/// D⁻¹·A·D with D the power-of-two balancing of A/u, u the power of two
+/// nearest max|Aᵢⱼ| (exact: the same eigenvalues).
+fn balanced(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let (unit, ab, _) = normalised_balancing(a);
+    ab * unit
+}
+
+/// (u, D⁻¹·(A/u)·D, D's diagonal): u the power of two nearest max|Aᵢⱼ|, D
+/// the power-of-two balancing of A/u ([`crate::numerics::balance::balance`]).
+fn normalised_balancing(a: &DMatrix<f64>) -> (f64, DMatrix<f64>, Vec<f64>) {
+    let big = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let unit = crate::numerics::eigen::power_of_two_near(big);
+    let mut ab = a / unit;
+    let scale = crate::numerics::balance::balance(&mut ab).scale;
+    (unit, ab, scale)
 }
 
 /// Numerator and zeros of C(sI − A)⁻¹B for D = 0 from the zero dynamics:
@@ -141,10 +218,7 @@ fn hessenberg_realisation(
     if n == 0 {
         return (1.0, DMatrix::zeros(0, 0), b.clone(), c.clone());
     }
-    let big = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let unit = crate::numerics::eigen::power_of_two_near(big);
-    let mut ab = a / unit;
-    let scale = crate::numerics::balance::balance(&mut ab).scale;
+    let (unit, ab, scale) = normalised_balancing(a);
     let bb = DVector::from_fn(n, |i, _| b[i] / scale[i]);
     let cb = DVector::from_fn(n, |i, _| c[i] * scale[i]);
     let (q, h) = ab.hessenberg().unpack();
@@ -224,7 +298,7 @@ impl StateSpace {
         let cm = DVector::from_fn(n, |j, _| c[0][j]);
         let (unit, h, bq, cq) = hessenberg_realisation(&am, &bm, &cm);
 
-        let poles = eigenvalues(am.clone(), "ss.a eigenvalues")?;
+        let (poles, notes) = poles_of(&am)?;
         let den = Poly::from_roots(&poles);
         // Zeros: for D ≠ 0 they are eig(A − B·C/D); otherwise use
         // det(sI − A + BC) = det(sI − A)·(1 + C(sI − A)⁻¹B), so that
@@ -247,6 +321,7 @@ impl StateSpace {
             num,
             den,
             factorable: false,
+            notes,
         };
         let gain = ss.num.leading() / ss.den.leading();
         let acc = nominal_accuracy(n);
@@ -255,6 +330,12 @@ impl StateSpace {
                 (ss.eval(s), acc)
             });
         Ok(ss)
+    }
+
+    /// Notes on the eigenvalue computation: clusters refined in
+    /// double-double arithmetic, eigenvalues at rounding level taken as 0.
+    pub fn notes(&self) -> &[String] {
+        &self.notes
     }
 
     /// Whether the loop may evaluate this block from its poles and zeros.

@@ -6,6 +6,9 @@
 //! outer optimisation loops, where its overhead does not matter).
 
 pub mod balance;
+mod clusters;
+mod complex;
+pub(crate) mod dd;
 pub mod eigen;
 pub mod interrupt;
 pub mod log;
@@ -15,6 +18,8 @@ mod roots;
 mod special;
 pub mod trig;
 
+pub use clusters::{refine_clusters_near_axis, ClusterRefinement, MAX_REFINED_ORDER};
+pub use complex::complex_div;
 pub use quadrature::{
     gauss_kronrod_adaptive, gauss_kronrod_bounded, kronrod15_batch, kronrod15_nodes,
     QuadratureResult,
