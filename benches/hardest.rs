@@ -122,6 +122,17 @@ fn cases() -> Vec<(&'static str, serde_json::Value)> {
             {"delay": 0.02}
         ]),
     ));
+    // ControlSystems.jl issue 941: ζ ≈ 9.4e-4 at 16 rad/s with a 1 s delay
+    // and relative degree 1 (the grid runs to |L| = 1e-5, ~8 000 crossovers).
+    out.push((
+        "csj_issue941",
+        serde_json::json!([
+            tf(&[30.0, 0.6], &[1.0]),
+            tf(&[0.04, 0.0001, 1.1], &[1.0, 0.03, 254.9]),
+            tf(&[0.25], &[1.0, 1.0, 0.25]),
+            {"delay": 1.0}
+        ]),
+    ));
     out.push((
         "marginal_6/(s(s+1)(s+2))",
         serde_json::json!([tf(&[6.0], &[1.0, 3.0, 2.0, 0.0])]),

@@ -857,7 +857,15 @@ struct MaxErr {
 }
 
 /// Our report against the exact values; the problems found.
-fn check_exact(x: &Exact, r: &AnalysisReport, e: &mut MaxErr) -> Vec<String> {
+/// κ = 1/|d ln|L| / d ln ω| at ω (central difference, step 1e-4 relative).
+fn crossover_condition(l: &OpenLoop, w: f64) -> f64 {
+    let h = 1e-4;
+    let ln_mag = |w: f64| l.response(w).norm().ln();
+    let slope = (ln_mag(w * (1.0 + h)) - ln_mag(w * (1.0 - h))) / (2.0 * h);
+    1.0 / slope.abs()
+}
+
+fn check_exact(x: &Exact, r: &AnalysisReport, l: &OpenLoop, e: &mut MaxErr) -> Vec<String> {
     let mut bad = Vec::new();
     let delayed = r.delay > 0.0;
     if r.closed_loop_stable != x.closed_loop_stable {
@@ -927,7 +935,11 @@ fn check_exact(x: &Exact, r: &AnalysisReport, e: &mut MaxErr) -> Vec<String> {
     let ours: Vec<f64> = r.phase_margins.iter().map(|m| m.freq).collect();
     let mut used = vec![false; ours.len()];
     for p in &x.phase_margins {
-        match nearest(&ours, p.freq).filter(|&(_, d)| d <= RTOL) {
+        // A gain crossover where |L| is nearly tangent to 1 is determined by
+        // binary64 data only to ε·κ, κ = 1/|d ln|L| / d ln ω| (one rounding
+        // of |L| moves it by that much): the tolerance is RTOL or 16·ε·κ.
+        let tol = RTOL.max(16.0 * f64::EPSILON * crossover_condition(l, p.freq));
+        match nearest(&ours, p.freq).filter(|&(_, d)| d <= tol) {
             Some((i, d)) => {
                 used[i] = true;
                 let m = &r.phase_margins[i];
@@ -1099,44 +1111,9 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
 }
 
 /// Runs every case of one source; fails listing all the failing cases.
-/// Peer loops on which waterbed is still wrong (issue 11 is open for them):
-/// left out of the per-source tests, run together by the ignored test
-/// `known_open_peer_cases` (`cargo test --test peers -- --ignored`).
-const KNOWN_OPEN: &[(&str, &str)] = &[
-    (
-        "csj_almost_repeated_imag_poles",
-        "a gain crossover at 8.9e-5 rad/s (PM -0.005 deg) next to almost repeated imaginary-axis poles is missed",
-    ),
-    (
-        "csj_issue941",
-        "the delay's phase crossovers above the automatic grid's top (1597 rad/s, gain margins 74-100 dB) are counted in a warning, not enumerated",
-    ),
-    (
-        "csj_rhp_poles_zeros_ss6",
-        "an open-loop pole pair ±9.25e-8 of an ss block is merged into a double root at 0: one RHP pole missed",
-    ),
-    (
-        "csj_double_mass",
-        "ss eigenvalues of a double integrator come out ~1e-17 off 0: a spurious gain margin at ω = 0",
-    ),
-    (
-        "csj_controller_reduction_ss18",
-        "ss eigenvalues at the origin come out off 0: a spurious gain margin at ω = 0",
-    ),
-];
-
 fn run_source(source_prefix: &str, min_cases: usize) {
-    let open = |n: &str| KNOWN_OPEN.iter().any(|k| k.0 == n);
-    run_cases(source_prefix, min_cases, |n, s| {
-        s.starts_with(source_prefix) && !open(n)
-    });
-}
-
-#[test]
-#[ignore = "issue 11 open: the peer loops listed in KNOWN_OPEN are still answered wrongly"]
-fn known_open_peer_cases() {
-    run_cases("known open", KNOWN_OPEN.len(), |n, _| {
-        KNOWN_OPEN.iter().any(|k| k.0 == n)
+    run_cases(source_prefix, min_cases, |_, s| {
+        s.starts_with(source_prefix)
     });
 }
 
@@ -1170,7 +1147,7 @@ fn run_cases(source_prefix: &str, min_cases: usize, wanted: impl Fn(&str, &str) 
                 .map_err(|err| format!("loop rejected: {err}"))?;
             let r = analyze(&l, &AnalysisOptions::default())
                 .map_err(|err| format!("analysis failed: {err}"))?;
-            let mut bad: Vec<String> = check_exact(x, &r, &mut e)
+            let mut bad: Vec<String> = check_exact(x, &r, &l, &mut e)
                 .into_iter()
                 .map(|b| format!("[exact] {b}"))
                 .collect();

@@ -483,6 +483,15 @@ pub fn bode_integral(
             "the integrand is not finite on the imaginary axis (a closed-loop pole on the axis?)",
         ));
     }
+    if !error_estimate.is_finite() {
+        return Err(Error::numerical(
+            "Bode integral",
+            format!(
+                "its error cannot be bounded in f64 (the tail from {omega:.3e} rad/s or the \
+                 delay-averaged part overflows the estimate)"
+            ),
+        ));
+    }
     // Relative to the theory; for a theory of 0 (open-loop stable), relative
     // to the area moved around (the larger of the two areas), else to 1.
     let area = positive.max(-negative);

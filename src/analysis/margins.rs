@@ -117,12 +117,12 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
 
     // ω = 0: a loop that starts on the negative real axis.
     let l0 = l.response(0.0);
-    // Phase crossovers where |L| underflows f64 (gain margins beyond ~6000
-    // dB, whose factor is not representable): (count, lowest ω).
+    // Phase crossovers where |L| under- or overflows f64 (gain margins
+    // beyond ±6000 dB, whose factor is not representable): (count, lowest ω).
     let mut beyond_range = (0usize, f64::INFINITY);
     if l0.re.is_finite() && l0.im.abs() <= 1e-12 * l0.norm() && l0.re < 0.0 {
         let m = gain_margin(l0, 0.0);
-        if m.factor.is_finite() {
+        if m.representable() {
             gms.push(m);
         } else {
             beyond_range = (1, 0.0);
@@ -165,7 +165,7 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
                 let v = l.response(w);
                 if v.re < 0.0 && (v.im / v.norm()).abs() < 1e-6 {
                     let m = gain_margin(v, w);
-                    if m.factor.is_finite() {
+                    if m.representable() {
                         gms.push(m);
                     } else {
                         beyond_range = (beyond_range.0 + 1, beyond_range.1.min(w));
@@ -185,6 +185,9 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
             }
         }
     }
+    if let Some(w) = gain_crossover_below_grid(l, g, &log_mag, &xtol) {
+        pms.insert(0, phase_margin(l.response(w), w));
+    }
     mark_critical(&mut gms, &mut pms);
     let mut warnings = stretch_warnings(&stretches, &gms);
     if not_finite.0 > 0 {
@@ -196,8 +199,8 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
     }
     if beyond_range.0 > 0 {
         warnings.push(format!(
-            "{} phase crossovers from {:.6e} rad/s up, where |L| is below the f64 range \
-             (gain margins beyond 6000 dB), are not listed",
+            "{} phase crossovers from {:.6e} rad/s up, where |L| is outside the f64 range \
+             (gain margins beyond ±6000 dB), are not listed",
             beyond_range.0, beyond_range.1
         ));
     }
@@ -221,6 +224,49 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
         phase_margins: pms,
         warnings,
     }
+}
+
+/// A gain crossover between ω = 0 and the grid's first point: |L(0)| finite
+/// and on the other side of 1 than |L| at the grid's start (e.g. a loop with
+/// |L(0)| = 1 − 2e-8 that rises through 1 at 9e-5 rad/s, below a grid that
+/// starts at 0.01). The bracket is found by stepping down from the grid's
+/// start a decade at a time (at most 300 decades), then refined like every
+/// other crossover.
+fn gain_crossover_below_grid(
+    l: &OpenLoop,
+    g: &GridResponse,
+    log_mag: &impl Fn(f64) -> f64,
+    xtol: &impl Fn(f64) -> f64,
+) -> Option<f64> {
+    let (&w0, &v0) = (g.w.first()?, g.l.first()?);
+    let l0 = l.response(0.0);
+    let (m0, m_first) = (l0.norm_sqr() - 1.0, v0.norm_sqr() - 1.0);
+    // |L(0)| = 1 to rounding is a crossover at ω = 0 itself, not below the grid.
+    if w0 <= 0.0
+        || !m0.is_finite()
+        || !m_first.is_finite()
+        || m0.abs() <= 64.0 * f64::EPSILON
+        || m0.signum() == m_first.signum()
+    {
+        return None;
+    }
+    let mut hi = w0;
+    let mut f_hi = log_mag(hi);
+    for _ in 0..300 {
+        let lo = hi / 10.0;
+        let f_lo = log_mag(lo);
+        if f_lo.signum() != f_hi.signum() {
+            let w = brent_root_from(log_mag, lo, hi, f_lo, f_hi, xtol(lo))?;
+            let v = l.response(w);
+            return ((v.norm() - 1.0).abs() < 1e-6).then_some(w);
+        }
+        if lo < f64::MIN_POSITIVE * 1e10 {
+            break;
+        }
+        hi = lo;
+        f_hi = f_lo;
+    }
+    None
 }
 
 /// Adds the unresolved interval [wa, wb] (L = a, b at its ends) to the last
@@ -320,6 +366,13 @@ fn stretch_warnings(stretches: &[Stretch], gms: &[GainMargin]) -> Vec<String> {
         ));
     }
     out
+}
+
+impl GainMargin {
+    /// Factor and dB both finite numbers (|L| neither under- nor overflowed).
+    fn representable(&self) -> bool {
+        self.factor.is_finite() && self.factor > 0.0 && self.db.is_finite()
+    }
 }
 
 fn gain_margin(v: Complex64, w: f64) -> GainMargin {

@@ -132,12 +132,7 @@ impl FrequencyGrid {
         let tau = l.delay();
         let mut w_max = (hi * 100.0).min(1e300).max(w_min * 10.0);
         if tau > 0.0 {
-            for f in [10.0, 20.0, 50.0] {
-                if hi * f > w_min && l.response(hi * f).norm() <= NEGLIGIBLE_GAIN {
-                    w_max = hi * f;
-                    break;
-                }
-            }
+            w_max = delay_grid_top(l, hi, w_min, w_max, tau);
         }
         // Difference of logarithms: w_max/w_min itself may overflow (up to 1e600).
         let decades = w_max.log10() - w_min.log10();
@@ -178,6 +173,36 @@ impl FrequencyGrid {
     pub fn last(&self) -> f64 {
         self.w[self.w.len() - 1]
     }
+}
+
+/// Top of the automatic grid of a loop with delay τ: the first of 10, 20,
+/// 50, 100, 200, … × `hi` where |L| ≤ [`NEGLIGIBLE_GAIN`] (phase crossovers
+/// beyond have gain margins above 100 dB), but not beyond where the delay's
+/// fill (8 points per turn of ωτ) would take half of [`MAX_AUTO_POINTS`]
+/// nor beyond 1e300; `w_max` (100·`hi`) when |L| is already negligible
+/// there or the budget allows no more.
+fn delay_grid_top(l: &OpenLoop, hi: f64, w_min: f64, w_max: f64, tau: f64) -> f64 {
+    let fill_limit = (MAX_AUTO_POINTS / 2) as f64 * std::f64::consts::FRAC_PI_4 / tau;
+    let factors = [10.0, 20.0, 50.0]
+        .into_iter()
+        .chain(std::iter::successors(Some(100.0f64), |f| Some(f * 2.0)));
+    let mut top = w_max;
+    for f in factors {
+        let w = hi * f;
+        if w > 1e300 {
+            break;
+        }
+        if w > w_min && l.response(w).norm() <= NEGLIGIBLE_GAIN {
+            return w.max(w_min * 10.0);
+        }
+        if w >= w_max {
+            if w > fill_limit {
+                break;
+            }
+            top = w;
+        }
+    }
+    top
 }
 
 /// exp(a + k·step) for k = 0..points: exactly computed exponentials at every

@@ -308,11 +308,18 @@ fn factor_blocks(blocks: &[Block]) -> (Factored, Vec<usize>) {
 
 fn find_cancellations(blocks: &[Block]) -> Vec<Cancellation> {
     let mut out = Vec::new();
+    // Each zero cancels at most one pole (a double pole and a single zero at
+    // the same point are one cancellation, not two).
+    let mut used: Vec<Vec<bool>> = blocks
+        .iter()
+        .map(|b| vec![false; b.zeros().len()])
+        .collect();
     for (ib, b) in blocks.iter().enumerate() {
         for &p in b.poles() {
-            for (jb, c) in blocks.iter().enumerate() {
-                for &z in c.zeros() {
-                    if (p - z).norm() <= CANCELLATION_TOL * p.norm().max(1.0) {
+            'search: for (jb, c) in blocks.iter().enumerate() {
+                for (k, &z) in c.zeros().iter().enumerate() {
+                    if !used[jb][k] && (p - z).norm() <= CANCELLATION_TOL * p.norm().max(1.0) {
+                        used[jb][k] = true;
                         out.push(Cancellation {
                             pole_block: ib,
                             zero_block: jb,
@@ -320,6 +327,7 @@ fn find_cancellations(blocks: &[Block]) -> Vec<Cancellation> {
                             zero: z,
                             unstable: p.re >= 0.0,
                         });
+                        break 'search;
                     }
                 }
             }
