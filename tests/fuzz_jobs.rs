@@ -588,17 +588,17 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
         )
 }
 
-/// Numbers of an analysis report that must be finite (M_s may be +∞ for a
-/// marginal loop).
+/// Numbers of an analysis report that must be finite (M_s and M_t are +∞
+/// together, for a marginal loop, and only then).
 fn check_pb_analysis(r: &pb::AnalysisReport) -> Result<(), String> {
     let mut xs: Vec<(&str, f64)> = vec![
         ("sum_unstable_real", r.sum_unstable_real),
-        ("mt", r.mt),
         ("stability_margin", r.stability_margin),
         ("delay", r.delay),
     ];
-    if !(r.ms.is_finite() || r.ms == f64::INFINITY) {
-        return Err(format!("ms = {}", r.ms));
+    let marginal = r.ms == f64::INFINITY && r.mt == f64::INFINITY;
+    if !marginal {
+        xs.extend([("ms", r.ms), ("mt", r.mt)]);
     }
     for m in &r.gain_margins {
         xs.extend([

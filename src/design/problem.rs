@@ -220,6 +220,28 @@ fn positive(field: &str, v: f64, what: &str) -> Result<f64> {
     }
 }
 
+/// Frequencies a design accepts for Ω₁, the bandwidth cap and structural
+/// modes, rad/s: six decades either side of 1 rad/s hold every flight-control
+/// loop; beyond, the design grid and the plant's dynamics no longer meet in
+/// f64 (rescale the time unit instead).
+pub const DESIGN_FREQUENCY_RANGE: (f64, f64) = (1e-6, 1e6);
+
+/// `v` positive and within [`DESIGN_FREQUENCY_RANGE`].
+fn design_frequency(field: &str, v: f64, what: &str) -> Result<f64> {
+    let v = positive(field, v, what)?;
+    let (lo, hi) = DESIGN_FREQUENCY_RANGE;
+    if (lo..=hi).contains(&v) {
+        Ok(v)
+    } else {
+        Err(Error::invalid(
+            field,
+            format!(
+                "is {v:e} rad/s; {what} must lie in [{lo:e}, {hi:e}] rad/s (rescale the model's time unit for other ranges)"
+            ),
+        ))
+    }
+}
+
 impl DesignProblem {
     /// Validates the problem; errors carry the JSON field paths
     /// (`limits.bandwidth_cap`, `design.controller.lead_zero`, …).
@@ -256,12 +278,12 @@ impl DesignProblem {
     /// specification, the structure and the optimizer settings (an
     /// envelope checks them once and each case's plant with the case).
     pub fn validate_settings(&self) -> Result<()> {
-        let cap = positive(
+        let cap = design_frequency(
             "limits.bandwidth_cap",
             self.limits.bandwidth_cap,
             "the bandwidth cap ω_c (rad/s)",
         )?;
-        let o1 = positive(
+        let o1 = design_frequency(
             "design.omega_1",
             self.spec.omega_1,
             "the performance bandwidth Ω₁ (rad/s)",
@@ -278,7 +300,7 @@ impl DesignProblem {
             ));
         }
         for (i, m) in self.limits.structural_modes.iter().enumerate() {
-            positive(
+            design_frequency(
                 &format!("limits.structural_modes[{i}].freq"),
                 m.freq,
                 "a structural-mode frequency (rad/s)",

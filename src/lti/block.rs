@@ -62,9 +62,19 @@ impl TransferFunction {
                 ));
             }
         }
+        let gain = num_p.leading() / den_p.leading();
+        if !gain.is_finite() || gain == 0.0 {
+            return Err(Error::invalid(
+                "tf.den",
+                format!(
+                    "the gain num/den of the leading coefficients ({:e}/{:e}) is out of the f64 range; rescale the model",
+                    num_p.leading(),
+                    den_p.leading()
+                ),
+            ));
+        }
         let poles = den_p.root_model().map_err(|e| e.within("tf.den"))?;
         let zeros = num_p.root_model().map_err(|e| e.within("tf.num"))?;
-        let gain = num_p.leading() / den_p.leading();
         let native = |s: Complex64| ratio_with_bound(&num_p, &den_p, s);
         let factorable = verify_sections(
             gain,

@@ -82,6 +82,13 @@ impl OpenLoop {
                 "the product of the blocks' polynomials overflows f64; rescale the model (e.g. frequencies in other units)",
             ));
         }
+        let gain = num.leading() / den.leading();
+        if !gain.is_finite() || gain == 0.0 {
+            return Err(Error::invalid(
+                "blocks",
+                "the loop's gain (the ratio of the leading coefficients of the blocks' product) is out of the f64 range; rescale the model",
+            ));
+        }
         let cancellations = find_cancellations(&blocks);
         let (factored, native) = factor_blocks(&blocks);
         let mut l = OpenLoop {

@@ -43,6 +43,20 @@ pub struct StateSpace {
 /// eigenvalues is reproduced within rounding
 /// ([`crate::numerics::polyroots::roots_with_multiplicity`]).
 fn eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64>> {
+    let (isolated, rest) = crate::numerics::balance::isolate_eigenvalues(&m);
+    let mut out: Vec<Complex64> = isolated.iter().map(|&x| Complex64::new(x, 0.0)).collect();
+    out.extend(unstructured_eigenvalues(submatrix(&m, &rest), what)?);
+    Ok(out)
+}
+
+/// The rows and columns `idx` of `m`.
+fn submatrix(m: &DMatrix<f64>, idx: &[usize]) -> DMatrix<f64> {
+    DMatrix::from_fn(idx.len(), idx.len(), |i, j| m[(idx[i], idx[j])])
+}
+
+/// Eigenvalues of a matrix with nothing left to isolate: QR, then the
+/// multiplicity structure of clusters.
+fn unstructured_eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64>> {
     let raw = crate::numerics::eigen::eigenvalues(m, what)?;
     if raw.len() < 2 {
         return Ok(raw);
@@ -62,16 +76,19 @@ fn eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64>> {
 /// set to exactly 0 (integrators: a double integrator's eigenvalues come out
 /// ±1e-14, which would put a spurious phase crossover near ω = 0).
 fn poles_of(a: &DMatrix<f64>) -> Result<(Vec<Complex64>, Vec<String>)> {
+    // Eigenvalues a permutation isolates are exact: no refinement, no snapping.
+    let (isolated, rest) = crate::numerics::balance::isolate_eigenvalues(a);
+    let mut poles: Vec<Complex64> = isolated.iter().map(|&x| Complex64::new(x, 0.0)).collect();
+    let sub = submatrix(a, &rest);
+    let ev = unstructured_eigenvalues(sub.clone(), "ss.a eigenvalues")?;
     let mut notes = Vec::new();
-    let ev = eigenvalues(a.clone(), "ss.a eigenvalues")?;
-    let n = a.nrows();
-    if n == 0 {
-        return Ok((ev, notes));
+    if rest.is_empty() {
+        return Ok((poles, notes));
     }
     // Tolerances relative to the balanced matrix (an exact similarity): the
     // norm of an unbalanced A says nothing about its eigenvalues' accuracy.
-    let a = &balanced(a);
-    let r = crate::numerics::refine_clusters_near_axis(a, &ev);
+    let sub = balanced(&sub);
+    let r = crate::numerics::refine_clusters_near_axis(&sub, &ev);
     if r.unresolved > 0 {
         notes.push(format!(
             "{} cluster(s) of nearly equal eigenvalues near the imaginary axis are as computed in binary64 (order above {} or cluster too large): the signs of their real parts, and with them the count of unstable poles, are not certain",
@@ -79,13 +96,7 @@ fn poles_of(a: &DMatrix<f64>) -> Result<(Vec<Complex64>, Vec<String>)> {
             crate::numerics::MAX_REFINED_ORDER
         ));
     }
-    let big = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let frob = if big > 0.0 {
-        big * a.iter().map(|x| (x / big) * (x / big)).sum::<f64>().sqrt()
-    } else {
-        0.0
-    };
-    let tol = 8.0 * n as f64 * f64::EPSILON * frob;
+    let tol = 8.0 * rest.len() as f64 * f64::EPSILON * frobenius(&sub);
     let zero = Complex64::new(0.0, 0.0);
     let mut out = r.eigenvalues;
     for z in out.iter_mut() {
@@ -94,10 +105,12 @@ fn poles_of(a: &DMatrix<f64>) -> Result<(Vec<Complex64>, Vec<String>)> {
         }
     }
     // Notes only for what changed the binary64 eigenvalues.
-    let refined = (0..n)
+    let refined = (0..out.len())
         .filter(|&i| out[i] != ev[i] && out[i] != zero)
         .count();
-    let snapped = (0..n).filter(|&i| out[i] == zero && ev[i] != zero).count();
+    let snapped = (0..out.len())
+        .filter(|&i| out[i] == zero && ev[i] != zero)
+        .count();
     if refined > 0 {
         notes.push(format!(
             "{refined} eigenvalue(s) of A in clusters near the imaginary axis recomputed in double-double arithmetic (binary64 cannot separate them)"
@@ -108,7 +121,18 @@ fn poles_of(a: &DMatrix<f64>) -> Result<(Vec<Complex64>, Vec<String>)> {
             "{snapped} eigenvalue(s) of A within rounding of 0 (|λ| ≤ {tol:.1e}) taken as exactly 0 (integrators)"
         ));
     }
-    Ok((out, notes))
+    poles.extend(out);
+    Ok((poles, notes))
+}
+
+/// ‖m‖_F without overflow.
+fn frobenius(m: &DMatrix<f64>) -> f64 {
+    let big = m.iter().fold(0.0f64, |acc, x| acc.max(x.abs()));
+    if big > 0.0 {
+        big * m.iter().map(|x| (x / big) * (x / big)).sum::<f64>().sqrt()
+    } else {
+        0.0
+    }
 }
 
 /// D⁻¹·A·D with D the power-of-two balancing of A/u, u the power of two

@@ -98,6 +98,33 @@ pub fn balance(a: &mut DMatrix<f64>) -> Balancing {
     }
 }
 
+/// The permutation step of LAPACK's `dgebal`: eigenvalues that a
+/// symmetric permutation exposes exactly. While some row (or column) of the
+/// active submatrix is zero off the diagonal, its diagonal entry is an
+/// eigenvalue (the permuted matrix is block triangular) and the index leaves
+/// the active set. Returns (the isolated eigenvalues, exact; the indices of
+/// the rest, whose submatrix holds the other eigenvalues). A triangular
+/// matrix is isolated entirely. At most n passes of O(n²) each.
+pub fn isolate_eigenvalues(a: &DMatrix<f64>) -> (Vec<f64>, Vec<usize>) {
+    let n = a.nrows();
+    let mut active: Vec<usize> = (0..n).collect();
+    let mut isolated = Vec::new();
+    loop {
+        let pos = active.iter().position(|&i| {
+            let row_zero = active.iter().all(|&j| j == i || a[(i, j)] == 0.0);
+            row_zero || active.iter().all(|&j| j == i || a[(j, i)] == 0.0)
+        });
+        match pos {
+            Some(p) => {
+                let i = active.remove(p);
+                isolated.push(a[(i, i)]);
+            }
+            None => break,
+        }
+    }
+    (isolated, active)
+}
+
 /// The power of two f by which column i is multiplied (row i divided), or
 /// None when rescaling would not lower ‖col‖ + ‖row‖ by 5 % or would push a
 /// quantity out of the safe range. `current` is D's entry so far.
@@ -153,6 +180,23 @@ fn row_column_factor(a: &DMatrix<f64>, i: usize, current: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn triangular_and_block_triangular_eigenvalues_are_isolated_exactly() {
+        // Lower bidiagonal: every eigenvalue isolated, exactly the diagonal.
+        let a =
+            DMatrix::from_row_slice(3, 3, &[-1.0, 0.0, 0.0, 1e8, -1.005, 0.0, 0.0, 1e-8, -1.01]);
+        let (iso, rest) = isolate_eigenvalues(&a);
+        let mut iso = iso;
+        iso.sort_by(f64::total_cmp);
+        assert_eq!(iso, vec![-1.01, -1.005, -1.0]);
+        assert!(rest.is_empty());
+        // [[0, 1, 5], [-1, 0, 7], [0, 0, 3]]: 3 isolated, the rotation block kept.
+        let b = DMatrix::from_row_slice(3, 3, &[0.0, 1.0, 5.0, -1.0, 0.0, 7.0, 0.0, 0.0, 3.0]);
+        let (iso, rest) = isolate_eigenvalues(&b);
+        assert_eq!(iso, vec![3.0]);
+        assert_eq!(rest, vec![0, 1]);
+    }
 
     fn is_power_of_two(x: f64) -> bool {
         x > 0.0 && x.is_finite() && {
