@@ -75,7 +75,7 @@ fn unstructured_eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64
 /// rounding of 0 — |λ| ≤ 8nε‖A‖_F, the backward error of the computation —
 /// set to exactly 0 (integrators: a double integrator's eigenvalues come out
 /// ±1e-14, which would put a spurious phase crossover near ω = 0).
-fn poles_of(a: &DMatrix<f64>) -> Result<(Vec<Complex64>, Vec<String>)> {
+fn poles_of(a: &DMatrix<f64>) -> Result<Poles> {
     // Eigenvalues a permutation isolates are exact: no refinement, no snapping.
     let (isolated, rest) = crate::numerics::balance::isolate_eigenvalues(a);
     let mut poles: Vec<Complex64> = isolated.iter().map(|&x| Complex64::new(x, 0.0)).collect();
@@ -83,7 +83,11 @@ fn poles_of(a: &DMatrix<f64>) -> Result<(Vec<Complex64>, Vec<String>)> {
     let ev = unstructured_eigenvalues(sub.clone(), "ss.a eigenvalues")?;
     let mut notes = Vec::new();
     if rest.is_empty() {
-        return Ok((poles, notes));
+        return Ok(Poles {
+            values: poles,
+            notes,
+            exact: true,
+        });
     }
     // Tolerances relative to the balanced matrix (an exact similarity): the
     // norm of an unbalanced A says nothing about its eigenvalues' accuracy.
@@ -122,7 +126,19 @@ fn poles_of(a: &DMatrix<f64>) -> Result<(Vec<Complex64>, Vec<String>)> {
         ));
     }
     poles.extend(out);
-    Ok((poles, notes))
+    Ok(Poles {
+        values: poles,
+        notes,
+        exact: false,
+    })
+}
+
+/// The outcome of [`poles_of`].
+struct Poles {
+    values: Vec<Complex64>,
+    notes: Vec<String>,
+    /// Every pole isolated by a permutation (a triangular A): exact.
+    exact: bool,
 }
 
 /// ‖m‖_F without overflow.
@@ -322,7 +338,11 @@ impl StateSpace {
         let cm = DVector::from_fn(n, |j, _| c[0][j]);
         let (unit, h, bq, cq) = hessenberg_realisation(&am, &bm, &cm);
 
-        let (poles, notes) = poles_of(&am)?;
+        let Poles {
+            values: poles,
+            notes,
+            exact: poles_exact,
+        } = poles_of(&am)?;
         let den = Poly::from_roots(&poles);
         // Zeros: for D ≠ 0 they are eig(A − B·C/D); otherwise use
         // det(sI − A + BC) = det(sI − A)·(1 + C(sI − A)⁻¹B), so that
@@ -349,10 +369,15 @@ impl StateSpace {
         };
         let gain = ss.num.leading() / ss.den.leading();
         let acc = nominal_accuracy(n);
+        // Exact poles and no zeros: k/Π(s − pᵢ) is the transfer function to
+        // rounding, more accurate than the Hessenberg solve it would be
+        // checked against (which loses digits on non-normal chains).
+        let exact = poles_exact && ss.zeros.is_empty();
         ss.factorable = gain.is_finite()
-            && super::block::verify_sections(gain, &ss.zeros, &ss.poles, false, |s| {
-                (ss.eval(s), acc)
-            });
+            && (exact
+                || super::block::verify_sections(gain, &ss.zeros, &ss.poles, false, |s| {
+                    (ss.eval(s), acc)
+                }));
         Ok(ss)
     }
 
