@@ -547,11 +547,50 @@ fn class3_former_infinite_loops() {
             }
         }
     });
+    sub_case(&mut bad, |bad| {
+        // The diagonal 200-state ss with poles −1e-8 … −1e8 (L(0) = 0.5,
+        // stable): its transfer-function coefficients reach ~1e400, beyond
+        // f64. The right answer (test `class3_badly_scaled_200_state_ss`,
+        // ignored: still open) or a clear refusal naming the block and
+        // saying to rescale — never a hang or a wrong verdict.
+        let job = loop_job(diagonal_ss_1e8(200));
+        let run = analyze("diagonal 200-state ss, poles 1e-8 … 1e8", &job);
+        if run.ok() {
+            let r = run.report();
+            if r["closed_loop_stable"] != Value::Bool(true) {
+                bad.push("diagonal 200-state ss: called UNSTABLE (stable: |L| ≤ 0.5)".into());
+            }
+        } else {
+            run.refusal("loop.blocks[0].ss");
+            assert!(run.stderr.contains("rescale"), "{}", run.stderr);
+        }
+    });
     assert!(
         bad.is_empty(),
         "former infinite loops:\n  {}",
         bad.join("\n  ")
     );
+}
+
+/// A 200-state diagonal state space with poles −1e-8 … −1e8 and
+/// L = Σ cᵢ/(s + aᵢ), cᵢ = 0.5·aᵢ/200: L(0) = 0.5 = max |L| (stable).
+fn diagonal_ss_1e8(n: usize) -> Value {
+    let a_diag: Vec<f64> = (0..n)
+        .map(|i| 10f64.powf(-8.0 + 16.0 * i as f64 / (n - 1) as f64))
+        .collect();
+    let a: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|j| if i == j { -a_diag[i] } else { 0.0 })
+                .collect()
+        })
+        .collect();
+    let b: Vec<Vec<f64>> = (0..n).map(|_| vec![1.0]).collect();
+    let c = vec![a_diag
+        .iter()
+        .map(|x| 0.5 * x / n as f64)
+        .collect::<Vec<f64>>()];
+    serde_json::json!([{ "ss": { "a": a, "b": b, "c": c } }])
 }
 
 /// The demo plant (README): Eq. 13 actuator and the X-29-class short period.
@@ -749,6 +788,31 @@ fn class5_scaling() {
         if rel(f(&r, "ms"), 1.0) > 1e-12 {
             bad.push(format!(
                 "ss a = −1e300, b = 1e300: M_s {}, exactly 1 (approached)",
+                r["ms"]
+            ));
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // 1e50/(s+1)²: poles −1 ± 1e25 j, stable, M_s = (2 + K)/(2√(1 + K)).
+        // The peak is 1e-25 wide relative, below f64's resolution in ω: the
+        // exact M_s (ignored test `class5_huge_gain_peak`, still open), or a
+        // report that says its peak is not resolved.
+        let k: f64 = 1e50;
+        let job = loop_job(serde_json::json!([{ "tf": { "num": [k], "den": [1.0, 2.0, 1.0] } }]));
+        let r = analyze("1e50/(s+1)²", &job).report();
+        if r["closed_loop_stable"] != Value::Bool(true) {
+            bad.push("1e50/(s+1)²: called UNSTABLE (stable)".into());
+        }
+        let ms = (2.0 + k) / (2.0 * (1.0 + k).sqrt());
+        let said = r["warnings"].as_array().is_some_and(|w| {
+            w.iter().any(|x| {
+                x.as_str()
+                    .is_some_and(|t| t.contains("peak higher than reported"))
+            })
+        });
+        if rel(f(&r, "ms"), ms) > 1e-9 && !said {
+            bad.push(format!(
+                "1e50/(s+1)²: M_s {} (exactly {ms}) without a warning that the peak is not resolved",
                 r["ms"]
             ));
         }
@@ -1234,25 +1298,7 @@ async fn service_scenario() -> Result<(), String> {
 fn class3_badly_scaled_200_state_ss() {
     let mut bad = Vec::new();
     sub_case(&mut bad, |bad| {
-        // A 200-state diagonal state space with poles −1e-8 … −1e8 and
-        // L = Σ c_i/(s + a_i), c_i = 0.5 a_i/200: L(0) = 0.5 = max |L| (stable).
-        let n = 200;
-        let a_diag: Vec<f64> = (0..n)
-            .map(|i| 10f64.powf(-8.0 + 16.0 * i as f64 / (n - 1) as f64))
-            .collect();
-        let a: Vec<Vec<f64>> = (0..n)
-            .map(|i| {
-                (0..n)
-                    .map(|j| if i == j { -a_diag[i] } else { 0.0 })
-                    .collect()
-            })
-            .collect();
-        let b: Vec<Vec<f64>> = (0..n).map(|_| vec![1.0]).collect();
-        let c = vec![a_diag
-            .iter()
-            .map(|x| 0.5 * x / n as f64)
-            .collect::<Vec<f64>>()];
-        let job = loop_job(serde_json::json!([{ "ss": { "a": a, "b": b, "c": c } }]));
+        let job = loop_job(diagonal_ss_1e8(200));
         let r = analyze("200-state ss, entries 1e-8 … 1e8", &job).report();
         if r["closed_loop_stable"] != Value::Bool(true)
             || !pms(&r).is_empty()

@@ -157,11 +157,7 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
     // A component of inclusion disks meets the imaginary axis: the poles
     // alone cannot tell the side; the winding can.
     let mut st = nyquist_stability(l, g)?;
-    warnings.push(format!(
-        "{} closed-loop pole(s) lie within their error bound of the imaginary axis: \
-         stability decided by the argument principle",
-        cert.uncertain
-    ));
+    warnings.push(uncertain_poles_warning(&cl, cert.uncertain));
     warnings.append(&mut st.warnings);
     st.warnings = warnings;
     st.closed_loop_poles = cl.poles;
@@ -1023,4 +1019,42 @@ impl<'a> WindingTracker<'a> {
         self.refine(f, seg, ta, tm, fa, fm, depth + 1);
         self.refine(f, seg, tm, tb, fm, fb, depth + 1);
     }
+}
+
+/// The warning for closed-loop poles whose inclusion disks meet the
+/// imaginary axis: how many, where, and how uncertain their real parts are —
+/// a resonance whose damping is below that uncertainty can make |S| peak
+/// higher, in a band narrower than f64 resolves, than any grid finds.
+fn uncertain_poles_warning(cl: &closed_loop::ClosedLoopPoles, count: usize) -> String {
+    let near: Vec<(Complex64, f64)> = cl
+        .poles
+        .iter()
+        .zip(&cl.radii)
+        .filter(|(p, r)| p.re.abs() <= **r && p.im >= 0.0)
+        .map(|(p, r)| (*p, *r))
+        .collect();
+    let radius = near.iter().map(|x| x.1).fold(0.0f64, f64::max);
+    let freqs: Vec<String> = near
+        .iter()
+        .take(3)
+        .map(|x| format!("{:.6e}", x.0.im))
+        .collect();
+    // A resonance peak is as wide as |Re p|: below ~1000 ulps of its
+    // frequency no sampling in ω finds its height.
+    let ulp = |w: f64| w * f64::EPSILON;
+    let resolved = near
+        .iter()
+        .all(|&(p, r)| p.im == 0.0 || (p.re.abs() >= 1e3 * ulp(p.im) && r <= 1e-6 * p.im));
+    format!(
+        "{count} closed-loop pole(s) lie within their error bound of the imaginary axis \
+         (near ω = {} rad/s; real parts known only to ±{radius:.1e}): stability decided by \
+         the argument principle{}",
+        freqs.join(", "),
+        if resolved {
+            ""
+        } else {
+            "; a resonance damped less than that uncertainty could make |S| peak higher than \
+             reported, in a band narrower than f64 resolves in ω"
+        }
+    )
 }

@@ -240,7 +240,7 @@ fn strictly_proper_zeros(
     if num.coeffs().iter().any(|x| !x.is_finite()) {
         return Err(Error::invalid(
             "ss",
-            "the numerator overflows f64; rescale the model",
+            "the numerator's coefficients overflow f64 (zeros spread over too many decades for one polynomial); rescale the model's time unit",
         ));
     }
     Ok((num, zeros))
