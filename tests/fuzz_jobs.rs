@@ -154,7 +154,12 @@ fn check_report(v: &Value, path: &str) -> Result<(), String> {
     match v {
         Value::Null => {
             let last = path.rsplit('.').next().unwrap_or("");
-            if path.ends_with(']') || !(NULLABLE.contains(&last) || path.contains("limit")) {
+            // A trace entry at a θ where no stable design was found has no
+            // M_s and no k_i (documented: null).
+            let trace_entry = path.contains(".trace[") && (last == "ki" || last == "ms");
+            if path.ends_with(']')
+                || !(NULLABLE.contains(&last) || path.contains("limit") || trace_entry)
+            {
                 return Err(format!("null at {path} where a number belongs"));
             }
         }

@@ -547,6 +547,26 @@ fn class3_former_infinite_loops() {
             }
         }
     });
+    sub_case(&mut bad, |_| {
+        // Found by fuzzing: coefficients of 1e281 / 1e180 beside O(1) ones
+        // made the Bode integral's quadrature take 65 536 pieces of 2e6
+        // evaluations each (a hang). Now one budget bounds the whole
+        // integral: a report (the integral refused, said in `warnings`).
+        for (what, tf) in [
+            (
+                "tf with 1e281 and 1e263 coefficients",
+                serde_json::json!({"num": [-1e169, 7.835846303522486, 0.0, -0.730520546683194],
+                    "den": [-1e281, -3.8441451519891467, -1e263, -9.792101733173956, -5e-324, -0.0, -0.0]}),
+            ),
+            (
+                "tf with a 1e180 coefficient",
+                serde_json::json!({"num": [-5.042692389785525, -0.0],
+                    "den": [0.0, 4.297542061519976, 1e180, 1.455255159099691, 2.2250738585072014e-308, -1.0, -0.0]}),
+            ),
+        ] {
+            analyze(what, &loop_job(serde_json::json!([{ "tf": tf }]))).report();
+        }
+    });
     sub_case(&mut bad, |bad| {
         // The diagonal 200-state ss with poles −1e-8 … −1e8 (L(0) = 0.5,
         // stable): its transfer-function coefficients reach ~1e400, beyond

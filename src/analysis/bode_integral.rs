@@ -115,9 +115,10 @@ const POWERS: usize = 10;
 const EXTRA_TERMS: usize = 32;
 /// |L(jΩ)| at the start of the closed-form tail.
 const TAIL_LOOP_GAIN: f64 = 0.1;
-/// Evaluation budget of the numerical part (a safeguard against a
-/// near-singular integrand; a normal loop needs a few thousand).
-const MAX_EVALS: usize = 2_000_000;
+/// Evaluation budget of the whole numerical part (a safeguard against a
+/// near-singular integrand; a normal loop needs a few thousand, a delay of
+/// 1e300 s about 183 000). Spent, the integral is refused, not truncated.
+const MAX_EVALS: usize = 400_000;
 /// Delay half-periods π/τ below Ω integrated numerically (Gauss–Kronrod
 /// pieces of at most one each); beyond ω_first + this·π/τ the integrand is
 /// replaced by its period mean (see [`averaged_part`]).
@@ -297,8 +298,9 @@ pub fn bode_integral(
             low_integrand(h(w), w)
         };
         acc.evaluations += 15;
+        let budget = acc.budget();
         acc.add(gauss_kronrod_bounded(
-            f, pair[0], pair[1], abs_tol, 1e-10, 30, MAX_EVALS,
+            f, pair[0], pair[1], abs_tol, 1e-10, 30, budget,
         ));
     }
     // The grid part, panel by panel.
@@ -483,6 +485,16 @@ pub fn bode_integral(
             "the integrand is not finite on the imaginary axis (a closed-loop pole on the axis?)",
         ));
     }
+    if evaluations >= MAX_EVALS {
+        return Err(Error::numerical(
+            "Bode integral",
+            format!(
+                "not computed within {MAX_EVALS} evaluations of L (ln|S| varies on too many \
+                 scales between {:.3e} and {omega:.3e} rad/s)",
+                g.w[0]
+            ),
+        ));
+    }
     if !error_estimate.is_finite() {
         return Err(Error::numerical(
             "Bode integral",
@@ -591,7 +603,8 @@ fn averaged_part(l: &OpenLoop, g: &GridResponse, ws: f64, omega: f64, tau: f64) 
         }
         let (a, b) = (pair[0], pair[1]);
         let abs_tol = 1e-13 * (b - a);
-        let m = gauss_kronrod_bounded(mean, a, b, abs_tol, 1e-10, 30, MAX_EVALS);
+        let budget = MAX_EVALS.saturating_sub(evaluations) / 2;
+        let m = gauss_kronrod_bounded(mean, a, b, abs_tol, 1e-10, 30, budget);
         let p = gauss_kronrod_bounded(
             |w| mean_positive_part(mag(w)),
             a,
@@ -599,7 +612,7 @@ fn averaged_part(l: &OpenLoop, g: &GridResponse, ws: f64, omega: f64, tau: f64) 
             abs_tol,
             1e-10,
             30,
-            MAX_EVALS,
+            budget,
         );
         value += m.value;
         positive += p.value;
@@ -950,6 +963,12 @@ struct Areas {
 }
 
 impl Areas {
+    /// Evaluations left of [`MAX_EVALS`] for the whole integral (a cap per
+    /// call would let 65 536 pieces take 65 536 caps).
+    fn budget(&self) -> usize {
+        MAX_EVALS.saturating_sub(self.evaluations)
+    }
+
     fn add(&mut self, q: QuadratureResult) {
         self.evaluations += q.evaluations;
         self.error += q.error;
@@ -1249,6 +1268,7 @@ fn integrate_gk<H: Fn(f64) -> f64>(
         if i % 64 == 63 && interrupt::requested() {
             break;
         }
+        let budget = acc.budget();
         acc.add(gauss_kronrod_bounded(
             h,
             pair[0],
@@ -1256,7 +1276,7 @@ fn integrate_gk<H: Fn(f64) -> f64>(
             1e-11 * scale,
             1e-10,
             50,
-            MAX_EVALS,
+            budget,
         ));
     }
 }
