@@ -568,6 +568,33 @@ fn class3_former_infinite_loops() {
         }
     });
     sub_case(&mut bad, |bad| {
+        // Found by fuzzing (proto Design): an ss block with 1e116 entries in
+        // B and C. The core cannot decide its candidate loops' stability;
+        // each undecided check cost a full sweep, for every candidate (a
+        // hang). A design now gives up after a few and names the plant.
+        let job = serde_json::json!({
+            "plant": {"blocks": [
+                {"short_period": {"z_alpha": 0.0, "m_alpha": 2.725401189428863,
+                    "m_q": 5.982428964032363, "z_delta": 0.0, "m_delta": -6.009020016963008}},
+                {"ss": {"a": [[-3.3894516702771913, 0.0], [-4.131062314042358, -4.058411835045796]],
+                    "b": [[-4.131062314042358], [-1e116]], "c": [[-1e116, -3.1742559556827885]]}}]},
+            "limits": {"bandwidth_cap": 60.02779417397359},
+            "design": {"controller": {"structure": "pi_lead"}, "omega_1": 12.119240319278385,
+                "optimizer": {"max_iters": 3}}});
+        let run = waterbed(
+            "design with 1e116 ss entries",
+            &["design", "-"],
+            &job.to_string(),
+        );
+        if run.ok() {
+            if run.report()["analysis"]["closed_loop_stable"] != Value::Bool(true) {
+                bad.push("design with 1e116 ss entries: reported loop not stable".into());
+            }
+        } else {
+            run.refusal("plant");
+        }
+    });
+    sub_case(&mut bad, |bad| {
         // The diagonal 200-state ss with poles −1e-8 … −1e8 (L(0) = 0.5,
         // stable): its transfer-function coefficients reach ~1e400, beyond
         // f64. The right answer (test `class3_badly_scaled_200_state_ss`,

@@ -54,7 +54,16 @@ pub struct Counters {
     pub stability_us: u64,
     /// Rows (sensitivity + cones) summed over the subproblems.
     pub socp_rows: u64,
+    /// Exact checks that could not decide stability (the core refused).
+    pub undecided_checks: u64,
 }
+
+/// Undecided exact stability checks after which every further candidate is
+/// rejected unchecked: a plant whose loops the core cannot decide would
+/// otherwise cost a full (budget-bounded) Nyquist sweep per candidate, for
+/// thousands of candidates. The final verification then reports the core's
+/// refusal.
+pub const MAX_UNDECIDED_CHECKS: u64 = 8;
 
 /// The plant sampled on the working grid plus the current θ's basis.
 #[derive(Debug, Clone)]
@@ -277,11 +286,17 @@ impl<'a> Workspace<'a> {
             self.counters.grid_rejections += 1;
             return false;
         }
+        if self.counters.undecided_checks >= MAX_UNDECIDED_CHECKS {
+            return false;
+        }
         self.counters.stability_checks += 1;
         let t_s = std::time::Instant::now();
-        let r = match self.open_loop(x) {
-            Ok(l) => closed_loop_stability(&l).map(|s| s.stable).unwrap_or(false),
-            Err(_) => false,
+        let r = match self.open_loop(x).and_then(|l| closed_loop_stability(&l)) {
+            Ok(s) => s.stable,
+            Err(_) => {
+                self.counters.undecided_checks += 1;
+                false
+            }
         };
         self.counters.stability_us += t_s.elapsed().as_micros() as u64;
         r

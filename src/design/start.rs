@@ -122,6 +122,17 @@ pub fn find_start(ws: &mut Workspace) -> Result<Start> {
 /// and the plant's rigorous floor.
 pub fn no_start_error(ws: &Workspace) -> Error {
     let prob = ws.problem;
+    if ws.counters.undecided_checks >= super::ccp::MAX_UNDECIDED_CHECKS {
+        return Error::precondition(
+            "plant",
+            format!(
+                "the core analysis could not decide the closed-loop stability of {} candidate \
+                 loops with this plant (its response spans more than the stability sweep \
+                 resolves); rescale the model",
+                ws.counters.undecided_checks
+            ),
+        );
+    }
     let cap = prob.limits.bandwidth_cap;
     let mut poles = unstable_poles(&prob.plant);
     poles.sort_by(|a, b| b.norm().total_cmp(&a.norm()));

@@ -80,7 +80,7 @@ fn poles_of(a: &DMatrix<f64>) -> Result<Poles> {
     let (isolated, rest) = crate::numerics::balance::isolate_eigenvalues(a);
     let mut poles: Vec<Complex64> = isolated.iter().map(|&x| Complex64::new(x, 0.0)).collect();
     let sub = submatrix(a, &rest);
-    let ev = unstructured_eigenvalues(sub.clone(), "ss.a eigenvalues")?;
+    let ev = unstructured_eigenvalues(sub.clone(), "ss.a")?;
     let mut notes = Vec::new();
     if rest.is_empty() {
         return Ok(Poles {
@@ -232,7 +232,7 @@ fn strictly_proper_zeros(
             "the zero dynamics A − B·C·A^r/(C·A^(r−1)·B) overflow f64 (zeros out of range); rescale the model",
         ));
     }
-    let mut ev = crate::numerics::eigen::eigenvalues(az, "ss zeros")?;
+    let mut ev = crate::numerics::eigen::eigenvalues(az, "ss")?;
     ev.sort_by(|x, y| x.norm().total_cmp(&y.norm()));
     let mut zeros: Vec<Complex64> = ev.split_off(r);
     crate::numerics::polyroots::enforce_conjugates(&mut zeros);
@@ -349,7 +349,7 @@ impl StateSpace {
         // num = charpoly(A − BC) − charpoly(A).
         let (num, zeros) = if d != 0.0 {
             let az = &am - &bm * cm.transpose() / d;
-            let zeros = eigenvalues(az, "ss zeros")?;
+            let zeros = eigenvalues(az, "ss")?;
             (Poly::from_roots(&zeros).scale(d), zeros)
         } else {
             strictly_proper_zeros(&am, &bm, &cm)?

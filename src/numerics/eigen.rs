@@ -59,7 +59,11 @@ pub fn eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64>> {
     })?;
     let mut ev: Vec<Complex64> = ev.iter().map(|z| z * unit).collect();
     if ev.iter().any(|z| !z.re.is_finite() || !z.im.is_finite()) {
-        return Err(Error::numerical(what, "an eigenvalue is not finite"));
+        // Every entry was finite: the eigenvalue itself is beyond f64.
+        return Err(Error::invalid(
+            what,
+            "an eigenvalue is beyond the f64 range (|λ| > 1.8e308); rescale the model",
+        ));
     }
     for z in ev.iter_mut() {
         if z.im.abs() <= 1e-12 * z.norm() {
