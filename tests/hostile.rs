@@ -826,6 +826,46 @@ fn class5_scaling() {
         }
     });
     sub_case(&mut bad, |bad| {
+        // K/(s+1)² for K = 1e10 … 1e300: closed-loop poles −1 ± j√K, stable
+        // (a gain of 1e300 with no numerator section once overflowed the
+        // factored form's final division: NaN, "UNSTABLE").
+        for k in [1e10f64, 1e100, 1e200, 1e300] {
+            let job =
+                loop_job(serde_json::json!([{ "tf": { "num": [k], "den": [1.0, 2.0, 1.0] } }]));
+            let r = analyze(&format!("{k:e}/(s+1)²"), &job).report();
+            if r["closed_loop_stable"] != Value::Bool(true) {
+                bad.push(format!("{k:e}/(s+1)²: called UNSTABLE (poles −1 ± j√K)"));
+            }
+            // The real parts: binary64 evaluation of D + K cannot place them
+            // (±7e10 at K = 1e50); the coefficients can (Vieta: −1).
+            for p in r["closed_loop_poles"].as_array().into_iter().flatten() {
+                let (re, im) = (
+                    p[0].as_f64().unwrap_or(f64::NAN),
+                    p[1].as_f64().unwrap_or(0.0),
+                );
+                if (re + 1.0).abs() > 1e-9 || rel(im.abs(), k.sqrt()) > 1e-12 {
+                    bad.push(format!(
+                        "{k:e}/(s+1)²: closed-loop pole {p}, exactly −1 ± j√K"
+                    ));
+                }
+            }
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // Found by fuzzing: the gain f64::MAX alone. min |1 + L| = 1.8e308 is
+        // a number, not ∞ (1/M_s overflowed).
+        let job = loop_job(
+            serde_json::json!([{ "zpk": { "zeros": [], "poles": [], "gain": f64::MAX } }]),
+        );
+        let r = analyze("zpk gain f64::MAX", &job).report();
+        if f(&r, "stability_margin") != f64::MAX {
+            bad.push(format!(
+                "zpk gain f64::MAX: stability margin {}, exactly f64::MAX",
+                r["stability_margin"]
+            ));
+        }
+    });
+    sub_case(&mut bad, |bad| {
         // ss with entries ±1e300: 1e300/(s + 1e300) ≈ 1 up to 1e300 rad/s;
         // the closed-loop pole is −2e300 and |S| rises from 1/2 to 1.
         let job = loop_job(serde_json::json!([{ "ss": {

@@ -302,6 +302,75 @@ pub fn closed_loop_poles(l: &OpenLoop) -> Result<ClosedLoopPoles> {
     })
 }
 
+/// The poles, those whose inclusion disk meets the imaginary axis polished
+/// by Newton's method on the characteristic polynomial `desc` (den + num,
+/// descending) evaluated in double-double arithmetic: where D + k·Z in
+/// binary64 cannot place a lightly damped pole's real part (1e50/(s+1)²:
+/// ±7e10 around −1 ± 1e25 j), the coefficients as given can (Vieta: the
+/// pair's real part is −1). A polished pole replaces the original only if
+/// Newton converges inside its disk; the stability verdict is not changed
+/// by this (the argument principle decided it).
+pub fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> Vec<Complex64> {
+    let mut out = cl.poles.clone();
+    if desc.iter().any(|c| !c.is_finite()) || desc.len() != cl.poles.len() + 1 {
+        return out;
+    }
+    for (i, (p, r)) in cl.poles.iter().zip(&cl.radii).enumerate() {
+        if p.re.abs() > *r || p.im < 0.0 {
+            continue;
+        }
+        if let Some(z) = newton_dd(desc, *p, *r) {
+            out[i] = z;
+            // Its conjugate partner, for a pole off the real axis.
+            if p.im > 0.0 {
+                if let Some(j) = (0..out.len()).find(|&j| cl.poles[j] == p.conj() && j != i) {
+                    out[j] = z.conj();
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Newton's method from `z0` on the polynomial `desc` (Horner in
+/// double-double, value and derivative), at most 20 steps; the root if the
+/// steps converge to rounding within `radius` of `z0`.
+fn newton_dd(desc: &[f64], z0: Complex64, radius: f64) -> Option<Complex64> {
+    use crate::numerics::dd::Cdd;
+    let mut z = z0;
+    for _ in 0..20 {
+        let zc = Cdd::from_c64(z);
+        let (mut f, mut df) = (
+            Cdd::from_c64(Complex64::new(0.0, 0.0)),
+            Cdd::from_c64(Complex64::new(0.0, 0.0)),
+        );
+        for &c in desc {
+            df = df.mul(zc).add(f);
+            f = f.mul(zc).add(Cdd::from_c64(Complex64::new(c, 0.0)));
+        }
+        if !(f.size().is_finite() && df.size().is_finite()) || df.size() == 0.0 {
+            return None;
+        }
+        let step = f.div(df).to_c64();
+        if !(step.re.is_finite() && step.im.is_finite()) {
+            return None;
+        }
+        z -= step;
+        // Componentwise: the real part of a pole at 1e150 j is what is
+        // wanted, and |step| ≤ ε|z| would accept it 1e134 off.
+        let settled = |d: f64, x: f64| d.abs() <= 4.0 * f64::EPSILON * x.abs();
+        if settled(step.re, z.re) && settled(step.im, z.im) {
+            let z = if z0.im == 0.0 {
+                Complex64::new(z.re, 0.0)
+            } else {
+                z
+            };
+            return ((z - z0).norm() <= radius).then_some(z);
+        }
+    }
+    None
+}
+
 /// Starting points: for each edge of the upper convex hull of
 /// (k, ln|aₖ|) (aₖ the coefficient of sᵏ), as many points as the edge spans
 /// on the circle of the edge's radius, at angles offset so that no two

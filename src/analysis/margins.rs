@@ -48,7 +48,8 @@ pub struct PhaseMargin {
     /// Gain-crossover frequency ω_gc, rad/s.
     pub freq: f64,
     /// Extra delay that brings this crossover onto −1: the phase margin taken
-    /// in [0°, 360°) divided by ω_gc, seconds.
+    /// in [0°, 360°) divided by ω_gc, seconds (at most f64::MAX, for a
+    /// crossover below ~1e-308 rad/s).
     pub delay_margin: f64,
     /// Smallest |phase margin| of the loop.
     pub critical: bool,
@@ -399,7 +400,9 @@ fn phase_margin(v: Complex64, w: f64) -> PhaseMargin {
     PhaseMargin {
         deg,
         freq: w,
-        delay_margin: positive.to_radians() / w,
+        // A crossover below ~1e-308 rad/s: the delay margin exceeds f64 and
+        // is reported as its largest value.
+        delay_margin: (positive.to_radians() / w).min(f64::MAX),
         critical: false,
         critical_delay: false,
     }

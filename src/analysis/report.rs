@@ -183,7 +183,8 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
         ms_freq: peaks.ms.freq,
         mt: peaks.mt.value,
         mt_freq: peaks.mt.freq,
-        stability_margin: 1.0 / peaks.ms.value,
+        // min |1 + L| beyond f64 (a gain near f64::MAX): its largest value.
+        stability_margin: (1.0 / peaks.ms.value).min(f64::MAX),
         guaranteed: guaranteed_margins(peaks.ms.value),
         bode_integral: bode,
         relative_degree: l.relative_degree(),

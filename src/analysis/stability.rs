@@ -160,7 +160,8 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
     warnings.push(uncertain_poles_warning(&cl, cert.uncertain));
     warnings.append(&mut st.warnings);
     st.warnings = warnings;
-    st.closed_loop_poles = cl.poles;
+    st.closed_loop_poles =
+        closed_loop::polished_on_coefficients(&cl, l.den().add(l.num()).coeffs());
     if st.marginal && st.marginal_freq.is_none() {
         st.marginal_freq = st
             .closed_loop_poles

@@ -101,7 +101,8 @@ pub struct GridEval {
 impl<'a> Workspace<'a> {
     /// The default grid: from two decades below the slowest of Ω₁, ω_c and
     /// the unstable poles to two decades above the cap or the plant's fastest
-    /// corner, with ω_c and Ω₁ themselves and lightly damped plant modes.
+    /// corner (within six decades of Ω₁ and ω_c), with ω_c and Ω₁ themselves
+    /// and lightly damped plant modes.
     pub fn new(problem: &'a DesignProblem) -> Self {
         let cap = problem.limits.bandwidth_cap;
         let o1 = problem.spec.omega_1;
@@ -110,8 +111,12 @@ impl<'a> Workspace<'a> {
             lo = lo.min(p.norm());
         }
         let (_, hi) = characteristic_range(&problem.plant);
-        let w_lo = lo / 100.0;
-        let w_hi = (cap * 100.0).max(hi * 3.0);
+        // Within [10⁻⁶·min(Ω₁, ω_c), 10⁶·ω_c]: plant features further out (a
+        // pole at 1e201 rad/s, an unstable pole at 1e-125) would put
+        // thousands of rows into every SOCP for frequencies where a PI/lead
+        // controller's |L| is set by the plant alone.
+        let w_lo = (lo / 100.0).max(cap.min(o1) * 1e-6);
+        let w_hi = (cap * 100.0).max(hi * 3.0).min(cap * 1e6);
         // (`max(2)`: a problem that skipped validation still gets a grid.)
         // Logarithms, not their ratio (w_hi/w_lo may overflow); at most
         // MAX_DESIGN_GRID points whatever the plant's range.

@@ -62,7 +62,9 @@ const SAFE_MAX: f64 = 1e280;
 fn product_jw(quad: &[(f64, f64)], lin: &[f64], w: f64, start: f64) -> (f64, f64, bool) {
     let w2 = w * w;
     let (mut re, mut im) = (start, 0.0);
-    let mut ok = true;
+    // The start (the gain) is checked too: with no sections the loop below
+    // never runs, and a gain of 1e300 would overflow the final division.
+    let mut ok = (SAFE_MIN..=SAFE_MAX).contains(&(start * start));
     for &(b, c) in quad {
         let (x, y) = (c - w2, b * w);
         let t = re * x - im * y;
@@ -148,6 +150,10 @@ fn product_jw_lanes(
     }
     let mut re = [start; LANES];
     let mut im = [0.0; LANES];
+    let start_ok = (SAFE_MIN..=SAFE_MAX).contains(&(start * start));
+    for o in ok.iter_mut() {
+        *o &= start_ok;
+    }
     for &(b, c) in quad {
         for i in 0..LANES {
             let (x, y) = (c - w2[i], b * w[i]);

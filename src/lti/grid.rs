@@ -66,7 +66,21 @@ impl FrequencyGrid {
         }
         let (a, b) = (w_min.ln(), w_max.ln());
         let step = (b - a) / (points - 1) as f64;
-        let w = (0..points).map(|k| (a + step * k as f64).exp()).collect();
+        let mut w: Vec<f64> = (0..points).map(|k| (a + step * k as f64).exp()).collect();
+        // The ends exactly as given (exp(ln(f64::MAX)) rounds to ∞), and
+        // every point within them.
+        for x in w.iter_mut() {
+            *x = x.clamp(w_min, w_max);
+        }
+        w[0] = w_min;
+        w[points - 1] = w_max;
+        w.dedup();
+        if w.len() < 2 {
+            return Err(Error::invalid(
+                "grid.w_max",
+                format!("is {w_max}: too close to w_min = {w_min} for distinct points"),
+            ));
+        }
         Ok(FrequencyGrid { w })
     }
 
