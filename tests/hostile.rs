@@ -187,11 +187,14 @@ fn assert_numbers_finite(what: &str, v: &Value, path: &str) {
         Value::Null => {
             let last = path.rsplit('.').next().unwrap_or("");
             let in_list = path.ends_with(']');
+            // A design trace entry at a θ without a stable design: no k_i.
+            let trace_entry = path.contains(".trace[") && last == "ki";
             assert!(
                 !in_list
                     && (NULLABLE.contains(&last)
                         || path.contains("limit")
-                        || path.contains("controller")),
+                        || path.contains("controller")
+                        || trace_entry),
                 "{what}: null at {path} where a number belongs"
             );
         }
@@ -592,6 +595,29 @@ fn class3_former_infinite_loops() {
             }
         } else {
             run.refusal("plant");
+        }
+        // Found by fuzzing: plant poles at −1e-125 and −2e201 rad/s spread
+        // the design grid over 326 decades (8 000-row SOCPs, 31 s). A report
+        // (its loop stable) or a refusal naming a field, promptly.
+        let job = serde_json::json!({
+            "plant": {"blocks": [{"tf": {"num": [-2.5330551711727463, 7.255778820787853],
+                "den": [4.6515353056167354, 1e202, 1e77]}}]},
+            "limits": {"bandwidth_cap": 97.92592498866426},
+            "design": {"controller": {"structure": "pi_lead2",
+                "lead_zero": [8.018812715671935, 60.00213113974296]},
+                "omega_1": 18.069249390794344, "mt_max": 1e300,
+                "optimizer": {"max_iters": 2, "multistart": 1}}});
+        let run = waterbed(
+            "design, plant poles 1e-125 and 2e201",
+            &["design", "-"],
+            &job.to_string(),
+        );
+        if run.ok() {
+            if run.report()["analysis"]["closed_loop_stable"] != Value::Bool(true) {
+                bad.push("design, plant poles 1e-125 and 2e201: reported loop not stable".into());
+            }
+        } else {
+            assert_eq!(run.code, Some(2), "{}", run.stderr);
         }
     });
     sub_case(&mut bad, |bad| {
