@@ -761,9 +761,22 @@ pub fn verify(
         let l = ws.open_loop(&x)?;
         let analysis = analyze(&l, &AnalysisOptions::default())?;
         if !analysis.closed_loop_stable {
-            return Err(Error::numerical(
-                "design verification",
-                "the core analysis finds the designed closed loop unstable although every step passed the stability check",
+            // Every step's exact check (without a grid) said stable; the
+            // report's check (with the analysis grid) says not. Both are the
+            // core's, so they disagree only where f64 cannot evaluate the
+            // loop reliably (coefficients near 1e300): a property of the
+            // plant's scaling, refused as such rather than as a failure.
+            return Err(Error::precondition(
+                "plant",
+                format!(
+                    "the designed loop's closed-loop stability is not decided consistently in f64 \
+                     (the step checks say stable, the final analysis says unstable{}); rescale the model",
+                    analysis
+                        .warnings
+                        .first()
+                        .map(|w| format!(": {w}"))
+                        .unwrap_or_default()
+                ),
             ));
         }
         let refined = ws.refine(&x);
