@@ -584,18 +584,7 @@ fn class3_former_infinite_loops() {
             "limits": {"bandwidth_cap": 60.02779417397359},
             "design": {"controller": {"structure": "pi_lead"}, "omega_1": 12.119240319278385,
                 "optimizer": {"max_iters": 3}}});
-        let run = waterbed(
-            "design with 1e116 ss entries",
-            &["design", "-"],
-            &job.to_string(),
-        );
-        if run.ok() {
-            if run.report()["analysis"]["closed_loop_stable"] != Value::Bool(true) {
-                bad.push("design with 1e116 ss entries: reported loop not stable".into());
-            }
-        } else {
-            run.refusal("plant");
-        }
+        stable_design_or_refusal(bad, "design with 1e116 ss entries", &job, "plant");
         // Found by fuzzing: plant poles at −1e-125 and −2e201 rad/s spread
         // the design grid over 326 decades (8 000-row SOCPs, 31 s). A report
         // (its loop stable) or a refusal naming a field, promptly.
@@ -607,18 +596,7 @@ fn class3_former_infinite_loops() {
                 "lead_zero": [8.018812715671935, 60.00213113974296]},
                 "omega_1": 18.069249390794344, "mt_max": 1e300,
                 "optimizer": {"max_iters": 2, "multistart": 1}}});
-        let run = waterbed(
-            "design, plant poles 1e-125 and 2e201",
-            &["design", "-"],
-            &job.to_string(),
-        );
-        if run.ok() {
-            if run.report()["analysis"]["closed_loop_stable"] != Value::Bool(true) {
-                bad.push("design, plant poles 1e-125 and 2e201: reported loop not stable".into());
-            }
-        } else {
-            assert_eq!(run.code, Some(2), "{}", run.stderr);
-        }
+        stable_design_or_refusal(bad, "design, plant poles 1e-125 and 2e201", &job, "plant");
     });
     sub_case(&mut bad, |bad| {
         // The diagonal 200-state ss with poles −1e-8 … −1e8 (L(0) = 0.5,
@@ -643,6 +621,18 @@ fn class3_former_infinite_loops() {
         "former infinite loops:\n  {}",
         bad.join("\n  ")
     );
+}
+
+/// A design job's report whose loop is stable, or a refusal naming `field`.
+fn stable_design_or_refusal(bad: &mut Vec<String>, what: &str, job: &Value, field: &str) {
+    let run = waterbed(what, &["design", "-"], &job.to_string());
+    if run.ok() {
+        if run.report()["analysis"]["closed_loop_stable"] != Value::Bool(true) {
+            bad.push(format!("{what}: reported loop not stable"));
+        }
+    } else {
+        run.refusal(field);
+    }
 }
 
 /// A 200-state diagonal state space with poles −1e-8 … −1e8 and

@@ -573,37 +573,9 @@ fn inclusion_radii(ch: &Characteristic, z: &[Complex64]) -> Vec<f64> {
 /// Connected components of the overlap graph of the disks (union–find,
 /// O(n²)); returns a component index per disk, numbered from 0.
 fn components(z: &[Complex64], r: &[f64]) -> Vec<usize> {
-    let n = z.len();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn find(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
-    for i in 0..n {
-        for j in i + 1..n {
-            if (z[i] - z[j]).norm() <= r[i] + r[j] || !(r[i] + r[j]).is_finite() {
-                let (a, b) = (find(&mut parent, i), find(&mut parent, j));
-                if a != b {
-                    parent[a] = b;
-                }
-            }
-        }
-    }
-    let mut label = vec![usize::MAX; n];
-    let mut next = 0;
-    (0..n)
-        .map(|i| {
-            let root = find(&mut parent, i);
-            if label[root] == usize::MAX {
-                label[root] = next;
-                next += 1;
-            }
-            label[root]
-        })
-        .collect()
+    crate::numerics::components::components(z.len(), |i, j| {
+        (z[i] - z[j]).norm() <= r[i] + r[j] || !(r[i] + r[j]).is_finite()
+    })
 }
 
 #[cfg(test)]

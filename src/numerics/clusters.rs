@@ -128,34 +128,13 @@ pub fn refine_clusters_near_axis(a: &DMatrix<f64>, ev: &[Complex64]) -> ClusterR
 /// Groups of eigenvalues linked by distances ≤ 2ρ (single linkage), with
 /// two or more members.
 fn clusters(ev: &[Complex64], rho: f64) -> Vec<Vec<usize>> {
-    let n = ev.len();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn find(p: &mut [usize], mut i: usize) -> usize {
-        while p[i] != i {
-            p[i] = p[p[i]];
-            i = p[i];
-        }
-        i
-    }
-    for i in 0..n {
-        for j in i + 1..n {
-            if (ev[i] - ev[j]).norm() <= 2.0 * rho {
-                let (a, b) = (find(&mut parent, i), find(&mut parent, j));
-                parent[a] = b;
-            }
-        }
-    }
+    let label = super::components::components(ev.len(), |i, j| (ev[i] - ev[j]).norm() <= 2.0 * rho);
     let mut groups: Vec<Vec<usize>> = Vec::new();
-    let mut root_of: Vec<Option<usize>> = vec![None; n];
-    for i in 0..n {
-        let r = find(&mut parent, i);
-        match root_of[r] {
-            Some(g) => groups[g].push(i),
-            None => {
-                root_of[r] = Some(groups.len());
-                groups.push(vec![i]);
-            }
+    for (i, &g) in label.iter().enumerate() {
+        if g == groups.len() {
+            groups.push(Vec::new());
         }
+        groups[g].push(i);
     }
     groups.retain(|g| g.len() >= 2);
     groups

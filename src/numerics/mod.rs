@@ -8,6 +8,7 @@
 pub mod balance;
 mod clusters;
 mod complex;
+pub(crate) mod components;
 pub(crate) mod dd;
 pub mod eigen;
 pub mod interrupt;
