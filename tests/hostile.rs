@@ -597,6 +597,16 @@ fn class3_former_infinite_loops() {
                 "omega_1": 18.069249390794344, "mt_max": 1e300,
                 "optimizer": {"max_iters": 2, "multistart": 1}}});
         stable_design_or_refusal(bad, "design, plant poles 1e-125 and 2e201", &job, "plant");
+        // Found by fuzzing (proto Design): M_q = −1e12. The limit report's
+        // band integrals of a noisy ln|S| split to depth 40 (> 2 minutes);
+        // each is now capped and the report says so.
+        let job = serde_json::json!({
+            "plant": {"blocks": [{"short_period": {"z_alpha": 0.0, "m_alpha": -1e6, "m_q": -1e12,
+                "z_delta": 0.0, "m_delta": -9.547936058460566}}]},
+            "limits": {"bandwidth_cap": 80.7170279568214},
+            "design": {"controller": {"structure": "pi_lead"}, "omega_1": 8.498118512086354,
+                "optimizer": {"max_iters": 1}}});
+        stable_design_or_refusal(bad, "design, M_q = -1e12", &job, "plant");
     });
     sub_case(&mut bad, |bad| {
         // The diagonal 200-state ss with poles −1e-8 … −1e8 (L(0) = 0.5,

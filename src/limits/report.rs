@@ -39,7 +39,9 @@ use super::stein::{stein_ms, stein_terms, SteinTerms};
 use crate::analysis::AnalysisReport;
 use crate::error::{Error, Result};
 use crate::lti::OpenLoop;
-use crate::numerics::{brent_maximize, gauss_kronrod_adaptive};
+use crate::numerics::{
+    brent_maximize, gauss_kronrod_adaptive, QuadratureResult, MAX_ADAPTIVE_EVALS,
+};
 
 /// Where Ω₁ came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -158,8 +160,9 @@ pub fn estimate_omega_1(l: &OpenLoop, ms: f64, w_peak: f64) -> Result<(f64, Vec<
     Ok((omega_1, warnings))
 }
 
-/// ∫ₐᵇ ln|S| dω in u = ln ω, split at decades and at `splits` (rad/s).
-fn integrate_log(l: &OpenLoop, a: f64, b: f64, splits: &[f64], scale: f64) -> f64 {
+/// ∫ₐᵇ ln|S| dω in u = ln ω, split at decades and at `splits` (rad/s):
+/// (value, whether a piece hit the quadrature's evaluation cap).
+fn integrate_log(l: &OpenLoop, a: f64, b: f64, splits: &[f64], scale: f64) -> (f64, bool) {
     let mut edges = vec![a, b];
     let mut w = a;
     while w * 10.0 < b {
@@ -183,17 +186,22 @@ fn integrate_log(l: &OpenLoop, a: f64, b: f64, splits: &[f64], scale: f64) -> f6
                 1e-10,
                 40,
             )
-            .value
         })
-        .sum()
+        .fold((0.0, false), |(v, capped), q: QuadratureResult| {
+            (v + q.value, capped || q.evaluations >= MAX_ADAPTIVE_EVALS)
+        })
 }
 
 /// ∫₀^Ω₁ ln|S| dω: a plain panel at the bottom (log singularity allowed at
 /// ω = 0), then the log substitution.
-fn integrate_low(l: &OpenLoop, omega_1: f64, splits: &[f64], scale: f64) -> f64 {
+fn integrate_low(l: &OpenLoop, omega_1: f64, splits: &[f64], scale: f64) -> (f64, bool) {
     let eps = omega_1 * 1e-3;
-    let bottom = gauss_kronrod_adaptive(|w| ln_s(l, w), 0.0, eps, 1e-14 * scale, 1e-10, 60).value;
-    bottom + integrate_log(l, eps, omega_1, splits, scale)
+    let bottom = gauss_kronrod_adaptive(|w| ln_s(l, w), 0.0, eps, 1e-14 * scale, 1e-10, 60);
+    let (rest, capped) = integrate_log(l, eps, omega_1, splits, scale);
+    (
+        bottom.value + rest,
+        capped || bottom.evaluations >= MAX_ADAPTIVE_EVALS,
+    )
 }
 
 /// The fit band: the paper's [0.1, 100] rad/s at ~333 points per decade,
@@ -328,13 +336,20 @@ pub fn limit_report(
     let mut splits: Vec<f64> = w_peak.into_iter().collect();
     splits.extend(analysis.phase_margins.iter().map(|m| m.freq));
     let scale = (std::f64::consts::PI * p_u).abs().max(1.0);
-    let achieved_low = integrate_low(l, omega_1, &splits, scale);
+    let (achieved_low, capped_low) = integrate_low(l, omega_1, &splits, scale);
     let achieved_total = analysis.bode_integral.as_ref().map(|b| b.numeric);
     let band_a = value_for_stein.filter(|&oa| oa > omega_1);
     if value_for_stein.is_some() && band_a.is_none() {
         warnings.push("Ω_a ≤ Ω₁: the [Ω₁, Ω_a] band is empty, decomposition not split".into());
     }
-    let achieved_mid = band_a.map(|oa| integrate_log(l, omega_1, oa, &splits, scale));
+    let mid = band_a.map(|oa| integrate_log(l, omega_1, oa, &splits, scale));
+    let achieved_mid = mid.map(|m| m.0);
+    if capped_low || mid.is_some_and(|m| m.1) {
+        warnings.push(format!(
+            "the band integrals of ln|S| did not settle within {MAX_ADAPTIVE_EVALS} evaluations \
+             per piece (rounding noise of a badly scaled model?): the decomposition is approximate"
+        ));
+    }
     let achieved_high = match (achieved_total, achieved_mid) {
         (Some(t), Some(m)) => Some(t - achieved_low - m),
         _ => None,

@@ -23,7 +23,7 @@ pub use clusters::{refine_clusters_near_axis, ClusterRefinement, MAX_REFINED_ORD
 pub use complex::complex_div;
 pub use quadrature::{
     gauss_kronrod_adaptive, gauss_kronrod_bounded, kronrod15_batch, kronrod15_nodes,
-    QuadratureResult,
+    QuadratureResult, MAX_ADAPTIVE_EVALS,
 };
 pub use roots::{brent_maximize, brent_root, brent_root_from};
 pub use special::{cos_integral, expint_imag, expint_imag_k, sin_integral};

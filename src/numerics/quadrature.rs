@@ -70,8 +70,23 @@ pub fn gauss_kronrod_adaptive<F: FnMut(f64) -> f64>(
     rel_tol: f64,
     max_depth: u32,
 ) -> QuadratureResult {
-    gauss_kronrod_bounded(&mut f, a, b, abs_tol, rel_tol, max_depth, usize::MAX)
+    gauss_kronrod_bounded(
+        &mut f,
+        a,
+        b,
+        abs_tol,
+        rel_tol,
+        max_depth,
+        MAX_ADAPTIVE_EVALS,
+    )
 }
+
+/// Evaluations of one [`gauss_kronrod_adaptive`] call at most: an integrand
+/// that never settles (rounding noise of a badly scaled model) would
+/// otherwise split down to `max_depth` everywhere — 2^depth panels. A call
+/// that reaches the cap returns `evaluations ≥ MAX_ADAPTIVE_EVALS`, so the
+/// caller can say so.
+pub const MAX_ADAPTIVE_EVALS: usize = 100_000;
 
 /// The 15 Kronrod nodes of [a, b] in the order [`kronrod15_batch`] passes
 /// them: pairs c ∓ h·x_j, then the centre.
