@@ -87,10 +87,10 @@ pub fn refine_clusters_near_axis(a: &DMatrix<f64>, ev: &[Complex64]) -> ClusterR
             continue;
         }
         let on_real_axis = c.im.abs() <= extent + rho;
-        let (c, members) = if on_real_axis {
-            (Complex64::new(c.re, 0.0), members)
+        let c = if on_real_axis {
+            Complex64::new(c.re, 0.0)
         } else {
-            (c, members)
+            c
         };
         let radius = 2.0 * extent.max(rho);
         let others: Vec<Complex64> = (0..n)
