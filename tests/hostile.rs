@@ -877,6 +877,16 @@ fn class5_scaling() {
             }
         }
     });
+    sub_case(&mut bad, |_| {
+        // Found by fuzzing: L ≡ −1 (a zpk of gain −1, or −(s+2)/(s+2) as a
+        // tf): 1 + L ≡ 0, no closed loop exists. A refusal naming the loop.
+        for blocks in [
+            serde_json::json!([{ "zpk": { "zeros": [], "poles": [], "gain": -1.0 } }]),
+            serde_json::json!([{ "tf": { "num": [-1.0, -2.0], "den": [1.0, 2.0] } }]),
+        ] {
+            analyze("L ≡ −1", &loop_job(blocks)).refusal("loop");
+        }
+    });
     sub_case(&mut bad, |bad| {
         // Found by fuzzing: the gain f64::MAX alone. min |1 + L| = 1.8e308 is
         // a number, not ∞ (1/M_s overflowed).

@@ -80,6 +80,12 @@ fn pair(z: &num_complex::Complex64) -> [f64; 2] {
 /// and Eq. 8. Errors (precondition) for an improper loop.
 pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
     l.require_proper("loop")?;
+    if l.delay() == 0.0 && l.den().add(l.num()).is_zero() {
+        return Err(crate::Error::precondition(
+            "loop",
+            "1 + L(s) is identically zero (L ≡ −1): the closed loop is not defined",
+        ));
+    }
     let mut warnings = Vec::new();
     if l.delay() > 0.0 && l.relative_degree() == 0 {
         return Err(crate::Error::precondition(
