@@ -607,6 +607,14 @@ fn class3_former_infinite_loops() {
             "design": {"controller": {"structure": "pi_lead"}, "omega_1": 8.498118512086354,
                 "optimizer": {"max_iters": 1}}});
         stable_design_or_refusal(bad, "design, M_q = -1e12", &job, "plant");
+        // Found by fuzzing: a plant gain of f64::MAX; |L| above the cap
+        // overflowed and the report carried a null.
+        let job = serde_json::json!({
+            "plant": {"blocks": [{"tf": {"num": [f64::MAX, 0.0], "den": [-6.880533431022027, 0.0, -1.0]}}]},
+            "limits": {"bandwidth_cap": 85.52026939304356},
+            "design": {"controller": {"structure": "pi"}, "omega_1": 70.29843811001531,
+                "mt_max": 68.22238080725802, "optimizer": {"max_iters": 1, "multistart": 1}}});
+        stable_design_or_refusal(bad, "design, plant gain f64::MAX", &job, "plant");
     });
     sub_case(&mut bad, |bad| {
         // The diagonal 200-state ss with poles −1e-8 … −1e8 (L(0) = 0.5,

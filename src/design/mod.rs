@@ -150,6 +150,15 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
     } else {
         reason = format!("{reason}; inner: {}", v.ccp_reason);
     }
+    if !(v.cap_excess.is_finite() && v.j_true.is_finite()) {
+        // |L| above the cap or the M_s bound overflowed: the cap cannot be
+        // said to hold, and a report would carry a non-number.
+        return Err(crate::Error::precondition(
+            "plant",
+            "the designed loop's |L| above the cap or its M_s bound is not a finite number in f64 \
+             (the plant's gain is out of range); rescale the model",
+        ));
+    }
     let l = ws.open_loop(&v.x)?;
     let limit = match limit_report(
         &l,
