@@ -694,9 +694,7 @@ impl<'a> WindingTracker<'a> {
         fa: Complex64,
         fb: Complex64,
     ) {
-        if (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr())
-            && self.slow(seg, ta, tb)
-        {
+        if chord_short(fa, fb) && self.slow(seg, ta, tb) {
             self.step(fa, fb);
         } else {
             self.refine(f, seg, ta, tb, fa, fb, 0);
@@ -744,7 +742,7 @@ impl<'a> WindingTracker<'a> {
             v * Complex64::new(cos, sin)
         };
         let (ra, rb) = (rational(a, la), rational(b, lb));
-        if (rb - ra).norm_sqr() > 0.0625 * ra.norm_sqr().min(rb.norm_sqr()) {
+        if !chord_short(ra, rb) {
             return false;
         }
         let d_phase = (rb / ra).arg() - self.tau * (b - a);
@@ -777,7 +775,7 @@ impl<'a> WindingTracker<'a> {
             return;
         }
         let (la, lb) = (fa - 1.0, fb - 1.0);
-        let chord_short = (lb - la).norm_sqr() <= 0.0625 * la.norm_sqr().min(lb.norm_sqr());
+        let chord_short = chord_short(la, lb);
         if self.slow(seg, ta, tb) && chord_short {
             if fa.im != 0.0 && fb.im != 0.0 && (fa.im > 0.0) == (fb.im > 0.0) {
                 return;
@@ -989,7 +987,7 @@ impl<'a> WindingTracker<'a> {
             return;
         }
         // Accept a step shorter than a quarter of the distance to the origin.
-        let short = (fb - fa).norm_sqr() <= 0.0625 * fa.norm_sqr().min(fb.norm_sqr());
+        let short = chord_short(fa, fb);
         if short && self.slow(seg, ta, tb) {
             self.step(fa, fb);
             return;
@@ -1058,4 +1056,11 @@ fn uncertain_poles_warning(cl: &closed_loop::ClosedLoopPoles, count: usize) -> S
              reported, in a band narrower than f64 resolves in ω"
         }
     )
+}
+
+/// The step from a to b is shorter than a quarter of the nearer end's
+/// distance to the origin: its chord cannot wind around the origin.
+#[inline]
+fn chord_short(a: Complex64, b: Complex64) -> bool {
+    (b - a).norm_sqr() <= 0.0625 * a.norm_sqr().min(b.norm_sqr())
 }
