@@ -302,6 +302,31 @@ pub fn closed_loop_poles(l: &OpenLoop) -> Result<ClosedLoopPoles> {
     })
 }
 
+/// Bounds on a closed-loop pole's error, rad/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoleError {
+    /// On the distance to the true pole.
+    pub abs: f64,
+    /// On the error of the real part alone (≤ `abs`): a polished pole's
+    /// real part can be known far better than its position when its
+    /// imaginary part is not a binary64 number (−1 ± j·√1e50).
+    pub re: f64,
+}
+
+impl PoleError {
+    /// Both bounds equal to an inclusion radius.
+    pub fn radius(r: f64) -> Self {
+        PoleError { abs: r, re: r }
+    }
+}
+
+/// Closed-loop poles after polishing, each with its error bounds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolishedPoles {
+    pub poles: Vec<Complex64>,
+    pub errors: Vec<PoleError>,
+}
+
 /// The poles, those whose inclusion disk meets the imaginary axis polished
 /// by Newton's method on the characteristic polynomial `desc` (den + num,
 /// descending) evaluated in double-double arithmetic: where D + k·Z in
@@ -310,8 +335,11 @@ pub fn closed_loop_poles(l: &OpenLoop) -> Result<ClosedLoopPoles> {
 /// pair's real part is −1). A polished pole replaces the original only if
 /// Newton converges inside its disk; the stability verdict is not changed
 /// by this (the argument principle decided it).
-pub fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> Vec<Complex64> {
-    let mut out = cl.poles.clone();
+pub fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> PolishedPoles {
+    let mut out = PolishedPoles {
+        poles: cl.poles.clone(),
+        errors: cl.radii.iter().map(|&r| PoleError::radius(r)).collect(),
+    };
     if desc.iter().any(|c| !c.is_finite()) || desc.len() != cl.poles.len() + 1 {
         return out;
     }
@@ -319,12 +347,14 @@ pub fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> Vec<Compl
         if p.re.abs() > *r || p.im < 0.0 {
             continue;
         }
-        if let Some(z) = newton_dd(desc, *p, *r) {
-            out[i] = z;
+        if let Some((z, e)) = newton_dd(desc, *p, *r) {
+            out.poles[i] = z;
+            out.errors[i] = e;
             // Its conjugate partner, for a pole off the real axis.
             if p.im > 0.0 {
-                if let Some(j) = (0..out.len()).find(|&j| cl.poles[j] == p.conj() && j != i) {
-                    out[j] = z.conj();
+                if let Some(j) = (0..out.poles.len()).find(|&j| cl.poles[j] == p.conj() && j != i) {
+                    out.poles[j] = z.conj();
+                    out.errors[j] = e;
                 }
             }
         }
@@ -332,22 +362,17 @@ pub fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> Vec<Compl
     out
 }
 
+/// Unit roundoff of double-double arithmetic (2⁻¹⁰⁶), with a factor 2 for
+/// the complex products.
+const DD_EPS: f64 = 2.0 * 1.232_595_164_407_831e-32;
+
 /// Newton's method from `z0` on the polynomial `desc` (Horner in
-/// double-double, value and derivative), at most 20 steps; the root if the
-/// steps converge to rounding within `radius` of `z0`.
-fn newton_dd(desc: &[f64], z0: Complex64, radius: f64) -> Option<Complex64> {
-    use crate::numerics::dd::Cdd;
+/// double-double), at most 20 steps; the root if the steps converge to
+/// rounding within `radius` of `z0`, with its error bounds.
+fn newton_dd(desc: &[f64], z0: Complex64, radius: f64) -> Option<(Complex64, PoleError)> {
     let mut z = z0;
     for _ in 0..20 {
-        let zc = Cdd::from_c64(z);
-        let (mut f, mut df) = (
-            Cdd::from_c64(Complex64::new(0.0, 0.0)),
-            Cdd::from_c64(Complex64::new(0.0, 0.0)),
-        );
-        for &c in desc {
-            df = df.mul(zc).add(f);
-            f = f.mul(zc).add(Cdd::from_c64(Complex64::new(c, 0.0)));
-        }
+        let (f, df, _) = horner_dd(desc, z);
         if !(f.size().is_finite() && df.size().is_finite()) || df.size() == 0.0 {
             return None;
         }
@@ -365,10 +390,154 @@ fn newton_dd(desc: &[f64], z0: Complex64, radius: f64) -> Option<Complex64> {
             } else {
                 z
             };
-            return ((z - z0).norm() <= radius).then_some(z);
+            if (z - z0).norm() > radius {
+                return None;
+            }
+            return Some((z, newton_error(desc, z, radius)));
         }
     }
     None
+}
+
+/// Error bounds of an approximate simple root z of `desc` from one more
+/// Newton step δ = f(z)/f′(z) in double-double: the residual's rounding
+/// ρ = 4n·u_dd·Σ|aᵢ||z|ⁱ/|f′(z)| (in root units) and the quadratic term
+/// κ = (|δ| + ρ)²·|f″(z)|/|f′(z)| (Newton–Kantorovich), doubled for the
+/// higher terms: |error| ≤ 2(|δ| + ρ + κ) and |error of Re| ≤ 2(|Re δ| + ρ + κ).
+/// Valid while the quadratic model holds, (|δ| + ρ)·|f″|/|f′| ≤ 0.1; the
+/// inclusion `radius` otherwise.
+fn newton_error(desc: &[f64], z: Complex64, radius: f64) -> PoleError {
+    let (f, df, d2f) = horner_dd(desc, z);
+    let delta = f.div(df).to_c64();
+    let size: f64 = desc.iter().fold(0.0, |acc, c| acc * z.norm() + c.abs());
+    let n = desc.len() as f64;
+    let (d1, d2) = (df.size(), d2f.size());
+    let rho = 4.0 * n * DD_EPS * size / d1;
+    let h = (delta.norm() + rho) * d2 / d1;
+    let kappa = (delta.norm() + rho) * h;
+    let abs = 2.0 * (delta.norm() + rho + kappa);
+    let re = 2.0 * (delta.re.abs() + rho + kappa);
+    if !(h <= 0.1 && abs.is_finite() && abs <= radius) {
+        return PoleError::radius(radius);
+    }
+    PoleError { abs, re }
+}
+
+/// (p(z), p′(z), p″(z)) of the descending coefficients `desc`, by Horner's
+/// rule in double-double.
+fn horner_dd(
+    desc: &[f64],
+    z: Complex64,
+) -> (
+    crate::numerics::dd::Cdd,
+    crate::numerics::dd::Cdd,
+    crate::numerics::dd::Cdd,
+) {
+    use crate::numerics::dd::Cdd;
+    let zc = Cdd::from_c64(z);
+    let zero = Cdd::from_c64(Complex64::new(0.0, 0.0));
+    let (mut f, mut df, mut half_d2f) = (zero, zero, zero);
+    for &c in desc {
+        half_d2f = half_d2f.mul(zc).add(df);
+        df = df.mul(zc).add(f);
+        f = f.mul(zc).add(Cdd::from_c64(Complex64::new(c, 0.0)));
+    }
+    (f, df, half_d2f.scale(1))
+}
+
+/// Damping |Re q|/Im q below which a resonance is narrower than the peak
+/// search resolves in ω (its tolerance is [`super::peaks::PEAK_XTOL`]): its
+/// height is then taken from [`resonance_peak`].
+pub const NARROW_RESONANCE: f64 = 1e-6;
+
+/// Largest relative error bound with which [`resonance_peak`] gives a value.
+pub const RESONANCE_RTOL: f64 = 1e-3;
+
+/// The height of the resonance of one closed-loop pole.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResonancePeak {
+    /// |S(j·Im q)|.
+    pub ms: f64,
+    /// |T(j·Im q)|.
+    pub mt: f64,
+    /// Im q, rad/s.
+    pub freq: f64,
+    /// Bound on the relative error of both values, from the poles' error
+    /// bounds: (error of Re q)/|Re q| + Σ_{i≠k} errorᵢ/|j·Im q − qᵢ| plus
+    /// 4n ulps of rounding.
+    pub rel_error: f64,
+}
+
+/// |S| and |T| at s = j·Im q for the closed-loop pole `cl[k]` of `l` (a
+/// stable pole, Im q > 0), from the factored forms
+/// S = Π(s − pᵢ)/(c·Π(s − qᵢ)) and T = g·Π(s − zⱼ)/(c·Π(s − qᵢ)) (pᵢ, zⱼ
+/// the open-loop poles and zeros, qᵢ the closed-loop poles `cl` with error
+/// bounds `errors`, g the loop gain, c = 1 + g for a biproper loop and 1
+/// otherwise). Each distance |j·Im q − x| is taken as
+/// hypot(Re x, Im x − Im q), so q's own factor is exactly |Re q| although
+/// j·Im q is not a binary64 number: this is the height of a resonance too
+/// narrow for any sampling in ω (for damping ζ the supremum is within ζ²
+/// relative of it). Summed in logarithms, so nothing overflows at order 200.
+/// `None` when the counts do not match (an improper closed loop) or the
+/// poles' bounds allow more than [`RESONANCE_RTOL`] relative error.
+pub fn resonance_peak(
+    l: &OpenLoop,
+    cl: &[Complex64],
+    errors: &[PoleError],
+    k: usize,
+) -> Option<ResonancePeak> {
+    let (poles, zeros) = (l.poles(), l.zeros());
+    let q = *cl.get(k)?;
+    if poles.len() != cl.len() || errors.len() != cl.len() || zeros.len() > poles.len() {
+        return None;
+    }
+    if !(q.re < 0.0 && q.im > 0.0) {
+        return None;
+    }
+    let dist = |x: &Complex64| x.re.hypot(x.im - q.im);
+    let rounding = 4.0 * (poles.len() + cl.len() + 1) as f64 * f64::EPSILON;
+    // q's own factor is |Re q| (the supremum over ω sits at the true Im q);
+    // the others move with every coordinate of their pole.
+    let rel_error = cl
+        .iter()
+        .zip(errors)
+        .enumerate()
+        .map(|(i, (x, e))| if i == k { e.re } else { e.abs } / dist(x))
+        .sum::<f64>()
+        + rounding;
+    if rel_error.is_nan() || rel_error > RESONANCE_RTOL {
+        return None;
+    }
+    let gain = l.num().leading() / l.den().leading();
+    let lead = if zeros.len() == poles.len() {
+        1.0 + gain
+    } else {
+        1.0
+    };
+    let ln_cl: f64 = cl.iter().map(|x| dist(x).ln()).sum::<f64>() + lead.abs().ln();
+    let ln_s = poles.iter().map(|x| dist(x).ln()).sum::<f64>() - ln_cl;
+    let ln_t = zeros.iter().map(|x| dist(x).ln()).sum::<f64>() + gain.abs().ln() - ln_cl;
+    let (ms, mt) = (ln_s.exp(), ln_t.exp());
+    (ms.is_finite() && mt.is_finite()).then_some(ResonancePeak {
+        ms,
+        mt,
+        freq: q.im,
+        rel_error,
+    })
+}
+
+/// The closed-loop poles whose resonance is narrower than the peak search
+/// resolves (damping below [`NARROW_RESONANCE`]), with their heights where
+/// the poles are known well enough ([`resonance_peak`]; `None` otherwise).
+pub fn narrow_resonances(
+    l: &OpenLoop,
+    cl: &[Complex64],
+    errors: &[PoleError],
+) -> Vec<(usize, Option<ResonancePeak>)> {
+    (0..cl.len())
+        .filter(|&k| cl[k].im > 0.0 && cl[k].re < 0.0 && -cl[k].re < NARROW_RESONANCE * cl[k].im)
+        .map(|k| (k, resonance_peak(l, cl, errors, k)))
+        .collect()
 }
 
 /// Starting points: for each edge of the upper convex hull of
@@ -612,5 +781,39 @@ mod tests {
         let cl = closed_loop_poles(&tf(&[-0.5, -1.5], &[1.0, -1.0])).unwrap();
         assert!((cl.poles[0] - 5.0).norm() < 1e-14);
         assert_eq!(cl.certificate().unstable, 1);
+    }
+
+    #[test]
+    fn resonance_height_from_the_factored_form() {
+        // K/(s+1)², K = 1e6: closed-loop poles −1 ± 1000j. At s = 1000j:
+        // |1 + s|² = 1 + K, |s − q₊| = 1, |s − q₋| = hypot(1, 2000), so
+        // |S| = (1 + K)/hypot(1, 2000) and |T| = K/hypot(1, 2000).
+        let k = 1e6;
+        let l = tf(&[k], &[1.0, 2.0, 1.0]);
+        let cl = closed_loop_poles(&l).unwrap();
+        let errors: Vec<PoleError> = cl.radii.iter().map(|&r| PoleError::radius(r)).collect();
+        let up = (0..2).find(|&i| cl.poles[i].im > 0.0).unwrap();
+        let rp = resonance_peak(&l, &cl.poles, &errors, up).unwrap();
+        let h = 1f64.hypot(2000.0);
+        assert!((rp.ms - (1.0 + k) / h).abs() <= 1e-13 * rp.ms, "{rp:?}");
+        assert!((rp.mt - k / h).abs() <= 1e-13 * rp.mt, "{rp:?}");
+        assert!(rp.rel_error < 1e-10 && rp.freq == cl.poles[up].im, "{rp:?}");
+        // The lower pole of the pair, or poles known too roughly, give none.
+        assert!(resonance_peak(&l, &cl.poles, &errors, 1 - up).is_none());
+        let rough = vec![PoleError::radius(0.01); 2];
+        assert!(resonance_peak(&l, &cl.poles, &rough, up).is_none());
+    }
+
+    #[test]
+    fn polished_real_part_bound_holds() {
+        // s² + 2s + (1 + 1e50): roots −1 ± j√(1e50 + 1), whose imaginary
+        // part is no binary64 number; the real part's bound is far tighter
+        // than the position's, and both hold.
+        let desc = [1.0, 2.0, 1e50];
+        let z0 = Complex64::new(-3.0, 1e25);
+        let (z, e) = newton_dd(&desc, z0, 1e12).unwrap();
+        assert!((z.re + 1.0).abs() <= e.re, "{z} {e:?}");
+        assert!(e.re < 1e-4 && e.re <= e.abs, "{e:?}");
+        assert!((z.im - 1e25).abs() <= e.abs, "{z} {e:?}");
     }
 }

@@ -3,9 +3,9 @@
 use serde::Serialize;
 
 use super::{
-    bode_integral, closed_loop_stability_on, crossovers, guaranteed_margins, peak_sensitivity,
-    unstable_poles, BodeIntegral, GainMargin, GridResponse, GuaranteedMargins, PhaseMargin,
-    StabilityMethod,
+    bode_integral, closed_loop, closed_loop_stability_on, crossovers, guaranteed_margins,
+    peak_sensitivity, unstable_poles, BodeIntegral, GainMargin, GridResponse, GuaranteedMargins,
+    Peak, Peaks, PhaseMargin, Stability, StabilityMethod,
 };
 use crate::lti::{FrequencyGrid, OpenLoop};
 use crate::Result;
@@ -144,6 +144,9 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
         .map(|p| p.im)
         .collect();
     let mut peaks = peak_sensitivity(l, &g, &resonances);
+    if stability.stable && l.delay() == 0.0 {
+        warnings.extend(narrow_resonance_peaks(l, &stability, &mut peaks));
+    }
     if stability.marginal {
         // 1 + L vanishes on the axis: |S| and |T| are unbounded there.
         let freq = stability.marginal_freq.or(peaks.ms.freq);
@@ -202,6 +205,54 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
         },
         warnings,
     })
+}
+
+/// Raises M_s and M_t to the heights of the closed-loop resonances too
+/// narrow for the peak search (damping below
+/// [`closed_loop::NARROW_RESONANCE`]), taken from the factored form, and
+/// says so; where a pole is not known well enough for that, says that |S|
+/// may peak higher than reported.
+fn narrow_resonance_peaks(l: &OpenLoop, st: &Stability, peaks: &mut Peaks) -> Vec<String> {
+    let mut notes = Vec::new();
+    for (k, found) in closed_loop::narrow_resonances(l, &st.closed_loop_poles, &st.pole_errors) {
+        let q = st.closed_loop_poles[k];
+        let Some(rp) = found else {
+            notes.push(format!(
+                "the closed-loop pole [{:.6e}, {:.6e}] is damped less than the peak search \
+                 resolves in ω and known only to ±{:.1e}: |S| may peak higher than reported \
+                 near ω = {:.6e} rad/s",
+                q.re, q.im, st.pole_errors[k].re, q.im
+            ));
+            continue;
+        };
+        let raised = rp.ms > peaks.ms.value;
+        if raised {
+            peaks.ms = Peak {
+                value: rp.ms,
+                freq: Some(rp.freq),
+            };
+        }
+        if rp.mt > peaks.mt.value {
+            peaks.mt = Peak {
+                value: rp.mt,
+                freq: Some(rp.freq),
+            };
+        }
+        if raised {
+            notes.push(format!(
+                "M_s = {:.6e} at ω = {:.6e} rad/s from the closed-loop factored form: the \
+                 pole [{:.6e}, {:.6e}] (damping {:.1e}) makes a resonance narrower than \
+                 sampling in ω resolves; relative error ≤ {:.1e}",
+                rp.ms,
+                rp.freq,
+                q.re,
+                q.im,
+                -q.re / q.norm(),
+                rp.rel_error
+            ));
+        }
+    }
+    notes
 }
 
 /// With a delay the automatic grid stops at 100× the fastest corner even

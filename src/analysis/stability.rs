@@ -54,6 +54,9 @@ pub struct Stability {
     pub method: StabilityMethod,
     /// Closed-loop poles (rational loops only), conjugate pairs exact.
     pub closed_loop_poles: Vec<Complex64>,
+    /// Error bounds of each closed-loop pole (its inclusion radius, or the
+    /// bounds of its polished value): parallel to `closed_loop_poles`.
+    pub pole_errors: Vec<closed_loop::PoleError>,
     /// A closed-loop pole lies on the imaginary axis to working precision
     /// (1 + L(jω) vanishes within its rounding error): M_s = ∞.
     pub marginal: bool,
@@ -137,6 +140,11 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
             stable: cert.unstable == 0,
             method: StabilityMethod::ClosedLoopPoles,
             closed_loop_poles: cl.poles,
+            pole_errors: cl
+                .radii
+                .iter()
+                .map(|&r| closed_loop::PoleError::radius(r))
+                .collect(),
             marginal: false,
             marginal_freq: None,
             unstable_count: cert.unstable,
@@ -148,6 +156,11 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
             stable: false,
             method: StabilityMethod::ClosedLoopPoles,
             closed_loop_poles: cl.poles,
+            pole_errors: cl
+                .radii
+                .iter()
+                .map(|&r| closed_loop::PoleError::radius(r))
+                .collect(),
             marginal: false,
             marginal_freq: None,
             unstable_count: cert.unstable,
@@ -157,11 +170,12 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
     // A component of inclusion disks meets the imaginary axis: the poles
     // alone cannot tell the side; the winding can.
     let mut st = nyquist_stability(l, g)?;
+    let polished = closed_loop::polished_on_coefficients(&cl, l.den().add(l.num()).coeffs());
     warnings.push(uncertain_poles_warning(&cl, cert.uncertain));
     warnings.append(&mut st.warnings);
     st.warnings = warnings;
-    st.closed_loop_poles =
-        closed_loop::polished_on_coefficients(&cl, l.den().add(l.num()).coeffs());
+    st.closed_loop_poles = polished.poles;
+    st.pole_errors = polished.errors;
     if st.marginal && st.marginal_freq.is_none() {
         st.marginal_freq = st
             .closed_loop_poles
@@ -192,6 +206,7 @@ fn coefficient_stability(l: &OpenLoop, why: &str) -> Result<Stability> {
     Ok(Stability {
         stable: unstable == 0,
         method: StabilityMethod::ClosedLoopPoles,
+        pole_errors: vec![closed_loop::PoleError::radius(f64::INFINITY); poles.len()],
         closed_loop_poles: poles,
         marginal: false,
         marginal_freq: None,
@@ -321,6 +336,7 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
             stable: false,
             method: StabilityMethod::Nyquist,
             closed_loop_poles: Vec::new(),
+            pole_errors: Vec::new(),
             marginal: false,
             marginal_freq: None,
             unstable_count: 0,
@@ -336,6 +352,7 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
             stable: false,
             method: StabilityMethod::Nyquist,
             closed_loop_poles: Vec::new(),
+            pole_errors: Vec::new(),
             marginal: true,
             marginal_freq: tracker.origin_freq,
             unstable_count: 0,
@@ -367,6 +384,7 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
                 stable: false,
                 method: StabilityMethod::Nyquist,
                 closed_loop_poles: Vec::new(),
+                pole_errors: Vec::new(),
                 marginal: false,
                 marginal_freq: None,
                 unstable_count: z_lo.min(usize::MAX as f64) as usize,
@@ -402,6 +420,7 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         stable: z == 0.0 && (half_turns - n).abs() <= 1e-3,
         method: StabilityMethod::Nyquist,
         closed_loop_poles: Vec::new(),
+        pole_errors: Vec::new(),
         marginal: false,
         marginal_freq: None,
         unstable_count: z.max(0.0).min(usize::MAX as f64) as usize,
@@ -1021,9 +1040,9 @@ impl<'a> WindingTracker<'a> {
 }
 
 /// The warning for closed-loop poles whose inclusion disks meet the
-/// imaginary axis: how many, where, and how uncertain their real parts are —
-/// a resonance whose damping is below that uncertainty can make |S| peak
-/// higher, in a band narrower than f64 resolves, than any grid finds.
+/// imaginary axis: how many, where, and how uncertain their real parts are
+/// before polishing. (What that uncertainty means for M_s is said by the
+/// peak search: [`closed_loop::narrow_resonances`].)
 fn uncertain_poles_warning(cl: &closed_loop::ClosedLoopPoles, count: usize) -> String {
     let near: Vec<(Complex64, f64)> = cl
         .poles
@@ -1038,23 +1057,11 @@ fn uncertain_poles_warning(cl: &closed_loop::ClosedLoopPoles, count: usize) -> S
         .take(3)
         .map(|x| format!("{:.6e}", x.0.im))
         .collect();
-    // A resonance peak is as wide as |Re p|: below ~1000 ulps of its
-    // frequency no sampling in ω finds its height.
-    let ulp = |w: f64| w * f64::EPSILON;
-    let resolved = near
-        .iter()
-        .all(|&(p, r)| p.im == 0.0 || (p.re.abs() >= 1e3 * ulp(p.im) && r <= 1e-6 * p.im));
     format!(
         "{count} closed-loop pole(s) lie within their error bound of the imaginary axis \
-         (near ω = {} rad/s; real parts known only to ±{radius:.1e}): stability decided by \
-         the argument principle{}",
+         (near ω = {} rad/s; real parts known only to ±{radius:.1e} before polishing): \
+         stability decided by the argument principle",
         freqs.join(", "),
-        if resolved {
-            ""
-        } else {
-            "; a resonance damped less than that uncertainty could make |S| peak higher than \
-             reported, in a band narrower than f64 resolves in ω"
-        }
     )
 }
 

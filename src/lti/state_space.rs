@@ -240,7 +240,7 @@ fn strictly_proper_zeros(
     if num.coeffs().iter().any(|x| !x.is_finite()) {
         return Err(Error::invalid(
             "ss",
-            "the numerator's coefficients overflow f64 (zeros spread over too many decades for one polynomial); rescale the model's time unit",
+            "the numerator's coefficients overflow f64 (zeros spread over too many decades for one polynomial); rescale the model's time unit or reduce its order (e.g. truncate the modes far outside the band of interest)",
         ));
     }
     Ok((num, zeros))
