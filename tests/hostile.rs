@@ -767,6 +767,36 @@ fn class4_delays_from_1e_200_to_1e300() {
             r["warnings"]
         ));
     }
+    // 1/s·e^(−sτ) is unstable for τ > π/2: |L| > 1 on (0, 1) rad/s, where the
+    // delay turns L by τ, so 1 + s·e^(sτ) has τ/π zeros in the right half
+    // plane to O(1) (one conjugate pair per turn). At τ ≥ 1e100 not even
+    // the delay's phase at one frequency is a number f64 resolves: the
+    // count comes from the rotation τ·Δω of each step alone.
+    for tau in [1e3, 1e100, 1e200, 1e300] {
+        sub_case(&mut bad, |bad| {
+            let what = format!("1/s e^(-s {tau:e})");
+            let job = loop_job(serde_json::json!([
+                { "tf": { "num": [1.0], "den": [1.0, 0.0] } }, { "delay": tau }]));
+            let r = analyze(&what, &job).report();
+            if r["closed_loop_stable"] != Value::Bool(false) {
+                bad.push(format!("{what}: called stable (unstable for τ > π/2)"));
+            }
+            let count = r["warnings"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .find_map(|w| {
+                    let (_, tail) = w.as_str()?.split_once("at least ")?;
+                    tail.split_whitespace().next()?.parse::<f64>().ok()
+                });
+            if tau > 1e15 && !count.is_some_and(|n| rel(n, tau / std::f64::consts::PI) < 1e-9) {
+                bad.push(format!(
+                    "{what}: right-half-plane count {count:?}, exactly τ/π = {:e} to O(1)",
+                    tau / std::f64::consts::PI
+                ));
+            }
+        });
+    }
     assert!(bad.is_empty(), "delays:\n  {}", bad.join("\n  "));
 }
 

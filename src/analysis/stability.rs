@@ -728,17 +728,7 @@ impl<'a> WindingTracker<'a> {
         if !(ma.is_finite() && mb.is_finite()) {
             return Band::Mixed;
         }
-        let mut slope = 0.0;
-        for r in &self.roots {
-            let dy = if r.im < a {
-                a - r.im
-            } else if r.im > b {
-                r.im - b
-            } else {
-                0.0
-            };
-            slope += 1.0 / r.re.hypot(dy);
-        }
+        let slope = self.slope_bound(a, b);
         let mid = 0.5 * (ma.ln() + mb.ln());
         let half = 0.5 * slope * (b - a);
         // A margin of the rounding of L keeps |L| = 1 exactly out of both.
@@ -756,6 +746,12 @@ impl<'a> WindingTracker<'a> {
     /// its chord is short) minus τ·Δω. Returns false (refine) when the
     /// rational part moves too much for its principal change to be trusted.
     fn count_by_phase(&mut self, a: f64, b: f64, la: Complex64, lb: Complex64) -> bool {
+        // Rounding of the delay's phase at the two ends and of τ·Δω.
+        let err = 4.0 * f64::EPSILON * self.tau * (a + b) + 1e-9;
+        if err >= std::f64::consts::PI {
+            self.count_by_rotation(a, b);
+            return true;
+        }
         let rational = |t: f64, v: Complex64| {
             let (sin, cos) = crate::numerics::trig::sin_cos(t * self.tau);
             v * Complex64::new(cos, sin)
@@ -764,9 +760,8 @@ impl<'a> WindingTracker<'a> {
         if !chord_short(ra, rb) {
             return false;
         }
-        let d_phase = (rb / ra).arg() - self.tau * (b - a);
-        // Rounding of the delay's phase at the two ends and of τ·Δω.
-        let err = 4.0 * f64::EPSILON * self.tau * (a + b) + 1e-9;
+        // Smith's division: |ra|² overflows where |L| > 1e154.
+        let d_phase = crate::numerics::complex_div(rb, ra).arg() - self.tau * (b - a);
         if err < 0.25 {
             let (pa, pb) = (la.arg(), lb.arg());
             let wraps = ((pa + d_phase - pb) / std::f64::consts::TAU).round();
@@ -779,6 +774,41 @@ impl<'a> WindingTracker<'a> {
             self.crossings_hi += hi;
         }
         true
+    }
+
+    /// Encloses the crossings on an axis step [a, b] on which |L| > 1
+    /// throughout when not even the delay's phase at its ends is a number
+    /// f64 resolves (τ·ω beyond 2⁵³·π: a delay of 1e300 s): L's phase
+    /// changes by −τ(b − a) from the delay (to 4ε relative) plus at most
+    /// B·(b − a) from the rational part (B the bound of
+    /// [`WindingTracker::band`], which bounds |d arg L/dω| as well as
+    /// |d ln|L|/dω|). With |L| > 1, L and 1 + L cross the negative real axis
+    /// at the same points.
+    fn count_by_rotation(&mut self, a: f64, b: f64) {
+        let rot = self.tau * (b - a);
+        let rational = self.slope_bound(a, b) * (b - a);
+        let slack = rational + 4.0 * f64::EPSILON * rot + std::f64::consts::PI;
+        let (lo, hi) = turns_enclosure(-rot - slack, -rot + slack);
+        self.crossings_lo += lo;
+        self.crossings_hi += hi;
+    }
+
+    /// B = Σ 1/dist(root, j[a, b]) over the poles and zeros: a bound on
+    /// |d ln L(jω)/dω| on [a, b] (rad/s), so on both |d ln|L|/dω| and
+    /// |d arg L/dω|.
+    fn slope_bound(&self, a: f64, b: f64) -> f64 {
+        let mut slope = 0.0;
+        for r in &self.roots {
+            let dy = if r.im < a {
+                a - r.im
+            } else if r.im > b {
+                r.im - b
+            } else {
+                0.0
+            };
+            slope += 1.0 / r.re.hypot(dy);
+        }
+        slope
     }
 
     /// A step refined to the resolution limit (or out of budget) without
@@ -818,10 +848,14 @@ impl<'a> WindingTracker<'a> {
         }
         match seg {
             Segment::Axis { .. } => {
+                // L's phase changes by −τ(tb − ta) (to 4ε relative) plus the
+                // rational part's change (at most B·(tb − ta)); half a turn of
+                // slack besides. The absolute phase at the ends, whose
+                // rounding grows with τ·ω, does not enter the count.
                 let rot = self.tau * (tb - ta);
-                // The rational part is resolved at this depth; half a turn
-                // of slack for it and the phase rounding.
-                let err = std::f64::consts::PI + 4.0 * f64::EPSILON * self.tau * (ta + tb);
+                let err = std::f64::consts::PI
+                    + self.slope_bound(ta, tb) * (tb - ta)
+                    + 4.0 * f64::EPSILON * rot;
                 let (lo, hi) = turns_enclosure(-rot - err, -rot + err);
                 self.crossings_lo += lo.min(0.0);
                 self.crossings_hi += hi.max(0.0);
