@@ -186,6 +186,20 @@ struct Evaluation {
 }
 
 impl Characteristic<'_> {
+    /// ln|k·Z(s)| at an open-loop pole s that is no zero, where
+    /// f = D + k·Z = k·Z exactly; `None` elsewhere.
+    fn ln_gain_times_zeros_at_pole(&self, s: Complex64) -> Option<f64> {
+        if !self.poles.contains(&s) || self.zeros.contains(&s) {
+            return None;
+        }
+        let mut v = Scaled::new(Complex64::new(self.gain, 0.0));
+        for &z in self.zeros {
+            v.mul(s - z);
+        }
+        let ln = v.ln_abs();
+        ln.is_finite().then_some(ln)
+    }
+
     /// f'/f and the magnitudes at s; `None` when s hits a pole or zero
     /// exactly (the caller nudges s).
     fn at(&self, s: Complex64) -> Option<Evaluation> {
@@ -288,8 +302,9 @@ pub fn closed_loop_poles(l: &OpenLoop) -> Result<ClosedLoopPoles> {
         lead,
     };
     let char_poly = l.den().add(l.num());
-    let mut z = initial_guesses(char_poly.coeffs(), n);
-    let (sweeps, converged) = aberth(&ch, &mut z);
+    let (mut z, settled) = perturbed_poles(&ch)
+        .unwrap_or_else(|| (initial_guesses(char_poly.coeffs(), n), vec![false; n]));
+    let (sweeps, converged) = aberth(&ch, &mut z, settled);
     make_conjugate(&mut z);
     let radii = inclusion_radii(&ch, &z);
     let component = components(&z, &radii);
@@ -340,7 +355,10 @@ pub fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> PolishedP
         poles: cl.poles.clone(),
         errors: cl.radii.iter().map(|&r| PoleError::radius(r)).collect(),
     };
-    if desc.iter().any(|c| !c.is_finite()) || desc.len() != cl.poles.len() + 1 {
+    if desc.iter().any(|c| !c.is_finite())
+        || desc.len() != cl.poles.len() + 1
+        || cl.poles.len() > MAX_POLISHED_ORDER
+    {
         return out;
     }
     for (i, (p, r)) in cl.poles.iter().zip(&cl.radii).enumerate() {
@@ -361,6 +379,12 @@ pub fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> PolishedP
     }
     out
 }
+
+/// Highest closed-loop order whose poles are polished on the characteristic
+/// coefficients: beyond it the coefficients no longer determine the roots
+/// (see the module's note) and each polish costs 20 double-double Horner
+/// passes per pole.
+pub const MAX_POLISHED_ORDER: usize = 48;
 
 /// Unit roundoff of double-double arithmetic (2⁻¹⁰⁶), with a factor 2 for
 /// the complex products.
@@ -540,6 +564,44 @@ pub fn narrow_resonances(
         .collect()
 }
 
+/// Starting points for a loop that is small at its own poles: each closed-loop
+/// pole near the open-loop pole pᵢ it moved from, at pᵢ − rᵢ (rᵢ the residue
+/// of L at pᵢ: 1 + rᵢ/(s − pᵢ) = 0 to first order), when every |rᵢ| is below
+/// a tenth of pᵢ's distance to the other poles and zeros. Aberth's iteration
+/// then converges in a few sweeps where the Newton-polygon circles take
+/// ~150 for 198 clustered real poles. With each start, whether it is final:
+/// a shift |rᵢ| ≤ 4ε|pᵢ| is below Aberth's own stopping test, and the
+/// closed-loop pole is pᵢ − rᵢ to rounding. `None` (use the circles) for
+/// repeated poles, a biproper loop or a residue too large.
+fn perturbed_poles(ch: &Characteristic) -> Option<(Vec<Complex64>, Vec<bool>)> {
+    let (poles, zeros) = (ch.poles, ch.zeros);
+    if zeros.len() >= poles.len() || poles.is_empty() {
+        return None;
+    }
+    let (mut out, mut settled) = (Vec::with_capacity(poles.len()), Vec::new());
+    for (i, &p) in poles.iter().enumerate() {
+        let mut r = Scaled::new(Complex64::new(ch.gain, 0.0));
+        let mut nearest = f64::INFINITY;
+        for &z in zeros {
+            r.mul(p - z);
+            nearest = nearest.min((p - z).norm());
+        }
+        for (j, &q) in poles.iter().enumerate() {
+            if j != i {
+                r.div(p - q);
+                nearest = nearest.min((p - q).norm());
+            }
+        }
+        let r = r.value();
+        if !(r.re.is_finite() && r.im.is_finite() && r.norm() < 0.1 * nearest) {
+            return None;
+        }
+        out.push(p - r);
+        settled.push(r.norm() <= 4.0 * EPS * p.norm());
+    }
+    Some((out, settled))
+}
+
 /// Starting points: for each edge of the upper convex hull of
 /// (k, ln|aₖ|) (aₖ the coefficient of sᵏ), as many points as the edge spans
 /// on the circle of the edge's radius, at angles offset so that no two
@@ -605,10 +667,10 @@ fn initial_guesses(desc: &[f64], n: usize) -> Vec<Complex64> {
 /// Aberth–Ehrlich iteration in place (Gauss–Seidel order); returns (sweeps,
 /// converged). A root is done when its correction is below 4 ulp of it, or
 /// when it stops shrinking at the level of the evaluation noise (1e-12
-/// relative: clusters of nearly repeated poles).
-fn aberth(ch: &Characteristic, z: &mut [Complex64]) -> (usize, bool) {
+/// relative: clusters of nearly repeated poles). `done` marks the roots that
+/// start final.
+fn aberth(ch: &Characteristic, z: &mut [Complex64], mut done: Vec<bool>) -> (usize, bool) {
     let n = z.len();
-    let mut done = vec![false; n];
     let mut last = vec![f64::INFINITY; n];
     for sweep in 1..=MAX_SWEEPS {
         if interrupt::requested() {
@@ -713,10 +775,6 @@ fn inclusion_radii(ch: &Characteristic, z: &[Complex64]) -> Vec<f64> {
     z.iter()
         .enumerate()
         .map(|(i, &zi)| {
-            let Some(e) = ch.at(zi) else {
-                // On an open-loop pole: f = k·Z there, bound it directly.
-                return f64::INFINITY;
-            };
             let mut sep = Scaled::new(Complex64::new(1.0, 0.0));
             for (j, &zj) in z.iter().enumerate() {
                 if j != i {
@@ -727,8 +785,15 @@ fn inclusion_radii(ch: &Characteristic, z: &[Complex64]) -> Vec<f64> {
                     sep.mul(d);
                 }
             }
-            let bound = e.one_plus_l + eta * e.ln_l.exp() + EPS;
-            let ln_r = (n as f64).ln() + e.ln_d + bound.ln() - ch.lead.abs().ln() - sep.ln_abs();
+            let ln_f = match ch.at(zi) {
+                Some(e) => e.ln_d + (e.one_plus_l + eta * e.ln_l.exp() + EPS).ln(),
+                None => match ch.ln_gain_times_zeros_at_pole(zi) {
+                    // On an open-loop pole D = 0 exactly: f = k·Z there.
+                    Some(ln) => ln + eta.ln_1p(),
+                    None => return f64::INFINITY,
+                },
+            };
+            let ln_r = (n as f64).ln() + ln_f - ch.lead.abs().ln() - sep.ln_abs();
             let r = ln_r.exp();
             if r.is_nan() {
                 f64::INFINITY
