@@ -21,6 +21,14 @@ pub const MAX_GRID_POINTS: usize = 100_000;
 /// ~60 points per pole or zero pair, and the delay's fill takes what is left.
 pub const MAX_AUTO_POINTS: usize = 200_000;
 
+/// Points the delay's fill may take when it cannot resolve the delay
+/// everywhere and resolves it in windows: the windows around the critical
+/// frequencies hold the margins that matter, the crossings between them
+/// are counted in `warnings` either way, and a larger fill only lists more
+/// of the ~6 dB gain margins a fast delay repeats (0.5/(s+1)·e^{−s·1e8}:
+/// ~25 000 with 200 000 points, at twice the time).
+pub const MAX_WINDOWED_FILL: usize = 80_000;
+
 /// |L| below which the automatic grid with a delay ends (gain margins beyond
 /// 100 dB are not searched), and below which the delay's corner 1/τ is not
 /// a characteristic frequency of the loop.
@@ -330,10 +338,11 @@ fn delay_fill(l: &OpenLoop, base: Vec<f64>, tau: f64) -> Vec<f64> {
     if need == 0.0 {
         return base;
     }
-    let windows = if need <= budget as f64 {
-        vec![(base[0], w_top)]
+    let (windows, budget) = if need <= budget as f64 {
+        (vec![(base[0], w_top)], budget)
     } else {
-        delay_windows(l, &base, max_step, w_top, budget)
+        let budget = budget.min(MAX_WINDOWED_FILL);
+        (delay_windows(l, &base, max_step, w_top, budget), budget)
     };
     let mut w = Vec::with_capacity(base.len() + budget.min(need as usize));
     let mut win = 0;
