@@ -13,7 +13,7 @@ use waterbed::analysis::{
 use waterbed::lti::FrequencyGrid;
 
 fn bench(c: &mut Criterion) {
-    let l = waterbed::cli::demo_loop().expect("built-in loop");
+    let l = waterbed::job::demo_loop().expect("built-in loop");
     assert_eq!(l.den().degree(), 10);
     let grid = FrequencyGrid::log(0.01, 1000.0, 1000).expect("valid grid");
     let w = grid.as_slice().to_vec();

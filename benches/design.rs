@@ -12,12 +12,12 @@ use argmin::core::{CostFunction, Executor, State};
 use argmin::solver::neldermead::NelderMead;
 use criterion::{criterion_group, criterion_main, Criterion};
 use waterbed::analysis::{analyze, AnalysisOptions};
-use waterbed::cli::{demo_airframe, eq13_actuator, DEMO_CONTROLLER};
 use waterbed::design::ccp::Workspace;
 use waterbed::design::{
     design, DesignLimits, DesignProblem, DesignSpec, GainBounds, Objective, OptimizerOptions,
     Structure,
 };
+use waterbed::job::{demo_airframe, eq13_actuator, DEMO_CONTROLLER};
 use waterbed::limits::HardwareLimits;
 use waterbed::lti::{BlockSpec, LoopSpec};
 

@@ -8,9 +8,14 @@
 //! - [`analysis`]: margins, peaks, closed-loop stability, Bode integral;
 //! - [`limits`]: Stein's estimate, prototype and point-cloud fits, M_s floors, the distance-to-limit report;
 //! - [`design`]: PI/lead/PID design minimising M_s under a bandwidth cap (Clarabel SOCPs, argmin outer search);
-//! - [`plot`]: SVG figures of analyses, limits and designs (plotters, pure Rust);
-//! - [`cli`]: the `waterbed` command line (JSON in, JSON or tables out);
-//! - [`service`]: the gRPC service `waterbed.v1.Waterbed` (tonic).
+//! - [`job`]: the job contract both front ends share — job types,
+//!   validation, defaults, runners;
+//! - [`plot`]: SVG figures of analyses, limits and designs (plotters, pure
+//!   Rust; feature `plot`);
+//! - [`service`]: the gRPC service `waterbed.v1.Waterbed` (tonic; feature
+//!   `service`);
+//! - [`cli`]: the `waterbed` command line (JSON in, JSON or tables out;
+//!   feature `cli`).
 //!
 //! Conventions: negative feedback, S = 1/(1 + L), T = L/(1 + L); polynomial
 //! coefficients in descending powers; frequencies in rad/s, phases in degrees,
@@ -18,13 +23,17 @@
 //! Limitations for Unstable Aircraft Using the Bode Sensitivity Integral" (NASA).
 
 pub mod analysis;
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod design;
 pub mod error;
+pub mod job;
 pub mod limits;
 pub mod lti;
 pub mod numerics;
+#[cfg(feature = "plot")]
 pub mod plot;
+#[cfg(feature = "service")]
 pub mod service;
 
 pub use error::{Error, Result};

@@ -134,7 +134,7 @@ fn unstable_with_delay_relative_degree_three() {
 #[test]
 fn demo_x29_class_loop() {
     // The built-in 10-state loop: Σ Re p_u from the airframe's Eq. 10 pole.
-    let l = waterbed::cli::demo_loop().unwrap();
+    let l = waterbed::job::demo_loop().unwrap();
     let r = report(&l);
     let pu = r.open_loop_unstable_poles[0][0];
     check("demo", &l, PI * pu);
@@ -161,7 +161,7 @@ fn biproper_loop_has_no_integral_but_a_warning() {
 /// damped modes and a plain stable one.
 fn accuracy_loops() -> Vec<(&'static str, OpenLoop)> {
     vec![
-        ("demo", waterbed::cli::demo_loop().unwrap()),
+        ("demo", waterbed::job::demo_loop().unwrap()),
         (
             "unstable rd3 delay",
             tf_loop(
@@ -239,7 +239,7 @@ fn error_estimate_bounds_the_actual_error() {
 fn non_uniform_grid_falls_back_to_gauss_kronrod() {
     use waterbed::analysis::{analyze, AnalysisOptions};
     use waterbed::lti::FrequencyGrid;
-    let l = waterbed::cli::demo_loop().unwrap();
+    let l = waterbed::job::demo_loop().unwrap();
     let mut w: Vec<f64> = (0..400).map(|k| 0.01 * 1.03f64.powi(k)).collect();
     // Break the uniformity near the start.
     w[2] *= 1.01;
@@ -308,7 +308,7 @@ fn areas_match_a_dense_reference() {
 /// spacing, forces the panel-by-panel refinement — both within 1e-6.
 #[test]
 fn grid_rule_and_its_fallback() {
-    let demo = report(&waterbed::cli::demo_loop().unwrap());
+    let demo = report(&waterbed::job::demo_loop().unwrap());
     let b = demo.bode_integral.as_ref().expect("strictly proper");
     assert!(b.evaluations < 150, "demo: {} evaluations", b.evaluations);
     assert!(b.relative_error <= 1e-8, "demo: {:e}", b.relative_error);

@@ -316,10 +316,10 @@ fn non_finite_values_from_library_callers_are_rejected() {
 fn benchmark_loop_file_is_the_demo_loop() {
     // benches/data/loop10_delay.json (used by the python-control timing script)
     // must describe the same loop as the built-in demo.
-    let job: waterbed::cli::AnalyzeJob =
+    let job: waterbed::job::AnalyzeJob =
         serde_json::from_str(include_str!("../benches/data/loop10_delay.json")).unwrap();
     let file = job.loop_spec.to_open_loop("loop").unwrap();
-    let demo = waterbed::cli::demo_loop().unwrap();
+    let demo = waterbed::job::demo_loop().unwrap();
     for w in [0.01, 1.0, 7.0, 30.0, 300.0] {
         let (a, b) = (file.response(w), demo.response(w));
         assert!((a - b).norm() <= 1e-12 * b.norm(), "ω = {w}: {a} vs {b}");
@@ -416,8 +416,8 @@ fn limit_fit_cloud_brackets_the_table_2_points() {
 
 #[test]
 fn analyze_with_limits_adds_the_limit_section() {
-    let mut job: serde_json::Value = serde_json::to_value(waterbed::cli::AnalyzeJob {
-        loop_spec: waterbed::cli::demo_loop_spec(),
+    let mut job: serde_json::Value = serde_json::to_value(waterbed::job::AnalyzeJob {
+        loop_spec: waterbed::job::demo_loop_spec(),
         grid: None,
         limits: None,
     })
@@ -472,7 +472,7 @@ fn demo_reports_the_distance_to_the_limit() {
 
 #[test]
 fn design_runs_from_a_job_file_and_rejects_infeasible_specs() {
-    let job = serde_json::to_string(&waterbed::cli::demo_design_job().unwrap()).unwrap();
+    let job = serde_json::to_string(&waterbed::job::demo_design_job().unwrap()).unwrap();
     let out = waterbed(&["design", "-"], Some(&job));
     let r = json_of(&out);
     for key in [
@@ -496,7 +496,7 @@ fn design_runs_from_a_job_file_and_rejects_infeasible_specs() {
     assert_eq!(r["analysis"]["closed_loop_stable"], true);
     // The optimized loop beats the hand-tuned demo controller on M_s.
     let hand =
-        waterbed::analysis::analyze(&waterbed::cli::demo_loop().unwrap(), &Default::default())
+        waterbed::analysis::analyze(&waterbed::job::demo_loop().unwrap(), &Default::default())
             .unwrap();
     assert!(r["ms"].as_f64().unwrap() < hand.ms);
     // Ω₁ beyond the cap cannot be met: a clear error, exit 2.
@@ -525,7 +525,7 @@ fn design_runs_from_a_job_file_and_rejects_infeasible_specs() {
 #[test]
 fn envelope_and_sweep_run_from_job_files() {
     let mut job =
-        serde_json::to_value(waterbed::cli::synthetic_envelope(4, 0.5, 3.0).unwrap()).unwrap();
+        serde_json::to_value(waterbed::job::synthetic_envelope(4, 0.5, 3.0).unwrap()).unwrap();
     job["workers"] = serde_json::json!(2);
     let out = waterbed(&["envelope", "-"], Some(&job.to_string()));
     let r = json_of(&out);
@@ -543,7 +543,7 @@ fn envelope_and_sweep_run_from_job_files() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("cases[0].controller"));
 
-    let mut sweep = serde_json::to_value(waterbed::cli::demo_design_job().unwrap()).unwrap();
+    let mut sweep = serde_json::to_value(waterbed::job::demo_design_job().unwrap()).unwrap();
     sweep["sweep"] = serde_json::json!({"variable": "bandwidth_cap", "values": [5.0, 6.5]});
     let out = waterbed(&["sweep", "-"], Some(&sweep.to_string()));
     let r = json_of(&out);
@@ -623,8 +623,8 @@ fn assert_refused(out: &Output, field: &str) {
 fn envelope_with_bad_cases_returns_every_case() {
     // Case 1: plant and controller together above order 200; case 2: a
     // product of coefficients that overflows; case 3: a zero denominator.
-    let (kp, ki, z, p) = waterbed::cli::DEMO_CONTROLLER;
-    let controller = serde_json::json!({"blocks": [waterbed::cli::pi_lead2(kp, ki, z, p)]});
+    let (kp, ki, z, p) = waterbed::job::DEMO_CONTROLLER;
+    let controller = serde_json::json!({"blocks": [waterbed::job::pi_lead2(kp, ki, z, p)]});
     let plant = serde_json::json!({"blocks": [{"tf": {"num": [1.0], "den": [1.0, 1.0]}},
                                                {"tf": {"num": [1.0], "den": [0.05, 1.0]}}]});
     let chain: Vec<[f64; 2]> = (0..200).map(|i| [-1.0 - 0.01 * i as f64, 0.0]).collect();
@@ -713,7 +713,7 @@ fn cli_limits_match_the_service() {
 
 #[test]
 fn design_caps_and_the_constraint_that_binds() {
-    let job = serde_json::to_value(waterbed::cli::demo_design_job().unwrap()).unwrap();
+    let job = serde_json::to_value(waterbed::job::demo_design_job().unwrap()).unwrap();
     let run = |edit: &dyn Fn(&mut serde_json::Value)| {
         let mut j = job.clone();
         edit(&mut j);

@@ -10,10 +10,10 @@
 use num_complex::Complex64;
 use serde_json::json;
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
-use waterbed::cli::{demo_airframe, eq13_actuator, pi_lead2};
-use waterbed::cli::{run_design, DesignJob};
 use waterbed::design::ccp::{verify, Workspace};
 use waterbed::design::{DesignReport, Objective, StructureKind, FINAL_INNER_TOL};
+use waterbed::job::{demo_airframe, eq13_actuator, pi_lead2};
+use waterbed::job::{run_design, DesignJob};
 use waterbed::lti::{BlockSpec, LoopSpec, OpenLoop, Poly, ShortPeriodSpec};
 
 fn x29_plant() -> LoopSpec {
@@ -85,7 +85,7 @@ fn x29_job(structure: &str, cap: f64) -> DesignJob {
 
 fn run(j: &DesignJob) -> DesignReport {
     run_design(j)
-        .map_err(|e| e.message)
+        .map_err(|e| e.to_string())
         .expect("design succeeds")
 }
 
@@ -402,7 +402,7 @@ fn mt_bound_is_met() {
 fn err(j: &DesignJob) -> String {
     match run_design(j) {
         Ok(r) => panic!("expected an error, got M_s {}", r.ms),
-        Err(e) => e.message,
+        Err(e) => e.to_string(),
     }
 }
 
@@ -609,7 +609,7 @@ fn robustness_sweep() {
                         }
                         Err(e) => println!(
                             "{name} cap {cap} o1 {o1} {st}: ERR {}",
-                            &e.message[..e.message.len().min(90)]
+                            &e.to_string()[..e.to_string().len().min(90)]
                         ),
                     }
                 }

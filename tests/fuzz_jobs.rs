@@ -129,6 +129,15 @@ fn guarded<T: Send + 'static>(
     }
 }
 
+/// With `WATERBED_FUZZ_LOG=FILE`, the case about to run replaces FILE's
+/// content: a case that kills the process (out of memory, abort) is then
+/// on disk.
+fn log_case(text: &str) {
+    if let Ok(path) = std::env::var("WATERBED_FUZZ_LOG") {
+        let _ = std::fs::write(path, text);
+    }
+}
+
 /// Every number finite; `null` only at the contract's optional fields.
 fn check_report(v: &Value, path: &str) -> Result<(), String> {
     // gain_margin_upper_db: unbounded (null) for M_s ≤ 1, by contract; `mt`
@@ -434,20 +443,21 @@ fn design_job() -> impl Strategy<Value = Value> {
 /// `waterbed design -` run it (parse, validate, compute, serialise).
 fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
     let text = job.to_string();
+    log_case(&text);
     let what = format!("{kind} {text:.2000}");
     let out = guarded(&what, move || -> Result<Value, waterbed::cli::CliError> {
         match kind {
             "analyze" => {
-                let job: waterbed::cli::AnalyzeJob = waterbed::cli::parse_json(&text, "-")?;
-                let r = waterbed::cli::run_analyze(&job)?;
+                let job: waterbed::job::AnalyzeJob = waterbed::cli::parse_json(&text, "-")?;
+                let r = waterbed::job::run_analyze(&job)?;
                 serde_json::to_value(&r).map_err(|e| waterbed::cli::CliError {
                     code: 1,
                     message: e.to_string(),
                 })
             }
             _ => {
-                let job: waterbed::cli::DesignJob = waterbed::cli::parse_json(&text, "-")?;
-                let r = waterbed::cli::run_design(&job)?;
+                let job: waterbed::job::DesignJob = waterbed::cli::parse_json(&text, "-")?;
+                let r = waterbed::job::run_design(&job)?;
                 serde_json::to_value(&r).map_err(|e| waterbed::cli::CliError {
                     code: 1,
                     message: e.to_string(),

@@ -192,7 +192,7 @@ fn narrow_resonance_band_is_found_with_and_without_delay() {
 #[test]
 fn resonance_points_leave_a_well_damped_grid_alone() {
     // The demo loop's modes are well damped: its grid is the log grid.
-    let l = waterbed::cli::demo_loop().expect("demo loop");
+    let l = waterbed::job::demo_loop().expect("demo loop");
     let grid = FrequencyGrid::auto(&l, 60);
     let w = grid.as_slice();
     let ratio = w[1] / w[0];

@@ -1417,14 +1417,14 @@ async fn service_scenario() -> Result<(), String> {
         }
     }
     // A normal call must now be served, with the library's answer.
-    let job = waterbed::cli::AnalyzeJob {
-        loop_spec: waterbed::cli::demo_loop_spec(),
+    let job = waterbed::job::AnalyzeJob {
+        loop_spec: waterbed::job::demo_loop_spec(),
         grid: None,
         limits: None,
     };
-    let want = waterbed::cli::run_analyze(&job)
+    let want = waterbed::job::run_analyze(&job)
         .map(|o| convert::analyze_output(&o))
-        .map_err(|e| format!("the library fails the demo loop: {}", e.message))?;
+        .map_err(|e| format!("the library fails the demo loop: {e}"))?;
     let mut c = client.clone();
     let mut req = tonic::Request::new(pb::AnalyzeRequest {
         r#loop: Some(convert::loop_message(&job.loop_spec)),

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use waterbed::analysis::{analyze, AnalysisOptions};
-use waterbed::cli::{demo_design_job, demo_loop, run_design};
+use waterbed::job::{demo_design_job, demo_loop, run_design};
 use waterbed::limits::{fit_cloud, CloudPoint};
 use waterbed::plot::{
     analysis_figures, cloud_figure, convergence_figures, design_figures, tradeoff_figure,
@@ -333,7 +333,7 @@ fn tradeoff_skips_missing_values_and_never_writes_nan() {
 #[test]
 fn design_figures_include_convergence_against_iteration_and_time() {
     let job = demo_design_job().expect("job");
-    let report = run_design(&job).map_err(|e| e.message).expect("design");
+    let report = run_design(&job).map_err(|e| e.to_string()).expect("design");
     let problem = job.to_problem().expect("problem");
     let figs = design_figures(&problem, &report).expect("figures");
     let names: Vec<&str> = figs.iter().map(|f| f.name.as_str()).collect();
@@ -558,7 +558,7 @@ fn cli_plot_subcommand_reads_jobs_reports_and_tradeoff_files() {
     svg_ok(&dir.join("t/tradeoff.svg"));
     // A design report (as `waterbed design` prints it): convergence.
     let job = demo_design_job().expect("job");
-    let report = run_design(&job).map_err(|e| e.message).expect("design");
+    let report = run_design(&job).map_err(|e| e.to_string()).expect("design");
     let rep = dir.join("report.json");
     std::fs::write(&rep, serde_json::to_string(&report).expect("json")).expect("write");
     plot_ok(&rep, &dir.join("d"));

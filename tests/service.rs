@@ -8,7 +8,7 @@ use tokio::net::TcpListener;
 use tonic::transport::Channel;
 use tonic::Code;
 
-use waterbed::cli::{
+use waterbed::job::{
     demo_design_job, demo_loop_spec, run_fit_cloud, run_fit_prototype, run_stein, AnalyzeJob,
     AnalyzeLimits, FitCloudJob, FitPrototypeJob, SteinJob,
 };
@@ -40,9 +40,50 @@ async fn channel(addr: SocketAddr) -> Channel {
 }
 
 /// The status has `code` and its message starts with the field path `field`.
+/// The code, the field path leading the message, and the same path in the
+/// `google.rpc` details: `ErrorInfo` (domain `waterbed.v1`, metadata
+/// `field`) and `BadRequest.FieldViolation` or `PreconditionFailure`.
 fn assert_status(e: &tonic::Status, code: Code, field: &str) {
+    use tonic_types::StatusExt;
     assert_eq!(e.code(), code, "{e:?}");
     assert!(e.message().starts_with(field), "{}", e.message());
+    let path = e.message().split(": ").next().unwrap_or_default();
+    let details = e.get_error_details();
+    let info = details.error_info().expect("ErrorInfo details");
+    assert_eq!(info.domain, "waterbed.v1", "{info:?}");
+    assert_eq!(
+        info.metadata.get("field").map(String::as_str),
+        Some(path),
+        "{info:?}"
+    );
+    match code {
+        Code::InvalidArgument => {
+            assert_eq!(info.reason, "INVALID_INPUT");
+            let v = &details
+                .bad_request()
+                .expect("BadRequest details")
+                .field_violations;
+            assert_eq!(v.len(), 1);
+            assert_eq!(v[0].field, path);
+        }
+        Code::FailedPrecondition => {
+            assert_eq!(info.reason, "PRECONDITION");
+            let v = &details
+                .precondition_failure()
+                .expect("PreconditionFailure details")
+                .violations;
+            assert_eq!((v.len(), v[0].subject.as_str()), (1, path));
+        }
+        Code::ResourceExhausted => {
+            assert_eq!(info.reason, "RESOURCE_LIMIT");
+            let v = &details
+                .quota_failure()
+                .expect("QuotaFailure details")
+                .violations;
+            assert_eq!((v.len(), v[0].subject.as_str()), (1, path));
+        }
+        _ => {}
+    }
 }
 
 fn demo_limits() -> AnalyzeLimits {
@@ -78,7 +119,7 @@ async fn every_rpc_matches_the_library() {
         plots: false,
     };
     let got = client.analyze(request).await.unwrap().into_inner();
-    let want = waterbed::cli::run_analyze(&job).unwrap();
+    let want = waterbed::job::run_analyze(&job).unwrap();
     assert_eq!(got, convert::analyze_output(&want));
     assert!(got.limit.as_ref().unwrap().stein_ms.unwrap() > 1.0);
     assert_eq!(
@@ -124,7 +165,7 @@ async fn every_rpc_matches_the_library() {
     assert!(inv.floor.is_none());
 
     // Limit with a plant: p_u from the plant, and its rigorous floors.
-    let plant = waterbed::cli::demo_plant().unwrap();
+    let plant = waterbed::job::demo_plant().unwrap();
     let mut plant_spec = demo_loop_spec();
     plant_spec.blocks.remove(0);
     let got = client
@@ -202,7 +243,7 @@ async fn every_rpc_matches_the_library() {
         .await
         .unwrap()
         .into_inner();
-    let mut want = convert::design_report(&waterbed::cli::run_design(&job).unwrap());
+    let mut want = convert::design_report(&waterbed::job::run_design(&job).unwrap());
     want.elapsed_ms = got.elapsed_ms;
     assert_eq!(got, want);
     assert!(got.analysis.as_ref().unwrap().closed_loop_stable);
@@ -381,15 +422,39 @@ async fn status_codes_name_the_field() {
     assert_eq!(r.metadata().get("x-request-id").unwrap(), "test-42");
 }
 
+/// The services a reflection client of version `$v` (`v1`, `v1alpha`: the
+/// two generated modules have the same shape) lists over `$ch`.
+macro_rules! list_services {
+    ($v:ident, $ch:expr) => {{
+        use tonic_reflection::pb::$v::server_reflection_client::ServerReflectionClient;
+        use tonic_reflection::pb::$v::server_reflection_request::MessageRequest;
+        use tonic_reflection::pb::$v::server_reflection_response::MessageResponse;
+        use tonic_reflection::pb::$v::ServerReflectionRequest;
+        let request = ServerReflectionRequest {
+            host: String::new(),
+            message_request: Some(MessageRequest::ListServices(String::new())),
+        };
+        let mut stream = ServerReflectionClient::new($ch)
+            .server_reflection_info(tokio_stream::iter([request]))
+            .await
+            .unwrap()
+            .into_inner();
+        let response = stream.message().await.unwrap().unwrap();
+        let Some(MessageResponse::ListServicesResponse(list)) = response.message_response else {
+            panic!("unexpected reflection response {response:?}");
+        };
+        list.service
+            .into_iter()
+            .map(|s| s.name)
+            .collect::<Vec<String>>()
+    }};
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn health_and_reflection() {
     use tonic_health::pb::health_check_response::ServingStatus;
     use tonic_health::pb::health_client::HealthClient;
     use tonic_health::pb::HealthCheckRequest;
-    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
-    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
-    use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
-    use tonic_reflection::pb::v1::ServerReflectionRequest;
 
     let (addr, _stop) = start().await;
     let ch = channel(addr).await;
@@ -406,23 +471,19 @@ async fn health_and_reflection() {
         assert_eq!(r.status, ServingStatus::Serving as i32, "{service:?}");
     }
 
-    let mut reflection = ServerReflectionClient::new(ch);
-    let request = ServerReflectionRequest {
-        host: String::new(),
-        message_request: Some(MessageRequest::ListServices(String::new())),
-    };
-    let mut stream = reflection
-        .server_reflection_info(tokio_stream::iter([request]))
-        .await
-        .unwrap()
-        .into_inner();
-    let response = stream.message().await.unwrap().unwrap();
-    let Some(MessageResponse::ListServicesResponse(list)) = response.message_response else {
-        panic!("unexpected reflection response {response:?}");
-    };
-    let names: Vec<_> = list.service.iter().map(|s| s.name.as_str()).collect();
-    assert!(names.contains(&"waterbed.v1.Waterbed"), "{names:?}");
-    assert!(names.contains(&"grpc.health.v1.Health"), "{names:?}");
+    // v1, and v1alpha (which grpcurl ≤ 1.8 and Python's grpcio-reflection ask).
+    let v1 = list_services!(v1, ch);
+    let v1alpha = list_services!(v1alpha, channel(addr).await);
+    for names in [v1, v1alpha] {
+        assert!(
+            names.iter().any(|n| n == "waterbed.v1.Waterbed"),
+            "{names:?}"
+        );
+        assert!(
+            names.iter().any(|n| n == "grpc.health.v1.Health"),
+            "{names:?}"
+        );
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -440,7 +501,7 @@ async fn design_stream_sends_progress_then_the_report() {
     while let Some(e) = stream.message().await.unwrap() {
         events.push(e.event.unwrap());
     }
-    let want = waterbed::cli::run_design(&job).unwrap();
+    let want = waterbed::job::run_design(&job).unwrap();
     let (last, progress) = events.split_last().unwrap();
     let Event::Report(report) = last else {
         panic!("the last event must be the report");
@@ -509,17 +570,17 @@ async fn sweep_streams_one_design_per_value_in_order() {
     while let Some(p) = stream.message().await.unwrap() {
         points.push(p);
     }
-    let sweep_job = waterbed::cli::SweepJob {
+    let sweep_job = waterbed::job::SweepJob {
         plant: job.plant.clone(),
         limits: job.limits.clone(),
         design: job.design,
-        sweep: waterbed::cli::SweepSection {
-            variable: waterbed::cli::SweepVariableSpec::Omega1,
+        sweep: waterbed::job::SweepSection {
+            variable: waterbed::job::SweepVariableSpec::Omega1,
             values: values.clone(),
         },
     };
     let want =
-        waterbed::cli::run_sweep_job(&sweep_job, &waterbed::design::RunControl::new(), |_| {})
+        waterbed::job::run_sweep_job(&sweep_job, &waterbed::design::RunControl::new(), |_| {})
             .unwrap();
     assert_eq!(points.len(), values.len());
     for (i, (got, want)) in points.iter().zip(&want).enumerate() {
@@ -547,11 +608,11 @@ async fn envelope_streams_each_case_then_the_cloud_fit() {
     use pb::envelope_event::Event;
     let (addr, _stop) = start().await;
     let mut client = WaterbedClient::new(channel(addr).await);
-    let mut job = waterbed::cli::synthetic_envelope(6, 0.5, 4.0).unwrap();
+    let mut job = waterbed::job::synthetic_envelope(6, 0.5, 4.0).unwrap();
     // One case brings its own controller: analysed, not designed.
     let mut plant = demo_loop_spec();
     let controller = plant.blocks.remove(0);
-    job.cases.push(waterbed::cli::CaseSpec {
+    job.cases.push(waterbed::job::CaseSpec {
         name: Some("hand-tuned demo".into()),
         plant,
         controller: Some(waterbed::lti::LoopSpec {
@@ -571,7 +632,7 @@ async fn envelope_streams_each_case_then_the_cloud_fit() {
     let Event::Summary(summary) = last else {
         panic!("the last event must be the summary");
     };
-    let want = waterbed::cli::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
+    let want = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
     assert_eq!(cases.len(), job.cases.len());
     let mut seen = vec![false; cases.len()];
     for e in cases {
@@ -596,7 +657,7 @@ async fn envelope_streams_each_case_then_the_cloud_fit() {
         .unwrap();
     assert_eq!(hand.mode, pb::CaseMode::Analyzed as i32);
     let direct =
-        waterbed::analysis::analyze(&waterbed::cli::demo_loop().unwrap(), &Default::default())
+        waterbed::analysis::analyze(&waterbed::job::demo_loop().unwrap(), &Default::default())
             .unwrap();
     let ms = hand.ms.unwrap();
     assert!(
@@ -693,7 +754,7 @@ async fn plots_flag_returns_the_figures() {
     check_figures(&fit.figures, &["cloud"]);
 
     let mut request =
-        convert::envelope_request(&waterbed::cli::synthetic_envelope(3, 1.0, 3.0).unwrap());
+        convert::envelope_request(&waterbed::job::synthetic_envelope(3, 1.0, 3.0).unwrap());
     request.plots = true;
     let mut stream = client.envelope(request).await.unwrap().into_inner();
     let mut summary = None;

@@ -12,7 +12,7 @@ use tokio::net::TcpListener;
 use tonic::transport::Channel;
 use tonic::Code;
 
-use waterbed::cli::demo_design_job;
+use waterbed::job::demo_design_job;
 use waterbed::service::pb::waterbed_client::WaterbedClient;
 use waterbed::service::{convert, pb, serve_service, Metrics, ServerConfig, WaterbedService};
 

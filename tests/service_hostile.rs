@@ -17,7 +17,7 @@ use tokio::net::TcpListener;
 use tonic::transport::Channel;
 use tonic::Code;
 
-use waterbed::cli::{demo_design_job, demo_loop_spec, synthetic_envelope, AnalyzeJob};
+use waterbed::job::{demo_design_job, demo_loop_spec, synthetic_envelope, AnalyzeJob};
 use waterbed::service::pb::waterbed_client::WaterbedClient;
 use waterbed::service::{convert, pb, serve_service, Metrics, ServerConfig, WaterbedService};
 
@@ -109,7 +109,7 @@ async fn still_serving(server: &Server, after: &str) -> Duration {
         grid: None,
         limits: None,
     };
-    let want = convert::analyze_output(&waterbed::cli::run_analyze(&job).unwrap());
+    let want = convert::analyze_output(&waterbed::job::run_analyze(&job).unwrap());
     let request = pb::AnalyzeRequest {
         r#loop: Some(convert::loop_message(&job.loop_spec)),
         ..Default::default()
@@ -326,7 +326,7 @@ async fn still_serving_while_busy(server: &Server) -> Duration {
         grid: None,
         limits: None,
     };
-    let want = convert::analyze_output(&waterbed::cli::run_analyze(&job).unwrap());
+    let want = convert::analyze_output(&waterbed::job::run_analyze(&job).unwrap());
     let mut c = client(server.addr).await;
     let t0 = Instant::now();
     let got = tokio::time::timeout(
@@ -486,9 +486,9 @@ async fn bad_envelope_cases_lose_no_data() {
     job.limits = None;
     job.design = None;
     // Every case analysed with the demo's hand-tuned controller…
-    let (kp, ki, z, p) = waterbed::cli::DEMO_CONTROLLER;
+    let (kp, ki, z, p) = waterbed::job::DEMO_CONTROLLER;
     let controller = waterbed::lti::LoopSpec {
-        blocks: vec![waterbed::cli::pi_lead2(kp, ki, z, p)],
+        blocks: vec![waterbed::job::pi_lead2(kp, ki, z, p)],
     };
     for c in &mut job.cases {
         c.controller = Some(controller.clone());
@@ -544,7 +544,7 @@ async fn bad_envelope_cases_lose_no_data() {
         }
     }
     // The CLI gives the same cases.
-    let out = waterbed::cli::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
+    let out = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
     assert_eq!(out.cases.len(), 9);
     for (got, want) in cases.iter().zip(&out.cases) {
         let mut want = convert::case_result(want);

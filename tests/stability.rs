@@ -432,7 +432,7 @@ proptest! {
 /// Times of the stability decision (printed with --nocapture, not asserted).
 #[test]
 fn stability_decision_times() {
-    let demo = waterbed::cli::demo_loop().expect("demo loop");
+    let demo = waterbed::job::demo_loop().expect("demo loop");
     let rational = OpenLoop::new(
         demo.blocks()
             .iter()

@@ -429,8 +429,13 @@ pub fn bode_integral(
             h_scan.insert(0, h(w_rest));
         }
         let mut w_ext = w_scan.last().copied().unwrap_or(w_rest);
-        while w_ext < num_end {
-            w_ext = (w_ext * 10f64.powf(0.05)).min(num_end);
+        // 20 points per decade from a positive start: at most 20 per decade
+        // of the f64 range (the cap only guards a start at 0).
+        for _ in 0..MAX_SCAN_EXTENSION {
+            if w_ext.partial_cmp(&num_end) != Some(std::cmp::Ordering::Less) {
+                break;
+            }
+            w_ext = (w_ext.max(f64::MIN_POSITIVE) * 10f64.powf(0.05)).min(num_end);
             w_scan.push(w_ext);
             h_scan.push(h(w_ext));
         }
@@ -529,6 +534,10 @@ pub fn bode_integral(
     })
 }
 
+/// Most points of the scan that extends the grid to the end of the numeric
+/// part (20 per decade over the whole f64 range).
+const MAX_SCAN_EXTENSION: usize = 20 * 640;
+
 /// The part [ω_s, Ω] of a loop whose delay turns too often there to be
 /// integrated numerically.
 struct Averaged {
@@ -561,9 +570,13 @@ fn averaged_part(l: &OpenLoop, g: &GridResponse, ws: f64, omega: f64, tau: f64) 
     // Breaks: factors of 2, the grid points' brackets of |L| = 1 and 2.
     let mut breaks = Vec::new();
     let mut w = ws;
-    while w < omega {
+    // Factors of 2 over at most the whole f64 range (ws > 0).
+    for _ in 0..2 * f64::MAX_EXP as usize {
+        if w.partial_cmp(&omega) != Some(std::cmp::Ordering::Less) {
+            break;
+        }
         breaks.push(w);
-        w *= 2.0;
+        w = (2.0 * w).max(f64::MIN_POSITIVE);
     }
     let k0 = g.w.partition_point(|&w| w <= ws);
     let k1 = g.w.partition_point(|&w| w < omega);
@@ -1236,9 +1249,19 @@ fn integrate_gk<H: Fn(f64) -> f64>(
     let max_width = max_width.max((b - a) / MAX_GK_PIECES);
     let mut breaks: Vec<f64> = Vec::new();
     let mut w = a;
-    while w < b {
+    // Doubling from a > 0 or steps of max_width: bounded by both counts
+    // (a start at 0 steps by max_width first).
+    for _ in 0..MAX_GK_PIECES as usize + 2 * f64::MAX_EXP as usize {
+        if w.partial_cmp(&b) != Some(std::cmp::Ordering::Less) {
+            break;
+        }
         breaks.push(w);
-        w = (2.0 * w).min(w + max_width);
+        let next = (2.0 * w).min(w + max_width);
+        w = if next > w {
+            next
+        } else {
+            w + max_width.max(b - w)
+        };
     }
     for k in 0..scan_w.len() - 1 {
         let (ha, hb) = (scan_h[k], scan_h[k + 1]);

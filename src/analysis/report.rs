@@ -78,6 +78,19 @@ fn pair(z: &num_complex::Complex64) -> [f64; 2] {
 
 /// Analyse L under negative feedback: stability, all margins, peaks, Eq. 7
 /// and Eq. 8. Errors (precondition) for an improper loop.
+///
+/// ```
+/// use waterbed::analysis::{analyze, AnalysisOptions};
+/// use waterbed::lti::{Block, OpenLoop, TransferFunction};
+///
+/// // L = 2/(s + 1)³: gain margin 4 (12.04 dB) at √3 rad/s.
+/// let tf = TransferFunction::new(&[2.0], &[1.0, 3.0, 3.0, 1.0])?;
+/// let r = analyze(&OpenLoop::new(vec![Block::Tf(tf)])?, &AnalysisOptions::default())?;
+/// assert!(r.closed_loop_stable);
+/// let gm = r.gain_margins.iter().find(|m| m.critical).unwrap();
+/// assert!((gm.factor - 4.0).abs() < 1e-10 && (gm.freq - 3f64.sqrt()).abs() < 1e-10);
+/// # Ok::<(), waterbed::Error>(())
+/// ```
 pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
     l.require_proper("loop")?;
     if l.delay() == 0.0 && l.den().add(l.num()).is_zero() {

@@ -1,11 +1,7 @@
 //! The `waterbed` command line: JSON jobs in, JSON reports (or readable
 //! tables) out. Input errors exit with code 2 and a message naming the field.
 
-mod analyze;
 mod demo;
-mod design;
-mod envelope;
-mod limit;
 mod plot;
 mod render;
 mod serve;
@@ -15,23 +11,10 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-pub use analyze::{analyze_job, run_analyze, AnalyzeJob, AnalyzeLimits, AnalyzeOutput, GridSpec};
-pub use demo::{
-    demo_airframe, demo_design_job, demo_hardware, demo_loop, demo_loop_spec, demo_plant,
-    eq13_actuator, pi_lead2, synthetic_envelope, DEMO_BANDWIDTH_CAP, DEMO_CONTROLLER, DEMO_OMEGA_1,
-};
-pub use design::{
-    design_problem, run_design, ControllerSpec, DesignJob, DesignLimitsSpec, DesignSection,
-    OptimizerSpec,
-};
-pub use envelope::{
-    default_workers, run_envelope_job, run_sweep_job, CaseSpec, EnvelopeJob, SweepJob,
-    SweepSection, SweepVariableSpec,
-};
-pub use limit::{
-    run_fit_cloud, run_fit_prototype, run_floor, run_limit_report, run_stein, FitCloudJob,
-    FitPrototypeJob, FitPrototypeOutput, FloorJob, LimitReportJob, SolvedFor, SteinJob,
-    SteinOutput,
+use crate::job::{
+    run_analyze, run_design, run_envelope_job, run_fit_cloud, run_fit_prototype, run_floor,
+    run_limit_report, run_stein, run_sweep_job, AnalyzeJob, DesignJob, EnvelopeJob, FitCloudJob,
+    SteinJob, SweepJob,
 };
 pub use plot::{plot_analyze, plot_design, plot_fit_cloud, run_plot, stein_curves};
 
@@ -345,7 +328,7 @@ fn run_limit(command: LimitCommand) -> Result<String, CliError> {
                 omega_a,
                 ms,
             };
-            to_json(&run_stein(&job)?, pretty)
+            to_json(&run_stein(&job).map_err(stein_flags)?, pretty)
         }
         LimitCommand::FitCloud {
             file,
@@ -365,6 +348,32 @@ fn run_limit(command: LimitCommand) -> Result<String, CliError> {
         }
         LimitCommand::Floor { file, pretty } => to_json(&run_floor(&job(&file)?)?, pretty),
         LimitCommand::Report { file, pretty } => to_json(&run_limit_report(&job(&file)?)?, pretty),
+    }
+}
+
+/// Stein's job fields renamed to the flags that set them, so the message
+/// names what the user typed (`omega_a` → `--omega-a`; a list such as
+/// `p_u, omega_1` part by part).
+fn stein_flags(e: crate::Error) -> crate::Error {
+    let flag = |field: &str| {
+        match field {
+            "p_u" => "--pu",
+            "omega_1" => "--omega1",
+            "omega_a" => "--omega-a",
+            "ms" => "--ms",
+            other => other,
+        }
+        .to_string()
+    };
+    let rename = |field: String| field.split(", ").map(flag).collect::<Vec<_>>().join(", ");
+    match e {
+        crate::Error::InvalidInput { field, reason } => {
+            crate::Error::invalid(rename(field), reason)
+        }
+        crate::Error::Precondition { field, reason } => {
+            crate::Error::precondition(rename(field), reason)
+        }
+        other => other,
     }
 }
 

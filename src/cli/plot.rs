@@ -20,8 +20,9 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use super::{parse_json, read_input, AnalyzeJob, AnalyzeOutput, CliError, DesignJob, FitCloudJob};
+use super::{parse_json, read_input, CliError};
 use crate::design::DesignReport;
+use crate::job::{AnalyzeJob, AnalyzeOutput, DesignJob, FitCloudJob};
 use crate::limits::{fit_cloud, CloudFit};
 use crate::plot::{
     analysis_figure_data, cloud_data, design_figure_data, render_cloud, render_convergence,

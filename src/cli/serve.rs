@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 use tokio::net::TcpListener;
 use tonic::transport::Channel;
 
-use super::demo::{demo_design_job, demo_loop_spec, synthetic_envelope};
 use super::CliError;
+use crate::job::examples::{demo_design_job, demo_loop_spec, synthetic_envelope};
 use crate::service::pb::waterbed_client::WaterbedClient;
 use crate::service::{convert, pb, serve_service, ServerConfig, WaterbedService};
 

@@ -38,9 +38,9 @@ pub use envelope::{
 pub use outer::OuterEval;
 pub use problem::{
     DesignLimits, DesignProblem, DesignSpec, GainBounds, Objective, OptimizerOptions, OuterMethod,
-    StructuralModeBound, DEFAULT_MAX_INNER, DEFAULT_MAX_ITERS, DEFAULT_MULTISTART,
-    DEFAULT_PSO_ITERS, DEFAULT_TOL, DESIGN_FREQUENCY_RANGE, MAX_MULTISTART, MAX_OUTER_ITERS,
-    PSO_PARTICLES, VERIFY_TOL,
+    StructuralModeBound, DEFAULT_LEAD_RATIO_MAX, DEFAULT_MAX_INNER, DEFAULT_MAX_ITERS,
+    DEFAULT_MULTISTART, DEFAULT_PSO_ITERS, DEFAULT_TOL, DESIGN_FREQUENCY_RANGE, MAX_MULTISTART,
+    MAX_OUTER_ITERS, PSO_PARTICLES, VERIFY_TOL,
 };
 pub use report::{ConstraintReport, ControllerReport, DesignReport, Totals};
 pub use structure::{Structure, StructureKind};

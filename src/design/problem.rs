@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::structure::Structure;
+use super::structure::{Structure, StructureKind};
 use crate::error::{Error, Result};
 use crate::limits::HardwareLimits;
 use crate::lti::OpenLoop;
@@ -187,6 +187,73 @@ pub struct DesignProblem {
     pub limits: DesignLimits,
     pub spec: DesignSpec,
     pub options: OptimizerOptions,
+}
+
+/// Default upper bound on the lead ratio p/z.
+pub const DEFAULT_LEAD_RATIO_MAX: f64 = 20.0;
+
+impl Structure {
+    /// The structure `kind` with its default parameters for the bandwidth
+    /// cap ω_c (rad/s): lead zero in [ω_c/100, ω_c] rad/s with p/z ≤
+    /// [`DEFAULT_LEAD_RATIO_MAX`]; derivative filter T_f = 0.1/ω_c s.
+    pub fn with_defaults(kind: StructureKind, bandwidth_cap: f64) -> Structure {
+        let lead = |order| Structure::PiLead {
+            order,
+            z_min: bandwidth_cap / 100.0,
+            z_max: bandwidth_cap,
+            r_max: DEFAULT_LEAD_RATIO_MAX,
+        };
+        match kind {
+            StructureKind::Pi => Structure::Pi,
+            StructureKind::PiLead => lead(1),
+            StructureKind::PiLead2 => lead(2),
+            StructureKind::Pid => Structure::Pid {
+                tf: 0.1 / bandwidth_cap,
+            },
+        }
+    }
+}
+
+impl DesignProblem {
+    /// The problem with every default: a `kind` controller for `plant`
+    /// minimising M_s with |L| ≤ 1 above `bandwidth_cap` ω_c (rad/s) and
+    /// the Eq. 11a envelope up to `omega_1` Ω₁ (rad/s); the structure's
+    /// parameters from [`Structure::with_defaults`], no gain bounds, no
+    /// structural modes or hardware limits, [`OptimizerOptions::default`].
+    /// Change any field before [`crate::design::design`]; it validates.
+    ///
+    /// ```
+    /// use waterbed::design::{design, DesignProblem, StructureKind};
+    /// use waterbed::lti::{Block, OpenLoop, TransferFunction};
+    ///
+    /// // 20/((s − 2)(s + 20)): p_u = 2 rad/s, relative degree 2, so Bode's
+    /// // integral is 2π > 0 and the stabilised loop has M_s > 1.
+    /// let tf = TransferFunction::new(&[20.0], &[1.0, 18.0, -40.0])?;
+    /// let plant = OpenLoop::new(vec![Block::Tf(tf)])?;
+    /// let problem = DesignProblem::new(plant, StructureKind::Pi, 20.0, 1.0);
+    /// let report = design(&problem)?;
+    /// assert!(report.analysis.closed_loop_stable && report.analysis.ms > 1.0);
+    /// # Ok::<(), waterbed::Error>(())
+    /// ```
+    pub fn new(plant: OpenLoop, kind: StructureKind, bandwidth_cap: f64, omega_1: f64) -> Self {
+        DesignProblem {
+            plant,
+            structure: Structure::with_defaults(kind, bandwidth_cap),
+            limits: DesignLimits {
+                bandwidth_cap,
+                structural_modes: Vec::new(),
+                hardware: crate::limits::HardwareLimits::default(),
+            },
+            spec: DesignSpec {
+                objective: Objective::MinMs,
+                omega_1,
+                ms_max: None,
+                mt_max: None,
+                gain_bounds: GainBounds::default(),
+            },
+            options: OptimizerOptions::default(),
+        }
+    }
 }
 
 /// A number for messages: plain, or in exponent form when it is very

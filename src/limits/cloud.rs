@@ -378,6 +378,23 @@ fn to_line(
 
 /// Mean trend (least squares) and lower/upper bounds (LPs) of ln M_s vs p_u.
 /// Errors name `points`, `points[i].p_u`, `points[i].ms`.
+///
+/// ```
+/// use waterbed::limits::{fit_cloud, CloudPoint};
+///
+/// let points: Vec<CloudPoint> = [(1.5, 1.3), (2.9, 1.8), (5.1, 2.7), (3.5, 1.9)]
+///     .iter()
+///     .map(|&(p_u, ms)| CloudPoint { p_u, ms })
+///     .collect();
+/// let fit = fit_cloud(&points)?;
+/// // Every point lies between the bounding lines ln M_s = a·p_u + b.
+/// for p in &points {
+///     let y = p.ms.ln();
+///     assert!(y >= fit.lower.a * p.p_u + fit.lower.b - 1e-9);
+///     assert!(y <= fit.upper.a * p.p_u + fit.upper.b + 1e-9);
+/// }
+/// # Ok::<(), waterbed::Error>(())
+/// ```
 pub fn fit_cloud(points: &[CloudPoint]) -> Result<CloudFit> {
     let (x, y) = validate(points)?;
     let mut warnings = Vec::new();

@@ -165,7 +165,11 @@ pub fn estimate_omega_1(l: &OpenLoop, ms: f64, w_peak: f64) -> Result<(f64, Vec<
 fn integrate_log(l: &OpenLoop, a: f64, b: f64, splits: &[f64], scale: f64) -> (f64, bool) {
     let mut edges = vec![a, b];
     let mut w = a;
-    while w * 10.0 < b {
+    // Decades over at most the whole f64 range (a start at 0 has none).
+    for _ in 0..700 {
+        if !(w > 0.0 && w * 10.0 < b) {
+            break;
+        }
         w *= 10.0;
         edges.push(w);
     }

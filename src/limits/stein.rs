@@ -41,6 +41,12 @@ fn check_order(omega_1: f64, omega_a: f64) -> Result<()> {
 /// `p_u` = Σ Re p_u ≥ 0 (rad/s), `omega_1` = Ω₁ > 0 and `omega_a` = Ω_a > 0
 /// (rad/s) with Ω₁ ≤ Ω_a. Stein's X-29 point, p_u = 6, Ω₁ = 3, Ω_a = 40,
 /// gives 1.7267.
+///
+/// ```
+/// let ms = waterbed::limits::stein_ms(6.0, 3.0, 40.0)?;
+/// assert!((ms - 1.7267).abs() < 5e-5);
+/// # Ok::<(), waterbed::Error>(())
+/// ```
 pub fn stein_ms(p_u: f64, omega_1: f64, omega_a: f64) -> Result<f64> {
     non_negative("p_u", p_u, "the sum of unstable pole real parts")?;
     positive("omega_1", omega_1, "the performance bandwidth Ω₁")?;

@@ -252,6 +252,9 @@ fn log_spaced(a: f64, step: f64, points: usize) -> Vec<f64> {
     w
 }
 
+/// Most rungs of one resonance ladder (k = 1/4 … 2⁶²; σ ≥ 1e-9·|p| needs ~32).
+const MAX_LADDER_RUNGS: usize = 64;
+
 /// The resonance points of [`FrequencyGrid::auto`] (sorted, inside
 /// (w_min, w_max)): ω₀ and ω₀ ± k·σ, k = 1/4, 1/2, 1, … while k·σ is below
 /// the log spacing ω₀·step, for every pole or zero with Im p > 0 whose
@@ -272,9 +275,14 @@ fn resonance_ladders(l: &OpenLoop, step: f64, w_min: f64, w_max: f64) -> Vec<f64
         if p.re != 0.0 {
             out.push(w0);
         }
-        let sigma = p.re.abs().max(1e-9 * p.norm());
+        // σ also floored at the smallest normal number: 1e-9·|p| underflows
+        // to 0 for |p| below ~5e-315, and the ladder must still end.
+        let sigma = p.re.abs().max(1e-9 * p.norm()).max(f64::MIN_POSITIVE);
         let mut k = 0.25;
-        while k * sigma <= reach {
+        for _ in 0..MAX_LADDER_RUNGS {
+            if k * sigma > reach {
+                break;
+            }
             out.push(w0 - k * sigma);
             out.push(w0 + k * sigma);
             k *= 2.0;

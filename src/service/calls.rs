@@ -57,7 +57,7 @@ pub struct ServerConfig {
 impl Default for ServerConfig {
     fn default() -> Self {
         ServerConfig {
-            workers: crate::cli::default_workers(),
+            workers: crate::job::default_workers(),
             drain: Duration::from_secs(10),
         }
     }
@@ -350,18 +350,72 @@ impl Drop for CancelOnDrop {
     }
 }
 
+/// Error domain of the `google.rpc.ErrorInfo` details.
+pub const ERROR_DOMAIN: &str = "waterbed.v1";
+
 /// Domain error → status, keeping the field path in the message:
 /// `InvalidInput` → INVALID_ARGUMENT, `Precondition` → FAILED_PRECONDITION,
 /// `Cancelled` → CANCELLED, `DeadlineExceeded` → DEADLINE_EXCEEDED,
-/// `Numerical` → INTERNAL (never expected on valid input).
+/// `Numerical` → INTERNAL (never expected on valid input). The standard
+/// `google.rpc` details ride along: `ErrorInfo` (reason `INVALID_INPUT`,
+/// `PRECONDITION`, `CANCELLED`, `DEADLINE_EXCEEDED` or `NUMERICAL`, domain
+/// [`ERROR_DOMAIN`], the field path as metadata `field`) and, for the two
+/// input kinds, `BadRequest.FieldViolation` or `PreconditionFailure` naming
+/// the field path.
 pub fn status(e: Error) -> Status {
-    match e {
-        Error::InvalidInput { .. } => Status::invalid_argument(e.to_string()),
-        Error::Precondition { .. } => Status::failed_precondition(e.to_string()),
-        Error::Cancelled { .. } => Status::cancelled(e.to_string()),
-        Error::DeadlineExceeded { .. } => Status::deadline_exceeded(e.to_string()),
-        Error::Numerical { .. } => Status::internal(e.to_string()),
-    }
+    use tonic_types::{ErrorDetails, StatusExt};
+    let message = e.to_string();
+    let info = |reason: &str, field: Option<&str>| {
+        let metadata: HashMap<String, String> = field
+            .map(|f| [("field".to_string(), f.to_string())].into_iter().collect())
+            .unwrap_or_default();
+        (reason.to_string(), metadata)
+    };
+    let (code, mut details, (reason, metadata)) = match &e {
+        Error::InvalidInput { field, reason } => (
+            Code::InvalidArgument,
+            ErrorDetails::with_bad_request_violation(field.clone(), reason.clone()),
+            info("INVALID_INPUT", Some(field)),
+        ),
+        Error::Precondition { field, reason } => (
+            Code::FailedPrecondition,
+            ErrorDetails::with_precondition_failure_violation(
+                "FIELD",
+                field.clone(),
+                reason.clone(),
+            ),
+            info("PRECONDITION", Some(field)),
+        ),
+        Error::Cancelled { .. } => (
+            Code::Cancelled,
+            ErrorDetails::new(),
+            info("CANCELLED", None),
+        ),
+        Error::DeadlineExceeded { .. } => (
+            Code::DeadlineExceeded,
+            ErrorDetails::new(),
+            info("DEADLINE_EXCEEDED", None),
+        ),
+        Error::Numerical { .. } => (Code::Internal, ErrorDetails::new(), info("NUMERICAL", None)),
+    };
+    details.set_error_info(reason, ERROR_DOMAIN, metadata);
+    Status::with_error_details(code, message, details)
+}
+
+/// RESOURCE_EXHAUSTED for a request over a documented limit, `field:
+/// description` as the message, with `ErrorInfo` (reason
+/// `RESOURCE_LIMIT`, the field as metadata) and a `QuotaFailure` naming the
+/// field.
+pub fn limit_status(field: &str, description: &str) -> Status {
+    use tonic_types::{ErrorDetails, StatusExt};
+    let mut details = ErrorDetails::with_quota_failure_violation(field, description);
+    let metadata: HashMap<String, String> = [("field".to_string(), field.to_string())].into();
+    details.set_error_info("RESOURCE_LIMIT", ERROR_DOMAIN, metadata);
+    Status::with_error_details(
+        Code::ResourceExhausted,
+        format!("{field}: {description}"),
+        details,
+    )
 }
 
 /// The `grpc-timeout` header: an ASCII integer of at most 8 digits and a

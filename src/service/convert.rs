@@ -10,17 +10,17 @@ use crate::analysis::{
     AnalysisReport, BodeIntegral, GainMargin, GuaranteedMargins, MarginSide, PhaseMargin,
     StabilityMethod,
 };
-use crate::cli::{
-    AnalyzeJob, AnalyzeLimits, AnalyzeOutput, CaseSpec, DesignJob, DesignLimitsSpec, DesignSection,
-    EnvelopeJob, FitCloudJob, FitPrototypeJob, FitPrototypeOutput, GridSpec, SteinJob, SteinOutput,
-    SweepJob, SweepSection, SweepVariableSpec,
-};
 use crate::design::{
     CaseMode, CaseResult, ConstraintReport, ControllerReport, DesignReport, EnvelopeOutcome,
     GainBounds, Objective, OuterMethod, Progress, StructuralModeBound, StructureKind, SweepPoint,
     Totals,
 };
 use crate::error::{Error, Result};
+use crate::job::{
+    AnalyzeJob, AnalyzeLimits, AnalyzeOutput, CaseSpec, DesignJob, DesignLimitsSpec, DesignSection,
+    EnvelopeJob, FitCloudJob, FitPrototypeJob, FitPrototypeOutput, GridSpec, SteinJob, SteinOutput,
+    SweepJob, SweepSection, SweepVariableSpec,
+};
 use crate::limits::{
     CloudFit, CloudLine, CloudPoint, IdealFit, LimitReport, RealizableFit, SensitivityFloor,
     SteinTerms,
@@ -185,7 +185,7 @@ pub fn design_sections(
     lim: Option<&pb::DesignLimits>,
     d: Option<&pb::DesignSection>,
 ) -> Result<(DesignLimitsSpec, DesignSection)> {
-    use crate::cli::{ControllerSpec, OptimizerSpec};
+    use crate::job::{ControllerSpec, OptimizerSpec};
     let lim = lim.ok_or_else(|| missing("limits"))?;
     let d = d.ok_or_else(|| missing("design"))?;
     let c = d
@@ -811,7 +811,7 @@ mod tests {
 
     #[test]
     fn design_job_round_trips_through_proto() {
-        let job = crate::cli::demo_design_job().unwrap();
+        let job = crate::job::demo_design_job().unwrap();
         assert_eq!(design_job(&design_request(&job)).unwrap(), job);
     }
 

@@ -4,9 +4,9 @@
 //! instead of failing the call: the numbers are the product.
 
 use super::pb;
-use crate::cli::{AnalyzeJob, AnalyzeOutput};
 use crate::design::{DesignProblem, DesignReport, EnvelopeOutcome, SweepPoint};
 use crate::error::Result;
+use crate::job::{AnalyzeJob, AnalyzeOutput};
 use crate::limits::{CloudFit, CloudPoint};
 use crate::plot::{
     analysis_figures, cloud_figure, design_figures, tradeoff_figure, Figure, TradeoffPoint,

@@ -25,8 +25,8 @@ use super::convert;
 use super::figures;
 use super::pb;
 use super::pb::waterbed_server::{Waterbed, WaterbedServer};
-use crate::cli::{run_fit_prototype, run_stein, run_sweep_job, CliError};
 use crate::design::{design_with, MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS, MAX_SWEEP_VALUES};
+use crate::job::{run_fit_prototype, run_stein, run_sweep_job};
 use crate::limits::{fit_cloud, plant_floor, MAX_CLOUD_POINTS};
 use crate::lti::MAX_ORDER;
 
@@ -62,27 +62,12 @@ impl WaterbedService {
     }
 }
 
-/// A CLI runner's error: exit code 2 is the user's input (messages name the
-/// CLI flags, mapped back to the proto field names here), 1 is ours.
-fn cli_status(e: CliError) -> Status {
-    if e.code == 2 {
-        let msg = e
-            .message
-            .replace("--omega-a", "omega_a")
-            .replace("--omega1", "omega_1")
-            .replace("--pu", "p_u")
-            .replace("--ms", "ms");
-        Status::invalid_argument(msg)
-    } else {
-        Status::internal(e.message)
-    }
-}
-
 fn check_count(field: &str, n: u64, limit: u64, what: &str) -> Result<(), Status> {
     if n > limit {
-        return Err(Status::resource_exhausted(format!(
-            "{field}: {n} {what} requested; the limit is {limit}"
-        )));
+        return Err(super::calls::limit_status(
+            field,
+            &format!("{n} {what} requested; the limit is {limit}"),
+        ));
     }
     Ok(())
 }
@@ -234,7 +219,7 @@ impl Waterbed for WaterbedService {
             let plots = r.plots;
             let (out, figures) = call
                 .run(move |_| {
-                    let out = crate::cli::analyze_job(&job)?;
+                    let out = crate::job::run_analyze(&job)?;
                     let figures = plots.then(|| figures::analyze(&job, &out));
                     Ok((out, figures))
                 })
@@ -280,7 +265,7 @@ impl Waterbed for WaterbedService {
             if let (None, Some((p_u, _))) = (job.p_u, &plant) {
                 job.p_u = Some(*p_u);
             }
-            let out = run_stein(&job).map_err(cli_status)?;
+            let out = run_stein(&job).map_err(status)?;
             let mut report = convert::stein_report(&out);
             report.floor = plant.map(|(_, f)| convert::floor(&f));
             Ok(report)
@@ -334,15 +319,7 @@ impl Waterbed for WaterbedService {
             }
             check_order(r.r#loop.as_ref(), "loop")?;
             let job = convert::fit_prototype_job(&r).map_err(status)?;
-            let out = call
-                .run(move |_| {
-                    // Typed validation of the loop first, so its errors keep
-                    // their kind.
-                    job.loop_spec.to_open_loop("loop")?;
-                    Ok(run_fit_prototype(&job))
-                })
-                .await?
-                .map_err(cli_status)?;
+            let out = call.run(move |_| run_fit_prototype(&job)).await?;
             Ok(convert::prototype_fit(&out))
         }
         .await;
@@ -443,7 +420,7 @@ impl Waterbed for WaterbedService {
             Err(s) => return reject(&call, s),
         };
         // The trade-off figure plots M_s against Ω₁: only for Ω₁ sweeps.
-        let plots = r.plots && job.sweep.variable == crate::cli::SweepVariableSpec::Omega1;
+        let plots = r.plots && job.sweep.variable == crate::job::SweepVariableSpec::Omega1;
         Ok(stream_of(call, move |call, tx| async move {
             let last = call
                 .run(move |control| {
@@ -467,7 +444,7 @@ impl Waterbed for WaterbedService {
                     Ok(last)
                 })
                 .await?;
-            last.ok_or_else(|| Status::invalid_argument("values: no values to sweep"))
+            last.ok_or_else(|| status(crate::Error::invalid("values", "no values to sweep")))
         }))
     }
 
@@ -526,7 +503,7 @@ impl Waterbed for WaterbedService {
 /// resolves; then stops accepting, lets in-flight calls finish for the
 /// configured drain time, cancels what is left and returns. Health reports
 /// SERVING for the whole server and for `waterbed.v1.Waterbed`; reflection
-/// serves our descriptor set and the health one.
+/// (v1 and v1alpha) serves our descriptor set and the health one.
 pub async fn serve_service<F>(
     listener: TcpListener,
     service: WaterbedService,
@@ -539,10 +516,15 @@ where
     health_reporter
         .set_serving::<WaterbedServer<WaterbedService>>()
         .await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()?;
+    // Both reflection versions: grpcurl ≤ 1.8 and Python's
+    // grpcio-reflection ask v1alpha, newer clients v1.
+    let descriptors = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let reflection = descriptors().build_v1()?;
+    let reflection_v1alpha = descriptors().build_v1alpha()?;
     let shared = service.shared.clone();
     let waterbed = WaterbedServer::new(service)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
@@ -552,6 +534,7 @@ where
     let server = tonic::transport::Server::builder()
         .add_service(health_service)
         .add_service(reflection)
+        .add_service(reflection_v1alpha)
         .add_service(DocumentedCodes(waterbed))
         // TCP_NODELAY: small replies must not wait for Nagle's algorithm and
         // the peer's delayed ACK (~40 ms per call otherwise).

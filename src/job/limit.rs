@@ -1,15 +1,15 @@
-//! `waterbed limit …`: job types and runners for [`crate::limits`] (JSON or
-//! flags in, serialisable reports out); the subcommands are declared in
-//! `cli/mod.rs` (`LimitCommand`).
+//! Job types and runners for [`crate::limits`] (`waterbed limit …`, the
+//! `Limit`, `FitCloud`, `FitPrototype` RPCs): serialisable jobs in,
+//! serialisable reports out.
 //!
-//! Errors from `stein` name the flags (`--pu`, `--omega1`, `--omega-a`,
-//! `--ms`); errors from the JSON jobs name the JSON path (`points[3].ms`,
-//! `loop.blocks[1].tf.den`, `frequencies.w_min`, `hardware.sample_rate_hz`).
+//! Errors name the job's field path (`p_u`, `points[3].ms`,
+//! `loop.blocks[1].tf.den`, `frequencies.w_min`, `hardware.sample_rate_hz`);
+//! the CLI renames Stein's fields to its flags.
 
 use serde::{Deserialize, Serialize};
 
+use super::GridSpec;
 use crate::analysis::{analyze, guaranteed_margins, AnalysisOptions, GuaranteedMargins};
-use crate::cli::{CliError, GridSpec};
 use crate::error::Error;
 use crate::limits::{
     fit_cloud, fit_ideal, fit_ideal_fixed_omega_1, fit_realizable, limit_report, plant_floor,
@@ -67,30 +67,11 @@ pub struct SteinOutput {
     pub guaranteed: GuaranteedMargins,
 }
 
-/// Library field → flag, so messages name what the user typed.
-fn flag_error(e: Error) -> CliError {
-    let rename = |field: String| {
-        match field.as_str() {
-            "p_u" => "--pu",
-            "omega_1" => "--omega1",
-            "omega_a" => "--omega-a",
-            "ms" => "--ms",
-            other => return other.to_string(),
-        }
-        .to_string()
-    };
-    CliError::from(match e {
-        Error::InvalidInput { field, reason } => Error::invalid(rename(field), reason),
-        Error::Precondition { field, reason } => Error::precondition(rename(field), reason),
-        other => other,
-    })
-}
-
 /// Without `ms`: Eq. 12c from p_u, Ω₁, Ω_a. With `ms`: exactly two of the
 /// other three, and the third is solved for.
-pub fn run_stein(job: &SteinJob) -> Result<SteinOutput, CliError> {
+pub fn run_stein(job: &SteinJob) -> crate::Result<SteinOutput> {
     let given = [job.p_u, job.omega_1, job.omega_a];
-    let missing: Vec<&str> = ["--pu", "--omega1", "--omega-a"]
+    let missing: Vec<&str> = ["p_u", "omega_1", "omega_a"]
         .iter()
         .zip(given)
         .filter(|(_, v)| v.is_none())
@@ -99,35 +80,38 @@ pub fn run_stein(job: &SteinJob) -> Result<SteinOutput, CliError> {
     let (p_u, omega_1, omega_a, solved_for) = match (job.ms, job.p_u, job.omega_1, job.omega_a) {
         (None, Some(p), Some(o1), Some(oa)) => (p, o1, oa, SolvedFor::SteinMs),
         (None, ..) => {
-            return Err(CliError::input(format!(
-                "{}: missing; Stein's estimate needs --pu, --omega1 and --omega-a (or --ms and two of them)",
-                missing.join(", ")
-            )))
+            return Err(Error::invalid(
+                missing.join(", "),
+                "missing; Stein's estimate needs Σ Re p_u, Ω₁ and Ω_a (or M_s and two of them)",
+            ))
         }
         (Some(ms), None, Some(o1), Some(oa)) => {
-            (stein_max_sum_pu(o1, oa, ms).map_err(flag_error)?, o1, oa, SolvedFor::PU)
+            (stein_max_sum_pu(o1, oa, ms)?, o1, oa, SolvedFor::PU)
         }
         (Some(ms), Some(p), None, Some(oa)) => {
-            (p, stein_omega_1(p, oa, ms).map_err(flag_error)?, oa, SolvedFor::Omega1)
+            (p, stein_omega_1(p, oa, ms)?, oa, SolvedFor::Omega1)
         }
         (Some(ms), Some(p), Some(o1), None) => {
-            (p, o1, stein_omega_a(p, o1, ms).map_err(flag_error)?, SolvedFor::OmegaA)
+            (p, o1, stein_omega_a(p, o1, ms)?, SolvedFor::OmegaA)
         }
         (Some(_), ..) => {
-            return Err(CliError::input(format!(
-                "--ms: given with {} of --pu, --omega1, --omega-a; give exactly two and the third is solved for",
+            return Err(Error::invalid(
+                "ms",
+                format!(
+                "given with {} of Σ Re p_u, Ω₁, Ω_a; give exactly two and the third is solved for",
                 3 - missing.len()
-            )))
+            ),
+            ))
         }
     };
-    let ms = stein_ms(p_u, omega_1, omega_a).map_err(flag_error)?;
+    let ms = stein_ms(p_u, omega_1, omega_a)?;
     Ok(SteinOutput {
         p_u,
         omega_1,
         omega_a,
         stein_ms: ms,
         solved_for,
-        terms: stein_terms(omega_1, omega_a, ms).map_err(flag_error)?,
+        terms: stein_terms(omega_1, omega_a, ms)?,
         guaranteed: guaranteed_margins(ms),
     })
 }
@@ -143,8 +127,8 @@ pub struct FitCloudJob {
 
 /// Mean, lower and upper lines (`mean`, `lower`, `upper`, each with
 /// `omega_1`, `omega_a`, `a`, `b`, `residuals`).
-pub fn run_fit_cloud(job: &FitCloudJob) -> Result<CloudFit, CliError> {
-    Ok(fit_cloud(&job.points)?)
+pub fn run_fit_cloud(job: &FitCloudJob) -> crate::Result<CloudFit> {
+    fit_cloud(&job.points)
 }
 
 // -------------------------------------------------------------- prototype
@@ -177,7 +161,8 @@ pub struct FitPrototypeOutput {
     pub realizable: RealizableFit,
 }
 
-pub fn run_fit_prototype(job: &FitPrototypeJob) -> Result<FitPrototypeOutput, CliError> {
+/// The ideal (Eq. 11) and realizable (Eq. 16) fits of the job's loop.
+pub fn run_fit_prototype(job: &FitPrototypeJob) -> crate::Result<FitPrototypeOutput> {
     let l = job.loop_spec.to_open_loop("loop")?;
     let mut opts = FitOptions::default();
     if let Some(g) = job.frequencies {
@@ -210,9 +195,8 @@ pub struct FloorJob {
 }
 
 /// `ms_floor`, `mt_floor`, the theorem behind each and every bound.
-pub fn run_floor(job: &FloorJob) -> Result<SensitivityFloor, CliError> {
-    let plant = job.plant.to_open_loop("plant")?;
-    Ok(plant_floor(&plant)?)
+pub fn run_floor(job: &FloorJob) -> crate::Result<SensitivityFloor> {
+    plant_floor(&job.plant.to_open_loop("plant")?)
 }
 
 // ----------------------------------------------------------------- report
@@ -236,7 +220,8 @@ pub struct LimitReportJob {
     pub grid: Option<GridSpec>,
 }
 
-pub fn run_limit_report(job: &LimitReportJob) -> Result<LimitReport, CliError> {
+/// The distance-to-limit report of the job's loop.
+pub fn run_limit_report(job: &LimitReportJob) -> crate::Result<LimitReport> {
     let l = job.loop_spec.to_open_loop("loop")?;
     let plant = match &job.plant {
         Some(p) => Some(p.to_open_loop("plant")?),
@@ -254,13 +239,7 @@ pub fn run_limit_report(job: &LimitReportJob) -> Result<LimitReport, CliError> {
         },
     )?;
     let hw = job.hardware.unwrap_or_default();
-    Ok(limit_report(
-        &l,
-        &analysis,
-        plant.as_ref(),
-        &hw,
-        job.omega_1,
-    )?)
+    limit_report(&l, &analysis, plant.as_ref(), &hw, job.omega_1)
 }
 
 #[cfg(test)]
@@ -294,7 +273,7 @@ mod tests {
     }
 
     #[test]
-    fn stein_errors_name_the_flags() {
+    fn stein_errors_name_the_fields() {
         let e = run_stein(&SteinJob {
             p_u: Some(6.0),
             omega_1: Some(3.0),
@@ -302,7 +281,7 @@ mod tests {
             ms: None,
         })
         .unwrap_err();
-        assert!(e.message.starts_with("--omega-a"), "{}", e.message);
+        assert!(e.to_string().starts_with("omega_a:"), "{e}");
         let e = run_stein(&SteinJob {
             p_u: Some(6.0),
             omega_1: Some(3.0),
@@ -310,8 +289,8 @@ mod tests {
             ms: Some(0.9),
         })
         .unwrap_err();
-        assert!(e.message.starts_with("--ms:"), "{}", e.message);
-        assert_eq!(e.code, 2);
+        assert!(e.to_string().starts_with("ms:"), "{e}");
+        assert!(matches!(e, Error::InvalidInput { .. }), "{e:?}");
         let e = run_stein(&SteinJob {
             p_u: Some(6.0),
             omega_1: Some(3.0),
@@ -319,7 +298,7 @@ mod tests {
             ms: Some(1.7),
         })
         .unwrap_err();
-        assert!(e.message.contains("exactly two"), "{}", e.message);
+        assert!(e.to_string().contains("exactly two"), "{e}");
         assert!(serde_json::from_str::<SteinJob>(r#"{"p_u": 1, "bogus": 2}"#).is_err());
     }
 
@@ -338,7 +317,7 @@ mod tests {
                 .unwrap();
         assert!(run_fit_cloud(&bad)
             .unwrap_err()
-            .message
+            .to_string()
             .starts_with("points[1].ms"));
     }
 
@@ -367,7 +346,7 @@ mod tests {
         .unwrap();
         assert!(run_limit_report(&bad)
             .unwrap_err()
-            .message
+            .to_string()
             .starts_with("hardware.sample_rate_hz"));
     }
 }

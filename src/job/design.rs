@@ -1,4 +1,5 @@
-//! `waterbed design FILE.json`: the design job (issue 4) and its runner.
+//! The design job (`waterbed design FILE.json`, the `Design` RPCs) and its
+//! runner.
 //!
 //! Input (unknown fields are rejected):
 //! `{"plant": {"blocks": [...]},
@@ -41,7 +42,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::cli::CliError;
 pub use crate::design::OuterMethod;
 use crate::design::{
     design, DesignLimits, DesignProblem, DesignReport, DesignSpec, GainBounds, Objective,
@@ -51,9 +51,6 @@ use crate::design::{
 use crate::limits::HardwareLimits;
 use crate::lti::LoopSpec;
 use crate::Error;
-
-/// Default lead ratio bound p/z.
-pub const DEFAULT_LEAD_RATIO_MAX: f64 = 20.0;
 
 /// `limits` of the design job: rad/s, sample rate in Hz.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -173,24 +170,23 @@ pub fn design_problem(
             "only applies to the pid structure",
         ));
     }
-    let [z_min, z_max] = c.lead_zero.unwrap_or([cap / 100.0, cap]);
-    let r_max = c.lead_ratio_max.unwrap_or(DEFAULT_LEAD_RATIO_MAX);
-    let structure = match c.structure {
-        StructureKind::Pi => Structure::Pi,
-        StructureKind::PiLead | StructureKind::PiLead2 => Structure::PiLead {
-            order: if c.structure == StructureKind::PiLead {
-                1
-            } else {
-                2
-            },
+    // The domain's defaults, then what the job sets.
+    let mut structure = Structure::with_defaults(c.structure, cap);
+    match &mut structure {
+        Structure::PiLead {
             z_min,
             z_max,
             r_max,
-        },
-        StructureKind::Pid => Structure::Pid {
-            tf: c.tf.unwrap_or(0.1 / cap),
-        },
-    };
+            ..
+        } => {
+            if let Some([lo, hi]) = c.lead_zero {
+                (*z_min, *z_max) = (lo, hi);
+            }
+            *r_max = c.lead_ratio_max.unwrap_or(*r_max);
+        }
+        Structure::Pid { tf } => *tf = c.tf.unwrap_or(*tf),
+        Structure::Pi => {}
+    }
     let o = &design.optimizer;
     Ok(DesignProblem {
         plant,
@@ -228,7 +224,6 @@ pub fn design_problem(
 }
 
 /// Validates the job and designs the controller.
-pub fn run_design(job: &DesignJob) -> Result<DesignReport, CliError> {
-    let problem = job.to_problem()?;
-    Ok(design(&problem)?)
+pub fn run_design(job: &DesignJob) -> crate::Result<DesignReport> {
+    design(&job.to_problem()?)
 }

@@ -1,12 +1,11 @@
-//! `waterbed analyze`: `{"loop": {"blocks": [...]}, "grid"?: {...}, "limits"?: {...}}`.
+//! The analyze job (`waterbed analyze`, the `Analyze` RPC):
+//! `{"loop": {"blocks": [...]}, "grid"?: {...}, "limits"?: {...}}`.
 
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::{analyze, AnalysisOptions, AnalysisReport};
 use crate::limits::{hardware_bandwidth, limit_report, HardwareLimits, LimitReport};
 use crate::lti::{FrequencyGrid, LoopSpec};
-
-use super::CliError;
 
 /// Optional explicit grid: `points` log-spaced frequencies on [w_min, w_max] rad/s.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -74,15 +73,8 @@ pub struct AnalyzeOutput {
     pub limit: Option<LimitReport>,
 }
 
-/// Validates the job and analyses its loop (CLI errors: exit code 2 for bad
-/// input and infeasible requests alike).
-pub fn run_analyze(job: &AnalyzeJob) -> Result<AnalyzeOutput, CliError> {
-    Ok(analyze_job(job)?)
-}
-
-/// Validates the job and analyses its loop, keeping the error kind (the
-/// service maps invalid input and preconditions to different status codes).
-pub fn analyze_job(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
+/// Validates the job and analyses its loop.
+pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
     let l = job.loop_spec.to_open_loop("loop")?;
     let grid = match job.grid {
         Some(g) => Some(FrequencyGrid::log(g.w_min, g.w_max, g.points)?),

@@ -153,6 +153,17 @@ impl CaseSpec {
 }
 
 /// Runs the envelope job (all cores unless `workers` says otherwise).
+///
+/// ```
+/// use waterbed::design::RunControl;
+/// use waterbed::job::{run_envelope_job, synthetic_envelope};
+///
+/// // Three synthetic X-59-sized conditions, p_u from 1 to 3 rad/s, each designed.
+/// let out = run_envelope_job(&synthetic_envelope(3, 1.0, 3.0)?, &RunControl::new())?;
+/// assert_eq!(out.cases.len(), 3);
+/// assert!(out.cases.iter().all(|c| c.closed_loop_stable == Some(true)));
+/// # Ok::<(), waterbed::Error>(())
+/// ```
 pub fn run_envelope_job(job: &EnvelopeJob, control: &RunControl) -> Result<EnvelopeOutcome, Error> {
     let (cases, template) = job.to_domain()?;
     let workers = job

@@ -1,0 +1,37 @@
+//! The job contract that both front ends share: the JSON job types of every
+//! command and RPC, their validation (errors name the field path, e.g.
+//! `cases[3].plant.blocks[1].tf.den`), their defaults, their conversion to
+//! domain problems, and runners that return [`crate::Result`]. The CLI
+//! (`waterbed analyze FILE.json`, …) and the gRPC service (after converting
+//! its messages at the edge) call these runners; neither depends on the
+//! other.
+//!
+//! One file per job: [`analyze`], [`design`], [`envelope`] (envelope and
+//! sweep), [`limit`] (Stein, cloud and prototype fits, floors, the
+//! distance-to-limit report); [`examples`] holds the built-in models and
+//! jobs (the demo's X-29-class loop, a synthetic X-59-sized envelope).
+
+pub mod analyze;
+pub mod design;
+pub mod envelope;
+pub mod examples;
+pub mod limit;
+
+pub use analyze::{run_analyze, AnalyzeJob, AnalyzeLimits, AnalyzeOutput, GridSpec};
+pub use design::{
+    design_problem, run_design, ControllerSpec, DesignJob, DesignLimitsSpec, DesignSection,
+    OptimizerSpec,
+};
+pub use envelope::{
+    default_workers, run_envelope_job, run_sweep_job, CaseSpec, EnvelopeJob, SweepJob,
+    SweepSection, SweepVariableSpec,
+};
+pub use examples::{
+    demo_airframe, demo_design_job, demo_hardware, demo_loop, demo_loop_spec, demo_plant,
+    eq13_actuator, pi_lead2, synthetic_envelope, DEMO_BANDWIDTH_CAP, DEMO_CONTROLLER, DEMO_OMEGA_1,
+};
+pub use limit::{
+    run_fit_cloud, run_fit_prototype, run_floor, run_limit_report, run_stein, FitCloudJob,
+    FitPrototypeJob, FitPrototypeOutput, FloorJob, LimitReportJob, SolvedFor, SteinJob,
+    SteinOutput,
+};
