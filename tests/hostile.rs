@@ -977,6 +977,25 @@ fn class5_scaling() {
     assert!(bad.is_empty(), "scaling:\n  {}", bad.join("\n  "));
 }
 
+/// Found by fuzzing: L = 5e-324·s²/(0.1 − 5e-324·s²) has L(∞) = −1, so
+/// 1 + L(∞) = 0 and |S(jω)| = 1 + 5e-323·ω² grows without bound. The
+/// report said M_s = 0 and a null guaranteed margin; it must say M_s = ∞
+/// (null) with a warning, and guarantee 0 dB.
+#[test]
+fn improper_closed_loop_has_unbounded_sensitivity() {
+    let job = loop_job(serde_json::json!([{ "tf": {
+        "num": [5e-324, 0.0, 0.0], "den": [-5e-324, 0.0, 0.1] } }]));
+    let r = analyze("5e-324 s²/(0.1 − 5e-324 s²)", &job).report();
+    assert_eq!(r["closed_loop_stable"], Value::Bool(false), "{r}");
+    assert!(r["ms"].is_null() && r["ms_freq"].is_null(), "{r}");
+    assert_eq!(r["guaranteed"]["gain_margin_lower_db"], 0.0, "{r}");
+    assert_eq!(r["stability_margin"], 0.0, "{r}");
+    assert!(
+        warned(&r, "1 + L(∞) = 0, so |S(jω)| grows without bound"),
+        "{r}"
+    );
+}
+
 /// Stable, with every reported closed-loop pole a finite number with Re < 0.
 fn check_stable_with_poles(bad: &mut Vec<String>, what: &str, r: &Value) {
     if r["closed_loop_stable"] != Value::Bool(true) {

@@ -221,7 +221,16 @@ fn peak_of<M: Fn(Complex64) -> f64>(
     } else {
         consider(&mut best, at_infinite_gain, Some(0.0));
     }
-    consider(&mut best, mag(limit_at_infinity(l)), None);
+    // 1 + L(∞) = 0 (an improper closed loop): |S| and |T| grow without
+    // bound as ω → ∞, whatever the grid shows.
+    let at_infinity = mag(limit_at_infinity(l));
+    if at_infinity == f64::INFINITY {
+        return Peak {
+            value: f64::INFINITY,
+            freq: None,
+        };
+    }
+    consider(&mut best, at_infinity, None);
     let (top, k_top) = grid_top;
     consider(&mut best, top, Some(g.w[k_top]));
     // Branch and bound: the intervals whose bound exceeds the best grid

@@ -173,7 +173,12 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
             freq.map_or(String::new(), |w| format!(" at ω ≈ {w:.6} rad/s"))
         ));
     }
-    if peaks.ms.freq.is_none() {
+    if peaks.ms.value == f64::INFINITY && peaks.ms.freq.is_none() {
+        warnings.push(
+            "M_s = ∞ (null): 1 + L(∞) = 0, so |S(jω)| grows without bound as ω → ∞ and no margin is guaranteed"
+                .into(),
+        );
+    } else if peaks.ms.freq.is_none() {
         warnings.push("M_s is approached only as ω → ∞".into());
     }
     // Split (and check the grid's resolution) at the peak, the gain
