@@ -996,6 +996,31 @@ fn improper_closed_loop_has_unbounded_sensitivity() {
     );
 }
 
+/// Found by fuzzing: an improper closed loop whose den + num has lost two
+/// of its three degrees (gain −1, as many zeros as poles, the zeros within
+/// 1e-300 of the poles at 0 and ±j·0): den + num = 5e-324 s² + 1.1518 s,
+/// whose finite root is 0 and whose other root (−2.3e323) is beyond f64.
+/// Every listed pole is a finite number, the others are counted as at
+/// infinity, and the loop is not stable.
+#[test]
+fn improper_closed_loop_lists_only_finite_poles() {
+    let job = serde_json::json!({
+        "grid": { "points": 866, "w_max": 1.7976931348623157e308, "w_min": 41.926577275196045 },
+        "loop": { "blocks": [{ "zpk": {
+            "gain": -1.0,
+            "poles": [[0.0, 1.0732479987330714], [0.0, -1.0732479987330714], [0.0, 0.0]],
+            "zeros": [[5e-324, 0.0], [0.0, 1e-300], [0.0, -1e-300]] } }] }
+    });
+    let r = analyze("improper zpk with subnormal zeros", &job).report();
+    assert_eq!(r["closed_loop_stable"], Value::Bool(false), "{r}");
+    let poles = r["closed_loop_poles"].as_array().expect("poles");
+    assert_eq!(poles.len(), 1, "{r}");
+    assert_eq!(poles[0][0].as_f64(), Some(0.0), "{r}");
+    assert_eq!(poles[0][1].as_f64(), Some(0.0), "{r}");
+    assert!(warned(&r, "2 closed-loop pole(s) at infinity"), "{r}");
+    assert!(r["ms"].is_null(), "{r}");
+}
+
 /// Stable, with every reported closed-loop pole a finite number with Re < 0.
 fn check_stable_with_poles(bad: &mut Vec<String>, what: &str, r: &Value) {
     if r["closed_loop_stable"] != Value::Bool(true) {

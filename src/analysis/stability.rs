@@ -21,7 +21,7 @@ use serde::Serialize;
 
 use super::closed_loop::{self, closed_loop_poles};
 use super::GridResponse;
-use crate::lti::OpenLoop;
+use crate::lti::{OpenLoop, Poly};
 use crate::numerics::interrupt;
 use crate::{Error, Result};
 
@@ -115,6 +115,7 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
         warnings.push(
             "1 + L(∞) = 0: the closed loop is improper (the feedback is not well posed)".into(),
         );
+        return improper_stability(l, warnings);
     }
     let cl = match closed_loop_poles(l) {
         Ok(cl) => cl,
@@ -135,25 +136,9 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
     };
     interrupt::check()?;
     let cert = cl.certificate();
-    if cert.uncertain == 0 && !improper {
+    if cert.uncertain == 0 {
         return Ok(Stability {
             stable: cert.unstable == 0,
-            method: StabilityMethod::ClosedLoopPoles,
-            closed_loop_poles: cl.poles,
-            pole_errors: cl
-                .radii
-                .iter()
-                .map(|&r| closed_loop::PoleError::radius(r))
-                .collect(),
-            marginal: false,
-            marginal_freq: None,
-            unstable_count: cert.unstable,
-            warnings,
-        });
-    }
-    if improper {
-        return Ok(Stability {
-            stable: false,
             method: StabilityMethod::ClosedLoopPoles,
             closed_loop_poles: cl.poles,
             pole_errors: cl
@@ -186,6 +171,66 @@ fn rational_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stabilit
             .reduce(f64::min);
     }
     Ok(st)
+}
+
+/// An improper closed loop (1 + L(∞) = 0) is never stable: the feedback is
+/// not well posed. Its finite poles are the roots of den + num, whose degree
+/// has dropped below the loop's order, so the factored form's Aberth
+/// iteration (which seeks one root per open-loop pole) does not apply; they
+/// are listed with an unknown error bound. Roots beyond the range of f64 are
+/// counted in a warning rather than reported as numbers they are not.
+fn improper_stability(l: &OpenLoop, mut warnings: Vec<String>) -> Result<Stability> {
+    let char_poly = finite_root_part(l.den().add(l.num()).coeffs());
+    let poles: Vec<Complex64> = match char_poly.roots() {
+        Ok(r) => r.into_iter().filter(|p| p.is_finite()).collect(),
+        Err(e) if !e.is_interrupt() => {
+            warnings.push(format!("closed-loop poles not computed: {e}"));
+            Vec::new()
+        }
+        Err(e) => return Err(e),
+    };
+    let at_infinity = l.poles().len() - poles.len().min(l.poles().len());
+    if at_infinity > 0 {
+        warnings.push(format!(
+            "{at_infinity} closed-loop pole(s) at infinity (1 + L(∞) = 0 drops the degree of den + num): not listed"
+        ));
+    }
+    let unstable_count = poles
+        .iter()
+        .filter(|p| p.re >= -AXIS_TOL * p.norm().max(1.0))
+        .count();
+    Ok(Stability {
+        stable: false,
+        method: StabilityMethod::ClosedLoopPoles,
+        pole_errors: vec![closed_loop::PoleError::radius(f64::INFINITY); poles.len()],
+        closed_loop_poles: poles,
+        marginal: false,
+        marginal_freq: None,
+        unstable_count,
+        warnings,
+    })
+}
+
+/// The polynomial without the leading coefficients whose roots lie beyond
+/// the range of f64 (Fujiwara's bound max_k |c_k/c_0|^{1/k} above f64::MAX,
+/// taken in logarithms so that it cannot overflow): those roots are at
+/// infinity for every purpose of a report. At most `degree` coefficients go.
+fn finite_root_part(desc: &[f64]) -> Poly {
+    let ln_max = f64::MAX.ln();
+    let mut c = desc;
+    while c.len() > 1 {
+        let ln_lead = c[0].abs().ln();
+        let beyond = c[1..]
+            .iter()
+            .enumerate()
+            .filter(|(_, x)| **x != 0.0)
+            .any(|(k, x)| (x.abs().ln() - ln_lead) / (k + 1) as f64 > ln_max - 1.0);
+        if !beyond {
+            break;
+        }
+        c = &c[1..];
+    }
+    Poly::new(c)
 }
 
 /// Last resort when the loop's stored poles or zeros are not finite numbers
