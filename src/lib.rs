@@ -12,7 +12,7 @@
 //!   validation, defaults, runners;
 //! - [`plot`]: SVG figures of analyses, limits and designs (plotters, pure
 //!   Rust; feature `plot`);
-//! - [`service`]: the gRPC service `waterbed.v1.Waterbed` (tonic; feature
+//! - [`service`]: the gRPC service `waterbed.v1.WaterbedService` (tonic; feature
 //!   `service`);
 //! - [`cli`]: the `waterbed` command line (JSON in, JSON or tables out;
 //!   feature `cli`).

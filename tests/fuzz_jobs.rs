@@ -502,7 +502,7 @@ fn fuzz_design_json_jobs() {
 // ------------------------------------------------------------ proto targets
 
 use waterbed::service::pb;
-use waterbed::service::pb::waterbed_server::Waterbed;
+use waterbed::service::pb::waterbed_service_server::WaterbedService as _;
 
 fn pb_block() -> impl Strategy<Value = pb::Block> {
     use pb::block::Kind;
@@ -605,7 +605,7 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
 
 /// Numbers of an analysis report that must be finite (M_s and M_t are +∞
 /// together, for a marginal loop, and only then).
-fn check_pb_analysis(r: &pb::AnalysisReport) -> Result<(), String> {
+fn check_pb_analysis(r: &pb::AnalyzeResponse) -> Result<(), String> {
     let mut xs: Vec<(&str, f64)> = vec![
         ("sum_unstable_real", r.sum_unstable_real),
         ("stability_margin", r.stability_margin),

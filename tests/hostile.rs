@@ -1414,7 +1414,7 @@ fn class8_service_survives_hostile_requests() {
 
 async fn service_scenario() -> Result<(), String> {
     use tonic::transport::Channel;
-    use waterbed::service::pb::waterbed_client::WaterbedClient;
+    use waterbed::service::pb::waterbed_service_client::WaterbedServiceClient;
     use waterbed::service::{convert, pb, serve_with_shutdown};
 
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
@@ -1433,7 +1433,7 @@ async fn service_scenario() -> Result<(), String> {
         .connect()
         .await
         .map_err(|e| format!("connect: {e}"))?;
-    let client = WaterbedClient::new(ch);
+    let client = WaterbedServiceClient::new(ch);
 
     let poles: Vec<[f64; 2]> = (0..198).map(|i| [-1.0 - 0.05 * i as f64, 0.0]).collect();
     let hostile: waterbed::lti::LoopSpec = serde_json::from_value(

@@ -13,7 +13,7 @@ use waterbed::job::{
     AnalyzeLimits, FitCloudJob, FitPrototypeJob, SteinJob,
 };
 use waterbed::limits::CloudPoint;
-use waterbed::service::pb::waterbed_client::WaterbedClient;
+use waterbed::service::pb::waterbed_service_client::WaterbedServiceClient;
 use waterbed::service::{convert, pb, serve_with_shutdown};
 
 /// Starts the server; it stops when the returned sender is dropped.
@@ -98,7 +98,7 @@ fn demo_limits() -> AnalyzeLimits {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_rpc_matches_the_library() {
     let (addr, _stop) = start().await;
-    let mut client = WaterbedClient::new(channel(addr).await);
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
 
     // Analyze, with the limit section.
     let job = AnalyzeJob {
@@ -252,7 +252,7 @@ async fn every_rpc_matches_the_library() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn status_codes_name_the_field() {
     let (addr, _stop) = start().await;
-    let mut client = WaterbedClient::new(channel(addr).await);
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
     let mut lp = convert::loop_message(&demo_loop_spec());
 
     // A zero denominator in block 2: INVALID_ARGUMENT with the field path.
@@ -460,7 +460,7 @@ async fn health_and_reflection() {
     let ch = channel(addr).await;
 
     let mut health = HealthClient::new(ch.clone());
-    for service in ["", "waterbed.v1.Waterbed"] {
+    for service in ["", "waterbed.v1.WaterbedService"] {
         let r = health
             .check(HealthCheckRequest {
                 service: service.to_string(),
@@ -476,7 +476,7 @@ async fn health_and_reflection() {
     let v1alpha = list_services!(v1alpha, channel(addr).await);
     for names in [v1, v1alpha] {
         assert!(
-            names.iter().any(|n| n == "waterbed.v1.Waterbed"),
+            names.iter().any(|n| n == "waterbed.v1.WaterbedService"),
             "{names:?}"
         );
         assert!(
@@ -488,12 +488,12 @@ async fn health_and_reflection() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn design_stream_sends_progress_then_the_report() {
-    use pb::design_event::Event;
+    use pb::design_stream_response::Event;
     let (addr, _stop) = start().await;
-    let mut client = WaterbedClient::new(channel(addr).await);
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
     let job = demo_design_job().unwrap();
     let mut stream = client
-        .design_stream(convert::design_request(&job))
+        .design_stream(pb::DesignStreamRequest::from(convert::design_request(&job)))
         .await
         .unwrap()
         .into_inner();
@@ -543,7 +543,7 @@ async fn design_stream_sends_progress_then_the_report() {
     let mut job = demo_design_job().unwrap();
     job.design.omega_1 = 10.0;
     let e = client
-        .design_stream(convert::design_request(&job))
+        .design_stream(pb::DesignStreamRequest::from(convert::design_request(&job)))
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::FailedPrecondition);
@@ -552,7 +552,7 @@ async fn design_stream_sends_progress_then_the_report() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sweep_streams_one_design_per_value_in_order() {
     let (addr, _stop) = start().await;
-    let mut client = WaterbedClient::new(channel(addr).await);
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
     let job = demo_design_job().unwrap();
     // 9 rad/s is beyond the 6.5 rad/s cap: that point fails, the sweep goes on.
     let values = vec![0.5, 1.0, 2.0, 9.0];
@@ -605,9 +605,9 @@ async fn sweep_streams_one_design_per_value_in_order() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn envelope_streams_each_case_then_the_cloud_fit() {
-    use pb::envelope_event::Event;
+    use pb::envelope_response::Event;
     let (addr, _stop) = start().await;
-    let mut client = WaterbedClient::new(channel(addr).await);
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
     let mut job = waterbed::job::synthetic_envelope(6, 0.5, 4.0).unwrap();
     // One case brings its own controller: analysed, not designed.
     let mut plant = demo_loop_spec();
@@ -707,9 +707,9 @@ fn check_figures(figures: &[pb::Figure], names: &[&str]) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn plots_flag_returns_the_figures() {
-    use pb::envelope_event::Event;
+    use pb::envelope_response::Event;
     let (addr, _stop) = start().await;
-    let mut client = WaterbedClient::new(channel(addr).await);
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
     let report = client
         .analyze(pb::AnalyzeRequest {
             r#loop: Some(convert::loop_message(&demo_loop_spec())),

@@ -13,7 +13,7 @@ use tonic::transport::Channel;
 use tonic::Code;
 
 use waterbed::job::demo_design_job;
-use waterbed::service::pb::waterbed_client::WaterbedClient;
+use waterbed::service::pb::waterbed_service_client::WaterbedServiceClient;
 use waterbed::service::{convert, pb, serve_service, Metrics, ServerConfig, WaterbedService};
 
 struct Server {
@@ -44,13 +44,13 @@ async fn start(config: ServerConfig) -> Server {
     }
 }
 
-async fn client(addr: SocketAddr) -> WaterbedClient<Channel> {
+async fn client(addr: SocketAddr) -> WaterbedServiceClient<Channel> {
     let ch = Channel::from_shared(format!("http://{addr}"))
         .unwrap()
         .connect()
         .await
         .unwrap();
-    WaterbedClient::new(ch)
+    WaterbedServiceClient::new(ch)
 }
 
 /// A design that runs for many seconds: 40 Nelder–Mead starts of up to 400
@@ -79,13 +79,17 @@ async fn wait_until(limit: Duration, cond: impl Fn() -> bool) -> Option<Duration
 async fn dropped_design_stream_stops_the_work() {
     let server = start(ServerConfig::default()).await;
     let mut c = client(server.addr).await;
-    let mut stream = c.design_stream(long_design()).await.unwrap().into_inner();
+    let mut stream = c
+        .design_stream(pb::DesignStreamRequest::from(long_design()))
+        .await
+        .unwrap()
+        .into_inner();
     // Live progress arrives while the design runs.
     for _ in 0..3 {
         let ev = stream.message().await.unwrap().unwrap();
         assert!(matches!(
             ev.event,
-            Some(pb::design_event::Event::Progress(_))
+            Some(pb::design_stream_response::Event::Progress(_))
         ));
     }
     assert_eq!(server.metrics.active.load(Ordering::SeqCst), 1);
@@ -143,7 +147,7 @@ async fn short_deadline_gives_deadline_exceeded() {
     assert_eq!(server.metrics.deadline_exceeded.load(Ordering::Relaxed), 1);
     assert_eq!(server.metrics.active.load(Ordering::SeqCst), 0);
     // Streams too: the stream ends with the status.
-    let mut request = tonic::Request::new(long_design());
+    let mut request = tonic::Request::new(pb::DesignStreamRequest::from(long_design()));
     request.set_timeout(Duration::from_millis(200));
     let mut stream = c.design_stream(request).await.unwrap().into_inner();
     let status = loop {
@@ -195,7 +199,11 @@ async fn shutdown_drains_then_cancels() {
     })
     .await;
     let mut c = client(server.addr).await;
-    let mut stream = c.design_stream(long_design()).await.unwrap().into_inner();
+    let mut stream = c
+        .design_stream(pb::DesignStreamRequest::from(long_design()))
+        .await
+        .unwrap()
+        .into_inner();
     stream.message().await.unwrap().unwrap();
     let t0 = Instant::now();
     drop(server.stop.take());

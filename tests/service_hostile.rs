@@ -18,7 +18,7 @@ use tonic::transport::Channel;
 use tonic::Code;
 
 use waterbed::job::{demo_design_job, demo_loop_spec, synthetic_envelope, AnalyzeJob};
-use waterbed::service::pb::waterbed_client::WaterbedClient;
+use waterbed::service::pb::waterbed_service_client::WaterbedServiceClient;
 use waterbed::service::{convert, pb, serve_service, Metrics, ServerConfig, WaterbedService};
 
 /// Hang guard of every wait.
@@ -64,8 +64,8 @@ async fn channel(addr: SocketAddr) -> Channel {
         .unwrap()
 }
 
-async fn client(addr: SocketAddr) -> WaterbedClient<Channel> {
-    WaterbedClient::new(channel(addr).await).max_encoding_message_size(64 << 20)
+async fn client(addr: SocketAddr) -> WaterbedServiceClient<Channel> {
+    WaterbedServiceClient::new(channel(addr).await).max_encoding_message_size(64 << 20)
 }
 
 fn with_timeout<T>(message: T, timeout: Duration) -> tonic::Request<T> {
@@ -126,7 +126,7 @@ async fn still_serving(server: &Server, after: &str) -> Duration {
     let mut health = HealthClient::new(channel(server.addr).await);
     let h = health
         .check(HealthCheckRequest {
-            service: "waterbed.v1.Waterbed".into(),
+            service: "waterbed.v1.WaterbedService".into(),
         })
         .await
         .unwrap()
@@ -259,7 +259,10 @@ async fn stream_validations_stay_within_the_worker_limit() {
             // Each call runs to its end (its stream drained): validation,
             // then the work, or the deadline.
             let code = match i % 3 {
-                0 => match c.design_stream(with_timeout(d, t)).await {
+                0 => match c
+                    .design_stream(with_timeout(pb::DesignStreamRequest::from(d), t))
+                    .await
+                {
                     Ok(r) => drain(r.into_inner()).await,
                     Err(e) => e.code(),
                 },
@@ -404,8 +407,9 @@ impl tonic::codec::Decoder for RawCodec {
 async fn raw_analyze(addr: SocketAddr, body: Vec<u8>) -> tonic::Status {
     let mut grpc = tonic::client::Grpc::new(channel(addr).await);
     grpc.ready().await.unwrap();
-    let path =
-        tonic::codegen::http::uri::PathAndQuery::from_static("/waterbed.v1.Waterbed/Analyze");
+    let path = tonic::codegen::http::uri::PathAndQuery::from_static(
+        "/waterbed.v1.WaterbedService/Analyze",
+    );
     grpc.unary(tonic::Request::new(body), path, RawCodec)
         .await
         .unwrap_err()
@@ -522,8 +526,8 @@ async fn bad_envelope_cases_lose_no_data() {
         .unwrap()
     {
         match ev.event {
-            Some(pb::envelope_event::Event::Case(r)) => cases.push(r),
-            Some(pb::envelope_event::Event::Summary(s)) => summary = Some(s),
+            Some(pb::envelope_response::Event::Case(r)) => cases.push(r),
+            Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
             None => panic!("empty event"),
         }
     }

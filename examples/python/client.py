@@ -52,7 +52,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--addr", default="127.0.0.1:50051")
     args = ap.parse_args()
-    stub = rpc.WaterbedStub(grpc.insecure_channel(args.addr))
+    stub = rpc.WaterbedServiceStub(grpc.insecure_channel(args.addr))
 
     loop = pb.Loop(blocks=[pi_lead2(0.18, 1.9, 12.0, 60.0)] + plant())
     report = stub.Analyze(pb.AnalyzeRequest(
@@ -65,7 +65,7 @@ def main():
             side = pb.MarginSide.Name(gm.side)
             print(f"  gain margin {gm.db:+.2f} dB at {gm.freq:.3f} rad/s ({side})")
 
-    request = pb.DesignRequest(
+    request = pb.DesignStreamRequest(
         plant=pb.Loop(blocks=plant()),
         limits=pb.DesignLimits(bandwidth_cap=6.5, actuator_bandwidth=20.2),
         design=pb.DesignSection(

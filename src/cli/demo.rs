@@ -18,7 +18,7 @@ use crate::job::examples::{
     demo_design_job, demo_hardware, demo_loop_spec, synthetic_envelope, DEMO_BANDWIDTH_CAP,
     DEMO_ENVELOPE_CASES, DEMO_OMEGA_1, ENVELOPE_BANDWIDTH_CAP,
 };
-use crate::service::pb::waterbed_client::WaterbedClient;
+use crate::service::pb::waterbed_service_client::WaterbedServiceClient;
 use crate::service::{convert, pb, ServerConfig};
 
 fn rpc(method: &'static str) -> impl Fn(tonic::Status) -> CliError {
@@ -31,9 +31,9 @@ fn rpc(method: &'static str) -> impl Fn(tonic::Status) -> CliError {
 /// The demo's replies, for `--json`.
 #[derive(serde::Serialize)]
 struct DemoOutput {
-    analysis: pb::AnalysisReport,
+    analysis: pb::AnalyzeResponse,
     design_progress: Vec<pb::DesignProgress>,
-    design: Option<pb::DesignReport>,
+    design: Option<pb::DesignResponse>,
     envelope_cases: Vec<pb::CaseResult>,
     envelope: Option<pb::EnvelopeSummary>,
     /// The SVG files written.
@@ -79,7 +79,7 @@ pub(super) fn run_demo(
     let mut saved = Vec::new();
     runtime()?.block_on(async {
         let (addr, _stop) = start_in_process(ServerConfig::default()).await?;
-        let mut client = WaterbedClient::new(connect(&addr.to_string()).await?);
+        let mut client = WaterbedServiceClient::new(connect(&addr.to_string()).await?);
         let hw = demo_hardware();
         say(json, &format!(
             "waterbed demo — in-process gRPC server on {addr}; X-29-class pitch loop (PI + 2nd-order lead, Eq. 13 actuator, 25 ms delay)"
@@ -115,15 +115,15 @@ pub(super) fn run_demo(
         let mut request = convert::design_request(&demo_design_job()?);
         request.plots = true;
         let mut stream = client
-            .design_stream(request)
+            .design_stream(pb::DesignStreamRequest::from(request))
             .await
             .map_err(rpc("DesignStream"))?
             .into_inner();
-        let (mut progress, mut design) = (Vec::new(), None::<pb::DesignReport>);
+        let (mut progress, mut design) = (Vec::new(), None::<pb::DesignResponse>);
         let mut shown_ms = None;
         while let Some(ev) = stream.message().await.map_err(rpc("DesignStream"))? {
             match ev.event {
-                Some(pb::design_event::Event::Progress(p)) => {
+                Some(pb::design_stream_response::Event::Progress(p)) => {
                     // Only the iterations that improve the best design.
                     if p.ms != shown_ms {
                         say(json, &render_progress(&p));
@@ -131,7 +131,7 @@ pub(super) fn run_demo(
                     }
                     progress.push(p);
                 }
-                Some(pb::design_event::Event::Report(r)) => design = Some(r),
+                Some(pb::design_stream_response::Event::Report(r)) => design = Some(r),
                 None => {}
             }
         }
@@ -159,11 +159,11 @@ pub(super) fn run_demo(
         let (mut cases, mut summary) = (Vec::new(), None);
         while let Some(ev) = stream.message().await.map_err(rpc("Envelope"))? {
             match ev.event {
-                Some(pb::envelope_event::Event::Case(c)) => {
+                Some(pb::envelope_response::Event::Case(c)) => {
                     say(json, &render_case(&c));
                     cases.push(c);
                 }
-                Some(pb::envelope_event::Event::Summary(s)) => summary = Some(s),
+                Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
                 None => {}
             }
         }

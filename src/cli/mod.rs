@@ -77,7 +77,7 @@ pub enum Command {
         #[arg(long)]
         pretty: bool,
     },
-    /// Serve the gRPC API `waterbed.v1.Waterbed` (with health and reflection)
+    /// Serve the gRPC API `waterbed.v1.WaterbedService` (with health and reflection)
     /// until SIGINT or SIGTERM, then drain. Logs go to stderr
     /// (`WATERBED_LOG=debug` for more).
     Serve {

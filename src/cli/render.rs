@@ -14,7 +14,7 @@ fn freq(f: Option<f64>) -> String {
 }
 
 /// A readable summary of an analysis report.
-pub fn render_table(r: &pb::AnalysisReport) -> String {
+pub fn render_table(r: &pb::AnalyzeResponse) -> String {
     let mut out = String::new();
     let poles: Vec<String> = r
         .open_loop_unstable_poles
@@ -244,7 +244,7 @@ pub fn render_progress(p: &pb::DesignProgress) -> String {
 }
 
 /// A readable summary of a design report, beside the hand-tuned M_s.
-pub fn render_design(d: &pb::DesignReport, hand_ms: f64) -> String {
+pub fn render_design(d: &pb::DesignResponse, hand_ms: f64) -> String {
     let mut out = String::new();
     let _ = writeln!(out);
     if let (Some(c), Some(k)) = (&d.constraints, &d.controller) {

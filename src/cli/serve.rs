@@ -10,7 +10,7 @@ use tonic::transport::Channel;
 
 use super::CliError;
 use crate::job::examples::{demo_design_job, demo_loop_spec, synthetic_envelope};
-use crate::service::pb::waterbed_client::WaterbedClient;
+use crate::service::pb::waterbed_service_client::WaterbedServiceClient;
 use crate::service::{convert, pb, serve_service, ServerConfig, WaterbedService};
 
 pub(super) fn runtime() -> Result<tokio::runtime::Runtime, CliError> {
@@ -144,7 +144,7 @@ async fn load_cell(
     let t0 = Instant::now();
     let stop = t0 + Duration::from_secs_f64(seconds);
     for _ in 0..clients {
-        let mut client = WaterbedClient::new(connect(addr).await?);
+        let mut client = WaterbedServiceClient::new(connect(addr).await?);
         let (analyze, design) = (analyze.clone(), design.clone());
         tasks.push(tokio::spawn(async move {
             let mut lat = Vec::new();
@@ -242,7 +242,7 @@ pub fn run_load(
         if envelope > 0 {
             let job = synthetic_envelope(envelope, 0.0, 3.5)?;
             let request = convert::envelope_request(&job);
-            let mut client = WaterbedClient::new(connect(&target).await?);
+            let mut client = WaterbedServiceClient::new(connect(&target).await?);
             let t0 = Instant::now();
             let mut stream = client
                 .envelope(request)
@@ -258,8 +258,8 @@ pub fn run_load(
                 message: format!("Envelope: {s}"),
             })? {
                 match ev.event {
-                    Some(pb::envelope_event::Event::Case(_)) => cases += 1,
-                    Some(pb::envelope_event::Event::Summary(s)) => summary = Some(s),
+                    Some(pb::envelope_response::Event::Case(_)) => cases += 1,
+                    Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
                     None => {}
                 }
             }

@@ -359,8 +359,8 @@ fn bode(b: &BodeIntegral) -> pb::BodeIntegral {
     }
 }
 
-pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::AnalysisReport {
-    pb::AnalysisReport {
+pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::AnalyzeResponse {
+    pb::AnalyzeResponse {
         open_loop_unstable_poles: a.open_loop_unstable_poles.iter().map(complex).collect(),
         sum_unstable_real: a.sum_unstable_real,
         closed_loop_stable: a.closed_loop_stable,
@@ -391,7 +391,7 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
     }
 }
 
-pub fn analyze_output(o: &AnalyzeOutput) -> pb::AnalysisReport {
+pub fn analyze_output(o: &AnalyzeOutput) -> pb::AnalyzeResponse {
     analysis_report(&o.analysis, o.limit.as_ref())
 }
 
@@ -489,8 +489,8 @@ pub fn limit_report(r: &LimitReport) -> pb::DistanceReport {
     }
 }
 
-pub fn stein_report(s: &SteinOutput) -> pb::LimitReport {
-    pb::LimitReport {
+pub fn stein_report(s: &SteinOutput) -> pb::LimitResponse {
+    pb::LimitResponse {
         p_u: s.p_u,
         omega_1: s.omega_1,
         omega_a: s.omega_a,
@@ -516,8 +516,8 @@ fn cloud_line(l: &CloudLine) -> pb::CloudLine {
     }
 }
 
-pub fn cloud_fit(f: &CloudFit) -> pb::CloudFit {
-    pb::CloudFit {
+pub fn cloud_fit(f: &CloudFit) -> pb::FitCloudResponse {
+    pb::FitCloudResponse {
         points: f.points as u64,
         mean: Some(cloud_line(&f.mean)),
         lower: Some(cloud_line(&f.lower)),
@@ -527,8 +527,8 @@ pub fn cloud_fit(f: &CloudFit) -> pb::CloudFit {
     }
 }
 
-pub fn prototype_fit(o: &FitPrototypeOutput) -> pb::PrototypeFit {
-    pb::PrototypeFit {
+pub fn prototype_fit(o: &FitPrototypeOutput) -> pb::FitPrototypeResponse {
+    pb::FitPrototypeResponse {
         ms: o.ms,
         ms_freq: o.ms_freq,
         ideal: Some(ideal_fit(&o.ideal)),
@@ -600,8 +600,8 @@ pub fn design_progress(p: &Progress, index: u64) -> pb::DesignProgress {
     }
 }
 
-pub fn sweep_point(p: &SweepPoint) -> pb::SweepPoint {
-    pb::SweepPoint {
+pub fn sweep_point(p: &SweepPoint) -> pb::SweepResponse {
+    pb::SweepResponse {
         index: p.index as u64,
         value: p.value,
         omega_1: p.omega_1,
@@ -648,8 +648,8 @@ pub fn envelope_summary(o: &EnvelopeOutcome) -> pb::EnvelopeSummary {
     }
 }
 
-pub fn design_report(r: &DesignReport) -> pb::DesignReport {
-    pb::DesignReport {
+pub fn design_report(r: &DesignReport) -> pb::DesignResponse {
+    pb::DesignResponse {
         controller: Some(controller(&r.controller)),
         ms: r.ms,
         ms_freq: r.ms_freq,
@@ -710,6 +710,43 @@ pub fn loop_message(l: &LoopSpec) -> pb::Loop {
         })
         .collect();
     pb::Loop { blocks }
+}
+
+/// DesignStream's request carries Design's fields (the same JSON body); the
+/// destructuring makes a field added to one message and not the other a
+/// compile error.
+impl From<pb::DesignRequest> for pb::DesignStreamRequest {
+    fn from(r: pb::DesignRequest) -> Self {
+        let pb::DesignRequest {
+            plant,
+            limits,
+            design,
+            plots,
+        } = r;
+        pb::DesignStreamRequest {
+            plant,
+            limits,
+            design,
+            plots,
+        }
+    }
+}
+
+impl From<pb::DesignStreamRequest> for pb::DesignRequest {
+    fn from(r: pb::DesignStreamRequest) -> Self {
+        let pb::DesignStreamRequest {
+            plant,
+            limits,
+            design,
+            plots,
+        } = r;
+        pb::DesignRequest {
+            plant,
+            limits,
+            design,
+            plots,
+        }
+    }
 }
 
 /// A design job as a proto request (inverse of [`design_job`]).

@@ -1,4 +1,4 @@
-//! The gRPC service `waterbed.v1.Waterbed` (issue 5): generated types in
+//! The gRPC service `waterbed.v1.WaterbedService` (issue 5): generated types in
 //! [`pb`], proto ↔ domain conversion at the edge in [`convert`] (the domain
 //! code never sees prost types), the tonic server in [`server`].
 

@@ -24,7 +24,7 @@ use super::codes::DocumentedCodes;
 use super::convert;
 use super::figures;
 use super::pb;
-use super::pb::waterbed_server::{Waterbed, WaterbedServer};
+use super::pb::waterbed_service_server::{WaterbedService as WaterbedApi, WaterbedServiceServer};
 use crate::design::{design_with, MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS, MAX_SWEEP_VALUES};
 use crate::job::{run_fit_prototype, run_stein, run_sweep_job};
 use crate::limits::{fit_cloud, plant_floor, MAX_CLOUD_POINTS};
@@ -36,7 +36,7 @@ pub const MAX_GRID_POINTS: u64 = crate::lti::MAX_GRID_POINTS as u64;
 /// Largest encoded request accepted, bytes.
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
-/// The `waterbed.v1.Waterbed` implementation; it keeps no state between
+/// The `waterbed.v1.WaterbedService` implementation; it keeps no state between
 /// calls (only the worker limit and counters).
 #[derive(Debug, Clone)]
 pub struct WaterbedService {
@@ -167,7 +167,7 @@ where
 fn design_reply(
     report: &crate::design::DesignReport,
     figures: Option<crate::Result<Vec<crate::plot::Figure>>>,
-) -> pb::DesignReport {
+) -> pb::DesignResponse {
     let mut reply = convert::design_report(report);
     if let Some(f) = figures {
         reply.figures = figures::or_warning(f, &mut reply.warnings);
@@ -198,15 +198,15 @@ fn reject<T>(call: &Call, s: Status) -> Result<T, Status> {
 }
 
 #[tonic::async_trait]
-impl Waterbed for WaterbedService {
-    type DesignStreamStream = GuardedStream<pb::DesignEvent>;
-    type SweepStream = GuardedStream<pb::SweepPoint>;
-    type EnvelopeStream = GuardedStream<pb::EnvelopeEvent>;
+impl WaterbedApi for WaterbedService {
+    type DesignStreamStream = GuardedStream<pb::DesignStreamResponse>;
+    type SweepStream = GuardedStream<pb::SweepResponse>;
+    type EnvelopeStream = GuardedStream<pb::EnvelopeResponse>;
 
     async fn analyze(
         &self,
         request: Request<pb::AnalyzeRequest>,
-    ) -> Result<Response<pb::AnalysisReport>, Status> {
+    ) -> Result<Response<pb::AnalyzeResponse>, Status> {
         let call = self.shared.begin("Analyze", &request);
         let _guard = call.guard();
         let out = async {
@@ -237,7 +237,7 @@ impl Waterbed for WaterbedService {
     async fn limit(
         &self,
         request: Request<pb::LimitRequest>,
-    ) -> Result<Response<pb::LimitReport>, Status> {
+    ) -> Result<Response<pb::LimitResponse>, Status> {
         let call = self.shared.begin("Limit", &request);
         let _guard = call.guard();
         let out = async {
@@ -277,7 +277,7 @@ impl Waterbed for WaterbedService {
     async fn fit_cloud(
         &self,
         request: Request<pb::FitCloudRequest>,
-    ) -> Result<Response<pb::CloudFit>, Status> {
+    ) -> Result<Response<pb::FitCloudResponse>, Status> {
         let call = self.shared.begin("FitCloud", &request);
         let _guard = call.guard();
         let out = async {
@@ -309,7 +309,7 @@ impl Waterbed for WaterbedService {
     async fn fit_prototype(
         &self,
         request: Request<pb::FitPrototypeRequest>,
-    ) -> Result<Response<pb::PrototypeFit>, Status> {
+    ) -> Result<Response<pb::FitPrototypeResponse>, Status> {
         let call = self.shared.begin("FitPrototype", &request);
         let _guard = call.guard();
         let out = async {
@@ -329,7 +329,7 @@ impl Waterbed for WaterbedService {
     async fn design(
         &self,
         request: Request<pb::DesignRequest>,
-    ) -> Result<Response<pb::DesignReport>, Status> {
+    ) -> Result<Response<pb::DesignResponse>, Status> {
         let call = self.shared.begin("Design", &request);
         let _guard = call.guard();
         let out = async {
@@ -352,14 +352,15 @@ impl Waterbed for WaterbedService {
 
     async fn design_stream(
         &self,
-        request: Request<pb::DesignRequest>,
+        request: Request<pb::DesignStreamRequest>,
     ) -> Result<Response<Self::DesignStreamStream>, Status> {
-        use pb::design_event::Event;
+        use pb::design_stream_response::Event;
         let call = self.shared.begin("DesignStream", &request);
-        if let Err(s) = check_order(request.get_ref().plant.as_ref(), "plant") {
+        let design = pb::DesignRequest::from(request.get_ref().clone());
+        if let Err(s) = check_order(design.plant.as_ref(), "plant") {
             return reject(&call, s);
         }
-        let problem = match convert::design_job(request.get_ref()) {
+        let problem = match convert::design_job(&design) {
             Ok(job) => {
                 validate_on_worker(&call, move || {
                     let p = job.to_problem()?;
@@ -374,7 +375,7 @@ impl Waterbed for WaterbedService {
             Ok(p) => p,
             Err(s) => return reject(&call, s),
         };
-        let plots = request.get_ref().plots;
+        let plots = design.plots;
         Ok(stream_of(call, move |call, tx| async move {
             let (report, figures) = call
                 .run(move |control| {
@@ -382,14 +383,14 @@ impl Waterbed for WaterbedService {
                     let control = control.with_progress(move |p| {
                         let i = sent.fetch_add(1, Ordering::Relaxed);
                         let e = Event::Progress(convert::design_progress(p, i));
-                        let _ = tx.send(Ok(pb::DesignEvent { event: Some(e) }));
+                        let _ = tx.send(Ok(pb::DesignStreamResponse { event: Some(e) }));
                     });
                     let report = design_with(&problem, &control)?;
                     let figures = plots.then(|| figures::design(&problem, &report));
                     Ok((report, figures))
                 })
                 .await?;
-            Ok(pb::DesignEvent {
+            Ok(pb::DesignStreamResponse {
                 event: Some(Event::Report(design_reply(&report, figures))),
             })
         }))
@@ -452,7 +453,7 @@ impl Waterbed for WaterbedService {
         &self,
         request: Request<pb::EnvelopeRequest>,
     ) -> Result<Response<Self::EnvelopeStream>, Status> {
-        use pb::envelope_event::Event;
+        use pb::envelope_response::Event;
         let call = self.shared.begin("Envelope", &request);
         let r = request.get_ref();
         // Each case's order is checked with the case (a bad case is a
@@ -483,7 +484,7 @@ impl Waterbed for WaterbedService {
                 .run_wide(workers, move |control, threads| {
                     crate::design::run_envelope(&cases, template.as_ref(), threads, &control, |c| {
                         let e = Event::Case(convert::case_result(c));
-                        let _ = tx.send(Ok(pb::EnvelopeEvent { event: Some(e) }));
+                        let _ = tx.send(Ok(pb::EnvelopeResponse { event: Some(e) }));
                     })
                 })
                 .await?;
@@ -492,7 +493,7 @@ impl Waterbed for WaterbedService {
                 summary.figures =
                     figures::or_warning(figures::envelope(&outcome), &mut summary.warnings);
             }
-            Ok(pb::EnvelopeEvent {
+            Ok(pb::EnvelopeResponse {
                 event: Some(Event::Summary(summary)),
             })
         }))
@@ -502,7 +503,7 @@ impl Waterbed for WaterbedService {
 /// Serves `service` on an already bound listener until `shutdown`
 /// resolves; then stops accepting, lets in-flight calls finish for the
 /// configured drain time, cancels what is left and returns. Health reports
-/// SERVING for the whole server and for `waterbed.v1.Waterbed`; reflection
+/// SERVING for the whole server and for `waterbed.v1.WaterbedService`; reflection
 /// (v1 and v1alpha) serves our descriptor set and the health one.
 pub async fn serve_service<F>(
     listener: TcpListener,
@@ -514,7 +515,7 @@ where
 {
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
     health_reporter
-        .set_serving::<WaterbedServer<WaterbedService>>()
+        .set_serving::<WaterbedServiceServer<WaterbedService>>()
         .await;
     // Both reflection versions: grpcurl ≤ 1.8 and Python's
     // grpcio-reflection ask v1alpha, newer clients v1.
@@ -526,7 +527,7 @@ where
     let reflection = descriptors().build_v1()?;
     let reflection_v1alpha = descriptors().build_v1alpha()?;
     let shared = service.shared.clone();
-    let waterbed = WaterbedServer::new(service)
+    let waterbed = WaterbedServiceServer::new(service)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
     let (signalled_tx, signalled_rx) = tokio::sync::oneshot::channel::<()>();
@@ -621,7 +622,7 @@ pub async fn serve(
     tracing::info!(
         addr = %listener.local_addr()?,
         workers = config.workers,
-        "serving waterbed.v1.Waterbed"
+        "serving waterbed.v1.WaterbedService"
     );
     serve_service(listener, WaterbedService::new(config), shutdown_signal()).await
 }
