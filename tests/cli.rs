@@ -562,6 +562,34 @@ fn envelope_and_sweep_run_from_job_files() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("sweep.values"));
 }
 
+/// Progress goes to stderr only when it is a terminal: piped (as here,
+/// and in every pipeline), stderr stays empty with or without `--quiet`,
+/// and stdout is the whole JSON report.
+#[test]
+fn envelope_and_sweep_progress_never_touches_piped_output() {
+    let mut job =
+        serde_json::to_value(waterbed::job::synthetic_envelope(2, 0.5, 1.5).unwrap()).unwrap();
+    job["workers"] = serde_json::json!(1);
+    for args in [&["envelope", "-"][..], &["envelope", "--quiet", "-"][..]] {
+        let out = waterbed(args, Some(&job.to_string()));
+        assert!(
+            out.stderr.is_empty(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(json_of(&out)["cases"].as_array().map(Vec::len), Some(2));
+    }
+    let mut sweep = serde_json::to_value(waterbed::job::demo_design_job().unwrap()).unwrap();
+    sweep["sweep"] = serde_json::json!({"values": [2.0]});
+    let out = waterbed(&["sweep", "-q", "-"], Some(&sweep.to_string()));
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(json_of(&out).as_array().map(Vec::len), Some(1));
+}
+
 #[test]
 fn serve_rejects_bad_flags_with_exit_code_2() {
     let out = waterbed(&["serve", "--workers", "0"], None);

@@ -3,6 +3,7 @@
 
 mod demo;
 mod plot;
+mod progress;
 mod render;
 mod serve;
 
@@ -12,11 +13,12 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use crate::job::{
-    run_analyze, run_design, run_envelope_job, run_fit_cloud, run_fit_prototype, run_floor,
+    run_analyze, run_design, run_envelope_job_with, run_fit_cloud, run_fit_prototype, run_floor,
     run_limit_report, run_stein, run_sweep_job, AnalyzeJob, DesignJob, EnvelopeJob, FitCloudJob,
     SteinJob, SweepJob,
 };
 pub use plot::{plot_analyze, plot_design, plot_fit_cloud, run_plot, stein_curves};
+use progress::Progress;
 
 /// Robust flight-control loops for statically unstable aircraft, and their
 /// distance to the Bode-integral limit.
@@ -67,6 +69,10 @@ pub enum Command {
         /// Indent the JSON output.
         #[arg(long)]
         pretty: bool,
+        /// No progress bar on stderr (it is drawn only when stderr is a
+        /// terminal).
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// The trade-off curve: one design per Ω₁ (or bandwidth cap) value
     /// beside Stein's estimate and the floor (JSON job); prints JSON.
@@ -76,6 +82,10 @@ pub enum Command {
         /// Indent the JSON output.
         #[arg(long)]
         pretty: bool,
+        /// No progress bar on stderr (it is drawn only when stderr is a
+        /// terminal).
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Serve the gRPC API `waterbed.v1.WaterbedService` (with health and reflection)
     /// until SIGINT or SIGTERM, then drain. Logs go to stderr
@@ -281,19 +291,28 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
             stein,
         } => run_plot(&file, &out, &only, &stein),
         Command::Limit { command } => run_limit(command),
-        Command::Envelope { file, pretty } => {
+        Command::Envelope {
+            file,
+            pretty,
+            quiet,
+        } => {
             let job: EnvelopeJob = parse_json(&read_input(&file)?, &file)?;
-            to_json(
-                &run_envelope_job(&job, &crate::design::RunControl::new())?,
-                pretty,
-            )
+            let progress = Progress::on_stderr(job.cases.len(), "cases", quiet);
+            let out =
+                run_envelope_job_with(&job, &crate::design::RunControl::new(), |_| progress.tick());
+            progress.finish();
+            to_json(&out?, pretty)
         }
-        Command::Sweep { file, pretty } => {
+        Command::Sweep {
+            file,
+            pretty,
+            quiet,
+        } => {
             let job: SweepJob = parse_json(&read_input(&file)?, &file)?;
-            to_json(
-                &run_sweep_job(&job, &crate::design::RunControl::new(), |_| {})?,
-                pretty,
-            )
+            let progress = Progress::on_stderr(job.sweep.values.len(), "designs", quiet);
+            let out = run_sweep_job(&job, &crate::design::RunControl::new(), |_| progress.tick());
+            progress.finish();
+            to_json(&out?, pretty)
         }
         Command::Serve {
             addr,

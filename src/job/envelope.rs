@@ -19,8 +19,8 @@ use serde::{Deserialize, Serialize};
 use super::design::{design_problem, DesignLimitsSpec, DesignSection};
 use crate::design::sweep::validate_values;
 use crate::design::{
-    run_envelope, sweep, CaseInput, DesignProblem, EnvelopeCase, EnvelopeOutcome, InvalidCase,
-    RunControl, SweepPoint, SweepVariable, MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS,
+    run_envelope, sweep, CaseInput, CaseResult, DesignProblem, EnvelopeCase, EnvelopeOutcome,
+    InvalidCase, RunControl, SweepPoint, SweepVariable, MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS,
 };
 use crate::lti::{LoopSpec, OpenLoop};
 use crate::Error;
@@ -165,11 +165,21 @@ impl CaseSpec {
 /// # Ok::<(), waterbed::Error>(())
 /// ```
 pub fn run_envelope_job(job: &EnvelopeJob, control: &RunControl) -> Result<EnvelopeOutcome, Error> {
+    run_envelope_job_with(job, control, |_| {})
+}
+
+/// [`run_envelope_job`], calling `on_case` as each case finishes (from the
+/// worker that ran it, in any order): for progress and streaming.
+pub fn run_envelope_job_with(
+    job: &EnvelopeJob,
+    control: &RunControl,
+    on_case: impl Fn(&CaseResult) + Sync,
+) -> Result<EnvelopeOutcome, Error> {
     let (cases, template) = job.to_domain()?;
     let workers = job
         .workers
         .unwrap_or_else(|| default_workers().min(MAX_ENVELOPE_WORKERS));
-    run_envelope(&cases, template.as_ref(), workers, control, |_| {})
+    run_envelope(&cases, template.as_ref(), workers, control, on_case)
 }
 
 /// `sweep` of the sweep job.

@@ -23,8 +23,8 @@ pub use design::{
     OptimizerSpec,
 };
 pub use envelope::{
-    default_workers, run_envelope_job, run_sweep_job, CaseSpec, EnvelopeJob, SweepJob,
-    SweepSection, SweepVariableSpec,
+    default_workers, run_envelope_job, run_envelope_job_with, run_sweep_job, CaseSpec, EnvelopeJob,
+    SweepJob, SweepSection, SweepVariableSpec,
 };
 pub use examples::{
     demo_airframe, demo_design_job, demo_hardware, demo_loop, demo_loop_spec, demo_plant,

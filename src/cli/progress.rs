@@ -1,0 +1,86 @@
+//! Progress of long CLI work (`envelope`, `sweep`) on stderr: items done,
+//! rate and ETA, drawn only when stderr is a terminal and `--quiet` is not
+//! given, so that stdout stays the JSON report and logs stay clean.
+
+use std::io::IsTerminal;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// The bar's layout: elapsed time, bar, items done of all, rate, ETA.
+const TEMPLATE: &str = "{elapsed_precise} [{bar:32}] {pos}/{len} {msg} ({per_sec}, ETA {eta})";
+
+/// A progress bar over `len` items named `unit` (e.g. "cases").
+pub struct Progress {
+    bar: ProgressBar,
+}
+
+impl Progress {
+    /// On stderr when it is a terminal and `quiet` is false; hidden
+    /// otherwise (every call is then a no-op).
+    pub fn on_stderr(len: usize, unit: &str, quiet: bool) -> Self {
+        let target = if quiet || !std::io::stderr().is_terminal() {
+            ProgressDrawTarget::hidden()
+        } else {
+            ProgressDrawTarget::stderr()
+        };
+        Self::to_target(len, unit, target)
+    }
+
+    /// On any draw target (tests draw into memory).
+    pub fn to_target(len: usize, unit: &str, target: ProgressDrawTarget) -> Self {
+        let bar = ProgressBar::with_draw_target(Some(len as u64), target);
+        // The template is a constant: a parse error is a programming error
+        // caught by the unit test below, and falls back to the default bar.
+        if let Ok(style) = ProgressStyle::with_template(TEMPLATE) {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_message(unit.to_string());
+        Progress { bar }
+    }
+
+    /// One more item done (callable from any worker thread).
+    pub fn tick(&self) {
+        self.bar.inc(1);
+    }
+
+    /// Removes the bar from the terminal.
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use indicatif::InMemoryTerm;
+
+    #[test]
+    fn template_parses() {
+        assert!(ProgressStyle::with_template(TEMPLATE).is_ok());
+    }
+
+    #[test]
+    fn draws_items_done_of_all() {
+        let term = InMemoryTerm::new(4, 120);
+        let p = Progress::to_target(
+            3,
+            "cases",
+            ProgressDrawTarget::term_like_with_hz(Box::new(term.clone()), 200),
+        );
+        p.tick();
+        p.tick();
+        p.bar.tick();
+        let shown = term.contents();
+        assert!(shown.contains("2/3 cases"), "{shown:?}");
+        assert!(shown.contains("ETA"), "{shown:?}");
+    }
+
+    #[test]
+    fn quiet_is_hidden() {
+        let p = Progress::on_stderr(5, "designs", true);
+        assert!(p.bar.is_hidden());
+        p.tick();
+        assert_eq!(p.bar.position(), 1);
+        p.finish();
+    }
+}
