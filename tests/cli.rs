@@ -152,6 +152,11 @@ fn demo_prints_a_table_and_json() {
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let a = &r["analysis"];
     assert_eq!(a["closed_loop_stable"], true);
+    // Enums by name, as in the protobuf JSON mapping, never bare integers.
+    assert_eq!(a["stability_method"], "STABILITY_METHOD_NYQUIST");
+    assert_eq!(a["gain_margins"][0]["side"], "MARGIN_SIDE_LOWER");
+    assert_eq!(r["design"]["controller"]["structure"], "STRUCTURE_PI_LEAD2");
+    assert_eq!(r["envelope_cases"][0]["mode"], "CASE_MODE_DESIGNED");
     let pu = a["open_loop_unstable_poles"][0]["re"].as_f64().unwrap();
     assert!(
         (2.5..3.5).contains(&pu),

@@ -6,6 +6,7 @@ pub mod calls;
 pub mod codes;
 pub mod convert;
 pub mod figures;
+pub mod json;
 pub mod server;
 
 /// Code generated from `proto/waterbed/v1/waterbed.proto` by build.rs.
