@@ -37,3 +37,8 @@ pub mod plot;
 pub mod service;
 
 pub use error::{Error, Result};
+
+/// The README's Rust example, compiled and run by `cargo test --doc`.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -782,7 +782,7 @@ fn design_caps_and_the_constraint_that_binds() {
         &out,
         &format!("plant.blocks[{}]: its pole at 2 rad/s", n + 1),
     );
-    // README's sweep spelling.
+    // docs/cli.md's sweep spelling.
     let mut sweep = job.clone();
     sweep["sweep"] = serde_json::json!({"variable": "omega_1", "values": [1.5]});
     let r = json_of(&waterbed(&["sweep", "-"], Some(&sweep.to_string())));
@@ -820,4 +820,35 @@ fn undamped_plant_designs_under_the_cap() {
     assert_eq!(r["analysis"]["closed_loop_stable"], true);
     assert!(r["constraints"]["max_gain_above_cap"].as_f64().unwrap() <= 1.0 + 1e-6);
     assert!(r["ms"].as_f64().unwrap() < 1.24, "{}", r["ms"]);
+}
+
+/// `waterbed plot` of a sweep's output: an Ω₁ sweep is a trade-off figure;
+/// a sweep of the cap (no Ω₁ axis) is refused with exit 2, saying why.
+#[test]
+fn plot_takes_a_sweep_over_omega_1_only() {
+    let dir = std::env::temp_dir().join(format!("waterbed-plot-sweep-{}", std::process::id()));
+    let out_dir = dir.to_string_lossy().into_owned();
+    let omega = r#"[{"omega_1": 1.0, "bandwidth_cap": 6.5, "ms": 1.45, "stein_ms": 1.71, "floor": 1.0},
+                    {"omega_1": 2.0, "bandwidth_cap": 6.5, "ms": 1.46, "stein_ms": 1.80, "floor": 1.0}]"#;
+    let out = waterbed(&["plot", "-", "--out", &out_dir], Some(omega));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let svg = std::fs::read_to_string(dir.join("tradeoff.svg")).expect("tradeoff.svg written");
+    assert!(
+        svg.starts_with("<svg") || svg.contains("<svg"),
+        "{svg:.200}"
+    );
+    let cap = r#"[{"omega_1": 2.0, "bandwidth_cap": 5.0, "ms": 1.5},
+                  {"omega_1": 2.0, "bandwidth_cap": 6.5, "ms": 1.45}]"#;
+    let out = waterbed(&["plot", "-", "--out", &out_dir], Some(cap));
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("sweep of bandwidth_cap"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -11,7 +11,7 @@
 //! the contract allows it) or an error naming a field (exit code 2 /
 //! INVALID_ARGUMENT, FAILED_PRECONDITION, RESOURCE_EXHAUSTED). A numerical
 //! failure (exit code 1, INTERNAL) on generated input is reported too: the
-//! README promises it only for failures on valid input, and none is expected.
+//! docs/service.md promises it only for failures on valid input, and none is expected.
 //!
 //! Running long: by default each target runs a few cases (seconds in
 //! `cargo test`). `PROPTEST_CASES=N` runs N cases per target;

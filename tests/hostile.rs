@@ -619,7 +619,7 @@ fn class3_former_infinite_loops() {
     sub_case(&mut bad, |bad| {
         // The diagonal 200-state ss with poles −1e-8 … −1e8 (L(0) = 0.5,
         // stable): its transfer-function coefficients reach ~1e400, beyond
-        // f64 — outside the documented limits of representation (README,
+        // f64 — outside the documented limits of representation (docs/cli.md,
         // "Limits of representation"). The right answer or a clear refusal
         // naming the block and saying to rescale — never a hang or a wrong
         // verdict.
@@ -675,7 +675,7 @@ fn diagonal_ss_1e8(n: usize) -> Value {
     serde_json::json!([{ "ss": { "a": a, "b": b, "c": c } }])
 }
 
-/// The demo plant (README): Eq. 13 actuator and the X-29-class short period.
+/// The demo plant: Eq. 13 actuator and the X-29-class short period.
 fn demo_plant() -> Value {
     serde_json::json!({ "blocks": [
         { "tf": { "num": [20.2], "den": [1.0, 20.2] } },
@@ -1064,7 +1064,7 @@ fn class6_lightly_damped_resonance() {
     let mut above_top = 0;
     for g in case["gain_margins"].as_array().into_iter().flatten() {
         let (w, x) = (f(g, "freq"), f(g, "factor"));
-        // A decade inside the automatic grid's top (|L| < 1e-5, README).
+        // A decade inside the automatic grid's top (|L| < 1e-5, docs/cli.md).
         if x > 1e4 {
             continue;
         }
@@ -1233,7 +1233,7 @@ fn class9_envelope_with_one_bad_case() {
 #[test]
 fn class10_contract_and_limits() {
     let mut bad = Vec::new();
-    // README's sweep spelling.
+    // docs/cli.md's sweep spelling.
     let mut job = design_job(serde_json::json!({"structure": "pi"}), 6.5, 2.0);
     job["sweep"] = serde_json::json!({ "variable": "omega_1", "values": [2.0] });
     let run = waterbed(
@@ -1243,7 +1243,7 @@ fn class10_contract_and_limits() {
     );
     if !run.ok() {
         bad.push(format!(
-            "README's \"variable\": \"omega_1\" rejected: {}",
+            "docs/cli.md's \"variable\": \"omega_1\" rejected: {}",
             run.stderr.trim()
         ));
     }

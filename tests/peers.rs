@@ -40,7 +40,7 @@ const RTOL: f64 = 1e-10;
 const PM_ATOL_DEG: f64 = 1e-8;
 /// M_s against the exact value, relative.
 const MS_RTOL: f64 = 1e-10;
-/// With a delay the automatic grid stops where |L| < 1e-5 (README): phase
+/// With a delay the automatic grid stops where |L| < 1e-5 (docs/cli.md): phase
 /// crossovers with a gain margin above this factor (a decade inside that
 /// top) are neither required nor checked (the exact file lists them up to a
 /// factor 2e5).

@@ -13,7 +13,8 @@
 //!   a fit-cloud output (`"mean"`, `"lower"`, `"upper"`): its lines only;
 //! - an analyze job (`"loop"`) or a design job (`"plant"`, `"design"`):
 //!   computed, then plotted;
-//! - `{"tradeoff": [{"omega_1", "ms"?, "stein"?, "floor"?}, ...]}`: the
+//! - `{"tradeoff": [{"omega_1", "ms"?, "stein"?, "floor"?}, ...]}`, or the
+//!   output of `waterbed sweep` over Ω₁ (a JSON array of points): the
 //!   trade-off curve.
 
 use std::path::Path;
@@ -162,6 +163,40 @@ struct TradeoffFile {
     tradeoff: Vec<TradeoffPoint>,
 }
 
+/// The fields of a `waterbed sweep` point that the trade-off figure uses.
+#[derive(Deserialize)]
+struct SavedSweepPoint {
+    omega_1: f64,
+    bandwidth_cap: f64,
+    #[serde(default)]
+    ms: Option<f64>,
+    #[serde(default)]
+    stein_ms: Option<f64>,
+    #[serde(default)]
+    floor: Option<f64>,
+}
+
+/// The trade-off points of a sweep over Ω₁ (one bandwidth cap); a sweep of
+/// the cap has no Ω₁ axis and is refused.
+fn sweep_tradeoff(text: &str, file: &str) -> Result<Vec<TradeoffPoint>, CliError> {
+    let points: Vec<SavedSweepPoint> = parse_json(text, file)?;
+    let cap = points.first().map(|p| p.bandwidth_cap);
+    if points.iter().any(|p| Some(p.bandwidth_cap) != cap) {
+        return Err(CliError::input(format!(
+            "{file}: a sweep of bandwidth_cap has no Ω₁ trade-off figure (sweep omega_1)"
+        )));
+    }
+    Ok(points
+        .into_iter()
+        .map(|p| TradeoffPoint {
+            omega_1: p.omega_1,
+            ms: p.ms,
+            stein: p.stein_ms,
+            floor: p.floor,
+        })
+        .collect())
+}
+
 #[derive(Deserialize)]
 struct SavedLine {
     a: f64,
@@ -194,6 +229,11 @@ pub fn run_plot(
 ) -> Result<String, CliError> {
     let text = read_input(file)?;
     let value: serde_json::Value = parse_json(&text, file)?;
+    if value.is_array() {
+        let figures = keep(vec![tradeoff_figure(&sweep_tradeoff(&text, file)?)?], only)?;
+        write(out, &figures, None)?;
+        return Ok(String::new());
+    }
     let Some(obj) = value.as_object() else {
         return Err(CliError::input(format!(
             "{file}: expected a JSON object (figure data, design report, job or tradeoff file)"

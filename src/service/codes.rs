@@ -3,7 +3,7 @@
 //! tonic decodes the request before our handler runs and answers its own
 //! failures: a message over the size limit gets OUT_OF_RANGE and a frame
 //! that is not a valid protobuf message (or ends early) gets INTERNAL. The
-//! contract (README) says RESOURCE_EXHAUSTED for the first and
+//! contract (docs/service.md) says RESOURCE_EXHAUSTED for the first and
 //! INVALID_ARGUMENT for the second — INTERNAL is kept for numerical
 //! failures on valid input. [`DocumentedCodes`] wraps the generated server
 //! and rewrites exactly those answers. They are trailers-only responses
