@@ -1021,6 +1021,28 @@ fn improper_closed_loop_lists_only_finite_poles() {
     assert!(r["ms"].is_null(), "{r}");
 }
 
+/// Found by fuzzing: L = −1e292/(s − 1.8e308) as a 1-state `ss`. The
+/// closed-loop pole 1.8e308 + 1e292 lies beyond f64 (it rounds to ∞): no
+/// pole is listed rather than a null, and the loop — open-loop unstable
+/// with |L| ≤ 6e-17 — is UNSTABLE, decided by the argument principle.
+#[test]
+fn closed_loop_pole_beyond_f64_is_not_listed() {
+    let job = loop_job(serde_json::json!([{ "ss": {
+        "a": [[1.7976931348623157e308]], "b": [[-1.0000000000000002e138]],
+        "c": [[1.0000000000000003e154]] } }]));
+    let r = analyze("ss pole at f64::MAX", &job).report();
+    assert_eq!(r["closed_loop_stable"], Value::Bool(false), "{r}");
+    assert_eq!(r["closed_loop_poles"], serde_json::json!([]), "{r}");
+    assert!(
+        warned(&r, "a closed-loop pole lies beyond the f64 range"),
+        "{r}"
+    );
+    assert!(
+        r["ms"].as_f64().is_some_and(|m| (m - 1.0).abs() < 1e-12),
+        "{r}"
+    );
+}
+
 /// Stable, with every reported closed-loop pole a finite number with Re < 0.
 fn check_stable_with_poles(bad: &mut Vec<String>, what: &str, r: &Value) {
     if r["closed_loop_stable"] != Value::Bool(true) {

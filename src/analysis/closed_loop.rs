@@ -306,6 +306,14 @@ pub fn closed_loop_poles(l: &OpenLoop) -> Result<ClosedLoopPoles> {
         .unwrap_or_else(|| (initial_guesses(char_poly.coeffs(), n), vec![false; n]));
     let (sweeps, converged) = aberth(&ch, &mut z, settled);
     make_conjugate(&mut z);
+    if z.iter().any(|p| !p.is_finite()) {
+        // A root at the edge of f64 (|s| ≈ 1.8e308) that the iteration
+        // cannot hold: no pole list rather than a pole that is not a number.
+        return Err(Error::numerical(
+            "closed-loop poles",
+            "a closed-loop pole lies beyond the f64 range (|s| > 1.8e308); rescale the time unit",
+        ));
+    }
     let radii = inclusion_radii(&ch, &z);
     let component = components(&z, &radii);
     Ok(ClosedLoopPoles {
