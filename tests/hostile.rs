@@ -1043,6 +1043,18 @@ fn closed_loop_pole_beyond_f64_is_not_listed() {
     );
 }
 
+/// Found by fuzzing: two delays, each within f64, whose sum is not
+/// (1e300 + 1.8e308 s): refused naming the blocks, never a null delay.
+#[test]
+fn delays_summing_beyond_f64_are_refused() {
+    let job = loop_job(serde_json::json!([
+        { "tf": { "num": [6.30809214731666], "den": [1e300, 0.0] } },
+        { "delay": 1e300 },
+        { "delay": 1.7976931348623157e308 }
+    ]));
+    analyze("delays summing to ∞", &job).refusal("loop.blocks");
+}
+
 /// Stable, with every reported closed-loop pole a finite number with Re < 0.
 fn check_stable_with_poles(bad: &mut Vec<String>, what: &str, r: &Value) {
     if r["closed_loop_stable"] != Value::Bool(true) {

@@ -62,6 +62,12 @@ impl OpenLoop {
             zeros.extend_from_slice(b.zeros());
             delay += b.delay();
         }
+        if !delay.is_finite() {
+            return Err(Error::invalid(
+                "blocks",
+                "the blocks' delays sum beyond the f64 range (1.8e308 s); give one delay within it",
+            ));
+        }
         if den.degree() > MAX_ORDER {
             return Err(Error::invalid(
                 "blocks",
