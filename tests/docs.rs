@@ -372,3 +372,104 @@ fn grpcurl_bodies_are_valid_requests_that_succeed() {
         "every RPC has a documented call: {methods:?}"
     );
 }
+
+/// The CLI subcommand that runs a request of `method`, if any.
+fn cli_command(method: &str) -> Option<&'static [&'static str]> {
+    Some(match method {
+        "Analyze" => &["analyze"],
+        "Design" => &["design"],
+        "FitCloud" => &["limit", "fit-cloud"],
+        "FitPrototype" => &["limit", "fit-prototype"],
+        "Sweep" => &["sweep", "-q"],
+        "Envelope" => &["envelope", "-q"],
+        _ => return None,
+    })
+}
+
+/// One JSON between the doors: every documented gRPC body runs unchanged
+/// through the CLI, and the README's example jobs (written in protobuf's
+/// JSON mapping) are valid requests that the service answers with the same
+/// M_s as the CLI, bit for bit.
+#[test]
+fn job_files_move_unchanged_between_the_cli_and_the_service() {
+    let grpc = Path::new(ROOT).join("docs/examples/grpc");
+    let mut n = 0;
+    for (file, method) in [
+        ("analyze.json", "Analyze"),
+        ("design.json", "Design"),
+        ("fit_cloud.json", "FitCloud"),
+        ("fit_prototype.json", "FitPrototype"),
+        ("sweep.json", "Sweep"),
+        ("envelope.json", "Envelope"),
+    ] {
+        let path = grpc.join(file).to_string_lossy().into_owned();
+        let mut args: Vec<String> = cli_command(method)
+            .unwrap()
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        args.push(path.clone());
+        let out = waterbed(&args);
+        assert!(
+            out.status.success(),
+            "{path}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        n += 1;
+    }
+    let pool = DescriptorPool::decode(pb::FILE_DESCRIPTOR_SET).expect("descriptor set");
+    let rt = tokio::runtime::Runtime::new().expect("runtime");
+    let s = waterbed::service::WaterbedService::default();
+    for (file, method) in [
+        ("docs/examples/analyze.json", "Analyze"),
+        ("docs/examples/design.json", "Design"),
+    ] {
+        let bytes = request_bytes(&pool, method, file);
+        let mut args: Vec<String> = cli_command(method)
+            .unwrap()
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        args.push(file.to_string());
+        let cli: Value = serde_json::from_slice(&waterbed(&args).stdout).expect("CLI report");
+        let service_ms = rt.block_on(async {
+            use tonic::Request;
+            match method {
+                "Analyze" => {
+                    ok(s.analyze(Request::new(decoded(&bytes))).await, file)
+                        .into_inner()
+                        .ms
+                }
+                _ => {
+                    ok(s.design(Request::new(decoded(&bytes))).await, file)
+                        .into_inner()
+                        .ms
+                }
+            }
+        });
+        assert_eq!(
+            cli["ms"].as_f64(),
+            Some(service_ms),
+            "{file}: CLI and service disagree"
+        );
+        n += 1;
+    }
+    assert_eq!(n, 8);
+}
+
+/// A job in neither dialect is refused by the CLI with both reasons.
+#[test]
+fn a_job_in_neither_dialect_gives_both_reasons() {
+    let dir = std::env::temp_dir().join(format!("waterbed-dialect-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, r#"{"loop": {"blocks": []}, "bogus": 1}"#).expect("write");
+    let out = waterbed(&["analyze".into(), bad.to_string_lossy().into_owned()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("unknown field `bogus`") && err.contains("protobuf's JSON mapping"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1392,7 +1392,7 @@ fn scaled_expansion(l: &OpenLoop, omega: f64, k_max: usize) -> Vec<f64> {
     let r = (d.len() - n.len()) as i64;
     let prefactor =
         (n[0] / d[0]).signum() * ((n[0].abs().ln() - d[0].abs().ln()) - r as f64 * ln_o).exp();
-    let mut q = Vec::with_capacity(k_max + 1);
+    let mut q: Vec<f64> = Vec::with_capacity(k_max + 1);
     for k in 0..=k_max {
         let mut acc = ns.get(k).copied().unwrap_or(0.0);
         for (i, qi) in q.iter().enumerate() {

@@ -2,6 +2,7 @@
 //! tables) out. Input errors exit with code 2 and a message naming the field.
 
 mod demo;
+mod dialect;
 mod plot;
 mod progress;
 mod render;
@@ -17,6 +18,7 @@ use crate::job::{
     run_limit_report, run_stein, run_sweep_job, AnalyzeJob, DesignJob, EnvelopeJob, FitCloudJob,
     SteinJob, SweepJob,
 };
+use dialect::parse_job;
 pub use plot::{plot_analyze, plot_design, plot_fit_cloud, run_plot, stein_curves};
 use progress::Progress;
 
@@ -269,7 +271,7 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
     match cli.command {
         Command::Analyze { file, pretty, plot } => {
             let text = read_input(&file)?;
-            let job: AnalyzeJob = parse_json(&text, &file)?;
+            let job: AnalyzeJob = parse_job(&text, &file)?;
             let report = run_analyze(&job)?;
             if let Some(dir) = &plot {
                 plot_analyze(&job, &report, dir)?;
@@ -277,7 +279,7 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
             to_json(&report, pretty)
         }
         Command::Design { file, pretty, plot } => {
-            let job: DesignJob = parse_json(&read_input(&file)?, &file)?;
+            let job: DesignJob = parse_job(&read_input(&file)?, &file)?;
             let report = run_design(&job)?;
             if let Some(dir) = &plot {
                 plot_design(&job, &report, dir)?;
@@ -296,7 +298,7 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
             pretty,
             quiet,
         } => {
-            let job: EnvelopeJob = parse_json(&read_input(&file)?, &file)?;
+            let job: EnvelopeJob = parse_job(&read_input(&file)?, &file)?;
             let progress = Progress::on_stderr(job.cases.len(), "cases", quiet);
             let out =
                 run_envelope_job_with(&job, &crate::design::RunControl::new(), |_| progress.tick());
@@ -308,7 +310,7 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
             pretty,
             quiet,
         } => {
-            let job: SweepJob = parse_json(&read_input(&file)?, &file)?;
+            let job: SweepJob = parse_job(&read_input(&file)?, &file)?;
             let progress = Progress::on_stderr(job.sweep.values.len(), "designs", quiet);
             let out = run_sweep_job(&job, &crate::design::RunControl::new(), |_| progress.tick());
             progress.finish();
@@ -355,7 +357,7 @@ fn run_limit(command: LimitCommand) -> Result<String, CliError> {
             plot,
             stein,
         } => {
-            let job: FitCloudJob = job(&file)?;
+            let job: FitCloudJob = parse_job(&read_input(&file)?, &file)?;
             let fit = run_fit_cloud(&job)?;
             if let Some(dir) = &plot {
                 plot_fit_cloud(&job, &fit, &stein_curves(&stein)?, dir)?;
@@ -363,7 +365,8 @@ fn run_limit(command: LimitCommand) -> Result<String, CliError> {
             to_json(&fit, pretty)
         }
         LimitCommand::FitPrototype { file, pretty } => {
-            to_json(&run_fit_prototype(&job(&file)?)?, pretty)
+            let job: crate::job::FitPrototypeJob = parse_job(&read_input(&file)?, &file)?;
+            to_json(&run_fit_prototype(&job)?, pretty)
         }
         LimitCommand::Floor { file, pretty } => to_json(&run_floor(&job(&file)?)?, pretty),
         LimitCommand::Report { file, pretty } => to_json(&run_limit_report(&job(&file)?)?, pretty),
