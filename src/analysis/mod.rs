@@ -3,8 +3,8 @@
 //! One file per topic, after ControlSystems.jl: [`stability`] (unstable
 //! open-loop poles, closed-loop stability), [`margins`] (all gain and phase
 //! crossovers and their margins), [`peaks`] (M_s, M_t and the guaranteed
-//! bounds of Eq. 7), [`bode_integral`] (Eq. 8 computed and checked), and
-//! [`sensitivity`] (S and T, Eqs. 2–4) and [`report`] (the assembled report,
+//! bounds of Eq. 7), [`bode_integral`](mod@bode_integral) (Eq. 8 computed and checked), and
+//! [`sensitivity`](mod@sensitivity) (S and T, Eqs. 2–4) and [`report`] (the assembled report,
 //! serialisable).
 
 pub mod bode_integral;

@@ -17,7 +17,7 @@ pub fn complementary_sensitivity(l: &OpenLoop, w: f64) -> Complex64 {
 
 /// ln|S| from L: −½·ln(1 + 2 Re L + |L|²), via ln_1p so that it keeps full
 /// relative accuracy when |L| ≪ 1 (where ln|1 + L| ≈ Re L would otherwise
-/// drown in the rounding of 1 + L); ln_1p is [`crate::numerics::log::ln_1p`]
+/// drown in the rounding of 1 + L); ln_1p is `crate::numerics::log::ln_1p`
 /// (within 2 ulp of libm's, branch-free).
 #[inline]
 pub fn ln_sensitivity_of(l: Complex64) -> f64 {

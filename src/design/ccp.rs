@@ -3,7 +3,7 @@
 //!
 //! At iterate x_j the non-convex constraint |1 + L_k(x)| ≥ c_k r is replaced
 //! by its convex minorant Re(ū_k(1 + L_k(x))) ≥ c_k r (u_k the direction of
-//! 1 + L_k(x_j)); the subproblem ([`super::socp`]) is solved, the step is
+//! 1 + L_k(x_j)); the subproblem (`super::socp`) is solved, the step is
 //! checked for closed-loop stability (the grid keeps |1 + L| > 0 only at the
 //! grid points; an encirclement can still change between them or through
 //! ω → 0, ∞) and halved toward the last stable iterate until it is stable.

@@ -116,7 +116,7 @@ impl RunControl {
     /// Ok while the run may go on; [`Error::Cancelled`] once the flag is
     /// set, [`Error::DeadlineExceeded`] once the deadline has passed —
     /// this control's or those of the thread's installed
-    /// [`interrupt`](crate::numerics::interrupt) watch.
+    /// [`interrupt`] watch.
     pub fn check(&self) -> Result<()> {
         self.checks.fetch_add(1, Ordering::Relaxed);
         if self.is_cancelled() {

@@ -11,20 +11,20 @@
 //! Method, one file per concept: [`structure`] gives the basis responses,
 //! L = Σ x_i B_i(jω; θ), linear in the gains; for fixed θ the
 //! convex-concave procedure of [`ccp`] solves a sequence of SOCPs
-//! ([`socp`], Clarabel) from a stable start ([`start`]) with a stability
+//! (`socp`, Clarabel) from a stable start (`start`) with a stability
 //! check and backtracking after every step, then verifies the continuous
-//! peak and constraints; [`outer`] searches θ with argmin's Nelder–Mead
+//! peak and constraints; `outer` searches θ with argmin's Nelder–Mead
 //! (optionally from several starts) or its particle swarm;
 //! [`report`] is the output.
 
 pub mod ccp;
 pub mod control;
 pub mod envelope;
-pub mod outer;
+pub(crate) mod outer;
 pub mod problem;
 pub mod report;
-pub mod socp;
-pub mod start;
+pub(crate) mod socp;
+pub(crate) mod start;
 pub mod structure;
 pub mod sweep;
 

@@ -137,7 +137,7 @@ impl FrequencyGrid {
     ///   damping ratios down to 1e-6 and below.
     /// - Delay τ: points are added so that no step exceeds π/(4τ) rad/s (the
     ///   delay's phase then moves less than 45° between points and no
-    ///   crossover is skipped), up to ω·τ = [`MAX_RESOLVED_DELAY_PHASE`]. When
+    ///   crossover is skipped), up to ω·τ = `MAX_RESOLVED_DELAY_PHASE`. When
     ///   that needs more than [`MAX_AUTO_POINTS`] in all, the delay is
     ///   resolved only in windows of equal size: from the lowest frequency
     ///   where it needs points upwards, and around every gain crossover and

@@ -122,7 +122,7 @@ impl Poly {
 
     /// Roots, each repeated by its multiplicity, complex ones in exact
     /// conjugate pairs; zero roots split off exactly. See
-    /// [`crate::numerics::polyroots`]: Newton-polygon scaling, eigenvalues of
+    /// `crate::numerics::polyroots`: Newton-polygon scaling, eigenvalues of
     /// the balanced companion matrix (bounded balancing and QR), Newton
     /// polish, and multiple roots recognised when the rebuilt polynomial
     /// matches the coefficients within rounding. Always terminates; errors

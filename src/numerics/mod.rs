@@ -5,19 +5,19 @@
 //! thousands of times per analysis (argmin's executor and state are built for
 //! outer optimisation loops, where its overhead does not matter).
 
-pub mod balance;
+pub(crate) mod balance;
 mod clusters;
 mod complex;
 pub(crate) mod components;
 pub(crate) mod dd;
-pub mod eigen;
+pub(crate) mod eigen;
 pub mod interrupt;
-pub mod log;
-pub mod polyroots;
+pub(crate) mod log;
+pub(crate) mod polyroots;
 mod quadrature;
 mod roots;
 mod special;
-pub mod trig;
+pub(crate) mod trig;
 
 pub use clusters::{refine_clusters_near_axis, ClusterRefinement, MAX_REFINED_ORDER};
 pub use complex::complex_div;

@@ -7,10 +7,10 @@
 //!   semaphore; further calls queue, and a queued call whose deadline passes
 //!   gets DEADLINE_EXCEEDED). An envelope's threads each hold a permit.
 //! - **Interruption**: each job installs the call's
-//!   [`Watch`](crate::numerics::interrupt::Watch) (flag and deadline) on its
+//!   [`Watch`] (flag and deadline) on its
 //!   thread (and an envelope on each of its pool's threads), so root
 //!   finding, quadratures and sweeps that poll
-//!   [`interrupt::requested`](crate::numerics::interrupt::requested) stop,
+//!   [`interrupt::requested`] stop,
 //!   and a result finished past the interrupt becomes CANCELLED or
 //!   DEADLINE_EXCEEDED.
 //! - **Cancellation**: each call owns a flag; a [`CancelOnDrop`] guard held
