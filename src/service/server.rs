@@ -126,6 +126,23 @@ fn respond<T>(call: &Call, out: Result<T, Status>) -> Result<Response<T>, Status
     }
 }
 
+impl WaterbedService {
+    /// Every unary RPC: the call is begun (request id, span, metrics), its
+    /// work is cancelled if the client goes away (the guard), `work` runs
+    /// on the request, and the outcome is logged and answered.
+    async fn unary<Req, Rep>(
+        &self,
+        method: &'static str,
+        request: Request<Req>,
+        work: impl AsyncFnOnce(&Call, Req) -> Result<Rep, Status>,
+    ) -> Result<Response<Rep>, Status> {
+        let call = self.shared.begin(method, &request);
+        let _guard = call.guard();
+        let out = work(&call, request.into_inner()).await;
+        respond(&call, out)
+    }
+}
+
 /// A response stream that cancels its call's work when tonic drops it (the
 /// client cancelled or disconnected).
 pub struct GuardedStream<T> {
@@ -207,10 +224,7 @@ impl WaterbedApi for WaterbedService {
         &self,
         request: Request<pb::AnalyzeRequest>,
     ) -> Result<Response<pb::AnalyzeResponse>, Status> {
-        let call = self.shared.begin("Analyze", &request);
-        let _guard = call.guard();
-        let out = async {
-            let r = request.into_inner();
+        self.unary("Analyze", request, async |call, r| {
             if let Some(g) = &r.grid {
                 check_points("grid.points", g.points)?;
             }
@@ -229,19 +243,15 @@ impl WaterbedApi for WaterbedService {
                 report.figures = figures::or_warning(f, &mut report.warnings);
             }
             Ok(report)
-        }
-        .await;
-        respond(&call, out)
+        })
+        .await
     }
 
     async fn limit(
         &self,
         request: Request<pb::LimitRequest>,
     ) -> Result<Response<pb::LimitResponse>, Status> {
-        let call = self.shared.begin("Limit", &request);
-        let _guard = call.guard();
-        let out = async {
-            let r = request.into_inner();
+        self.unary("Limit", request, async |call, r| {
             check_order(r.plant.as_ref(), "plant")?;
             let spec = match &r.plant {
                 Some(p) => Some(convert::loop_spec(Some(p), "plant").map_err(status)?),
@@ -269,26 +279,23 @@ impl WaterbedApi for WaterbedService {
             let mut report = convert::stein_report(&out);
             report.floor = plant.map(|(_, f)| convert::floor(&f));
             Ok(report)
-        }
-        .await;
-        respond(&call, out)
+        })
+        .await
     }
 
     async fn fit_cloud(
         &self,
         request: Request<pb::FitCloudRequest>,
     ) -> Result<Response<pb::FitCloudResponse>, Status> {
-        let call = self.shared.begin("FitCloud", &request);
-        let _guard = call.guard();
-        let out = async {
+        self.unary("FitCloud", request, async |call, r| {
             check_count(
                 "points",
-                request.get_ref().points.len() as u64,
+                r.points.len() as u64,
                 MAX_CLOUD_POINTS as u64,
                 "points",
             )?;
-            let job = convert::fit_cloud_job(request.get_ref());
-            let plots = request.get_ref().plots;
+            let job = convert::fit_cloud_job(&r);
+            let plots = r.plots;
             let (fit, figures) = call
                 .run(move |_| {
                     let fit = fit_cloud(&job.points)?;
@@ -301,19 +308,15 @@ impl WaterbedApi for WaterbedService {
                 reply.figures = figures::or_warning(f, &mut reply.warnings);
             }
             Ok(reply)
-        }
-        .await;
-        respond(&call, out)
+        })
+        .await
     }
 
     async fn fit_prototype(
         &self,
         request: Request<pb::FitPrototypeRequest>,
     ) -> Result<Response<pb::FitPrototypeResponse>, Status> {
-        let call = self.shared.begin("FitPrototype", &request);
-        let _guard = call.guard();
-        let out = async {
-            let r = request.into_inner();
+        self.unary("FitPrototype", request, async |call, r| {
             if let Some(g) = &r.frequencies {
                 check_points("frequencies.points", g.points)?;
             }
@@ -321,21 +324,18 @@ impl WaterbedApi for WaterbedService {
             let job = convert::fit_prototype_job(&r).map_err(status)?;
             let out = call.run(move |_| run_fit_prototype(&job)).await?;
             Ok(convert::prototype_fit(&out))
-        }
-        .await;
-        respond(&call, out)
+        })
+        .await
     }
 
     async fn design(
         &self,
         request: Request<pb::DesignRequest>,
     ) -> Result<Response<pb::DesignResponse>, Status> {
-        let call = self.shared.begin("Design", &request);
-        let _guard = call.guard();
-        let out = async {
-            check_order(request.get_ref().plant.as_ref(), "plant")?;
-            let job = convert::design_job(request.get_ref()).map_err(status)?;
-            let plots = request.get_ref().plots;
+        self.unary("Design", request, async |call, r| {
+            check_order(r.plant.as_ref(), "plant")?;
+            let job = convert::design_job(&r).map_err(status)?;
+            let plots = r.plots;
             let (report, figures) = call
                 .run(move |c| {
                     let problem = job.to_problem()?;
@@ -345,9 +345,8 @@ impl WaterbedApi for WaterbedService {
                 })
                 .await?;
             Ok(design_reply(&report, figures))
-        }
-        .await;
-        respond(&call, out)
+        })
+        .await
     }
 
     async fn design_stream(
