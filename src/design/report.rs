@@ -7,6 +7,8 @@ use super::outer::OuterEval;
 use super::structure::StructureKind;
 use crate::analysis::AnalysisReport;
 use crate::limits::LimitReport;
+use crate::lti::{Block, OpenLoop, Poly, TransferFunction};
+use crate::{Error, Result};
 
 /// The designed controller.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -97,4 +99,107 @@ pub struct DesignReport {
     /// Of which in the exact stability checks, ms.
     pub stability_ms: f64,
     pub warnings: Vec<String>,
+}
+
+impl ControllerReport {
+    /// C(s) rebuilt from the reported numbers as a transfer-function block
+    /// (descending coefficients): `pi` (k_p s + k_i)/s; `pi_lead` and
+    /// `pi_lead2` that times [(s/z + 1)/(s/p + 1)]^order; `pid`
+    /// ((k_p T_f + k_d) s² + (k_p + k_i T_f) s + k_i)/((T_f s + 1) s).
+    /// Errors name the field a structure needs and the report lacks.
+    pub fn to_block(&self) -> Result<Block> {
+        let need = |v: Option<f64>, field: &str| {
+            v.ok_or_else(|| {
+                Error::invalid(format!("controller.{field}"), "missing for this structure")
+            })
+        };
+        let pi_num = Poly::new(&[self.kp, self.ki]);
+        let integrator = Poly::new(&[1.0, 0.0]);
+        let (num, den) = match self.structure {
+            StructureKind::Pi => (pi_num, integrator),
+            StructureKind::PiLead | StructureKind::PiLead2 => {
+                let z = need(self.lead_zero, "lead_zero")?;
+                let p = need(self.lead_pole, "lead_pole")?;
+                let order = if self.structure == StructureKind::PiLead {
+                    1
+                } else {
+                    2
+                };
+                let (mut num, mut den) = (pi_num, integrator);
+                for _ in 0..order {
+                    num = num.mul(&Poly::new(&[1.0 / z, 1.0]));
+                    den = den.mul(&Poly::new(&[1.0 / p, 1.0]));
+                }
+                (num, den)
+            }
+            StructureKind::Pid => {
+                let (kd, tf) = (need(self.kd, "kd")?, need(self.tf, "tf")?);
+                (
+                    Poly::new(&[self.kp * tf + kd, self.kp + self.ki * tf, self.ki]),
+                    Poly::new(&[tf, 1.0, 0.0]),
+                )
+            }
+        };
+        Ok(Block::Tf(TransferFunction::new(
+            num.coeffs(),
+            den.coeffs(),
+        )?))
+    }
+}
+
+impl DesignReport {
+    /// The designed open loop L = C·P, rebuilt from the reported controller
+    /// in series with `plant` (the job's plant): what a user analyses,
+    /// simulates or flies.
+    pub fn open_loop(&self, plant: &OpenLoop) -> Result<OpenLoop> {
+        let mut blocks = vec![self.controller.to_block()?];
+        blocks.extend(plant.blocks().iter().cloned());
+        OpenLoop::new(blocks)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::analysis::{analyze, AnalysisOptions};
+    use crate::design::{design, DesignProblem, StructureKind};
+    use crate::lti::{Block, OpenLoop, TransferFunction};
+
+    /// Each structure's rebuilt loop has the reported M_s: the report
+    /// alone (with the plant) reproduces the design.
+    #[test]
+    fn the_report_rebuilds_its_loop() {
+        // 20/((s − 2)(s + 20)) behind a 50 rad/s sensor lag.
+        let plant = OpenLoop::new(vec![
+            Block::Tf(TransferFunction::new(&[20.0], &[1.0, 18.0, -40.0]).expect("tf")),
+            Block::Tf(TransferFunction::new(&[1.0], &[0.02, 1.0]).expect("tf")),
+        ])
+        .expect("plant");
+        for kind in [
+            StructureKind::Pi,
+            StructureKind::PiLead,
+            StructureKind::PiLead2,
+            StructureKind::Pid,
+        ] {
+            let r = design(&DesignProblem::new(plant.clone(), kind, 20.0, 1.0)).expect("designs");
+            let l = r.open_loop(&plant).expect("rebuilds");
+            let a = analyze(&l, &AnalysisOptions::default()).expect("analyses");
+            assert!(a.closed_loop_stable, "{kind:?}");
+            assert!(
+                (a.ms - r.ms).abs() <= 1e-6 * r.ms,
+                "{kind:?}: {} vs {}",
+                a.ms,
+                r.ms
+            );
+        }
+        let mut r = design(&DesignProblem::new(
+            plant.clone(),
+            StructureKind::PiLead,
+            6.5,
+            1.0,
+        ))
+        .expect("designs");
+        r.controller.lead_pole = None;
+        let e = r.open_loop(&plant).expect_err("incomplete report");
+        assert!(e.to_string().contains("controller.lead_pole"), "{e}");
+    }
 }
