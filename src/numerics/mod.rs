@@ -25,5 +25,6 @@ pub use quadrature::{
     gauss_kronrod_adaptive, gauss_kronrod_bounded, kronrod15_batch, kronrod15_nodes,
     QuadratureResult, MAX_ADAPTIVE_EVALS,
 };
+pub(crate) use quadrature::{gregory, gregory_with_last_terms, romberg};
 pub use roots::{brent_maximize, brent_root, brent_root_from};
 pub use special::{cos_integral, expint_imag, expint_imag_k, sin_integral};
