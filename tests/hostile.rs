@@ -1055,6 +1055,25 @@ fn delays_summing_beyond_f64_are_refused() {
     analyze("delays summing to ∞", &job).refusal("loop.blocks");
 }
 
+/// Found by fuzzing (a hang under load: ~11 s of search per case): an
+/// unstable pole at 1 rad/s behind a delay of 1e28 s has the rigorous floor
+/// M_t ≥ e^{pτ}, beyond f64. The design is refused at once naming the
+/// plant, before any search.
+#[test]
+fn design_with_an_unbounded_floor_is_refused_at_once() {
+    let job = serde_json::json!({
+        "plant": {"blocks": [{"tf": {"num": [2.373868720154993], "den": [1.0, -1.0]}},
+                             {"delay": 1e28}]},
+        "limits": {"bandwidth_cap": 91.05700701041309},
+        "design": {"controller": {"structure": "pi_lead2", "lead_ratio_max": 80.47508324602995},
+                   "omega_1": 81.56354991831464, "mt_max": 47.142649732538096,
+                   "optimizer": {"max_iters": 1, "multistart": 1}}
+    });
+    let run = waterbed("design, p·τ = 1e28", &["design", "-"], &job.to_string());
+    run.refusal("plant");
+    assert!(run.stderr.contains("M_t ≥ inf"), "{}", run.stderr);
+}
+
 /// Stable, with every reported closed-loop pole a finite number with Re < 0.
 fn check_stable_with_poles(bad: &mut Vec<String>, what: &str, r: &Value) {
     if r["closed_loop_stable"] != Value::Bool(true) {

@@ -61,6 +61,26 @@ pub fn design(problem: &DesignProblem) -> Result<DesignReport> {
     design_with(problem, &RunControl::default())
 }
 
+/// A plant whose rigorous floor on M_s or M_t is beyond f64 (an unstable
+/// pole p behind a delay τ with p·τ > 709: M_t ≥ e^{pτ}) has no stabilizing
+/// controller with a representable sensitivity peak: refused at once, not
+/// after a search that cannot succeed.
+fn refuse_unbounded_floor(problem: &DesignProblem) -> Result<()> {
+    let Ok(f) = crate::limits::plant_floor(&problem.plant) else {
+        return Ok(());
+    };
+    if f.ms_floor.is_finite() && f.mt_floor.is_finite() {
+        return Ok(());
+    }
+    Err(crate::Error::precondition(
+        "plant",
+        format!(
+            "the plant's rigorous floor is M_s ≥ {}, M_t ≥ {} ({}): no stabilizing controller has a sensitivity peak within f64",
+            f.ms_floor, f.mt_floor, f.mt_theorem
+        ),
+    ))
+}
+
 /// [`design`] under `control`: stops with [`crate::Error::Cancelled`] or
 /// [`crate::Error::DeadlineExceeded`] within one SOCP solve of the flag or
 /// the deadline, and reports [`Progress`] once per outer iteration.
@@ -68,6 +88,7 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
     let t0 = Instant::now();
     problem.validate()?;
     control.check()?;
+    refuse_unbounded_floor(problem)?;
     let mut ws = Workspace::new(problem);
     ws.control = control.clone();
     let search = Search::new(ws, t0, SEARCH_INNER_TOL);
