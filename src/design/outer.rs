@@ -20,8 +20,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use argmin::core::observers::{Observe, ObserverMode};
-use argmin::core::{CostFunction, Executor, State, TerminationReason, KV};
-use argmin::solver::neldermead::NelderMead;
+use argmin::core::{CostFunction, Executor, State, KV};
 use argmin::solver::particleswarm::ParticleSwarm;
 use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -32,6 +31,7 @@ use super::control::{Progress, RunControl};
 use super::problem::{Objective, OptimizerOptions, OuterMethod, PSO_PARTICLES};
 use super::start::{find_start, Start};
 use crate::error::{Error, Result};
+use crate::numerics::nelder_mead::{self, Stop};
 
 /// Cost outside the box or where no stable design exists at θ.
 pub const PENALTY: f64 = 1e6;
@@ -468,7 +468,9 @@ fn simplex_at(bx: &[(f64, f64)], y0: &[f64], frac: f64) -> Vec<Vec<f64>> {
 }
 
 /// One argmin Nelder–Mead run from `simplex` (relative tolerance on the
-/// cost `scale`): iterations, converged, reason.
+/// cost `scale`): iterations, converged, reason. A run stopped by the
+/// observer or the cost (cancelled, out of time, a hard error) returns
+/// that error, not argmin's wrapping of it.
 fn nm_run(
     search: &Search,
     simplex: Vec<Vec<f64>>,
@@ -476,35 +478,25 @@ fn nm_run(
     tol: f64,
     scale: f64,
 ) -> Result<(u64, bool, String)> {
-    let numerical = |e: argmin::core::Error| Error::numerical("Nelder–Mead", e.to_string());
-    let solver = NelderMead::new(simplex)
-        .with_sd_tolerance(tol * scale)
-        .map_err(numerical)?;
-    let res = Executor::new(search, solver)
-        .configure(|s| s.max_iters(max_iters))
-        .add_observer(search.observer(), ObserverMode::Always)
-        .run();
+    let run = nelder_mead::nelder_mead(search, simplex, tol * scale, max_iters, search.observer());
     if let Some(e) = search.stop_error() {
         return Err(e);
     }
-    let res = res.map_err(numerical)?;
-    let state = res.state();
-    let iterations = state.get_iter();
-    let (converged, reason) = match state.get_termination_reason() {
-        Some(TerminationReason::SolverConverged) => (
+    let run = run?;
+    let (converged, reason) = match run.stop {
+        Stop::Converged => (
             true,
             format!(
                 "Nelder–Mead converged: spread of the simplex costs below {tol:.1e} (relative)"
             ),
         ),
-        Some(TerminationReason::MaxItersReached) => (
+        Stop::IterationLimit => (
             false,
             format!("Nelder–Mead stopped at the iteration limit {max_iters}"),
         ),
-        Some(r) => (false, format!("Nelder–Mead stopped: {r:?}")),
-        None => (false, "Nelder–Mead stopped without a reason".into()),
+        Stop::Other(why) => (false, format!("Nelder–Mead stopped: {why}")),
     };
-    Ok((iterations, converged, reason))
+    Ok((run.iterations, converged, reason))
 }
 
 /// Evaluates the simplex's vertices (cached, so Nelder–Mead reuses them)

@@ -29,8 +29,9 @@
 //! reproduced in the warnings: Ω₁ > Ω₂ (its X-59 realizable fit), Ω₁ ≥ Ω_a,
 //! estimates outside the sampled band, and iteration limits.
 
-use argmin::core::{CostFunction, Executor, State, TerminationReason};
-use argmin::solver::neldermead::NelderMead;
+use argmin::core::CostFunction;
+
+use crate::numerics::nelder_mead as simplex;
 use serde::{Deserialize, Serialize};
 
 use super::checks::{ms_above_one, positive};
@@ -434,33 +435,18 @@ fn nelder_mead<C>(cost: C, x0: &[f64], step: f64, max_iters: u64, sd_tol: f64) -
 where
     C: CostFunction<Param = Vec<f64>, Output = f64>,
 {
-    let mut simplex = vec![x0.to_vec()];
-    for i in 0..x0.len() {
-        let mut v = x0.to_vec();
-        v[i] += step;
-        simplex.push(v);
-    }
-    let numerical = |e: argmin::core::Error| Error::numerical("Nelder–Mead", e.to_string());
-    let solver = NelderMead::new(simplex)
-        .with_sd_tolerance(sd_tol)
-        .map_err(numerical)?;
-    let res = Executor::new(cost, solver)
-        .configure(|s| s.max_iters(max_iters))
-        .run()
-        .map_err(numerical)?;
-    let state = res.state();
-    let x = state
-        .get_best_param()
-        .cloned()
-        .ok_or_else(|| Error::numerical("Nelder–Mead", "no parameter vector was returned"))?;
+    let run = simplex::nelder_mead(
+        cost,
+        simplex::axis_simplex(x0, step),
+        sd_tol,
+        max_iters,
+        simplex::Unobserved,
+    )?;
     Ok(NmOutcome {
-        x,
-        cost: state.get_best_cost(),
-        iterations: state.get_iter(),
-        hit_limit: matches!(
-            state.get_termination_reason(),
-            Some(TerminationReason::MaxItersReached)
-        ),
+        x: run.x,
+        cost: run.cost,
+        iterations: run.iterations,
+        hit_limit: run.stop == simplex::Stop::IterationLimit,
     })
 }
 

@@ -13,6 +13,7 @@ pub(crate) mod dd;
 pub(crate) mod eigen;
 pub mod interrupt;
 pub(crate) mod log;
+pub(crate) mod nelder_mead;
 pub(crate) mod polyroots;
 mod quadrature;
 mod roots;
