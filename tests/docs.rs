@@ -92,6 +92,17 @@ fn waterbed(args: &[String]) -> std::process::Output {
         .expect("binary runs")
 }
 
+/// The output of a command that must succeed (`what` names it if not).
+fn waterbed_ok(args: &[String], what: &str) -> std::process::Output {
+    let out = waterbed(args);
+    assert!(
+        out.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 #[test]
 fn file_blocks_are_the_files() {
     let mut n = 0;
@@ -159,13 +170,7 @@ fn outputs_are_what_their_inputs_give() {
             continue;
         };
         let args: Vec<String> = cmd.split_whitespace().skip(1).map(String::from).collect();
-        let out = waterbed(&args);
-        assert!(
-            out.status.success(),
-            "{}: {cmd}: {}",
-            b.doc,
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let out = waterbed_ok(&args, &format!("{}: {cmd}", b.doc));
         let real: Value = serde_json::from_slice(&out.stdout).expect("JSON report");
         let shown: Value = serde_json::from_str(&b.text)
             .unwrap_or_else(|e| panic!("{}: output of {cmd}: {e}", b.doc));
@@ -256,13 +261,7 @@ fn sh_commands_run_verbatim() {
             if args.first().is_some_and(|a| a == "serve") {
                 run_serve(&args, line);
             } else {
-                let out = waterbed(&args);
-                assert!(
-                    out.status.success(),
-                    "{}: {line}: {}",
-                    b.doc,
-                    String::from_utf8_lossy(&out.stderr)
-                );
+                let out = waterbed_ok(&args, &format!("{}: {line}", b.doc));
                 if let Some(path) = stdout {
                     std::fs::create_dir_all(path.parent().expect("a folder")).expect("folder");
                     std::fs::write(&path, &out.stdout).expect("stdout file");
@@ -409,12 +408,7 @@ fn job_files_move_unchanged_between_the_cli_and_the_service() {
             .map(|s| s.to_string())
             .collect();
         args.push(path.clone());
-        let out = waterbed(&args);
-        assert!(
-            out.status.success(),
-            "{path}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        waterbed_ok(&args, &path);
         n += 1;
     }
     let pool = DescriptorPool::decode(pb::FILE_DESCRIPTOR_SET).expect("descriptor set");
