@@ -18,7 +18,7 @@ use num_complex::Complex64;
 
 use super::control::RunControl;
 use super::problem::{DesignProblem, Objective, VERIFY_TOL};
-use super::socp::{CapRow, SensRow, Socp, SocpObjective};
+use super::socp::{CapRow, SensRow, Socp, SocpObjective, SocpSolution};
 use super::structure::Structure;
 use crate::analysis::{analyze, closed_loop_stability, AnalysisOptions, AnalysisReport};
 use crate::error::{Error, Result};
@@ -481,9 +481,333 @@ pub(crate) fn ki_objective(x: &[f64], signs: &[f64]) -> f64 {
     s * x[1]
 }
 
+/// The fixed data of one CCP run.
+struct CcpRun<'s> {
+    signs: &'s [f64],
+    objective: Objective,
+    tol: f64,
+    n: usize,
+    ms_max: f64,
+    bounds: Vec<(f64, f64)>,
+}
+
+/// The CCP's state between steps (argmin's shape: [`CcpState::init`], then
+/// [`next_iter`] until it says the run is done).
+struct CcpState {
+    /// The current iterate (gains) and its grid evaluation.
+    x: Vec<f64>,
+    ev: GridEval,
+    steps: Vec<InnerStep>,
+    /// Frequencies added to the active sets by earlier re-solves.
+    sticky_s: Vec<usize>,
+    sticky_c: Vec<usize>,
+    /// M_t continuation: while the iterate violates M_t ≤ mt_max, each step
+    /// asks for this fraction of its M_t (the current iterate always meets
+    /// its own M_t, so the subproblem stays feasible for factors near 1).
+    mt_factor: f64,
+}
+
+impl CcpState {
+    fn init(ws: &mut Workspace, x0: &[f64]) -> Self {
+        CcpState {
+            x: x0.to_vec(),
+            ev: ws.eval(x0),
+            steps: Vec::new(),
+            sticky_s: Vec::new(),
+            sticky_c: Vec::new(),
+            mt_factor: 0.95,
+        }
+    }
+}
+
+/// What a step decided.
+enum Next {
+    /// Take another step.
+    Continue,
+    /// The run is over: converged or not, and why.
+    Done { converged: bool, reason: String },
+}
+
+/// The M_t bound a step asks for, and whether the iterate still violates
+/// mt_max (the continuation phase).
+fn mt_target(ws: &Workspace, st: &CcpState) -> (Option<f64>, bool) {
+    let spec = &ws.problem.spec;
+    let phase1 = spec.mt_max.is_some_and(|m| st.ev.mt > m * (1.0 + 1e-9));
+    let target = spec.mt_max.map(|m| {
+        if phase1 {
+            m.max(st.ev.mt * st.mt_factor)
+        } else {
+            m
+        }
+    });
+    (target, phase1)
+}
+
+/// The initial active sets: frequencies where |1 + L|/c is near the
+/// reference r or a local minimum, and above-cap frequencies where |L| is
+/// near 1 or a local maximum (the first always). Returns (sensitivity rows,
+/// all above-cap indices, active cap rows).
+fn active_sets(
+    ws: &Workspace,
+    ls: &[Complex64],
+    run: &CcpRun,
+    ev: &GridEval,
+) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
+    let nk = ws.w.len();
+    let margin: Vec<f64> = (0..nk).map(|k| (ls[k] + 1.0).norm() / ws.c[k]).collect();
+    let r_ref = match run.objective {
+        Objective::MinMs => 1.0 / ev.j,
+        Objective::MaxKi => 1.0 / run.ms_max,
+    };
+    let sens_idx: Vec<usize> = (0..nk)
+        .filter(|&k| {
+            let m = margin[k];
+            let left = if k > 0 { margin[k - 1] } else { f64::INFINITY };
+            let right = if k + 1 < nk {
+                margin[k + 1]
+            } else {
+                f64::INFINITY
+            };
+            m <= 1.1 * r_ref || (m <= left && m <= right && m <= 3.0 * r_ref)
+        })
+        .collect();
+    let cap_idx_all: Vec<usize> = (0..nk).filter(|&k| ws.above_cap[k]).collect();
+    let mut cap_idx: Vec<usize> = Vec::new();
+    for (i, &k) in cap_idx_all.iter().enumerate() {
+        let (m, left, right) = with_neighbours(ls, &cap_idx_all, i);
+        if i == 0 || m >= 0.95 || (m >= left && m >= right && m >= 0.2) {
+            cap_idx.push(k);
+        }
+    }
+    (sens_idx, cap_idx_all, cap_idx)
+}
+
+/// The subproblem on the active sets: its rows linearized at the iterate
+/// (`ls` = L on the grid there), then one SOCP solve.
+fn solve_subproblem(
+    ws: &mut Workspace,
+    run: &CcpRun,
+    ls: &[Complex64],
+    (sens_idx, cap_idx): (&[usize], &[usize]),
+    mt_target: Option<f64>,
+    ev_mt: f64,
+) -> Result<Option<SocpSolution>> {
+    let u = |k: usize| {
+        let v = ls[k] + 1.0;
+        v / v.norm()
+    };
+    let sens: Vec<SensRow> = sens_idx
+        .iter()
+        .map(|&k| SensRow {
+            b: ws.b[k],
+            c: ws.c[k],
+            u: u(k),
+        })
+        .collect();
+    let mut caps: Vec<CapRow> = cap_idx
+        .iter()
+        .map(|&k| CapRow {
+            b: ws.b[k],
+            bound: 1.0,
+        })
+        .collect();
+    caps.extend(ws.modes.iter().map(|m| CapRow { b: m.3, bound: m.2 }));
+    let mt_rows: Vec<SensRow> = match mt_target {
+        Some(mt) => (0..ws.w.len())
+            .filter(|&k| ls[k].norm() / (ls[k] + 1.0).norm() >= 0.6 * mt.min(ev_mt.max(1.0)))
+            .map(|k| SensRow {
+                b: ws.b[k],
+                c: 1.0,
+                u: u(k),
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let socp = Socp {
+        n: run.n,
+        sens: &sens,
+        caps: &caps,
+        mt: mt_target.map(|m| (m, mt_rows.as_slice())),
+        signs: run.signs,
+        bounds: &run.bounds,
+        objective: match run.objective {
+            Objective::MinMs => SocpObjective::MaxR,
+            Objective::MaxKi => SocpObjective::MaxKi {
+                r_min: 1.0 / run.ms_max,
+                sign: if run.signs[1] != 0.0 {
+                    run.signs[1]
+                } else {
+                    1.0
+                },
+            },
+        },
+    };
+    // Between SOCP solves: the point where a cancelled or out-of-time
+    // design stops.
+    ws.control.check()?;
+    ws.counters.socp_solves += 1;
+    let t_s = std::time::Instant::now();
+    let solved = socp.solve()?;
+    ws.counters.socp_us += t_s.elapsed().as_micros() as u64;
+    ws.counters.socp_rows += (sens.len() + caps.len()) as u64;
+    Ok(solved)
+}
+
+/// Solves the subproblem, growing the active sets where the solution
+/// violates a constraint off them (the worst frequency each time, kept for
+/// later steps), at most [`MAX_RESOLVES`] times.
+fn solve_on_active_sets(
+    ws: &mut Workspace,
+    run: &CcpRun,
+    st: &mut CcpState,
+    ls: &[Complex64],
+    mt_target: Option<f64>,
+) -> Result<Option<(SocpSolution, GridEval)>> {
+    let (mut sens_idx, cap_idx_all, mut cap_idx) = active_sets(ws, ls, run, &st.ev);
+    let nk = ws.w.len();
+    let mut resolves = 0;
+    loop {
+        sens_idx.extend(st.sticky_s.iter().copied());
+        sens_idx.sort_unstable();
+        sens_idx.dedup();
+        cap_idx.extend(st.sticky_c.iter().copied());
+        cap_idx.sort_unstable();
+        cap_idx.dedup();
+        let Some(sol) = solve_subproblem(ws, run, ls, (&sens_idx, &cap_idx), mt_target, st.ev.mt)?
+        else {
+            return Ok(None);
+        };
+        let e = ws.eval(&sol.x);
+        let mut added = false;
+        if e.cap_excess > 1e-9 {
+            let ln = ws.loop_on_grid(&sol.x);
+            if let Some(&k) = cap_idx_all
+                .iter()
+                .max_by(|&&a, &&b| ln[a].norm().total_cmp(&ln[b].norm()))
+            {
+                if ln[k].norm() > 1.0 + 1e-9 && !cap_idx.contains(&k) {
+                    st.sticky_c.push(k);
+                    added = true;
+                }
+            }
+        }
+        let bound = match run.objective {
+            Objective::MinMs => 1.0 / sol.r.max(1e-300),
+            Objective::MaxKi => run.ms_max,
+        };
+        if e.j > bound * (1.0 + 1e-9) {
+            let ln = ws.loop_on_grid(&sol.x);
+            let worst = (0..nk)
+                .max_by(|&a, &b| {
+                    (ws.c[a] / (ln[a] + 1.0).norm()).total_cmp(&(ws.c[b] / (ln[b] + 1.0).norm()))
+                })
+                .unwrap_or(0);
+            if !sens_idx.contains(&worst) {
+                st.sticky_s.push(worst);
+                added = true;
+            }
+        }
+        resolves += 1;
+        if !added || resolves >= MAX_RESOLVES {
+            return Ok(Some((sol, e)));
+        }
+    }
+}
+
+/// The step toward the subproblem's solution, halved back toward the
+/// current iterate until it is stable, improving and within the cap (at
+/// most [`MAX_HALVINGS`] times): the new iterate, its evaluation and the
+/// halvings, or `None` when no such step exists.
+fn backtrack(
+    ws: &mut Workspace,
+    run: &CcpRun,
+    st: &CcpState,
+    (sol, e_new): (&SocpSolution, GridEval),
+    (mt_target, mt_phase1): (Option<f64>, bool),
+) -> Option<(Vec<f64>, GridEval, u32)> {
+    let (ev, ms_max, objective) = (&st.ev, run.ms_max, run.objective);
+    let mut t = 1.0;
+    let mut halvings = 0u32;
+    let mut cand = sol.x.clone();
+    let mut ce = e_new;
+    loop {
+        let better = match objective {
+            _ if mt_phase1 => {
+                ce.mt < ev.mt && (objective == Objective::MinMs || ce.j <= ms_max * (1.0 + 1e-9))
+            }
+            Objective::MinMs => ce.j <= ev.j * (1.0 + 1e-12),
+            Objective::MaxKi => ce.j <= ms_max * (1.0 + 1e-9),
+        } && mt_target.is_none_or(|m| ce.mt <= m.max(ev.mt) * (1.0 + 1e-9));
+        if better && ce.cap_excess <= 1e-9 && ws.is_stable(&cand) {
+            return Some((cand, ce, halvings));
+        }
+        if halvings as usize >= MAX_HALVINGS {
+            return None;
+        }
+        halvings += 1;
+        t *= 0.5;
+        cand =
+            st.x.iter()
+                .zip(&sol.x)
+                .map(|(a, b)| a + t * (b - a))
+                .collect();
+        ce = ws.eval(&cand);
+    }
+}
+
+/// One CCP step: linearize at the iterate, solve the subproblem on the
+/// active sets, take the stable improving step, and decide whether the run
+/// has converged (relative progress below `tol`, outside the M_t phase).
+fn next_iter(ws: &mut Workspace, run: &CcpRun, st: &mut CcpState) -> Result<Next> {
+    ws.counters.inner_iterations += 1;
+    let (mt_target, mt_phase1) = mt_target(ws, st);
+    let ls = ws.loop_on_grid(&st.x);
+    let Some((sol, e_new)) = solve_on_active_sets(ws, run, st, &ls, mt_target)? else {
+        if mt_phase1 && st.mt_factor < 0.99 {
+            st.mt_factor = 0.995;
+            return Ok(Next::Continue);
+        }
+        return Ok(Next::Done {
+            converged: false,
+            reason:
+                "the convex subproblem had no solution (numerical); stopped at the last iterate"
+                    .into(),
+        });
+    };
+    let Some((xn, en, halvings)) = backtrack(ws, run, st, (&sol, e_new), (mt_target, mt_phase1))
+    else {
+        return Ok(Next::Done {
+            converged: true,
+            reason: "no stable improving step (stability boundary or grid limit); stopped at the last stable iterate".into(),
+        });
+    };
+    let progress = match run.objective {
+        Objective::MinMs => (st.ev.j - en.j) / st.ev.j,
+        Objective::MaxKi => {
+            let (a, b) = (ki_objective(&st.x, run.signs), ki_objective(&xn, run.signs));
+            (b - a) / a.abs().max(1e-300)
+        }
+    };
+    st.x = xn;
+    st.ev = en;
+    st.steps.push(InnerStep {
+        ms: st.ev.j,
+        r: sol.r,
+        ki: st.x[1],
+        halvings,
+    });
+    if progress.abs() <= run.tol && !mt_phase1 {
+        return Ok(Next::Done {
+            converged: true,
+            reason: format!("relative progress {progress:.2e} below {:.1e}", run.tol),
+        });
+    }
+    Ok(Next::Continue)
+}
+
 /// Runs the CCP from a stable x0 that meets the constraints on the grid.
 /// `signs` are the gains' fixed signs. For `max_ki`, x0 must already have
-/// grid M_s ≤ ms_max.
+/// grid M_s ≤ ms_max. At most `max_iter` steps.
 pub fn run_ccp(
     ws: &mut Workspace,
     x0: &[f64],
@@ -494,229 +818,32 @@ pub fn run_ccp(
 ) -> Result<CcpOutcome> {
     let prob = ws.problem;
     let n = prob.structure.n_gains();
-    let ms_max = prob.spec.ms_max.unwrap_or(f64::INFINITY);
-    let bounds = prob.spec.gain_bounds.intervals(n);
-    let mut x = x0.to_vec();
-    let mut ev = ws.eval(&x);
-    let mut steps = Vec::new();
+    let run = CcpRun {
+        signs,
+        objective,
+        tol,
+        n,
+        ms_max: prob.spec.ms_max.unwrap_or(f64::INFINITY),
+        bounds: prob.spec.gain_bounds.intervals(n),
+    };
     let solves0 = ws.counters.socp_solves;
-    let mut sticky_s: Vec<usize> = Vec::new();
-    let mut sticky_c: Vec<usize> = Vec::new();
+    let mut st = CcpState::init(ws, x0);
     let mut converged = false;
     let mut reason = format!("inner iteration limit {max_iter} reached");
-    // M_t continuation: while the iterate violates M_t ≤ mt_max, each step
-    // asks for a fixed fraction less (the current iterate always meets
-    // its own M_t, so the subproblem stays feasible for factors near 1).
-    let mut mt_factor = 0.95;
     for _ in 0..max_iter {
-        ws.counters.inner_iterations += 1;
-        let mt_phase1 = prob.spec.mt_max.is_some_and(|m| ev.mt > m * (1.0 + 1e-9));
-        let mt_target = prob.spec.mt_max.map(|m| {
-            if mt_phase1 {
-                m.max(ev.mt * mt_factor)
-            } else {
-                m
-            }
-        });
-        let ls = ws.loop_on_grid(&x);
-        let nk = ws.w.len();
-        let margin: Vec<f64> = (0..nk).map(|k| (ls[k] + 1.0).norm() / ws.c[k]).collect();
-        let r_ref = match objective {
-            Objective::MinMs => 1.0 / ev.j,
-            Objective::MaxKi => 1.0 / ms_max,
-        };
-        let mut sens_idx: Vec<usize> = (0..nk)
-            .filter(|&k| {
-                let m = margin[k];
-                let left = if k > 0 { margin[k - 1] } else { f64::INFINITY };
-                let right = if k + 1 < nk {
-                    margin[k + 1]
-                } else {
-                    f64::INFINITY
-                };
-                m <= 1.1 * r_ref || (m <= left && m <= right && m <= 3.0 * r_ref)
-            })
-            .collect();
-        let cap_idx_all: Vec<usize> = (0..nk).filter(|&k| ws.above_cap[k]).collect();
-        let mut cap_idx: Vec<usize> = Vec::new();
-        for (i, &k) in cap_idx_all.iter().enumerate() {
-            let (m, left, right) = with_neighbours(&ls, &cap_idx_all, i);
-            if i == 0 || m >= 0.95 || (m >= left && m >= right && m >= 0.2) {
-                cap_idx.push(k);
-            }
-        }
-        let mut resolves = 0;
-        let sol = loop {
-            sens_idx.extend(sticky_s.iter().copied());
-            sens_idx.sort_unstable();
-            sens_idx.dedup();
-            cap_idx.extend(sticky_c.iter().copied());
-            cap_idx.sort_unstable();
-            cap_idx.dedup();
-            let u = |k: usize| {
-                let v = ls[k] + 1.0;
-                v / v.norm()
-            };
-            let sens: Vec<SensRow> = sens_idx
-                .iter()
-                .map(|&k| SensRow {
-                    b: ws.b[k],
-                    c: ws.c[k],
-                    u: u(k),
-                })
-                .collect();
-            let mut caps: Vec<CapRow> = cap_idx
-                .iter()
-                .map(|&k| CapRow {
-                    b: ws.b[k],
-                    bound: 1.0,
-                })
-                .collect();
-            caps.extend(ws.modes.iter().map(|m| CapRow { b: m.3, bound: m.2 }));
-            let mt_rows: Vec<SensRow> = match mt_target {
-                Some(mt) => (0..nk)
-                    .filter(|&k| {
-                        ls[k].norm() / (ls[k] + 1.0).norm() >= 0.6 * mt.min(ev.mt.max(1.0))
-                    })
-                    .map(|k| SensRow {
-                        b: ws.b[k],
-                        c: 1.0,
-                        u: u(k),
-                    })
-                    .collect(),
-                None => Vec::new(),
-            };
-            let socp = Socp {
-                n,
-                sens: &sens,
-                caps: &caps,
-                mt: mt_target.map(|m| (m, mt_rows.as_slice())),
-                signs,
-                bounds: &bounds,
-                objective: match objective {
-                    Objective::MinMs => SocpObjective::MaxR,
-                    Objective::MaxKi => SocpObjective::MaxKi {
-                        r_min: 1.0 / ms_max,
-                        sign: if signs[1] != 0.0 { signs[1] } else { 1.0 },
-                    },
-                },
-            };
-            // Between SOCP solves: the point where a cancelled or
-            // out-of-time design stops.
-            ws.control.check()?;
-            ws.counters.socp_solves += 1;
-            let t_s = std::time::Instant::now();
-            let solved = socp.solve()?;
-            ws.counters.socp_us += t_s.elapsed().as_micros() as u64;
-            ws.counters.socp_rows += (sens.len() + caps.len()) as u64;
-            let Some(sol) = solved else {
-                break None;
-            };
-            let e = ws.eval(&sol.x);
-            // Violations off the active set: add the worst and re-solve.
-            let mut added = false;
-            if e.cap_excess > 1e-9 {
-                let ln = ws.loop_on_grid(&sol.x);
-                if let Some(&k) = cap_idx_all
-                    .iter()
-                    .max_by(|&&a, &&b| ln[a].norm().total_cmp(&ln[b].norm()))
-                {
-                    if ln[k].norm() > 1.0 + 1e-9 && !cap_idx.contains(&k) {
-                        sticky_c.push(k);
-                        added = true;
-                    }
-                }
-            }
-            let bound = match objective {
-                Objective::MinMs => 1.0 / sol.r.max(1e-300),
-                Objective::MaxKi => ms_max,
-            };
-            if e.j > bound * (1.0 + 1e-9) {
-                let ln = ws.loop_on_grid(&sol.x);
-                let worst = (0..nk)
-                    .max_by(|&a, &b| {
-                        (ws.c[a] / (ln[a] + 1.0).norm())
-                            .total_cmp(&(ws.c[b] / (ln[b] + 1.0).norm()))
-                    })
-                    .unwrap_or(0);
-                if !sens_idx.contains(&worst) {
-                    sticky_s.push(worst);
-                    added = true;
-                }
-            }
-            resolves += 1;
-            if !added || resolves >= MAX_RESOLVES {
-                break Some((sol, e));
-            }
-        };
-        let Some((sol, e_new)) = sol else {
-            if mt_phase1 && mt_factor < 0.99 {
-                mt_factor = 0.995;
-                continue;
-            }
-            reason =
-                "the convex subproblem had no solution (numerical); stopped at the last iterate"
-                    .into();
-            converged = false;
-            break;
-        };
-        // Stability and monotonicity, backtracking toward the last iterate.
-        let mut t = 1.0;
-        let mut halvings = 0u32;
-        let mut accepted: Option<(Vec<f64>, GridEval)> = None;
-        let mut cand = sol.x.clone();
-        let mut ce = e_new;
-        loop {
-            let better = match objective {
-                _ if mt_phase1 => {
-                    ce.mt < ev.mt
-                        && (objective == Objective::MinMs || ce.j <= ms_max * (1.0 + 1e-9))
-                }
-                Objective::MinMs => ce.j <= ev.j * (1.0 + 1e-12),
-                Objective::MaxKi => ce.j <= ms_max * (1.0 + 1e-9),
-            } && mt_target.is_none_or(|m| ce.mt <= m.max(ev.mt) * (1.0 + 1e-9));
-            if better && ce.cap_excess <= 1e-9 && ws.is_stable(&cand) {
-                accepted = Some((cand.clone(), ce));
-                break;
-            }
-            if halvings as usize >= MAX_HALVINGS {
-                break;
-            }
-            halvings += 1;
-            t *= 0.5;
-            cand = x.iter().zip(&sol.x).map(|(a, b)| a + t * (b - a)).collect();
-            ce = ws.eval(&cand);
-        }
-        let Some((xn, en)) = accepted else {
-            reason = "no stable improving step (stability boundary or grid limit); stopped at the last stable iterate".into();
-            converged = true;
-            break;
-        };
-        let progress = match objective {
-            Objective::MinMs => (ev.j - en.j) / ev.j,
-            Objective::MaxKi => {
-                let (a, b) = (ki_objective(&x, signs), ki_objective(&xn, signs));
-                (b - a) / a.abs().max(1e-300)
-            }
-        };
-        x = xn;
-        ev = en;
-        steps.push(InnerStep {
-            ms: ev.j,
-            r: sol.r,
-            ki: x[1],
-            halvings,
-        });
-        if progress.abs() <= tol && !mt_phase1 {
-            converged = true;
-            reason = format!("relative progress {progress:.2e} below {tol:.1e}");
+        if let Next::Done {
+            converged: c,
+            reason: r,
+        } = next_iter(ws, &run, &mut st)?
+        {
+            (converged, reason) = (c, r);
             break;
         }
     }
     Ok(CcpOutcome {
-        x,
-        eval: ev,
-        steps,
+        x: st.x,
+        eval: st.ev,
+        steps: st.steps,
         socp_solves: ws.counters.socp_solves - solves0,
         converged,
         reason,
