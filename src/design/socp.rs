@@ -21,14 +21,12 @@
 //! Objectives: `MaxR` (maximise r, i.e. minimise the M_s bound 1/r) or
 //! `MaxKi` (maximise σ_i k_i with r ≥ 1/M_s,max fixed).
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SecondOrderConeT,
-    SolverStatus, SupportedConeT,
+use crate::numerics::conic::{
+    solve_linear_conic, Conic, CscMatrix, NonnegativeConeT, SecondOrderConeT, SupportedConeT,
 };
 use num_complex::Complex64;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 
 /// Largest r allowed (M_s ≥ 0.01): keeps the problem bounded when the
 /// active set holds no high-frequency point.
@@ -191,27 +189,14 @@ impl Socp<'_> {
             }
         }
         let a_mat = dense_to_csc(&rows, nv);
-        let p = CscMatrix::<f64>::zeros((nv, nv));
         let mut q = vec![0.0; nv];
         match self.objective {
             SocpObjective::MaxR => q[ri] = -1.0,
             SocpObjective::MaxKi { sign, .. } => q[1] = -sign,
         }
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .build()
-            .map_err(|e| Error::numerical("Clarabel", e.to_string()))?;
-        let mut solver = DefaultSolver::new(&p, &q, &a_mat, &h, &cones, settings)
-            .map_err(|e| Error::numerical("Clarabel", e.to_string()))?;
-        solver.solve();
-        match solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-            _ => return Ok(None),
-        }
-        let z = &solver.solution.x;
-        if z.iter().any(|v| !v.is_finite()) {
+        let Conic::Solved(z) = solve_linear_conic(&q, &a_mat, &h, &cones)? else {
             return Ok(None);
-        }
+        };
         let x: Vec<f64> = z[..n]
             .iter()
             .enumerate()

@@ -48,10 +48,7 @@
 //! the paper does not say whether it fitted ln M_s or M_s; least squares on
 //! M_s itself gives 1.46 / 20.5 here, no closer).
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
-};
+use crate::numerics::conic::{solve_linear_conic, Conic, CscMatrix, NonnegativeConeT};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
@@ -270,7 +267,6 @@ fn hull_rows(x: &[f64], y: &[f64], side: Side) -> Vec<usize> {
 fn bound_lp(x: &[f64], y: &[f64], rows: &[usize], side: Side) -> Result<(f64, f64)> {
     let (n, m) = (x.len(), rows.len());
     let sigma = side.sign();
-    let p = CscMatrix::<f64>::zeros((2, 2));
     let q = vec![-sigma * x.iter().sum::<f64>(), -sigma * n as f64];
     // Column 0 holds σ·x_i (explicit zeros left out), column 1 holds σ.
     let mut rowval = Vec::with_capacity(2 * m);
@@ -287,22 +283,13 @@ fn bound_lp(x: &[f64], y: &[f64], rows: &[usize], side: Side) -> Result<(f64, f6
     let a_mat = CscMatrix::new(m, 2, vec![0, col1, col1 + m], rowval, nzval);
     let h: Vec<f64> = rows.iter().map(|&i| sigma * y[i]).collect();
     let cones = [NonnegativeConeT(m)];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .build()
-        .map_err(|e| Error::numerical("Clarabel", e.to_string()))?;
-    let mut solver = DefaultSolver::new(&p, &q, &a_mat, &h, &cones, settings)
-        .map_err(|e| Error::numerical("Clarabel", e.to_string()))?;
-    solver.solve();
-    let status = solver.solution.status;
-    if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-        return Err(Error::numerical(
+    match solve_linear_conic(&q, &a_mat, &h, &cones)? {
+        Conic::Solved(z) => Ok((z[0], z[1])),
+        Conic::Failed(why) => Err(Error::numerical(
             "Clarabel",
-            format!("the {} bound LP ended with status {status:?}", side.name()),
-        ));
+            format!("the {} bound LP ended with status {why}", side.name()),
+        )),
     }
-    let z = &solver.solution.x;
-    Ok((z[0], z[1]))
 }
 
 /// Moves an interior-point solution onto the exact optimal vertex (see the

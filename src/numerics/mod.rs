@@ -9,6 +9,7 @@ pub(crate) mod balance;
 mod clusters;
 mod complex;
 pub(crate) mod components;
+pub(crate) mod conic;
 pub(crate) mod dd;
 pub(crate) mod eigen;
 pub mod interrupt;

@@ -1,0 +1,86 @@
+//! The one adapter to Clarabel that the design subproblems (SOCPs) and the
+//! cloud's bound lines (LPs) share: a conic program with a linear objective,
+//!
+//!   minimise qᵀz  subject to  A z + s = h,  s ∈ K,
+//!
+//! solved with Clarabel's default settings, quietly, returning the primal
+//! solution or how the solver ended, and its construction errors as
+//! [`Error::numerical`].
+
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
+
+pub(crate) use clarabel::algebra::CscMatrix;
+pub(crate) use clarabel::solver::{NonnegativeConeT, SecondOrderConeT, SupportedConeT};
+
+use crate::{Error, Result};
+
+/// How a solve ended.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Conic {
+    /// Solved (or almost, to Clarabel's reduced tolerances): the primal z,
+    /// every entry finite.
+    Solved(Vec<f64>),
+    /// Any other end (infeasible, iteration limit, non-finite values), in
+    /// Clarabel's words.
+    Failed(String),
+}
+
+/// `a` (m × n) and `h` (m) with the cones `cones` covering the m rows in
+/// order; `q` has n entries.
+pub(crate) fn solve_linear_conic(
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    h: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Result<Conic> {
+    let numerical = |e: String| Error::numerical("Clarabel", e);
+    let n = q.len();
+    let p = CscMatrix::<f64>::zeros((n, n));
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .map_err(|e| numerical(e.to_string()))?;
+    let mut solver =
+        DefaultSolver::new(&p, q, a, h, cones, settings).map_err(|e| numerical(e.to_string()))?;
+    solver.solve();
+    let status = solver.solution.status;
+    if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+        return Ok(Conic::Failed(format!("{status:?}")));
+    }
+    let z = solver.solution.x.clone();
+    if z.iter().any(|v| !v.is_finite()) {
+        return Ok(Conic::Failed("a non-finite solution".into()));
+    }
+    Ok(Conic::Solved(z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// max x + y on the unit disk (a second-order cone) is √2 at (1, 1)/√2;
+    /// the same objective with x + y ≤ −1 and x, y ≥ 0 is infeasible.
+    #[test]
+    fn solves_a_cone_and_reports_infeasibility() {
+        // (1, x, y) ∈ SOC: rows s = h − A z with h = (1, 0, 0), A = [0 0; −1 0; 0 −1].
+        let a = CscMatrix::new(3, 2, vec![0, 1, 2], vec![1, 2], vec![-1.0, -1.0]);
+        let out = solve_linear_conic(&[-1.0, -1.0], &a, &[1.0, 0.0, 0.0], &[SecondOrderConeT(3)])
+            .expect("builds");
+        let Conic::Solved(z) = out else {
+            panic!("{out:?}")
+        };
+        let r = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((z[0] - r).abs() < 1e-7 && (z[1] - r).abs() < 1e-7, "{z:?}");
+        // x + y ≤ −1, −x ≤ 0, −y ≤ 0.
+        let a = CscMatrix::new(
+            3,
+            2,
+            vec![0, 2, 4],
+            vec![0, 1, 0, 2],
+            vec![1.0, -1.0, 1.0, -1.0],
+        );
+        let out = solve_linear_conic(&[1.0, 1.0], &a, &[-1.0, 0.0, 0.0], &[NonnegativeConeT(3)])
+            .expect("builds");
+        assert!(matches!(out, Conic::Failed(_)), "{out:?}");
+    }
+}
