@@ -2,9 +2,10 @@
 //! random analyze and design jobs (valid-ish structure with extreme numbers
 //! — ±1e±300, subnormals, zeros, orders up to 200, repeated roots, delays —
 //! and random mutations: wrong types, missing and unknown fields) through the
-//! CLI's in-process entry points (`parse_json` + `run_analyze` /
-//! `run_design`), and random proto requests (built at random, and random
-//! bytes decoded) through the gRPC handlers in-process.
+//! CLI's in-process entry points (`parse_job`, which reads the CLI's JSON
+//! or protobuf's JSON mapping, then `run_analyze` / `run_design`), and
+//! random proto requests (built at random, and random bytes decoded)
+//! through the gRPC handlers in-process.
 //!
 //! Each case must: not panic (`catch_unwind`), finish within [`HANG_GUARD`],
 //! and either give a report whose every number is finite (`null` only where
@@ -448,7 +449,7 @@ fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
     let out = guarded(&what, move || -> Result<Value, waterbed::cli::CliError> {
         match kind {
             "analyze" => {
-                let job: waterbed::job::AnalyzeJob = waterbed::cli::parse_json(&text, "-")?;
+                let job: waterbed::job::AnalyzeJob = waterbed::cli::parse_job(&text, "-")?;
                 let r = waterbed::job::run_analyze(&job)?;
                 serde_json::to_value(&r).map_err(|e| waterbed::cli::CliError {
                     code: 1,
@@ -456,7 +457,7 @@ fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
                 })
             }
             _ => {
-                let job: waterbed::job::DesignJob = waterbed::cli::parse_json(&text, "-")?;
+                let job: waterbed::job::DesignJob = waterbed::cli::parse_job(&text, "-")?;
                 let r = waterbed::job::run_design(&job)?;
                 serde_json::to_value(&r).map_err(|e| waterbed::cli::CliError {
                     code: 1,

@@ -18,7 +18,7 @@ use crate::job::{
     run_limit_report, run_stein, run_sweep_job, AnalyzeJob, DesignJob, EnvelopeJob, FitCloudJob,
     SteinJob, SweepJob,
 };
-use dialect::parse_job;
+pub use dialect::{parse_job, RequestJob};
 pub use plot::{plot_analyze, plot_design, plot_fit_cloud, run_plot, stein_curves};
 use progress::Progress;
 
