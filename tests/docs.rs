@@ -372,17 +372,22 @@ fn grpcurl_bodies_are_valid_requests_that_succeed() {
     );
 }
 
-/// The CLI subcommand that runs a request of `method`, if any.
-fn cli_command(method: &str) -> Option<&'static [&'static str]> {
-    Some(match method {
+/// The CLI command line that runs the request of `method` in `file`.
+fn cli_args(method: &str, file: &str) -> Vec<String> {
+    let command: &[&str] = match method {
         "Analyze" => &["analyze"],
         "Design" => &["design"],
         "FitCloud" => &["limit", "fit-cloud"],
         "FitPrototype" => &["limit", "fit-prototype"],
         "Sweep" => &["sweep", "-q"],
         "Envelope" => &["envelope", "-q"],
-        _ => return None,
-    })
+        _ => panic!("no CLI command runs {method}"),
+    };
+    command
+        .iter()
+        .map(|s| s.to_string())
+        .chain([file.to_string()])
+        .collect()
 }
 
 /// One JSON between the doors: every documented gRPC body runs unchanged
@@ -402,13 +407,7 @@ fn job_files_move_unchanged_between_the_cli_and_the_service() {
         ("envelope.json", "Envelope"),
     ] {
         let path = grpc.join(file).to_string_lossy().into_owned();
-        let mut args: Vec<String> = cli_command(method)
-            .unwrap()
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        args.push(path.clone());
-        waterbed_ok(&args, &path);
+        waterbed_ok(&cli_args(method, &path), &path);
         n += 1;
     }
     let pool = DescriptorPool::decode(pb::FILE_DESCRIPTOR_SET).expect("descriptor set");
@@ -419,13 +418,8 @@ fn job_files_move_unchanged_between_the_cli_and_the_service() {
         ("docs/examples/design.json", "Design"),
     ] {
         let bytes = request_bytes(&pool, method, file);
-        let mut args: Vec<String> = cli_command(method)
-            .unwrap()
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        args.push(file.to_string());
-        let cli: Value = serde_json::from_slice(&waterbed(&args).stdout).expect("CLI report");
+        let out = waterbed_ok(&cli_args(method, file), file);
+        let cli: Value = serde_json::from_slice(&out.stdout).expect("CLI report");
         let service_ms = rt.block_on(async {
             use tonic::Request;
             match method {
