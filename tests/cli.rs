@@ -104,7 +104,7 @@ fn analyze_reads_a_file_and_all_block_kinds() {
     std::fs::write(&path, job).unwrap();
     let out = waterbed(&["analyze", path.to_str().unwrap(), "--pretty"], None);
     let r = json_of(&out);
-    assert_eq!(r["stability_method"], "nyquist");
+    assert_eq!(r["stability_method"], "STABILITY_METHOD_NYQUIST");
     assert_eq!(r["open_loop_unstable_poles"].as_array().unwrap().len(), 1);
 }
 
@@ -492,11 +492,15 @@ fn design_runs_from_a_job_file_and_rejects_infeasible_specs() {
     ] {
         assert!(r.get(key).is_some(), "missing {key}");
     }
-    for key in ["structure", "kp", "ki", "kd", "lead_zero", "lead_pole"] {
+    for key in ["structure", "kp", "ki", "lead_zero", "lead_pole"] {
         assert!(
             r["controller"].get(key).is_some(),
             "missing controller.{key}"
         );
+    }
+    // A PI + lead controller has no derivative gain: the field is left out.
+    for key in ["kd", "tf"] {
+        assert!(r["controller"].get(key).is_none(), "controller.{key}");
     }
     assert_eq!(r["analysis"]["closed_loop_stable"], true);
     // The optimized loop beats the hand-tuned demo controller on M_s.
@@ -538,10 +542,10 @@ fn envelope_and_sweep_run_from_job_files() {
     assert_eq!(cases.len(), 4);
     for (i, c) in cases.iter().enumerate() {
         assert_eq!(c["index"], i, "in index order");
-        assert_eq!(c["mode"], "designed");
+        assert_eq!(c["mode"], "CASE_MODE_DESIGNED");
         assert_eq!(c["closed_loop_stable"], true);
     }
-    assert!(r["fit"]["upper"]["omega_a"].as_f64().unwrap() > 0.0);
+    assert!(r["summary"]["fit"]["upper"]["omega_a"].as_f64().unwrap() > 0.0);
     // A case without a controller and no design section: exit 2, the field.
     let bad = serde_json::json!({"cases": [job["cases"][0].clone()]});
     let out = waterbed(&["envelope", "-"], Some(&bad.to_string()));
@@ -674,7 +678,7 @@ fn envelope_with_bad_cases_returns_every_case() {
     let cases = r["cases"].as_array().unwrap();
     assert_eq!(cases.len(), 5);
     for i in [0, 4] {
-        assert!(cases[i]["error"].is_null(), "{}", cases[i]);
+        assert_eq!(cases[i]["error"], "", "{}", cases[i]);
         assert!(cases[i]["ms"].as_f64().unwrap() > 1.0);
     }
     let error = |i: usize| cases[i]["error"].as_str().unwrap().to_string();
@@ -693,8 +697,8 @@ fn envelope_with_bad_cases_returns_every_case() {
         "{}",
         error(3)
     );
-    assert!(cases[3]["p_u"].is_null());
-    assert!(r["warnings"][0]
+    assert!(cases[3].get("p_u").is_none(), "{}", cases[3]);
+    assert!(r["summary"]["warnings"][0]
         .as_str()
         .unwrap()
         .starts_with("3 of 5 cases"));

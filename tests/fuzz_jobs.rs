@@ -139,38 +139,21 @@ fn log_case(text: &str) {
     }
 }
 
-/// Every number finite; `null` only at the contract's optional fields.
+/// Every number finite, never a `null` (an unset optional field is left
+/// out), and `"Infinity"` (protobuf's JSON mapping of +∞) only where the
+/// contract allows an unbounded value: `ms`/`mt` of a marginal or improper
+/// loop, Stein's estimate and its ratios, the floors of the limit section.
 fn check_report(v: &Value, path: &str) -> Result<(), String> {
-    // gain_margin_upper_db: unbounded (null) for M_s ≤ 1, by contract; `mt`
-    // is infinite exactly when `ms` is (marginal loops); `mt_max` is an
-    // optional design constraint.
-    const NULLABLE: [&str; 15] = [
-        "gain_margin_upper_db",
-        "ms",
-        "ms_freq",
-        "mt",
-        "mt_max",
-        "mt_freq",
-        "bode_integral",
-        "limit",
-        "stein_ms",
-        "ratio",
-        "log_ratio",
-        "kd",
-        "lead_zero",
-        "lead_pole",
-        "tf",
-    ];
+    const UNBOUNDED: [&str; 5] = ["ms", "mt", "stein_ms", "ratio", "log_ratio"];
     match v {
-        Value::Null => {
+        Value::Null => return Err(format!("null at {path}")),
+        Value::String(s) if ["Infinity", "-Infinity", "NaN"].contains(&s.as_str()) => {
             let last = path.rsplit('.').next().unwrap_or("");
-            // A trace entry at a θ where no stable design was found has no
-            // M_s and no k_i (documented: null).
-            let trace_entry = path.contains(".trace[") && (last == "ki" || last == "ms");
-            if path.ends_with(']')
-                || !(NULLABLE.contains(&last) || path.contains("limit") || trace_entry)
+            if s == "NaN"
+                || path.ends_with(']')
+                || !(UNBOUNDED.contains(&last) || path.contains("limit"))
             {
-                return Err(format!("null at {path} where a number belongs"));
+                return Err(format!("{s} at {path} where a number belongs"));
             }
         }
         Value::Number(n) if !n.as_f64().is_some_and(f64::is_finite) => {
@@ -450,19 +433,11 @@ fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
         match kind {
             "analyze" => {
                 let job: waterbed::job::AnalyzeJob = waterbed::cli::parse_job(&text, "-")?;
-                let r = waterbed::job::run_analyze(&job)?;
-                serde_json::to_value(&r).map_err(|e| waterbed::cli::CliError {
-                    code: 1,
-                    message: e.to_string(),
-                })
+                waterbed::cli::reply::analyze(&waterbed::job::run_analyze(&job)?)
             }
             _ => {
                 let job: waterbed::job::DesignJob = waterbed::cli::parse_job(&text, "-")?;
-                let r = waterbed::job::run_design(&job)?;
-                serde_json::to_value(&r).map_err(|e| waterbed::cli::CliError {
-                    code: 1,
-                    message: e.to_string(),
-                })
+                waterbed::cli::reply::design(&waterbed::job::run_design(&job)?)
             }
         }
     })?;
@@ -553,7 +528,7 @@ fn pb_analyze() -> impl Strategy<Value = pb::AnalyzeRequest> {
             (
                 extreme(),
                 extreme(),
-                prop_oneof![0u64..3000, Just(u64::MAX), Just(200_001)],
+                prop_oneof![0u32..3000, Just(u32::MAX), Just(200_001)],
             )
                 .prop_map(|(w_min, w_max, points)| pb::Grid {
                     w_min,
@@ -577,7 +552,7 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
         positive_extreme(),
         0i32..6,
         prop::option::of(positive_extreme()),
-        1u64..4,
+        1u32..4,
     )
         .prop_map(
             |(plant, cap, w1, structure, ratio, iters)| pb::DesignRequest {

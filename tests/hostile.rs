@@ -159,43 +159,22 @@ fn analyze(what: &str, job: &Value) -> Run {
     waterbed(what, &["analyze", "-"], &job.to_string())
 }
 
-/// Every number in a report is finite, and `null` appears only where the
-/// contract allows it (M_s and its frequency, optional sections).
+/// Every number in a report is finite, there is never a `null` (an unset
+/// optional field is left out), and `"Infinity"` (protobuf's JSON mapping
+/// of +∞) appears only where the contract allows an unbounded value: M_s
+/// and M_t of a marginal or improper loop (T = 1 − S), Stein's estimate and
+/// its ratios, the floors of the limit section.
 fn assert_numbers_finite(what: &str, v: &Value, path: &str) {
-    // `mt` is infinite exactly when `ms` is (T = 1 − S); the guaranteed upper
-    // gain margin is unbounded when M_s ≤ 1 (Eq. 7); `error` and `p_u` of an
-    // envelope case are null for a good case and a plant that could not be
-    // built; `mt_max` is an optional design constraint; `fit` of an envelope
-    // is null when too few cases succeed to fit a cloud.
-    const NULLABLE: [&str; 14] = [
-        "fit",
-        "ms",
-        "ms_freq",
-        "mt",
-        "mt_freq",
-        "gain_margin_upper_db",
-        "error",
-        "p_u",
-        "mt_max",
-        "bode_integral",
-        "limit",
-        "stein_ms",
-        "ratio",
-        "log_ratio",
-    ];
+    const UNBOUNDED: [&str; 5] = ["ms", "mt", "stein_ms", "ratio", "log_ratio"];
     match v {
-        Value::Null => {
+        Value::Null => panic!("{what}: null at {path}"),
+        Value::String(s) if ["Infinity", "-Infinity", "NaN"].contains(&s.as_str()) => {
             let last = path.rsplit('.').next().unwrap_or("");
-            let in_list = path.ends_with(']');
-            // A design trace entry at a θ without a stable design: no k_i.
-            let trace_entry = path.contains(".trace[") && last == "ki";
             assert!(
-                !in_list
-                    && (NULLABLE.contains(&last)
-                        || path.contains("limit")
-                        || path.contains("controller")
-                        || trace_entry),
-                "{what}: null at {path} where a number belongs"
+                s != "NaN"
+                    && !path.ends_with(']')
+                    && (UNBOUNDED.contains(&last) || path.contains("limit")),
+                "{what}: {s} at {path} where a number belongs"
             );
         }
         Value::Number(n) => {
@@ -207,14 +186,22 @@ fn assert_numbers_finite(what: &str, v: &Value, path: &str) {
                 assert_numbers_finite(what, x, &format!("{path}[{i}]"));
             }
         }
-        // An envelope case that failed carries its error and no results.
-        Value::Object(o) if o.get("error").is_some_and(|e| !e.is_null()) => {}
         Value::Object(o) => {
             for (k, x) in o {
                 assert_numbers_finite(what, x, &format!("{path}.{k}"));
             }
         }
         _ => {}
+    }
+}
+
+/// M_s of a report: a number, or +∞ (`"Infinity"`).
+fn ms_of(r: &Value) -> f64 {
+    match &r["ms"] {
+        Value::String(s) if s == "Infinity" => f64::INFINITY,
+        v => v
+            .as_f64()
+            .unwrap_or_else(|| panic!("ms is neither a number nor \"Infinity\": {r}")),
     }
 }
 
@@ -428,8 +415,8 @@ fn class2_order_200_lag_chains() {
                         a.iter()
                             .map(|p| {
                                 (
-                                    p[0].as_f64().unwrap_or(f64::NAN),
-                                    p[1].as_f64().unwrap_or(f64::NAN),
+                                    p["re"].as_f64().unwrap_or(f64::NAN),
+                                    p["im"].as_f64().unwrap_or(f64::NAN),
                                 )
                             })
                             .collect()
@@ -466,7 +453,7 @@ fn class2_order_200_lag_chains() {
                             "{what}: a reported closed-loop pole has |1 + L(s)| = {worst:.2e}"
                         ));
                     }
-                } else if r["stability_method"] == "closed_loop_poles" {
+                } else if r["stability_method"] == "STABILITY_METHOD_CLOSED_LOOP_POLES" {
                     bad.push(format!(
                         "{what}: {} closed-loop poles for order {n}",
                         cl.len()
@@ -876,7 +863,7 @@ fn class5_scaling() {
             bad.push("short period, M_α = 1e300: called stable (a root near +1e150)".into());
         }
         match r["open_loop_unstable_poles"].as_array().map(Vec::as_slice) {
-            Some([p]) if rel(p[0].as_f64().unwrap_or(0.0), 1e150) < 1e-12 => {}
+            Some([p]) if rel(p["re"].as_f64().unwrap_or(0.0), 1e150) < 1e-12 => {}
             other => bad.push(format!(
                 "short period, M_α = 1e300: open-loop unstable poles {other:?}, exactly [1e150]"
             )),
@@ -905,8 +892,8 @@ fn class5_scaling() {
             // (±7e10 at K = 1e50); the coefficients can (Vieta: −1).
             for p in r["closed_loop_poles"].as_array().into_iter().flatten() {
                 let (re, im) = (
-                    p[0].as_f64().unwrap_or(f64::NAN),
-                    p[1].as_f64().unwrap_or(0.0),
+                    p["re"].as_f64().unwrap_or(f64::NAN),
+                    p["im"].as_f64().unwrap_or(0.0),
                 );
                 if (re + 1.0).abs() > 1e-9 || rel(im.abs(), k.sqrt()) > 1e-12 {
                     bad.push(format!(
@@ -987,7 +974,10 @@ fn improper_closed_loop_has_unbounded_sensitivity() {
         "num": [5e-324, 0.0, 0.0], "den": [-5e-324, 0.0, 0.1] } }]));
     let r = analyze("5e-324 s²/(0.1 − 5e-324 s²)", &job).report();
     assert_eq!(r["closed_loop_stable"], Value::Bool(false), "{r}");
-    assert!(r["ms"].is_null() && r["ms_freq"].is_null(), "{r}");
+    assert!(
+        ms_of(&r) == f64::INFINITY && r.get("ms_freq").is_none(),
+        "{r}"
+    );
     assert_eq!(r["guaranteed"]["gain_margin_lower_db"], 0.0, "{r}");
     assert_eq!(r["stability_margin"], 0.0, "{r}");
     assert!(
@@ -1015,10 +1005,10 @@ fn improper_closed_loop_lists_only_finite_poles() {
     assert_eq!(r["closed_loop_stable"], Value::Bool(false), "{r}");
     let poles = r["closed_loop_poles"].as_array().expect("poles");
     assert_eq!(poles.len(), 1, "{r}");
-    assert_eq!(poles[0][0].as_f64(), Some(0.0), "{r}");
-    assert_eq!(poles[0][1].as_f64(), Some(0.0), "{r}");
+    assert_eq!(poles[0]["re"].as_f64(), Some(0.0), "{r}");
+    assert_eq!(poles[0]["im"].as_f64(), Some(0.0), "{r}");
     assert!(warned(&r, "2 closed-loop pole(s) at infinity"), "{r}");
-    assert!(r["ms"].is_null(), "{r}");
+    assert!(ms_of(&r) == f64::INFINITY, "{r}");
 }
 
 /// Found by fuzzing: L = −1e292/(s − 1.8e308) as a 1-state `ss`. The
@@ -1080,7 +1070,7 @@ fn check_stable_with_poles(bad: &mut Vec<String>, what: &str, r: &Value) {
         bad.push(format!("{what}: called UNSTABLE (stable)"));
     }
     for p in r["closed_loop_poles"].as_array().into_iter().flatten() {
-        let re = p[0].as_f64();
+        let re = p["re"].as_f64();
         if !re.is_some_and(|x| x < 0.0) {
             bad.push(format!(
                 "{what}: closed-loop pole {p} (finite with Re < 0 expected)"
@@ -1213,8 +1203,8 @@ fn class7_marginal_loops() {
                 "{what}: called stable; a closed-loop pole is on the axis"
             ));
         }
-        if !r["ms"].is_null() {
-            bad.push(format!("{what}: M_s {} (must be null: infinite)", r["ms"]));
+        if ms_of(&r) != f64::INFINITY {
+            bad.push(format!("{what}: M_s {} (must be \"Infinity\")", r["ms"]));
         }
         let says = r["warnings"].as_array().into_iter().flatten().any(|w| {
             let w = w.as_str().unwrap_or("").to_lowercase();

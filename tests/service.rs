@@ -244,7 +244,9 @@ async fn every_rpc_matches_the_library() {
         .unwrap()
         .into_inner();
     let mut want = convert::design_report(&waterbed::job::run_design(&job).unwrap());
-    want.elapsed_ms = got.elapsed_ms;
+    // Wall times differ run to run.
+    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
+        (got.elapsed_ms, got.socp_ms, got.stability_ms);
     assert_eq!(got, want);
     assert!(got.analysis.as_ref().unwrap().closed_loop_stable);
 }
@@ -507,7 +509,8 @@ async fn design_stream_sends_progress_then_the_report() {
         panic!("the last event must be the report");
     };
     let mut expected = convert::design_report(&want);
-    expected.elapsed_ms = report.elapsed_ms;
+    (expected.elapsed_ms, expected.socp_ms, expected.stability_ms) =
+        (report.elapsed_ms, report.socp_ms, report.stability_ms);
     assert_eq!(report, &expected, "the streamed report is the library's");
     // One progress event per outer (argmin) iteration, in order.
     assert_eq!(progress.len() as u64, want.totals.outer_iterations);
@@ -517,7 +520,7 @@ async fn design_stream_sends_progress_then_the_report() {
         let Event::Progress(p) = e else {
             panic!("event {i} is not progress");
         };
-        assert_eq!(p.index, i as u64);
+        assert_eq!(p.index, i as u32);
         assert!(p.elapsed_ms >= elapsed, "elapsed goes back at {i}");
         elapsed = p.elapsed_ms;
         let ms = p.ms.expect("the demo design is stable from the first θ");
@@ -584,7 +587,7 @@ async fn sweep_streams_one_design_per_value_in_order() {
             .unwrap();
     assert_eq!(points.len(), values.len());
     for (i, (got, want)) in points.iter().zip(&want).enumerate() {
-        assert_eq!(got.index, i as u64, "in order");
+        assert_eq!(got.index, i as u32, "in order");
         assert_eq!(got.value, values[i]);
         assert_eq!(got.omega_1, values[i]);
         assert_eq!(got.ms, want.ms);
@@ -644,7 +647,7 @@ async fn envelope_streams_each_case_then_the_cloud_fit() {
         seen[i] = true;
         let w = &want.cases[i];
         assert_eq!(c.name, w.name);
-        assert_eq!(Some(c.p_u), w.p_u);
+        assert_eq!(c.p_u, w.p_u);
         assert_eq!(c.ms, w.ms, "case {i}");
         assert_eq!(c.closed_loop_stable, Some(true), "case {i}: {}", c.error);
     }

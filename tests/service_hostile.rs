@@ -554,9 +554,6 @@ async fn bad_envelope_cases_lose_no_data() {
         let mut want = convert::case_result(want);
         let mut got = got.clone();
         (want.elapsed_ms, got.elapsed_ms) = (0.0, 0.0);
-        if got.p_u.is_nan() && want.p_u.is_nan() {
-            (want.p_u, got.p_u) = (0.0, 0.0);
-        }
         assert_eq!(got, want, "case {}", want.index);
     }
 }

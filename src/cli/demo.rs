@@ -8,6 +8,8 @@
 
 use std::io::Write as _;
 
+use serde_json::Value;
+
 use super::render::{
     render_case, render_case_header, render_design, render_envelope_summary, render_limit,
     render_progress, render_table,
@@ -18,6 +20,7 @@ use crate::job::examples::{
     demo_design_job, demo_hardware, demo_loop_spec, synthetic_envelope, DEMO_BANDWIDTH_CAP,
     DEMO_ENVELOPE_CASES, DEMO_OMEGA_1, ENVELOPE_BANDWIDTH_CAP,
 };
+use crate::service::json::reply_to_json;
 use crate::service::pb::waterbed_service_client::WaterbedServiceClient;
 use crate::service::{convert, pb, ServerConfig};
 
@@ -28,16 +31,26 @@ fn rpc(method: &'static str) -> impl Fn(tonic::Status) -> CliError {
     }
 }
 
-/// The demo's replies, for `--json`.
+/// The demo's replies, for `--json`, each in protobuf's JSON mapping
+/// ([`reply_to_json`]); their figures are left out (`figures` lists the SVG
+/// files written instead).
 #[derive(serde::Serialize)]
 struct DemoOutput {
-    analysis: pb::AnalyzeResponse,
-    design_progress: Vec<pb::DesignProgress>,
-    design: Option<pb::DesignResponse>,
-    envelope_cases: Vec<pb::CaseResult>,
-    envelope: Option<pb::EnvelopeSummary>,
+    analysis: Value,
+    design_progress: Vec<Value>,
+    design: Value,
+    envelope_cases: Vec<Value>,
+    envelope: Option<Value>,
     /// The SVG files written.
     figures: Vec<String>,
+}
+
+/// `msg` (message `name`) as JSON, a failure being the CLI's own.
+fn reply<M: prost::Message>(name: &str, msg: &M) -> Result<Value, CliError> {
+    reply_to_json(name, msg).map_err(|e| CliError {
+        code: 1,
+        message: format!("cannot write the {name} as JSON: {e}"),
+    })
 }
 
 /// Prints a line now (the demo shows progress live), unless `quiet`.
@@ -87,7 +100,7 @@ pub(super) fn run_demo(
         say(json, &"=".repeat(100));
 
         // 1. Analyze the hand-tuned loop, with the limit section.
-        let analysis = client
+        let mut analysis = client
             .analyze(pb::AnalyzeRequest {
                 r#loop: Some(convert::loop_message(&demo_loop_spec())),
                 grid: None,
@@ -102,7 +115,7 @@ pub(super) fn run_demo(
             .await
             .map_err(rpc("Analyze"))?
             .into_inner();
-        save(&dir, "hand_tuned", &analysis.figures, &mut saved)?;
+        save(&dir, "hand_tuned", &std::mem::take(&mut analysis.figures), &mut saved)?;
         say(json, &format!("Analyze (hand-tuned controller)\n{}", render_table(&analysis)));
         if let Some(l) = &analysis.limit {
             say(json, &render_limit(l));
@@ -135,12 +148,12 @@ pub(super) fn run_demo(
                 None => {}
             }
         }
-        let design = design.ok_or_else(|| CliError {
+        let mut design = design.ok_or_else(|| CliError {
             code: 1,
             message: "DesignStream ended without a report".into(),
         })?;
         say(json, &format!("  … {} progress events in all", progress.len()));
-        save(&dir, "design", &design.figures, &mut saved)?;
+        save(&dir, "design", &std::mem::take(&mut design.figures), &mut saved)?;
         say(json, &render_design(&design, analysis.ms));
 
         // 3. A small envelope, each condition designed, results as they finish.
@@ -167,19 +180,28 @@ pub(super) fn run_demo(
                 None => {}
             }
         }
-        if let Some(s) = &summary {
+        if let Some(s) = &mut summary {
             say(json, &render_envelope_summary(s));
-            save(&dir, "envelope", &s.figures, &mut saved)?;
+            save(&dir, "envelope", &std::mem::take(&mut s.figures), &mut saved)?;
         }
         say(json, &format!("\nFigures of this run ({}): {}", dir.display(), saved.join(", ")));
         if json {
             return to_json(
                 &DemoOutput {
-                    analysis,
-                    design_progress: progress,
-                    design: Some(design),
-                    envelope_cases: cases,
-                    envelope: summary,
+                    analysis: reply("AnalyzeResponse", &analysis)?,
+                    design_progress: progress
+                        .iter()
+                        .map(|p| reply("DesignProgress", p))
+                        .collect::<Result<_, _>>()?,
+                    design: reply("DesignResponse", &design)?,
+                    envelope_cases: cases
+                        .iter()
+                        .map(|c| reply("CaseResult", c))
+                        .collect::<Result<_, _>>()?,
+                    envelope: summary
+                        .as_ref()
+                        .map(|s| reply("EnvelopeSummary", s))
+                        .transpose()?,
                     figures: saved,
                 },
                 true,

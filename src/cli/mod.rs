@@ -6,6 +6,7 @@ mod dialect;
 mod plot;
 mod progress;
 mod render;
+pub mod reply;
 mod serve;
 
 use std::io::Read;
@@ -276,7 +277,7 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
             if let Some(dir) = &plot {
                 plot_analyze(&job, &report, dir)?;
             }
-            to_json(&report, pretty)
+            to_json(&reply::analyze(&report)?, pretty)
         }
         Command::Design { file, pretty, plot } => {
             let job: DesignJob = parse_job(&read_input(&file)?, &file)?;
@@ -284,7 +285,7 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
             if let Some(dir) = &plot {
                 plot_design(&job, &report, dir)?;
             }
-            to_json(&report, pretty)
+            to_json(&reply::design(&report)?, pretty)
         }
         Command::Plot {
             file,
@@ -303,7 +304,7 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
             let out =
                 run_envelope_job_with(&job, &crate::design::RunControl::new(), |_| progress.tick());
             progress.finish();
-            to_json(&out?, pretty)
+            to_json(&reply::envelope(&out?)?, pretty)
         }
         Command::Sweep {
             file,
@@ -314,7 +315,7 @@ pub fn run(cli: Cli) -> Result<String, CliError> {
             let progress = Progress::on_stderr(job.sweep.values.len(), "designs", quiet);
             let out = run_sweep_job(&job, &crate::design::RunControl::new(), |_| progress.tick());
             progress.finish();
-            to_json(&out?, pretty)
+            to_json(&reply::sweep(&out?)?, pretty)
         }
         Command::Serve {
             addr,
@@ -349,7 +350,10 @@ fn run_limit(command: LimitCommand) -> Result<String, CliError> {
                 omega_a,
                 ms,
             };
-            to_json(&run_stein(&job).map_err(stein_flags)?, pretty)
+            to_json(
+                &reply::stein(&run_stein(&job).map_err(stein_flags)?)?,
+                pretty,
+            )
         }
         LimitCommand::FitCloud {
             file,
@@ -362,14 +366,19 @@ fn run_limit(command: LimitCommand) -> Result<String, CliError> {
             if let Some(dir) = &plot {
                 plot_fit_cloud(&job, &fit, &stein_curves(&stein)?, dir)?;
             }
-            to_json(&fit, pretty)
+            to_json(&reply::fit_cloud(&fit)?, pretty)
         }
         LimitCommand::FitPrototype { file, pretty } => {
             let job: crate::job::FitPrototypeJob = parse_job(&read_input(&file)?, &file)?;
-            to_json(&run_fit_prototype(&job)?, pretty)
+            to_json(&reply::fit_prototype(&run_fit_prototype(&job)?)?, pretty)
         }
-        LimitCommand::Floor { file, pretty } => to_json(&run_floor(&job(&file)?)?, pretty),
-        LimitCommand::Report { file, pretty } => to_json(&run_limit_report(&job(&file)?)?, pretty),
+        LimitCommand::Floor { file, pretty } => {
+            to_json(&reply::floor(&run_floor(&job(&file)?)?)?, pretty)
+        }
+        LimitCommand::Report { file, pretty } => to_json(
+            &reply::limit_report(&run_limit_report(&job(&file)?)?)?,
+            pretty,
+        ),
     }
 }
 

@@ -312,10 +312,10 @@ pub fn render_case_header() -> String {
 pub fn render_case(c: &pb::CaseResult) -> String {
     let o = |v: Option<f64>, w: usize| v.map_or(format!("{:>w$}", "-"), |v| format!("{v:>w$.2}"));
     let mut line = format!(
-        "  {:>3} {:<22} {:>7.3} {:>8} {} {} {} {:>8.1}",
+        "  {:>3} {:<22} {:>7} {:>8} {} {} {} {:>8.1}",
         c.index,
         c.name,
-        c.p_u,
+        c.p_u.map_or("-".into(), |p| format!("{p:.3}")),
         c.ms.map_or("-".into(), |m| format!("{m:.4}")),
         o(c.gain_margin_upper_db, 9),
         o(c.gain_margin_lower_db, 9),

@@ -69,8 +69,10 @@ pub struct DesignLimits {
 pub enum Objective {
     /// Minimise M_s (default).
     #[default]
+    #[serde(alias = "OBJECTIVE_MIN_MS")]
     MinMs,
     /// Maximise |k_i| subject to M_s ≤ ms_max (MIGO, Hast et al. 2013).
+    #[serde(alias = "OBJECTIVE_MAX_KI")]
     MaxKi,
 }
 
@@ -131,8 +133,10 @@ impl GainBounds {
 pub enum OuterMethod {
     /// argmin's Nelder–Mead (default), `multistart` starts.
     #[default]
+    #[serde(alias = "OUTER_METHOD_NELDER_MEAD")]
     NelderMead,
     /// argmin's particle swarm (seeded), polished by a short Nelder–Mead.
+    #[serde(alias = "OUTER_METHOD_PARTICLE_SWARM")]
     ParticleSwarm,
 }
 

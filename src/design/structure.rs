@@ -32,9 +32,13 @@ pub enum Structure {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StructureKind {
+    #[serde(alias = "STRUCTURE_PI")]
     Pi,
+    #[serde(alias = "STRUCTURE_PI_LEAD")]
     PiLead,
+    #[serde(alias = "STRUCTURE_PI_LEAD2")]
     PiLead2,
+    #[serde(alias = "STRUCTURE_PID")]
     Pid,
 }
 

@@ -196,8 +196,9 @@ pub struct SweepSection {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SweepVariableSpec {
-    #[serde(rename = "omega_1", alias = "omega1")]
+    #[serde(rename = "omega_1", alias = "omega1", alias = "SWEEP_VARIABLE_OMEGA_1")]
     Omega1,
+    #[serde(alias = "SWEEP_VARIABLE_BANDWIDTH_CAP")]
     BandwidthCap,
 }
 

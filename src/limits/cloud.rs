@@ -350,7 +350,7 @@ fn to_line(
     } else {
         warnings.push(format!(
             "the {which} line has intercept b = {b:.6} < 0 (M_s < 1 at p_u = 0): Ω₁ = πb/a \
-             would be negative and is reported as null"
+             would be negative and is not reported"
         ));
         None
     };

@@ -13,11 +13,12 @@ use crate::error::{Error, Result};
 pub enum BlockSpec {
     /// Descending coefficients.
     Tf { num: Vec<f64>, den: Vec<f64> },
-    /// Zeros and poles as [re, im] pairs.
+    /// Zeros and poles, rad/s, each `{"re": .., "im": ..}` (as the proto's
+    /// `Complex`) or `[re, im]`; written as objects.
     Zpk {
-        #[serde(default)]
+        #[serde(default, with = "complex_list")]
         zeros: Vec<[f64; 2]>,
-        #[serde(default)]
+        #[serde(default, with = "complex_list")]
         poles: Vec<[f64; 2]>,
         gain: f64,
     },
@@ -33,6 +34,43 @@ pub enum BlockSpec {
     Delay(f64),
     /// The paper's Eq. 9.
     ShortPeriod(ShortPeriodSpec),
+}
+
+/// Complex numbers in JSON: read as `{"re", "im"}` objects (protobuf's JSON
+/// mapping of `waterbed.v1.Complex`) or `[re, im]` pairs, written as objects.
+mod complex_list {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Object {
+        #[serde(default)]
+        re: f64,
+        #[serde(default)]
+        im: f64,
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Either {
+        Pair([f64; 2]),
+        Object(Object),
+    }
+
+    pub fn serialize<S: Serializer>(v: &[[f64; 2]], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(v.iter().map(|z| Object { re: z[0], im: z[1] }))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, D::Error> {
+        let list = Vec::<Either>::deserialize(d)?;
+        Ok(list
+            .into_iter()
+            .map(|z| match z {
+                Either::Pair(p) => p,
+                Either::Object(o) => [o.re, o.im],
+            })
+            .collect())
+    }
 }
 
 /// Short-period derivatives (Eq. 9) and the output.
@@ -57,7 +95,9 @@ pub struct ShortPeriodSpec {
 #[serde(rename_all = "snake_case")]
 pub enum OutputSpec {
     #[default]
+    #[serde(alias = "PITCH_OUTPUT_Q")]
     Q,
+    #[serde(alias = "PITCH_OUTPUT_ALPHA")]
     Alpha,
 }
 

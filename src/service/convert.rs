@@ -44,6 +44,12 @@ fn json_name<T: Serialize>(v: &T) -> String {
         .unwrap_or_default()
 }
 
+/// A count as the proto's uint32 (so protobuf's JSON mapping writes it as a
+/// number, not a string), saturating: every count here is far below 2³².
+fn count<T: TryInto<u32>>(n: T) -> u32 {
+    n.try_into().unwrap_or(u32::MAX)
+}
+
 fn complex(z: &[f64; 2]) -> pb::Complex {
     pb::Complex { re: z[0], im: z[1] }
 }
@@ -248,7 +254,7 @@ pub fn design_sections(
             mt_max: d.mt_max,
             optimizer: OptimizerSpec {
                 outer,
-                max_iters: opt.max_iters,
+                max_iters: opt.max_iters.map(u64::from),
                 tol: opt.tol,
                 seed: opt.seed,
                 multistart: opt
@@ -355,7 +361,7 @@ fn bode(b: &BodeIntegral) -> pb::BodeIntegral {
         applies: b.applies,
         tail_start: b.tail_start,
         error_estimate: b.error_estimate,
-        evaluations: b.evaluations as u64,
+        evaluations: count(b.evaluations),
     }
 }
 
@@ -378,12 +384,12 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
         stability_margin: a.stability_margin,
         guaranteed: Some(guaranteed(&a.guaranteed)),
         bode_integral: a.bode_integral.as_ref().map(bode),
-        relative_degree: a.relative_degree,
+        relative_degree: i32::try_from(a.relative_degree).unwrap_or(i32::MAX),
         delay: a.delay,
         grid: Some(pb::Grid {
             w_min: a.grid.w_min,
             w_max: a.grid.w_max,
-            points: a.grid.points as u64,
+            points: count(a.grid.points),
         }),
         warnings: a.warnings.clone(),
         limit: limit.map(limit_report),
@@ -415,7 +421,7 @@ pub fn ideal_fit(f: &IdealFit) -> pb::IdealFit {
         ms: f.ms,
         cost: f.cost,
         rms_db: f.rms_db,
-        iterations: f.iterations,
+        iterations: count(f.iterations),
         converged: f.converged,
         warnings: f.warnings.clone(),
     }
@@ -430,7 +436,7 @@ pub fn realizable_fit(f: &RealizableFit) -> pb::RealizableFit {
         peak_freq: f.peak_freq,
         cost: f.cost,
         rms_db: f.rms_db,
-        iterations: f.iterations,
+        iterations: count(f.iterations),
         converged: f.converged,
         warnings: f.warnings.clone(),
     }
@@ -446,6 +452,16 @@ pub fn floor(f: &SensitivityFloor) -> pb::SensitivityFloor {
         rhp_zeros: f.rhp_zeros.iter().map(complex).collect(),
         rhp_poles: f.rhp_poles.iter().map(complex).collect(),
         delay: f.delay,
+        bounds: f
+            .bounds
+            .iter()
+            .map(|b| pb::FloorBound {
+                function: json_name(&b.function),
+                value: b.value,
+                at: b.at.as_ref().map(complex),
+                theorem: b.theorem.clone(),
+            })
+            .collect(),
     }
 }
 
@@ -459,6 +475,14 @@ pub fn limit_report(r: &LimitReport) -> pb::DistanceReport {
             hardware: r.omega_a.hardware.as_ref().map(|h| pb::HardwareBandwidth {
                 value: h.value,
                 source: json_name(&h.source),
+                candidates: h
+                    .candidates
+                    .iter()
+                    .map(|c| pb::BandwidthCandidate {
+                        source: json_name(&c.source),
+                        value: c.value,
+                    })
+                    .collect(),
             }),
             effective: r.omega_a.effective,
             fitted: r.omega_a.fitted.as_ref().map(ideal_fit),
@@ -511,14 +535,14 @@ fn cloud_line(l: &CloudLine) -> pb::CloudLine {
         residuals: Some(pb::LineResiduals {
             max_gap: l.residuals.max_gap,
             rms_gap: l.residuals.rms_gap,
-            on_line: l.residuals.on_line as u64,
+            on_line: count(l.residuals.on_line),
         }),
     }
 }
 
 pub fn cloud_fit(f: &CloudFit) -> pb::FitCloudResponse {
     pb::FitCloudResponse {
-        points: f.points as u64,
+        points: count(f.points),
         mean: Some(cloud_line(&f.mean)),
         lower: Some(cloud_line(&f.lower)),
         upper: Some(cloud_line(&f.upper)),
@@ -571,16 +595,16 @@ fn constraints(c: &ConstraintReport) -> pb::ConstraintReport {
 
 fn totals(t: &Totals) -> pb::DesignTotals {
     pb::DesignTotals {
-        socp_solves: t.socp_solves,
-        response_evaluations: t.response_evaluations,
-        stability_checks: t.stability_checks,
-        grid_rejections: t.grid_rejections,
-        socp_rows: t.socp_rows,
-        inner_iterations: t.inner_iterations,
-        outer_evaluations: t.outer_evaluations,
-        outer_iterations: t.outer_iterations,
-        outer_runs: t.outer_runs,
-        verification_rounds: t.verification_rounds,
+        socp_solves: count(t.socp_solves),
+        response_evaluations: count(t.response_evaluations),
+        stability_checks: count(t.stability_checks),
+        grid_rejections: count(t.grid_rejections),
+        socp_rows: count(t.socp_rows),
+        inner_iterations: count(t.inner_iterations),
+        outer_evaluations: count(t.outer_evaluations),
+        outer_iterations: count(t.outer_iterations),
+        outer_runs: count(t.outer_runs),
+        verification_rounds: count(t.verification_rounds),
     }
 }
 
@@ -588,21 +612,21 @@ fn totals(t: &Totals) -> pb::DesignTotals {
 /// stream).
 pub fn design_progress(p: &Progress, index: u64) -> pb::DesignProgress {
     pb::DesignProgress {
-        index,
+        index: count(index),
         theta: p.theta.clone(),
         ms: p.ms,
         ki: p.ki,
         elapsed_ms: p.elapsed_ms,
-        run: p.run as u64,
+        run: count(p.run),
         phase: p.phase.to_string(),
-        iteration: p.iteration,
-        evaluations: p.evaluations,
+        iteration: count(p.iteration),
+        evaluations: count(p.evaluations),
     }
 }
 
 pub fn sweep_point(p: &SweepPoint) -> pb::SweepResponse {
     pb::SweepResponse {
-        index: p.index as u64,
+        index: count(p.index),
         value: p.value,
         omega_1: p.omega_1,
         bandwidth_cap: p.bandwidth_cap,
@@ -617,14 +641,13 @@ pub fn sweep_point(p: &SweepPoint) -> pb::SweepResponse {
 
 pub fn case_result(c: &CaseResult) -> pb::CaseResult {
     pb::CaseResult {
-        index: c.index as u64,
+        index: count(c.index),
         name: c.name.clone(),
         mode: match c.mode {
             CaseMode::Analyzed => pb::CaseMode::Analyzed,
             CaseMode::Designed => pb::CaseMode::Designed,
         } as i32,
-        // NaN when the case's plant could not be built (its `error` says why).
-        p_u: c.p_u.unwrap_or(f64::NAN),
+        p_u: c.p_u,
         ms: c.ms,
         mt: c.mt,
         closed_loop_stable: c.closed_loop_stable,
@@ -639,8 +662,8 @@ pub fn case_result(c: &CaseResult) -> pb::CaseResult {
 
 pub fn envelope_summary(o: &EnvelopeOutcome) -> pb::EnvelopeSummary {
     pb::EnvelopeSummary {
-        cases: o.cases.len() as u64,
-        failed: o.cases.iter().filter(|c| c.error.is_some()).count() as u64,
+        cases: count(o.cases.len()),
+        failed: count(o.cases.iter().filter(|c| c.error.is_some()).count()),
         fit: o.fit.as_ref().map(cloud_fit),
         warnings: o.warnings.clone(),
         elapsed_ms: o.elapsed_ms,
@@ -662,6 +685,8 @@ pub fn design_report(r: &DesignReport) -> pb::DesignResponse {
         elapsed_ms: r.elapsed_ms,
         warnings: r.warnings.clone(),
         figures: Vec::new(),
+        socp_ms: r.socp_ms,
+        stability_ms: r.stability_ms,
     }
 }
 
@@ -833,10 +858,10 @@ pub fn design_sections_message(
                     OuterMethod::NelderMead => pb::OuterMethod::NelderMead,
                     OuterMethod::ParticleSwarm => pb::OuterMethod::ParticleSwarm,
                 } as i32,
-                max_iters: o.max_iters,
+                max_iters: o.max_iters.map(count),
                 tol: o.tol,
                 seed: o.seed,
-                multistart: o.multistart.map(|n| n as u64),
+                multistart: o.multistart.map(count),
             }),
         },
     )

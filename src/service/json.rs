@@ -7,16 +7,13 @@
 //!   unknown fields refused), through prost-reflect over the served
 //!   descriptor set: the proto is the one schema, so the CLI and the
 //!   service cannot drift;
-//! - replies (`waterbed demo --json`): an enum field, stored by prost as
-//!   i32, is written as its value's name. build.rs attaches [`enum_name`]
-//!   to every enum field; an enum without an [`EnumName`] impl here fails
-//!   to compile.
+//! - [`reply_to_json`] writes a reply as those tools print it
+//!   (`waterbed demo --json`, and the shape the CLI's reports keep).
 
 use std::sync::OnceLock;
 
 use prost::Message;
-use prost_reflect::{DescriptorPool, DynamicMessage};
-use serde::Serializer;
+use prost_reflect::{DescriptorPool, DynamicMessage, SerializeOptions};
 
 use super::pb;
 
@@ -43,40 +40,25 @@ pub fn request_from_json<M: Message + Default>(name: &str, text: &str) -> Result
     M::decode(msg.encode_to_vec().as_slice()).map_err(|e| format!("{full}: {e}"))
 }
 
-/// A proto enum's value names.
-pub trait EnumName {
-    /// The name of value `v` (`None` for a number the enum does not define).
-    fn name_of(v: i32) -> Option<&'static str>;
-}
-
-macro_rules! enum_names {
-    ($($e:ident),* $(,)?) => {$(
-        impl EnumName for pb::$e {
-            fn name_of(v: i32) -> Option<&'static str> {
-                pb::$e::try_from(v).ok().map(|e| e.as_str_name())
-            }
-        }
-    )*};
-}
-
-enum_names!(
-    PitchOutput,
-    StabilityMethod,
-    MarginSide,
-    Structure,
-    Objective,
-    OuterMethod,
-    SweepVariable,
-    CaseMode,
-);
-
-/// Serializes an enum field by name; a number outside the enum (which the
-/// protobuf JSON mapping also writes as a number) stays a number.
-pub fn enum_name<E: EnumName, S: Serializer>(v: &i32, s: S) -> Result<S::Ok, S::Error> {
-    match E::name_of(*v) {
-        Some(name) => s.serialize_str(name),
-        None => s.serialize_i32(*v),
-    }
+/// `msg`, the message `waterbed.v1.{name}` (e.g. `AnalyzeResponse`), in
+/// protobuf's JSON mapping as grpcurl (`-emit-defaults`) and Python's
+/// `json_format.MessageToDict` (`always_print_fields_with_no_presence`)
+/// write it: the proto's field names (the proto sets every `json_name` to
+/// them), enums by name, doubles that are not finite as `"Infinity"`,
+/// `"-Infinity"` or `"NaN"`, fields at their default value included and
+/// unset optional fields left out. The CLI's reports are held to this
+/// shape by `tests/dialect.rs`.
+pub fn reply_to_json<M: Message>(name: &str, msg: &M) -> Result<serde_json::Value, String> {
+    let full = format!("waterbed.v1.{name}");
+    let desc = pool()?
+        .get_message_by_name(&full)
+        .ok_or_else(|| format!("no message {full}"))?;
+    let dynamic = DynamicMessage::decode(desc, msg.encode_to_vec().as_slice())
+        .map_err(|e| format!("{full}: {e}"))?;
+    let options = SerializeOptions::new().skip_default_fields(false);
+    dynamic
+        .serialize_with_options(serde_json::value::Serializer, &options)
+        .map_err(|e| format!("{full}: {e}"))
 }
 
 #[cfg(test)]
@@ -86,7 +68,7 @@ mod tests {
     #[test]
     fn requests_read_as_grpcurl_sends_them() {
         let text = r#"{"loop": {"blocks": [{"zpk": {"poles": [{"re": -1, "im": 0}], "gain": 2}}]},
-                      "grid": {"wMin": 0.01, "w_max": 100, "points": "50"}, "plots": false}"#;
+                      "grid": {"w_min": 0.01, "w_max": 100, "points": "50"}, "plots": false}"#;
         let r: pb::AnalyzeRequest = request_from_json("AnalyzeRequest", text).expect("valid");
         assert_eq!(
             r.grid.as_ref().map(|g| (g.w_min, g.w_max, g.points)),
@@ -113,24 +95,30 @@ mod tests {
     }
 
     #[test]
-    fn enum_fields_serialize_by_name() {
+    fn replies_write_names_infinity_and_defaults() {
         let r = pb::AnalyzeResponse {
             stability_method: pb::StabilityMethod::Nyquist as i32,
             gain_margins: vec![pb::GainMargin {
                 side: pb::MarginSide::Upper as i32,
                 ..Default::default()
             }],
+            ms: f64::INFINITY,
+            relative_degree: 2,
             ..Default::default()
         };
-        let v = serde_json::to_value(&r).expect("serializes");
+        let v = reply_to_json("AnalyzeResponse", &r).expect("serializes");
         assert_eq!(v["stability_method"], "STABILITY_METHOD_NYQUIST");
         assert_eq!(v["gain_margins"][0]["side"], "MARGIN_SIDE_UPPER");
+        assert_eq!(v["ms"], "Infinity");
+        assert_eq!(v["relative_degree"], 2);
+        assert_eq!(v["sum_unstable_real"], 0.0);
+        assert!(v.get("ms_freq").is_none(), "unset optional left out: {v}");
         let c = pb::ControllerReport {
             structure: 99,
             ..Default::default()
         };
         assert_eq!(
-            serde_json::to_value(c).expect("serializes")["structure"],
+            reply_to_json("ControllerReport", &c).expect("serializes")["structure"],
             99
         );
     }

@@ -226,7 +226,7 @@ impl WaterbedApi for WaterbedService {
     ) -> Result<Response<pb::AnalyzeResponse>, Status> {
         self.unary("Analyze", request, async |call, r| {
             if let Some(g) = &r.grid {
-                check_points("grid.points", g.points)?;
+                check_points("grid.points", u64::from(g.points))?;
             }
             check_order(r.r#loop.as_ref(), "loop")?;
             let job = convert::analyze_job(&r).map_err(status)?;
@@ -318,7 +318,7 @@ impl WaterbedApi for WaterbedService {
     ) -> Result<Response<pb::FitPrototypeResponse>, Status> {
         self.unary("FitPrototype", request, async |call, r| {
             if let Some(g) = &r.frequencies {
-                check_points("frequencies.points", g.points)?;
+                check_points("frequencies.points", u64::from(g.points))?;
             }
             check_order(r.r#loop.as_ref(), "loop")?;
             let job = convert::fit_prototype_job(&r).map_err(status)?;
