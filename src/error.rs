@@ -11,23 +11,45 @@ use thiserror::Error;
 pub enum Error {
     /// The input is malformed: NaN, wrong dimension, missing conjugate, ...
     #[error("{field}: {reason}")]
-    InvalidInput { field: String, reason: String },
+    InvalidInput {
+        /// Path of the offending field, e.g. `loop.blocks[2].tf.den`.
+        field: String,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The input is well formed but the requested computation cannot be done
     /// on it (e.g. an improper loop where a proper one is needed).
     #[error("{field}: {reason}")]
-    Precondition { field: String, reason: String },
+    Precondition {
+        /// Path of the field the computation cannot use.
+        field: String,
+        /// Why the computation cannot be done.
+        reason: String,
+    },
     /// A numerical routine failed to converge (never expected on valid input).
     #[error("numerical failure in {what}: {reason}")]
-    Numerical { what: String, reason: String },
+    Numerical {
+        /// The routine that failed.
+        what: String,
+        /// How it failed.
+        reason: String,
+    },
     /// The caller cancelled the work (a dropped call or stream).
     #[error("cancelled: {reason}")]
-    Cancelled { reason: String },
+    Cancelled {
+        /// What was cancelled, as a sentence.
+        reason: String,
+    },
     /// The caller's deadline passed before the work finished.
     #[error("deadline exceeded: {reason}")]
-    DeadlineExceeded { reason: String },
+    DeadlineExceeded {
+        /// What did not finish in time, as a sentence.
+        reason: String,
+    },
 }
 
 impl Error {
+    /// [`Error::InvalidInput`] on `field`.
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Error::InvalidInput {
             field: field.into(),
@@ -35,6 +57,7 @@ impl Error {
         }
     }
 
+    /// [`Error::Precondition`] on `field`.
     pub fn precondition(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Error::Precondition {
             field: field.into(),
@@ -42,6 +65,7 @@ impl Error {
         }
     }
 
+    /// [`Error::Numerical`] in the routine `what`.
     pub fn numerical(what: impl Into<String>, reason: impl Into<String>) -> Self {
         Error::Numerical {
             what: what.into(),
@@ -84,4 +108,5 @@ impl Error {
     }
 }
 
+/// The crate's result type, with [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;

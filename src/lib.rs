@@ -22,6 +22,8 @@
 //! delays in seconds. Equation numbers refer to Grauer, "Bounds on Robustness
 //! Limitations for Unstable Aircraft Using the Bode Sensitivity Integral" (NASA).
 
+#![warn(missing_docs)]
+
 pub mod analysis;
 #[cfg(feature = "cli")]
 pub mod cli;

@@ -97,9 +97,11 @@ impl TransferFunction {
         self.factorable
     }
 
+    /// Numerator, descending coefficients (leading zeros trimmed).
     pub fn num(&self) -> &Poly {
         &self.num
     }
+    /// Denominator, descending coefficients (leading zeros trimmed).
     pub fn den(&self) -> &Poly {
         &self.den
     }
@@ -324,6 +326,7 @@ impl Zpk {
         Ok(roots)
     }
 
+    /// The gain k.
     pub fn gain(&self) -> f64 {
         self.gain
     }
@@ -347,10 +350,12 @@ impl Zpk {
 /// Pure time delay e^{−sτ}, τ ≥ 0 in seconds.
 #[derive(Debug, Clone, Copy)]
 pub struct Delay {
+    /// Delay τ, s (finite, ≥ 0).
     pub tau: f64,
 }
 
 impl Delay {
+    /// A delay of `tau` seconds. Errors: `delay` when `tau` is negative or not finite.
     pub fn new(tau: f64) -> Result<Self> {
         if !tau.is_finite() {
             return Err(Error::invalid("delay", format!("is {tau}; must be finite")));
@@ -381,12 +386,19 @@ pub enum PitchOutput {
 /// instability p_u of Eq. 10.
 #[derive(Debug, Clone, Copy)]
 pub struct ShortPeriod {
+    /// Z_α, 1/s: α term of α̇.
     pub z_alpha: f64,
+    /// Z_q, dimensionless: q term of α̇ (the matrix entry is 1 + Z_q).
     pub z_q: f64,
+    /// M_α, 1/s²: pitch stiffness (M_α > 0 destabilises).
     pub m_alpha: f64,
+    /// M_q, 1/s: pitch damping.
     pub m_q: f64,
+    /// Z_δ, 1/s: surface term of α̇.
     pub z_delta: f64,
+    /// M_δ, 1/s²: control power of the surface.
     pub m_delta: f64,
+    /// Output measured: q or α.
     pub output: PitchOutput,
 }
 
@@ -434,9 +446,13 @@ impl ShortPeriod {
 /// One element of a loop in series.
 #[derive(Debug, Clone)]
 pub enum Block {
+    /// Transfer function num(s)/den(s).
     Tf(TransferFunction),
+    /// Zero-pole-gain model.
     Zpk(Zpk),
+    /// SISO state space.
     Ss(StateSpace),
+    /// Pure time delay e^{−sτ}.
     Delay(Delay),
 }
 
@@ -451,6 +467,7 @@ impl Block {
         }
     }
 
+    /// Poles of the block, rad/s (none for a delay).
     pub fn poles(&self) -> &[Complex64] {
         match self {
             Block::Tf(tf) => &tf.poles,
@@ -460,6 +477,7 @@ impl Block {
         }
     }
 
+    /// Zeros of the block, rad/s (none for a delay).
     pub fn zeros(&self) -> &[Complex64] {
         match self {
             Block::Tf(tf) => &tf.zeros,

@@ -180,18 +180,23 @@ impl FrequencyGrid {
         }
     }
 
+    /// The frequencies, rad/s, strictly increasing.
     pub fn as_slice(&self) -> &[f64] {
         &self.w
     }
+    /// Number of frequencies.
     pub fn len(&self) -> usize {
         self.w.len()
     }
+    /// Whether the grid has no frequency (never true for a constructed grid).
     pub fn is_empty(&self) -> bool {
         self.w.is_empty()
     }
+    /// Lowest frequency, rad/s.
     pub fn first(&self) -> f64 {
         self.w[0]
     }
+    /// Highest frequency, rad/s.
     pub fn last(&self) -> f64 {
         self.w[self.w.len() - 1]
     }

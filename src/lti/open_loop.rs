@@ -15,9 +15,13 @@ pub const CANCELLATION_TOL: f64 = 1e-6;
 /// A pole of one block (nearly) cancelled by a zero of another.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cancellation {
+    /// Index in the loop of the block with the pole.
     pub pole_block: usize,
+    /// Index in the loop of the block with the zero.
     pub zero_block: usize,
+    /// The pole, rad/s.
     pub pole: Complex64,
+    /// The zero, rad/s.
     pub zero: Complex64,
     /// Re(pole) ≥ 0: the mode stays in the closed loop, unseen by L.
     pub unstable: bool,
@@ -119,6 +123,7 @@ impl OpenLoop {
         self.corners
     }
 
+    /// The blocks, in series order.
     pub fn blocks(&self) -> &[Block] {
         &self.blocks
     }
@@ -238,6 +243,7 @@ impl OpenLoop {
     pub fn delay(&self) -> f64 {
         self.delay
     }
+    /// Poles of one block within [`CANCELLATION_TOL`] of a zero of another.
     pub fn cancellations(&self) -> &[Cancellation] {
         &self.cancellations
     }

@@ -55,6 +55,7 @@ impl Poly {
         self.coeffs.len() - 1
     }
 
+    /// Whether this is the zero polynomial.
     pub fn is_zero(&self) -> bool {
         self.coeffs.len() == 1 && self.coeffs[0] == 0.0
     }
@@ -94,6 +95,7 @@ impl Poly {
         (p, dp)
     }
 
+    /// Product self·other.
     pub fn mul(&self, other: &Poly) -> Poly {
         let mut out = vec![0.0; self.coeffs.len() + other.coeffs.len() - 1];
         for (i, &a) in self.coeffs.iter().enumerate() {
@@ -104,6 +106,7 @@ impl Poly {
         Poly::new(&out)
     }
 
+    /// Sum self + other (leading zeros trimmed).
     pub fn add(&self, other: &Poly) -> Poly {
         let n = self.coeffs.len().max(other.coeffs.len());
         let mut out = vec![0.0; n];
@@ -116,6 +119,7 @@ impl Poly {
         Poly::new(&out)
     }
 
+    /// Every coefficient times `k`.
     pub fn scale(&self, k: f64) -> Poly {
         Poly::new(&self.coeffs.iter().map(|c| c * k).collect::<Vec<_>>())
     }

@@ -11,21 +11,33 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum BlockSpec {
-    /// Descending coefficients.
-    Tf { num: Vec<f64>, den: Vec<f64> },
+    /// Transfer function num(s)/den(s).
+    Tf {
+        /// Numerator, descending coefficients.
+        num: Vec<f64>,
+        /// Denominator, descending coefficients.
+        den: Vec<f64>,
+    },
     /// Zeros and poles as [re, im] pairs.
     Zpk {
+        /// Zeros, rad/s, as [re, im] pairs (conjugates included).
         #[serde(default)]
         zeros: Vec<[f64; 2]>,
+        /// Poles, rad/s, as [re, im] pairs (conjugates included).
         #[serde(default)]
         poles: Vec<[f64; 2]>,
+        /// Gain k of k·Π(s − zᵢ)/Π(s − pᵢ).
         gain: f64,
     },
     /// SISO state space; `d` may be omitted (zero).
     Ss {
+        /// A, n × n, row by row.
         a: Vec<Vec<f64>>,
+        /// B, n × 1.
         b: Vec<Vec<f64>>,
+        /// C, 1 × n.
         c: Vec<Vec<f64>>,
+        /// D, 1 × 1, or empty for zero.
         #[serde(default)]
         d: Vec<Vec<f64>>,
     },
@@ -39,13 +51,19 @@ pub enum BlockSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ShortPeriodSpec {
+    /// Z_α, 1/s.
     pub z_alpha: f64,
+    /// Z_q, dimensionless (default 0).
     #[serde(default)]
     pub z_q: f64,
+    /// M_α, 1/s² (positive destabilises).
     pub m_alpha: f64,
+    /// M_q, 1/s.
     pub m_q: f64,
+    /// Z_δ, 1/s (default 0).
     #[serde(default)]
     pub z_delta: f64,
+    /// M_δ, 1/s².
     pub m_delta: f64,
     /// `"q"` (pitch rate, default) or `"alpha"`.
     #[serde(default)]
@@ -56,8 +74,10 @@ pub struct ShortPeriodSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OutputSpec {
+    /// Pitch rate q (`"q"`).
     #[default]
     Q,
+    /// Angle of attack α (`"alpha"`).
     Alpha,
 }
 
@@ -65,6 +85,7 @@ pub enum OutputSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LoopSpec {
+    /// The blocks, in series order.
     pub blocks: Vec<BlockSpec>,
 }
 

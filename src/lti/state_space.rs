@@ -392,13 +392,16 @@ impl StateSpace {
         self.factorable
     }
 
+    /// Number of states.
     pub fn order(&self) -> usize {
         self.bq.len()
     }
 
+    /// Poles (eigenvalues of A), rad/s.
     pub fn poles(&self) -> &[Complex64] {
         &self.poles
     }
+    /// Transmission zeros, rad/s.
     pub fn zeros(&self) -> &[Complex64] {
         &self.zeros
     }
