@@ -345,8 +345,10 @@ impl PoleError {
 
 /// Closed-loop poles after polishing, each with its error bounds.
 #[derive(Debug, Clone, PartialEq)]
-pub struct PolishedPoles {
+pub(crate) struct PolishedPoles {
+    /// The poles, rad/s, in the order of [`ClosedLoopPoles::poles`].
     pub poles: Vec<Complex64>,
+    /// Error bounds of each pole.
     pub errors: Vec<PoleError>,
 }
 
@@ -358,7 +360,7 @@ pub struct PolishedPoles {
 /// pair's real part is −1). A polished pole replaces the original only if
 /// Newton converges inside its disk; the stability verdict is not changed
 /// by this (the argument principle decided it).
-pub fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> PolishedPoles {
+pub(crate) fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> PolishedPoles {
     let mut out = PolishedPoles {
         poles: cl.poles.clone(),
         errors: cl.radii.iter().map(|&r| PoleError::radius(r)).collect(),
@@ -392,7 +394,7 @@ pub fn polished_on_coefficients(cl: &ClosedLoopPoles, desc: &[f64]) -> PolishedP
 /// coefficients: beyond it the coefficients no longer determine the roots
 /// (see the module's note) and each polish costs 20 double-double Horner
 /// passes per pole.
-pub const MAX_POLISHED_ORDER: usize = 48;
+pub(crate) const MAX_POLISHED_ORDER: usize = 48;
 
 /// Unit roundoff of double-double arithmetic (2⁻¹⁰⁶), with a factor 2 for
 /// the complex products.
@@ -480,14 +482,14 @@ fn horner_dd(
 /// Damping |Re q|/Im q below which a resonance is narrower than the peak
 /// search resolves in ω (its tolerance is [`super::peaks::PEAK_XTOL`]): its
 /// height is then taken from [`resonance_peak`].
-pub const NARROW_RESONANCE: f64 = 1e-6;
+pub(crate) const NARROW_RESONANCE: f64 = 1e-6;
 
 /// Largest relative error bound with which [`resonance_peak`] gives a value.
-pub const RESONANCE_RTOL: f64 = 1e-3;
+pub(crate) const RESONANCE_RTOL: f64 = 1e-3;
 
 /// The height of the resonance of one closed-loop pole.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ResonancePeak {
+pub(crate) struct ResonancePeak {
     /// |S(j·Im q)|.
     pub ms: f64,
     /// |T(j·Im q)|.
@@ -512,7 +514,7 @@ pub struct ResonancePeak {
 /// relative of it). Summed in logarithms, so nothing overflows at order 200.
 /// `None` when the counts do not match (an improper closed loop) or the
 /// poles' bounds allow more than [`RESONANCE_RTOL`] relative error.
-pub fn resonance_peak(
+pub(crate) fn resonance_peak(
     l: &OpenLoop,
     cl: &[Complex64],
     errors: &[PoleError],
@@ -561,7 +563,7 @@ pub fn resonance_peak(
 /// The closed-loop poles whose resonance is narrower than the peak search
 /// resolves (damping below [`NARROW_RESONANCE`]), with their heights where
 /// the poles are known well enough ([`resonance_peak`]; `None` otherwise).
-pub fn narrow_resonances(
+pub(crate) fn narrow_resonances(
     l: &OpenLoop,
     cl: &[Complex64],
     errors: &[PoleError],

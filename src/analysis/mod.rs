@@ -55,6 +55,7 @@ pub struct GridResponse {
 }
 
 impl GridResponse {
+    /// `l` sampled on `grid`.
     pub fn new(l: &OpenLoop, grid: &FrequencyGrid) -> Self {
         let w = grid.as_slice().to_vec();
         let resp = l.response_on(&w);

@@ -15,6 +15,7 @@ pub const PEAK_XTOL: f64 = 1e-9;
 /// A supremum over frequency and where it is attained.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Peak {
+    /// The supremum, absolute (not dB).
     pub value: f64,
     /// rad/s; `None` when the supremum is approached only as ω → ∞.
     pub freq: Option<f64>,
@@ -23,7 +24,9 @@ pub struct Peak {
 /// M_s and M_t.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Peaks {
+    /// M_s = sup|S(jω)|.
     pub ms: Peak,
+    /// M_t = sup|T(jω)|.
     pub mt: Peak,
 }
 

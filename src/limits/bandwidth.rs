@@ -57,16 +57,22 @@ pub struct HardwareLimits {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BandwidthSource {
+    /// [`HardwareLimits::actuator_bandwidth`].
     Actuator,
+    /// [`HardwareLimits::structural_mode`].
     StructuralMode,
+    /// [`HardwareLimits::sample_rate_hz`] by the sampling rule 2π f_s / divisor.
     Sampling,
+    /// [`HardwareLimits::available_bandwidth`].
     Given,
 }
 
 /// One hardware limit, rad/s.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct BandwidthCandidate {
+    /// Which limit.
     pub source: BandwidthSource,
+    /// Its bandwidth, rad/s.
     pub value: f64,
 }
 
@@ -77,6 +83,7 @@ pub struct HardwareBandwidth {
     pub value: f64,
     /// The candidate that binds.
     pub source: BandwidthSource,
+    /// Every limit given, in the order actuator, structural mode, given, sampling.
     pub candidates: Vec<BandwidthCandidate>,
 }
 

@@ -62,7 +62,9 @@ pub const ON_LINE_TOL: f64 = 1e-9;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CloudPoint {
+    /// Σ Re p_u of the model's unstable poles, rad/s (≥ 0).
     pub p_u: f64,
+    /// The model's peak sensitivity M_s, absolute (not dB), > 0.
     pub ms: f64,
 }
 
@@ -88,6 +90,7 @@ pub struct CloudLine {
     pub a: f64,
     /// Intercept, ln M_s at p_u = 0.
     pub b: f64,
+    /// How far the points sit from the line.
     pub residuals: LineResiduals,
 }
 
@@ -96,9 +99,13 @@ pub struct CloudLine {
 pub struct CloudFit {
     /// Number of points.
     pub points: usize,
+    /// Mean trend (least squares on ln M_s).
     pub mean: CloudLine,
+    /// Lower bound: the line below every point (best-case robustness).
     pub lower: CloudLine,
+    /// Upper bound: the line above every point (worst-case robustness).
     pub upper: CloudLine,
+    /// Notes on the fit (an intercept b < 0, a bound not unique).
     pub warnings: Vec<String>,
 }
 

@@ -40,9 +40,11 @@ use crate::error::{Error, Result};
 use crate::lti::{FrequencyGrid, OpenLoop, MAX_GRID_POINTS};
 use crate::numerics::brent_maximize;
 
-/// Paper's fit band and density: 1000 points on [0.1, 100] rad/s.
+/// Lower end of the paper's fit band, rad/s (1000 points on [0.1, 100] rad/s).
 pub const DEFAULT_FIT_W_MIN: f64 = 0.1;
+/// Upper end of the paper's fit band, rad/s.
 pub const DEFAULT_FIT_W_MAX: f64 = 100.0;
+/// Number of log-spaced samples of the paper's fit band.
 pub const DEFAULT_FIT_POINTS: usize = 1000;
 /// Iteration cap of one Nelder–Mead run.
 pub const DEFAULT_MAX_ITERS: u64 = 2000;
@@ -193,9 +195,11 @@ impl SensitivitySamples {
     pub fn magnitudes_db(&self) -> &[f64] {
         &self.db
     }
+    /// Number of samples.
     pub fn len(&self) -> usize {
         self.w.len()
     }
+    /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
         self.w.is_empty()
     }
@@ -228,7 +232,9 @@ pub fn realizable_prototype(w: f64, omega_1: f64, omega_2: f64, omega_a: f64) ->
 /// An Ω_a range of equal cost, rad/s; `high` is null when unbounded.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct OmegaRange {
+    /// Lowest Ω_a of the range, rad/s.
     pub low: f64,
+    /// Highest Ω_a of the range, rad/s; `None` when unbounded.
     pub high: Option<f64>,
 }
 
@@ -251,14 +257,18 @@ pub struct IdealFit {
     pub iterations: u64,
     /// False if a run stopped at its iteration cap.
     pub converged: bool,
+    /// Ill-posed fits, estimates outside the sampled band, iteration caps.
     pub warnings: Vec<String>,
 }
 
 /// Result of the realizable-prototype fit (Eq. 16).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RealizableFit {
+    /// Ω̂₁ of Eq. 16, rad/s.
     pub omega_1: f64,
+    /// Ω̂₂ of Eq. 16 (the roll-off after the peak), rad/s.
     pub omega_2: f64,
+    /// Ω̂_a of Eq. 16, rad/s.
     pub omega_a: f64,
     /// Peak of the fitted prototype (not constrained to the loop's M_s).
     pub peak: f64,
@@ -266,9 +276,13 @@ pub struct RealizableFit {
     pub peak_freq: f64,
     /// J, dB².
     pub cost: f64,
+    /// √(2J/N), dB.
     pub rms_db: f64,
+    /// Nelder–Mead iterations, all runs.
     pub iterations: u64,
+    /// False if a run stopped at its iteration cap.
     pub converged: bool,
+    /// Ill-posed fits (Ω₁ > Ω₂, Ω₁ ≥ Ω_a), estimates outside the sampled band, iteration caps.
     pub warnings: Vec<String>,
 }
 
