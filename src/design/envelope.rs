@@ -48,6 +48,7 @@ pub struct EnvelopeCase {
 /// result with `error` set, and the other cases go on.
 #[derive(Debug, Clone)]
 pub struct InvalidCase {
+    /// The case's name.
     pub name: String,
     /// Whether the case was to be designed (it has no controller).
     pub designed: bool,
@@ -62,31 +63,43 @@ pub type CaseInput = std::result::Result<EnvelopeCase, InvalidCase>;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CaseMode {
+    /// Analysed with its own controller.
     Analyzed,
+    /// Designed from the template.
     Designed,
 }
 
 /// The result of one case.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CaseResult {
+    /// Position of the case in the input.
     pub index: usize,
+    /// The case's name.
     pub name: String,
+    /// Analysed or designed.
     pub mode: CaseMode,
     /// Σ Re p_u of the plant, rad/s (the cloud's abscissa; None when the
     /// plant could not be built).
     pub p_u: Option<f64>,
-    /// Peak sensitivity (None when the case failed).
+    /// Peak sensitivity M_s (None when the case failed).
     pub ms: Option<f64>,
+    /// Peak complementary sensitivity M_t (None when the case failed).
     pub mt: Option<f64>,
+    /// Whether the closed loop is stable (None when the case failed before the analysis).
     pub closed_loop_stable: Option<bool>,
-    /// Smallest upper and largest lower gain margin, dB; smallest |phase
-    /// margin|, degrees.
+    /// Smallest upper gain margin, dB (None without an upper crossover).
     pub gain_margin_upper_db: Option<f64>,
+    /// Largest lower gain margin, dB (negative; None without a lower
+    /// crossover).
     pub gain_margin_lower_db: Option<f64>,
+    /// The phase margin of smallest magnitude, degrees (None without a
+    /// gain crossover).
     pub phase_margin_deg: Option<f64>,
     /// The designed controller (design mode).
     pub controller: Option<ControllerReport>,
+    /// Why the case gave no stable loop (invalid models, no stabilizing controller, an unstable closed loop).
     pub error: Option<String>,
+    /// Wall time of the case, ms.
     pub elapsed_ms: f64,
 }
 
@@ -97,7 +110,9 @@ pub struct EnvelopeOutcome {
     pub cases: Vec<CaseResult>,
     /// Fit over the stable cases (None with fewer than 2 usable points).
     pub fit: Option<CloudFit>,
+    /// Cases left out of the fit, and why a fit was not computed.
     pub warnings: Vec<String>,
+    /// Wall time of the whole envelope, ms.
     pub elapsed_ms: f64,
 }
 

@@ -35,6 +35,8 @@ pub const MAX_LEAD_RATIO: f64 = 1e4;
 /// [ω_c/LEAD_ZERO_SPAN_BELOW, ω_c·LEAD_ZERO_SPAN_ABOVE]: a zero decades
 /// away from the cap does nothing near the crossover.
 pub const LEAD_ZERO_SPAN_BELOW: f64 = 1e6;
+/// Upper factor of the lead zero's box: at most ω_c·LEAD_ZERO_SPAN_ABOVE
+/// (see [`LEAD_ZERO_SPAN_BELOW`]).
 pub const LEAD_ZERO_SPAN_ABOVE: f64 = 1e3;
 /// Particles of the swarm.
 pub const PSO_PARTICLES: usize = 10;
@@ -80,11 +82,14 @@ pub enum Objective {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GainBounds {
+    /// [lo, hi] on the proportional gain k_p.
     #[serde(default)]
     pub kp: Option<[f64; 2]>,
+    /// [lo, hi] on the integral gain k_i, 1/s times the unit of k_p.
     #[serde(default)]
     pub ki: Option<[f64; 2]>,
-    /// `pid` only.
+    /// [lo, hi] on the derivative gain k_d, s times the unit of k_p
+    /// (`pid` only).
     #[serde(default)]
     pub kd: Option<[f64; 2]>,
 }
@@ -139,6 +144,7 @@ pub enum OuterMethod {
 /// The specification.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DesignSpec {
+    /// Minimise M_s or maximise k_i.
     pub objective: Objective,
     /// Ω₁, rad/s: |S(jω)| ≤ M_s·ω/Ω₁ on (0, Ω₁] (Eq. 11a).
     pub omega_1: f64,
@@ -154,10 +160,13 @@ pub struct DesignSpec {
 /// multistart points; the same seed gives the same design.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OptimizerOptions {
+    /// The outer search over θ.
     pub outer: OuterMethod,
     /// Nelder–Mead iterations per start, or swarm iterations.
     pub max_iters: u64,
+    /// Outer tolerance: relative spread of M_s at which the simplex stops.
     pub tol: f64,
+    /// Seed of the particle swarm and of the extra multistart points.
     pub seed: u64,
     /// Nelder–Mead starts (≥ 1; `nelder_mead` only).
     pub multistart: usize,
@@ -183,9 +192,13 @@ impl Default for OptimizerOptions {
 pub struct DesignProblem {
     /// Everything in the loop except the controller.
     pub plant: OpenLoop,
+    /// The controller structure and its parameter box.
     pub structure: Structure,
+    /// Bandwidth cap, structural-mode bounds and hardware limits.
     pub limits: DesignLimits,
+    /// Objective, Ω₁ and the optional M_s, M_t and gain bounds.
     pub spec: DesignSpec,
+    /// Outer and inner optimizer settings.
     pub options: OptimizerOptions,
 }
 

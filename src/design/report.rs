@@ -13,6 +13,7 @@ use crate::{Error, Result};
 /// The designed controller.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ControllerReport {
+    /// The controller structure.
     pub structure: StructureKind,
     /// Proportional gain.
     pub kp: f64,
@@ -41,8 +42,9 @@ pub struct ConstraintReport {
     /// constraint |S| ≤ M_s ω/Ω₁ (Eq. 11a) holds with; equals `ms` unless
     /// only the low-frequency line binds.
     pub ms_bound: f64,
-    /// M_t of the final loop and its bound (if any).
+    /// M_t of the final loop.
     pub mt: f64,
+    /// The bound on M_t, if one was given.
     pub mt_max: Option<f64>,
     /// All constraints verified on the continuous frequency axis within 1e-6.
     pub verified: bool,
@@ -51,6 +53,7 @@ pub struct ConstraintReport {
 /// Work done.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Totals {
+    /// SOCP subproblems solved by Clarabel.
     pub socp_solves: u64,
     /// Plant frequency-response evaluations.
     pub response_evaluations: u64,
@@ -61,6 +64,7 @@ pub struct Totals {
     pub grid_rejections: u64,
     /// Rows (sensitivity rows + cones) summed over all subproblems.
     pub socp_rows: u64,
+    /// Convex-concave iterations, all θ.
     pub inner_iterations: u64,
     /// Outer cost evaluations (inner CCP runs during the search).
     pub outer_evaluations: u64,
@@ -76,11 +80,13 @@ pub struct Totals {
 /// The result of `waterbed design`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DesignReport {
+    /// The designed controller's gains and parameters.
     pub controller: ControllerReport,
     /// M_s of the final loop (the core analysis' continuous peak).
     pub ms: f64,
     /// Its frequency, rad/s.
     pub ms_freq: Option<f64>,
+    /// How the final loop meets the limits.
     pub constraints: ConstraintReport,
     /// Full analysis of the final loop.
     pub analysis: AnalysisReport,
@@ -89,8 +95,11 @@ pub struct DesignReport {
     pub limit: Option<LimitReport>,
     /// One entry per outer evaluation.
     pub trace: Vec<OuterEval>,
+    /// Whether the outer search converged and the continuous verification passed.
     pub converged: bool,
+    /// Why the outer search stopped, then the verification's or inner solver's outcome.
     pub reason: String,
+    /// Work done.
     pub totals: Totals,
     /// Wall time, ms.
     pub elapsed_ms: f64,
@@ -98,6 +107,7 @@ pub struct DesignReport {
     pub socp_ms: f64,
     /// Of which in the exact stability checks, ms.
     pub stability_ms: f64,
+    /// Notes on the result (only Stein's line binds, no limit section, the analysis' warnings).
     pub warnings: Vec<String>,
 }
 

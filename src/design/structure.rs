@@ -19,26 +19,38 @@ pub enum Structure {
     /// C = (k_p + k_i/s)·[(s/z + 1)/(s/p + 1)]^order, order 1 (`pi_lead`) or
     /// 2 (`pi_lead2`), z ∈ [z_min, z_max] rad/s, 1 < p/z ≤ r_max.
     PiLead {
+        /// Number of lead stages in series: 1 or 2.
         order: u32,
+        /// Lowest lead zero z, rad/s.
         z_min: f64,
+        /// Highest lead zero z, rad/s.
         z_max: f64,
+        /// Largest lead ratio p/z (> 1).
         r_max: f64,
     },
     /// C = k_p + k_i/s + k_d·s/(T_f s + 1), T_f > 0 given (s).
-    Pid { tf: f64 },
+    Pid {
+        /// Derivative filter time constant T_f, s.
+        tf: f64,
+    },
 }
 
 /// The structure's name as in the JSON contract.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StructureKind {
+    /// PI (`pi`).
     Pi,
+    /// PI with one lead stage (`pi_lead`).
     PiLead,
+    /// PI with two identical lead stages (`pi_lead2`).
     PiLead2,
+    /// PID with a filtered derivative (`pid`).
     Pid,
 }
 
 impl Structure {
+    /// The structure's kind, without its parameters.
     pub fn kind(&self) -> StructureKind {
         match self {
             Structure::Pi => StructureKind::Pi,
@@ -119,7 +131,7 @@ impl Structure {
 
     /// Controller basis b_i(jω; θ) at ω rad/s: C(jω) = Σ x_i b_i. θ = (z, p)
     /// for the leads (ignored otherwise).
-    pub fn basis(&self, w: f64, theta: &[f64], out: &mut [Complex64; 3]) {
+    pub(crate) fn basis(&self, w: f64, theta: &[f64], out: &mut [Complex64; 3]) {
         let s = Complex64::new(0.0, w);
         let inv_s = Complex64::new(0.0, -1.0 / w);
         match *self {
@@ -187,7 +199,7 @@ impl Structure {
     }
 
     /// θ from the outer search coordinates (log z, log(p/z)).
-    pub fn theta_from_log(&self, y: &[f64]) -> Vec<f64> {
+    pub(crate) fn theta_from_log(&self, y: &[f64]) -> Vec<f64> {
         match self {
             Structure::PiLead { .. } => {
                 let z = y[0].exp();
@@ -198,7 +210,7 @@ impl Structure {
     }
 
     /// The box of the outer coordinates: ([ln z_min, ln z_max], (0, ln r_max]).
-    pub fn log_box(&self) -> Vec<(f64, f64)> {
+    pub(crate) fn log_box(&self) -> Vec<(f64, f64)> {
         match *self {
             Structure::PiLead {
                 z_min,

@@ -26,6 +26,7 @@ pub enum SweepVariable {
 }
 
 impl SweepVariable {
+    /// The JSON field the sweep varies: `omega_1` or `bandwidth_cap`.
     pub fn field(self) -> &'static str {
         match self {
             SweepVariable::Omega1 => "omega_1",
@@ -41,8 +42,9 @@ pub struct SweepPoint {
     pub index: usize,
     /// The swept value, rad/s.
     pub value: f64,
-    /// Ω₁ and ω_c of this design, rad/s.
+    /// Ω₁ of this design, rad/s.
     pub omega_1: f64,
+    /// ω_c of this design, rad/s.
     pub bandwidth_cap: f64,
     /// Achieved M_s (None when no controller met the limits).
     pub ms: Option<f64>,
