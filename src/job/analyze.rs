@@ -11,8 +11,11 @@ use crate::lti::{FrequencyGrid, LoopSpec};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GridSpec {
+    /// Lowest frequency, rad/s (> 0).
     pub w_min: f64,
+    /// Highest frequency, rad/s (> `w_min`).
     pub w_max: f64,
+    /// Number of frequencies.
     pub points: usize,
 }
 
@@ -24,12 +27,16 @@ pub struct GridSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AnalyzeLimits {
+    /// Actuator bandwidth, rad/s.
     #[serde(default)]
     pub actuator_bandwidth: Option<f64>,
+    /// Frequency of the first structural mode, rad/s.
     #[serde(default)]
     pub structural_mode: Option<f64>,
+    /// Control-law sample rate, Hz.
     #[serde(default)]
     pub sample_rate_hz: Option<f64>,
+    /// An Ω_a known by other means, rad/s.
     #[serde(default)]
     pub available_bandwidth: Option<f64>,
     /// Sampling rule Ω_a = 2π f_s / divisor (default 10).
@@ -41,6 +48,7 @@ pub struct AnalyzeLimits {
 }
 
 impl AnalyzeLimits {
+    /// The hardware fields as [`HardwareLimits`].
     pub fn hardware(&self) -> HardwareLimits {
         HardwareLimits {
             actuator_bandwidth: self.actuator_bandwidth,
@@ -56,10 +64,13 @@ impl AnalyzeLimits {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AnalyzeJob {
+    /// The open loop L(s) (JSON `loop`).
     #[serde(rename = "loop")]
     pub loop_spec: LoopSpec,
+    /// An explicit grid; the automatic grid when absent.
     #[serde(default)]
     pub grid: Option<GridSpec>,
+    /// Hardware limits and Ω₁ for the `limit` section.
     #[serde(default)]
     pub limits: Option<AnalyzeLimits>,
 }
@@ -67,8 +78,10 @@ pub struct AnalyzeJob {
 /// The analysis report, plus the `limit` section when limits were given.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AnalyzeOutput {
+    /// The analysis of the loop (its fields at the top level of the JSON).
     #[serde(flatten)]
     pub analysis: AnalysisReport,
+    /// Distance to the Bode-integral limit (when `limits` was given and it could be computed).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub limit: Option<LimitReport>,
 }

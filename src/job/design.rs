@@ -42,6 +42,7 @@
 
 use serde::{Deserialize, Serialize};
 
+/// `design.optimizer.outer`: the outer search over θ.
 pub use crate::design::OuterMethod;
 use crate::design::{
     design, DesignLimits, DesignProblem, DesignReport, DesignSpec, GainBounds, Objective,
@@ -58,14 +59,19 @@ use crate::Error;
 pub struct DesignLimitsSpec {
     /// ω_c: |L| ≤ 1 for all ω ≥ ω_c.
     pub bandwidth_cap: f64,
+    /// Actuator bandwidth, rad/s (for the limit report's Ω_a).
     #[serde(default)]
     pub actuator_bandwidth: Option<f64>,
+    /// Frequency of the first structural mode, rad/s (for Ω_a).
     #[serde(default)]
     pub structural_mode: Option<f64>,
+    /// Control-law sample rate, Hz (for Ω_a).
     #[serde(default)]
     pub sample_rate_hz: Option<f64>,
+    /// An Ω_a known by other means, rad/s.
     #[serde(default)]
     pub available_bandwidth: Option<f64>,
+    /// Bounds on |L| at structural-mode frequencies.
     #[serde(default)]
     pub structural_modes: Vec<StructuralModeBound>,
 }
@@ -74,6 +80,7 @@ pub struct DesignLimitsSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerSpec {
+    /// `pi`, `pi_lead`, `pi_lead2` or `pid`.
     pub structure: StructureKind,
     /// [z_min, z_max], rad/s (leads only).
     #[serde(default)]
@@ -93,12 +100,16 @@ pub struct ControllerSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OptimizerSpec {
+    /// `nelder_mead` (default) or `particle_swarm`.
     #[serde(default)]
     pub outer: OuterMethod,
+    /// Outer iterations per start (default 60 Nelder–Mead, 12 swarm).
     #[serde(default)]
     pub max_iters: Option<u64>,
+    /// Outer tolerance, relative spread of the simplex costs (default 1e-5).
     #[serde(default)]
     pub tol: Option<f64>,
+    /// Seed of the swarm and the extra starts (default 0).
     #[serde(default)]
     pub seed: Option<u64>,
     /// Nelder–Mead starts (default 1).
@@ -110,15 +121,20 @@ pub struct OptimizerSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DesignSection {
+    /// The controller structure and its parameter bounds.
     pub controller: ControllerSpec,
+    /// `min_ms` (default) or `max_ki`.
     #[serde(default)]
     pub objective: Objective,
     /// Ω₁, rad/s.
     pub omega_1: f64,
+    /// Bound M_s ≤ ms_max (absolute); required for `max_ki`.
     #[serde(default)]
     pub ms_max: Option<f64>,
+    /// Optional bound M_t ≤ mt_max (absolute).
     #[serde(default)]
     pub mt_max: Option<f64>,
+    /// Outer-search settings.
     #[serde(default)]
     pub optimizer: OptimizerSpec,
 }
@@ -127,8 +143,11 @@ pub struct DesignSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DesignJob {
+    /// Everything in the loop except the controller.
     pub plant: LoopSpec,
+    /// Bandwidth cap and hardware limits.
     pub limits: DesignLimitsSpec,
+    /// Controller, objective, Ω₁ and optimizer.
     pub design: DesignSection,
 }
 

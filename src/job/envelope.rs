@@ -29,9 +29,12 @@ use crate::Error;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CaseSpec {
+    /// Free text; `case[i]` when absent.
     #[serde(default)]
     pub name: Option<String>,
+    /// Everything in the loop except the controller.
     pub plant: LoopSpec,
+    /// The case's own controller: the case is analysed with it instead of designed.
     #[serde(default)]
     pub controller: Option<LoopSpec>,
 }
@@ -40,9 +43,12 @@ pub struct CaseSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvelopeJob {
+    /// The flight conditions (1 to 10 000).
     pub cases: Vec<CaseSpec>,
+    /// Bandwidth cap and hardware limits of the designed cases.
     #[serde(default)]
     pub limits: Option<DesignLimitsSpec>,
+    /// Design settings of the cases without a controller.
     #[serde(default)]
     pub design: Option<DesignSection>,
     /// Worker threads (default: the machine's cores).
@@ -186,8 +192,10 @@ pub fn run_envelope_job_with(
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SweepSection {
+    /// What is swept (default `omega_1`).
     #[serde(default = "default_variable")]
     pub variable: SweepVariableSpec,
+    /// The values, rad/s (1 to 1000, positive and finite).
     pub values: Vec<f64>,
 }
 
@@ -196,8 +204,10 @@ pub struct SweepSection {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SweepVariableSpec {
+    /// Ω₁, rad/s.
     #[serde(rename = "omega_1", alias = "omega1")]
     Omega1,
+    /// The bandwidth cap ω_c, rad/s.
     BandwidthCap,
 }
 
@@ -218,9 +228,13 @@ impl From<SweepVariableSpec> for SweepVariable {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SweepJob {
+    /// Everything in the loop except the controller.
     pub plant: LoopSpec,
+    /// Bandwidth cap and hardware limits.
     pub limits: DesignLimitsSpec,
+    /// Controller, objective, Ω₁ and optimizer (the swept field is replaced).
     pub design: DesignSection,
+    /// The variable and its values.
     pub sweep: SweepSection,
 }
 

@@ -42,12 +42,16 @@ pub struct SteinJob {
 /// Which quantity `run_stein` solved for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum SolvedFor {
+    /// M_s from p_u, Ω₁ and Ω_a (Eq. 12c).
     #[serde(rename = "stein_ms")]
     SteinMs,
+    /// Σ Re p_u: the largest instability (Ω₁, Ω_a) tolerate at M_s (Eq. 12c).
     #[serde(rename = "p_u")]
     PU,
+    /// Ω₁: the largest performance bandwidth that keeps M_s (Eq. 12c).
     #[serde(rename = "omega_1")]
     Omega1,
+    /// Ω_a: the available bandwidth that holds the peak at M_s (Eq. 12c).
     #[serde(rename = "omega_a")]
     OmegaA,
 }
@@ -55,11 +59,15 @@ pub enum SolvedFor {
 /// Stein's estimate with all four quantities filled in.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SteinOutput {
+    /// Σ Re p_u, rad/s.
     pub p_u: f64,
+    /// Ω₁, rad/s.
     pub omega_1: f64,
+    /// Ω_a, rad/s.
     pub omega_a: f64,
     /// Eq. 12c.
     pub stein_ms: f64,
+    /// Which of the four was computed.
     pub solved_for: SolvedFor,
     /// Eq. 12b at `stein_ms` (sums to π p_u).
     pub terms: SteinTerms,
@@ -122,6 +130,7 @@ pub fn run_stein(job: &SteinJob) -> crate::Result<SteinOutput> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FitCloudJob {
+    /// The (p_u, M_s) points, one per linear model.
     pub points: Vec<CloudPoint>,
 }
 
@@ -139,8 +148,10 @@ pub fn run_fit_cloud(job: &FitCloudJob) -> crate::Result<CloudFit> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FitPrototypeJob {
+    /// The loop L(s) whose |S| is fitted (JSON `loop`).
     #[serde(rename = "loop")]
     pub loop_spec: LoopSpec,
+    /// Ω₁ to hold fixed in the ideal fit, rad/s.
     #[serde(default)]
     pub omega_1: Option<f64>,
     /// Fit frequencies; the paper's 1000 points on [0.1, 100] rad/s by default.
@@ -191,6 +202,7 @@ pub fn run_fit_prototype(job: &FitPrototypeJob) -> crate::Result<FitPrototypeOut
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FloorJob {
+    /// The plant whose floor is computed.
     pub plant: LoopSpec,
 }
 
@@ -207,12 +219,16 @@ pub fn run_floor(job: &FloorJob) -> crate::Result<SensitivityFloor> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LimitReportJob {
+    /// The loop L(s) (JSON `loop`).
     #[serde(rename = "loop")]
     pub loop_spec: LoopSpec,
+    /// The plant alone, for the floor; the loop's own poles and zeros when absent.
     #[serde(default)]
     pub plant: Option<LoopSpec>,
+    /// Hardware limits for Ω_a.
     #[serde(default)]
     pub hardware: Option<HardwareLimits>,
+    /// Ω₁, rad/s; estimated from the loop when absent.
     #[serde(default)]
     pub omega_1: Option<f64>,
     /// Analysis grid, as for `waterbed analyze`.
