@@ -19,20 +19,22 @@ use crate::job::{
     SteinJob, SweepJob,
 };
 pub use dialect::{parse_job, RequestJob};
-pub use plot::{plot_analyze, plot_design, plot_fit_cloud, run_plot, stein_curves};
+pub(crate) use plot::{plot_analyze, plot_design, plot_fit_cloud, run_plot, stein_curves};
 use progress::Progress;
 
 /// Robust flight-control loops for statically unstable aircraft, and their
 /// distance to the Bode-integral limit.
 #[derive(Debug, Parser)]
 #[command(name = "waterbed", version, about)]
-pub struct Cli {
+pub(crate) struct Cli {
+    /// The command to run.
     #[command(subcommand)]
-    pub command: Command,
+    pub(crate) command: Command,
 }
 
+/// The `waterbed` commands.
 #[derive(Debug, Subcommand)]
-pub enum Command {
+pub(crate) enum Command {
     /// Analyse an open loop from a JSON file (`-` reads stdin); prints a JSON report.
     Analyze {
         /// Path of the job file, or `-` for standard input.
@@ -60,6 +62,7 @@ pub enum Command {
     },
     /// Distance to the Bode-integral limit: Stein's estimate, fits, floors, report.
     Limit {
+        /// The `limit` subcommand to run.
         #[command(subcommand)]
         command: LimitCommand,
     },
@@ -152,7 +155,7 @@ pub enum Command {
 
 /// `waterbed limit …` subcommands.
 #[derive(Debug, Subcommand)]
-pub enum LimitCommand {
+pub(crate) enum LimitCommand {
     /// Stein's Eq. 12c from --pu, --omega1, --omega-a; with --ms and two of
     /// those three, solves for the third.
     Stein {
@@ -174,7 +177,9 @@ pub enum LimitCommand {
     },
     /// Mean trend and bounding lines of {"points": [{"p_u": .., "ms": ..}, ...]} (Figs. 7, 10).
     FitCloud {
+        /// Path of the job file, or `-` for standard input.
         file: String,
+        /// Indent the JSON output.
         #[arg(long)]
         pretty: bool,
         /// Also write the cloud figure (and its data) into DIR.
@@ -187,19 +192,25 @@ pub enum LimitCommand {
     },
     /// Ideal (Eq. 11) and realizable (Eq. 16) prototype fits of {"loop": ...}.
     FitPrototype {
+        /// Path of the job file, or `-` for standard input.
         file: String,
+        /// Indent the JSON output.
         #[arg(long)]
         pretty: bool,
     },
     /// Rigorous M_s and M_t floors of {"plant": {"blocks": [...]}}.
     Floor {
+        /// Path of the job file, or `-` for standard input.
         file: String,
+        /// Indent the JSON output.
         #[arg(long)]
         pretty: bool,
     },
     /// Distance-to-limit report of {"loop", "plant"?, "hardware"?, "omega_1"?, "grid"?}.
     Report {
+        /// Path of the job file, or `-` for standard input.
         file: String,
+        /// Indent the JSON output.
         #[arg(long)]
         pretty: bool,
     },
@@ -208,11 +219,14 @@ pub enum LimitCommand {
 /// A CLI failure: exit code 2 for bad input, 1 for anything else.
 #[derive(Debug)]
 pub struct CliError {
+    /// Process exit code: 2 for bad input, 1 otherwise.
     pub code: u8,
+    /// What went wrong, for stderr.
     pub message: String,
 }
 
 impl CliError {
+    /// A bad-input error (exit code 2).
     pub fn input(message: impl Into<String>) -> Self {
         CliError {
             code: 2,
@@ -237,7 +251,7 @@ impl From<crate::Error> for CliError {
 }
 
 /// Reads a job file (or stdin for `-`).
-pub fn read_input(path: &str) -> Result<String, CliError> {
+pub(crate) fn read_input(path: &str) -> Result<String, CliError> {
     if path == "-" {
         let mut s = String::new();
         std::io::stdin()
@@ -250,7 +264,10 @@ pub fn read_input(path: &str) -> Result<String, CliError> {
 }
 
 /// Parses JSON into a job type, reporting serde's position and reason.
-pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str, what: &str) -> Result<T, CliError> {
+pub(crate) fn parse_json<T: serde::de::DeserializeOwned>(
+    text: &str,
+    what: &str,
+) -> Result<T, CliError> {
     serde_json::from_str(text).map_err(|e| CliError::input(format!("{what}: invalid job: {e}")))
 }
 
@@ -267,7 +284,7 @@ pub(crate) fn to_json<T: serde::Serialize>(value: &T, pretty: bool) -> Result<St
 }
 
 /// Runs one command; the binary maps the result to an exit code.
-pub fn run(cli: Cli) -> Result<String, CliError> {
+pub(crate) fn run(cli: Cli) -> Result<String, CliError> {
     match cli.command {
         Command::Analyze { file, pretty, plot } => {
             let text = read_input(&file)?;

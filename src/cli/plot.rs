@@ -33,7 +33,7 @@ use crate::plot::{
 
 /// Parses `--stein OMEGA_1:OMEGA_A` values (rad/s); none gives Stein's
 /// Fig. 4(b) curves.
-pub fn stein_curves(specs: &[String]) -> Result<Vec<SteinCurve>, CliError> {
+pub(crate) fn stein_curves(specs: &[String]) -> Result<Vec<SteinCurve>, CliError> {
     if specs.is_empty() {
         return Ok(STEIN_FIG4B.to_vec());
     }
@@ -109,21 +109,29 @@ fn analyze_data(job: &AnalyzeJob, out: &AnalyzeOutput) -> Result<FigureData, Cli
 
 /// `waterbed analyze --plot DIR`: `sensitivity` and `nyquist` (Ω₁ and Ω_a
 /// from the limit section when the job has limits).
-pub fn plot_analyze(job: &AnalyzeJob, out: &AnalyzeOutput, dir: &Path) -> Result<(), CliError> {
+pub(crate) fn plot_analyze(
+    job: &AnalyzeJob,
+    out: &AnalyzeOutput,
+    dir: &Path,
+) -> Result<(), CliError> {
     let data = analyze_data(job, out)?;
     write(dir, &data.render()?, Some(("analyze", &data)))
 }
 
 /// `waterbed design --plot DIR`: `sensitivity`, `nyquist` of the designed
 /// loop, `convergence` and `convergence_time`.
-pub fn plot_design(job: &DesignJob, report: &DesignReport, dir: &Path) -> Result<(), CliError> {
+pub(crate) fn plot_design(
+    job: &DesignJob,
+    report: &DesignReport,
+    dir: &Path,
+) -> Result<(), CliError> {
     let problem = job.to_problem()?;
     let data = design_figure_data(&problem, report)?;
     write(dir, &data.render()?, Some(("design", &data)))
 }
 
 /// `waterbed limit fit-cloud --plot DIR`: `cloud`.
-pub fn plot_fit_cloud(
+pub(crate) fn plot_fit_cloud(
     job: &FitCloudJob,
     fit: &CloudFit,
     stein: &[SteinCurve],
@@ -221,7 +229,7 @@ fn convergence(title: &str, designs: Vec<DesignTrace>) -> Result<Vec<Figure>, Cl
 }
 
 /// `waterbed plot FILE --out DIR [--only NAMES] [--stein O1:OA ...]`.
-pub fn run_plot(
+pub(crate) fn run_plot(
     file: &str,
     out: &Path,
     only: &[String],

@@ -10,14 +10,14 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 const TEMPLATE: &str = "{elapsed_precise} [{bar:32}] {pos}/{len} {msg} ({per_sec}, ETA {eta})";
 
 /// A progress bar over `len` items named `unit` (e.g. "cases").
-pub struct Progress {
+pub(crate) struct Progress {
     bar: ProgressBar,
 }
 
 impl Progress {
     /// On stderr when it is a terminal and `quiet` is false; hidden
     /// otherwise (every call is then a no-op).
-    pub fn on_stderr(len: usize, unit: &str, quiet: bool) -> Self {
+    pub(crate) fn on_stderr(len: usize, unit: &str, quiet: bool) -> Self {
         let target = if quiet || !std::io::stderr().is_terminal() {
             ProgressDrawTarget::hidden()
         } else {
@@ -27,7 +27,7 @@ impl Progress {
     }
 
     /// On any draw target (tests draw into memory).
-    pub fn to_target(len: usize, unit: &str, target: ProgressDrawTarget) -> Self {
+    pub(crate) fn to_target(len: usize, unit: &str, target: ProgressDrawTarget) -> Self {
         let bar = ProgressBar::with_draw_target(Some(len as u64), target);
         // The template is a constant: a parse error is a programming error
         // caught by the unit test below, and falls back to the default bar.
@@ -39,12 +39,12 @@ impl Progress {
     }
 
     /// One more item done (callable from any worker thread).
-    pub fn tick(&self) {
+    pub(crate) fn tick(&self) {
         self.bar.inc(1);
     }
 
     /// Removes the bar from the terminal.
-    pub fn finish(&self) {
+    pub(crate) fn finish(&self) {
         self.bar.finish_and_clear();
     }
 }

@@ -14,7 +14,7 @@ fn freq(f: Option<f64>) -> String {
 }
 
 /// A readable summary of an analysis report.
-pub fn render_table(r: &pb::AnalyzeResponse) -> String {
+pub(crate) fn render_table(r: &pb::AnalyzeResponse) -> String {
     let mut out = String::new();
     let poles: Vec<String> = r
         .open_loop_unstable_poles
@@ -134,7 +134,7 @@ pub fn render_table(r: &pb::AnalyzeResponse) -> String {
 }
 
 /// A readable summary of the distance-to-limit report.
-pub fn render_limit(r: &pb::DistanceReport) -> String {
+pub(crate) fn render_limit(r: &pb::DistanceReport) -> String {
     let mut out = String::new();
     let _ = writeln!(out);
     let _ = writeln!(out, "Distance to the Bode-integral limit (Stein's Eq. 12c)");
@@ -221,7 +221,7 @@ pub fn render_limit(r: &pb::DistanceReport) -> String {
 }
 
 /// One live progress line of a design stream.
-pub fn render_progress(p: &pb::DesignProgress) -> String {
+pub(crate) fn render_progress(p: &pb::DesignProgress) -> String {
     let theta = if p.theta.is_empty() {
         "-".to_string()
     } else {
@@ -244,7 +244,7 @@ pub fn render_progress(p: &pb::DesignProgress) -> String {
 }
 
 /// A readable summary of a design report, beside the hand-tuned M_s.
-pub fn render_design(d: &pb::DesignResponse, hand_ms: f64) -> String {
+pub(crate) fn render_design(d: &pb::DesignResponse, hand_ms: f64) -> String {
     let mut out = String::new();
     let _ = writeln!(out);
     if let (Some(c), Some(k)) = (&d.constraints, &d.controller) {
@@ -301,7 +301,7 @@ pub fn render_design(d: &pb::DesignResponse, hand_ms: f64) -> String {
 }
 
 /// The header of the envelope table.
-pub fn render_case_header() -> String {
+pub(crate) fn render_case_header() -> String {
     format!(
         "  {:>3} {:<22} {:>7} {:>8} {:>9} {:>9} {:>8} {:>8}",
         "#", "condition", "p_u", "M_s", "GM↑ dB", "GM↓ dB", "PM °", "ms"
@@ -309,7 +309,7 @@ pub fn render_case_header() -> String {
 }
 
 /// One envelope result as it arrives.
-pub fn render_case(c: &pb::CaseResult) -> String {
+pub(crate) fn render_case(c: &pb::CaseResult) -> String {
     let o = |v: Option<f64>, w: usize| v.map_or(format!("{:>w$}", "-"), |v| format!("{v:>w$.2}"));
     let mut line = format!(
         "  {:>3} {:<22} {:>7.3} {:>8} {} {} {} {:>8.1}",
@@ -329,7 +329,7 @@ pub fn render_case(c: &pb::CaseResult) -> String {
 }
 
 /// The envelope's cloud fit.
-pub fn render_envelope_summary(s: &pb::EnvelopeSummary) -> String {
+pub(crate) fn render_envelope_summary(s: &pb::EnvelopeSummary) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,

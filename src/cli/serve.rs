@@ -37,7 +37,7 @@ fn init_logs() {
 }
 
 /// `waterbed serve`.
-pub fn run_serve(
+pub(crate) fn run_serve(
     addr: SocketAddr,
     workers: Option<usize>,
     drain_secs: f64,
@@ -69,7 +69,7 @@ pub fn run_serve(
 
 /// Starts an in-process server on an ephemeral loopback port; it stops when
 /// the returned sender is dropped.
-pub async fn start_in_process(
+pub(crate) async fn start_in_process(
     config: ServerConfig,
 ) -> Result<(SocketAddr, tokio::sync::oneshot::Sender<()>), CliError> {
     let io = |e: std::io::Error| CliError {
@@ -89,7 +89,7 @@ pub async fn start_in_process(
 }
 
 /// A channel to `addr` (`host:port` or a URL).
-pub async fn connect(addr: &str) -> Result<Channel, CliError> {
+pub(crate) async fn connect(addr: &str) -> Result<Channel, CliError> {
     let url = if addr.starts_with("http") {
         addr.to_string()
     } else {
@@ -108,7 +108,7 @@ pub async fn connect(addr: &str) -> Result<Channel, CliError> {
 
 /// Latency statistics of one load cell.
 #[derive(Debug, Clone, serde::Serialize)]
-pub struct LoadCell {
+pub(crate) struct LoadCell {
     pub method: &'static str,
     pub clients: usize,
     pub requests: usize,
@@ -190,7 +190,7 @@ async fn load_cell(
 
 /// `waterbed load`: the table of requests/s and latencies, and optionally
 /// the wall time of an envelope of synthetic conditions.
-pub fn run_load(
+pub(crate) fn run_load(
     addr: Option<&str>,
     seconds: f64,
     clients: &str,
