@@ -83,7 +83,9 @@ pub struct Metrics {
 /// State shared by all calls of one server.
 #[derive(Debug)]
 pub struct Shared {
+    /// The server's settings.
     pub config: ServerConfig,
+    /// The server's counters.
     pub metrics: Arc<Metrics>,
     permits: Arc<Semaphore>,
     next_id: AtomicU64,
@@ -93,6 +95,7 @@ pub struct Shared {
 }
 
 impl Shared {
+    /// State for a server with `config` (at least one worker).
     pub fn new(config: ServerConfig) -> Self {
         let workers = config.workers.max(1);
         Shared {
@@ -162,11 +165,17 @@ impl Shared {
 pub struct Call {
     shared: Arc<Shared>,
     key: u64,
+    /// Request id: the client's `x-request-id` (≤ 128 bytes), else `wb-N`.
     pub id: String,
+    /// The RPC's name.
     pub method: &'static str,
+    /// When the call began.
     pub started: Instant,
+    /// Our deadline: [`DEADLINE_FRACTION`] of the client's `grpc-timeout`, if it sent one.
     pub deadline: Option<Instant>,
+    /// Set to cancel the call's work.
     pub cancel: Arc<AtomicBool>,
+    /// The tracing span of the call.
     pub span: tracing::Span,
 }
 

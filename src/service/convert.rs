@@ -54,6 +54,9 @@ fn rows(m: &[pb::Row]) -> Vec<Vec<f64>> {
 
 // ---------------------------------------------------------------- requests
 
+/// One proto block as a [`BlockSpec`]; `path` is its field path. Errors:
+/// `path` when no kind is set, `path.short_period.output` for an unknown
+/// output.
 pub fn block_spec(b: &pb::Block, path: &str) -> Result<BlockSpec> {
     use pb::block::Kind;
     Ok(match &b.kind {
@@ -120,6 +123,7 @@ fn grid_spec(g: &pb::Grid) -> GridSpec {
     }
 }
 
+/// The analyze job of an `Analyze` request. Errors name `loop…` fields.
 pub fn analyze_job(r: &pb::AnalyzeRequest) -> Result<AnalyzeJob> {
     Ok(AnalyzeJob {
         loop_spec: loop_spec(r.r#loop.as_ref(), "loop")?,
@@ -135,6 +139,7 @@ pub fn analyze_job(r: &pb::AnalyzeRequest) -> Result<AnalyzeJob> {
     })
 }
 
+/// The Stein job of a `Limit` request.
 pub fn stein_job(r: &pb::LimitRequest) -> SteinJob {
     SteinJob {
         p_u: r.p_u,
@@ -144,6 +149,7 @@ pub fn stein_job(r: &pb::LimitRequest) -> SteinJob {
     }
 }
 
+/// The cloud-fit job of a `FitCloud` request.
 pub fn fit_cloud_job(r: &pb::FitCloudRequest) -> FitCloudJob {
     FitCloudJob {
         points: r
@@ -157,6 +163,7 @@ pub fn fit_cloud_job(r: &pb::FitCloudRequest) -> FitCloudJob {
     }
 }
 
+/// The prototype-fit job of a `FitPrototype` request. Errors name `loop…` fields.
 pub fn fit_prototype_job(r: &pb::FitPrototypeRequest) -> Result<FitPrototypeJob> {
     Ok(FitPrototypeJob {
         loop_spec: loop_spec(r.r#loop.as_ref(), "loop")?,
@@ -169,6 +176,8 @@ fn range(r: &Option<pb::Range>) -> Option<[f64; 2]> {
     r.as_ref().map(|r| [r.lo, r.hi])
 }
 
+/// The design job of a `Design` request. Errors name `plant…`, `limits…`
+/// and `design…` fields.
 pub fn design_job(r: &pb::DesignRequest) -> Result<DesignJob> {
     let plant = loop_spec(r.plant.as_ref(), "plant")?;
     let (limits, design) = design_sections(r.limits.as_ref(), r.design.as_ref())?;
@@ -359,6 +368,7 @@ fn bode(b: &BodeIntegral) -> pb::BodeIntegral {
     }
 }
 
+/// The `Analyze` response of an analysis and its optional limit section.
 pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::AnalyzeResponse {
     pb::AnalyzeResponse {
         open_loop_unstable_poles: a.open_loop_unstable_poles.iter().map(complex).collect(),
@@ -391,6 +401,7 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
     }
 }
 
+/// The `Analyze` response of an analyze job's output.
 pub fn analyze_output(o: &AnalyzeOutput) -> pb::AnalyzeResponse {
     analysis_report(&o.analysis, o.limit.as_ref())
 }
@@ -404,6 +415,7 @@ fn stein_terms(t: &SteinTerms) -> pb::SteinTerms {
     }
 }
 
+/// The proto form of an ideal-prototype fit (Eq. 11).
 pub fn ideal_fit(f: &IdealFit) -> pb::IdealFit {
     pb::IdealFit {
         omega_1: f.omega_1,
@@ -421,6 +433,7 @@ pub fn ideal_fit(f: &IdealFit) -> pb::IdealFit {
     }
 }
 
+/// The proto form of a realizable-prototype fit (Eq. 16).
 pub fn realizable_fit(f: &RealizableFit) -> pb::RealizableFit {
     pb::RealizableFit {
         omega_1: f.omega_1,
@@ -436,6 +449,7 @@ pub fn realizable_fit(f: &RealizableFit) -> pb::RealizableFit {
     }
 }
 
+/// The proto form of the rigorous M_s and M_t floors.
 pub fn floor(f: &SensitivityFloor) -> pb::SensitivityFloor {
     pb::SensitivityFloor {
         ms_floor: f.ms_floor,
@@ -449,6 +463,7 @@ pub fn floor(f: &SensitivityFloor) -> pb::SensitivityFloor {
     }
 }
 
+/// The proto form of the distance-to-limit report.
 pub fn limit_report(r: &LimitReport) -> pb::DistanceReport {
     let d = &r.decomposition;
     pb::DistanceReport {
@@ -489,6 +504,7 @@ pub fn limit_report(r: &LimitReport) -> pb::DistanceReport {
     }
 }
 
+/// The `Limit` response of Stein's estimate.
 pub fn stein_report(s: &SteinOutput) -> pb::LimitResponse {
     pb::LimitResponse {
         p_u: s.p_u,
@@ -516,6 +532,7 @@ fn cloud_line(l: &CloudLine) -> pb::CloudLine {
     }
 }
 
+/// The `FitCloud` response of a cloud fit.
 pub fn cloud_fit(f: &CloudFit) -> pb::FitCloudResponse {
     pb::FitCloudResponse {
         points: f.points as u64,
@@ -527,6 +544,7 @@ pub fn cloud_fit(f: &CloudFit) -> pb::FitCloudResponse {
     }
 }
 
+/// The `FitPrototype` response of both prototype fits.
 pub fn prototype_fit(o: &FitPrototypeOutput) -> pb::FitPrototypeResponse {
     pb::FitPrototypeResponse {
         ms: o.ms,
@@ -600,6 +618,7 @@ pub fn design_progress(p: &Progress, index: u64) -> pb::DesignProgress {
     }
 }
 
+/// The streamed `Sweep` response of one design of the sweep.
 pub fn sweep_point(p: &SweepPoint) -> pb::SweepResponse {
     pb::SweepResponse {
         index: p.index as u64,
@@ -615,6 +634,7 @@ pub fn sweep_point(p: &SweepPoint) -> pb::SweepResponse {
     }
 }
 
+/// The proto form of one envelope case's result.
 pub fn case_result(c: &CaseResult) -> pb::CaseResult {
     pb::CaseResult {
         index: c.index as u64,
@@ -637,6 +657,8 @@ pub fn case_result(c: &CaseResult) -> pb::CaseResult {
     }
 }
 
+/// The `Envelope` stream's closing summary: case counts, the cloud fit and
+/// warnings.
 pub fn envelope_summary(o: &EnvelopeOutcome) -> pb::EnvelopeSummary {
     pb::EnvelopeSummary {
         cases: o.cases.len() as u64,
@@ -648,6 +670,7 @@ pub fn envelope_summary(o: &EnvelopeOutcome) -> pb::EnvelopeSummary {
     }
 }
 
+/// The `Design` response of a design report.
 pub fn design_report(r: &DesignReport) -> pb::DesignResponse {
     pb::DesignResponse {
         controller: Some(controller(&r.controller)),

@@ -50,6 +50,7 @@ impl Default for WaterbedService {
 }
 
 impl WaterbedService {
+    /// A service with `config`, and no call in flight.
     pub fn new(config: ServerConfig) -> Self {
         WaterbedService {
             shared: Arc::new(Shared::new(config)),
