@@ -25,13 +25,13 @@ use super::dd::shifted_determinant;
 
 /// Largest state dimension refined (each sample is an O(n³) double-double
 /// elimination: about 1.5 ms at n = 48).
-pub const MAX_REFINED_ORDER: usize = 48;
+pub(crate) const MAX_REFINED_ORDER: usize = 48;
 /// Largest cluster refined.
 pub const MAX_CLUSTER: usize = 6;
 
 /// Outcome of [`refine_clusters_near_axis`].
 #[derive(Debug, Clone, PartialEq)]
-pub struct ClusterRefinement {
+pub(crate) struct ClusterRefinement {
     /// The eigenvalues, refined clusters replaced (conjugate pairs exact).
     pub eigenvalues: Vec<Complex64>,
     /// Clusters refined in double-double arithmetic.
@@ -54,7 +54,7 @@ fn frobenius(a: &DMatrix<f64>) -> f64 {
 /// members' real parts are not resolved — a group of eigenvalues within
 /// √(8nε)·‖A‖_F of each other whose disk meets the imaginary axis —
 /// recomputed from the matrix in double-double arithmetic.
-pub fn refine_clusters_near_axis(a: &DMatrix<f64>, ev: &[Complex64]) -> ClusterRefinement {
+pub(crate) fn refine_clusters_near_axis(a: &DMatrix<f64>, ev: &[Complex64]) -> ClusterRefinement {
     let n = a.nrows();
     let mut out = ClusterRefinement {
         eigenvalues: ev.to_vec(),

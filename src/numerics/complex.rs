@@ -3,7 +3,7 @@
 use num_complex::Complex64;
 
 /// a/b by Smith's algorithm (no overflow of |b|² for |b| up to f64::MAX).
-pub fn complex_div(a: Complex64, b: Complex64) -> Complex64 {
+pub(crate) fn complex_div(a: Complex64, b: Complex64) -> Complex64 {
     if b.re.abs() >= b.im.abs() {
         if b.re == 0.0 {
             return a / b;

@@ -21,12 +21,15 @@ mod roots;
 mod special;
 pub(crate) mod trig;
 
-pub use clusters::{refine_clusters_near_axis, ClusterRefinement, MAX_REFINED_ORDER};
-pub use complex::complex_div;
+pub(crate) use clusters::{refine_clusters_near_axis, MAX_REFINED_ORDER};
+pub(crate) use complex::complex_div;
 pub use quadrature::{
-    gauss_kronrod_adaptive, gauss_kronrod_bounded, kronrod15_batch, kronrod15_nodes,
-    QuadratureResult, MAX_ADAPTIVE_EVALS,
+    gauss_kronrod_adaptive, gauss_kronrod_bounded, QuadratureResult, MAX_ADAPTIVE_EVALS,
 };
-pub(crate) use quadrature::{gregory, gregory_with_last_terms, romberg};
-pub use roots::{brent_maximize, brent_root, brent_root_from};
-pub use special::{cos_integral, expint_imag, expint_imag_k, sin_integral};
+pub(crate) use quadrature::{
+    gregory, gregory_with_last_terms, kronrod15_batch, kronrod15_nodes, romberg,
+};
+pub(crate) use roots::brent_root_from;
+pub use roots::{brent_maximize, brent_root};
+pub(crate) use special::expint_imag;
+pub use special::{cos_integral, sin_integral};

@@ -90,7 +90,7 @@ pub const MAX_ADAPTIVE_EVALS: usize = 100_000;
 
 /// The 15 Kronrod nodes of [a, b] in the order [`kronrod15_batch`] passes
 /// them: pairs c ∓ h·x_j, then the centre.
-pub fn kronrod15_nodes(a: f64, b: f64) -> [f64; 15] {
+pub(crate) fn kronrod15_nodes(a: f64, b: f64) -> [f64; 15] {
     let c = 0.5 * (a + b);
     let h = 0.5 * (b - a);
     let mut x = [c; 15];
@@ -105,7 +105,7 @@ pub fn kronrod15_nodes(a: f64, b: f64) -> [f64; 15] {
 /// in one call (`f(nodes, values)`, e.g. a vectorised frequency response):
 /// (K15 value, |K15 − G7|). The same rule as every panel of
 /// [`gauss_kronrod_bounded`].
-pub fn kronrod15_batch<F: FnMut(&[f64; 15], &mut [f64; 15])>(
+pub(crate) fn kronrod15_batch<F: FnMut(&[f64; 15], &mut [f64; 15])>(
     f: &mut F,
     a: f64,
     b: f64,

@@ -12,7 +12,7 @@ pub fn brent_root<F: FnMut(f64) -> f64>(mut f: F, a: f64, b: f64, xtol: f64) -> 
 
 /// [`brent_root`] with the end values `fa = f(a)` and `fb = f(b)` already
 /// known (e.g. from a grid scan): two evaluations fewer.
-pub fn brent_root_from<F: FnMut(f64) -> f64>(
+pub(crate) fn brent_root_from<F: FnMut(f64) -> f64>(
     mut f: F,
     a: f64,
     b: f64,

@@ -101,7 +101,7 @@ mod tests {
 /// k₀ ≈ x, then the upward recurrence for k > k₀ and the downward one,
 /// E_k = (e^{−z} − k·E_{k+1})/z, for k < k₀ — each direction is the stable
 /// one (errors shrink by |z|/k resp. k/|z|).
-pub fn expint_imag(k_max: usize, x: f64) -> Vec<Complex64> {
+pub(crate) fn expint_imag(k_max: usize, x: f64) -> Vec<Complex64> {
     let z = Complex64::new(0.0, x);
     let ez = (-z).exp();
     let mut out = vec![Complex64::new(0.0, 0.0); k_max];
@@ -131,7 +131,7 @@ pub fn expint_imag(k_max: usize, x: f64) -> Vec<Complex64> {
 
 /// E_k(jx) for one k ≥ 1: the continued fraction for x ≥ 2 (converging in a
 /// few terms once x ≫ k), the series and recurrence below.
-pub fn expint_imag_k(k: usize, x: f64) -> Complex64 {
+pub(crate) fn expint_imag_k(k: usize, x: f64) -> Complex64 {
     if x < 2.0 || k == 0 {
         let (ci, si) = cisi(x);
         let z = Complex64::new(0.0, x);
