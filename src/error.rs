@@ -108,5 +108,5 @@ impl Error {
     }
 }
 
-/// The crate's result type, with [`Error`].
+/// The crate's result type, with [`Error`](enum@Error).
 pub type Result<T> = std::result::Result<T, Error>;

@@ -97,7 +97,8 @@ pub struct CaseResult {
     pub phase_margin_deg: Option<f64>,
     /// The designed controller (design mode).
     pub controller: Option<ControllerReport>,
-    /// Why the case gave no stable loop (invalid models, no stabilizing controller, an unstable closed loop).
+    /// Why the case gave no stable loop (invalid models, no stabilizing
+    /// controller, an unstable closed loop).
     pub error: Option<String>,
     /// Wall time of the case, ms.
     pub elapsed_ms: f64,

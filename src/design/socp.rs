@@ -34,7 +34,7 @@ const R_MAX: f64 = 100.0;
 
 /// A sensitivity row: basis B_k, weight c_k ≥ 1, direction u_k (|u_k| = 1).
 #[derive(Debug, Clone, Copy)]
-pub struct SensRow {
+pub(crate) struct SensRow {
     pub b: [Complex64; 3],
     pub c: f64,
     pub u: Complex64,
@@ -42,14 +42,14 @@ pub struct SensRow {
 
 /// A cone row |L_k(x)| ≤ bound.
 #[derive(Debug, Clone, Copy)]
-pub struct CapRow {
+pub(crate) struct CapRow {
     pub b: [Complex64; 3],
     pub bound: f64,
 }
 
 /// What the subproblem maximises.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum SocpObjective {
+pub(crate) enum SocpObjective {
     /// Maximise r.
     MaxR,
     /// Maximise sign·k_i subject to r ≥ r_min (= 1/M_s,max).
@@ -58,7 +58,7 @@ pub enum SocpObjective {
 
 /// One subproblem.
 #[derive(Debug, Clone)]
-pub struct Socp<'a> {
+pub(crate) struct Socp<'a> {
     pub n: usize,
     pub sens: &'a [SensRow],
     pub caps: &'a [CapRow],
@@ -73,7 +73,7 @@ pub struct Socp<'a> {
 
 /// Solution: the gains and r.
 #[derive(Debug, Clone)]
-pub struct SocpSolution {
+pub(crate) struct SocpSolution {
     pub x: Vec<f64>,
     pub r: f64,
 }

@@ -24,7 +24,7 @@ const MAX_CHECKS: u64 = 200;
 
 /// A stable start: gains and their signs.
 #[derive(Debug, Clone)]
-pub struct Start {
+pub(crate) struct Start {
     pub x: Vec<f64>,
     pub signs: Vec<f64>,
     /// Grid M_s bound of the start.
@@ -99,7 +99,7 @@ fn candidates(ws: &Workspace) -> Vec<(f64, Vec<f64>)> {
 /// Finds a stable start at the workspace's θ, or explains why none exists.
 /// With `max_ki`, a start must also meet M_s ≤ ms_max (otherwise the
 /// min-M_s CCP is run first by the caller).
-pub fn find_start(ws: &mut Workspace) -> Result<Start> {
+pub(crate) fn find_start(ws: &mut Workspace) -> Result<Start> {
     let cands = candidates(ws);
     let checks0 = ws.counters.stability_checks;
     for (j, x) in cands {
@@ -120,7 +120,7 @@ pub fn find_start(ws: &mut Workspace) -> Result<Start> {
 
 /// The infeasibility error: which structure, which cap, the unstable poles
 /// and the plant's rigorous floor.
-pub fn no_start_error(ws: &Workspace) -> Error {
+pub(crate) fn no_start_error(ws: &Workspace) -> Error {
     let prob = ws.problem;
     if ws.counters.undecided_checks >= super::ccp::MAX_UNDECIDED_CHECKS {
         return Error::precondition(

@@ -61,7 +61,7 @@ pub struct SweepPoint {
 
 /// 1 to [`MAX_SWEEP_VALUES`] positive finite values (errors name
 /// `values[i]`).
-pub fn validate_values(variable: SweepVariable, values: &[f64]) -> Result<()> {
+pub(crate) fn validate_values(variable: SweepVariable, values: &[f64]) -> Result<()> {
     if values.is_empty() {
         return Err(Error::invalid("values", "give at least one value to sweep"));
     }

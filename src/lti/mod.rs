@@ -14,7 +14,7 @@ mod spec;
 mod state_space;
 
 pub use block::{Block, Delay, PitchOutput, ShortPeriod, TransferFunction, Zpk, MAX_ORDER};
-pub use factored::Factored;
+pub(crate) use factored::Factored;
 pub use grid::{
     characteristic_range, FrequencyGrid, MAX_AUTO_POINTS, MAX_GRID_POINTS, NEGLIGIBLE_GAIN,
 };

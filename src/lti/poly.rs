@@ -136,7 +136,7 @@ impl Poly {
     }
 
     /// [`Poly::roots`] with the backward error of the chosen roots.
-    pub fn root_model(&self) -> Result<RootModel> {
+    pub(crate) fn root_model(&self) -> Result<RootModel> {
         if self.is_zero() {
             return Ok(RootModel {
                 roots: Vec::new(),
