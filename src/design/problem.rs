@@ -187,7 +187,30 @@ impl Default for OptimizerOptions {
     }
 }
 
-/// One design problem.
+/// One design problem: build it with [`DesignProblem::new`], change any
+/// field, solve it with [`crate::design::design`].
+///
+/// A PI + lead design of the demo's X-29-class plant (short-period airframe
+/// with p_u ≈ 3.1 rad/s, the Eq. 13 actuator, a gyro lag, a 25 ms delay)
+/// with |L| ≤ 1 above 6.5 rad/s and Ω₁ = 2 rad/s:
+///
+/// ```
+/// use waterbed::design::{design, DesignProblem, StructureKind};
+/// use waterbed::job::{demo_plant, DEMO_BANDWIDTH_CAP, DEMO_OMEGA_1};
+///
+/// let problem = |kind| -> waterbed::Result<DesignProblem> {
+///     Ok(DesignProblem::new(demo_plant()?, kind, DEMO_BANDWIDTH_CAP, DEMO_OMEGA_1))
+/// };
+/// let lead = design(&problem(StructureKind::PiLead)?)?;
+/// assert!(lead.analysis.closed_loop_stable && lead.constraints.verified);
+/// assert!(lead.constraints.max_gain_above_cap <= 1.0 + 1e-6);
+/// let c = &lead.controller;
+/// assert!(matches!((c.lead_zero, c.lead_pole), (Some(z), Some(p)) if p > z));
+/// // Under the same cap, the lead's phase buys a smaller M_s than PI alone.
+/// let pi = design(&problem(StructureKind::Pi)?)?;
+/// assert!(lead.ms < pi.ms);
+/// # Ok::<(), waterbed::Error>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct DesignProblem {
     /// Everything in the loop except the controller.
