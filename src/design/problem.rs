@@ -35,6 +35,8 @@ pub const MAX_LEAD_RATIO: f64 = 1e4;
 /// [ω_c/LEAD_ZERO_SPAN_BELOW, ω_c·LEAD_ZERO_SPAN_ABOVE]: a zero decades
 /// away from the cap does nothing near the crossover.
 pub const LEAD_ZERO_SPAN_BELOW: f64 = 1e6;
+/// Upper factor of the lead zero's box: at most ω_c·LEAD_ZERO_SPAN_ABOVE
+/// (see [`LEAD_ZERO_SPAN_BELOW`]).
 pub const LEAD_ZERO_SPAN_ABOVE: f64 = 1e3;
 /// Particles of the swarm.
 pub const PSO_PARTICLES: usize = 10;
@@ -82,11 +84,14 @@ pub enum Objective {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GainBounds {
+    /// [lo, hi] on the proportional gain k_p.
     #[serde(default)]
     pub kp: Option<[f64; 2]>,
+    /// [lo, hi] on the integral gain k_i, 1/s times the unit of k_p.
     #[serde(default)]
     pub ki: Option<[f64; 2]>,
-    /// `pid` only.
+    /// [lo, hi] on the derivative gain k_d, s times the unit of k_p
+    /// (`pid` only).
     #[serde(default)]
     pub kd: Option<[f64; 2]>,
 }
@@ -143,6 +148,7 @@ pub enum OuterMethod {
 /// The specification.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DesignSpec {
+    /// Minimise M_s or maximise k_i.
     pub objective: Objective,
     /// Ω₁, rad/s: |S(jω)| ≤ M_s·ω/Ω₁ on (0, Ω₁] (Eq. 11a).
     pub omega_1: f64,
@@ -158,10 +164,13 @@ pub struct DesignSpec {
 /// multistart points; the same seed gives the same design.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OptimizerOptions {
+    /// The outer search over θ.
     pub outer: OuterMethod,
     /// Nelder–Mead iterations per start, or swarm iterations.
     pub max_iters: u64,
+    /// Outer tolerance: relative spread of M_s at which the simplex stops.
     pub tol: f64,
+    /// Seed of the particle swarm and of the extra multistart points.
     pub seed: u64,
     /// Nelder–Mead starts (≥ 1; `nelder_mead` only).
     pub multistart: usize,
@@ -182,14 +191,41 @@ impl Default for OptimizerOptions {
     }
 }
 
-/// One design problem.
+/// One design problem: build it with [`DesignProblem::new`], change any
+/// field, solve it with [`crate::design::design`].
+///
+/// A PI + lead design of the demo's X-29-class plant (short-period airframe
+/// with p_u ≈ 3.1 rad/s, the Eq. 13 actuator, a gyro lag, a 25 ms delay)
+/// with |L| ≤ 1 above 6.5 rad/s and Ω₁ = 2 rad/s:
+///
+/// ```
+/// use waterbed::design::{design, DesignProblem, StructureKind};
+/// use waterbed::job::{demo_plant, DEMO_BANDWIDTH_CAP, DEMO_OMEGA_1};
+///
+/// let problem = |kind| -> waterbed::Result<DesignProblem> {
+///     Ok(DesignProblem::new(demo_plant()?, kind, DEMO_BANDWIDTH_CAP, DEMO_OMEGA_1))
+/// };
+/// let lead = design(&problem(StructureKind::PiLead)?)?;
+/// assert!(lead.analysis.closed_loop_stable && lead.constraints.verified);
+/// assert!(lead.constraints.max_gain_above_cap <= 1.0 + 1e-6);
+/// let c = &lead.controller;
+/// assert!(matches!((c.lead_zero, c.lead_pole), (Some(z), Some(p)) if p > z));
+/// // Under the same cap, the lead's phase buys a smaller M_s than PI alone.
+/// let pi = design(&problem(StructureKind::Pi)?)?;
+/// assert!(lead.ms < pi.ms);
+/// # Ok::<(), waterbed::Error>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct DesignProblem {
     /// Everything in the loop except the controller.
     pub plant: OpenLoop,
+    /// The controller structure and its parameter box.
     pub structure: Structure,
+    /// Bandwidth cap, structural-mode bounds and hardware limits.
     pub limits: DesignLimits,
+    /// Objective, Ω₁ and the optional M_s, M_t and gain bounds.
     pub spec: DesignSpec,
+    /// Outer and inner optimizer settings.
     pub options: OptimizerOptions,
 }
 
