@@ -273,6 +273,12 @@ impl DesignProblem {
     /// let problem = DesignProblem::new(plant, StructureKind::Pi, 20.0, 1.0);
     /// let report = design(&problem)?;
     /// assert!(report.analysis.closed_loop_stable && report.analysis.ms > 1.0);
+    ///
+    /// // The same plant with the largest integral gain under M_s ≤ 2.
+    /// let migo = DesignProblem::new(problem.plant.clone(), StructureKind::Pi, 20.0, 1.0)
+    ///     .maximize_ki(2.0);
+    /// let r = design(&migo)?;
+    /// assert!(r.analysis.ms <= 2.0 * (1.0 + 1e-6));
     /// # Ok::<(), waterbed::Error>(())
     /// ```
     pub fn new(plant: OpenLoop, kind: StructureKind, bandwidth_cap: f64, omega_1: f64) -> Self {
@@ -293,6 +299,54 @@ impl DesignProblem {
             },
             options: OptimizerOptions::default(),
         }
+    }
+
+    /// Maximise |k_i| (MIGO) under M_s ≤ `ms_max` instead of minimising M_s.
+    pub fn maximize_ki(mut self, ms_max: f64) -> Self {
+        self.spec.objective = Objective::MaxKi;
+        self.spec.ms_max = Some(ms_max);
+        self
+    }
+
+    /// Adds the bound M_t ≤ `mt_max` (absolute).
+    pub fn with_mt_max(mut self, mt_max: f64) -> Self {
+        self.spec.mt_max = Some(mt_max);
+        self
+    }
+
+    /// The hardware limits (actuator, structural mode, sample rate) that
+    /// give Ω_a for the distance-to-limit report (Eq. 12c).
+    pub fn with_hardware(mut self, hardware: HardwareLimits) -> Self {
+        self.limits.hardware = hardware;
+        self
+    }
+
+    /// Adds the bound |L(jω)| ≤ `max_gain_db` dB at a structural mode of
+    /// `freq` rad/s.
+    pub fn with_structural_mode(mut self, freq: f64, max_gain_db: f64) -> Self {
+        self.limits
+            .structural_modes
+            .push(StructuralModeBound { freq, max_gain_db });
+        self
+    }
+
+    /// The controller's structure and its parameters (lead box, lead ratio,
+    /// derivative filter) in place of [`Structure::with_defaults`].
+    pub fn with_structure(mut self, structure: Structure) -> Self {
+        self.structure = structure;
+        self
+    }
+
+    /// Bounds on the gains, enforced in every subproblem.
+    pub fn with_gain_bounds(mut self, bounds: GainBounds) -> Self {
+        self.spec.gain_bounds = bounds;
+        self
+    }
+
+    /// The outer search's options in place of [`OptimizerOptions::default`].
+    pub fn with_optimizer(mut self, options: OptimizerOptions) -> Self {
+        self.options = options;
+        self
     }
 }
 
