@@ -37,8 +37,32 @@ pub(super) fn averaged_part(
     omega: f64,
     tau: f64,
 ) -> Averaged {
+    let (breaks, kinks, evaluations) = mean_breaks(l, g, ws, omega);
+    let mut means = integrate_means(l, &breaks, evaluations);
+    let size = means.value.abs() + means.positive;
+    let corrections = end_corrections(l, ws, omega, tau, &mut means.error);
+    means.value += corrections;
+    let second_order = second_order_error(l, ws, omega, &kinks, tau);
+    Averaged {
+        value: means.value,
+        positive: means.positive,
+        error: means.error + second_order,
+        evaluations: means.evaluations,
+        size,
+    }
+}
+
+/// Where [ω_s, Ω] (`ws`, `omega`, rad/s) is cut for the means: factors of 2
+/// and the kinks where |L| crosses 1 and 2 (bracketed by the grid points,
+/// polished by Brent's method in ln ω). Returns the sorted breaks, the kinks
+/// (frequency, level) and the evaluations of L spent.
+fn mean_breaks(
+    l: &OpenLoop,
+    g: &GridResponse,
+    ws: f64,
+    omega: f64,
+) -> (Vec<f64>, Vec<(f64, f64)>, usize) {
     let mag = |w: f64| l.response(w).norm();
-    // Breaks: factors of 2, the grid points' brackets of |L| = 1 and 2.
     let mut breaks = Vec::new();
     let mut w = ws;
     // Factors of 2 over at most the whole f64 range (ws > 0).
@@ -79,6 +103,25 @@ pub(super) fn averaged_part(
     breaks.push(omega);
     breaks.sort_by(f64::total_cmp);
     breaks.dedup_by(|x, y| (*x - *y).abs() <= 1e-14 * y.abs());
+    (breaks, kinks, evaluations)
+}
+
+/// The period means' integrals over the pieces between `breaks` (rad/s).
+struct Means {
+    /// ∫ −ln max(1, |L|) dω, rad/s.
+    value: f64,
+    /// ∫ of the period mean of max(ln|S|, 0), rad/s.
+    positive: f64,
+    /// Gauss–Kronrod error bounds, rad/s.
+    error: f64,
+    /// Evaluations of L, `evaluations` spent before included.
+    evaluations: usize,
+}
+
+/// The means by adaptive Gauss–Kronrod on each piece to 1e-13·width
+/// absolute or 1e-10 relative, within what is left of [`MAX_EVALS`].
+fn integrate_means(l: &OpenLoop, breaks: &[f64], mut evaluations: usize) -> Means {
+    let mag = |w: f64| l.response(w).norm();
     let mean = |w: f64| -mag(w).ln().max(0.0);
     let (mut value, mut positive, mut error) = (0.0, 0.0, 0.0);
     for pair in breaks.windows(2) {
@@ -103,9 +146,18 @@ pub(super) fn averaged_part(
         error += m.error + p.error;
         evaluations += m.evaluations + p.evaluations;
     }
-    let size = value.abs() + positive;
-    // The oscillation's antiderivative at both ends, and the estimate of
-    // the next order (|R'/R|/τ² at the ends and the gain crossovers).
+    Means {
+        value,
+        positive,
+        error,
+        evaluations,
+    }
+}
+
+/// O(Ω) − O(ω_s), the oscillation's antiderivative at both ends (rad/s);
+/// where it is not known in double precision its bound is added to `error`
+/// instead.
+fn end_corrections(l: &OpenLoop, ws: f64, omega: f64, tau: f64, error: &mut f64) -> f64 {
     let ends = [(ws, -1.0), (omega, 1.0)];
     let mut corrections = 0.0;
     for (w, sign) in ends {
@@ -117,14 +169,20 @@ pub(super) fn averaged_part(
             // |O| ≤ Li₂(min(|z|, 1/|z|))/τ ≤ (π²/6)/τ.
             let r = v.norm();
             let bound = li2_real(r.min(1.0 / r));
-            error += if bound.is_finite() {
+            *error += if bound.is_finite() {
                 bound
             } else {
                 li2_real(1.0)
             } / tau;
         }
     }
-    value += corrections;
+    corrections
+}
+
+/// The estimate of the next order, |R'/R|/τ² (rad/s), at both ends and the
+/// gain crossovers among `kinks`: |R'/R| ≤ Σ 1/|jω − p| over the poles and
+/// zeros.
+fn second_order_error(l: &OpenLoop, ws: f64, omega: f64, kinks: &[(f64, f64)], tau: f64) -> f64 {
     let slope = |w: f64| -> f64 {
         l.poles()
             .iter()
@@ -133,18 +191,11 @@ pub(super) fn averaged_part(
             .filter(|x| x.is_finite())
             .sum()
     };
-    let second_order: f64 = [ws, omega]
+    [ws, omega]
         .into_iter()
         .chain(kinks.iter().filter(|k| k.1 == 1.0).map(|k| k.0))
         .map(|w| 4.0 * slope(w) / (tau * tau))
-        .sum();
-    Averaged {
-        value,
-        positive,
-        error: error + second_order,
-        evaluations,
-        size,
-    }
+        .sum()
 }
 
 /// The antiderivative of ln|S| − mean over a delay period at L(jω) = v (z

@@ -72,6 +72,27 @@ pub(super) fn grid_by_gregory<F: Fn(f64) -> f64>(
     })
 }
 
+/// Adds the grid part by [`grid_by_gregory`] to `acc` (`f_grid` = ω·ln|S|
+/// at the lattice nodes, `step` apart in ln ω) when that rule is accepted;
+/// says whether it was.
+pub(super) fn add_by_grid_rule(
+    part: &Integrand,
+    f_grid: &[f64],
+    step: f64,
+    acc: &mut Areas,
+) -> bool {
+    let ln_s = |w: f64| part.h(w) * w;
+    let Some(q) = grid_by_gregory(f_grid, step, part.lat.w[0], &part.splits, ln_s, part.scale)
+    else {
+        return false;
+    };
+    acc.evaluations += q.evaluations;
+    acc.error += q.error;
+    acc.positive += q.positive;
+    acc.negative += q.value - q.positive;
+    true
+}
+
 /// ∫ max(f, 0) for node values `f` spaced `step` (length minus one a
 /// multiple of [`PANEL`]): runs of panels with no negative node by Gregory's
 /// rule (Romberg's R(3,3) for a run of one panel), panels with both signs by

@@ -142,9 +142,11 @@ const MAX_KNOWN_DELAY_PHASE: f64 = 1e12;
 /// net: the callers keep far below it).
 const MAX_GK_PIECES: f64 = 65_536.0;
 
-/// ∫₀^∞ ln|S(jω)| dω for a strictly proper loop. `sum_re_pu` is Σ Re p_u,
-/// `split_at` frequencies (rad/s, e.g. peaks) where the integrand should be
-/// split, `closed_loop_stable` decides whether the identity applies.
+/// ∫₀^∞ ln|S(jω)| dω (the paper's Eq. 8, natural-log units × rad/s) for a
+/// strictly proper loop, beside its theoretical value. `sum_re_pu` is
+/// Σ Re p_u (rad/s) over the open loop's unstable poles, `split_at`
+/// frequencies (rad/s, e.g. peaks) where the integrand should be split,
+/// `closed_loop_stable` decides whether the identity applies.
 pub fn bode_integral(
     l: &OpenLoop,
     g: &GridResponse,
@@ -152,6 +154,57 @@ pub fn bode_integral(
     closed_loop_stable: bool,
     split_at: &[f64],
 ) -> Result<BodeIntegral> {
+    let r = strict_relative_degree(l)?;
+    let tau = l.delay();
+    let (theory, formula) = theory_of(l, r, tau, sum_re_pu, closed_loop_stable);
+
+    // The rules below need the grid's log-uniform lattice: the points the
+    // automatic grid adds (resonance ladders) are left out of it; they are
+    // split frequencies of the integrand (`split_at`) all the same.
+    let prefix = uniform_prefix(&g.w);
+    let lattice = log_lattice(g, prefix, tau);
+    let lat: &GridResponse = lattice.as_ref().unwrap_or(g);
+    let uniform = if lattice.is_some() {
+        uniform_prefix(&lat.w)
+    } else {
+        prefix
+    };
+    let range = NumericRange::new(l, g, lat, uniform, tau);
+    let (part, averaged) = Integrand::new(l, g, lat, lattice.is_some(), &range, theory, split_at);
+
+    let mut acc = Areas::default();
+    low_band(l, g.w[0].min(range.num_end), part.scale, &mut acc);
+    if part.grid_end > 0 {
+        let (step, f_grid) = part.grid_samples();
+        let by_one_rule = part.grid_end >= GREGORY_MIN_INTERVALS
+            && add_by_grid_rule(&part, &f_grid, step, &mut acc);
+        if !by_one_rule {
+            grid_panels(&part, &f_grid, step, &mut acc);
+        }
+    }
+    above_grid(&part, &mut acc);
+
+    let tail = tail_integral(l, range.omega, r, tau, part.scale);
+    let totals = Totals::sum(acc, averaged.as_ref(), &range, tail, tau);
+    totals.check(range.omega, g.w[0])?;
+    Ok(BodeIntegral {
+        numeric: totals.numeric(),
+        theory,
+        relative_error: totals.relative_error(theory),
+        positive_area: totals.positive,
+        negative_area: totals.negative,
+        formula,
+        applies: closed_loop_stable,
+        tail_start: range.omega,
+        error_estimate: totals.error_estimate,
+        evaluations: totals.evaluations,
+        notes: totals.notes,
+    })
+}
+
+/// The loop's relative degree, refused below 1: with L(∞) ≠ 0, ln|S| does
+/// not decay and the integral diverges.
+fn strict_relative_degree(l: &OpenLoop) -> Result<usize> {
     let r = l.relative_degree();
     if r < 1 {
         return Err(Error::precondition(
@@ -160,11 +213,19 @@ pub fn bode_integral(
              with L(∞) ≠ 0, ln|S| does not decay and the integral diverges",
         ));
     }
-    let r = r as usize;
-    let tau = l.delay();
-    let pi = std::f64::consts::PI;
+    Ok(r as usize)
+}
 
-    // Theory.
+/// The theoretical value (rad/s) of Eq. 8 for relative degree `r` and delay
+/// `tau` (s), and the theorem that gives it, in words.
+fn theory_of(
+    l: &OpenLoop,
+    r: usize,
+    tau: f64,
+    sum_re_pu: f64,
+    closed_loop_stable: bool,
+) -> (f64, String) {
+    let pi = std::f64::consts::PI;
     let (theory, mut formula) = if r >= 2 {
         (
             pi * sum_re_pu,
@@ -186,369 +247,291 @@ pub fn bode_integral(
     if !closed_loop_stable {
         formula.push_str("; closed loop unstable: the identity does not apply");
     }
+    (theory, formula)
+}
 
-    // Tail start Ω: at least 4× the largest pole modulus (where the
-    // expansion at infinity converges geometrically) with |L(jΩ)| ≤ 0.1.
-    // On the grid's log-uniform prefix Ω is the first panel boundary that
-    // qualifies (the tail is exact wherever it starts), so the whole finite
-    // part lies on the grid.
-    // The rules below need the grid's log-uniform lattice: the points the
-    // automatic grid adds (resonance ladders) are left out of it; they are
-    // split frequencies of the integrand (`split_at`) all the same.
-    let prefix = uniform_prefix(&g.w);
-    let lattice = log_lattice(g, prefix, tau);
-    let lat: &GridResponse = lattice.as_ref().unwrap_or(g);
-    let r_max = l.poles().iter().map(|p| p.norm()).fold(0.0f64, f64::max);
-    let omega_min = (4.0 * r_max).max(g.w[0] * 10.0).max(1e-9);
-    let uniform = if lattice.is_some() {
-        uniform_prefix(&lat.w)
-    } else {
-        prefix
-    };
-    let on_grid = (PANEL..=uniform)
-        .step_by(PANEL)
-        .find(|&m| lat.w[m] >= omega_min && modulus(lat.l[m]) <= TAIL_LOOP_GAIN);
-    let (omega, mut grid_end) = match on_grid {
-        Some(m) => (lat.w[m], m),
-        None => {
-            let mut omega = omega_min;
-            for _ in 0..200 {
-                if l.response(omega).norm() <= TAIL_LOOP_GAIN {
-                    break;
-                }
-                omega *= 1.5;
-            }
-            // Whole panels of the uniform prefix below Ω.
-            let end = (0..=uniform)
+/// Where the numerical part runs: up to the tail start Ω, on whole panels
+/// of the lattice below it, and only up to ω_s for a long delay.
+struct NumericRange {
+    /// Tail start Ω, rad/s.
+    omega: f64,
+    /// Lattice index ending the whole panels integrated on the grid.
+    grid_end: usize,
+    /// ω_s, rad/s: beyond it a long delay is integrated as its period mean.
+    averaged_from: Option<f64>,
+    /// End of the numerical integration (ω_s, else Ω), rad/s.
+    num_end: f64,
+}
+
+impl NumericRange {
+    /// Ω is at least 4× the largest pole modulus (where the expansion at
+    /// infinity converges geometrically) with |L(jΩ)| ≤ 0.1. On the lattice's
+    /// log-uniform prefix (`uniform` intervals) it is the first panel
+    /// boundary that qualifies (the tail is exact wherever it starts), so the
+    /// whole finite part lies on the grid.
+    fn new(l: &OpenLoop, g: &GridResponse, lat: &GridResponse, uniform: usize, tau: f64) -> Self {
+        let pi = std::f64::consts::PI;
+        let r_max = l.poles().iter().map(|p| p.norm()).fold(0.0f64, f64::max);
+        let omega_min = (4.0 * r_max).max(g.w[0] * 10.0).max(1e-9);
+        // Whole panels of the uniform prefix up to `w`.
+        let panels_below = |w: f64| {
+            (0..=uniform)
                 .step_by(PANEL)
-                .take_while(|&m| lat.w[m] <= omega)
+                .take_while(|&m| lat.w[m] <= w)
                 .last()
-                .unwrap_or(0);
-            (omega, end)
-        }
-    };
-    // A delay that turns more than MAX_DELAY_PIECES half-periods below Ω:
-    // numerically up to ω_s only, the rest from its period mean.
-    let w_start = g.w[0].min(omega);
-    let averaged_from = (tau > 0.0 && tau * (omega - w_start) > MAX_DELAY_PIECES * pi)
-        .then(|| w_start + MAX_DELAY_PIECES * pi / tau);
-    let num_end = averaged_from.unwrap_or(omega);
-    if averaged_from.is_some() {
-        grid_end = (0..=uniform)
+                .unwrap_or(0)
+        };
+        let on_grid = (PANEL..=uniform)
             .step_by(PANEL)
-            .take_while(|&m| lat.w[m] <= num_end)
-            .last()
-            .unwrap_or(0);
-    }
-
-    let h = |w: f64| ln_sensitivity(l, w);
-    // ln|S| on the grid up to Ω (each value once: the rule, the sign scan
-    // and the scale below all use it).
-    let n_scan = g.w.partition_point(|&w| w <= num_end);
-    let mut h_grid = vec![0.0; n_scan];
-    ln_sensitivity_into(&g.l[..n_scan], &mut h_grid);
-
-    // Tolerances are relative to the size of the integrand: the larger of
-    // |theory| and a trapezoidal estimate of ∫|ln|S|| dω on the grid below Ω
-    // (so a loop with a tiny gain, whose areas are tiny, is integrated as
-    // accurately as any other).
-    let area_estimate: f64 = (1..n_scan)
-        .map(|k| 0.5 * (h_grid[k - 1].abs() + h_grid[k].abs()) * (g.w[k] - g.w[k - 1]))
-        .sum();
-    let averaged = averaged_from.map(|ws| averaged_part(l, g, ws, omega, tau));
-    let scale = theory
-        .abs()
-        .max(area_estimate)
-        .max(averaged.as_ref().map_or(0.0, |a| a.size))
-        .max(f64::MIN_POSITIVE);
-    let max_width = if tau > 0.0 { pi / tau } else { f64::INFINITY };
-
-    let mut acc = Areas::default();
-    // [0, ω_first] with ω = ω_first·e^{−u}: the (integrable) logarithmic
-    // singularity of an integrator loop becomes an exponentially small tail.
-    let w_first = g.w[0].min(num_end);
-    // Each panel is first tried as one G7–K15 with its 15 frequencies
-    // evaluated together; a panel that fails the tolerance test (the same
-    // test as the adaptive routine's first step) goes to the adaptive routine.
-    // The panels are fixed, so are e^{−u} at their nodes: computed once.
-    static LOW_EXP: std::sync::OnceLock<[[f64; 15]; LOW_PANELS.len() - 1]> =
-        std::sync::OnceLock::new();
-    let low_exp = LOW_EXP.get_or_init(|| {
-        let mut t = [[0.0; 15]; LOW_PANELS.len() - 1];
-        for (row, pair) in t.iter_mut().zip(LOW_PANELS.windows(2)) {
-            for (e, u) in row.iter_mut().zip(kronrod15_nodes(pair[0], pair[1])) {
-                *e = (-u).exp();
-            }
-        }
-        t
-    });
-    for (pair, exp_u) in LOW_PANELS.windows(2).zip(low_exp) {
-        let mut low = |_u: &[f64; 15], out: &mut [f64; 15]| {
-            let mut w = [0.0; 15];
-            for (wi, &e) in w.iter_mut().zip(exp_u) {
-                *wi = w_first * e;
-            }
-            let mut v = [Complex64::new(0.0, 0.0); 15];
-            l.response_into(&w, &mut v);
-            ln_sensitivity_into(&v, out);
-            for (o, &wi) in out.iter_mut().zip(&w) {
-                *o = low_integrand(*o, wi);
+            .find(|&m| lat.w[m] >= omega_min && modulus(lat.l[m]) <= TAIL_LOOP_GAIN);
+        let (omega, mut grid_end) = match on_grid {
+            Some(m) => (lat.w[m], m),
+            None => {
+                let mut omega = omega_min;
+                for _ in 0..200 {
+                    if l.response(omega).norm() <= TAIL_LOOP_GAIN {
+                        break;
+                    }
+                    omega *= 1.5;
+                }
+                (omega, panels_below(omega))
             }
         };
-        let (value, err) = kronrod15_batch(&mut low, pair[0], pair[1]);
-        let abs_tol = 1e-12 * scale;
-        if value.is_finite() && err.abs() <= abs_tol.max(1e-10 * value.abs()) {
-            acc.add(QuadratureResult {
-                value,
-                error: err.abs(),
-                evaluations: 15,
-            });
-            continue;
+        // A delay that turns more than MAX_DELAY_PIECES half-periods below Ω:
+        // numerically up to ω_s only, the rest from its period mean.
+        let w_start = g.w[0].min(omega);
+        let averaged_from = (tau > 0.0 && tau * (omega - w_start) > MAX_DELAY_PIECES * pi)
+            .then(|| w_start + MAX_DELAY_PIECES * pi / tau);
+        let num_end = averaged_from.unwrap_or(omega);
+        if averaged_from.is_some() {
+            grid_end = panels_below(num_end);
         }
-        let f = |u: f64| {
-            let w = w_first * (-u).exp();
-            low_integrand(h(w), w)
-        };
-        acc.evaluations += 15;
-        let budget = acc.budget();
-        acc.add(gauss_kronrod_bounded(
-            f, pair[0], pair[1], abs_tol, 1e-10, 30, budget,
-        ));
+        NumericRange {
+            omega,
+            grid_end,
+            averaged_from,
+            num_end,
+        }
     }
-    // The grid part, panel by panel.
-    let mut splits: Vec<f64> = split_at
-        .iter()
-        .copied()
-        .filter(|&w| w.is_finite() && w > w_first && w < num_end)
-        .collect();
-    splits.sort_by(f64::total_cmp);
-    let mut grid_done = false;
-    let (step, f_grid) = if grid_end > 0 {
+}
+
+/// What the steps of the numerical part share: the loop, its samples up to
+/// the end of the numerical part and the tolerances' scale.
+struct Integrand<'a> {
+    l: &'a OpenLoop,
+    /// The analysis grid.
+    g: &'a GridResponse,
+    /// Its log-uniform lattice (`g` itself when it is one).
+    lat: &'a GridResponse,
+    /// Whether `lat` is a lattice built apart from `g`.
+    own_lattice: bool,
+    /// Points of `g` up to `num_end`.
+    n_scan: usize,
+    /// ln|S| at those points.
+    h_grid: Vec<f64>,
+    /// See [`NumericRange`].
+    grid_end: usize,
+    num_end: f64,
+    /// Size of the integrand (rad/s) the tolerances are relative to.
+    scale: f64,
+    /// Widest Gauss–Kronrod piece: half a delay period π/τ, rad/s.
+    max_width: f64,
+    /// Split frequencies inside (ω_first, num_end), rad/s, sorted.
+    splits: Vec<f64>,
+}
+
+impl<'a> Integrand<'a> {
+    /// The samples of ln|S| on the grid up to the end of the numerical part
+    /// (each value once: the rules, the sign scan and the scale all use it)
+    /// and the tolerances' scale: the larger of |theory| and a trapezoidal
+    /// estimate of ∫|ln|S|| dω on the grid below Ω (so a loop with a tiny
+    /// gain, whose areas are tiny, is integrated as accurately as any
+    /// other), and the long-delay band's size, which is also returned.
+    fn new(
+        l: &'a OpenLoop,
+        g: &'a GridResponse,
+        lat: &'a GridResponse,
+        own_lattice: bool,
+        range: &NumericRange,
+        theory: f64,
+        split_at: &[f64],
+    ) -> (Self, Option<Averaged>) {
+        let tau = l.delay();
+        let num_end = range.num_end;
+        let n_scan = g.w.partition_point(|&w| w <= num_end);
+        let mut h_grid = vec![0.0; n_scan];
+        ln_sensitivity_into(&g.l[..n_scan], &mut h_grid);
+        let area_estimate: f64 = (1..n_scan)
+            .map(|k| 0.5 * (h_grid[k - 1].abs() + h_grid[k].abs()) * (g.w[k] - g.w[k - 1]))
+            .sum();
+        let averaged = range
+            .averaged_from
+            .map(|ws| averaged_part(l, g, ws, range.omega, tau));
+        let scale = theory
+            .abs()
+            .max(area_estimate)
+            .max(averaged.as_ref().map_or(0.0, |a| a.size))
+            .max(f64::MIN_POSITIVE);
+        let max_width = if tau > 0.0 {
+            std::f64::consts::PI / tau
+        } else {
+            f64::INFINITY
+        };
+        let w_first = g.w[0].min(num_end);
+        let mut splits: Vec<f64> = split_at
+            .iter()
+            .copied()
+            .filter(|&w| w.is_finite() && w > w_first && w < num_end)
+            .collect();
+        splits.sort_by(f64::total_cmp);
+        let part = Integrand {
+            l,
+            g,
+            lat,
+            own_lattice,
+            n_scan,
+            h_grid,
+            grid_end: range.grid_end,
+            num_end,
+            scale,
+            max_width,
+            splits,
+        };
+        (part, averaged)
+    }
+
+    /// ln|S(jω)| at `w` rad/s.
+    fn h(&self, w: f64) -> f64 {
+        ln_sensitivity(self.l, w)
+    }
+
+    /// The lattice's step in t = ln ω and f = ω·ln|S| at its nodes up to
+    /// `grid_end`.
+    fn grid_samples(&self) -> (f64, Vec<f64>) {
+        let lat = self.lat;
         let step = (lat.w[1] / lat.w[0]).ln();
-        let f_grid: Vec<f64> = if lattice.is_some() {
-            (0..=grid_end)
+        let f_grid: Vec<f64> = if self.own_lattice {
+            (0..=self.grid_end)
                 .map(|k| ln_sensitivity_of(lat.l[k]) * lat.w[k])
                 .collect()
         } else {
-            (0..=grid_end).map(|k| h_grid[k] * g.w[k]).collect()
+            (0..=self.grid_end)
+                .map(|k| self.h_grid[k] * self.g.w[k])
+                .collect()
         };
         (step, f_grid)
-    } else {
-        (0.0, Vec::new())
-    };
-    if grid_end >= GREGORY_MIN_INTERVALS {
-        let ln_s = |w: f64| h(w) * w;
-        if let Some(part) = grid_by_gregory(&f_grid, step, lat.w[0], &splits, ln_s, scale) {
-            acc.evaluations += part.evaluations;
-            acc.error += part.error;
-            acc.positive += part.positive;
-            acc.negative += part.value - part.positive;
-            grid_done = true;
-        }
     }
-    if grid_end > 0 && !grid_done {
-        // Buffers reused across panels (the loop is allocation-free once
-        // they have grown to the finest level used).
-        let mut inside: Vec<f64> = Vec::new();
-        let (mut w_nodes, mut l_nodes, mut f) = (Vec::new(), Vec::new(), Vec::new());
-        let (mut w2, mut l2, mut f2) = (Vec::new(), Vec::new(), Vec::new());
-        let (mut mids, mut l_mids) = (Vec::new(), Vec::new());
-        for p0 in (0..grid_end).step_by(PANEL) {
-            if interrupt::requested() {
-                break;
-            }
-            let (wa, wb) = (lat.w[p0], lat.w[p0 + PANEL]);
-            inside.clear();
-            inside.extend(splits.iter().copied().filter(|&w| w > wa && w < wb));
-            w_nodes.clear();
-            w_nodes.extend_from_slice(&lat.w[p0..=p0 + PANEL]);
-            l_nodes.clear();
-            l_nodes.extend_from_slice(&lat.l[p0..=p0 + PANEL]);
-            f.clear();
-            f.extend_from_slice(&f_grid[p0..=p0 + PANEL]);
-            let mut h_step = step;
-            let mut done = false;
-            for level in 0..=MAX_LEVEL {
-                let accepted = romberg(&f, h_step).filter(|q| {
-                    q.error <= PANEL_TOL * scale
-                        && inside.iter().all(|&ws| {
-                            // A feature the peak search found (e.g. a narrow
-                            // resonance) must be visible to the panel's
-                            // nodes: their interpolant must match the
-                            // integrand there.
-                            let x = (ws / wa).ln() / h_step;
-                            let block = ((x / PANEL as f64) as usize).min(f.len() / PANEL - 1);
-                            let fb = &f[block * PANEL..=(block + 1) * PANEL];
-                            let xb = x - (block * PANEL) as f64;
-                            let miss = (interpolate(fb, xb) - h(ws) * ws).abs()
-                                * (f.len() - 1) as f64
-                                * h_step;
-                            acc.evaluations += 1;
-                            miss <= PANEL_TOL * scale
-                        })
-                });
-                if let Some(q) = accepted {
-                    acc.add_panel(&f, h_step, q);
-                    done = true;
-                    break;
-                }
-                if level == MAX_LEVEL {
-                    break;
-                }
-                // Halve the spacing: L at the geometric midpoints (uniform
-                // in t), evaluated together.
-                mids.clear();
-                mids.extend(w_nodes.windows(2).map(|p| (p[0] * p[1]).sqrt()));
-                l_mids.clear();
-                l_mids.resize(mids.len(), Complex64::new(0.0, 0.0));
-                l.response_into(&mids, &mut l_mids);
-                acc.evaluations += mids.len();
-                let n = w_nodes.len();
-                w2.clear();
-                l2.clear();
-                f2.clear();
-                for k in 0..n {
-                    w2.push(w_nodes[k]);
-                    l2.push(l_nodes[k]);
-                    f2.push(f[k]);
-                    if k + 1 < n {
-                        w2.push(mids[k]);
-                        l2.push(l_mids[k]);
-                        f2.push(ln_sensitivity_of(l_mids[k]) * mids[k]);
-                    }
-                }
-                std::mem::swap(&mut w_nodes, &mut w2);
-                std::mem::swap(&mut l_nodes, &mut l2);
-                std::mem::swap(&mut f, &mut f2);
-                h_step *= 0.5;
-            }
-            if !done {
-                let h_nodes: Vec<f64> = l_nodes.iter().map(|&v| ln_sensitivity_of(v)).collect();
-                integrate_gk(&h, &w_nodes, &h_nodes, &inside, max_width, scale, &mut acc);
-            }
-        }
-    }
-    // Above the grid's log-uniform part (or the whole range for a grid that
-    // has none): adaptive Gauss–Kronrod, the nodes of the scan being the grid
-    // points in range extended by 20 per decade up to Ω.
-    let w_rest = lat.w[grid_end].min(num_end);
-    if w_rest < num_end {
-        let k0 = g.w.partition_point(|&w| w < w_rest).min(n_scan);
-        let mut w_scan: Vec<f64> = g.w[k0..n_scan].to_vec();
-        let mut h_scan: Vec<f64> = h_grid[k0..n_scan].to_vec();
-        if w_scan.first() != Some(&w_rest) {
-            w_scan.insert(0, w_rest);
-            h_scan.insert(0, h(w_rest));
-        }
-        let mut w_ext = w_scan.last().copied().unwrap_or(w_rest);
-        // 20 points per decade from a positive start: at most 20 per decade
-        // of the f64 range (the cap only guards a start at 0).
-        for _ in 0..MAX_SCAN_EXTENSION {
-            if w_ext.partial_cmp(&num_end) != Some(std::cmp::Ordering::Less) {
-                break;
-            }
-            w_ext = (w_ext.max(f64::MIN_POSITIVE) * 10f64.powf(0.05)).min(num_end);
-            w_scan.push(w_ext);
-            h_scan.push(h(w_ext));
-        }
-        let rest_splits: Vec<f64> = splits
-            .iter()
-            .copied()
-            .filter(|&w| w > w_rest && w < num_end)
-            .collect();
-        integrate_gk(
-            &h,
-            &w_scan,
-            &h_scan,
-            &rest_splits,
-            max_width,
-            scale,
-            &mut acc,
-        );
-    }
-    let Areas {
-        mut positive,
-        mut negative,
-        evaluations,
-        error: error_estimate,
-    } = acc;
-    let (tail, tail_remainder) = tail_integral(l, omega, r, tau, scale);
-    let mut error_estimate = error_estimate + tail_remainder;
-    let mut notes = Vec::new();
-    if let (Some(a), Some(ws)) = (&averaged, averaged_from) {
-        positive += a.positive;
-        negative += a.value - a.positive;
-        error_estimate += a.error;
-        notes.push(format!(
-            "Bode integral: the delay turns about {:.3e} times between {ws:.6e} rad/s and the \
-             tail start {omega:.6e} rad/s; there ln|S| is integrated as its mean over a delay \
-             period plus the closed-form antiderivative of its oscillation at both ends \
-             (error O(1/τ²), estimate {:.1e}), and the positive and negative areas from their \
-             period means (error O(1/τ))",
-            tau * (omega - ws) / (2.0 * pi),
-            a.error
-        ));
-    }
-    let evaluations = evaluations + averaged.as_ref().map_or(0, |a| a.evaluations);
-    if tail >= 0.0 {
-        positive += tail;
-    } else {
-        negative += tail;
-    }
-    let numeric = positive + negative;
-    if !numeric.is_finite() {
-        return Err(Error::numerical(
-            "Bode integral",
-            "the integrand is not finite on the imaginary axis (a closed-loop pole on the axis?)",
-        ));
-    }
-    if evaluations >= MAX_EVALS {
-        return Err(Error::numerical(
-            "Bode integral",
-            format!(
-                "not computed within {MAX_EVALS} evaluations of L (ln|S| varies on too many \
-                 scales between {:.3e} and {omega:.3e} rad/s)",
-                g.w[0]
-            ),
-        ));
-    }
-    if !error_estimate.is_finite() {
-        return Err(Error::numerical(
-            "Bode integral",
-            format!(
-                "its error cannot be bounded in f64 (the tail from {omega:.3e} rad/s or the \
-                 delay-averaged part overflows the estimate)"
-            ),
-        ));
-    }
-    // Relative to the theory; for a theory of 0 (open-loop stable), relative
-    // to the area moved around (the larger of the two areas), else to 1.
-    let area = positive.max(-negative);
-    let denom = if theory.abs() > 1e-12 * area {
-        theory.abs()
-    } else if area > 0.0 {
-        area
-    } else {
-        1.0
-    };
-    Ok(BodeIntegral {
-        numeric,
-        theory,
-        relative_error: (numeric - theory).abs() / denom,
-        positive_area: positive,
-        negative_area: negative,
-        formula,
-        applies: closed_loop_stable,
-        tail_start: omega,
-        error_estimate,
-        evaluations,
-        notes,
-    })
 }
 
-/// Most points of the scan that extends the grid to the end of the numeric
-/// part (20 per decade over the whole f64 range).
-const MAX_SCAN_EXTENSION: usize = 20 * 640;
+/// The areas, error estimate (absolute, rad/s) and evaluations of the whole
+/// integral: the numerical part, a long delay's averaged band and the tail.
+struct Totals {
+    positive: f64,
+    negative: f64,
+    error_estimate: f64,
+    evaluations: usize,
+    notes: Vec<String>,
+}
+
+impl Totals {
+    /// The numerical part `acc`, the band `averaged` from ω_s (if any) and
+    /// the tail's value and truncation bound.
+    fn sum(
+        acc: Areas,
+        averaged: Option<&Averaged>,
+        range: &NumericRange,
+        (tail, tail_remainder): (f64, f64),
+        tau: f64,
+    ) -> Self {
+        let omega = range.omega;
+        let Areas {
+            mut positive,
+            mut negative,
+            evaluations,
+            error: error_estimate,
+        } = acc;
+        let mut error_estimate = error_estimate + tail_remainder;
+        let mut notes = Vec::new();
+        if let (Some(a), Some(ws)) = (averaged, range.averaged_from) {
+            positive += a.positive;
+            negative += a.value - a.positive;
+            error_estimate += a.error;
+            notes.push(format!(
+                "Bode integral: the delay turns about {:.3e} times between {ws:.6e} rad/s and the \
+                 tail start {omega:.6e} rad/s; there ln|S| is integrated as its mean over a delay \
+                 period plus the closed-form antiderivative of its oscillation at both ends \
+                 (error O(1/τ²), estimate {:.1e}), and the positive and negative areas from their \
+                 period means (error O(1/τ))",
+                tau * (omega - ws) / (2.0 * std::f64::consts::PI),
+                a.error
+            ));
+        }
+        let evaluations = evaluations + averaged.map_or(0, |a| a.evaluations);
+        if tail >= 0.0 {
+            positive += tail;
+        } else {
+            negative += tail;
+        }
+        Totals {
+            positive,
+            negative,
+            error_estimate,
+            evaluations,
+            notes,
+        }
+    }
+
+    /// ∫₀^∞ ln|S| dω, rad/s.
+    fn numeric(&self) -> f64 {
+        self.positive + self.negative
+    }
+
+    /// Refuses a total that is not finite, took the whole evaluation budget
+    /// or whose error cannot be bounded (`omega` the tail start and `w0` the
+    /// grid's first point, rad/s, for the messages).
+    fn check(&self, omega: f64, w0: f64) -> Result<()> {
+        if !self.numeric().is_finite() {
+            return Err(Error::numerical(
+                "Bode integral",
+                "the integrand is not finite on the imaginary axis (a closed-loop pole on the axis?)",
+            ));
+        }
+        if self.evaluations >= MAX_EVALS {
+            return Err(Error::numerical(
+                "Bode integral",
+                format!(
+                    "not computed within {MAX_EVALS} evaluations of L (ln|S| varies on too many \
+                     scales between {w0:.3e} and {omega:.3e} rad/s)"
+                ),
+            ));
+        }
+        if !self.error_estimate.is_finite() {
+            return Err(Error::numerical(
+                "Bode integral",
+                format!(
+                    "its error cannot be bounded in f64 (the tail from {omega:.3e} rad/s or the \
+                     delay-averaged part overflows the estimate)"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// |numeric − theory| relative to the theory; for a theory of 0
+    /// (open-loop stable), relative to the area moved around (the larger of
+    /// the two areas), else to 1.
+    fn relative_error(&self, theory: f64) -> f64 {
+        let area = self.positive.max(-self.negative);
+        let denom = if theory.abs() > 1e-12 * area {
+            theory.abs()
+        } else if area > 0.0 {
+            area
+        } else {
+            1.0
+        };
+        (self.numeric() - theory).abs() / denom
+    }
+}
 
 #[cfg(test)]
 mod tests {

@@ -20,6 +20,65 @@ pub(super) fn low_integrand(h: f64, w: f64) -> f64 {
 /// its size at ω_first).
 pub(super) const LOW_PANELS: [f64; 6] = [0.0, 3.0, 8.0, 14.0, 24.0, 40.0];
 
+/// ∫₀^{ω_first} ln|S| dω with ω = ω_first·e^{−u} (`w_first` in rad/s): the
+/// (integrable) logarithmic singularity of an integrator loop becomes an
+/// exponentially small tail. Each of the [`LOW_PANELS`] is first tried as
+/// one G7–K15 with its 15 frequencies evaluated together; a panel that fails
+/// the tolerance test (the same test as the adaptive routine's first step)
+/// goes to the adaptive routine.
+pub(super) fn low_band(l: &OpenLoop, w_first: f64, scale: f64, acc: &mut Areas) {
+    let h = |w: f64| ln_sensitivity(l, w);
+    for (pair, exp_u) in LOW_PANELS.windows(2).zip(low_panel_exponentials()) {
+        let mut low = |_u: &[f64; 15], out: &mut [f64; 15]| {
+            let mut w = [0.0; 15];
+            for (wi, &e) in w.iter_mut().zip(exp_u) {
+                *wi = w_first * e;
+            }
+            let mut v = [Complex64::new(0.0, 0.0); 15];
+            l.response_into(&w, &mut v);
+            ln_sensitivity_into(&v, out);
+            for (o, &wi) in out.iter_mut().zip(&w) {
+                *o = low_integrand(*o, wi);
+            }
+        };
+        let (value, err) = kronrod15_batch(&mut low, pair[0], pair[1]);
+        let abs_tol = 1e-12 * scale;
+        if value.is_finite() && err.abs() <= abs_tol.max(1e-10 * value.abs()) {
+            acc.add(QuadratureResult {
+                value,
+                error: err.abs(),
+                evaluations: 15,
+            });
+            continue;
+        }
+        let f = |u: f64| {
+            let w = w_first * (-u).exp();
+            low_integrand(h(w), w)
+        };
+        acc.evaluations += 15;
+        let budget = acc.budget();
+        acc.add(gauss_kronrod_bounded(
+            f, pair[0], pair[1], abs_tol, 1e-10, 30, budget,
+        ));
+    }
+}
+
+/// e^{−u} at the 15 Kronrod nodes of each of the [`LOW_PANELS`]: the panels
+/// are fixed, so these are computed once.
+fn low_panel_exponentials() -> &'static [[f64; 15]; LOW_PANELS.len() - 1] {
+    static LOW_EXP: std::sync::OnceLock<[[f64; 15]; LOW_PANELS.len() - 1]> =
+        std::sync::OnceLock::new();
+    LOW_EXP.get_or_init(|| {
+        let mut t = [[0.0; 15]; LOW_PANELS.len() - 1];
+        for (row, pair) in t.iter_mut().zip(LOW_PANELS.windows(2)) {
+            for (e, u) in row.iter_mut().zip(kronrod15_nodes(pair[0], pair[1])) {
+                *e = (-u).exp();
+            }
+        }
+        t
+    })
+}
+
 /// Intervals per grid panel: 8, for Romberg's table up to R(3,3).
 pub(super) const PANEL: usize = 8;
 /// A grid panel is accepted when its error estimate is below this × scale.
@@ -304,4 +363,198 @@ pub(super) fn integrate_gk<H: Fn(f64) -> f64>(
             budget,
         ));
     }
+}
+
+/// The grid part panel by panel (`f_grid` = ω·ln|S| at the lattice nodes,
+/// `step` apart in ln ω): Romberg with halving ([`romberg_panel`]), and a
+/// panel still failing by adaptive Gauss–Kronrod on its finest nodes.
+pub(super) fn grid_panels(part: &Integrand, f_grid: &[f64], step: f64, acc: &mut Areas) {
+    let lat = part.lat;
+    let h = |w: f64| part.h(w);
+    // Buffers reused across panels (the loop is allocation-free once they
+    // have grown to the finest level used).
+    let mut panel = PanelNodes::default();
+    for p0 in (0..part.grid_end).step_by(PANEL) {
+        if interrupt::requested() {
+            break;
+        }
+        panel.load(lat, f_grid, p0, &part.splits);
+        if !romberg_panel(part, &mut panel, step, acc) {
+            let h_nodes: Vec<f64> = panel.l.iter().map(|&v| ln_sensitivity_of(v)).collect();
+            integrate_gk(
+                &h,
+                &panel.w,
+                &h_nodes,
+                &panel.inside,
+                part.max_width,
+                part.scale,
+                acc,
+            );
+        }
+    }
+}
+
+/// One grid panel's nodes at the current level of halving, and scratch
+/// space for the next.
+#[derive(Default)]
+pub(super) struct PanelNodes {
+    /// Split frequencies strictly inside the panel, rad/s.
+    inside: Vec<f64>,
+    /// Frequencies (rad/s), L and ω·ln|S| at the nodes.
+    w: Vec<f64>,
+    l: Vec<Complex64>,
+    f: Vec<f64>,
+    /// The next level's nodes, built here and swapped in.
+    w2: Vec<f64>,
+    l2: Vec<Complex64>,
+    f2: Vec<f64>,
+    /// Geometric midpoints and L there.
+    mids: Vec<f64>,
+    l_mids: Vec<Complex64>,
+}
+
+impl PanelNodes {
+    /// The panel of lattice nodes `p0..=p0 + PANEL`.
+    fn load(&mut self, lat: &GridResponse, f_grid: &[f64], p0: usize, splits: &[f64]) {
+        let (wa, wb) = (lat.w[p0], lat.w[p0 + PANEL]);
+        self.inside.clear();
+        self.inside
+            .extend(splits.iter().copied().filter(|&w| w > wa && w < wb));
+        self.w.clear();
+        self.w.extend_from_slice(&lat.w[p0..=p0 + PANEL]);
+        self.l.clear();
+        self.l.extend_from_slice(&lat.l[p0..=p0 + PANEL]);
+        self.f.clear();
+        self.f.extend_from_slice(&f_grid[p0..=p0 + PANEL]);
+    }
+
+    /// Halves the spacing: L at the geometric midpoints (uniform in t),
+    /// evaluated together.
+    fn halve(&mut self, l: &OpenLoop, acc: &mut Areas) {
+        self.mids.clear();
+        self.mids
+            .extend(self.w.windows(2).map(|p| (p[0] * p[1]).sqrt()));
+        self.l_mids.clear();
+        self.l_mids
+            .resize(self.mids.len(), Complex64::new(0.0, 0.0));
+        l.response_into(&self.mids, &mut self.l_mids);
+        acc.evaluations += self.mids.len();
+        let n = self.w.len();
+        self.w2.clear();
+        self.l2.clear();
+        self.f2.clear();
+        for k in 0..n {
+            self.w2.push(self.w[k]);
+            self.l2.push(self.l[k]);
+            self.f2.push(self.f[k]);
+            if k + 1 < n {
+                self.w2.push(self.mids[k]);
+                self.l2.push(self.l_mids[k]);
+                self.f2
+                    .push(ln_sensitivity_of(self.l_mids[k]) * self.mids[k]);
+            }
+        }
+        std::mem::swap(&mut self.w, &mut self.w2);
+        std::mem::swap(&mut self.l, &mut self.l2);
+        std::mem::swap(&mut self.f, &mut self.f2);
+    }
+}
+
+/// Integrates one panel by Romberg (`step` its lattice spacing in ln ω),
+/// halving the spacing up to [`MAX_LEVEL`] times until the estimate is below
+/// [`PANEL_TOL`]·scale and the nodes see every split frequency inside; adds
+/// the accepted value to `acc` and says whether there was one.
+fn romberg_panel(part: &Integrand, panel: &mut PanelNodes, step: f64, acc: &mut Areas) -> bool {
+    let scale = part.scale;
+    let wa = panel.w[0];
+    let mut h_step = step;
+    for level in 0..=MAX_LEVEL {
+        let accepted = romberg(&panel.f, h_step).filter(|q| {
+            q.error <= PANEL_TOL * scale
+                && sees_splits(part, &panel.f, wa, h_step, &panel.inside, acc)
+        });
+        if let Some(q) = accepted {
+            acc.add_panel(&panel.f, h_step, q);
+            return true;
+        }
+        if level == MAX_LEVEL {
+            break;
+        }
+        panel.halve(part.l, acc);
+        h_step *= 0.5;
+    }
+    false
+}
+
+/// Whether a feature the peak search found (e.g. a narrow resonance) at each
+/// of the split frequencies `inside` (rad/s) is visible to the panel's nodes
+/// (values `f` from `wa` rad/s, `h_step` apart in ln ω): their interpolant
+/// must match the integrand there. Each check costs an evaluation.
+fn sees_splits(
+    part: &Integrand,
+    f: &[f64],
+    wa: f64,
+    h_step: f64,
+    inside: &[f64],
+    acc: &mut Areas,
+) -> bool {
+    inside.iter().all(|&ws| {
+        let x = (ws / wa).ln() / h_step;
+        let block = ((x / PANEL as f64) as usize).min(f.len() / PANEL - 1);
+        let fb = &f[block * PANEL..=(block + 1) * PANEL];
+        let xb = x - (block * PANEL) as f64;
+        let miss = (interpolate(fb, xb) - part.h(ws) * ws).abs() * (f.len() - 1) as f64 * h_step;
+        acc.evaluations += 1;
+        miss <= PANEL_TOL * part.scale
+    })
+}
+
+/// Most points of the scan that extends the grid to the end of the numeric
+/// part (20 per decade over the whole f64 range).
+const MAX_SCAN_EXTENSION: usize = 20 * 640;
+
+/// Above the grid's log-uniform part (or the whole range for a grid that
+/// has none) up to the end of the numerical part: adaptive Gauss–Kronrod,
+/// the nodes of the sign scan being the grid points in range extended by 20
+/// per decade.
+pub(super) fn above_grid(part: &Integrand, acc: &mut Areas) {
+    let (g, num_end, n_scan) = (part.g, part.num_end, part.n_scan);
+    let h = |w: f64| part.h(w);
+    let w_rest = part.lat.w[part.grid_end].min(num_end);
+    if w_rest >= num_end {
+        return;
+    }
+    let k0 = g.w.partition_point(|&w| w < w_rest).min(n_scan);
+    let mut w_scan: Vec<f64> = g.w[k0..n_scan].to_vec();
+    let mut h_scan: Vec<f64> = part.h_grid[k0..n_scan].to_vec();
+    if w_scan.first() != Some(&w_rest) {
+        w_scan.insert(0, w_rest);
+        h_scan.insert(0, h(w_rest));
+    }
+    let mut w_ext = w_scan.last().copied().unwrap_or(w_rest);
+    // 20 points per decade from a positive start: at most 20 per decade of
+    // the f64 range (the cap only guards a start at 0).
+    for _ in 0..MAX_SCAN_EXTENSION {
+        if w_ext.partial_cmp(&num_end) != Some(std::cmp::Ordering::Less) {
+            break;
+        }
+        w_ext = (w_ext.max(f64::MIN_POSITIVE) * 10f64.powf(0.05)).min(num_end);
+        w_scan.push(w_ext);
+        h_scan.push(h(w_ext));
+    }
+    let rest_splits: Vec<f64> = part
+        .splits
+        .iter()
+        .copied()
+        .filter(|&w| w > w_rest && w < num_end)
+        .collect();
+    integrate_gk(
+        &h,
+        &w_scan,
+        &h_scan,
+        &rest_splits,
+        part.max_width,
+        part.scale,
+        acc,
+    );
 }
