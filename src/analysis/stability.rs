@@ -276,8 +276,11 @@ const SWEEP_RATIO: f64 = 1.258_925_411_794_167_3 * (1.0 + 1e-9);
 /// (a closed-loop pole on the axis makes 1 + L vanish on the contour).
 const NYQUIST_MAX_EVALS: usize = 400_000;
 
+/// Closed-loop stability from the Nyquist criterion: Z = P − N, the
+/// winding N of 1 + L(s) around the origin counted along the half contour
+/// s = jω, ω ≥ 0 (indented around open-loop poles on the axis), P the
+/// open-loop poles in the right half plane.
 fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability> {
-    let mut warnings = Vec::new();
     let p_rhp = unstable_poles(l).len();
     // On the axis L(jω) by the fast path (`response`); on the indentations
     // the general complex evaluation.
@@ -295,6 +298,68 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
             && g.w.len() == g.l.len()
             && g.w.windows(2).all(|p| p[1] <= p[0] * SWEEP_RATIO)
     });
+    let mut tracker = WindingTracker::new(l, NYQUIST_MAX_EVALS, resonance_samples(l));
+    let mut first: Option<Complex64> = None;
+    for seg in &nyquist_contour(l) {
+        tracker.segment(&f, seg, grid);
+        first = first.or(tracker.first);
+        if tracker.interrupted {
+            break;
+        }
+    }
+    interrupt::check()?;
+    if tracker.out_of_budget {
+        return Err(Error::precondition(
+            "loop",
+            format!(
+                "the Nyquist sweep needs more than {NYQUIST_MAX_EVALS} evaluations of L \
+                 (where |L(jω)| > 1 the delay of {:e} s turns the phase too fast to follow): \
+                 closed-loop stability not decided",
+                l.delay()
+            ),
+        ));
+    }
+    if let Some(t) = tracker.undefined {
+        // Not established as stable (the verdict callers that only ask
+        // "stable?" need), with the reason.
+        let warning = format!(
+            "L(jω) is not a finite number near ω = {t:e} rad/s (an open-loop pole, zero or gain is not finite): \
+             closed-loop stability not established"
+        );
+        return Ok(nyquist_result(false, 0, vec![warning]));
+    }
+    if tracker.exhausted {
+        let warning = "1 + L(jω) passes through the origin within its rounding error: a closed-loop pole lies on the imaginary axis (marginal stability)"
+            .into();
+        let mut marginal = nyquist_result(false, 0, vec![warning]);
+        marginal.marginal = true;
+        marginal.marginal_freq = tracker.origin_freq;
+        return Ok(marginal);
+    }
+    winding_verdict(l, p_rhp, first, &tracker)
+}
+
+/// A Nyquist verdict without closed-loop poles (the criterion counts them,
+/// it does not place them) and not marginal.
+fn nyquist_result(stable: bool, unstable_count: usize, warnings: Vec<String>) -> Stability {
+    Stability {
+        stable,
+        method: StabilityMethod::Nyquist,
+        closed_loop_poles: Vec::new(),
+        pole_errors: Vec::new(),
+        marginal: false,
+        marginal_freq: None,
+        unstable_count,
+        warnings,
+    }
+}
+
+/// The half contour, in order: from ω = 0 (or a quarter circle around an
+/// open-loop pole at the origin) up the axis, half circles of radius
+/// 1e-6 × the smallest corner around the poles on the axis, up to where
+/// |L| < 1/2 (from there 1 + L stays in the right half plane and its
+/// remaining winding is the principal angle). Frequencies in rad/s.
+fn nyquist_contour(l: &OpenLoop) -> Vec<Segment> {
     // Open-loop poles on the axis at ω ≥ 0 (conjugates are covered by symmetry).
     let mut axis: Vec<f64> = l
         .poles()
@@ -308,8 +373,6 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
     // Indentation radius: well inside every pole/zero spacing near the axis.
     let eps = |w0: f64| 1e-6 * corner_lo.min(if w0 > 0.0 { w0 } else { f64::INFINITY });
 
-    let mut tracker = WindingTracker::new(l, NYQUIST_MAX_EVALS, resonance_samples(l));
-    // Start point.
     let has_origin_pole = axis.first().is_some_and(|&w| w == 0.0);
     let mut path: Vec<Segment> = Vec::new();
     let mut w_start;
@@ -342,74 +405,29 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         });
         w_start = w0 + e;
     }
-    // End of the numerical sweep: |L| < 1/2 from there on, so 1 + L stays in
-    // the right half plane and its remaining winding is the principal angle.
     let w_end = sweep_end(l, corner_hi, w_start);
     path.push(Segment::Axis {
         from: w_start,
         to: w_end,
     });
+    path
+}
 
-    let mut first: Option<Complex64> = None;
-    for seg in &path {
-        tracker.segment(&f, seg, grid);
-        first = first.or(tracker.first);
-        if tracker.interrupted {
-            break;
-        }
-    }
-    interrupt::check()?;
-    if tracker.out_of_budget {
-        return Err(Error::precondition(
-            "loop",
-            format!(
-                "the Nyquist sweep needs more than {NYQUIST_MAX_EVALS} evaluations of L \
-                 (where |L(jω)| > 1 the delay of {:e} s turns the phase too fast to follow): \
-                 closed-loop stability not decided",
-                l.delay()
-            ),
-        ));
-    }
-    if let Some(t) = tracker.undefined {
-        // Not established as stable (the verdict callers that only ask
-        // "stable?" need), with the reason.
-        warnings.push(format!(
-            "L(jω) is not a finite number near ω = {t:e} rad/s (an open-loop pole, zero or gain is not finite): \
-             closed-loop stability not established"
-        ));
-        return Ok(Stability {
-            stable: false,
-            method: StabilityMethod::Nyquist,
-            closed_loop_poles: Vec::new(),
-            pole_errors: Vec::new(),
-            marginal: false,
-            marginal_freq: None,
-            unstable_count: 0,
-            warnings,
-        });
-    }
-    if tracker.exhausted {
-        warnings.push(
-            "1 + L(jω) passes through the origin within its rounding error: a closed-loop pole lies on the imaginary axis (marginal stability)"
-                .into(),
-        );
-        return Ok(Stability {
-            stable: false,
-            method: StabilityMethod::Nyquist,
-            closed_loop_poles: Vec::new(),
-            pole_errors: Vec::new(),
-            marginal: true,
-            marginal_freq: tracker.origin_freq,
-            unstable_count: 0,
-            warnings,
-        });
-    }
-    // Unwrapped change of arg(1 + L) along the half contour in half-turns:
-    // from the first sample to the last (principal values) plus two per
-    // crossing of the negative real axis; the last sample lies in the right
-    // half plane (|L| < 1/4), from where 1 + L goes to 1 without crossing it
-    // again. Crossings are an interval where the delay turns the phase
-    // faster than rounding lets the sweep follow.
+/// Z = P − N from the sweep's count (`p_rhp` = P, `first` the first sample
+/// of 1 + L). The unwrapped change of arg(1 + L) along the half contour in
+/// half-turns is from the first sample to the last (principal values) plus
+/// two per crossing of the negative real axis; the last sample lies in the
+/// right half plane (|L| < 1/4), from where 1 + L goes to 1 without crossing
+/// it again. Crossings are an interval where the delay turns the phase
+/// faster than rounding lets the sweep follow: a verdict only when even its
+/// lower end leaves poles in the right half plane.
+fn winding_verdict(
+    l: &OpenLoop,
+    p_rhp: usize,
+    first: Option<Complex64>,
+    tracker: &WindingTracker,
+) -> Result<Stability> {
+    let mut warnings = Vec::new();
     let principal = |z: Complex64| Complex64::new(z.re, z.im + 0.0).arg();
     let base = first.map_or(0.0, |f0| -principal(f0) / std::f64::consts::PI);
     let (n_lo, n_hi) = (
@@ -425,16 +443,8 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
                  at least {z_lo:.0} closed-loop poles in the right half plane (the exact count is not resolved)",
                 l.delay()
             ));
-            return Ok(Stability {
-                stable: false,
-                method: StabilityMethod::Nyquist,
-                closed_loop_poles: Vec::new(),
-                pole_errors: Vec::new(),
-                marginal: false,
-                marginal_freq: None,
-                unstable_count: z_lo.min(usize::MAX as f64) as usize,
-                warnings,
-            });
+            let count = z_lo.min(usize::MAX as f64) as usize;
+            return Ok(nyquist_result(false, count, warnings));
         }
         // The upper end of the interval can overflow (a delay of 1e300 s
         // turns ~1e300 times): say so rather than print a non-number.
@@ -461,16 +471,9 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         ));
     }
     let z = p - n;
-    Ok(Stability {
-        stable: z == 0.0 && (half_turns - n).abs() <= 1e-3,
-        method: StabilityMethod::Nyquist,
-        closed_loop_poles: Vec::new(),
-        pole_errors: Vec::new(),
-        marginal: false,
-        marginal_freq: None,
-        unstable_count: z.max(0.0).min(usize::MAX as f64) as usize,
-        warnings,
-    })
+    let stable = z == 0.0 && (half_turns - n).abs() <= 1e-3;
+    let count = z.max(0.0).min(usize::MAX as f64) as usize;
+    Ok(nyquist_result(stable, count, warnings))
 }
 
 /// `v` = L(s) when finite, otherwise L(s) from the overflow-free product
@@ -923,86 +926,74 @@ impl<'a> WindingTracker<'a> {
         grid: Option<&GridResponse>,
     ) {
         let own = seg.initial_samples();
-        let extra: &[f64] = match *seg {
-            Segment::Axis { from, to } => {
-                let i0 = self.extra.partition_point(|&w| w <= from);
-                let i1 = self.extra.partition_point(|&w| w < to);
-                &self.extra[i0..i1]
-            }
-            Segment::Arc { .. } => &[],
+        let (i0, i1) = match *seg {
+            Segment::Axis { from, to } => (
+                self.extra.partition_point(|&w| w <= from),
+                self.extra.partition_point(|&w| w < to),
+            ),
+            Segment::Arc { .. } => (0, 0),
         };
         // The common case — an axis segment over the grid, no resonance
-        // samples to merge — straight from the grid's samples, the missing
-        // ones (below and above the grid) evaluated in two batches.
-        if let (Segment::Axis { from, to }, Some(g), true) = (*seg, grid, extra.is_empty()) {
-            let (g_lo, g_hi) = (g.w[0], g.w[g.w.len() - 1]);
-            let below = |t: f64| t < g_lo || t == from;
-            let low: Vec<f64> = own.iter().copied().filter(|&t| below(t)).collect();
-            let high: Vec<f64> = own
-                .iter()
-                .copied()
-                .filter(|&t| !below(t) && (t > g_hi || t == to))
-                .collect();
-            let k0 = g.w.partition_point(|&w| w <= from);
-            let k1 = g.w.partition_point(|&w| w < to);
-            let mut prev = None;
-            let mut values = vec![Complex64::new(0.0, 0.0); low.len().max(high.len())];
-            self.l.response_into(&low, &mut values);
-            for (&t, &v) in low.iter().zip(&values) {
-                let v = finite_value(self.l, Complex64::new(0.0, t), v);
-                self.advance(f, seg, &mut prev, t, 1.0 + v);
-            }
-            for k in k0..k1 {
-                self.advance(f, seg, &mut prev, g.w[k], 1.0 + g.l[k]);
-            }
-            self.l.response_into(&high, &mut values);
-            for (&t, &v) in high.iter().zip(&values) {
-                let v = finite_value(self.l, Complex64::new(0.0, t), v);
-                self.advance(f, seg, &mut prev, t, 1.0 + v);
-            }
-            self.evals += low.len() + high.len();
-            if let Some((_, v)) = prev {
-                self.last = Some(v);
-            }
+        // samples to merge — straight from the grid's samples.
+        if let (Segment::Axis { from, to }, Some(g), true) = (*seg, grid, i0 == i1) {
+            self.segment_on_grid(f, seg, (from, to), g, &own);
             return;
         }
-        // In general: (parameter, 1 + L if already known), in increasing
-        // order: the segment's own samples below the grid, the grid's inside
-        // the segment, its own above the grid; merged with the resonance
-        // samples.
-        let mut base: Vec<(f64, Option<Complex64>)> = Vec::with_capacity(own.len());
-        match (*seg, grid) {
-            (Segment::Axis { from, to }, Some(g)) => {
-                let (g_lo, g_hi) = (g.w[0], g.w[g.w.len() - 1]);
-                let k0 = g.w.partition_point(|&w| w <= from);
-                let k1 = g.w.partition_point(|&w| w < to);
-                base.extend(
-                    own.iter()
-                        .filter(|&&t| t < g_lo || t == from)
-                        .map(|&t| (t, None)),
-                );
-                base.extend((k0..k1).map(|k| (g.w[k], Some(1.0 + g.l[k]))));
-                base.extend(
-                    own.iter()
-                        .filter(|&&t| !(t < g_lo || t == from) && (t > g_hi || t == to))
-                        .map(|&t| (t, None)),
-                );
-            }
-            _ => base.extend(own.iter().map(|&t| (t, None))),
+        let samples = merged_samples(seg, grid, &own, &self.extra[i0..i1]);
+        self.follow(f, seg, &samples);
+    }
+
+    /// An axis segment from `from` to `to` (rad/s) over the grid `g`: the
+    /// grid's samples inside it, the segment's own `own` missing below and
+    /// above the grid evaluated in two batches.
+    fn segment_on_grid<F: Fn(&Segment, f64) -> Complex64>(
+        &mut self,
+        f: &F,
+        seg: &Segment,
+        (from, to): (f64, f64),
+        g: &GridResponse,
+        own: &[f64],
+    ) {
+        let (g_lo, g_hi) = (g.w[0], g.w[g.w.len() - 1]);
+        let below = |t: f64| t < g_lo || t == from;
+        let low: Vec<f64> = own.iter().copied().filter(|&t| below(t)).collect();
+        let high: Vec<f64> = own
+            .iter()
+            .copied()
+            .filter(|&t| !below(t) && (t > g_hi || t == to))
+            .collect();
+        let k0 = g.w.partition_point(|&w| w <= from);
+        let k1 = g.w.partition_point(|&w| w < to);
+        let mut prev = None;
+        let mut values = vec![Complex64::new(0.0, 0.0); low.len().max(high.len())];
+        self.l.response_into(&low, &mut values);
+        for (&t, &v) in low.iter().zip(&values) {
+            let v = finite_value(self.l, Complex64::new(0.0, t), v);
+            self.advance(f, seg, &mut prev, t, 1.0 + v);
         }
-        let mut samples: Vec<(f64, Option<Complex64>)> =
-            Vec::with_capacity(base.len() + extra.len());
-        let mut i = 0;
-        for &b in &base {
-            while i < extra.len() && extra[i] < b.0 {
-                samples.push((extra[i], None));
-                i += 1;
-            }
-            samples.push(b);
+        for k in k0..k1 {
+            self.advance(f, seg, &mut prev, g.w[k], 1.0 + g.l[k]);
         }
-        samples.extend(extra[i..].iter().map(|&w| (w, None)));
-        // The missing values: on the axis all at once (the vectorised
-        // response), on an arc one by one.
+        self.l.response_into(&high, &mut values);
+        for (&t, &v) in high.iter().zip(&values) {
+            let v = finite_value(self.l, Complex64::new(0.0, t), v);
+            self.advance(f, seg, &mut prev, t, 1.0 + v);
+        }
+        self.evals += low.len() + high.len();
+        if let Some((_, v)) = prev {
+            self.last = Some(v);
+        }
+    }
+
+    /// Follows f through `samples` (parameter, 1 + L if already known, in
+    /// increasing order): the missing values on the axis all at once (the
+    /// vectorised response), on an arc one by one; then step by step.
+    fn follow<F: Fn(&Segment, f64) -> Complex64>(
+        &mut self,
+        f: &F,
+        seg: &Segment,
+        samples: &[(f64, Option<Complex64>)],
+    ) {
         let missing: Vec<f64> = samples
             .iter()
             .filter(|s| s.1.is_none())
@@ -1116,6 +1107,49 @@ impl<'a> WindingTracker<'a> {
         self.refine(f, seg, ta, tm, fa, fm, depth + 1);
         self.refine(f, seg, tm, tb, fm, fb, depth + 1);
     }
+}
+
+/// A segment's samples (parameter, 1 + L if already known) in increasing
+/// order: its own samples `own` below the grid, the grid's inside the
+/// segment, its own above the grid; merged with the resonance samples
+/// `extra` inside it.
+fn merged_samples(
+    seg: &Segment,
+    grid: Option<&GridResponse>,
+    own: &[f64],
+    extra: &[f64],
+) -> Vec<(f64, Option<Complex64>)> {
+    let mut base: Vec<(f64, Option<Complex64>)> = Vec::with_capacity(own.len());
+    match (*seg, grid) {
+        (Segment::Axis { from, to }, Some(g)) => {
+            let (g_lo, g_hi) = (g.w[0], g.w[g.w.len() - 1]);
+            let k0 = g.w.partition_point(|&w| w <= from);
+            let k1 = g.w.partition_point(|&w| w < to);
+            base.extend(
+                own.iter()
+                    .filter(|&&t| t < g_lo || t == from)
+                    .map(|&t| (t, None)),
+            );
+            base.extend((k0..k1).map(|k| (g.w[k], Some(1.0 + g.l[k]))));
+            base.extend(
+                own.iter()
+                    .filter(|&&t| !(t < g_lo || t == from) && (t > g_hi || t == to))
+                    .map(|&t| (t, None)),
+            );
+        }
+        _ => base.extend(own.iter().map(|&t| (t, None))),
+    }
+    let mut samples: Vec<(f64, Option<Complex64>)> = Vec::with_capacity(base.len() + extra.len());
+    let mut i = 0;
+    for &b in &base {
+        while i < extra.len() && extra[i] < b.0 {
+            samples.push((extra[i], None));
+            i += 1;
+        }
+        samples.push(b);
+    }
+    samples.extend(extra[i..].iter().map(|&w| (w, None)));
+    samples
 }
 
 /// The warning for closed-loop poles whose inclusion disks meet the
