@@ -48,8 +48,8 @@ pub use sweep::{sweep, SweepPoint, SweepVariable, MAX_SWEEP_VALUES};
 
 use crate::error::Result;
 use crate::limits::limit_report;
-use ccp::{verify, Workspace};
-use outer::{outer_search, Search, SEARCH_INNER_TOL};
+use ccp::{verify, Verified, Workspace};
+use outer::{outer_search, OuterOutcome, Search, SEARCH_INNER_TOL};
 
 /// Inner tolerance of the final polish (relative progress of M_s or k_i).
 pub const FINAL_INNER_TOL: f64 = 1e-10;
@@ -92,39 +92,112 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
     let mut ws = Workspace::new(problem);
     ws.control = control.clone();
     let search = Search::new(ws, t0, SEARCH_INNER_TOL);
-    let (best, outer_iterations, outer_runs, mut converged, mut reason) =
-        if problem.structure.n_theta() == 0 {
-            search.phase.set((0, "inner_only"));
-            let e = search.evaluate(&[])?;
-            if e.cost >= outer::PENALTY {
-                return Err(search.infeasibility());
-            }
-            control.report(&Progress {
-                phase: "inner_only",
-                run: 0,
-                iteration: 0,
-                theta: Vec::new(),
-                ms: Some(e.j),
-                ki: e.x.get(1).copied(),
-                evaluations: 1,
-                elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
-            });
-            (e, 0, 0, true, "no outer parameters (θ empty)".to_string())
-        } else {
-            let o = outer_search(&search, &problem.options)?;
-            (o.best, o.iterations, o.runs, o.converged, o.reason)
-        };
+    let outcome = search_theta(&search, problem, control, t0)?;
     let mut ws = search.ws.into_inner();
-    ws.set_theta(&best.theta);
+    ws.set_theta(&outcome.best.theta);
     let v = verify(
         &mut ws,
-        &best.x,
-        &best.signs,
+        &outcome.best.x,
+        &outcome.best.signs,
         problem.spec.objective,
         FINAL_INNER_TOL,
         problem.options.max_inner.max(200),
     )?;
-    // With `min_ms`, `ms_max` is a requirement on the result.
+    check_requirements(problem, &v)?;
+    check_finite(&v)?;
+    let mut warnings = v.analysis.warnings.clone();
+    if v.j_true > v.analysis.ms * (1.0 + VERIFY_TOL) {
+        warnings.push(format!(
+            "only Stein's line binds: |S(jω)| ≤ M·ω/Ω₁ holds with M = {:.6} (constraints.ms_bound),              above the peak M_s = {:.6}; Ω₁ = {} rad/s is ambitious for this cap",
+            v.j_true, v.analysis.ms, problem.spec.omega_1
+        ));
+    }
+    let (converged, reason) = final_status(&v, outcome.converged, &outcome.reason);
+    let l = ws.open_loop(&v.x)?;
+    let limit = match limit_report(
+        &l,
+        &v.analysis,
+        Some(&problem.plant),
+        &problem.limits.hardware,
+        Some(problem.spec.omega_1),
+    ) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            warnings.push(format!("limit section not computed: {e}"));
+            None
+        }
+    };
+    let counters = ws.counters;
+    let trace = search.trace.into_inner();
+    let totals = Totals {
+        socp_solves: counters.socp_solves,
+        response_evaluations: counters.response_evaluations,
+        stability_checks: counters.stability_checks,
+        grid_rejections: counters.grid_rejections,
+        socp_rows: counters.socp_rows,
+        inner_iterations: counters.inner_iterations,
+        outer_evaluations: trace.len() as u64,
+        outer_iterations: outcome.iterations,
+        outer_runs: outcome.runs,
+        verification_rounds: v.rounds as u64,
+    };
+    Ok(DesignReport {
+        controller: controller_report(problem.structure, &v.x, &outcome.best.theta),
+        ms: v.analysis.ms,
+        ms_freq: v.analysis.ms_freq,
+        constraints: constraint_report(problem, &v),
+        analysis: v.analysis,
+        limit,
+        totals,
+        trace,
+        converged,
+        reason,
+        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
+        socp_ms: counters.socp_us as f64 * 1e-3,
+        stability_ms: counters.stability_us as f64 * 1e-3,
+        warnings,
+    })
+}
+
+/// The best lead parameters θ: the outer search, or with no θ (PI, PID)
+/// the inner problem alone, refused when infeasible.
+fn search_theta(
+    search: &Search,
+    problem: &DesignProblem,
+    control: &RunControl,
+    t0: Instant,
+) -> Result<OuterOutcome> {
+    if problem.structure.n_theta() != 0 {
+        return outer_search(search, &problem.options);
+    }
+    search.phase.set((0, "inner_only"));
+    let e = search.evaluate(&[])?;
+    if e.cost >= outer::PENALTY {
+        return Err(search.infeasibility());
+    }
+    control.report(&Progress {
+        phase: "inner_only",
+        run: 0,
+        iteration: 0,
+        theta: Vec::new(),
+        ms: Some(e.j),
+        ki: e.x.get(1).copied(),
+        evaluations: 1,
+        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
+    });
+    Ok(OuterOutcome {
+        best: e,
+        iterations: 0,
+        runs: 0,
+        converged: true,
+        reason: "no outer parameters (θ empty)".to_string(),
+    })
+}
+
+/// Refuses a verified design that misses a requirement on the result: with
+/// `min_ms`, `ms_max` on M_s; `mt_max` on M_t. The message gives the
+/// plant's rigorous floor.
+fn check_requirements(problem: &DesignProblem, v: &Verified) -> Result<()> {
     if let (Objective::MinMs, Some(m)) = (problem.spec.objective, problem.spec.ms_max) {
         if v.analysis.ms > m * (1.0 + VERIFY_TOL) {
             return Err(crate::Error::precondition(
@@ -155,93 +228,62 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
             ));
         }
     }
-    let mut warnings = v.analysis.warnings.clone();
-    if v.j_true > v.analysis.ms * (1.0 + VERIFY_TOL) {
-        warnings.push(format!(
-            "only Stein's line binds: |S(jω)| ≤ M·ω/Ω₁ holds with M = {:.6} (constraints.ms_bound),              above the peak M_s = {:.6}; Ω₁ = {} rad/s is ambitious for this cap",
-            v.j_true, v.analysis.ms, problem.spec.omega_1
-        ));
-    }
-    if !v.verified {
-        converged = false;
-        reason = format!(
-            "{reason}; continuous verification did not reach 1e-6 after {} rounds (grid M_s {:.9}, continuous {:.9}, cap excess {:.3e})",
-            v.rounds, v.j_grid, v.j_true, v.cap_excess
-        );
-    } else {
-        reason = format!("{reason}; inner: {}", v.ccp_reason);
-    }
+    Ok(())
+}
+
+/// Refuses a design whose |L| above the cap or M_s bound overflowed: the
+/// cap cannot be said to hold, and a report would carry a non-number.
+fn check_finite(v: &Verified) -> Result<()> {
     if !(v.cap_excess.is_finite() && v.j_true.is_finite()) {
-        // |L| above the cap or the M_s bound overflowed: the cap cannot be
-        // said to hold, and a report would carry a non-number.
         return Err(crate::Error::precondition(
             "plant",
             "the designed loop's |L| above the cap or its M_s bound is not a finite number in f64 \
              (the plant's gain is out of range); rescale the model",
         ));
     }
-    let l = ws.open_loop(&v.x)?;
-    let limit = match limit_report(
-        &l,
-        &v.analysis,
-        Some(&problem.plant),
-        &problem.limits.hardware,
-        Some(problem.spec.omega_1),
-    ) {
-        Ok(r) => Some(r),
-        Err(e) => {
-            warnings.push(format!("limit section not computed: {e}"));
-            None
-        }
-    };
-    let st = problem.structure;
-    let controller = ControllerReport {
+    Ok(())
+}
+
+/// Whether the design converged and why: the outer search's verdict and
+/// reason, with the continuous verification's or the inner solver's.
+fn final_status(v: &Verified, converged: bool, reason: &str) -> (bool, String) {
+    if !v.verified {
+        let reason = format!(
+            "{reason}; continuous verification did not reach 1e-6 after {} rounds (grid M_s {:.9}, continuous {:.9}, cap excess {:.3e})",
+            v.rounds, v.j_grid, v.j_true, v.cap_excess
+        );
+        (false, reason)
+    } else {
+        (converged, format!("{reason}; inner: {}", v.ccp_reason))
+    }
+}
+
+/// The designed gains `x` (k_p, k_i, k_d) and lead parameters `theta`
+/// (zero, pole; rad/s) of structure `st`.
+fn controller_report(st: Structure, x: &[f64], theta: &[f64]) -> ControllerReport {
+    ControllerReport {
         structure: st.kind(),
-        kp: v.x[0],
-        ki: v.x[1],
-        kd: v.x.get(2).copied(),
-        lead_zero: best.theta.first().copied(),
-        lead_pole: best.theta.get(1).copied(),
+        kp: x[0],
+        ki: x[1],
+        kd: x.get(2).copied(),
+        lead_zero: theta.first().copied(),
+        lead_pole: theta.get(1).copied(),
         tf: match st {
             Structure::Pid { tf } => Some(tf),
             _ => None,
         },
-    };
-    let counters = ws.counters;
-    let trace = search.trace.into_inner();
-    Ok(DesignReport {
-        controller,
-        ms: v.analysis.ms,
-        ms_freq: v.analysis.ms_freq,
-        constraints: ConstraintReport {
-            bandwidth_cap: problem.limits.bandwidth_cap,
-            max_gain_above_cap: 1.0 + v.cap_excess,
-            omega_1: problem.spec.omega_1,
-            ms_bound: v.j_true,
-            mt: v.analysis.mt,
-            mt_max: problem.spec.mt_max,
-            verified: v.verified,
-        },
-        analysis: v.analysis,
-        limit,
-        totals: Totals {
-            socp_solves: counters.socp_solves,
-            response_evaluations: counters.response_evaluations,
-            stability_checks: counters.stability_checks,
-            grid_rejections: counters.grid_rejections,
-            socp_rows: counters.socp_rows,
-            inner_iterations: counters.inner_iterations,
-            outer_evaluations: trace.len() as u64,
-            outer_iterations,
-            outer_runs,
-            verification_rounds: v.rounds as u64,
-        },
-        trace,
-        converged,
-        reason,
-        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
-        socp_ms: counters.socp_us as f64 * 1e-3,
-        stability_ms: counters.stability_us as f64 * 1e-3,
-        warnings,
-    })
+    }
+}
+
+/// The constraints as the verified design meets them.
+fn constraint_report(problem: &DesignProblem, v: &Verified) -> ConstraintReport {
+    ConstraintReport {
+        bandwidth_cap: problem.limits.bandwidth_cap,
+        max_gain_above_cap: 1.0 + v.cap_excess,
+        omega_1: problem.spec.omega_1,
+        ms_bound: v.j_true,
+        mt: v.analysis.mt,
+        mt_max: problem.spec.mt_max,
+        verified: v.verified,
+    }
 }
