@@ -885,30 +885,89 @@ pub fn verify(
         let out = run_ccp(ws, &x, signs, objective, tol, max_iter)?;
         steps.extend(out.steps.iter().copied());
         x = out.x;
-        let l = ws.open_loop(&x)?;
-        let analysis = analyze(&l, &AnalysisOptions::default())?;
-        if !analysis.closed_loop_stable {
-            // Every step's exact check (without a grid) said stable; the
-            // report's check (with the analysis grid) says not. Both are the
-            // core's, so they disagree only where f64 cannot evaluate the
-            // loop reliably (coefficients near 1e300): a property of the
-            // plant's scaling, refused as such rather than as a failure.
-            return Err(Error::precondition(
-                "plant",
-                format!(
-                    "the designed loop's closed-loop stability is not decided consistently in f64 \
-                     (the step checks say stable, the final analysis says unstable{}); rescale the model",
-                    analysis
-                        .warnings
-                        .first()
-                        .map(|w| format!(": {w}"))
-                        .unwrap_or_default()
-                ),
-            ));
+        let analysis = analyze_designed(ws, &x)?;
+        let check = RoundCheck::new(ws, &x, objective, &analysis)?;
+        let ok = check.ok_s && check.ok_c && check.ok_t;
+        if ok || round == MAX_VERIFY_ROUNDS {
+            return Ok(Verified {
+                x,
+                j_grid: check.j_grid,
+                j_true: check.j_true,
+                cap_excess: check.cap_excess,
+                analysis,
+                verified: ok,
+                rounds: round,
+                steps,
+                ccp_reason: out.reason,
+            });
         }
-        let refined = ws.refine(&x);
-        let ((s_ref, s_w), (c_ref, c_w)) = (refined.s, refined.cap);
-        let ev = ws.eval(&x);
+        ws.insert(&check.worst_frequencies(&analysis));
+        pull_onto_cap(ws, &mut x);
+    }
+    Err(Error::numerical(
+        "design verification",
+        "no verification round ran",
+    ))
+}
+
+/// The core's analysis of the designed loop with gains `x`, refused when it
+/// finds the closed loop unstable.
+fn analyze_designed(ws: &mut Workspace, x: &[f64]) -> Result<AnalysisReport> {
+    let l = ws.open_loop(x)?;
+    let analysis = analyze(&l, &AnalysisOptions::default())?;
+    if !analysis.closed_loop_stable {
+        // Every step's exact check (without a grid) said stable; the
+        // report's check (with the analysis grid) says not. Both are the
+        // core's, so they disagree only where f64 cannot evaluate the
+        // loop reliably (coefficients near 1e300): a property of the
+        // plant's scaling, refused as such rather than as a failure.
+        return Err(Error::precondition(
+            "plant",
+            format!(
+                "the designed loop's closed-loop stability is not decided consistently in f64 \
+                 (the step checks say stable, the final analysis says unstable{}); rescale the model",
+                analysis
+                    .warnings
+                    .first()
+                    .map(|w| format!(": {w}"))
+                    .unwrap_or_default()
+            ),
+        ));
+    }
+    Ok(analysis)
+}
+
+/// One verification round's comparison of the continuous maxima with the
+/// grid's.
+struct RoundCheck {
+    refined: Refined,
+    /// Grid M_s bound.
+    j_grid: f64,
+    /// Continuous max |S|·c.
+    j_true: f64,
+    /// Continuous cap excess max |L|/bound − 1.
+    cap_excess: f64,
+    /// M_s (or, for max_ki, ms_max) holds continuously within VERIFY_TOL.
+    ok_s: bool,
+    /// The cap holds within VERIFY_TOL.
+    ok_c: bool,
+    /// mt_max (if any) holds within VERIFY_TOL.
+    ok_t: bool,
+}
+
+impl RoundCheck {
+    /// The checks of gains `x` against their analysis; gains outside the
+    /// bounds are an error (every step stays within them: linear rows,
+    /// projected solutions, convex backtracking, a start inside them).
+    fn new(
+        ws: &mut Workspace,
+        x: &[f64],
+        objective: Objective,
+        analysis: &AnalysisReport,
+    ) -> Result<Self> {
+        let refined = ws.refine(x);
+        let (s_ref, c_ref) = (refined.s.0, refined.cap.0);
+        let ev = ws.eval(x);
         let j_true = s_ref.max(analysis.ms).max(ev.j);
         let cap_excess = c_ref.max(ev.cap_excess);
         let ok_s = match objective {
@@ -923,10 +982,7 @@ pub fn verify(
             .spec
             .mt_max
             .is_none_or(|m| analysis.mt <= m * (1.0 + VERIFY_TOL));
-        let ok_b = ws.problem.spec.gain_bounds.contains(&x, 1e-12);
-        if !ok_b {
-            // Every step stays within the bounds (linear rows, projected
-            // solutions, convex backtracking, a start inside them).
+        if !ws.problem.spec.gain_bounds.contains(x, 1e-12) {
             return Err(Error::numerical(
                 "design verification",
                 format!(
@@ -935,36 +991,37 @@ pub fn verify(
                 ),
             ));
         }
-        if (ok_s && ok_c && ok_t) || round == MAX_VERIFY_ROUNDS {
-            return Ok(Verified {
-                x,
-                j_grid: ev.j,
-                j_true,
-                cap_excess,
-                analysis,
-                verified: ok_s && ok_c && ok_t,
-                rounds: round,
-                steps,
-                ccp_reason: out.reason,
-            });
-        }
-        let mut add: Vec<f64> = refined.add.clone();
-        if !ok_s {
+        Ok(RoundCheck {
+            refined,
+            j_grid: ev.j,
+            j_true,
+            cap_excess,
+            ok_s,
+            ok_c,
+            ok_t,
+        })
+    }
+
+    /// The frequencies (rad/s) to add to the grid for the next round: the
+    /// refined maxima and the worst point of each failed check, each with a
+    /// small cluster around it that keeps it on the grid while the next
+    /// solve moves it slightly.
+    fn worst_frequencies(&self, analysis: &AnalysisReport) -> Vec<f64> {
+        let (s_w, c_w) = (self.refined.s.1, self.refined.cap.1);
+        let mut add: Vec<f64> = self.refined.add.clone();
+        if !self.ok_s {
             add.extend(analysis.ms_freq);
             if s_w.is_finite() {
                 add.push(s_w);
             }
         }
-        if !ok_c && c_w.is_finite() {
+        if !self.ok_c && c_w.is_finite() {
             add.push(c_w);
         }
-        if !ok_t {
+        if !self.ok_t {
             add.extend(analysis.mt_freq);
         }
-        // A small cluster around each maximum keeps it on the grid while the
-        // next solve moves it slightly.
-        let cluster: Vec<f64> = add
-            .iter()
+        add.iter()
             .flat_map(|&f| {
                 [1.0, 1e-4, -1e-4, 4e-4, -4e-4, 1.5e-3, -1.5e-3, 6e-3, -6e-3].map(|d| {
                     if d == 1.0 {
@@ -974,23 +1031,21 @@ pub fn verify(
                     }
                 })
             })
-            .collect();
-        ws.insert(&cluster);
-        // The added cap point may be violated by the current x: pull the
-        // gains back onto the cap (a scaling keeps the signs; stability is
-        // re-checked by the next CCP's steps only, so check it here).
-        let e = ws.eval(&x);
-        if e.cap_excess > 0.0 {
-            let scaled: Vec<f64> = x.iter().map(|v| v / (1.0 + e.cap_excess)).collect();
-            if ws.problem.spec.gain_bounds.contains(&scaled, 0.0) && ws.is_stable(&scaled) {
-                x = scaled;
-            }
+            .collect()
+    }
+}
+
+/// The added cap point may be violated by the current `x`: pulls the gains
+/// back onto the cap (a scaling keeps the signs; stability is re-checked by
+/// the next CCP's steps only, so it is checked here).
+fn pull_onto_cap(ws: &mut Workspace, x: &mut Vec<f64>) {
+    let e = ws.eval(x);
+    if e.cap_excess > 0.0 {
+        let scaled: Vec<f64> = x.iter().map(|v| v / (1.0 + e.cap_excess)).collect();
+        if ws.problem.spec.gain_bounds.contains(&scaled, 0.0) && ws.is_stable(&scaled) {
+            *x = scaled;
         }
     }
-    Err(Error::numerical(
-        "design verification",
-        "no verification round ran",
-    ))
 }
 
 /// |L| at `idx[i]` and at its neighbours in the index list `idx` (−∞ past

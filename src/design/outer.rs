@@ -84,6 +84,16 @@ pub struct Evaluated {
     pub run: usize,
 }
 
+/// What the inner optimum at one θ depends on besides θ.
+#[derive(Clone, Copy)]
+struct InnerSettings {
+    objective: Objective,
+    /// M_s bound of `max_ki` (∞ when none).
+    ms_max: f64,
+    /// CCP iterations at most.
+    max_inner: usize,
+}
+
 /// State shared by the cost evaluations.
 pub struct Search<'a> {
     pub ws: RefCell<Workspace<'a>>,
@@ -232,20 +242,23 @@ impl<'a> Search<'a> {
         Ok((find_start(&mut ws)?, false))
     }
 
-    /// Inner optimum at y (log coordinates; empty for structures without θ).
+    /// Inner optimum at y (log coordinates; empty for structures without θ),
+    /// from the cache when y was evaluated before; each new evaluation is
+    /// recorded in the trace and cached, an infeasible θ with cost
+    /// [`PENALTY`].
     pub fn evaluate(&self, y: &[f64]) -> Result<Evaluated> {
         if let Some(e) = self.cache.borrow().iter().find(|e| e.y == y) {
             return Ok(e.clone());
         }
-        let (structure, objective, ms_max, max_inner) = {
+        let (structure, settings) = {
             let ws = self.ws.borrow();
             let p = ws.problem;
-            (
-                p.structure,
-                p.spec.objective,
-                p.spec.ms_max.unwrap_or(f64::INFINITY),
-                p.options.max_inner,
-            )
+            let settings = InnerSettings {
+                objective: p.spec.objective,
+                ms_max: p.spec.ms_max.unwrap_or(f64::INFINITY),
+                max_inner: p.options.max_inner,
+            };
+            (p.structure, settings)
         };
         let theta = structure.theta_from_log(y);
         let solves0 = self.ws.borrow().counters.socp_solves;
@@ -262,83 +275,7 @@ impl<'a> Search<'a> {
             run: self.phase.get().0,
             phase: self.phase.get().1,
         };
-        let result = (|| -> Result<Option<Evaluated>> {
-            let (start, warm) = match self.start(y) {
-                Ok(s) => s,
-                Err(e @ Error::Precondition { .. }) => {
-                    if self.infeasible.borrow().is_none() {
-                        *self.infeasible.borrow_mut() = Some(e);
-                    }
-                    return Ok(None);
-                }
-                Err(e) => return Err(e),
-            };
-            record.warm_start = warm;
-            let mut ws = self.ws.borrow_mut();
-            let mut x = start.x;
-            let mut j = start.ms;
-            // min-M_s first (for max_ki only until M_s ≤ ms_max is met).
-            if objective == Objective::MinMs || j > ms_max {
-                let out = run_ccp(
-                    &mut ws,
-                    &x,
-                    &start.signs,
-                    Objective::MinMs,
-                    self.inner_tol,
-                    max_inner,
-                )?;
-                record.inner.extend(out.steps.iter().copied());
-                x = out.x;
-                j = out.eval.j;
-            }
-            let cost = match objective {
-                Objective::MinMs => j,
-                Objective::MaxKi => {
-                    if j > ms_max {
-                        if self.ms_short.get().is_none_or(|(b, _)| j < b) {
-                            let peak = ws
-                                .loop_on_grid(&x)
-                                .iter()
-                                .map(|l| 1.0 / (l + 1.0).norm())
-                                .fold(0.0, f64::max);
-                            self.ms_short.set(Some((j, j > peak * (1.0 + 1e-6))));
-                        }
-                        return Ok(None);
-                    }
-                    let out = run_ccp(
-                        &mut ws,
-                        &x,
-                        &start.signs,
-                        Objective::MaxKi,
-                        self.inner_tol,
-                        max_inner,
-                    )?;
-                    record.inner.extend(out.steps.iter().copied());
-                    x = out.x;
-                    j = out.eval.j;
-                    -ki_objective(&x, &start.signs)
-                }
-            };
-            // An M_t bound not (yet) met at this θ makes it worse than any
-            // θ where it is met.
-            let cost = match ws.problem.spec.mt_max {
-                Some(m) if ws.eval(&x).mt > m * (1.0 + 1e-6) => {
-                    cost.abs() + 100.0 * (ws.eval(&x).mt - m)
-                }
-                _ => cost,
-            };
-            record.ms = Some(j);
-            record.ki = Some(x[1]);
-            Ok(Some(Evaluated {
-                y: y.to_vec(),
-                theta: theta.clone(),
-                x,
-                signs: start.signs,
-                j,
-                cost,
-                run: self.phase.get().0,
-            }))
-        })();
+        let result = self.inner_optimum(y, &theta, settings, &mut record);
         record.inner_iterations = record.inner.len();
         record.socp_solves = self.ws.borrow().counters.socp_solves - solves0;
         record.elapsed_us = self.t0.elapsed().as_micros() as u64;
@@ -355,6 +292,98 @@ impl<'a> Search<'a> {
                 run: self.phase.get().0,
             },
         };
+        self.share(&ev);
+        self.cache.borrow_mut().push(ev.clone());
+        Ok(ev)
+    }
+
+    /// The inner optimum at θ (`y` its log coordinates): the CCP for min-M_s
+    /// first (for max_ki only until M_s ≤ ms_max is met), then for max_ki
+    /// the CCP on k_i. `None` where θ has no stable start or misses ms_max.
+    /// The inner steps and the result go into `record`.
+    fn inner_optimum(
+        &self,
+        y: &[f64],
+        theta: &[f64],
+        settings: InnerSettings,
+        record: &mut OuterEval,
+    ) -> Result<Option<Evaluated>> {
+        let InnerSettings {
+            objective,
+            ms_max,
+            max_inner,
+        } = settings;
+        let (start, warm) = match self.start(y) {
+            Ok(s) => s,
+            Err(e @ Error::Precondition { .. }) => {
+                if self.infeasible.borrow().is_none() {
+                    *self.infeasible.borrow_mut() = Some(e);
+                }
+                return Ok(None);
+            }
+            Err(e) => return Err(e),
+        };
+        record.warm_start = warm;
+        let mut ws = self.ws.borrow_mut();
+        let mut x = start.x;
+        let mut j = start.ms;
+        let ccp = |ws: &mut Workspace, x: &[f64], objective, record: &mut OuterEval| {
+            let out = run_ccp(ws, x, &start.signs, objective, self.inner_tol, max_inner)?;
+            record.inner.extend(out.steps.iter().copied());
+            Ok::<_, Error>((out.x, out.eval.j))
+        };
+        if objective == Objective::MinMs || j > ms_max {
+            (x, j) = ccp(&mut ws, &x, Objective::MinMs, record)?;
+        }
+        let cost = match objective {
+            Objective::MinMs => j,
+            Objective::MaxKi => {
+                if j > ms_max {
+                    self.note_ms_short(&mut ws, &x, j);
+                    return Ok(None);
+                }
+                (x, j) = ccp(&mut ws, &x, Objective::MaxKi, record)?;
+                -ki_objective(&x, &start.signs)
+            }
+        };
+        // An M_t bound not (yet) met at this θ makes it worse than any
+        // θ where it is met.
+        let cost = match ws.problem.spec.mt_max {
+            Some(m) if ws.eval(&x).mt > m * (1.0 + 1e-6) => {
+                cost.abs() + 100.0 * (ws.eval(&x).mt - m)
+            }
+            _ => cost,
+        };
+        record.ms = Some(j);
+        record.ki = Some(x[1]);
+        Ok(Some(Evaluated {
+            y: y.to_vec(),
+            theta: theta.to_vec(),
+            x,
+            signs: start.signs,
+            j,
+            cost,
+            run: self.phase.get().0,
+        }))
+    }
+
+    /// Keeps the smallest M_s bound `j` reached at a θ that missed ms_max
+    /// (gains `x`), and whether Stein's line rather than the peak of |S| set
+    /// it.
+    fn note_ms_short(&self, ws: &mut Workspace, x: &[f64], j: f64) {
+        if self.ms_short.get().is_none_or(|(b, _)| j < b) {
+            let peak = ws
+                .loop_on_grid(x)
+                .iter()
+                .map(|l| 1.0 / (l + 1.0).norm())
+                .fold(0.0, f64::max);
+            self.ms_short.set(Some((j, j > peak * (1.0 + 1e-6))));
+        }
+    }
+
+    /// Counts the evaluation for the progress observer and keeps it as the
+    /// best design so far when it is.
+    fn share(&self, ev: &Evaluated) {
         if let Ok(mut sh) = self.shared.lock() {
             sh.evaluations += 1;
             if ev.cost < PENALTY && sh.cost.is_none_or(|c| ev.cost < c) {
@@ -364,8 +393,6 @@ impl<'a> Search<'a> {
                 sh.ki = ev.x.get(1).copied();
             }
         }
-        self.cache.borrow_mut().push(ev.clone());
-        Ok(ev)
     }
 
     /// The best evaluation so far (lowest cost), if any was feasible.
@@ -576,54 +603,19 @@ pub fn nelder_mead(
     seed: u64,
 ) -> Result<OuterOutcome> {
     let bx = search.ws.borrow().problem.structure.log_box();
-    let sbx = search_box(&bx);
     let y0: Vec<f64> = bx.iter().map(|(lo, hi)| 0.5 * (lo + hi)).collect();
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let n_extra = multistart.saturating_sub(1);
+    let mut starts = Starts {
+        sbx: search_box(&bx),
+        bx,
+        rng: Xoshiro256PlusPlus::seed_from_u64(seed),
+        n_extra: multistart.saturating_sub(1),
+    };
     let mut iterations = 0;
     let mut runs = 0;
     let mut summaries: Vec<(usize, bool, String)> = Vec::new();
     for run in 0..multistart.max(1) {
         search.phase.set((run, "nelder_mead"));
-        let mut simplex = simplex_at(&bx, &y0, 0.25);
-        let mut first = None;
-        // Later starts: a point in the run's ln z band, redrawn (a few
-        // times) while its simplex holds no stable design.
-        for attempt in 0..START_DRAWS {
-            if run > 0 {
-                let u = ((run - 1) as f64 + unit(&mut rng)) / n_extra as f64;
-                let v = unit(&mut rng);
-                let start = vec![
-                    sbx[0].0 + u * (sbx[0].1 - sbx[0].0),
-                    sbx[1].0 + v * (sbx[1].1 - sbx[1].0),
-                ];
-                simplex = simplex_at(&bx, &start, 0.25);
-            }
-            first = best_of(search, &simplex)?;
-            if first.is_some() || run == 0 || attempt + 1 == START_DRAWS {
-                break;
-            }
-        }
-        if first.is_none() && run == 0 {
-            // No stable start anywhere on the initial simplex (e.g. a strong
-            // second-order lead lifts the high-frequency gain past the cap):
-            // scan a coarse grid, small lead ratios included (p/z → 1 tends to
-            // plain PI), and restart the simplex at the best feasible point.
-            let mut grid = Vec::new();
-            for &fz in &[0.5, 0.1, 0.9, 0.3, 0.7] {
-                for &fr in &[0.05, 0.25, 0.5, 1.0] {
-                    grid.push(vec![
-                        bx[0].0 + fz * (bx[0].1 - bx[0].0),
-                        bx[1].0 + fr * (bx[1].1 - bx[1].0),
-                    ]);
-                }
-            }
-            let best = best_of(search, &grid)?;
-            if let Some(b) = &best {
-                simplex = simplex_at(&bx, &b.y, 0.25);
-            }
-            first = best;
-        }
+        let (simplex, first) = starts.simplex(search, run, &y0)?;
         // Relative tolerance on the cost (M_s or k_i); without a stable
         // design on the simplex the run may still walk back into the
         // feasible region.
@@ -656,6 +648,75 @@ pub fn nelder_mead(
         converged: own.1,
         reason,
     })
+}
+
+/// Where the Nelder–Mead runs start: the box (`bx`, log coordinates), the
+/// search box inside it and the generator of the later starts.
+struct Starts {
+    bx: Vec<(f64, f64)>,
+    sbx: Vec<(f64, f64)>,
+    rng: Xoshiro256PlusPlus,
+    /// Starts after the first.
+    n_extra: usize,
+}
+
+impl Starts {
+    /// The initial simplex of run `run` and its best feasible vertex: at
+    /// `y0` for the first run (or, with no stable design there, at the best
+    /// point of [`Starts::coarse_scan`]); for later runs at a point in the
+    /// run's ln z band, redrawn (a few times) while its simplex holds no
+    /// stable design.
+    fn simplex(
+        &mut self,
+        search: &Search,
+        run: usize,
+        y0: &[f64],
+    ) -> Result<(Vec<Vec<f64>>, Option<Evaluated>)> {
+        let (bx, sbx) = (&self.bx, &self.sbx);
+        let mut simplex = simplex_at(bx, y0, 0.25);
+        let mut first = None;
+        for attempt in 0..START_DRAWS {
+            if run > 0 {
+                let u = ((run - 1) as f64 + unit(&mut self.rng)) / self.n_extra as f64;
+                let v = unit(&mut self.rng);
+                let start = vec![
+                    sbx[0].0 + u * (sbx[0].1 - sbx[0].0),
+                    sbx[1].0 + v * (sbx[1].1 - sbx[1].0),
+                ];
+                simplex = simplex_at(bx, &start, 0.25);
+            }
+            first = best_of(search, &simplex)?;
+            if first.is_some() || run == 0 || attempt + 1 == START_DRAWS {
+                break;
+            }
+        }
+        if first.is_none() && run == 0 {
+            let best = self.coarse_scan(search)?;
+            if let Some(b) = &best {
+                simplex = simplex_at(&self.bx, &b.y, 0.25);
+            }
+            first = best;
+        }
+        Ok((simplex, first))
+    }
+
+    /// The best feasible point of a coarse grid over the box, small lead
+    /// ratios included (p/z → 1 tends to plain PI): the fallback when the
+    /// initial simplex has no stable start anywhere (e.g. a strong
+    /// second-order lead lifts the high-frequency gain past the cap).
+    fn coarse_scan(&self, search: &Search) -> Result<Option<Evaluated>> {
+        let bx = &self.bx;
+        let mut grid = Vec::new();
+        for &fz in &[0.5, 0.1, 0.9, 0.3, 0.7] {
+            for &fr in &[0.05, 0.25, 0.5, 1.0] {
+                grid.push(vec![
+                    bx[0].0 + fz * (bx[0].1 - bx[0].0),
+                    bx[1].0 + fr * (bx[1].1 - bx[1].0),
+                ]);
+            }
+        }
+        best_of(search, &grid)
+    }
 }
 
 /// argmin's particle swarm over the search box ([`PSO_PARTICLES`]
