@@ -244,9 +244,10 @@ fn skogestad_example_2_5_pi() {
 /// tolerance) at every bound, never return a loop above it.
 #[test]
 fn max_ki_meets_its_ms_bound_on_an_unstable_plant() {
-    let plant: LoopSpec =
-        serde_json::from_value(json!({"blocks": [{"tf": {"num": [20.0], "den": [1.0, 18.0, -40.0]}}]}))
-            .expect("plant");
+    let plant: LoopSpec = serde_json::from_value(
+        json!({"blocks": [{"tf": {"num": [20.0], "den": [1.0, 18.0, -40.0]}}]}),
+    )
+    .expect("plant");
     let mut last_ki = 0.0;
     for ms_max in [1.4, 1.6, 2.0, 2.5] {
         let j = job(
@@ -256,9 +257,17 @@ fn max_ki_meets_its_ms_bound_on_an_unstable_plant() {
         );
         let r = run(&j);
         check(&r, &plant, 20.0, 1.0, Some(ms_max));
-        assert!(r.ms <= ms_max * (1.0 + 1e-6), "ms_max {ms_max}: M_s {}", r.ms);
+        assert!(
+            r.ms <= ms_max * (1.0 + 1e-6),
+            "ms_max {ms_max}: M_s {}",
+            r.ms
+        );
         // A looser bound allows at least as much integral gain.
-        assert!(r.controller.ki >= last_ki * (1.0 - 1e-6), "ms_max {ms_max}: k_i {}", r.controller.ki);
+        assert!(
+            r.controller.ki >= last_ki * (1.0 - 1e-6),
+            "ms_max {ms_max}: k_i {}",
+            r.controller.ki
+        );
         last_ki = r.controller.ki;
     }
 }

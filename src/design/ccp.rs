@@ -880,6 +880,9 @@ pub fn verify(
     max_iter: usize,
 ) -> Result<Verified> {
     let mut x = x0.to_vec();
+    // For max_ki: the last gains known to meet ms_max (x0 meets it on the
+    // grid), to return to when added frequencies show x does not.
+    let mut anchor = x0.to_vec();
     let mut steps = Vec::new();
     for round in 1..=MAX_VERIFY_ROUNDS {
         let out = run_ccp(ws, &x, signs, objective, tol, max_iter)?;
@@ -887,6 +890,9 @@ pub fn verify(
         x = out.x;
         let analysis = analyze_designed(ws, &x)?;
         let check = RoundCheck::new(ws, &x, objective, &analysis)?;
+        if check.ok_s {
+            anchor.clone_from(&x);
+        }
         let ok = check.ok_s && check.ok_c && check.ok_t;
         if ok || round == MAX_VERIFY_ROUNDS {
             return Ok(Verified {
@@ -903,6 +909,9 @@ pub fn verify(
         }
         ws.insert(&check.worst_frequencies(&analysis));
         pull_onto_cap(ws, &mut x);
+        if objective == Objective::MaxKi {
+            restore_ms_bound(ws, &mut x, &anchor, signs, tol, max_iter)?;
+        }
     }
     Err(Error::numerical(
         "design verification",
@@ -1046,6 +1055,56 @@ fn pull_onto_cap(ws: &mut Workspace, x: &mut Vec<f64>) {
             *x = scaled;
         }
     }
+}
+
+/// Bisection steps toward the anchor in [`restore_ms_bound`]: t to 2⁻³⁰.
+const RESTORE_BISECTIONS: usize = 30;
+
+/// The max_ki CCP starts from gains that meet ms_max on the grid; after
+/// frequencies are added, `x` may not. Moves `x` the least distance toward
+/// `anchor` (gains that met ms_max continuously, or the start) that meets
+/// ms_max and the cap on the enlarged grid and is stable; when the anchor
+/// does not either, lowers the grid M_s by the min-M_s CCP from `x`, as the
+/// outer search does for a start above ms_max.
+fn restore_ms_bound(
+    ws: &mut Workspace,
+    x: &mut Vec<f64>,
+    anchor: &[f64],
+    signs: &[f64],
+    tol: f64,
+    max_iter: usize,
+) -> Result<()> {
+    let ms_max = ws.problem.spec.ms_max.unwrap_or(f64::INFINITY);
+    let meets = |ws: &Workspace, g: &[f64]| {
+        let e = ws.eval(g);
+        e.j <= ms_max && e.cap_excess <= 1e-9 && ws.problem.spec.gain_bounds.contains(g, 0.0)
+    };
+    if meets(ws, x) {
+        return Ok(());
+    }
+    let toward =
+        |t: f64| -> Vec<f64> { x.iter().zip(anchor).map(|(a, b)| a + t * (b - a)).collect() };
+    if meets(ws, anchor) {
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..RESTORE_BISECTIONS {
+            let mid = 0.5 * (lo + hi);
+            if meets(ws, &toward(mid)) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        for t in [hi, 1.0] {
+            let g = toward(t);
+            if ws.is_stable(&g) {
+                *x = g;
+                return Ok(());
+            }
+        }
+    }
+    let out = run_ccp(ws, x, signs, Objective::MinMs, tol, max_iter)?;
+    *x = out.x;
+    Ok(())
 }
 
 /// |L| at `idx[i]` and at its neighbours in the index list `idx` (−∞ past

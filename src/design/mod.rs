@@ -108,8 +108,14 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
     let mut warnings = v.analysis.warnings.clone();
     if v.j_true > v.analysis.ms * (1.0 + VERIFY_TOL) {
         warnings.push(format!(
-            "only Stein's line binds: |S(jω)| ≤ M·ω/Ω₁ holds with M = {:.6} (constraints.ms_bound),              above the peak M_s = {:.6}; Ω₁ = {} rad/s is ambitious for this cap",
+            "only Stein's line binds: |S(jω)| ≤ M·ω/Ω₁ holds with M = {:.6} (constraints.ms_bound), above the peak M_s = {:.6}; Ω₁ = {} rad/s is ambitious for this cap",
             v.j_true, v.analysis.ms, problem.spec.omega_1
+        ));
+    }
+    if !v.verified {
+        warnings.push(format!(
+            "the continuous check did not confirm the design within {VERIFY_TOL:e} after {} rounds (M_s bound on the grid {:.9}, continuous {:.9}; |L| above the cap exceeds its bound by {:.3e}): constraints.verified is false",
+            v.rounds, v.j_grid, v.j_true, v.cap_excess.max(0.0)
         ));
     }
     let (converged, reason) = final_status(&v, outcome.converged, &outcome.reason);
@@ -198,6 +204,20 @@ fn search_theta(
 /// `min_ms`, `ms_max` on M_s; `mt_max` on M_t. The message gives the
 /// plant's rigorous floor.
 fn check_requirements(problem: &DesignProblem, v: &Verified) -> Result<()> {
+    if let (Objective::MaxKi, Some(m)) = (problem.spec.objective, problem.spec.ms_max) {
+        // ms_max is this objective's constraint: a loop above it is no answer.
+        if v.analysis.ms > m * (1.0 + VERIFY_TOL) {
+            return Err(crate::Error::numerical(
+                "design verification",
+                format!(
+                    "the largest-k_i {} controller found has M_s = {:.6}, above design.ms_max = {m}, after {} verification rounds",
+                    problem.structure.name(),
+                    v.analysis.ms,
+                    v.rounds
+                ),
+            ));
+        }
+    }
     if let (Objective::MinMs, Some(m)) = (problem.spec.objective, problem.spec.ms_max) {
         if v.analysis.ms > m * (1.0 + VERIFY_TOL) {
             return Err(crate::Error::precondition(
