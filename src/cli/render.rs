@@ -16,6 +16,23 @@ fn freq(f: Option<f64>) -> String {
 /// A readable summary of an analysis report.
 pub(crate) fn render_table(r: &pb::AnalyzeResponse) -> String {
     let mut out = String::new();
+    write_poles_and_stability(&mut out, r);
+    let _ = writeln!(out);
+    write_gain_margins(&mut out, &r.gain_margins);
+    write_phase_margins(&mut out, &r.phase_margins);
+    let _ = writeln!(out);
+    write_peaks(&mut out, r);
+    if let Some(b) = &r.bode_integral {
+        write_bode_integral(&mut out, b);
+    }
+    for w in &r.warnings {
+        let _ = writeln!(out, "warning: {w}");
+    }
+    out
+}
+
+/// Appends the unstable open-loop poles (rad/s) and the closed-loop verdict.
+fn write_poles_and_stability(out: &mut String, r: &pb::AnalyzeResponse) {
     let poles: Vec<String> = r
         .open_loop_unstable_poles
         .iter()
@@ -41,11 +58,16 @@ pub(crate) fn render_table(r: &pb::AnalyzeResponse) -> String {
             "UNSTABLE"
         }
     );
-    let _ = writeln!(out);
+}
+
+/// Appends the gain-margin table (factor, dB, ω_pc in rad/s); margins beyond
+/// ±40 dB that are not critical are only counted, as they are the
+/// delay-induced crossovers.
+fn write_gain_margins(out: &mut String, margins: &[pb::GainMargin]) {
     let _ = writeln!(
         out,
         "gain margins ({} phase crossovers; critical ones marked *):",
-        r.gain_margins.len()
+        margins.len()
     );
     let _ = writeln!(
         out,
@@ -53,7 +75,7 @@ pub(crate) fn render_table(r: &pb::AnalyzeResponse) -> String {
         "", "factor", "dB", "ω_pc rad/s"
     );
     let shown = |m: &pb::GainMargin| m.critical || m.db.abs() < 40.0;
-    for m in r.gain_margins.iter().filter(|m| shown(m)) {
+    for m in margins.iter().filter(|m| shown(m)) {
         let _ = writeln!(
             out,
             "  {:>3} {:>12.4} {:>+10.2} {:>14.4}  {}",
@@ -68,20 +90,24 @@ pub(crate) fn render_table(r: &pb::AnalyzeResponse) -> String {
             }
         );
     }
-    let hidden = r.gain_margins.iter().filter(|m| !shown(m)).count();
+    let hidden = margins.iter().filter(|m| !shown(m)).count();
     if hidden > 0 {
         let _ = writeln!(
             out,
             "      … and {hidden} more beyond ±40 dB (delay-induced crossovers; see --json)"
         );
     }
+}
+
+/// Appends the phase-margin table (degrees, ω_gc in rad/s, delay margin in s).
+fn write_phase_margins(out: &mut String, margins: &[pb::PhaseMargin]) {
     let _ = writeln!(out, "phase margins:");
     let _ = writeln!(
         out,
         "  {:>3} {:>12} {:>14} {:>16}",
         "", "deg", "ω_gc rad/s", "delay margin s"
     );
-    for m in &r.phase_margins {
+    for m in margins {
         let _ = writeln!(
             out,
             "  {:>3} {:>12.2} {:>14.4} {:>16.4}",
@@ -91,7 +117,11 @@ pub(crate) fn render_table(r: &pb::AnalyzeResponse) -> String {
             m.delay_margin
         );
     }
-    let _ = writeln!(out);
+}
+
+/// Appends the peaks M_s and M_t with their frequencies (rad/s) and the
+/// margins M_s guarantees (Eq. 7).
+fn write_peaks(out: &mut String, r: &pb::AnalyzeResponse) {
     let _ = writeln!(
         out,
         "peak sensitivity M_s          {:.4} at {}   (s_m = 1/M_s = {:.4})",
@@ -115,22 +145,20 @@ pub(crate) fn render_table(r: &pb::AnalyzeResponse) -> String {
             g.phase_margin_deg
         );
     }
-    if let Some(b) = &r.bode_integral {
-        let _ = writeln!(out);
-        let _ = writeln!(out, "Bode sensitivity integral (Eq. 8): ∫₀^∞ ln|S(jω)| dω");
-        let _ = writeln!(out, "  numeric   {:.10}", b.numeric);
-        let _ = writeln!(out, "  theory    {:.10}   {}", b.theory, b.formula);
-        let _ = writeln!(out, "  rel. err  {:.2e}", b.relative_error);
-        let _ = writeln!(
-            out,
-            "  areas     +{:.4} (amplification) / {:.4} (reduction)",
-            b.positive_area, b.negative_area
-        );
-    }
-    for w in &r.warnings {
-        let _ = writeln!(out, "warning: {w}");
-    }
-    out
+}
+
+/// Appends the Bode sensitivity integral (Eq. 8, rad/s), numeric beside theory.
+fn write_bode_integral(out: &mut String, b: &pb::BodeIntegral) {
+    let _ = writeln!(out);
+    let _ = writeln!(out, "Bode sensitivity integral (Eq. 8): ∫₀^∞ ln|S(jω)| dω");
+    let _ = writeln!(out, "  numeric   {:.10}", b.numeric);
+    let _ = writeln!(out, "  theory    {:.10}   {}", b.theory, b.formula);
+    let _ = writeln!(out, "  rel. err  {:.2e}", b.relative_error);
+    let _ = writeln!(
+        out,
+        "  areas     +{:.4} (amplification) / {:.4} (reduction)",
+        b.positive_area, b.negative_area
+    );
 }
 
 /// A readable summary of the distance-to-limit report.
@@ -154,29 +182,7 @@ pub(crate) fn render_limit(r: &pb::DistanceReport) -> String {
         }
     );
     if let Some(a) = &r.omega_a {
-        if let Some(h) = &a.hardware {
-            let _ = writeln!(
-                out,
-                "  Ω_a hardware                {:.4} rad/s (binding: {})",
-                h.value, h.source
-            );
-        }
-        let _ = writeln!(
-            out,
-            "  Ω_a effective               {} rad/s (puts this loop on Stein's curve)",
-            opt(a.effective)
-        );
-        let _ = writeln!(
-            out,
-            "  Ω_a fitted (Eq. 11)         {} rad/s",
-            opt(a.fitted.as_ref().map(|f| f.omega_a))
-        );
-        let _ = writeln!(
-            out,
-            "  Stein's M_s                 {}   (with Ω_a = {} rad/s)",
-            opt(r.stein_ms),
-            opt(a.value_for_stein)
-        );
+        write_omega_a(&mut out, a, r.stein_ms);
     }
     let _ = writeln!(
         out,
@@ -193,31 +199,65 @@ pub(crate) fn render_limit(r: &pb::DistanceReport) -> String {
         );
     }
     if let Some(d) = &r.decomposition {
-        let _ = writeln!(out, "  ∫ ln|S| by band (achieved vs Stein's Eq. 12b):");
-        let stein = d.stein.as_ref();
-        let _ = writeln!(
-            out,
-            "    [0, Ω₁]     {:>9.4}   vs {}",
-            d.achieved_low,
-            opt(stein.map(|s| s.low))
-        );
-        let _ = writeln!(
-            out,
-            "    [Ω₁, Ω_a]   {:>9}   vs {}",
-            opt(d.achieved_mid),
-            opt(stein.map(|s| s.mid))
-        );
-        let _ = writeln!(
-            out,
-            "    [Ω_a, ∞)    {:>9}   vs {}",
-            opt(d.achieved_high),
-            opt(stein.map(|s| s.high))
-        );
+        write_band_decomposition(&mut out, d);
     }
     for w in &r.warnings {
         let _ = writeln!(out, "  note: {w}");
     }
     out
+}
+
+/// Appends the Ω_a values (hardware, effective, fitted by Eq. 11; rad/s) and
+/// Stein's M_s (Eq. 12c) at the Ω_a it used.
+fn write_omega_a(out: &mut String, a: &pb::OmegaA, stein_ms: Option<f64>) {
+    if let Some(h) = &a.hardware {
+        let _ = writeln!(
+            out,
+            "  Ω_a hardware                {:.4} rad/s (binding: {})",
+            h.value, h.source
+        );
+    }
+    let _ = writeln!(
+        out,
+        "  Ω_a effective               {} rad/s (puts this loop on Stein's curve)",
+        opt(a.effective)
+    );
+    let _ = writeln!(
+        out,
+        "  Ω_a fitted (Eq. 11)         {} rad/s",
+        opt(a.fitted.as_ref().map(|f| f.omega_a))
+    );
+    let _ = writeln!(
+        out,
+        "  Stein's M_s                 {}   (with Ω_a = {} rad/s)",
+        opt(stein_ms),
+        opt(a.value_for_stein)
+    );
+}
+
+/// Appends ∫ ln|S| dω (rad/s) over [0, Ω₁], [Ω₁, Ω_a] and [Ω_a, ∞), achieved
+/// beside Stein's Eq. 12b.
+fn write_band_decomposition(out: &mut String, d: &pb::Decomposition) {
+    let _ = writeln!(out, "  ∫ ln|S| by band (achieved vs Stein's Eq. 12b):");
+    let stein = d.stein.as_ref();
+    let _ = writeln!(
+        out,
+        "    [0, Ω₁]     {:>9.4}   vs {}",
+        d.achieved_low,
+        opt(stein.map(|s| s.low))
+    );
+    let _ = writeln!(
+        out,
+        "    [Ω₁, Ω_a]   {:>9}   vs {}",
+        opt(d.achieved_mid),
+        opt(stein.map(|s| s.mid))
+    );
+    let _ = writeln!(
+        out,
+        "    [Ω_a, ∞)    {:>9}   vs {}",
+        opt(d.achieved_high),
+        opt(stein.map(|s| s.high))
+    );
 }
 
 /// One live progress line of a design stream.
