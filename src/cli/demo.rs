@@ -9,6 +9,7 @@
 use std::io::Write as _;
 
 use serde_json::Value;
+use tonic::transport::Channel;
 
 use super::render::{
     render_case, render_case_header, render_design, render_envelope_summary, render_limit,
@@ -93,97 +94,14 @@ pub(super) fn run_demo(
     runtime()?.block_on(async {
         let (addr, _stop) = start_in_process(ServerConfig::default()).await?;
         let mut client = WaterbedServiceClient::new(connect(&addr.to_string()).await?);
-        let hw = demo_hardware();
         say(json, &format!(
             "waterbed demo — in-process gRPC server on {addr}; X-29-class pitch loop (PI + 2nd-order lead, Eq. 13 actuator, 25 ms delay)"
         ));
         say(json, &"=".repeat(100));
-
-        // 1. Analyze the hand-tuned loop, with the limit section.
-        let mut analysis = client
-            .analyze(pb::AnalyzeRequest {
-                r#loop: Some(convert::loop_message(&demo_loop_spec())),
-                grid: None,
-                limits: Some(pb::AnalyzeLimits {
-                    actuator_bandwidth: hw.actuator_bandwidth,
-                    structural_mode: hw.structural_mode,
-                    sample_rate_hz: hw.sample_rate_hz,
-                    ..Default::default()
-                }),
-                plots: true,
-            })
-            .await
-            .map_err(rpc("Analyze"))?
-            .into_inner();
-        save(&dir, "hand_tuned", &std::mem::take(&mut analysis.figures), &mut saved)?;
-        say(json, &format!("Analyze (hand-tuned controller)\n{}", render_table(&analysis)));
-        if let Some(l) = &analysis.limit {
-            say(json, &render_limit(l));
-        }
-
-        // 2. DesignStream: live progress, then the report.
-        say(json, &format!(
-            "DesignStream: PI + 2nd-order lead, cap {DEMO_BANDWIDTH_CAP} rad/s, Ω₁ = {DEMO_OMEGA_1} rad/s (live; iterations that improve the best design)"
-        ));
-        let mut request = convert::design_request(&demo_design_job()?);
-        request.plots = true;
-        let mut stream = client
-            .design_stream(pb::DesignStreamRequest::from(request))
-            .await
-            .map_err(rpc("DesignStream"))?
-            .into_inner();
-        let (mut progress, mut design) = (Vec::new(), None::<pb::DesignResponse>);
-        let mut shown_ms = None;
-        while let Some(ev) = stream.message().await.map_err(rpc("DesignStream"))? {
-            match ev.event {
-                Some(pb::design_stream_response::Event::Progress(p)) => {
-                    // Only the iterations that improve the best design.
-                    if p.ms != shown_ms {
-                        say(json, &render_progress(&p));
-                        shown_ms = p.ms;
-                    }
-                    progress.push(p);
-                }
-                Some(pb::design_stream_response::Event::Report(r)) => design = Some(r),
-                None => {}
-            }
-        }
-        let mut design = design.ok_or_else(|| CliError {
-            code: 1,
-            message: "DesignStream ended without a report".into(),
-        })?;
-        say(json, &format!("  … {} progress events in all", progress.len()));
-        save(&dir, "design", &std::mem::take(&mut design.figures), &mut saved)?;
-        say(json, &render_design(&design, analysis.ms));
-
-        // 3. A small envelope, each condition designed, results as they finish.
-        say(json, &format!(
-            "\nEnvelope: {DEMO_ENVELOPE_CASES} built-in flight conditions, p_u 0.5–5 rad/s, each designed (pi_lead, cap {ENVELOPE_BANDWIDTH_CAP} rad/s), in parallel"
-        ));
-        say(json, &render_case_header());
-        let job = synthetic_envelope(DEMO_ENVELOPE_CASES, 0.5, 5.0)?;
-        let mut request = convert::envelope_request(&job);
-        request.plots = true;
-        let mut stream = client
-            .envelope(request)
-            .await
-            .map_err(rpc("Envelope"))?
-            .into_inner();
-        let (mut cases, mut summary) = (Vec::new(), None);
-        while let Some(ev) = stream.message().await.map_err(rpc("Envelope"))? {
-            match ev.event {
-                Some(pb::envelope_response::Event::Case(c)) => {
-                    say(json, &render_case(&c));
-                    cases.push(c);
-                }
-                Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
-                None => {}
-            }
-        }
-        if let Some(s) = &mut summary {
-            say(json, &render_envelope_summary(s));
-            save(&dir, "envelope", &std::mem::take(&mut s.figures), &mut saved)?;
-        }
+        let analysis = analyze_hand_tuned(&mut client, json, &dir, &mut saved).await?;
+        let (progress, design) =
+            design_live(&mut client, json, &dir, &mut saved, analysis.ms).await?;
+        let (cases, summary) = envelope_live(&mut client, json, &dir, &mut saved).await?;
         say(json, &format!("\nFigures of this run ({}): {}", dir.display(), saved.join(", ")));
         if json {
             return to_json(
@@ -209,4 +127,135 @@ pub(super) fn run_demo(
         }
         Ok(String::new())
     })
+}
+
+/// The Analyze reply of the hand-tuned loop with its limit section, printed
+/// (unless `quiet`) and its figures saved as `hand_tuned_*.svg`.
+async fn analyze_hand_tuned(
+    client: &mut WaterbedServiceClient<Channel>,
+    quiet: bool,
+    dir: &std::path::Path,
+    saved: &mut Vec<String>,
+) -> Result<pb::AnalyzeResponse, CliError> {
+    let hw = demo_hardware();
+    let mut analysis = client
+        .analyze(pb::AnalyzeRequest {
+            r#loop: Some(convert::loop_message(&demo_loop_spec())),
+            grid: None,
+            limits: Some(pb::AnalyzeLimits {
+                actuator_bandwidth: hw.actuator_bandwidth,
+                structural_mode: hw.structural_mode,
+                sample_rate_hz: hw.sample_rate_hz,
+                ..Default::default()
+            }),
+            plots: true,
+        })
+        .await
+        .map_err(rpc("Analyze"))?
+        .into_inner();
+    save(
+        dir,
+        "hand_tuned",
+        &std::mem::take(&mut analysis.figures),
+        saved,
+    )?;
+    say(
+        quiet,
+        &format!(
+            "Analyze (hand-tuned controller)\n{}",
+            render_table(&analysis)
+        ),
+    );
+    if let Some(l) = &analysis.limit {
+        say(quiet, &render_limit(l));
+    }
+    Ok(analysis)
+}
+
+/// The progress events and the report of the demo's DesignStream, the
+/// improving iterations printed live (unless `quiet`) and the report beside
+/// the hand-tuned `hand_ms`; its figures are saved as `design_*.svg`.
+async fn design_live(
+    client: &mut WaterbedServiceClient<Channel>,
+    quiet: bool,
+    dir: &std::path::Path,
+    saved: &mut Vec<String>,
+    hand_ms: f64,
+) -> Result<(Vec<pb::DesignProgress>, pb::DesignResponse), CliError> {
+    say(quiet, &format!(
+        "DesignStream: PI + 2nd-order lead, cap {DEMO_BANDWIDTH_CAP} rad/s, Ω₁ = {DEMO_OMEGA_1} rad/s (live; iterations that improve the best design)"
+    ));
+    let mut request = convert::design_request(&demo_design_job()?);
+    request.plots = true;
+    let mut stream = client
+        .design_stream(pb::DesignStreamRequest::from(request))
+        .await
+        .map_err(rpc("DesignStream"))?
+        .into_inner();
+    let (mut progress, mut design) = (Vec::new(), None::<pb::DesignResponse>);
+    let mut shown_ms = None;
+    while let Some(ev) = stream.message().await.map_err(rpc("DesignStream"))? {
+        match ev.event {
+            Some(pb::design_stream_response::Event::Progress(p)) => {
+                // Only the iterations that improve the best design.
+                if p.ms != shown_ms {
+                    say(quiet, &render_progress(&p));
+                    shown_ms = p.ms;
+                }
+                progress.push(p);
+            }
+            Some(pb::design_stream_response::Event::Report(r)) => design = Some(r),
+            None => {}
+        }
+    }
+    let mut design = design.ok_or_else(|| CliError {
+        code: 1,
+        message: "DesignStream ended without a report".into(),
+    })?;
+    say(
+        quiet,
+        &format!("  … {} progress events in all", progress.len()),
+    );
+    save(dir, "design", &std::mem::take(&mut design.figures), saved)?;
+    say(quiet, &render_design(&design, hand_ms));
+    Ok((progress, design))
+}
+
+/// The case results and the summary of a small built-in envelope, each case
+/// printed as it finishes (unless `quiet`); the cloud figure is saved as
+/// `envelope_cloud.svg`.
+async fn envelope_live(
+    client: &mut WaterbedServiceClient<Channel>,
+    quiet: bool,
+    dir: &std::path::Path,
+    saved: &mut Vec<String>,
+) -> Result<(Vec<pb::CaseResult>, Option<pb::EnvelopeSummary>), CliError> {
+    say(quiet, &format!(
+        "\nEnvelope: {DEMO_ENVELOPE_CASES} built-in flight conditions, p_u 0.5–5 rad/s, each designed (pi_lead, cap {ENVELOPE_BANDWIDTH_CAP} rad/s), in parallel"
+    ));
+    say(quiet, &render_case_header());
+    let job = synthetic_envelope(DEMO_ENVELOPE_CASES, 0.5, 5.0)?;
+    let mut request = convert::envelope_request(&job);
+    request.plots = true;
+    let mut stream = client
+        .envelope(request)
+        .await
+        .map_err(rpc("Envelope"))?
+        .into_inner();
+    let (mut cases, mut summary) = (Vec::new(), None);
+    while let Some(ev) = stream.message().await.map_err(rpc("Envelope"))? {
+        match ev.event {
+            Some(pb::envelope_response::Event::Case(c)) => {
+                say(quiet, &render_case(&c));
+                cases.push(c);
+            }
+            Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
+            None => {}
+        }
+    }
+    if let Some(s) = &mut summary {
+        say(quiet, &render_envelope_summary(s));
+        save(dir, "envelope", &std::mem::take(&mut s.figures), saved)?;
+    }
+    Ok((cases, summary))
 }
