@@ -247,16 +247,52 @@ pub(crate) fn run_plot(
             "{file}: expected a JSON object (figure data, design report, job or tradeoff file)"
         )));
     };
+    let (figures, data) = if let Some(figures) = saved_figures(obj, &text, file, stein)? {
+        (figures, None)
+    } else if let Some(computed) = computed_figures(obj, &text, file, stein)? {
+        computed
+    } else {
+        return Err(not_plottable(file));
+    };
+    let figures = keep(figures, only)?;
+    let data = data
+        .as_ref()
+        .filter(|_| only.is_empty())
+        .map(|(s, d)| (*s, d));
+    write(out, &figures, data)?;
+    Ok(String::new())
+}
+
+/// The error for an object `waterbed plot` has no figures for.
+fn not_plottable(file: &str) -> CliError {
+    CliError::input(format!(
+        concat!(
+            "{}: not figure data (\"format\"), a design report (\"trace\"), {{\"runs\": [...]}}, ",
+            "a fit-cloud job or output, an analyze job (\"loop\"), a design job (\"plant\", \"design\") ",
+            "or {{\"tradeoff\": [...]}}"
+        ),
+        file
+    ))
+}
+
+/// The figures of an object that already holds their data (figure data, a
+/// trade-off file, design reports, a fit-cloud output); `None` for any other
+/// object.
+fn saved_figures(
+    obj: &serde_json::Map<String, serde_json::Value>,
+    text: &str,
+    file: &str,
+    stein: &[String],
+) -> Result<Option<Vec<Figure>>, CliError> {
     let has = |k: &str| obj.contains_key(k);
-    let mut data: Option<(&str, FigureData)> = None;
     let figures = if has("format") {
-        let d: FigureData = parse_json(&text, file)?;
+        let d: FigureData = parse_json(text, file)?;
         d.render()?
     } else if has("tradeoff") {
-        let t: TradeoffFile = parse_json(&text, file)?;
+        let t: TradeoffFile = parse_json(text, file)?;
         vec![tradeoff_figure(&t.tradeoff)?]
     } else if has("runs") {
-        let r: SavedRuns = parse_json(&text, file)?;
+        let r: SavedRuns = parse_json(text, file)?;
         convergence(
             "Design convergence",
             r.runs
@@ -269,7 +305,7 @@ pub(crate) fn run_plot(
                 .collect(),
         )?
     } else if has("trace") {
-        let r: SavedReport = parse_json(&text, file)?;
+        let r: SavedReport = parse_json(text, file)?;
         convergence(
             "Design convergence",
             vec![DesignTrace {
@@ -279,61 +315,67 @@ pub(crate) fn run_plot(
             }],
         )?
     } else if has("mean") && has("lower") && has("upper") {
-        let f: SavedCloudFit = parse_json(&text, file)?;
-        let line = |name: &str, l: SavedLine| CloudLineData {
-            name: name.into(),
-            a: l.a,
-            b: l.b,
-            omega_1: l.omega_1,
-            omega_a: l.omega_a,
-        };
-        let d = CloudData {
-            title: "Fitted Eq. 12c lines (cf. Grauer Figs. 7, 10)".into(),
-            points: Vec::new(),
-            lines: vec![
-                line("mean", f.mean),
-                line("lower", f.lower),
-                line("upper", f.upper),
-            ],
-            stein: stein_curves(stein)?,
-        };
-        vec![render_cloud(&d)?]
-    } else if has("points") {
-        let job: FitCloudJob = parse_json(&text, file)?;
+        vec![fitted_lines_figure(parse_json(text, file)?, stein)?]
+    } else {
+        return Ok(None);
+    };
+    Ok(Some(figures))
+}
+
+/// The cloud figure of a fit-cloud output: its three lines (Eq. 12c, rad/s)
+/// and the Stein curves, without points.
+fn fitted_lines_figure(f: SavedCloudFit, stein: &[String]) -> Result<Figure, CliError> {
+    let line = |name: &str, l: SavedLine| CloudLineData {
+        name: name.into(),
+        a: l.a,
+        b: l.b,
+        omega_1: l.omega_1,
+        omega_a: l.omega_a,
+    };
+    let d = CloudData {
+        title: "Fitted Eq. 12c lines (cf. Grauer Figs. 7, 10)".into(),
+        points: Vec::new(),
+        lines: vec![
+            line("mean", f.mean),
+            line("lower", f.lower),
+            line("upper", f.upper),
+        ],
+        stein: stein_curves(stein)?,
+    };
+    Ok(render_cloud(&d)?)
+}
+
+/// Figures computed from a job, with their data and the stem of its file.
+type Computed = (Vec<Figure>, Option<(&'static str, FigureData)>);
+
+/// The figures of a job (fit-cloud, analyze or design), computed first, with
+/// the figure data and the stem of its file; `None` for any other object.
+fn computed_figures(
+    obj: &serde_json::Map<String, serde_json::Value>,
+    text: &str,
+    file: &str,
+    stein: &[String],
+) -> Result<Option<Computed>, CliError> {
+    let has = |k: &str| obj.contains_key(k);
+    let (stem, d) = if has("points") {
+        let job: FitCloudJob = parse_json(text, file)?;
         let fit = fit_cloud(&job.points)?;
         let d = FigureData {
             cloud: Some(cloud_data(&job.points, Some(&fit), &stein_curves(stein)?)?),
             ..FigureData::default()
         };
-        let figs = d.render()?;
-        data = Some(("fit-cloud", d));
-        figs
+        ("fit-cloud", d)
     } else if has("loop") {
-        let job: AnalyzeJob = parse_json(&text, file)?;
+        let job: AnalyzeJob = parse_json(text, file)?;
         let report = super::run_analyze(&job)?;
-        let d = analyze_data(&job, &report)?;
-        let figs = d.render()?;
-        data = Some(("analyze", d));
-        figs
+        ("analyze", analyze_data(&job, &report)?)
     } else if has("plant") && has("design") {
-        let job: DesignJob = parse_json(&text, file)?;
+        let job: DesignJob = parse_json(text, file)?;
         let report = super::run_design(&job)?;
-        let d = design_figure_data(&job.to_problem()?, &report)?;
-        let figs = d.render()?;
-        data = Some(("design", d));
-        figs
+        ("design", design_figure_data(&job.to_problem()?, &report)?)
     } else {
-        return Err(CliError::input(format!(
-            "{file}: not figure data (\"format\"), a design report (\"trace\"), {{\"runs\": [...]}}, \
-             a fit-cloud job or output, an analyze job (\"loop\"), a design job (\"plant\", \"design\") \
-             or {{\"tradeoff\": [...]}}"
-        )));
+        return Ok(None);
     };
-    let figures = keep(figures, only)?;
-    let data = data
-        .as_ref()
-        .filter(|_| only.is_empty())
-        .map(|(s, d)| (*s, d));
-    write(out, &figures, data)?;
-    Ok(String::new())
+    let figs = d.render()?;
+    Ok(Some((figs, Some((stem, d)))))
 }
