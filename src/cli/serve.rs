@@ -201,15 +201,7 @@ pub(crate) fn run_load(
             "--seconds: is {seconds}; must be positive"
         )));
     }
-    let counts = clients
-        .split(',')
-        .map(|c| match c.trim().parse::<usize>() {
-            Ok(n) if n >= 1 => Ok(n),
-            _ => Err(CliError::input(format!(
-                "--clients: `{c}` is not a positive integer"
-            ))),
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let counts = client_counts(clients)?;
     runtime()?.block_on(async {
         let (target, _stop) = match addr {
             Some(a) => (a.to_string(), None),
@@ -219,71 +211,118 @@ pub(crate) fn run_load(
             }
         };
         let mut out = String::new();
-        let _ = writeln!(
-            out,
-            "waterbed load against {target} ({} s per cell)\n",
-            seconds
-        );
-        let _ = writeln!(
-            out,
-            "{:<8} {:>7} {:>9} {:>8} {:>10} {:>10} {:>10}",
-            "method", "clients", "requests", "errors", "req/s", "p50 ms", "p99 ms"
-        );
-        for method in ["Analyze", "Design"] {
-            for &n in &counts {
-                let c = load_cell(&target, method, n, seconds).await?;
-                let _ = writeln!(
-                    out,
-                    "{:<8} {:>7} {:>9} {:>8} {:>10.1} {:>10.3} {:>10.3}",
-                    c.method, c.clients, c.requests, c.errors, c.requests_per_s, c.p50_ms, c.p99_ms
-                );
-            }
-        }
+        write_load_table(&mut out, &target, seconds, &counts).await?;
         if envelope > 0 {
-            let job = synthetic_envelope(envelope, 0.0, 3.5)?;
-            let request = convert::envelope_request(&job);
-            let mut client = WaterbedServiceClient::new(connect(&target).await?);
-            let t0 = Instant::now();
-            let mut stream = client
-                .envelope(request)
-                .await
-                .map_err(|s| CliError {
-                    code: 1,
-                    message: format!("Envelope: {s}"),
-                })?
-                .into_inner();
-            let (mut cases, mut summary) = (0usize, None);
-            while let Some(ev) = stream.message().await.map_err(|s| CliError {
-                code: 1,
-                message: format!("Envelope: {s}"),
-            })? {
-                match ev.event {
-                    Some(pb::envelope_response::Event::Case(_)) => cases += 1,
-                    Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
-                    None => {}
-                }
-            }
-            let wall = t0.elapsed().as_secs_f64();
-            let _ = writeln!(
-                out,
-                "\nEnvelope of {envelope} synthetic X-59-sized conditions (p_u 0–3.5 rad/s, pi_lead designs): {cases} results in {wall:.2} s ({:.1} ms per case)",
-                wall * 1e3 / envelope as f64
-            );
-            if let Some(s) = summary {
-                let _ = writeln!(out, "  failed cases: {}; fit: {}", s.failed, if s.fit.is_some() { "mean, lower, upper" } else { "none" });
-                if let Some(f) = s.fit {
-                    for (name, l) in [("mean", f.mean), ("lower", f.lower), ("upper", f.upper)] {
-                        if let Some(l) = l {
-                            let _ = writeln!(
-                                out,
-                                "  {name:<5} ln M_s = {:.4}·p_u + {:.4}  (Ω_a {:.2} rad/s)",
-                                l.a, l.b, l.omega_a
-                            );
-                        }
-                    }
-                }
-            }
+            write_envelope_timing(&mut out, &target, envelope).await?;
         }
         Ok(out)
     })
+}
+
+/// The concurrent client counts of `--clients` (comma-separated, each ≥ 1).
+fn client_counts(clients: &str) -> Result<Vec<usize>, CliError> {
+    clients
+        .split(',')
+        .map(|c| match c.trim().parse::<usize>() {
+            Ok(n) if n >= 1 => Ok(n),
+            _ => Err(CliError::input(format!(
+                "--clients: `{c}` is not a positive integer"
+            ))),
+        })
+        .collect()
+}
+
+/// Appends the load table: one row (requests/s, p50 and p99 in ms) per
+/// method and client count, each cell run for `seconds` s.
+async fn write_load_table(
+    out: &mut String,
+    target: &str,
+    seconds: f64,
+    counts: &[usize],
+) -> Result<(), CliError> {
+    let _ = writeln!(
+        out,
+        "waterbed load against {target} ({} s per cell)\n",
+        seconds
+    );
+    let _ = writeln!(
+        out,
+        "{:<8} {:>7} {:>9} {:>8} {:>10} {:>10} {:>10}",
+        "method", "clients", "requests", "errors", "req/s", "p50 ms", "p99 ms"
+    );
+    for method in ["Analyze", "Design"] {
+        for &n in counts {
+            let c = load_cell(target, method, n, seconds).await?;
+            let _ = writeln!(
+                out,
+                "{:<8} {:>7} {:>9} {:>8} {:>10.1} {:>10.3} {:>10.3}",
+                c.method, c.clients, c.requests, c.errors, c.requests_per_s, c.p50_ms, c.p99_ms
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Appends the wall time (s, and ms per case) of one Envelope call over
+/// `envelope` synthetic conditions, and its cloud fit.
+async fn write_envelope_timing(
+    out: &mut String,
+    target: &str,
+    envelope: usize,
+) -> Result<(), CliError> {
+    let job = synthetic_envelope(envelope, 0.0, 3.5)?;
+    let request = convert::envelope_request(&job);
+    let mut client = WaterbedServiceClient::new(connect(target).await?);
+    let t0 = Instant::now();
+    let mut stream = client
+        .envelope(request)
+        .await
+        .map_err(|s| CliError {
+            code: 1,
+            message: format!("Envelope: {s}"),
+        })?
+        .into_inner();
+    let (mut cases, mut summary) = (0usize, None);
+    while let Some(ev) = stream.message().await.map_err(|s| CliError {
+        code: 1,
+        message: format!("Envelope: {s}"),
+    })? {
+        match ev.event {
+            Some(pb::envelope_response::Event::Case(_)) => cases += 1,
+            Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
+            None => {}
+        }
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let _ = writeln!(
+        out,
+        "\nEnvelope of {envelope} synthetic X-59-sized conditions (p_u 0–3.5 rad/s, pi_lead designs): {cases} results in {wall:.2} s ({:.1} ms per case)",
+        wall * 1e3 / envelope as f64
+    );
+    if let Some(s) = summary {
+        write_envelope_fit(out, s);
+    }
+    Ok(())
+}
+
+/// Appends the failed-case count and the fitted lines ln M_s = a·p_u + b
+/// (a in s/rad, Ω_a in rad/s) of an envelope summary.
+fn write_envelope_fit(out: &mut String, s: pb::EnvelopeSummary) {
+    let fit_names = if s.fit.is_some() {
+        "mean, lower, upper"
+    } else {
+        "none"
+    };
+    let _ = writeln!(out, "  failed cases: {}; fit: {fit_names}", s.failed);
+    if let Some(f) = s.fit {
+        for (name, l) in [("mean", f.mean), ("lower", f.lower), ("upper", f.upper)] {
+            if let Some(l) = l {
+                let _ = writeln!(
+                    out,
+                    "  {name:<5} ln M_s = {:.4}·p_u + {:.4}  (Ω_a {:.2} rad/s)",
+                    l.a, l.b, l.omega_a
+                );
+            }
+        }
+    }
 }
