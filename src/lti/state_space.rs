@@ -168,6 +168,94 @@ fn normalised_balancing(a: &DMatrix<f64>) -> (f64, DMatrix<f64>, Vec<f64>) {
     (unit, ab, scale)
 }
 
+/// Checks that A is square (at most [`MAX_ORDER`] states) and finite, and
+/// that B is a finite n×1 column.
+fn check_dynamics(a: &[Vec<f64>], b: &[Vec<f64>]) -> Result<()> {
+    let n = a.len();
+    if n > MAX_ORDER {
+        return Err(Error::invalid(
+            "ss.a",
+            format!("order {n} exceeds the limit of {MAX_ORDER}"),
+        ));
+    }
+    for (i, row) in a.iter().enumerate() {
+        if row.len() != n {
+            return Err(Error::invalid(
+                format!("ss.a[{i}]"),
+                format!("has {} columns; A must be square ({n}×{n})", row.len()),
+            ));
+        }
+        check_finite(&format!("ss.a[{i}]"), row)?;
+    }
+    if b.len() != n {
+        return Err(Error::invalid(
+            "ss.b",
+            format!("has {} rows; A has {n}", b.len()),
+        ));
+    }
+    for (i, row) in b.iter().enumerate() {
+        if row.len() != 1 {
+            return Err(Error::invalid(
+                format!("ss.b[{i}]"),
+                format!("has {} columns; a SISO model has one input", row.len()),
+            ));
+        }
+        check_finite(&format!("ss.b[{i}]"), row)?;
+    }
+    Ok(())
+}
+
+/// The feedthrough D (0 when `d` is empty), after checking that C is a finite
+/// 1×n row, D finite and 1×1, and the model not identically zero.
+fn checked_output(c: &[Vec<f64>], d: &[Vec<f64>], n: usize) -> Result<f64> {
+    if c.len() != 1 {
+        return Err(Error::invalid(
+            "ss.c",
+            format!("has {} rows; a SISO model has one output", c.len()),
+        ));
+    }
+    if c[0].len() != n {
+        return Err(Error::invalid(
+            "ss.c[0]",
+            format!("has {} columns; A has {n}", c[0].len()),
+        ));
+    }
+    check_finite("ss.c[0]", &c[0])?;
+    let d = match d {
+        [] => 0.0,
+        [row] if row.len() == 1 => row[0],
+        _ => return Err(Error::invalid("ss.d", "must be 1×1 ([[d]]) or empty")),
+    };
+    if !d.is_finite() {
+        return Err(Error::invalid(
+            "ss.d[0][0]",
+            format!("is {d}; must be finite"),
+        ));
+    }
+    if n == 0 && d == 0.0 {
+        return Err(Error::invalid("ss.d", "the model is identically zero"));
+    }
+    Ok(d)
+}
+
+/// Numerator and zeros (rad/s) of C(sI − A)⁻¹B + D: for D ≠ 0 the zeros are
+/// eig(A − B·C/D), for D = 0 those of the zero dynamics
+/// ([`strictly_proper_zeros`]).
+fn numerator_and_zeros(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    c: &DVector<f64>,
+    d: f64,
+) -> Result<(Poly, Vec<Complex64>)> {
+    if d != 0.0 {
+        let az = a - b * c.transpose() / d;
+        let zeros = eigenvalues(az, "ss")?;
+        Ok((Poly::from_roots(&zeros).scale(d), zeros))
+    } else {
+        strictly_proper_zeros(a, b, c)
+    }
+}
+
 /// Numerator and zeros of C(sI − A)⁻¹B for D = 0 from the zero dynamics:
 /// with r the relative degree (the first k with C·A^{k−1}·B ≠ 0) and g = C·A^{r−1}·B, the matrix
 /// A_z = A − B·(C·A^{r−1}·A)/g has the n − r invariant zeros and an r-fold
@@ -275,63 +363,8 @@ impl StateSpace {
     /// A is n×n, B n×1, C 1×n, D 1×1, as row-major nested vectors.
     pub fn new(a: &[Vec<f64>], b: &[Vec<f64>], c: &[Vec<f64>], d: &[Vec<f64>]) -> Result<Self> {
         let n = a.len();
-        if n > MAX_ORDER {
-            return Err(Error::invalid(
-                "ss.a",
-                format!("order {n} exceeds the limit of {MAX_ORDER}"),
-            ));
-        }
-        for (i, row) in a.iter().enumerate() {
-            if row.len() != n {
-                return Err(Error::invalid(
-                    format!("ss.a[{i}]"),
-                    format!("has {} columns; A must be square ({n}×{n})", row.len()),
-                ));
-            }
-            check_finite(&format!("ss.a[{i}]"), row)?;
-        }
-        if b.len() != n {
-            return Err(Error::invalid(
-                "ss.b",
-                format!("has {} rows; A has {n}", b.len()),
-            ));
-        }
-        for (i, row) in b.iter().enumerate() {
-            if row.len() != 1 {
-                return Err(Error::invalid(
-                    format!("ss.b[{i}]"),
-                    format!("has {} columns; a SISO model has one input", row.len()),
-                ));
-            }
-            check_finite(&format!("ss.b[{i}]"), row)?;
-        }
-        if c.len() != 1 {
-            return Err(Error::invalid(
-                "ss.c",
-                format!("has {} rows; a SISO model has one output", c.len()),
-            ));
-        }
-        if c[0].len() != n {
-            return Err(Error::invalid(
-                "ss.c[0]",
-                format!("has {} columns; A has {n}", c[0].len()),
-            ));
-        }
-        check_finite("ss.c[0]", &c[0])?;
-        let d = match d {
-            [] => 0.0,
-            [row] if row.len() == 1 => row[0],
-            _ => return Err(Error::invalid("ss.d", "must be 1×1 ([[d]]) or empty")),
-        };
-        if !d.is_finite() {
-            return Err(Error::invalid(
-                "ss.d[0][0]",
-                format!("is {d}; must be finite"),
-            ));
-        }
-        if n == 0 && d == 0.0 {
-            return Err(Error::invalid("ss.d", "the model is identically zero"));
-        }
+        check_dynamics(a, b)?;
+        let d = checked_output(c, d, n)?;
 
         let am = DMatrix::from_fn(n, n, |i, j| a[i][j]);
         let bm = DVector::from_fn(n, |i, _| b[i][0]);
@@ -344,16 +377,7 @@ impl StateSpace {
             exact: poles_exact,
         } = poles_of(&am)?;
         let den = Poly::from_roots(&poles);
-        // Zeros: for D ≠ 0 they are eig(A − B·C/D); otherwise use
-        // det(sI − A + BC) = det(sI − A)·(1 + C(sI − A)⁻¹B), so that
-        // num = charpoly(A − BC) − charpoly(A).
-        let (num, zeros) = if d != 0.0 {
-            let az = &am - &bm * cm.transpose() / d;
-            let zeros = eigenvalues(az, "ss")?;
-            (Poly::from_roots(&zeros).scale(d), zeros)
-        } else {
-            strictly_proper_zeros(&am, &bm, &cm)?
-        };
+        let (num, zeros) = numerator_and_zeros(&am, &bm, &cm, d)?;
         let mut ss = StateSpace {
             unit,
             h,
