@@ -107,6 +107,37 @@ impl Socp<'_> {
         let ri = n;
         let mut rows: Vec<Vec<f64>> = Vec::new();
         let mut h: Vec<f64> = Vec::new();
+        self.push_nonnegative_rows(&mut rows, &mut h);
+        let n_nonneg = rows.len();
+        let mut cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(n_nonneg)];
+        self.push_cone_rows(&mut rows, &mut h, &mut cones);
+        let a_mat = dense_to_csc(&rows, nv);
+        let mut q = vec![0.0; nv];
+        match self.objective {
+            SocpObjective::MaxR => q[ri] = -1.0,
+            SocpObjective::MaxKi { sign, .. } => q[1] = -sign,
+        }
+        let Conic::Solved(z) = solve_linear_conic(&q, &a_mat, &h, &cones)? else {
+            return Ok(None);
+        };
+        let x: Vec<f64> = z[..n]
+            .iter()
+            .enumerate()
+            .map(|(i, &v)| match self.bounds.get(i) {
+                Some(&(lo, hi)) => v.clamp(lo, hi),
+                None => v,
+            })
+            .collect();
+        Ok(Some(SocpSolution { x, r: z[ri] }))
+    }
+
+    /// Appends the linear rows A z ≤ h of z = (gains, r): the sensitivity
+    /// rows, the gains' signs and bounds, r ≤ [`R_MAX`] and, for
+    /// [`SocpObjective::MaxKi`], r ≥ r_min.
+    fn push_nonnegative_rows(&self, rows: &mut Vec<Vec<f64>>, h: &mut Vec<f64>) {
+        let n = self.n;
+        let nv = n + 1;
+        let ri = n;
         // Nonnegative block: A z + s = h, s ≥ 0  ⇔  A z ≤ h.
         for row in self.sens {
             // c r − Σ x_i Re(ū B_i) ≤ Re(ū)
@@ -150,8 +181,19 @@ impl Socp<'_> {
             rows.push(a);
             h.push(-r_min);
         }
-        let n_nonneg = rows.len();
-        let mut cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(n_nonneg)];
+    }
+
+    /// Appends the second-order cones, three rows each: the bandwidth caps
+    /// |L_k| ≤ bound and, with an M_t bound, |L_k| ≤ M_t,max·Re(ū_k(1 + L_k))
+    /// per sensitivity row.
+    fn push_cone_rows(
+        &self,
+        rows: &mut Vec<Vec<f64>>,
+        h: &mut Vec<f64>,
+        cones: &mut Vec<SupportedConeT<f64>>,
+    ) {
+        let n = self.n;
+        let nv = n + 1;
         // Cones: s = h − A z ∈ SOC(3) with s = (bound, Re L, Im L).
         for cap in self.caps {
             rows.push(vec![0.0; nv]);
@@ -188,24 +230,6 @@ impl Socp<'_> {
                 cones.push(SecondOrderConeT(3));
             }
         }
-        let a_mat = dense_to_csc(&rows, nv);
-        let mut q = vec![0.0; nv];
-        match self.objective {
-            SocpObjective::MaxR => q[ri] = -1.0,
-            SocpObjective::MaxKi { sign, .. } => q[1] = -sign,
-        }
-        let Conic::Solved(z) = solve_linear_conic(&q, &a_mat, &h, &cones)? else {
-            return Ok(None);
-        };
-        let x: Vec<f64> = z[..n]
-            .iter()
-            .enumerate()
-            .map(|(i, &v)| match self.bounds.get(i) {
-                Some(&(lo, hi)) => v.clamp(lo, hi),
-                None => v,
-            })
-            .collect();
-        Ok(Some(SocpSolution { x, r: z[ri] }))
     }
 }
 
