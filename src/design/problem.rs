@@ -439,6 +439,21 @@ impl DesignProblem {
     /// specification, the structure and the optimizer settings (an
     /// envelope checks them once and each case's plant with the case).
     pub fn validate_settings(&self) -> Result<()> {
+        self.validate_frequencies_and_structure()?;
+        self.validate_peak_bounds()?;
+        self.validate_search_budget()?;
+        self.validate_gain_bounds()?;
+        positive(
+            "design.optimizer.tol",
+            self.options.tol,
+            "the outer tolerance",
+        )?;
+        Ok(())
+    }
+
+    /// Checks the bandwidth cap ω_c and Ω₁ (rad/s, Ω₁ < ω_c), the controller
+    /// structure with its lead box, and the structural modes (rad/s, dB).
+    fn validate_frequencies_and_structure(&self) -> Result<()> {
         let cap = design_frequency(
             "limits.bandwidth_cap",
             self.limits.bandwidth_cap,
@@ -473,6 +488,12 @@ impl DesignProblem {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// Checks the peak bounds M_t,max ≥ 1 and M_s,max > 1, and that
+    /// the max_ki objective has its M_s,max.
+    fn validate_peak_bounds(&self) -> Result<()> {
         if let Some(v) = self.spec.mt_max {
             positive("design.mt_max", v, "M_t,max")?;
             if v < 1.0 {
@@ -497,6 +518,12 @@ impl DesignProblem {
                 "is required by the max_ki objective (maximise k_i subject to M_s ≤ ms_max)",
             ));
         }
+        Ok(())
+    }
+
+    /// Checks the outer search's budget: iterations per start, the number of
+    /// starts, and that several starts go with Nelder–Mead only.
+    fn validate_search_budget(&self) -> Result<()> {
         let iters = self.options.max_iters;
         if !(1..=MAX_OUTER_ITERS).contains(&iters) {
             return Err(Error::invalid(
@@ -520,12 +547,6 @@ impl DesignProblem {
                 ),
             ));
         }
-        self.validate_gain_bounds()?;
-        positive(
-            "design.optimizer.tol",
-            self.options.tol,
-            "the outer tolerance",
-        )?;
         Ok(())
     }
 }
