@@ -20,8 +20,6 @@ pub(crate) fn brent_root_from<F: FnMut(f64) -> f64>(
     fb: f64,
     xtol: f64,
 ) -> Option<f64> {
-    let (mut a, mut b) = (a, b);
-    let (mut fa, mut fb) = (fa, fb);
     if !fa.is_finite() || !fb.is_finite() {
         return None;
     }
@@ -34,30 +32,79 @@ pub(crate) fn brent_root_from<F: FnMut(f64) -> f64>(
     if fa.signum() == fb.signum() {
         return None;
     }
-    let (mut c, mut fc) = (a, fa);
-    let mut d = b - a;
-    let mut e = d;
+    let mut s = RootBracket {
+        a,
+        b,
+        c: a,
+        fa,
+        fb,
+        fc: fa,
+        d: b - a,
+        e: b - a,
+    };
     for _ in 0..200 {
-        if fb.signum() == fc.signum() {
-            c = a;
-            fc = fa;
-            d = b - a;
-            e = d;
+        s.rebracket();
+        let tol = 2.0 * f64::EPSILON * s.b.abs() + 0.5 * xtol;
+        let m = 0.5 * (s.c - s.b);
+        if m.abs() <= tol || s.fb == 0.0 {
+            return Some(s.b);
         }
-        if fc.abs() < fb.abs() {
-            a = b;
-            b = c;
-            c = a;
-            fa = fb;
-            fb = fc;
-            fc = fa;
+        s.choose_step(m, tol);
+        s.a = s.b;
+        s.fa = s.fb;
+        s.b += if s.d.abs() > tol {
+            s.d
+        } else {
+            tol.copysign(m)
+        };
+        s.fb = f(s.b);
+        if !s.fb.is_finite() {
+            return None;
         }
-        let tol = 2.0 * f64::EPSILON * b.abs() + 0.5 * xtol;
-        let m = 0.5 * (c - b);
-        if m.abs() <= tol || fb == 0.0 {
-            return Some(b);
+    }
+    Some(s.b)
+}
+
+/// The state of Brent's root finder: `b` the best estimate, `c` the other end
+/// of the bracket, `a` the previous `b` (with their `f` values), `d` the last
+/// step and `e` the one before it.
+struct RootBracket {
+    a: f64,
+    b: f64,
+    c: f64,
+    fa: f64,
+    fb: f64,
+    fc: f64,
+    d: f64,
+    e: f64,
+}
+
+impl RootBracket {
+    /// Keeps the sign change between `b` and `c`, and `b` the end with the
+    /// smaller |f|.
+    fn rebracket(&mut self) {
+        if self.fb.signum() == self.fc.signum() {
+            self.c = self.a;
+            self.fc = self.fa;
+            self.d = self.b - self.a;
+            self.e = self.d;
         }
-        if e.abs() >= tol && fa.abs() > fb.abs() {
+        if self.fc.abs() < self.fb.abs() {
+            self.a = self.b;
+            self.b = self.c;
+            self.c = self.a;
+            self.fa = self.fb;
+            self.fb = self.fc;
+            self.fc = self.fa;
+        }
+    }
+
+    /// Sets the step `d` from `b`: inverse quadratic interpolation or secant
+    /// when it stays well inside the bracket and shrinks fast enough, else
+    /// bisection (`m`, half the bracket); `tol` is the step floor.
+    fn choose_step(&mut self, m: f64, tol: f64) {
+        let (a, b, c, fa, fb, fc) = (self.a, self.b, self.c, self.fa, self.fb, self.fc);
+        if self.e.abs() >= tol && fa.abs() > fb.abs() {
             // Inverse quadratic interpolation or secant step.
             let s = fb / fa;
             let (mut p, mut q);
@@ -75,35 +122,27 @@ pub(crate) fn brent_root_from<F: FnMut(f64) -> f64>(
             } else {
                 p = -p;
             }
-            if 2.0 * p < (3.0 * m * q - (tol * q).abs()).min((e * q).abs()) {
-                e = d;
-                d = p / q;
+            if 2.0 * p < (3.0 * m * q - (tol * q).abs()).min((self.e * q).abs()) {
+                self.e = self.d;
+                self.d = p / q;
             } else {
-                d = m;
-                e = m;
+                self.d = m;
+                self.e = m;
             }
         } else {
-            d = m;
-            e = m;
-        }
-        a = b;
-        fa = fb;
-        b += if d.abs() > tol { d } else { tol.copysign(m) };
-        fb = f(b);
-        if !fb.is_finite() {
-            return None;
+            self.d = m;
+            self.e = m;
         }
     }
-    Some(b)
 }
 
 /// Maximiser of a unimodal `f` on `[a, b]` by Brent's method (golden-section
 /// search with parabolic interpolation). Returns `(x, f(x))`.
 ///
-/// Converges when the bracket is narrower than `2·(xtol + √ε|x|)`; for a smooth
-/// peak this gives the peak value to about `xtol²` relative.
+/// Converges when the bracket is narrower than `2·(xtol + 10⁻³·√ε·|x|)`; for
+/// a smooth peak this gives the peak value to about `xtol²` relative.
 pub fn brent_maximize<F: FnMut(f64) -> f64>(mut f: F, a: f64, b: f64, xtol: f64) -> (f64, f64) {
-    const GOLDEN: f64 = 0.381_966_011_250_105_1;
+    // Minimise g = −f; a non-finite value counts as the worst.
     let mut g = |x: f64| {
         let v = f(x);
         if v.is_finite() {
@@ -112,22 +151,69 @@ pub fn brent_maximize<F: FnMut(f64) -> f64>(mut f: F, a: f64, b: f64, xtol: f64)
             f64::INFINITY
         }
     };
-    let (mut a, mut b) = if a < b { (a, b) } else { (b, a) };
-    let mut x = a + GOLDEN * (b - a);
-    let (mut w, mut v) = (x, x);
-    let mut fx = g(x);
-    let (mut fw, mut fv) = (fx, fx);
-    let mut d: f64 = 0.0;
-    let mut e: f64 = 0.0;
+    let (a, b) = if a < b { (a, b) } else { (b, a) };
+    let x = a + GOLDEN * (b - a);
+    let fx = g(x);
+    let mut s = MinBracket {
+        a,
+        b,
+        x,
+        w: x,
+        v: x,
+        fx,
+        fw: fx,
+        fv: fx,
+        d: 0.0,
+        e: 0.0,
+    };
     for _ in 0..200 {
-        let xm = 0.5 * (a + b);
-        let tol1 = f64::EPSILON.sqrt() * 1e-3 * x.abs() + xtol;
+        let xm = 0.5 * (s.a + s.b);
+        let tol1 = f64::EPSILON.sqrt() * 1e-3 * s.x.abs() + xtol;
         let tol2 = 2.0 * tol1;
-        if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
+        if (s.x - xm).abs() <= tol2 - 0.5 * (s.b - s.a) {
             break;
         }
+        s.choose_step(xm, tol1, tol2);
+        let u = if s.d.abs() >= tol1 {
+            s.x + s.d
+        } else {
+            s.x + tol1.copysign(s.d)
+        };
+        let fu = g(u);
+        s.accept(u, fu);
+    }
+    (s.x, -s.fx)
+}
+
+/// The golden-section fraction (3 − √5)/2.
+const GOLDEN: f64 = 0.381_966_011_250_105_1;
+
+/// The state of Brent's minimiser: the bracket `[a, b]`, `x` the best point,
+/// `w` the second best, `v` the previous `w` (with their values), `d` the
+/// last step and `e` the one before it.
+struct MinBracket {
+    a: f64,
+    b: f64,
+    x: f64,
+    w: f64,
+    v: f64,
+    fx: f64,
+    fw: f64,
+    fv: f64,
+    d: f64,
+    e: f64,
+}
+
+impl MinBracket {
+    /// Sets the step `d` from `x`: the parabola through x, w and v when its
+    /// vertex lies inside the bracket and the step shrinks, else a golden
+    /// section into the larger half; `xm` is the bracket's midpoint and
+    /// `tol1`, `tol2` the step floor and twice it.
+    fn choose_step(&mut self, xm: f64, tol1: f64, tol2: f64) {
+        let (a, b, x, w, v) = (self.a, self.b, self.x, self.w, self.v);
+        let (fx, fw, fv) = (self.fx, self.fw, self.fv);
         let mut golden = true;
-        if e.abs() > tol1 {
+        if self.e.abs() > tol1 {
             let r = (x - w) * (fx - fv);
             let mut q = (x - v) * (fx - fw);
             let mut p = (x - v) * q - (x - w) * r;
@@ -136,57 +222,55 @@ pub fn brent_maximize<F: FnMut(f64) -> f64>(mut f: F, a: f64, b: f64, xtol: f64)
                 p = -p;
             }
             q = q.abs();
-            let etemp = e;
-            e = d;
+            let etemp = self.e;
+            self.e = self.d;
             if p.abs() < (0.5 * q * etemp).abs() && p > q * (a - x) && p < q * (b - x) {
-                d = p / q;
-                let u = x + d;
+                self.d = p / q;
+                let u = x + self.d;
                 if u - a < tol2 || b - u < tol2 {
-                    d = tol1.copysign(xm - x);
+                    self.d = tol1.copysign(xm - x);
                 }
                 golden = false;
             }
         }
         if golden {
-            e = if x >= xm { a - x } else { b - x };
-            d = GOLDEN * e;
+            self.e = if x >= xm { a - x } else { b - x };
+            self.d = GOLDEN * self.e;
         }
-        let u = if d.abs() >= tol1 {
-            x + d
-        } else {
-            x + tol1.copysign(d)
-        };
-        let fu = g(u);
-        if fu <= fx {
-            if u >= x {
-                a = x;
+    }
+
+    /// Narrows the bracket with the new point `u` (value `fu`) and updates
+    /// the best three points.
+    fn accept(&mut self, u: f64, fu: f64) {
+        if fu <= self.fx {
+            if u >= self.x {
+                self.a = self.x;
             } else {
-                b = x;
+                self.b = self.x;
             }
-            v = w;
-            fv = fw;
-            w = x;
-            fw = fx;
-            x = u;
-            fx = fu;
+            self.v = self.w;
+            self.fv = self.fw;
+            self.w = self.x;
+            self.fw = self.fx;
+            self.x = u;
+            self.fx = fu;
         } else {
-            if u < x {
-                a = u;
+            if u < self.x {
+                self.a = u;
             } else {
-                b = u;
+                self.b = u;
             }
-            if fu <= fw || w == x {
-                v = w;
-                fv = fw;
-                w = u;
-                fw = fu;
-            } else if fu <= fv || v == x || v == w {
-                v = u;
-                fv = fu;
+            if fu <= self.fw || self.w == self.x {
+                self.v = self.w;
+                self.fv = self.fw;
+                self.w = u;
+                self.fw = fu;
+            } else if fu <= self.fv || self.v == self.x || self.v == self.w {
+                self.v = u;
+                self.fv = fu;
             }
         }
     }
-    (x, -fx)
 }
 
 #[cfg(test)]
