@@ -522,32 +522,64 @@ pub fn fit_ideal(samples: &SensitivitySamples, ms: f64, opts: &FitOptions) -> Re
     ms_above_one("ms", ms)?;
     opts.check_iters()?;
     let cost = IdealCost::new(samples, ms);
-    let sd_tol = sd_tolerance(samples);
-    let (w_peak, _) = samples.peak();
+    let (omega_1, omega_a, runs) = refine_ideal(samples, &cost, ms, opts)?;
+    let i2 = cost.count_le(omega_a);
+    let (range, omega_a) = cost.step_range(i2);
 
-    // Start: the better of Ω₁ from the rising data and a coarse scan of Ω₁
-    // over the band (Nelder–Mead is local), each with its exact best step
-    // (which supersedes "where |S| returns to 1" as the Ω_a start).
-    let data_start = initial_omega_1(samples, ms, w_peak);
-    let (lo, hi) = (samples.w[0].ln(), samples.w[samples.len() - 1].ln());
-    let (mut omega_1, (i2, mut best)) = (0..48)
-        .map(|k| (lo + (hi - lo) * k as f64 / 47.0).exp())
-        .chain(std::iter::once(data_start))
-        .map(|o1| (o1, cost.best_step(o1)))
-        .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
-        .unwrap_or((data_start, cost.best_step(data_start)));
-    let mut omega_a = cost.step_range(i2).1;
-    let (mut iterations, mut hit_limit) = (0, false);
+    let j = exact_cost(samples, |w| {
+        DB * ideal_prototype(w, omega_1, omega_a, ms).ln()
+    });
+    let warnings = ideal_warnings(samples, ms, omega_1, omega_a, runs.hit_limit, opts);
+    Ok(IdealFit {
+        omega_1,
+        omega_a,
+        omega_a_range: range,
+        ms,
+        cost: j,
+        rms_db: (2.0 * j / samples.len() as f64).sqrt(),
+        iterations: runs.iterations,
+        converged: !runs.hit_limit,
+        warnings,
+    })
+}
+
+/// What a fit's Nelder–Mead runs did: the iterations, and whether any run
+/// stopped at its iteration cap.
+#[derive(Default)]
+struct Runs {
+    iterations: u64,
+    hit_limit: bool,
+}
+
+impl Runs {
+    /// Counts one run.
+    fn add(&mut self, run: &NmOutcome) {
+        self.iterations += run.iterations;
+        self.hit_limit |= run.hit_limit;
+    }
+}
+
+/// (Ω₁, Ω_a) in rad/s minimising Eq. 11's cost, and the runs that found
+/// them: Nelder–Mead rounds from [`ideal_start`], each followed by the exact
+/// best step for its Ω₁, until a round no longer improves.
+fn refine_ideal(
+    samples: &SensitivitySamples,
+    cost: &IdealCost,
+    ms: f64,
+    opts: &FitOptions,
+) -> Result<(f64, f64, Runs)> {
+    let sd_tol = sd_tolerance(samples);
+    let (mut omega_1, mut omega_a, mut best) = ideal_start(samples, cost, ms);
+    let mut runs = Runs::default();
     for _ in 0..MAX_ROUNDS {
         let run = nelder_mead(
-            Borrowed(&cost),
+            Borrowed(cost),
             &[omega_1.ln(), omega_a.ln()],
             0.2,
             opts.max_iters,
             sd_tol,
         )?;
-        iterations += run.iterations;
-        hit_limit |= run.hit_limit;
+        runs.add(&run);
         let o1 = run.x[0].exp();
         // Place the step exactly for this Ω₁ (never worse than the simplex's).
         let (i2, j) = cost.best_step(o1);
@@ -561,13 +593,36 @@ pub fn fit_ideal(samples: &SensitivitySamples, ms: f64, opts: &FitOptions) -> Re
             break;
         }
     }
-    let i2 = cost.count_le(omega_a);
-    let (range, centre) = cost.step_range(i2);
-    omega_a = centre;
+    Ok((omega_1, omega_a, runs))
+}
 
-    let j = exact_cost(samples, |w| {
-        DB * ideal_prototype(w, omega_1, omega_a, ms).ln()
-    });
+/// The start (Ω₁, Ω_a) in rad/s of the ideal fit, and its cost: the better
+/// of Ω₁ from the rising data and a coarse scan of Ω₁ over the band
+/// (Nelder–Mead is local), each with its exact best step (which supersedes
+/// "where |S| returns to 1" as the Ω_a start).
+fn ideal_start(samples: &SensitivitySamples, cost: &IdealCost, ms: f64) -> (f64, f64, f64) {
+    let (w_peak, _) = samples.peak();
+    let data_start = initial_omega_1(samples, ms, w_peak);
+    let (lo, hi) = (samples.w[0].ln(), samples.w[samples.len() - 1].ln());
+    let (omega_1, (i2, best)) = (0..48)
+        .map(|k| (lo + (hi - lo) * k as f64 / 47.0).exp())
+        .chain(std::iter::once(data_start))
+        .map(|o1| (o1, cost.best_step(o1)))
+        .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
+        .unwrap_or((data_start, cost.best_step(data_start)));
+    (omega_1, cost.step_range(i2).1, best)
+}
+
+/// The warnings of an ideal fit (Ω₁, Ω_a in rad/s): a peak `ms` under the
+/// data, an empty plateau, corners outside the band, an iteration cap hit.
+fn ideal_warnings(
+    samples: &SensitivitySamples,
+    ms: f64,
+    omega_1: f64,
+    omega_a: f64,
+    hit_limit: bool,
+    opts: &FitOptions,
+) -> Vec<String> {
     let mut warnings = Vec::new();
     let (_, data_peak) = samples.peak();
     if ms < data_peak * (1.0 - 1e-9) {
@@ -585,22 +640,17 @@ pub fn fit_ideal(samples: &SensitivitySamples, ms: f64, opts: &FitOptions) -> Re
     band_warnings(samples, "Ω₁", omega_1, &mut warnings);
     band_warnings(samples, "Ω_a", omega_a, &mut warnings);
     if hit_limit {
-        warnings.push(format!(
-            "Nelder–Mead reached its iteration cap ({}) before converging",
-            opts.max_iters
-        ));
+        warnings.push(cap_warning(opts));
     }
-    Ok(IdealFit {
-        omega_1,
-        omega_a,
-        omega_a_range: range,
-        ms,
-        cost: j,
-        rms_db: (2.0 * j / samples.len() as f64).sqrt(),
-        iterations,
-        converged: !hit_limit,
-        warnings,
-    })
+    warnings
+}
+
+/// The warning that Nelder–Mead stopped at `opts.max_iters`.
+fn cap_warning(opts: &FitOptions) -> String {
+    format!(
+        "Nelder–Mead reached its iteration cap ({}) before converging",
+        opts.max_iters
+    )
 }
 
 /// Fits only Ω_a of Eq. 11, with Ω₁ (rad/s) and the peak `ms` held: an
@@ -724,38 +774,12 @@ pub fn fit_realizable(samples: &SensitivitySamples, opts: &FitOptions) -> Result
     opts.check_iters()?;
     let cost = RealizableCost::new(samples, 1);
     let sd_tol = sd_tolerance(samples);
-    let (w_peak, peak) = samples.peak();
-    // Data-driven start: Ω₁ from the rising part, Ω_a from the fall, and
-    // Ω₂ from the peak of Eq. 16, ≈ (Ω_a/Ω₂)² when Ω₁ ≪ Ω₂ < Ω_a.
-    let omega_1 = initial_omega_1(samples, peak.max(1.0), w_peak);
-    let omega_a = initial_omega_a(samples, w_peak);
-    let omega_2 = omega_a / peak.max(1.0).sqrt();
-    let mut starts = vec![[omega_1.ln(), omega_2.ln(), omega_a.ln()]];
-    starts.extend(coarse_starts(samples, 1));
-    let (mut iterations, mut hit_limit) = (0, false);
+    let starts = realizable_starts(samples);
+    let mut runs = Runs::default();
     let mut best_x = starts[0].to_vec();
     let mut best_j = f64::INFINITY;
     for start in starts {
-        let mut x = start.to_vec();
-        let mut best = cost.j(x[0].exp(), x[1].exp(), x[2].exp());
-        // Restarts with a fresh simplex: Nelder–Mead can collapse in a
-        // narrow valley (Ω₂ and Ω_a are correlated, as the paper notes).
-        for round in 0..MAX_ROUNDS {
-            let step = if round == 0 { 0.2 } else { 0.05 };
-            // Converge relative to the cost reached (an absolute floor for exact data).
-            let tol = sd_tol.max(1e-10 * best);
-            let run = nelder_mead(Borrowed(&cost), &x, step, opts.max_iters, tol)?;
-            iterations += run.iterations;
-            hit_limit |= run.hit_limit;
-            let improved = run.cost < best - sd_tol.max(1e-12 * best);
-            if run.cost <= best {
-                x = run.x;
-                best = run.cost;
-            }
-            if !improved && round > 0 {
-                break;
-            }
-        }
+        let (x, best) = descend_realizable(&cost, &start, sd_tol, opts, &mut runs)?;
         if best < best_j {
             best_j = best;
             best_x = x;
@@ -764,6 +788,74 @@ pub fn fit_realizable(samples: &SensitivitySamples, opts: &FitOptions) -> Result
     let (o1, o2, oa) = (best_x[0].exp(), best_x[1].exp(), best_x[2].exp());
     let j = exact_cost(samples, |w| DB * realizable_prototype(w, o1, o2, oa).ln());
     let (peak_freq, fitted_peak) = realizable_peak(o1, o2, oa);
+    let warnings = realizable_warnings(samples, (o1, o2, oa), runs.hit_limit, opts);
+    Ok(RealizableFit {
+        omega_1: o1,
+        omega_2: o2,
+        omega_a: oa,
+        peak: fitted_peak,
+        peak_freq,
+        cost: j,
+        rms_db: (2.0 * j / samples.len() as f64).sqrt(),
+        iterations: runs.iterations,
+        converged: !runs.hit_limit,
+        warnings,
+    })
+}
+
+/// The starts (ln Ω₁, ln Ω₂, ln Ω_a), Ω in rad/s, of the realizable fit: the
+/// data-driven one first, then the best point of [`coarse_starts`].
+fn realizable_starts(samples: &SensitivitySamples) -> Vec<[f64; 3]> {
+    let (w_peak, peak) = samples.peak();
+    // Data-driven start: Ω₁ from the rising part, Ω_a from the fall, and
+    // Ω₂ from the peak of Eq. 16, ≈ (Ω_a/Ω₂)² when Ω₁ ≪ Ω₂ < Ω_a.
+    let omega_1 = initial_omega_1(samples, peak.max(1.0), w_peak);
+    let omega_a = initial_omega_a(samples, w_peak);
+    let omega_2 = omega_a / peak.max(1.0).sqrt();
+    let mut starts = vec![[omega_1.ln(), omega_2.ln(), omega_a.ln()]];
+    starts.extend(coarse_starts(samples, 1));
+    starts
+}
+
+/// The best (ln Ω₁, ln Ω₂, ln Ω_a) found from `start` and its cost (dB²):
+/// Nelder–Mead rounds until one no longer improves, each counted in `runs`.
+fn descend_realizable(
+    cost: &RealizableCost,
+    start: &[f64; 3],
+    sd_tol: f64,
+    opts: &FitOptions,
+    runs: &mut Runs,
+) -> Result<(Vec<f64>, f64)> {
+    let mut x = start.to_vec();
+    let mut best = cost.j(x[0].exp(), x[1].exp(), x[2].exp());
+    // Restarts with a fresh simplex: Nelder–Mead can collapse in a
+    // narrow valley (Ω₂ and Ω_a are correlated, as the paper notes).
+    for round in 0..MAX_ROUNDS {
+        let step = if round == 0 { 0.2 } else { 0.05 };
+        // Converge relative to the cost reached (an absolute floor for exact data).
+        let tol = sd_tol.max(1e-10 * best);
+        let run = nelder_mead(Borrowed(cost), &x, step, opts.max_iters, tol)?;
+        runs.add(&run);
+        let improved = run.cost < best - sd_tol.max(1e-12 * best);
+        if run.cost <= best {
+            x = run.x;
+            best = run.cost;
+        }
+        if !improved && round > 0 {
+            break;
+        }
+    }
+    Ok((x, best))
+}
+
+/// The warnings of a realizable fit (Ω₁, Ω₂, Ω_a in rad/s): corners out of
+/// the intended order or outside the band, an iteration cap hit.
+fn realizable_warnings(
+    samples: &SensitivitySamples,
+    (o1, o2, oa): (f64, f64, f64),
+    hit_limit: bool,
+    opts: &FitOptions,
+) -> Vec<String> {
     let mut warnings = Vec::new();
     if o1 > o2 {
         warnings.push(format!(
@@ -784,23 +876,9 @@ pub fn fit_realizable(samples: &SensitivitySamples, opts: &FitOptions) -> Result
     band_warnings(samples, "Ω₂", o2, &mut warnings);
     band_warnings(samples, "Ω_a", oa, &mut warnings);
     if hit_limit {
-        warnings.push(format!(
-            "Nelder–Mead reached its iteration cap ({}) before converging",
-            opts.max_iters
-        ));
+        warnings.push(cap_warning(opts));
     }
-    Ok(RealizableFit {
-        omega_1: o1,
-        omega_2: o2,
-        omega_a: oa,
-        peak: fitted_peak,
-        peak_freq,
-        cost: j,
-        rms_db: (2.0 * j / samples.len() as f64).sqrt(),
-        iterations,
-        converged: !hit_limit,
-        warnings,
-    })
+    warnings
 }
 
 // ------------------------------------------------------------ from a loop
