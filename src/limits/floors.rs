@@ -136,100 +136,12 @@ pub fn sensitivity_floor(
     delay: f64,
     strictly_proper: bool,
 ) -> Result<SensitivityFloor> {
-    for (name, list) in [("poles", poles), ("zeros", zeros)] {
-        for (i, v) in list.iter().enumerate() {
-            if !v.re.is_finite() || !v.im.is_finite() {
-                return Err(Error::invalid(
-                    format!("{name}[{i}]"),
-                    format!("is {v}; must be finite"),
-                ));
-            }
-        }
-    }
-    if !delay.is_finite() || delay < 0.0 {
-        return Err(Error::invalid(
-            "delay",
-            format!("is {delay} s; must be finite and ≥ 0"),
-        ));
-    }
+    check_floor_inputs(poles, zeros, delay)?;
     let rp: Vec<Complex64> = poles.iter().copied().filter(is_rhp).collect();
     let rz: Vec<Complex64> = zeros.iter().copied().filter(is_rhp).collect();
-    for p in &rp {
-        for z in &rz {
-            if (p - z).norm() <= 1e-9 * p.norm().max(1.0) {
-                return Err(Error::precondition(
-                    "plant",
-                    format!(
-                        "RHP zero [{}, {}] coincides with RHP pole [{}, {}]: an unstable \
-                         cancellation, which no LTI controller can stabilise (the floors are infinite)",
-                        z.re, z.im, p.re, p.im
-                    ),
-                ));
-            }
-        }
-    }
-
-    let mut bounds = Vec::new();
-    for z in &rz {
-        let value: f64 = rp
-            .iter()
-            .map(|p| (z + p.conj()).norm() / (z - p).norm())
-            .product();
-        bounds.push(FloorBound {
-            function: BoundedFunction::Sensitivity,
-            value,
-            at: Some(pair(z)),
-            theorem: S_ZERO.into(),
-        });
-    }
-    for p in &rp {
-        let value: f64 = (p.re * delay).exp()
-            * rz.iter()
-                .map(|z| (p + z.conj()).norm() / (p - z).norm())
-                .product::<f64>();
-        bounds.push(FloorBound {
-            function: BoundedFunction::Complementary,
-            value,
-            at: Some(pair(p)),
-            theorem: T_POLE.into(),
-        });
-    }
-    if strictly_proper {
-        bounds.push(FloorBound {
-            function: BoundedFunction::Sensitivity,
-            value: 1.0,
-            at: None,
-            theorem: S_PROPER.into(),
-        });
-    }
-    let best = |f: BoundedFunction, b: &[FloorBound]| {
-        b.iter()
-            .filter(|x| x.function == f)
-            .max_by(|x, y| x.value.total_cmp(&y.value))
-            .map(|x| x.value)
-    };
-    // Cross bounds from the direct ones (kept only when informative, > 0).
-    let direct = bounds.clone();
-    if let Some(mt) = best(BoundedFunction::Complementary, &direct) {
-        if mt - 1.0 > 0.0 {
-            bounds.push(FloorBound {
-                function: BoundedFunction::Sensitivity,
-                value: mt - 1.0,
-                at: None,
-                theorem: S_FROM_T.into(),
-            });
-        }
-    }
-    if let Some(ms) = best(BoundedFunction::Sensitivity, &direct) {
-        if ms - 1.0 > 0.0 {
-            bounds.push(FloorBound {
-                function: BoundedFunction::Complementary,
-                value: ms - 1.0,
-                at: None,
-                theorem: T_FROM_S.into(),
-            });
-        }
-    }
+    refuse_unstable_cancellation(&rp, &rz)?;
+    let mut bounds = direct_bounds(&rp, &rz, delay, strictly_proper);
+    add_cross_bounds(&mut bounds);
     let pick = |f: BoundedFunction| {
         bounds
             .iter()
@@ -254,6 +166,124 @@ pub fn sensitivity_floor(
         delay,
         bounds,
     })
+}
+
+/// Refuses non-finite poles or zeros and a delay (s) that is not finite
+/// and ≥ 0.
+fn check_floor_inputs(poles: &[Complex64], zeros: &[Complex64], delay: f64) -> Result<()> {
+    for (name, list) in [("poles", poles), ("zeros", zeros)] {
+        for (i, v) in list.iter().enumerate() {
+            if !v.re.is_finite() || !v.im.is_finite() {
+                return Err(Error::invalid(
+                    format!("{name}[{i}]"),
+                    format!("is {v}; must be finite"),
+                ));
+            }
+        }
+    }
+    if !delay.is_finite() || delay < 0.0 {
+        return Err(Error::invalid(
+            "delay",
+            format!("is {delay} s; must be finite and ≥ 0"),
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses an RHP zero on an RHP pole (`rz`, `rp`; to 1e-9 relative): an
+/// unstable cancellation no LTI controller can stabilise.
+fn refuse_unstable_cancellation(rp: &[Complex64], rz: &[Complex64]) -> Result<()> {
+    for p in rp {
+        for z in rz {
+            if (p - z).norm() <= 1e-9 * p.norm().max(1.0) {
+                return Err(Error::precondition(
+                    "plant",
+                    format!(
+                        "RHP zero [{}, {}] coincides with RHP pole [{}, {}]: an unstable \
+                         cancellation, which no LTI controller can stabilise (the floors are infinite)",
+                        z.re, z.im, p.re, p.im
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The bounds at each RHP zero (on M_s) and each RHP pole (on M_t, with the
+/// delay θ in s), and M_s ≥ 1 for a strictly proper plant.
+fn direct_bounds(
+    rp: &[Complex64],
+    rz: &[Complex64],
+    delay: f64,
+    strictly_proper: bool,
+) -> Vec<FloorBound> {
+    let mut bounds = Vec::new();
+    for z in rz {
+        let value: f64 = rp
+            .iter()
+            .map(|p| (z + p.conj()).norm() / (z - p).norm())
+            .product();
+        bounds.push(FloorBound {
+            function: BoundedFunction::Sensitivity,
+            value,
+            at: Some(pair(z)),
+            theorem: S_ZERO.into(),
+        });
+    }
+    for p in rp {
+        let value: f64 = (p.re * delay).exp()
+            * rz.iter()
+                .map(|z| (p + z.conj()).norm() / (p - z).norm())
+                .product::<f64>();
+        bounds.push(FloorBound {
+            function: BoundedFunction::Complementary,
+            value,
+            at: Some(pair(p)),
+            theorem: T_POLE.into(),
+        });
+    }
+    if strictly_proper {
+        bounds.push(FloorBound {
+            function: BoundedFunction::Sensitivity,
+            value: 1.0,
+            at: None,
+            theorem: S_PROPER.into(),
+        });
+    }
+    bounds
+}
+
+/// Adds the cross bounds from S + T = 1 on the axis to the direct ones
+/// (kept only when informative, > 0).
+fn add_cross_bounds(bounds: &mut Vec<FloorBound>) {
+    let best = |f: BoundedFunction, b: &[FloorBound]| {
+        b.iter()
+            .filter(|x| x.function == f)
+            .max_by(|x, y| x.value.total_cmp(&y.value))
+            .map(|x| x.value)
+    };
+    let direct = bounds.clone();
+    if let Some(mt) = best(BoundedFunction::Complementary, &direct) {
+        if mt - 1.0 > 0.0 {
+            bounds.push(FloorBound {
+                function: BoundedFunction::Sensitivity,
+                value: mt - 1.0,
+                at: None,
+                theorem: S_FROM_T.into(),
+            });
+        }
+    }
+    if let Some(ms) = best(BoundedFunction::Sensitivity, &direct) {
+        if ms - 1.0 > 0.0 {
+            bounds.push(FloorBound {
+                function: BoundedFunction::Complementary,
+                value: ms - 1.0,
+                at: None,
+                theorem: T_FROM_S.into(),
+            });
+        }
+    }
 }
 
 /// Floors of a plant given as an open loop of its blocks (poles, zeros and

@@ -245,26 +245,82 @@ pub fn limit_report(
     let p_u = analysis.sum_unstable_real;
     let mut warnings = Vec::new();
     let w_peak = analysis.ms_freq.filter(|w| *w > 0.0 && w.is_finite());
+    let (omega_1, omega_1_source) = resolve_omega_1(l, ms, w_peak, omega_1, &mut warnings)?;
+    let omega_a = available_bandwidths(l, hw, p_u, omega_1, ms, w_peak, &mut warnings)?;
+    let stein = omega_a
+        .value_for_stein
+        .and_then(|oa| match stein_ms(p_u, omega_1, oa) {
+            Ok(v) => Some(v),
+            Err(e) => {
+                warnings.push(format!("Stein's M_s not computed: {e}"));
+                None
+            }
+        });
+    let ratio = stein.map(|s| ms / s);
+    let log_ratio = stein.map(|s| ms.ln() / s.ln());
+    let floor = floor_of(l, plant, ms, &mut warnings);
+    let decomposition = decompose(
+        l,
+        analysis,
+        omega_1,
+        omega_a.value_for_stein,
+        stein,
+        &mut warnings,
+    );
+    Ok(LimitReport {
+        sum_unstable_real: p_u,
+        omega_1,
+        omega_1_source,
+        omega_a,
+        stein_ms: stein,
+        achieved_ms: ms,
+        ratio,
+        log_ratio,
+        floor,
+        decomposition,
+        warnings,
+    })
+}
 
-    let (omega_1, omega_1_source) = match omega_1 {
-        Some(v) => (
+/// Ω₁ (rad/s): `given` when there is one, else estimated from the loop's
+/// M_s `ms` and its frequency `w_peak` (an error without one).
+fn resolve_omega_1(
+    l: &OpenLoop,
+    ms: f64,
+    w_peak: Option<f64>,
+    given: Option<f64>,
+    warnings: &mut Vec<String>,
+) -> Result<(f64, Omega1Source)> {
+    if let Some(v) = given {
+        return Ok((
             positive("omega_1", v, "the performance bandwidth Ω₁")?,
             Omega1Source::Given,
-        ),
-        None => {
-            let wp = w_peak.ok_or_else(|| {
-                Error::precondition(
-                    "analysis.ms_freq",
-                    "M_s is not attained at a finite, non-zero frequency, so Ω₁ cannot be \
-                     estimated; pass omega_1",
-                )
-            })?;
-            let (v, w) = estimate_omega_1(l, ms, wp)?;
-            warnings.extend(w);
-            (v, Omega1Source::Estimated)
-        }
-    };
+        ));
+    }
+    let wp = w_peak.ok_or_else(|| {
+        Error::precondition(
+            "analysis.ms_freq",
+            "M_s is not attained at a finite, non-zero frequency, so Ω₁ cannot be \
+             estimated; pass omega_1",
+        )
+    })?;
+    let (v, w) = estimate_omega_1(l, ms, wp)?;
+    warnings.extend(w);
+    Ok((v, Omega1Source::Estimated))
+}
 
+/// The available bandwidths (rad/s) of the loop with Σ Re p_u = `p_u`,
+/// Ω₁ = `omega_1` and M_s = `ms` attained at `w_peak`, and which of them
+/// Stein's M_s uses: the hardware limit when given, else the fitted one.
+fn available_bandwidths(
+    l: &OpenLoop,
+    hw: &HardwareLimits,
+    p_u: f64,
+    omega_1: f64,
+    ms: f64,
+    w_peak: Option<f64>,
+    warnings: &mut Vec<String>,
+) -> Result<OmegaA> {
     let hardware = hardware_bandwidth(hw).map_err(|e| e.within("hardware"))?;
     let effective = match effective_bandwidth(p_u, omega_1, ms) {
         Ok(v) => {
@@ -298,16 +354,23 @@ pub fn limit_report(
             (None, None)
         }
     };
-    let stein = value_for_stein.and_then(|oa| match stein_ms(p_u, omega_1, oa) {
-        Ok(v) => Some(v),
-        Err(e) => {
-            warnings.push(format!("Stein's M_s not computed: {e}"));
-            None
-        }
-    });
-    let ratio = stein.map(|s| ms / s);
-    let log_ratio = stein.map(|s| ms.ln() / s.ln());
+    Ok(OmegaA {
+        hardware,
+        effective,
+        fitted,
+        used_for_stein,
+        value_for_stein,
+    })
+}
 
+/// The rigorous floor of the plant, or of the loop itself without one; a
+/// warning when the achieved `ms` lies below it (inconsistent inputs).
+fn floor_of(
+    l: &OpenLoop,
+    plant: Option<&OpenLoop>,
+    ms: f64,
+    warnings: &mut Vec<String>,
+) -> Option<SensitivityFloor> {
     let floor = match plant {
         Some(p) => plant_floor(p),
         None => {
@@ -319,7 +382,7 @@ pub fn limit_report(
             loop_floor(l)
         }
     };
-    let floor = match floor {
+    match floor {
         Ok(f) => {
             if ms < f.ms_floor * (1.0 - 1e-6) {
                 warnings.push(format!(
@@ -334,16 +397,28 @@ pub fn limit_report(
             warnings.push(format!("floor not computed: {e}"));
             None
         }
-    };
+    }
+}
 
-    // Decomposition of the achieved integral.
+/// The achieved ∫ ln|S| dω on [0, Ω₁], [Ω₁, Ω_a] and [Ω_a, ∞) (rad/s; Ω_a
+/// = `omega_a`, Stein's) beside Eq. 12b's terms at Stein's M_s `stein`.
+fn decompose(
+    l: &OpenLoop,
+    analysis: &AnalysisReport,
+    omega_1: f64,
+    omega_a: Option<f64>,
+    stein: Option<f64>,
+    warnings: &mut Vec<String>,
+) -> Decomposition {
+    let p_u = analysis.sum_unstable_real;
+    let w_peak = analysis.ms_freq.filter(|w| *w > 0.0 && w.is_finite());
     let mut splits: Vec<f64> = w_peak.into_iter().collect();
     splits.extend(analysis.phase_margins.iter().map(|m| m.freq));
     let scale = (std::f64::consts::PI * p_u).abs().max(1.0);
     let (achieved_low, capped_low) = integrate_low(l, omega_1, &splits, scale);
     let achieved_total = analysis.bode_integral.as_ref().map(|b| b.numeric);
-    let band_a = value_for_stein.filter(|&oa| oa > omega_1);
-    if value_for_stein.is_some() && band_a.is_none() {
+    let band_a = omega_a.filter(|&oa| oa > omega_1);
+    if omega_a.is_some() && band_a.is_none() {
         warnings.push("Ω_a ≤ Ω₁: the [Ω₁, Ω_a] band is empty, decomposition not split".into());
     }
     let mid = band_a.map(|oa| integrate_log(l, omega_1, oa, &splits, scale));
@@ -368,33 +443,14 @@ pub fn limit_report(
         (Some(s), Some(oa)) => stein_terms(omega_1, oa, s).ok(),
         _ => None,
     };
-
-    Ok(LimitReport {
-        sum_unstable_real: p_u,
+    Decomposition {
         omega_1,
-        omega_1_source,
-        omega_a: OmegaA {
-            hardware,
-            effective,
-            fitted,
-            used_for_stein,
-            value_for_stein,
-        },
-        stein_ms: stein,
-        achieved_ms: ms,
-        ratio,
-        log_ratio,
-        floor,
-        decomposition: Decomposition {
-            omega_1,
-            omega_a: band_a,
-            achieved_low,
-            achieved_mid,
-            achieved_high,
-            achieved_total,
-            theory_total: std::f64::consts::PI * p_u,
-            stein: stein_split,
-        },
-        warnings,
-    })
+        omega_a: band_a,
+        achieved_low,
+        achieved_mid,
+        achieved_high,
+        achieved_total,
+        theory_total: std::f64::consts::PI * p_u,
+        stein: stein_split,
+    }
 }
