@@ -112,65 +112,114 @@ struct Stretch {
 /// [`CROSSOVER_RTOL`] relative and, with a delay, to 1e-10/τ absolute (the
 /// delay's phase to 1e-10 rad where double precision allows).
 pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
-    let mut gms = Vec::new();
-    let mut pms = Vec::new();
     let tau = l.delay();
-
+    let mut found = Found::new();
     // ω = 0: a loop that starts on the negative real axis.
     let l0 = l.response(0.0);
-    // Phase crossovers where |L| under- or overflows f64 (gain margins
-    // beyond ±6000 dB, whose factor is not representable): (count, lowest ω).
-    let mut beyond_range = (0usize, f64::INFINITY);
     if l0.re.is_finite() && l0.im.abs() <= 1e-12 * l0.norm() && l0.re < 0.0 {
-        let m = gain_margin(l0, 0.0);
-        if m.representable() {
-            gms.push(m);
-        } else {
-            beyond_range = (1, 0.0);
-        }
+        found.add_gain_margin(l0, 0.0);
     }
-
-    let sin_phase = |w: f64| {
-        let v = l.response(w);
-        v.im / modulus(v)
-    };
-    let log_mag = |w: f64| 0.5 * l.response(w).norm_sqr().ln();
-    let xtol = |wa: f64| {
-        if tau > 0.0 {
-            (CROSSOVER_RTOL * wa).min(1e-10 / tau)
-        } else {
-            CROSSOVER_RTOL * wa
+    let not_finite = not_finite_points(g);
+    for k in 0..g.w.len().saturating_sub(1) {
+        if k % POLL_INTERVALS == POLL_INTERVALS - 1 && interrupt::requested() {
+            break;
         }
-    };
-    let mut stretches: Vec<Stretch> = Vec::new();
-    // Grid points where L(jω) is not finite: (count, lowest, highest ω).
+        found.scan_interval(l, g, k);
+    }
+    let below = gain_crossover_below_grid(l, g, &|w| log_mag(l, w), &|wa| xtol(tau, wa));
+    if let Some(w) = below {
+        found.pms.insert(0, phase_margin(l.response(w), w));
+    }
+    mark_critical(&mut found.gms, &mut found.pms);
+    let warnings = crossover_warnings(&found, not_finite, tau);
+    Margins {
+        gain_margins: found.gms,
+        phase_margins: found.pms,
+        warnings,
+    }
+}
+
+/// sin arg L(jω) = Im L / |L| at `w` rad/s: zero at a phase crossover.
+fn sin_phase(l: &OpenLoop, w: f64) -> f64 {
+    let v = l.response(w);
+    v.im / modulus(v)
+}
+
+/// ln|L(jω)| at `w` rad/s: zero at a gain crossover.
+fn log_mag(l: &OpenLoop, w: f64) -> f64 {
+    0.5 * l.response(w).norm_sqr().ln()
+}
+
+/// Tolerance (rad/s) of a crossover bracketed from `wa`: [`CROSSOVER_RTOL`]
+/// relative and, with a delay τ (s), 1e-10/τ absolute.
+fn xtol(tau: f64, wa: f64) -> f64 {
+    if tau > 0.0 {
+        (CROSSOVER_RTOL * wa).min(1e-10 / tau)
+    } else {
+        CROSSOVER_RTOL * wa
+    }
+}
+
+/// Grid points where L(jω) is not finite: (count, lowest, highest ω).
+fn not_finite_points(g: &GridResponse) -> (usize, f64, f64) {
     let mut not_finite = (0usize, f64::INFINITY, 0.0f64);
     for (&w, v) in g.w.iter().zip(&g.l) {
         if !(v.re.is_finite() && v.im.is_finite()) {
             not_finite = (not_finite.0 + 1, not_finite.1.min(w), not_finite.2.max(w));
         }
     }
-    for k in 0..g.w.len().saturating_sub(1) {
-        if k % POLL_INTERVALS == POLL_INTERVALS - 1 && interrupt::requested() {
-            break;
+    not_finite
+}
+
+/// The crossovers found so far and what the search could not list.
+struct Found {
+    gms: Vec<GainMargin>,
+    pms: Vec<PhaseMargin>,
+    /// Phase crossovers where |L| under- or overflows f64 (gain margins
+    /// beyond ±6000 dB, whose factor is not representable): (count, lowest ω).
+    beyond_range: (usize, f64),
+    stretches: Vec<Stretch>,
+}
+
+impl Found {
+    fn new() -> Self {
+        Found {
+            gms: Vec::new(),
+            pms: Vec::new(),
+            beyond_range: (0, f64::INFINITY),
+            stretches: Vec::new(),
         }
+    }
+
+    /// The gain margin of a phase crossover at `w` rad/s with L = `v`, or
+    /// its count when the factor is not representable.
+    fn add_gain_margin(&mut self, v: Complex64, w: f64) {
+        let m = gain_margin(v, w);
+        if m.representable() {
+            self.gms.push(m);
+        } else {
+            self.beyond_range = (self.beyond_range.0 + 1, self.beyond_range.1.min(w));
+        }
+    }
+
+    /// The crossovers bracketed by grid interval `k`: phase crossovers
+    /// where the interval resolves the delay (else the interval joins a
+    /// stretch), gain crossovers everywhere.
+    fn scan_interval(&mut self, l: &OpenLoop, g: &GridResponse, k: usize) {
+        let tau = l.delay();
         let (a, b) = (g.l[k], g.l[k + 1]);
         let (wa, wb) = (g.w[k], g.w[k + 1]);
         let resolved = tau == 0.0 || tau * (wb - wa) <= RESOLVED_DELAY_STEP;
         if !resolved {
-            add_to_stretch(&mut stretches, wa, wb, a, b, tau);
+            add_to_stretch(&mut self.stretches, wa, wb, a, b, tau);
         } else if a.im.signum() != b.im.signum() && (a.re < 0.0 || b.re < 0.0) {
             // Phase crossover bracket: Im L changes sign with Re L < 0 at an end.
             let (fa, fb) = (a.im / modulus(a), b.im / modulus(b));
-            if let Some(w) = brent_root_from(sin_phase, wa, wb, fa, fb, xtol(wa)) {
+            let root = brent_root_from(|w| sin_phase(l, w), wa, wb, fa, fb, xtol(tau, wa));
+            if let Some(w) = root {
                 let v = l.response(w);
                 if v.re < 0.0 && (v.im / v.norm()).abs() < 1e-6 {
-                    let m = gain_margin(v, w);
-                    if m.representable() {
-                        gms.push(m);
-                    } else {
-                        beyond_range = (beyond_range.0 + 1, beyond_range.1.min(w));
-                    }
+                    self.add_gain_margin(v, w);
                 }
             }
         }
@@ -178,19 +227,23 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
         let (ma, mb) = (a.norm_sqr() - 1.0, b.norm_sqr() - 1.0);
         if ma.is_finite() && mb.is_finite() && ma.signum() != mb.signum() {
             let (fa, fb) = (0.5 * a.norm_sqr().ln(), 0.5 * b.norm_sqr().ln());
-            if let Some(w) = brent_root_from(log_mag, wa, wb, fa, fb, xtol(wa)) {
+            let root = brent_root_from(|w| log_mag(l, w), wa, wb, fa, fb, xtol(tau, wa));
+            if let Some(w) = root {
                 let v = l.response(w);
                 if (v.norm() - 1.0).abs() < 1e-6 {
-                    pms.push(phase_margin(v, w));
+                    self.pms.push(phase_margin(v, w));
                 }
             }
         }
     }
-    if let Some(w) = gain_crossover_below_grid(l, g, &log_mag, &xtol) {
-        pms.insert(0, phase_margin(l.response(w), w));
-    }
-    mark_critical(&mut gms, &mut pms);
-    let mut warnings = stretch_warnings(&stretches, &gms);
+}
+
+/// What the search could not do: the unresolved stretches, grid points
+/// where L is not finite (`not_finite`: count, lowest and highest ω),
+/// unrepresentable gain margins, and phase margins whose delay phase ω·τ
+/// (τ = `tau`, s) is beyond double precision.
+fn crossover_warnings(found: &Found, not_finite: (usize, f64, f64), tau: f64) -> Vec<String> {
+    let mut warnings = stretch_warnings(&found.stretches, &found.gms);
     if not_finite.0 > 0 {
         warnings.push(format!(
             "L(jω) is not finite at {} grid points between {:.6e} and {:.6e} rad/s: crossovers \
@@ -198,6 +251,7 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
             not_finite.0, not_finite.1, not_finite.2
         ));
     }
+    let beyond_range = found.beyond_range;
     if beyond_range.0 > 0 {
         warnings.push(format!(
             "{} phase crossovers from {:.6e} rad/s up, where |L| is outside the f64 range \
@@ -206,7 +260,7 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
         ));
     }
     if tau > 0.0 {
-        for m in &pms {
+        for m in &found.pms {
             let spread = m.freq * tau * FREQ_UNCERTAINTY;
             if spread > PHASE_UNCERTAINTY_MAX {
                 warnings.push(format!(
@@ -220,11 +274,7 @@ pub fn crossovers(l: &OpenLoop, g: &GridResponse) -> Margins {
             }
         }
     }
-    Margins {
-        gain_margins: gms,
-        phase_margins: pms,
-        warnings,
-    }
+    warnings
 }
 
 /// A gain crossover between ω = 0 and the grid's first point: |L(0)| finite

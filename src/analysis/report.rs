@@ -92,36 +92,8 @@ fn pair(z: &num_complex::Complex64) -> [f64; 2] {
 /// # Ok::<(), waterbed::Error>(())
 /// ```
 pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
-    l.require_proper("loop")?;
-    if l.delay() == 0.0 && l.den().add(l.num()).is_zero() {
-        return Err(crate::Error::precondition(
-            "loop",
-            "1 + L(s) is identically zero (L ≡ −1): the closed loop is not defined",
-        ));
-    }
-    let mut warnings = Vec::new();
-    if l.delay() > 0.0 && l.relative_degree() == 0 {
-        return Err(crate::Error::precondition(
-            "loop",
-            "a loop with a delay must be strictly proper: with L(∞) ≠ 0 the closed loop is of neutral type",
-        ));
-    }
-    for c in l.cancellations() {
-        let what = if c.unstable {
-            "unstable pole cancelled by a zero — hidden instability: the mode is still in the closed loop"
-        } else {
-            "stable pole-zero cancellation (hidden, stable mode)"
-        };
-        warnings.push(format!(
-            "blocks[{}] pole [{:.6}, {:.6}] and blocks[{}] zero [{:.6}, {:.6}]: {what}",
-            c.pole_block, c.pole.re, c.pole.im, c.zero_block, c.zero.re, c.zero.im
-        ));
-    }
-    for (i, b) in l.blocks().iter().enumerate() {
-        for note in b.notes() {
-            warnings.push(format!("blocks[{i}] ({}): {note}", b.kind()));
-        }
-    }
+    check_loop(l)?;
+    let mut warnings = structure_warnings(l);
     let grid = match &opts.grid {
         Some(g) => g.clone(),
         None => FrequencyGrid::auto(
@@ -146,41 +118,8 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
 
     let margins = crossovers(l, &g);
     warnings.extend(margins.warnings.iter().cloned());
-    // Lightly damped closed-loop poles and open-loop poles/zeros near the axis
-    // are candidate peak locations a grid could miss.
-    let resonances: Vec<f64> = stability
-        .closed_loop_poles
-        .iter()
-        .chain(l.poles())
-        .chain(l.zeros())
-        .filter(|p| p.im > 0.0 && p.re.abs() < 0.2 * p.norm())
-        .map(|p| p.im)
-        .collect();
-    let mut peaks = peak_sensitivity(l, &g, &resonances);
-    if stability.stable && l.delay() == 0.0 {
-        warnings.extend(narrow_resonance_peaks(l, &stability, &mut peaks));
-    }
-    if stability.marginal {
-        // 1 + L vanishes on the axis: |S| and |T| are unbounded there.
-        let freq = stability.marginal_freq.or(peaks.ms.freq);
-        peaks.ms = crate::analysis::Peak {
-            value: f64::INFINITY,
-            freq,
-        };
-        peaks.mt = peaks.ms;
-        warnings.push(format!(
-            "M_s = ∞ (null): a closed-loop pole lies on the imaginary axis{}, so |S(jω)| is unbounded and no margin is guaranteed",
-            freq.map_or(String::new(), |w| format!(" at ω ≈ {w:.6} rad/s"))
-        ));
-    }
-    if peaks.ms.value == f64::INFINITY && peaks.ms.freq.is_none() {
-        warnings.push(
-            "M_s = ∞ (null): 1 + L(∞) = 0, so |S(jω)| grows without bound as ω → ∞ and no margin is guaranteed"
-                .into(),
-        );
-    } else if peaks.ms.freq.is_none() {
-        warnings.push("M_s is approached only as ω → ∞".into());
-    }
+    let resonances = resonance_frequencies(l, &stability);
+    let peaks = peaks_of(l, &g, &stability, &resonances, &mut warnings);
     // Split (and check the grid's resolution) at the peak, the gain
     // crossovers and the lightly damped modes, where ln|S| can have features
     // narrower than the grid spacing.
@@ -223,6 +162,100 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
         },
         warnings,
     })
+}
+
+/// Refuses a loop the analysis does not define: improper, L ≡ −1, or
+/// biproper with a delay (a closed loop of neutral type).
+fn check_loop(l: &OpenLoop) -> Result<()> {
+    l.require_proper("loop")?;
+    if l.delay() == 0.0 && l.den().add(l.num()).is_zero() {
+        return Err(crate::Error::precondition(
+            "loop",
+            "1 + L(s) is identically zero (L ≡ −1): the closed loop is not defined",
+        ));
+    }
+    if l.delay() > 0.0 && l.relative_degree() == 0 {
+        return Err(crate::Error::precondition(
+            "loop",
+            "a loop with a delay must be strictly proper: with L(∞) ≠ 0 the closed loop is of neutral type",
+        ));
+    }
+    Ok(())
+}
+
+/// What the loop's structure deserves a word on: pole-zero cancellations
+/// between blocks and each block's own notes.
+fn structure_warnings(l: &OpenLoop) -> Vec<String> {
+    let mut warnings = Vec::new();
+    for c in l.cancellations() {
+        let what = if c.unstable {
+            "unstable pole cancelled by a zero — hidden instability: the mode is still in the closed loop"
+        } else {
+            "stable pole-zero cancellation (hidden, stable mode)"
+        };
+        warnings.push(format!(
+            "blocks[{}] pole [{:.6}, {:.6}] and blocks[{}] zero [{:.6}, {:.6}]: {what}",
+            c.pole_block, c.pole.re, c.pole.im, c.zero_block, c.zero.re, c.zero.im
+        ));
+    }
+    for (i, b) in l.blocks().iter().enumerate() {
+        for note in b.notes() {
+            warnings.push(format!("blocks[{i}] ({}): {note}", b.kind()));
+        }
+    }
+    warnings
+}
+
+/// The frequencies (rad/s) of lightly damped closed-loop poles and
+/// open-loop poles and zeros near the axis (|Re| < 0.2·|p|): candidate peak
+/// locations a grid could miss.
+fn resonance_frequencies(l: &OpenLoop, stability: &Stability) -> Vec<f64> {
+    stability
+        .closed_loop_poles
+        .iter()
+        .chain(l.poles())
+        .chain(l.zeros())
+        .filter(|p| p.im > 0.0 && p.re.abs() < 0.2 * p.norm())
+        .map(|p| p.im)
+        .collect()
+}
+
+/// M_s and M_t (Eq. 6's peaks) from the grid `g` and the `resonances`
+/// (rad/s), raised to narrow closed-loop resonances and to ∞ for a marginal
+/// loop, with the warnings that go with them.
+fn peaks_of(
+    l: &OpenLoop,
+    g: &GridResponse,
+    stability: &Stability,
+    resonances: &[f64],
+    warnings: &mut Vec<String>,
+) -> Peaks {
+    let mut peaks = peak_sensitivity(l, g, resonances);
+    if stability.stable && l.delay() == 0.0 {
+        warnings.extend(narrow_resonance_peaks(l, stability, &mut peaks));
+    }
+    if stability.marginal {
+        // 1 + L vanishes on the axis: |S| and |T| are unbounded there.
+        let freq = stability.marginal_freq.or(peaks.ms.freq);
+        peaks.ms = crate::analysis::Peak {
+            value: f64::INFINITY,
+            freq,
+        };
+        peaks.mt = peaks.ms;
+        warnings.push(format!(
+            "M_s = ∞ (null): a closed-loop pole lies on the imaginary axis{}, so |S(jω)| is unbounded and no margin is guaranteed",
+            freq.map_or(String::new(), |w| format!(" at ω ≈ {w:.6} rad/s"))
+        ));
+    }
+    if peaks.ms.value == f64::INFINITY && peaks.ms.freq.is_none() {
+        warnings.push(
+            "M_s = ∞ (null): 1 + L(∞) = 0, so |S(jω)| grows without bound as ω → ∞ and no margin is guaranteed"
+                .into(),
+        );
+    } else if peaks.ms.freq.is_none() {
+        warnings.push("M_s is approached only as ω → ∞".into());
+    }
+    peaks
 }
 
 /// Raises M_s and M_t to the heights of the closed-loop resonances too
