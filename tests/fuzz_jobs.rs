@@ -406,13 +406,18 @@ fn design_job() -> impl Strategy<Value = Value> {
         prop::option::of(positive_extreme()),
         1u64..4,
         prop::sample::select(vec![1usize, 1, 2]),
+        prop::option::weighted(0.3, prop_oneof![1.0f64..4.0, positive_extreme()]),
         mutation(),
     )
-        .prop_map(|(plant, cap, w1, c, mt, iters, starts, m)| {
+        .prop_map(|(plant, cap, w1, c, mt, iters, starts, ki_ms, m)| {
             let mut design = json!({"controller": c, "omega_1": w1,
                 "optimizer": {"max_iters": iters, "multistart": starts}});
             if let Some(mt) = mt {
                 design["mt_max"] = json!(mt);
+            }
+            if let Some(ms_max) = ki_ms {
+                design["objective"] = json!("max_ki");
+                design["ms_max"] = json!(ms_max);
             }
             mutate(
                 json!({"plant": plant, "limits": {"bandwidth_cap": cap}, "design": design}),
@@ -443,7 +448,18 @@ fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
     })?;
     match out {
         Ok(report) => {
-            check_report(&report, "").map_err(|e| TestCaseError::fail(format!("{what}: {e}")))
+            check_report(&report, "").map_err(|e| TestCaseError::fail(format!("{what}: {e}")))?;
+            // A design with ms_max (either objective) meets it.
+            if let (Some(m), Some(ms)) = (job["design"]["ms_max"].as_f64(), report["ms"].as_f64()) {
+                prop_assert!(
+                    ms <= m * (1.0 + 1e-6),
+                    "{}: M_s {} above ms_max {}",
+                    what,
+                    ms,
+                    m
+                );
+            }
+            Ok(())
         }
         Err(e) if e.code == 2 => {
             let roots = ["loop", "grid", "limits", "plant", "design", "-"];

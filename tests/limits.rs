@@ -684,8 +684,9 @@ fn report_on_an_x29_like_loop() {
     // the low band agrees with a brute-force Simpson rule in ln ω.
     let d = &r.decomposition;
     let total = a.bode_integral.as_ref().unwrap().numeric;
+    let achieved_low = d.achieved_low.expect("a finite low band");
     assert!(
-        (d.achieved_low + d.achieved_mid.unwrap() + d.achieved_high.unwrap() - total).abs() < 1e-9
+        (achieved_low + d.achieved_mid.unwrap() + d.achieved_high.unwrap() - total).abs() < 1e-9
     );
     assert!(rel(d.theory_total, PI * pu) < 1e-12);
     let simpson = |lo: f64, hi: f64| {
@@ -699,11 +700,7 @@ fn report_on_an_x29_like_loop() {
         s * h / 3.0
     };
     let low = simpson(1e-9, r.omega_1);
-    assert!(
-        (d.achieved_low - low).abs() < 1e-6,
-        "{} vs {low}",
-        d.achieved_low
-    );
+    assert!((achieved_low - low).abs() < 1e-6, "{achieved_low} vs {low}");
     let mid = simpson(r.omega_1, 20.2);
     assert!((d.achieved_mid.unwrap() - mid).abs() < 1e-6);
     let st = d.stein.unwrap();

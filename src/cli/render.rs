@@ -242,8 +242,8 @@ fn write_band_decomposition(out: &mut String, d: &pb::Decomposition) {
     let stein = d.stein.as_ref();
     let _ = writeln!(
         out,
-        "    [0, Ω₁]     {:>9.4}   vs {}",
-        d.achieved_low,
+        "    [0, Ω₁]     {:>9}   vs {}",
+        opt(d.achieved_low),
         opt(stein.map(|s| s.low))
     );
     let _ = writeln!(

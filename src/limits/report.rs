@@ -80,8 +80,8 @@ pub struct Decomposition {
     pub omega_1: f64,
     /// The Ω_a used for the band edges (Stein's); null when none.
     pub omega_a: Option<f64>,
-    /// ∫₀^Ω₁ ln|S| dω.
-    pub achieved_low: f64,
+    /// ∫₀^Ω₁ ln|S| dω (None when it is not a finite number in f64).
+    pub achieved_low: Option<f64>,
     /// ∫_Ω₁^Ω_a ln|S| dω.
     pub achieved_mid: Option<f64>,
     /// ∫_Ω_a^∞ ln|S| dω = total − low − mid.
@@ -402,6 +402,20 @@ fn floor_of(
 
 /// The achieved ∫ ln|S| dω on [0, Ω₁], [Ω₁, Ω_a] and [Ω_a, ∞) (rad/s; Ω_a
 /// = `omega_a`, Stein's) beside Eq. 12b's terms at Stein's M_s `stein`.
+/// A band integral of ln|S| (rad/s) when it is a finite number; otherwise
+/// `None`, with a warning naming the band: a loop whose |S| under- or
+/// overflows f64 on the band (a badly scaled model) has no such number.
+fn finite_band(v: f64, band: &str, warnings: &mut Vec<String>) -> Option<f64> {
+    if v.is_finite() {
+        Some(v)
+    } else {
+        warnings.push(format!(
+            "∫ ln|S| dω over {band} is not a finite number in f64 ({v}; |S| under- or overflows on the band: rescale the model): not reported"
+        ));
+        None
+    }
+}
+
 fn decompose(
     l: &OpenLoop,
     analysis: &AnalysisReport,
@@ -415,14 +429,15 @@ fn decompose(
     let mut splits: Vec<f64> = w_peak.into_iter().collect();
     splits.extend(analysis.phase_margins.iter().map(|m| m.freq));
     let scale = (std::f64::consts::PI * p_u).abs().max(1.0);
-    let (achieved_low, capped_low) = integrate_low(l, omega_1, &splits, scale);
+    let (low, capped_low) = integrate_low(l, omega_1, &splits, scale);
+    let achieved_low = finite_band(low, "[0, Ω₁]", warnings);
     let achieved_total = analysis.bode_integral.as_ref().map(|b| b.numeric);
     let band_a = omega_a.filter(|&oa| oa > omega_1);
     if omega_a.is_some() && band_a.is_none() {
         warnings.push("Ω_a ≤ Ω₁: the [Ω₁, Ω_a] band is empty, decomposition not split".into());
     }
     let mid = band_a.map(|oa| integrate_log(l, omega_1, oa, &splits, scale));
-    let achieved_mid = mid.map(|m| m.0);
+    let achieved_mid = mid.and_then(|m| finite_band(m.0, "[Ω₁, Ω_a]", warnings));
     if capped_low || mid.is_some_and(|m| m.1) {
         warnings.push(format!(
             "the band integrals of ln|S| did not settle within {MAX_ADAPTIVE_EVALS} evaluations \
@@ -430,7 +445,7 @@ fn decompose(
         ));
     }
     let achieved_high = match (achieved_total, achieved_mid) {
-        (Some(t), Some(m)) => Some(t - achieved_low - m),
+        (Some(t), Some(m)) => achieved_low.map(|low| t - low - m),
         _ => None,
     };
     if achieved_total.is_none() {
