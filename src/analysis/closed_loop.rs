@@ -107,6 +107,19 @@ fn recip(z: Complex64) -> Complex64 {
     w.conj() / (w.norm_sqr() * m)
 }
 
+/// ⌊log₂ m⌋ of a positive finite m, read from the bits when m is normal
+/// (the hot path of [`Scaled`], called for every factor of a badly scaled
+/// loop): exact, where `log2().floor()` may round up just below a power of
+/// two (either value keeps the scaled product in range).
+#[inline]
+fn binary_exponent(m: f64) -> i32 {
+    if m >= f64::MIN_POSITIVE {
+        ((m.to_bits() >> 52) & 0x7ff) as i32 - 1023
+    } else {
+        m.log2().floor() as i32
+    }
+}
+
 /// A complex number times 2^exp: products of hundreds of factors without
 /// overflow or underflow.
 #[derive(Debug, Clone, Copy)]
@@ -145,8 +158,14 @@ impl Scaled {
         if m == 0.0 || !m.is_finite() {
             return;
         }
-        let e = m.log2().floor() as i32;
-        self.v *= 2f64.powi(-e);
+        let e = binary_exponent(m);
+        // 2^−e exactly: from the bits when it is a normal number.
+        let scale = if (-1023..=1022).contains(&e) {
+            f64::from_bits(((1023 - e) as u64) << 52)
+        } else {
+            2f64.powi(-e)
+        };
+        self.v *= scale;
         self.exp += e;
     }
 

@@ -894,6 +894,26 @@ pub fn verify(
             anchor.clone_from(&x);
         }
         let ok = check.ok_s && check.ok_c && check.ok_t;
+        if !ok && round == MAX_VERIFY_ROUNDS && objective == Objective::MaxKi {
+            if let Some((x, analysis, check)) =
+                feasible_toward(ws, &x, &anchor, signs, tol, max_iter)?
+            {
+                return Ok(Verified {
+                    x,
+                    j_grid: check.j_grid,
+                    j_true: check.j_true,
+                    cap_excess: check.cap_excess,
+                    analysis,
+                    verified: true,
+                    rounds: round,
+                    steps,
+                    ccp_reason: format!(
+                        "{}; the last gains verified continuously on the segment toward a verified design",
+                        out.reason
+                    ),
+                });
+            }
+        }
         if ok || round == MAX_VERIFY_ROUNDS {
             return Ok(Verified {
                 x,
@@ -1055,6 +1075,56 @@ fn pull_onto_cap(ws: &mut Workspace, x: &mut Vec<f64>) {
             *x = scaled;
         }
     }
+}
+
+/// The max_ki gains the verification rounds did not confirm: the point of
+/// the segment from `x` toward verified gains that still passes every
+/// continuous check (M_s ≤ ms_max, the cap, M_t), found by bisection with
+/// the full checks, with its analysis. The verified end is the anchor when
+/// it passes, else the min-M_s design from `x` (M_s below ms_max with room
+/// to spare); `None` when neither passes.
+fn feasible_toward(
+    ws: &mut Workspace,
+    x: &[f64],
+    anchor: &[f64],
+    signs: &[f64],
+    tol: f64,
+    max_iter: usize,
+) -> Result<Option<(Vec<f64>, AnalysisReport, RoundCheck)>> {
+    let passes = |ws: &mut Workspace, g: &[f64]| -> Result<Option<(AnalysisReport, RoundCheck)>> {
+        if !ws.problem.spec.gain_bounds.contains(g, 0.0) || !ws.is_stable(g) {
+            return Ok(None);
+        }
+        let analysis = analyze(&ws.open_loop(g)?, &AnalysisOptions::default())?;
+        if !analysis.closed_loop_stable {
+            return Ok(None);
+        }
+        let check = RoundCheck::new(ws, g, Objective::MaxKi, &analysis)?;
+        Ok((check.ok_s && check.ok_c && check.ok_t).then_some((analysis, check)))
+    };
+    let mut end = anchor.to_vec();
+    let mut best = passes(ws, &end)?;
+    if best.is_none() {
+        end = run_ccp(ws, x, signs, Objective::MinMs, tol, max_iter)?.x;
+        best = passes(ws, &end)?;
+    }
+    let Some(mut best) = best else {
+        return Ok(None);
+    };
+    // t = 0 is x (fails), t = 1 the verified end.
+    let point = |t: f64| -> Vec<f64> { x.iter().zip(&end).map(|(a, b)| a + t * (b - a)).collect() };
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..RESTORE_BISECTIONS {
+        let mid = 0.5 * (lo + hi);
+        match passes(ws, &point(mid))? {
+            Some(found) => {
+                hi = mid;
+                best = found;
+            }
+            None => lo = mid,
+        }
+    }
+    Ok(Some((point(hi), best.0, best.1)))
 }
 
 /// Bisection steps toward the anchor in [`restore_ms_bound`]: t to 2⁻³⁰.
