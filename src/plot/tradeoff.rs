@@ -30,9 +30,9 @@ fn ok(v: Option<f64>) -> Option<f64> {
     v.filter(|m| m.is_finite() && *m > 0.0)
 }
 
-/// M_s achieved, Stein's estimate and the floor against Ω₁. Errors name
-/// `tradeoff[i].omega_1` (must be positive) and `tradeoff` (empty).
-pub fn tradeoff_figure(points: &[TradeoffPoint]) -> Result<Figure> {
+/// The points in increasing Ω₁, refused when there are none or an Ω₁ is
+/// not a positive frequency (rad/s).
+fn sorted_points(points: &[TradeoffPoint]) -> Result<Vec<TradeoffPoint>> {
     if points.is_empty() {
         return Err(Error::invalid("tradeoff", "is empty: nothing to plot"));
     }
@@ -46,6 +46,13 @@ pub fn tradeoff_figure(points: &[TradeoffPoint]) -> Result<Figure> {
     }
     let mut pts = points.to_vec();
     pts.sort_by(|a, b| a.omega_1.total_cmp(&b.omega_1));
+    Ok(pts)
+}
+
+/// M_s achieved, Stein's estimate and the floor against Ω₁. Errors name
+/// `tradeoff[i].omega_1` (must be positive) and `tradeoff` (empty).
+pub fn tradeoff_figure(points: &[TradeoffPoint]) -> Result<Figure> {
+    let pts = sorted_points(points)?;
     let mut warnings = Vec::new();
     let infeasible = pts.iter().filter(|p| ok(p.ms).is_none()).count();
     if infeasible > 0 {

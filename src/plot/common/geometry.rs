@@ -138,38 +138,11 @@ pub(super) fn clip_polyline(
             continue;
         };
         prev = Some(v);
-        // Liang–Barsky on p → v.
         let (dx, dy) = (v.0 - p.0, v.1 - p.1);
-        let (mut t0, mut t1) = (0.0f64, 1.0f64);
-        let mut visible = true;
-        for (pk, qk) in [
-            (-dx, p.0 - x0),
-            (dx, x1 - p.0),
-            (-dy, p.1 - y0),
-            (dy, y1 - p.1),
-        ] {
-            if pk == 0.0 {
-                if qk < 0.0 {
-                    visible = false;
-                    break;
-                }
-            } else {
-                let r = qk / pk;
-                if pk < 0.0 {
-                    t0 = t0.max(r);
-                } else {
-                    t1 = t1.min(r);
-                }
-                if t0 > t1 {
-                    visible = false;
-                    break;
-                }
-            }
-        }
-        if !visible {
+        let Some((t0, t1)) = liang_barsky(p, (dx, dy), [x0, x1, y0, y1]) else {
             flush(&mut cur, &mut pieces);
             continue;
-        }
+        };
         let a = (p.0 + t0 * dx, p.1 + t0 * dy);
         let b = (p.0 + t1 * dx, p.1 + t1 * dy);
         if t0 > 0.0 {
@@ -191,6 +164,40 @@ pub(super) fn clip_polyline(
             .collect::<Vec<_>>()
     };
     (pieces.into_iter().map(back).collect(), bad)
+}
+
+/// Liang–Barsky: the parameters [t0, t1] ⊆ [0, 1] of the part of the
+/// segment from `p` by `(dx, dy)` inside the window [x0, x1] × [y0, y1]
+/// (view coordinates); `None` when no part is.
+fn liang_barsky(
+    p: (f64, f64),
+    (dx, dy): (f64, f64),
+    [x0, x1, y0, y1]: [f64; 4],
+) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (pk, qk) in [
+        (-dx, p.0 - x0),
+        (dx, x1 - p.0),
+        (-dy, p.1 - y0),
+        (dy, y1 - p.1),
+    ] {
+        if pk == 0.0 {
+            if qk < 0.0 {
+                return None;
+            }
+        } else {
+            let r = qk / pk;
+            if pk < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+            if t0 > t1 {
+                return None;
+            }
+        }
+    }
+    Some((t0, t1))
 }
 
 /// Points inside the window (markers), and the number of non-finite ones.

@@ -169,6 +169,9 @@ pub(super) fn draw_panel_any(area: &Area<'_>, p: &Panel) -> Result<PanelInfo> {
     }
 }
 
+/// Draws one panel on `area` with the coordinate ranges `xr`, `yr` (linear
+/// or log, built from the panel's axes): the mesh, each series clipped to
+/// the axes, the notes inside them. Returns what was drawn.
 pub(super) fn draw_panel<XR, YR, X, Y>(
     area: &Area<'_>,
     p: &Panel,
@@ -210,135 +213,195 @@ where
 
     let mut infos = Vec::with_capacity(p.series.len());
     for s in &p.series {
-        let colour = s.style.colour;
-        let line_style = ShapeStyle {
-            color: colour.to_rgba(),
-            filled: false,
-            stroke_width: s.style.width,
-        };
         let (info, drew) = match &s.shape {
-            Shape::Line => {
-                let (pieces, bad) = clip_polyline(&s.points, &p.x, &p.y);
-                // Consecutive points on the same pixel add nothing.
-                let pieces: Vec<Vec<(f64, f64)>> = pieces
-                    .into_iter()
-                    .map(|pc| {
-                        let last = pc.len() - 1;
-                        let mut prev: Option<(i32, i32)> = None;
-                        pc.into_iter()
-                            .enumerate()
-                            .filter(|&(k, pt)| {
-                                let px = chart.backend_coord(&pt);
-                                let keep = prev != Some(px) || k == last;
-                                prev = Some(px);
-                                keep
-                            })
-                            .map(|(_, pt)| pt)
-                            .collect::<Vec<_>>()
-                    })
-                    .filter(|pc| pc.len() >= 2)
-                    .collect();
-                let n: usize = pieces.iter().map(Vec::len).sum();
-                let b = bounds(pieces.iter().flatten().copied());
-                let segments = pieces.len();
-                let drew = if pieces.is_empty() {
-                    false
-                } else {
-                    chart
-                        .draw_series(
-                            pieces
-                                .into_iter()
-                                .map(|pc| PathElement::new(pc, line_style)),
-                        )
-                        .map_err(plot_error)?;
-                    true
-                };
-                (
-                    SeriesInfo {
-                        label: s.label.clone().unwrap_or_default(),
-                        kind: SeriesKind::Line,
-                        mark: None,
-                        colour: hex(colour),
-                        dash: s.style.dash.clone(),
-                        points: n,
-                        segments,
-                        non_finite: bad,
-                        bounds: b,
-                        in_legend: false,
-                    },
-                    drew,
-                )
-            }
+            Shape::Line => draw_line(&mut chart, p, s)?,
             Shape::Markers { mark, size, filled } => {
-                let (pts, bad) = clip_points(&s.points, &p.x, &p.y);
-                let style = ShapeStyle {
-                    color: colour.to_rgba(),
-                    filled: *filled,
-                    stroke_width: 1,
-                };
-                let (mark, size) = (*mark, *size as i32);
-                let b = bounds(pts.iter().copied());
-                let n = pts.len();
-                let drew = if pts.is_empty() {
-                    false
-                } else {
-                    chart
-                        .draw_series(
-                            pts.into_iter()
-                                .map(|pt| EmptyElement::at(pt) + marker(mark, size, style)),
-                        )
-                        .map_err(plot_error)?;
-                    true
-                };
-                (
-                    SeriesInfo {
-                        label: s.label.clone().unwrap_or_default(),
-                        kind: SeriesKind::Markers,
-                        mark: Some(mark),
-                        colour: hex(colour),
-                        dash: None,
-                        points: n,
-                        segments: 0,
-                        non_finite: bad,
-                        bounds: b,
-                        in_legend: false,
-                    },
-                    drew,
-                )
+                draw_markers(&mut chart, p, s, *mark, *size, *filled)?
             }
-            Shape::Area { opacity } => {
-                let (poly, bad) = clip_polygon(&s.points, &p.x, &p.y);
-                let fill = colour.mix(opacity.clamp(0.0, 1.0)).filled();
-                let b = bounds(poly.iter().copied());
-                let n = poly.len();
-                let drew = if poly.len() < 3 {
-                    false
-                } else {
-                    chart
-                        .draw_series(std::iter::once(Polygon::new(poly, fill)))
-                        .map_err(plot_error)?;
-                    true
-                };
-                (
-                    SeriesInfo {
-                        label: s.label.clone().unwrap_or_default(),
-                        kind: SeriesKind::Area,
-                        mark: None,
-                        colour: hex(colour),
-                        dash: None,
-                        points: n,
-                        segments: usize::from(drew),
-                        non_finite: bad,
-                        bounds: b,
-                        in_legend: false,
-                    },
-                    drew,
-                )
-            }
+            Shape::Area { opacity } => draw_area(&mut chart, p, s, *opacity)?,
         };
         let in_legend = drew && s.label.is_some();
         infos.push(SeriesInfo { in_legend, ..info });
     }
+    draw_notes(&mut chart, p)?;
+    Ok(PanelInfo {
+        x_label: p.x.label.clone(),
+        y_label: p.y.label.clone(),
+        x_range: p.x.range,
+        y_range: p.y.range,
+        x_log: p.x.log,
+        y_log: p.y.log,
+        series: infos,
+    })
+}
+
+/// A panel's chart with f64 coordinates on both axes.
+pub(super) type Chart<'a, 'b, X, Y> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<X, Y>>;
+
+/// A line series: clipped to the axes, consecutive points on the same pixel
+/// dropped. Returns its description and whether anything was drawn.
+fn draw_line<X, Y>(
+    chart: &mut Chart<'_, '_, X, Y>,
+    p: &Panel,
+    s: &Series,
+) -> Result<(SeriesInfo, bool)>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let colour = s.style.colour;
+    let line_style = ShapeStyle {
+        color: colour.to_rgba(),
+        filled: false,
+        stroke_width: s.style.width,
+    };
+    let (pieces, bad) = clip_polyline(&s.points, &p.x, &p.y);
+    // Consecutive points on the same pixel add nothing.
+    let pieces: Vec<Vec<(f64, f64)>> = pieces
+        .into_iter()
+        .map(|pc| {
+            let last = pc.len() - 1;
+            let mut prev: Option<(i32, i32)> = None;
+            pc.into_iter()
+                .enumerate()
+                .filter(|&(k, pt)| {
+                    let px = chart.backend_coord(&pt);
+                    let keep = prev != Some(px) || k == last;
+                    prev = Some(px);
+                    keep
+                })
+                .map(|(_, pt)| pt)
+                .collect::<Vec<_>>()
+        })
+        .filter(|pc| pc.len() >= 2)
+        .collect();
+    let n: usize = pieces.iter().map(Vec::len).sum();
+    let b = bounds(pieces.iter().flatten().copied());
+    let segments = pieces.len();
+    let drew = if pieces.is_empty() {
+        false
+    } else {
+        chart
+            .draw_series(
+                pieces
+                    .into_iter()
+                    .map(|pc| PathElement::new(pc, line_style)),
+            )
+            .map_err(plot_error)?;
+        true
+    };
+    let info = SeriesInfo {
+        label: s.label.clone().unwrap_or_default(),
+        kind: SeriesKind::Line,
+        mark: None,
+        colour: hex(colour),
+        dash: s.style.dash.clone(),
+        points: n,
+        segments,
+        non_finite: bad,
+        bounds: b,
+        in_legend: false,
+    };
+    Ok((info, drew))
+}
+
+/// A marker series (`mark` of half-size `size` px, `filled` or not): the
+/// points inside the axes. Returns its description and whether anything was
+/// drawn.
+fn draw_markers<X, Y>(
+    chart: &mut Chart<'_, '_, X, Y>,
+    p: &Panel,
+    s: &Series,
+    mark: Mark,
+    size: u32,
+    filled: bool,
+) -> Result<(SeriesInfo, bool)>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let colour = s.style.colour;
+    let (pts, bad) = clip_points(&s.points, &p.x, &p.y);
+    let style = ShapeStyle {
+        color: colour.to_rgba(),
+        filled,
+        stroke_width: 1,
+    };
+    let size = size as i32;
+    let b = bounds(pts.iter().copied());
+    let n = pts.len();
+    let drew = if pts.is_empty() {
+        false
+    } else {
+        chart
+            .draw_series(
+                pts.into_iter()
+                    .map(|pt| EmptyElement::at(pt) + marker(mark, size, style)),
+            )
+            .map_err(plot_error)?;
+        true
+    };
+    let info = SeriesInfo {
+        label: s.label.clone().unwrap_or_default(),
+        kind: SeriesKind::Markers,
+        mark: Some(mark),
+        colour: hex(colour),
+        dash: None,
+        points: n,
+        segments: 0,
+        non_finite: bad,
+        bounds: b,
+        in_legend: false,
+    };
+    Ok((info, drew))
+}
+
+/// A filled area (`opacity` in [0, 1]): the polygon clipped to the axes.
+/// Returns its description and whether anything was drawn.
+fn draw_area<X, Y>(
+    chart: &mut Chart<'_, '_, X, Y>,
+    p: &Panel,
+    s: &Series,
+    opacity: f64,
+) -> Result<(SeriesInfo, bool)>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let colour = s.style.colour;
+    let (poly, bad) = clip_polygon(&s.points, &p.x, &p.y);
+    let fill = colour.mix(opacity.clamp(0.0, 1.0)).filled();
+    let b = bounds(poly.iter().copied());
+    let n = poly.len();
+    let drew = if poly.len() < 3 {
+        false
+    } else {
+        chart
+            .draw_series(std::iter::once(Polygon::new(poly, fill)))
+            .map_err(plot_error)?;
+        true
+    };
+    let info = SeriesInfo {
+        label: s.label.clone().unwrap_or_default(),
+        kind: SeriesKind::Area,
+        mark: None,
+        colour: hex(colour),
+        dash: None,
+        points: n,
+        segments: usize::from(drew),
+        non_finite: bad,
+        bounds: b,
+        in_legend: false,
+    };
+    Ok((info, drew))
+}
+
+/// The panel's notes whose anchors lie inside its axes.
+fn draw_notes<X, Y>(chart: &mut Chart<'_, '_, X, Y>, p: &Panel) -> Result<()>
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
     for n in &p.notes {
         let inside = n.at.0 >= p.x.range[0]
             && n.at.0 <= p.x.range[1]
@@ -363,15 +426,7 @@ where
             ))
             .map_err(plot_error)?;
     }
-    Ok(PanelInfo {
-        x_label: p.x.label.clone(),
-        y_label: p.y.label.clone(),
-        x_range: p.x.range,
-        y_range: p.y.range,
-        x_log: p.x.log,
-        y_log: p.y.log,
-        series: infos,
-    })
+    Ok(())
 }
 
 /// A marker in px around its anchor.
