@@ -35,6 +35,7 @@ pub struct GainMargin {
     pub db: f64,
     /// Phase-crossover frequency ω_pc, rad/s.
     pub freq: f64,
+    /// Whether lowering or raising the gain by `factor` reaches −1.
     pub side: MarginSide,
     /// The nearest margin on its side (the one that bounds the stable gain range).
     pub critical: bool,
@@ -60,7 +61,9 @@ pub struct PhaseMargin {
 /// All crossovers of a loop.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Margins {
+    /// One gain margin per phase crossover, in increasing frequency.
     pub gain_margins: Vec<GainMargin>,
+    /// One phase margin per gain crossover, in increasing frequency.
     pub phase_margins: Vec<PhaseMargin>,
     /// What the search could not do: stretches where the grid does not
     /// resolve the delay (their phase crossovers are counted, not

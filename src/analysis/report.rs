@@ -31,6 +31,7 @@ pub struct AnalysisReport {
     pub open_loop_unstable_poles: Vec<[f64; 2]>,
     /// Σ Re p_u, rad/s.
     pub sum_unstable_real: f64,
+    /// Whether the closed loop is stable (the identities of Eqs. 7 and 8 assume it).
     pub closed_loop_stable: bool,
     /// How stability was decided: `closed_loop_poles` or `nyquist`.
     pub stability_method: StabilityMethod,
@@ -61,14 +62,18 @@ pub struct AnalysisReport {
     pub delay: f64,
     /// Frequency range searched, rad/s.
     pub grid: GridInfo,
+    /// What the analysis could not do or found doubtful, in words.
     pub warnings: Vec<String>,
 }
 
 /// The grid used for the searches.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GridInfo {
+    /// Lowest grid frequency, rad/s.
     pub w_min: f64,
+    /// Highest grid frequency, rad/s.
     pub w_max: f64,
+    /// Number of grid frequencies.
     pub points: usize,
 }
 

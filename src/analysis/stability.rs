@@ -50,7 +50,9 @@ pub enum StabilityMethod {
 /// Closed-loop stability verdict.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stability {
+    /// Whether every closed-loop pole lies in the open left half plane.
     pub stable: bool,
+    /// How it was decided.
     pub method: StabilityMethod,
     /// Closed-loop poles (rational loops only), conjugate pairs exact.
     pub closed_loop_poles: Vec<Complex64>,
@@ -65,6 +67,7 @@ pub struct Stability {
     /// Number of closed-loop poles in the closed right half plane (for the
     /// Nyquist method, Z = P − (winding of the half contour)/π).
     pub unstable_count: usize,
+    /// Why the verdict may be doubtful or was not reached cleanly, in words.
     pub warnings: Vec<String>,
 }
 

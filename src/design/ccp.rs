@@ -40,6 +40,7 @@ const MAX_VERIFY_ROUNDS: usize = 20;
 /// Work counters (reported as totals).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Counters {
+    /// SOCP subproblems solved.
     pub socp_solves: u64,
     /// Plant frequency-response evaluations P(jω).
     pub response_evaluations: u64,
@@ -47,6 +48,7 @@ pub struct Counters {
     pub stability_checks: u64,
     /// Candidates rejected by the grid's encirclement count.
     pub grid_rejections: u64,
+    /// CCP iterations summed over the runs.
     pub inner_iterations: u64,
     /// Time in Clarabel, µs.
     pub socp_us: u64,
@@ -68,6 +70,7 @@ pub const MAX_UNDECIDED_CHECKS: u64 = 8;
 /// The plant sampled on the working grid plus the current θ's basis.
 #[derive(Debug, Clone)]
 pub struct Workspace<'a> {
+    /// The design problem being solved.
     pub problem: &'a DesignProblem,
     /// rad/s, increasing.
     pub w: Vec<f64>,
@@ -81,7 +84,9 @@ pub struct Workspace<'a> {
     pub b: Vec<[Complex64; 3]>,
     /// Structural-mode points: (ω, P(jω), |L| bound, basis).
     pub modes: Vec<(f64, Complex64, f64, [Complex64; 3])>,
+    /// The lead parameters θ (zero, pole; rad/s) the basis is built for.
     pub theta: Vec<f64>,
+    /// Work done so far.
     pub counters: Counters,
     /// Cancellation, deadline and progress of the run.
     pub control: RunControl,
@@ -464,11 +469,17 @@ pub struct InnerStep {
 /// Result of one CCP run.
 #[derive(Debug, Clone)]
 pub struct CcpOutcome {
+    /// The gains reached (k_p, k_i[, k_d]).
     pub x: Vec<f64>,
+    /// Their values on the grid.
     pub eval: GridEval,
+    /// Per iteration: M_s bound and backtracking.
     pub steps: Vec<InnerStep>,
+    /// SOCP subproblems solved in this run.
     pub socp_solves: u64,
+    /// Whether the relative progress fell below the tolerance.
     pub converged: bool,
+    /// Why the run stopped, in words.
     pub reason: String,
 }
 
@@ -853,6 +864,7 @@ pub fn run_ccp(
 /// A verified design at fixed θ.
 #[derive(Debug, Clone)]
 pub struct Verified {
+    /// The verified gains (k_p, k_i[, k_d]).
     pub x: Vec<f64>,
     /// Grid M_s bound (max |S|·c on the working grid).
     pub j_grid: f64,
@@ -860,10 +872,15 @@ pub struct Verified {
     pub j_true: f64,
     /// Continuous cap excess max |L|/bound − 1 (≤ 1e-6 when verified).
     pub cap_excess: f64,
+    /// The core's analysis of the designed loop.
     pub analysis: AnalysisReport,
+    /// Whether the continuous checks agree with the grid within VERIFY_TOL.
     pub verified: bool,
+    /// Verification rounds run (each a CCP run on a refined grid).
     pub rounds: usize,
+    /// The CCP steps of all rounds.
     pub steps: Vec<InnerStep>,
+    /// Why the last CCP run stopped, in words.
     pub ccp_reason: String,
 }
 

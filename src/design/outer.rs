@@ -55,7 +55,9 @@ pub struct OuterEval {
     pub ms: Option<f64>,
     /// k_i reached, 1/s.
     pub ki: Option<f64>,
+    /// CCP iterations at this θ.
     pub inner_iterations: usize,
+    /// SOCP subproblems solved at this θ.
     pub socp_solves: u64,
     /// Since the start of the design, µs.
     pub elapsed_us: u64,

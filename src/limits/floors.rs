@@ -79,12 +79,14 @@ pub enum FloorBasis {
 /// One bound and the theorem behind it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FloorBound {
+    /// Whether the bound is on M_s or M_t.
     pub function: BoundedFunction,
     /// The lower bound on ‖S‖∞ or ‖T‖∞.
     pub value: f64,
     /// The RHP zero or pole it is evaluated at, [re, im] (null for the
     /// strict-properness and cross bounds).
     pub at: Option<[f64; 2]>,
+    /// The theorem behind the bound, with its reference.
     pub theorem: String,
 }
 
@@ -97,7 +99,9 @@ pub struct SensitivityFloor {
     pub ms_theorem: String,
     /// Largest valid lower bound on M_t.
     pub mt_floor: f64,
+    /// The theorem giving it.
     pub mt_theorem: String,
+    /// Whose poles and zeros the floors come from.
     pub basis: FloorBasis,
     /// RHP zeros used, [re, im].
     pub rhp_zeros: Vec<[f64; 2]>,
@@ -105,6 +109,7 @@ pub struct SensitivityFloor {
     pub rhp_poles: Vec<[f64; 2]>,
     /// Delay θ, s.
     pub delay: f64,
+    /// Every bound considered, direct and cross.
     pub bounds: Vec<FloorBound>,
 }
 

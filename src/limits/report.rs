@@ -47,7 +47,9 @@ use crate::numerics::{
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Omega1Source {
+    /// Passed in by the caller.
     Given,
+    /// Estimated from the loop (see the module docs).
     Estimated,
 }
 
@@ -55,7 +57,9 @@ pub enum Omega1Source {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OmegaASource {
+    /// The smallest hardware limit.
     Hardware,
+    /// The ideal-prototype fit (Eq. 11).
     Fitted,
 }
 
@@ -77,6 +81,7 @@ pub struct OmegaA {
 /// Achieved ∫ ln|S| dω by band beside Stein's Eq. 12b terms (rad/s).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Decomposition {
+    /// Ω₁, rad/s: the upper edge of the low band.
     pub omega_1: f64,
     /// The Ω_a used for the band edges (Stein's); null when none.
     pub omega_a: Option<f64>,
@@ -101,7 +106,9 @@ pub struct LimitReport {
     pub sum_unstable_real: f64,
     /// Ω₁, rad/s.
     pub omega_1: f64,
+    /// Whether Ω₁ was given or estimated.
     pub omega_1_source: Omega1Source,
+    /// The available bandwidths Ω_a and which one Stein's M_s uses.
     pub omega_a: OmegaA,
     /// Eq. 12c with Σp_u, Ω₁ and `omega_a.value_for_stein`.
     pub stein_ms: Option<f64>,
@@ -114,7 +121,9 @@ pub struct LimitReport {
     /// Rigorous floor on M_s (and M_t) of the plant, or of the loop when no
     /// plant is given (see `floor.basis`).
     pub floor: Option<SensitivityFloor>,
+    /// ∫ ln|S| dω by band beside Stein's Eq. 12b.
     pub decomposition: Decomposition,
+    /// What could not be computed or looks inconsistent, in words.
     pub warnings: Vec<String>,
 }
 

@@ -17,7 +17,9 @@ use crate::limits::{ms_for_gain_margin_db, ms_for_phase_margin_deg, CloudFit, Cl
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SteinCurve {
+    /// Performance bandwidth Ω₁, rad/s.
     pub omega_1: f64,
+    /// Available bandwidth Ω_a, rad/s.
     pub omega_a: f64,
 }
 
@@ -49,10 +51,14 @@ pub const STEIN_FIG4B: [SteinCurve; 4] = [
 pub struct CloudLineData {
     /// `mean`, `lower` or `upper`.
     pub name: String,
+    /// Slope a of ln M_s against p_u, s.
     pub a: f64,
+    /// Intercept b of ln M_s.
     pub b: f64,
+    /// Ω₁ = πb/a, rad/s (null when not positive).
     #[serde(default)]
     pub omega_1: Option<f64>,
+    /// Ω_a = π/a, rad/s.
     pub omega_a: f64,
 }
 
@@ -60,10 +66,14 @@ pub struct CloudLineData {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CloudData {
+    /// Figure title.
     pub title: String,
+    /// The (p_u, M_s) points.
     pub points: Vec<CloudPoint>,
+    /// The fitted lines (mean and bounds).
     #[serde(default)]
     pub lines: Vec<CloudLineData>,
+    /// Stein's curves drawn for comparison (Eq. 12c).
     #[serde(default)]
     pub stein: Vec<SteinCurve>,
 }

@@ -20,6 +20,7 @@ use crate::error::{Error, Result};
 /// One inner (CCP) step: the grid M_s bound after it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct InnerPoint {
+    /// Grid M_s bound after the step.
     pub ms: f64,
 }
 
@@ -36,6 +37,7 @@ pub struct TracePoint {
     pub phase: String,
     /// Outer run (0-based).
     pub run: usize,
+    /// The inner (CCP) steps of this evaluation.
     #[serde(default)]
     pub inner: Vec<InnerPoint>,
 }
@@ -47,6 +49,7 @@ pub struct DesignTrace {
     /// Shown in front of the run names when several designs are compared
     /// (may be empty for a single design).
     pub label: String,
+    /// The outer evaluations, in order.
     pub trace: Vec<TracePoint>,
     /// Final (verified, continuous) M_s of the design, if known.
     #[serde(default)]
@@ -57,7 +60,9 @@ pub struct DesignTrace {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ConvergenceData {
+    /// Figure title.
     pub title: String,
+    /// The designs compared.
     pub designs: Vec<DesignTrace>,
 }
 

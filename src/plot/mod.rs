@@ -64,14 +64,19 @@ pub const FIGURE_DATA_FORMAT: &str = "waterbed-figures/1";
 pub struct FigureData {
     /// Always [`FIGURE_DATA_FORMAT`].
     pub format: String,
+    /// The sensitivity figure's data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sensitivity: Option<SensitivityData>,
+    /// The Nyquist figure's data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nyquist: Option<NyquistData>,
+    /// The (p_u, M_s) cloud figure's data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cloud: Option<CloudData>,
+    /// The convergence figures' data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub convergence: Option<ConvergenceData>,
+    /// The trade-off figure's points.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tradeoff: Option<Vec<TradeoffPoint>>,
 }

@@ -30,6 +30,7 @@ pub struct NyquistPlotOptions {
     pub window: Option<[f64; 4]>,
     /// Frequency samples (log-spaced on the analysis grid; default 2000).
     pub points: Option<usize>,
+    /// Figure title (default "Nyquist plot").
     pub title: Option<String>,
 }
 
@@ -43,6 +44,7 @@ pub struct GainMarginPoint {
     pub db: f64,
     /// ω_pc, rad/s.
     pub freq: f64,
+    /// Whether it is the critical (nearest) margin on its side.
     pub critical: bool,
 }
 
@@ -50,12 +52,15 @@ pub struct GainMarginPoint {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PhaseMarginPoint {
+    /// Re L(jω_gc).
     pub re: f64,
+    /// Im L(jω_gc).
     pub im: f64,
     /// Margin, degrees.
     pub deg: f64,
     /// ω_gc, rad/s.
     pub freq: f64,
+    /// Whether it is the loop's smallest |phase margin|.
     pub critical: bool,
 }
 
@@ -63,6 +68,7 @@ pub struct PhaseMarginPoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NyquistData {
+    /// Figure title.
     pub title: String,
     /// Samples [ω rad/s, Re L, Im L] for ω > 0 (the ω < 0 branch is the
     /// mirror image).
@@ -72,10 +78,13 @@ pub struct NyquistData {
     /// L(jω) where |1 + L| is least (at the M_s frequency), if finite.
     #[serde(default)]
     pub nearest: Option<[f64; 2]>,
+    /// Frequency of M_s, rad/s.
     #[serde(default)]
     pub ms_freq: Option<f64>,
+    /// The phase crossovers' points.
     #[serde(default)]
     pub gain_margins: Vec<GainMarginPoint>,
+    /// The gain crossovers' points.
     #[serde(default)]
     pub phase_margins: Vec<PhaseMarginPoint>,
     /// [re_min, re_max, im_min, im_max] before equal-aspect widening.

@@ -30,6 +30,7 @@ pub struct SensitivityPlotOptions {
     /// [min(0.1, Ω₁/3, ω_Ms/30), max(100, 3 Ω_a, 30 ω_Ms)] (the paper's
     /// figures use 0.1–100 rad/s).
     pub w_min: Option<f64>,
+    /// Upper end of the frequency range, rad/s (default above).
     pub w_max: Option<f64>,
     /// Log-spaced samples of the loop (default 600).
     pub points: usize,
@@ -68,7 +69,9 @@ impl Default for SensitivityPlotOptions {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IdealCurve {
+    /// Performance bandwidth Ω₁, rad/s.
     pub omega_1: f64,
+    /// Available bandwidth Ω_a, rad/s.
     pub omega_a: f64,
     /// Peak the prototype is held at (the loop's M_s, absolute).
     pub ms: f64,
@@ -78,8 +81,11 @@ pub struct IdealCurve {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RealizableCurve {
+    /// Performance bandwidth Ω₁, rad/s.
     pub omega_1: f64,
+    /// Second corner Ω₂, rad/s.
     pub omega_2: f64,
+    /// Available bandwidth Ω_a, rad/s.
     pub omega_a: f64,
 }
 
@@ -89,28 +95,36 @@ pub struct RealizableCurve {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensitivityData {
+    /// Figure title.
     pub title: String,
     /// [w_min, w_max] of the axis, rad/s.
     pub w_range: [f64; 2],
     /// Samples (ω, 20 log₁₀|S|).
     pub s_db: Vec<[f64; 2]>,
+    /// Samples (ω, 20 log₁₀|T|), if drawn.
     #[serde(default)]
     pub t_db: Option<Vec<[f64; 2]>>,
+    /// Samples (ω, 20 log₁₀|L|), if drawn.
     #[serde(default)]
     pub l_db: Option<Vec<[f64; 2]>>,
     /// M_s (absolute) and its frequency (null: approached as ω → ∞).
     pub ms: f64,
+    /// Frequency of M_s, rad/s.
     #[serde(default)]
     pub ms_freq: Option<f64>,
+    /// The fitted ideal prototype (Eq. 11), if any.
     #[serde(default)]
     pub ideal: Option<IdealCurve>,
+    /// The fitted realizable prototype (Eq. 16), if any.
     #[serde(default)]
     pub realizable: Option<RealizableCurve>,
     /// Vertical lines, rad/s.
     #[serde(default)]
     pub omega_1: Option<f64>,
+    /// Ω_a's vertical line, rad/s.
     #[serde(default)]
     pub omega_a: Option<f64>,
+    /// What the figure could not show.
     #[serde(default)]
     pub warnings: Vec<String>,
 }

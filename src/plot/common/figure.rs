@@ -5,6 +5,7 @@ use super::*;
 
 /// Figure size, px: readable at 800 × 500.
 pub const WIDTH: u32 = 800;
+/// Figure height, px.
 pub const HEIGHT: u32 = 500;
 
 /// One rendered figure.
@@ -32,13 +33,19 @@ impl Figure {
 /// One panel's axes and series.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PanelInfo {
+    /// x-axis label, with units.
     pub x_label: String,
+    /// y-axis label, with units.
     pub y_label: String,
     /// View window [min, max] in data units (what the axes show).
     pub x_range: [f64; 2],
+    /// View window [min, max] of the y axis, data units.
     pub y_range: [f64; 2],
+    /// Whether the x axis is logarithmic.
     pub x_log: bool,
+    /// Whether the y axis is logarithmic.
     pub y_log: bool,
+    /// What was drawn for each series, in order.
     pub series: Vec<SeriesInfo>,
 }
 
@@ -60,6 +67,7 @@ pub enum SeriesKind {
 pub struct SeriesInfo {
     /// Legend text (empty when the series is not in the legend).
     pub label: String,
+    /// How the series is drawn.
     pub kind: SeriesKind,
     /// Marker shape for `markers` series.
     pub mark: Option<Mark>,
@@ -83,23 +91,33 @@ pub struct SeriesInfo {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Mark {
+    /// A circle.
     Circle,
+    /// An upward triangle.
     Triangle,
+    /// A square.
     Square,
+    /// A diamond.
     Diamond,
 }
 
 /// What to draw.
 #[derive(Debug, Clone)]
 pub enum Shape {
+    /// A polyline through the points.
     Line,
+    /// One marker per point.
     Markers {
+        /// Marker shape.
         mark: Mark,
+        /// Marker half-size, px.
         size: u32,
+        /// Whether the marker is filled.
         filled: bool,
     },
     /// Filled polygon, with opacity 0..1.
     Area {
+        /// Opacity of the fill, 0..1.
         opacity: f64,
     },
 }
@@ -109,12 +127,16 @@ pub enum Shape {
 pub struct Series {
     /// Legend text; `None` keeps it out of the legend.
     pub label: Option<String>,
+    /// Points in data coordinates (non-finite ones are dropped, leaving gaps).
     pub points: Vec<(f64, f64)>,
+    /// Colour, dash and width.
     pub style: Style,
+    /// Line, markers or area.
     pub shape: Shape,
 }
 
 impl Series {
+    /// A labelled line through `points` (data coordinates).
     pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>, style: Style) -> Self {
         Series {
             label: Some(label.into()),
@@ -123,6 +145,7 @@ impl Series {
             shape: Shape::Line,
         }
     }
+    /// A line through `points` (data coordinates) kept out of the legend.
     pub fn unlabelled_line(points: Vec<(f64, f64)>, style: Style) -> Self {
         Series {
             label: None,
@@ -131,6 +154,7 @@ impl Series {
             shape: Shape::Line,
         }
     }
+    /// Labelled filled markers of shape `mark` and half-size `size` px at `points`.
     pub fn markers(
         label: impl Into<String>,
         points: Vec<(f64, f64)>,
@@ -154,21 +178,29 @@ impl Series {
 /// A text label at a data point, offset in px.
 #[derive(Debug, Clone)]
 pub struct Note {
+    /// Anchor point, data coordinates.
     pub at: (f64, f64),
+    /// Offset of the text from the anchor, px.
     pub offset: (i32, i32),
+    /// The text.
     pub text: String,
+    /// Whether the text ends at the anchor (else it starts there).
     pub anchor_right: bool,
 }
 
 /// One axis: label with units, window, scale.
 #[derive(Debug, Clone)]
 pub struct Axis {
+    /// Label with units.
     pub label: String,
+    /// View window [min, max], data units.
     pub range: [f64; 2],
+    /// Whether the scale is logarithmic (base 10).
     pub log: bool,
 }
 
 impl Axis {
+    /// A linear axis labelled `label` over `range` (data units).
     pub fn linear(label: impl Into<String>, range: [f64; 2]) -> Self {
         Axis {
             label: label.into(),
@@ -176,6 +208,7 @@ impl Axis {
             log: false,
         }
     }
+    /// A logarithmic axis labelled `label` over `range` (data units, > 0).
     pub fn log(label: impl Into<String>, range: [f64; 2]) -> Self {
         Axis {
             label: label.into(),
@@ -223,10 +256,15 @@ impl Axis {
 /// One chart.
 #[derive(Debug, Clone)]
 pub struct Panel {
+    /// Drawn above the panel.
     pub caption: Option<String>,
+    /// The horizontal axis.
     pub x: Axis,
+    /// The vertical axis.
     pub y: Axis,
+    /// The series, drawn in order.
     pub series: Vec<Series>,
+    /// Text labels at data points.
     pub notes: Vec<Note>,
     /// Widen the shorter axis so one unit is the same length on both (for
     /// the Nyquist plot: circles stay round).

@@ -27,8 +27,11 @@ pub(super) const DASHES: [Option<&str>; 6] = [
 /// A line or marker style.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Style {
+    /// Stroke or fill colour.
     pub colour: RGBColor,
+    /// SVG dash pattern (`stroke-dasharray`); `None` for solid.
     pub dash: Option<String>,
+    /// Stroke width, px.
     pub width: u32,
 }
 
