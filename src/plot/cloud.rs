@@ -158,11 +158,10 @@ fn check_curve_count(n: usize) -> Result<()> {
     Ok(())
 }
 
-/// Draws saved cloud data (at most [`MAX_STEIN_CURVES`] Stein curves).
-pub fn render_cloud(d: &CloudData) -> Result<Figure> {
-    check_curve_count(d.stein.len())?;
-    let gm6 = ms_for_gain_margin_db(6.0)?;
-    let pm45 = ms_for_phase_margin_deg(45.0)?;
+/// The axes' windows: p_u (rad/s) from 0 (or below, for negative points) to
+/// 1.2× the largest, rounded out to integers (0–10 without points); M_s from
+/// 1 to 1.25× the largest point or `gm6` (at least 2.3).
+fn cloud_window(d: &CloudData, gm6: f64) -> ([f64; 2], [f64; 2]) {
     let pu_max = d
         .points
         .iter()
@@ -188,6 +187,40 @@ pub fn render_cloud(d: &CloudData) -> Result<Figure> {
         .filter(|v| v.is_finite())
         .fold(gm6, f64::max);
     let y = [1.0, (ms_max * 1.25).max(2.3)];
+    ([x_min, x_max], y)
+}
+
+/// Stein's curves (Eq. 12c), M_s = e^{(π p_u + Ω₁)/Ω_a}, at the p_u values
+/// `xs` (rad/s), each with its own dash.
+fn stein_curves(d: &CloudData, xs: &[f64], st: &mut Styles, series: &mut Vec<Series>) {
+    let stein_dash = ["2 3", "6 3", "10 3 2 3", "14 4"];
+    for (k, c) in d.stein.iter().enumerate() {
+        let pts = xs
+            .iter()
+            .map(|&x| (x, ((PI * x + c.omega_1) / c.omega_a).exp()))
+            .collect();
+        series.push(Series::line(
+            format!(
+                "Stein, Eq. 12c: Ω₁ = {}, Ωa = {} rad/s",
+                num(c.omega_1),
+                num(c.omega_a)
+            ),
+            pts,
+            st.fixed(
+                (0x00, 0x9E, 0x73),
+                Some(stein_dash[k % stein_dash.len()]),
+                1,
+            ),
+        ));
+    }
+}
+
+/// Draws saved cloud data (at most [`MAX_STEIN_CURVES`] Stein curves).
+pub fn render_cloud(d: &CloudData) -> Result<Figure> {
+    check_curve_count(d.stein.len())?;
+    let gm6 = ms_for_gain_margin_db(6.0)?;
+    let pm45 = ms_for_phase_margin_deg(45.0)?;
+    let ([x_min, x_max], y) = cloud_window(d, gm6);
     let xs: Vec<f64> = (0..=200)
         .map(|k| x_min + (x_max - x_min) * k as f64 / 200.0)
         .collect();
@@ -226,26 +259,7 @@ pub fn render_cloud(d: &CloudData) -> Result<Figure> {
             style,
         ));
     }
-    let stein_dash = ["2 3", "6 3", "10 3 2 3", "14 4"];
-    for (k, c) in d.stein.iter().enumerate() {
-        let pts = xs
-            .iter()
-            .map(|&x| (x, ((PI * x + c.omega_1) / c.omega_a).exp()))
-            .collect();
-        series.push(Series::line(
-            format!(
-                "Stein, Eq. 12c: Ω₁ = {}, Ωa = {} rad/s",
-                num(c.omega_1),
-                num(c.omega_a)
-            ),
-            pts,
-            st.fixed(
-                (0x00, 0x9E, 0x73),
-                Some(stein_dash[k % stein_dash.len()]),
-                1,
-            ),
-        ));
-    }
+    stein_curves(d, &xs, &mut st, &mut series);
     series.push(Series::line(
         format!("M_s = {}: 6 dB gain margin guaranteed (Eq. 7)", num(gm6)),
         vec![(x_min, gm6), (x_max, gm6)],

@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::common::{
-    finite_range, num, pad, render, Axis, Figure, Mark, Panel, Series, Shape, Styles,
+    finite_range, num, pad, render, Axis, Figure, Mark, Panel, Series, Shape, Style, Styles,
 };
 use crate::design::DesignReport;
 use crate::error::{Error, Result};
@@ -213,75 +213,96 @@ pub fn render_convergence(d: &ConvergenceData) -> Result<Vec<Figure>> {
     // The first evaluations can be far above the optimum: show up to
     // twice the best M_s (the rest is clipped).
     let y_outer = pad([lo, hi.min(lo * 2.0).max(lo * 1.02)], 0.05);
-    let n_evals = d.designs.iter().map(|t| t.trace.len()).max().unwrap_or(1);
-    let t_max = runs
-        .iter()
-        .flat_map(|(_, e, _)| e.iter().map(|p| p.1))
-        .fold(0.0f64, f64::max);
+    let fig = iteration_figure(d, &runs, y_outer)?;
+    let time = time_figure(d, &runs, y_outer)?;
+    Ok(vec![fig, time])
+}
 
-    // --- outer against evaluation number, and inner CCP iterations
+/// One outer run's inner CCP steps at their cumulative step number in the
+/// design.
+struct InnerSteps {
+    /// One polyline per evaluation (NaN gaps between them).
+    line: Vec<(f64, f64)>,
+    /// Every step.
+    dots: Vec<(f64, f64)>,
+    /// The highest step number (at least 1).
+    len: usize,
+}
+
+/// The inner CCP steps of one outer run (its evaluations, with each
+/// evaluation's first step number in the design in the run's offsets).
+fn inner_steps(run: &Run<'_>) -> InnerSteps {
+    let (_, evals, inner_offset) = run;
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    let mut dots_in: Vec<(f64, f64)> = Vec::new();
+    let mut inner_len = 1usize;
+    for e in evals {
+        let base = inner_offset.get(&e.0).copied().unwrap_or(0);
+        for (k, step) in e.3.iter().enumerate() {
+            let x = (base + k + 1) as f64;
+            pts.push((x, step.ms));
+            dots_in.push((x, step.ms));
+            inner_len = inner_len.max(base + k + 1);
+        }
+        pts.push((f64::NAN, f64::NAN));
+    }
+    InnerSteps {
+        line: pts,
+        dots: dots_in,
+        len: inner_len,
+    }
+}
+
+/// Small filled circles at `points`, kept out of the legend.
+fn dots(points: Vec<(f64, f64)>, style: Style, size: u32) -> Series {
+    Series {
+        label: None,
+        points,
+        style,
+        shape: Shape::Markers {
+            mark: Mark::Circle,
+            size,
+            filled: true,
+        },
+    }
+}
+
+/// `convergence`: M_s against the outer evaluation number (each evaluation
+/// and the best so far per run, M_s within `y_outer`) beside the inner CCP
+/// steps at their cumulative step number.
+fn iteration_figure(d: &ConvergenceData, runs: &[Run<'_>], y_outer: [f64; 2]) -> Result<Figure> {
+    let n_evals = d.designs.iter().map(|t| t.trace.len()).max().unwrap_or(1);
     let mut st = Styles::default();
     let mut outer = Vec::new();
     let mut inner = Vec::new();
     let mut inner_ms = Vec::new();
     let mut inner_len = 1usize;
-    for (name, evals, inner_offset) in &runs {
+    for run in runs {
+        let (name, evals, _) = run;
         let line = st.data();
-        let dots = st.fixed((line.colour.0, line.colour.1, line.colour.2), None, 1);
-        outer.push(Series {
-            label: None,
-            points: evals
-                .iter()
-                .filter_map(|p| p.2.map(|m| (p.0 as f64, m)))
-                .collect(),
-            style: dots,
-            shape: Shape::Markers {
-                mark: Mark::Circle,
-                size: 2,
-                filled: true,
-            },
-        });
+        let rgb = (line.colour.0, line.colour.1, line.colour.2);
+        let outer_dots = st.fixed(rgb, None, 1);
+        let points = evals
+            .iter()
+            .filter_map(|p| p.2.map(|m| (p.0 as f64, m)))
+            .collect();
+        outer.push(dots(points, outer_dots, 2));
         outer.push(Series::line(
             format!("{name}: best so far"),
             best_so_far(evals.iter().map(|p| (p.0 as f64, p.2))),
             line.clone(),
         ));
-        // Inner: every CCP step of the run at its cumulative step number
-        // in the design, one polyline per evaluation (gaps between them).
-        let mut pts: Vec<(f64, f64)> = Vec::new();
-        let mut dots_in: Vec<(f64, f64)> = Vec::new();
-        for e in evals {
-            let base = inner_offset.get(&e.0).copied().unwrap_or(0);
-            for (k, step) in e.3.iter().enumerate() {
-                let x = (base + k + 1) as f64;
-                pts.push((x, step.ms));
-                dots_in.push((x, step.ms));
-                inner_ms.push(step.ms);
-                inner_len = inner_len.max(base + k + 1);
-            }
-            pts.push((f64::NAN, f64::NAN));
-        }
-        let inner_line = st.fixed(
-            (line.colour.0, line.colour.1, line.colour.2),
-            line.dash.as_deref(),
-            1,
-        );
-        let inner_dots = st.fixed((line.colour.0, line.colour.1, line.colour.2), None, 1);
+        let steps = inner_steps(run);
+        inner_ms.extend(steps.dots.iter().map(|p| p.1));
+        inner_len = inner_len.max(steps.len);
+        let inner_line = st.fixed(rgb, line.dash.as_deref(), 1);
+        let inner_dots = st.fixed(rgb, None, 1);
         inner.push(Series::line(
             format!("{name}: inner CCP steps"),
-            pts,
+            steps.line,
             inner_line,
         ));
-        inner.push(Series {
-            label: None,
-            points: dots_in,
-            style: inner_dots,
-            shape: Shape::Markers {
-                mark: Mark::Circle,
-                size: 1,
-                filled: true,
-            },
-        });
+        inner.push(dots(steps.dots, inner_dots, 1));
     }
     // As for the outer panel: up to twice the lowest bound (cold starts
     // far above it are clipped).
@@ -307,31 +328,31 @@ pub fn render_convergence(d: &ConvergenceData) -> Result<Vec<Figure>> {
         notes: Vec::new(),
         equal_aspect: false,
     });
-    let fig = render(
+    render(
         "convergence",
         &format!("{}: M_s against iteration", d.title),
         panels,
         1,
         2,
         Vec::new(),
-    )?;
+    )
+}
 
-    // --- against wall time
+/// `convergence_time`: M_s against wall time (ms; each evaluation and the
+/// best so far per run, M_s within `y_outer`) with each design's final
+/// verified M_s.
+fn time_figure(d: &ConvergenceData, runs: &[Run<'_>], y_outer: [f64; 2]) -> Result<Figure> {
+    let t_max = runs
+        .iter()
+        .flat_map(|(_, e, _)| e.iter().map(|p| p.1))
+        .fold(0.0f64, f64::max);
     let mut st = Styles::default();
     let mut series = Vec::new();
-    for (name, evals, _) in &runs {
+    for (name, evals, _) in runs {
         let line = st.data();
-        let dots = st.fixed((line.colour.0, line.colour.1, line.colour.2), None, 1);
-        series.push(Series {
-            label: None,
-            points: evals.iter().filter_map(|p| p.2.map(|m| (p.1, m))).collect(),
-            style: dots,
-            shape: Shape::Markers {
-                mark: Mark::Circle,
-                size: 2,
-                filled: true,
-            },
-        });
+        let dot_style = st.fixed((line.colour.0, line.colour.1, line.colour.2), None, 1);
+        let points = evals.iter().filter_map(|p| p.2.map(|m| (p.1, m))).collect();
+        series.push(dots(points, dot_style, 2));
         series.push(Series::line(
             format!("{name}: best so far"),
             best_so_far(evals.iter().map(|p| (p.1, p.2))),
@@ -352,7 +373,7 @@ pub fn render_convergence(d: &ConvergenceData) -> Result<Vec<Figure>> {
             ));
         }
     }
-    let time = render(
+    render(
         "convergence_time",
         &format!("{}: M_s against wall time (dots: each evaluation)", d.title),
         vec![Panel {
@@ -369,8 +390,7 @@ pub fn render_convergence(d: &ConvergenceData) -> Result<Vec<Figure>> {
         1,
         1,
         Vec::new(),
-    )?;
-    Ok(vec![fig, time])
+    )
 }
 
 /// Convergence figures of labelled designs (one line per outer run of

@@ -193,19 +193,8 @@ fn circle(c: (f64, f64), r: f64, n: usize) -> Vec<(f64, f64)> {
 
 /// Draws saved Nyquist data.
 pub fn render_nyquist(d: &NyquistData) -> Result<Figure> {
+    check_nyquist_data(d)?;
     let w = d.window;
-    if !(w.iter().all(|v| v.is_finite()) && w[1] > w[0] && w[3] > w[2]) {
-        return Err(Error::invalid(
-            "nyquist.window",
-            format!("is {w:?}; must be finite [re_min, re_max, im_min, im_max] with min < max"),
-        ));
-    }
-    if !(d.ms.is_finite() && d.ms >= 1.0) {
-        return Err(Error::invalid(
-            "nyquist.ms",
-            format!("is {}; M_s of a loop is finite and at least 1", d.ms),
-        ));
-    }
     let sm = 1.0 / d.ms;
     let mut st = Styles::default();
     let mut series = Vec::new();
@@ -261,6 +250,40 @@ pub fn render_nyquist(d: &NyquistData) -> Result<Figure> {
             });
         }
     }
+    margin_marks(d, &mut st, &mut series, &mut notes);
+    let panel = Panel {
+        caption: None,
+        x: Axis::linear("Re L(jω)", [w[0], w[1]]),
+        y: Axis::linear("Im L(jω)", [w[2], w[3]]),
+        series,
+        notes,
+        equal_aspect: true,
+    };
+    render("nyquist", &d.title, vec![panel], 1, 1, Vec::new())
+}
+
+/// Refuses a window that is not finite with min < max on both axes, and an
+/// M_s that is not finite and ≥ 1.
+fn check_nyquist_data(d: &NyquistData) -> Result<()> {
+    let w = d.window;
+    if !(w.iter().all(|v| v.is_finite()) && w[1] > w[0] && w[3] > w[2]) {
+        return Err(Error::invalid(
+            "nyquist.window",
+            format!("is {w:?}; must be finite [re_min, re_max, im_min, im_max] with min < max"),
+        ));
+    }
+    if !(d.ms.is_finite() && d.ms >= 1.0) {
+        return Err(Error::invalid(
+            "nyquist.ms",
+            format!("is {}; M_s of a loop is finite and at least 1", d.ms),
+        ));
+    }
+    Ok(())
+}
+
+/// The gain-margin points on the negative real axis and the phase-margin
+/// points on the unit circle, the critical ones labelled.
+fn margin_marks(d: &NyquistData, st: &mut Styles, series: &mut Vec<Series>, notes: &mut Vec<Note>) {
     let gm: Vec<(f64, f64)> = d.gain_margins.iter().map(|g| (g.re, 0.0)).collect();
     if !gm.is_empty() {
         series.push(Series::markers(
@@ -299,15 +322,6 @@ pub fn render_nyquist(d: &NyquistData) -> Result<Figure> {
             anchor_right: true,
         });
     }
-    let panel = Panel {
-        caption: None,
-        x: Axis::linear("Re L(jω)", [w[0], w[1]]),
-        y: Axis::linear("Im L(jω)", [w[2], w[3]]),
-        series,
-        notes,
-        equal_aspect: true,
-    };
-    render("nyquist", &d.title, vec![panel], 1, 1, Vec::new())
 }
 
 /// Nyquist plot of `l` with the margins of `report` (paper Fig. 3).

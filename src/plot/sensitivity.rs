@@ -139,13 +139,9 @@ fn check_freq(field: &str, v: Option<f64>) -> Result<()> {
     }
 }
 
-/// Samples the loop and fits the prototypes. Errors name `w_min`, `w_max`,
-/// `points`, `omega_1`, `omega_a`; a failed prototype fit is a warning.
-pub fn sensitivity_data(
-    l: &OpenLoop,
-    report: &AnalysisReport,
-    opts: &SensitivityPlotOptions,
-) -> Result<SensitivityData> {
+/// Refuses frequencies (rad/s) that are not positive and finite and a
+/// sample count outside 10..=20000.
+fn check_options(opts: &SensitivityPlotOptions) -> Result<()> {
     check_freq("w_min", opts.w_min)?;
     check_freq("w_max", opts.w_max)?;
     check_freq("omega_1", opts.omega_1)?;
@@ -156,7 +152,17 @@ pub fn sensitivity_data(
             format!("is {}; must be between 10 and 20000", opts.points),
         ));
     }
-    let mut warnings = Vec::new();
+    Ok(())
+}
+
+/// The ideal (Eq. 11, peak held at the loop's M_s) and realizable (Eq. 16)
+/// prototypes fitted to `l`, when asked for; a failed fit is a warning.
+fn fit_curves(
+    l: &OpenLoop,
+    report: &AnalysisReport,
+    opts: &SensitivityPlotOptions,
+    warnings: &mut Vec<String>,
+) -> (Option<IdealCurve>, Option<RealizableCurve>) {
     let (mut ideal, mut realizable) = (None, None);
     if opts.fit_prototypes {
         let fo = FitOptions::default();
@@ -181,9 +187,18 @@ pub fn sensitivity_data(
             Err(e) => warnings.push(format!("realizable prototype (Eq. 16) not fitted: {e}")),
         }
     }
-    let omega_1 = opts.omega_1.or(ideal.map(|f| f.omega_1));
-    let omega_a = opts.omega_a.or(ideal.map(|f| f.omega_a));
-    let wpk = report.ms_freq.filter(|w| w.is_finite() && *w > 0.0);
+    (ideal, realizable)
+}
+
+/// The frequency axis [w_min, w_max], rad/s: the given ends, else the
+/// decades around 0.1–100 rad/s widened to Ω₁/3 and 3Ω₁, Ω_a/3 and 3Ω_a, and
+/// ω_Ms/30 and 30ω_Ms (`wpk`); refused when not increasing.
+fn frequency_range(
+    opts: &SensitivityPlotOptions,
+    omega_1: Option<f64>,
+    omega_a: Option<f64>,
+    wpk: Option<f64>,
+) -> Result<[f64; 2]> {
     let mut lo = 0.1f64;
     let mut hi = 100.0f64;
     for (w, f_lo, f_hi) in [
@@ -209,6 +224,23 @@ pub fn sensitivity_data(
             format!("is {w_max}; must be above w_min = {w_min} rad/s"),
         ));
     }
+    Ok([w_min, w_max])
+}
+
+/// Samples the loop and fits the prototypes. Errors name `w_min`, `w_max`,
+/// `points`, `omega_1`, `omega_a`; a failed prototype fit is a warning.
+pub fn sensitivity_data(
+    l: &OpenLoop,
+    report: &AnalysisReport,
+    opts: &SensitivityPlotOptions,
+) -> Result<SensitivityData> {
+    check_options(opts)?;
+    let mut warnings = Vec::new();
+    let (ideal, realizable) = fit_curves(l, report, opts, &mut warnings);
+    let omega_1 = opts.omega_1.or(ideal.map(|f| f.omega_1));
+    let omega_a = opts.omega_a.or(ideal.map(|f| f.omega_a));
+    let wpk = report.ms_freq.filter(|w| w.is_finite() && *w > 0.0);
+    let [w_min, w_max] = frequency_range(opts, omega_1, omega_a, wpk)?;
     let w = logspace(w_min, w_max, opts.points);
     let resp = l.response_on(&w);
     let finite = |v: Vec<[f64; 2]>| -> Vec<[f64; 2]> {
@@ -258,8 +290,9 @@ pub fn sensitivity_data(
     })
 }
 
-/// Draws saved sensitivity data.
-pub fn render_sensitivity(d: &SensitivityData) -> Result<Figure> {
+/// Refuses a frequency range that is not positive, finite and increasing
+/// and an M_s that is not positive and finite.
+fn check_sensitivity_data(d: &SensitivityData) -> Result<()> {
     let [w_min, w_max] = d.w_range;
     if !(w_min.is_finite() && w_min > 0.0 && w_max.is_finite() && w_max > w_min) {
         return Err(Error::invalid(
@@ -273,9 +306,14 @@ pub fn render_sensitivity(d: &SensitivityData) -> Result<Figure> {
             format!("is {}; must be a positive, finite M_s", d.ms),
         ));
     }
-    let ms_db = db(d.ms);
-    let pts = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
-    // y window: the data of |S| and |T|, at least [-20, +10] dB, above DB_FLOOR.
+    Ok(())
+}
+
+/// The magnitude axis, dB: the data of |S| and |T| inside the frequency
+/// range, at least [−20, max(M_s, 6 dB) + 4], to 20 dB with |L|,
+/// within [DB_FLOOR, DB_CEIL_L], rounded out to 10 and 5 dB.
+fn y_window(d: &SensitivityData, ms_db: f64) -> [f64; 2] {
+    let [w_min, w_max] = d.w_range;
     let in_band = |v: &[[f64; 2]]| {
         finite_range(
             v.iter()
@@ -297,31 +335,73 @@ pub fn render_sensitivity(d: &SensitivityData) -> Result<Figure> {
     }
     y[0] = (y[0].max(DB_FLOOR) / 10.0).floor() * 10.0;
     y[1] = ((y[1].min(DB_CEIL_L)) / 5.0).ceil() * 5.0;
+    y
+}
 
-    let mut st = Styles::default();
-    let mut series = Vec::new();
-    let mut notes = Vec::new();
-    series.push(Series::line("|S(jω)|", pts(&d.s_db), st.data()));
+/// The vertices (ω rad/s, dB) from `w_min` to `w_max` of the ideal
+/// prototype `f` (Eq. 11).
+fn ideal_vertices(f: &IdealCurve, w_min: f64, w_max: f64) -> Vec<(f64, f64)> {
+    // Exact vertices of the piecewise-linear (log-log) Eq. 11, with the
+    // step at Ω_a drawn vertical.
+    let mut v: Vec<(f64, f64)> = Vec::new();
+    let o1 = f.omega_1.min(f.omega_a);
+    v.push((
+        w_min,
+        db(ideal_prototype(w_min, f.omega_1, f.omega_a, f.ms)),
+    ));
+    if o1 > w_min {
+        v.push((o1, db(ideal_prototype(o1, f.omega_1, f.omega_a, f.ms))));
+    }
+    v.push((
+        f.omega_a,
+        db(ideal_prototype(f.omega_a, f.omega_1, f.omega_a, f.ms)),
+    ));
+    v.push((f.omega_a, 0.0));
+    v.push((w_max, 0.0));
+    v.retain(|p| p.0 >= w_min);
+    v
+}
+
+/// M_s (absolute `d.ms`, `ms_db` in dB) as a marked point at its frequency,
+/// or as a dotted level when it is approached only as ω → ∞.
+fn ms_mark(
+    d: &SensitivityData,
+    ms_db: f64,
+    st: &mut Styles,
+    series: &mut Vec<Series>,
+    notes: &mut Vec<Note>,
+) {
+    let [w_min, w_max] = d.w_range;
+    if let Some(wp) = d.ms_freq.filter(|w| w.is_finite() && *w > 0.0) {
+        series.push(Series::markers(
+            format!("M_s = {} ({} dB)", num(d.ms), num(ms_db)),
+            vec![(wp, ms_db)],
+            st.fixed((0xD5, 0x5E, 0x00), None, 1),
+            Mark::Diamond,
+            5,
+        ));
+        notes.push(Note {
+            at: (wp, ms_db),
+            offset: (9, -10),
+            text: format!("M_s at {} rad/s", num(wp)),
+            anchor_right: false,
+        });
+    } else {
+        series.push(Series::line(
+            format!("M_s = {} ({} dB), as ω → ∞", num(d.ms), num(ms_db)),
+            vec![(w_min, ms_db), (w_max, ms_db)],
+            st.fixed((0xD5, 0x5E, 0x00), Some("1 3"), 1),
+        ));
+    }
+}
+
+/// The fitted prototypes' lines (each takes its data colour even when
+/// absent, so the colours do not depend on which fits succeeded).
+fn prototype_series(d: &SensitivityData, st: &mut Styles, series: &mut Vec<Series>) {
+    let [w_min, w_max] = d.w_range;
     let w_plot = logspace(w_min, w_max, 400);
     if let Some(f) = d.ideal {
-        // Exact vertices of the piecewise-linear (log-log) Eq. 11, with the
-        // step at Ω_a drawn vertical.
-        let mut v: Vec<(f64, f64)> = Vec::new();
-        let o1 = f.omega_1.min(f.omega_a);
-        v.push((
-            w_min,
-            db(ideal_prototype(w_min, f.omega_1, f.omega_a, f.ms)),
-        ));
-        if o1 > w_min {
-            v.push((o1, db(ideal_prototype(o1, f.omega_1, f.omega_a, f.ms))));
-        }
-        v.push((
-            f.omega_a,
-            db(ideal_prototype(f.omega_a, f.omega_1, f.omega_a, f.ms)),
-        ));
-        v.push((f.omega_a, 0.0));
-        v.push((w_max, 0.0));
-        v.retain(|p| p.0 >= w_min);
+        let v = ideal_vertices(&f, w_min, w_max);
         series.push(Series::line(
             format!(
                 "ideal prototype, Eq. 11 (Ω̂₁ = {}, Ω̂a = {} rad/s)",
@@ -357,6 +437,20 @@ pub fn render_sensitivity(d: &SensitivityData) -> Result<Figure> {
     } else {
         st.data();
     }
+}
+
+/// Draws saved sensitivity data.
+pub fn render_sensitivity(d: &SensitivityData) -> Result<Figure> {
+    check_sensitivity_data(d)?;
+    let [w_min, w_max] = d.w_range;
+    let ms_db = db(d.ms);
+    let pts = |v: &[[f64; 2]]| v.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
+    let y = y_window(d, ms_db);
+    let mut st = Styles::default();
+    let mut series = Vec::new();
+    let mut notes = Vec::new();
+    series.push(Series::line("|S(jω)|", pts(&d.s_db), st.data()));
+    prototype_series(d, &mut st, &mut series);
     if let Some(t) = &d.t_db {
         series.push(Series::line("|T(jω)|", pts(t), st.data()));
     }
@@ -379,27 +473,7 @@ pub fn render_sensitivity(d: &SensitivityData) -> Result<Figure> {
             ));
         }
     }
-    if let Some(wp) = d.ms_freq.filter(|w| w.is_finite() && *w > 0.0) {
-        series.push(Series::markers(
-            format!("M_s = {} ({} dB)", num(d.ms), num(ms_db)),
-            vec![(wp, ms_db)],
-            st.fixed((0xD5, 0x5E, 0x00), None, 1),
-            Mark::Diamond,
-            5,
-        ));
-        notes.push(Note {
-            at: (wp, ms_db),
-            offset: (9, -10),
-            text: format!("M_s at {} rad/s", num(wp)),
-            anchor_right: false,
-        });
-    } else {
-        series.push(Series::line(
-            format!("M_s = {} ({} dB), as ω → ∞", num(d.ms), num(ms_db)),
-            vec![(w_min, ms_db), (w_max, ms_db)],
-            st.fixed((0xD5, 0x5E, 0x00), Some("1 3"), 1),
-        ));
-    }
+    ms_mark(d, ms_db, &mut st, &mut series, &mut notes);
     let panel = Panel {
         caption: None,
         x: Axis::log("frequency ω, rad/s", [w_min, w_max]),
