@@ -30,6 +30,7 @@ pub struct NyquistPlotOptions {
     pub window: Option<[f64; 4]>,
     /// Frequency samples (log-spaced on the analysis grid; default 2000).
     pub points: Option<usize>,
+    /// Figure title (default "Nyquist plot").
     pub title: Option<String>,
 }
 
@@ -43,6 +44,7 @@ pub struct GainMarginPoint {
     pub db: f64,
     /// ω_pc, rad/s.
     pub freq: f64,
+    /// Whether it is the critical (nearest) margin on its side.
     pub critical: bool,
 }
 
@@ -50,12 +52,15 @@ pub struct GainMarginPoint {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PhaseMarginPoint {
+    /// Re L(jω_gc).
     pub re: f64,
+    /// Im L(jω_gc).
     pub im: f64,
     /// Margin, degrees.
     pub deg: f64,
     /// ω_gc, rad/s.
     pub freq: f64,
+    /// Whether it is the loop's smallest |phase margin|.
     pub critical: bool,
 }
 
@@ -63,6 +68,7 @@ pub struct PhaseMarginPoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NyquistData {
+    /// Figure title.
     pub title: String,
     /// Samples [ω rad/s, Re L, Im L] for ω > 0 (the ω < 0 branch is the
     /// mirror image).
@@ -72,10 +78,13 @@ pub struct NyquistData {
     /// L(jω) where |1 + L| is least (at the M_s frequency), if finite.
     #[serde(default)]
     pub nearest: Option<[f64; 2]>,
+    /// Frequency of M_s, rad/s.
     #[serde(default)]
     pub ms_freq: Option<f64>,
+    /// The phase crossovers' points.
     #[serde(default)]
     pub gain_margins: Vec<GainMarginPoint>,
+    /// The gain crossovers' points.
     #[serde(default)]
     pub phase_margins: Vec<PhaseMarginPoint>,
     /// [re_min, re_max, im_min, im_max] before equal-aspect widening.
@@ -184,19 +193,8 @@ fn circle(c: (f64, f64), r: f64, n: usize) -> Vec<(f64, f64)> {
 
 /// Draws saved Nyquist data.
 pub fn render_nyquist(d: &NyquistData) -> Result<Figure> {
+    check_nyquist_data(d)?;
     let w = d.window;
-    if !(w.iter().all(|v| v.is_finite()) && w[1] > w[0] && w[3] > w[2]) {
-        return Err(Error::invalid(
-            "nyquist.window",
-            format!("is {w:?}; must be finite [re_min, re_max, im_min, im_max] with min < max"),
-        ));
-    }
-    if !(d.ms.is_finite() && d.ms >= 1.0) {
-        return Err(Error::invalid(
-            "nyquist.ms",
-            format!("is {}; M_s of a loop is finite and at least 1", d.ms),
-        ));
-    }
     let sm = 1.0 / d.ms;
     let mut st = Styles::default();
     let mut series = Vec::new();
@@ -252,6 +250,40 @@ pub fn render_nyquist(d: &NyquistData) -> Result<Figure> {
             });
         }
     }
+    margin_marks(d, &mut st, &mut series, &mut notes);
+    let panel = Panel {
+        caption: None,
+        x: Axis::linear("Re L(jω)", [w[0], w[1]]),
+        y: Axis::linear("Im L(jω)", [w[2], w[3]]),
+        series,
+        notes,
+        equal_aspect: true,
+    };
+    render("nyquist", &d.title, vec![panel], 1, 1, Vec::new())
+}
+
+/// Refuses a window that is not finite with min < max on both axes, and an
+/// M_s that is not finite and ≥ 1.
+fn check_nyquist_data(d: &NyquistData) -> Result<()> {
+    let w = d.window;
+    if !(w.iter().all(|v| v.is_finite()) && w[1] > w[0] && w[3] > w[2]) {
+        return Err(Error::invalid(
+            "nyquist.window",
+            format!("is {w:?}; must be finite [re_min, re_max, im_min, im_max] with min < max"),
+        ));
+    }
+    if !(d.ms.is_finite() && d.ms >= 1.0) {
+        return Err(Error::invalid(
+            "nyquist.ms",
+            format!("is {}; M_s of a loop is finite and at least 1", d.ms),
+        ));
+    }
+    Ok(())
+}
+
+/// The gain-margin points on the negative real axis and the phase-margin
+/// points on the unit circle, the critical ones labelled.
+fn margin_marks(d: &NyquistData, st: &mut Styles, series: &mut Vec<Series>, notes: &mut Vec<Note>) {
     let gm: Vec<(f64, f64)> = d.gain_margins.iter().map(|g| (g.re, 0.0)).collect();
     if !gm.is_empty() {
         series.push(Series::markers(
@@ -290,15 +322,6 @@ pub fn render_nyquist(d: &NyquistData) -> Result<Figure> {
             anchor_right: true,
         });
     }
-    let panel = Panel {
-        caption: None,
-        x: Axis::linear("Re L(jω)", [w[0], w[1]]),
-        y: Axis::linear("Im L(jω)", [w[2], w[3]]),
-        series,
-        notes,
-        equal_aspect: true,
-    };
-    render("nyquist", &d.title, vec![panel], 1, 1, Vec::new())
 }
 
 /// Nyquist plot of `l` with the margins of `report` (paper Fig. 3).
