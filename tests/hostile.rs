@@ -967,7 +967,7 @@ fn class5_scaling() {
 /// Found by fuzzing: L = 5e-324·s²/(0.1 − 5e-324·s²) has L(∞) = −1, so
 /// 1 + L(∞) = 0 and |S(jω)| = 1 + 5e-323·ω² grows without bound. The
 /// report said M_s = 0 and a null guaranteed margin; it must say M_s = ∞
-/// (null) with a warning, and guarantee 0 dB.
+/// (`"Infinity"`) with a warning, and guarantee 0 dB.
 #[test]
 fn improper_closed_loop_has_unbounded_sensitivity() {
     let job = loop_job(serde_json::json!([{ "tf": {
@@ -1176,7 +1176,7 @@ fn class6_lightly_damped_resonance() {
 }
 
 /// Class 7: closed-loop poles on the imaginary axis: not stable, M_s = ∞
-/// (null) with a warning saying why.
+/// (`"Infinity"`) with a warning saying why.
 #[test]
 fn class7_marginal_loops() {
     let mut bad = Vec::new();

@@ -969,7 +969,7 @@ fn check_exact(x: &Exact, r: &AnalysisReport, l: &OpenLoop, e: &mut MaxErr) -> V
     if x.marginal {
         if r.ms.is_finite() {
             bad.push(format!(
-                "marginal loop (closed-loop pole on the axis): M_s must be infinite (null), got {}",
+                "marginal loop (closed-loop pole on the axis): M_s must be infinite, got {}",
                 r.ms
             ));
         }

@@ -22,7 +22,9 @@ pub const CROSSOVER_RTOL: f64 = 1e-12;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MarginSide {
+    /// Reducing the loop gain by the factor (< 1) reaches −1.
     Lower,
+    /// Increasing the loop gain by the factor (> 1) reaches −1.
     Upper,
 }
 

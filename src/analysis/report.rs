@@ -41,12 +41,12 @@ pub struct AnalysisReport {
     pub gain_margins: Vec<GainMargin>,
     /// One entry per gain crossover, in increasing frequency.
     pub phase_margins: Vec<PhaseMargin>,
-    /// M_s = max|S(jω)|; ∞ (JSON null, with a warning) when a closed-loop
+    /// M_s = max|S(jω)|; ∞ (with a warning; `"Infinity"` in the reports' JSON) when a closed-loop
     /// pole lies on the imaginary axis.
     pub ms: f64,
     /// Frequency of M_s, rad/s (null when approached only as ω → ∞).
     pub ms_freq: Option<f64>,
-    /// M_t = max|T(jω)|; ∞ (JSON null) with M_s.
+    /// M_t = max|T(jω)|; ∞ with M_s.
     pub mt: f64,
     /// Frequency of M_t, rad/s.
     pub mt_freq: Option<f64>,
@@ -248,13 +248,13 @@ fn peaks_of(
         };
         peaks.mt = peaks.ms;
         warnings.push(format!(
-            "M_s = ∞ (null): a closed-loop pole lies on the imaginary axis{}, so |S(jω)| is unbounded and no margin is guaranteed",
+            "M_s = ∞: a closed-loop pole lies on the imaginary axis{}, so |S(jω)| is unbounded and no margin is guaranteed",
             freq.map_or(String::new(), |w| format!(" at ω ≈ {w:.6} rad/s"))
         ));
     }
     if peaks.ms.value == f64::INFINITY && peaks.ms.freq.is_none() {
         warnings.push(
-            "M_s = ∞ (null): 1 + L(∞) = 0, so |S(jω)| grows without bound as ω → ∞ and no margin is guaranteed"
+            "M_s = ∞: 1 + L(∞) = 0, so |S(jω)| grows without bound as ω → ∞ and no margin is guaranteed"
                 .into(),
         );
     } else if peaks.ms.freq.is_none() {
