@@ -54,9 +54,36 @@ use outer::{outer_search, OuterOutcome, Search, SEARCH_INNER_TOL};
 /// Inner tolerance of the final polish (relative progress of M_s or k_i).
 pub const FINAL_INNER_TOL: f64 = 1e-10;
 
-/// Designs the controller. Errors: invalid input (field paths under
+/// Designs the controller: the gains (and lead) with the smallest M_s
+/// (or, for `max_ki`, the largest |k_i| under `ms_max`) such that |L(jω)| ≤ 1
+/// above the bandwidth cap and |S| stays under Stein's line up to Ω₁
+/// (Eq. 11a), every closed loop proven stable and the result verified on
+/// the continuous frequency axis. Errors: invalid input (field paths under
 /// `limits.` and `design.`), infeasible specifications (precondition, with
 /// the plant's unstable pole and rigorous floor), numerical failures.
+///
+/// ```
+/// use waterbed::design::{design, DesignProblem, Structure, StructureKind};
+/// use waterbed::job::demo_plant;
+/// use waterbed::limits::HardwareLimits;
+///
+/// // The X-29-class pitch plant (p_u ≈ 3.14 rad/s): PI + two leads with the
+/// // zero in [0.5, 30] rad/s (the default box stops at the cap), |L| ≤ 1
+/// // above 6.5 rad/s, Ω₁ = 2 rad/s, the 20.2 rad/s actuator for Ω_a.
+/// let hardware = HardwareLimits { actuator_bandwidth: Some(20.2), ..Default::default() };
+/// let leads = Structure::PiLead { order: 2, z_min: 0.5, z_max: 30.0, r_max: 20.0 };
+/// let problem = DesignProblem::new(demo_plant()?, StructureKind::PiLead2, 6.5, 2.0)
+///     .with_structure(leads)
+///     .with_hardware(hardware);
+/// let report = design(&problem)?;
+/// assert!(report.analysis.closed_loop_stable && report.constraints.verified);
+/// // Bode's integral forbids M_s = 1; Stein's estimate (Eq. 12c) is the
+/// // limit the distance report compares with.
+/// let limit = report.limit.as_ref().expect("limit section");
+/// let stein = limit.stein_ms.expect("Stein's M_s");
+/// assert!(report.ms > 1.0 && report.ms < stein, "M_s {} vs Stein {stein}", report.ms);
+/// # Ok::<(), waterbed::Error>(())
+/// ```
 pub fn design(problem: &DesignProblem) -> Result<DesignReport> {
     design_with(problem, &RunControl::default())
 }
