@@ -12,7 +12,7 @@ use argmin::core::{CostFunction, Executor, State};
 use argmin::solver::neldermead::NelderMead;
 use criterion::{criterion_group, criterion_main, Criterion};
 use waterbed::analysis::{analyze, AnalysisOptions};
-use waterbed::design::ccp::Workspace;
+use waterbed::design::evaluator::GridEvaluator;
 use waterbed::design::{
     design, DesignLimits, DesignProblem, DesignSpec, GainBounds, Objective, OptimizerOptions,
     Structure,
@@ -70,7 +70,7 @@ fn problem() -> DesignProblem {
 
 /// Penalised grid cost of all four parameters on the design's own grid.
 struct Baseline<'a> {
-    ws: RefCell<Workspace<'a>>,
+    ws: RefCell<GridEvaluator<'a>>,
     evals: RefCell<u64>,
 }
 
@@ -85,7 +85,7 @@ impl CostFunction for &Baseline<'_> {
         }
         let z = lz.exp();
         let mut ws = self.ws.borrow_mut();
-        ws.set_theta(&[z, z * lr.exp()]);
+        ws.set_lead(&[z, z * lr.exp()]);
         let x = [y[2], y[3]];
         let e = ws.eval(&x);
         if !ws.is_stable(&x) {
@@ -100,8 +100,8 @@ impl CostFunction for &Baseline<'_> {
 fn baseline(p: &DesignProblem) -> (u64, u64, f64, f64, f64) {
     let t = Instant::now();
     let (kp, ki, z, pole) = DEMO_CONTROLLER;
-    let mut ws = Workspace::new(p);
-    ws.set_theta(&[z, pole]);
+    let mut ws = GridEvaluator::new(p);
+    ws.set_lead(&[z, pole]);
     let e = ws.eval(&[kp, ki]);
     let s = 1.0 / (1.0 + e.cap_excess.max(0.0)) * (1.0 - 1e-9);
     let y0 = vec![z.ln(), (pole / z).ln(), kp * s, ki * s];
@@ -127,7 +127,7 @@ fn baseline(p: &DesignProblem) -> (u64, u64, f64, f64, f64) {
     let y = st.get_best_param().cloned().unwrap_or(y0);
     let mut ws = b.ws.borrow_mut();
     let zz = y[0].exp();
-    ws.set_theta(&[zz, zz * y[1].exp()]);
+    ws.set_lead(&[zz, zz * y[1].exp()]);
     let l = ws.open_loop(&[y[2], y[3]]).expect("loop");
     let ms = analyze(&l, &AnalysisOptions::default())
         .map(|a| a.ms)

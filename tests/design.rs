@@ -10,7 +10,7 @@
 use num_complex::Complex64;
 use serde_json::json;
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
-use waterbed::design::ccp::{verify, Workspace};
+use waterbed::design::evaluator::GridEvaluator;
 use waterbed::design::{DesignReport, Objective, StructureKind, FINAL_INNER_TOL};
 use waterbed::job::{demo_airframe, eq13_actuator, pi_lead2};
 use waterbed::job::{run_design, DesignJob};
@@ -285,7 +285,7 @@ fn delayed_process_max_ki() {
     assert!(r.ms <= 1.4 * (1.0 + 1e-6));
     // Brute force over the gain grid: the largest k_i with M_s ≤ 1.4 (grid).
     let prob = j.to_problem().unwrap();
-    let ws = Workspace::new(&prob);
+    let ws = GridEvaluator::new(&prob);
     let mut best_ki = 0.0f64;
     for a in 0..=400 {
         let kp = 0.01 + a as f64 * (1.5 / 400.0);
@@ -313,11 +313,11 @@ fn delayed_process_max_ki() {
 /// Returns the smallest M_s.
 fn brute_force(j: &DesignJob, thetas: &[Vec<f64>], n: usize) -> f64 {
     let prob = j.to_problem().unwrap();
-    let mut ws = Workspace::new(&prob);
+    let mut ws = GridEvaluator::new(&prob);
     let cap = prob.limits.bandwidth_cap;
     let mut best = f64::INFINITY;
     for theta in thetas {
-        ws.set_theta(theta);
+        ws.set_lead(theta);
         let mut cands = Vec::new();
         for sp in [1.0, -1.0] {
             for si in [1.0, -1.0] {
@@ -341,8 +341,9 @@ fn brute_force(j: &DesignJob, thetas: &[Vec<f64>], n: usize) -> f64 {
         for (_, x) in cands {
             if ws.is_stable(&x) {
                 let signs: Vec<f64> = x.iter().map(|v| v.signum()).collect();
-                let v =
-                    verify(&mut ws, &x, &signs, Objective::MinMs, FINAL_INNER_TOL, 400).unwrap();
+                let v = ws
+                    .verify(&x, &signs, Objective::MinMs, FINAL_INNER_TOL, 400)
+                    .unwrap();
                 best = best.min(v.j_true);
                 break;
             }
@@ -584,10 +585,10 @@ fn grid_encirclement_filter_never_rejects_a_stable_loop() {
     // unstable that the core finds stable.
     let j = x29_job("pi_lead2", 5.0);
     let prob = j.to_problem().unwrap();
-    let mut ws = Workspace::new(&prob);
+    let mut ws = GridEvaluator::new(&prob);
     let (mut stable, mut checked) = (0, 0);
     for theta in [[2.0, 20.0], [13.0, 260.0], [30.0, 90.0]] {
-        ws.set_theta(&theta);
+        ws.set_lead(&theta);
         for a in 0..12 {
             let kp = 10f64.powf(-3.0 + 5.0 * a as f64 / 11.0);
             for b in 0..8 {

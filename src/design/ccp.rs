@@ -475,10 +475,6 @@ pub struct CcpOutcome {
     pub eval: GridEval,
     /// Per iteration: M_s bound and backtracking.
     pub steps: Vec<InnerStep>,
-    /// SOCP subproblems solved in this run.
-    pub socp_solves: u64,
-    /// Whether the relative progress fell below the tolerance.
-    pub converged: bool,
     /// Why the run stopped, in words.
     pub reason: String,
 }
@@ -535,8 +531,8 @@ impl CcpState {
 enum Next {
     /// Take another step.
     Continue,
-    /// The run is over: converged or not, and why.
-    Done { converged: bool, reason: String },
+    /// The run is over, and why (converged or not, in words).
+    Done { reason: String },
 }
 
 /// The M_t bound a step asks for, and whether the iterate still violates
@@ -779,7 +775,6 @@ fn next_iter(ws: &mut Workspace, run: &CcpRun, st: &mut CcpState) -> Result<Next
             return Ok(Next::Continue);
         }
         return Ok(Next::Done {
-            converged: false,
             reason:
                 "the convex subproblem had no solution (numerical); stopped at the last iterate"
                     .into(),
@@ -788,7 +783,6 @@ fn next_iter(ws: &mut Workspace, run: &CcpRun, st: &mut CcpState) -> Result<Next
     let Some((xn, en, halvings)) = backtrack(ws, run, st, (&sol, e_new), (mt_target, mt_phase1))
     else {
         return Ok(Next::Done {
-            converged: true,
             reason: "no stable improving step (stability boundary or grid limit); stopped at the last stable iterate".into(),
         });
     };
@@ -809,7 +803,6 @@ fn next_iter(ws: &mut Workspace, run: &CcpRun, st: &mut CcpState) -> Result<Next
     });
     if progress.abs() <= run.tol && !mt_phase1 {
         return Ok(Next::Done {
-            converged: true,
             reason: format!("relative progress {progress:.2e} below {:.1e}", run.tol),
         });
     }
@@ -837,17 +830,11 @@ pub fn run_ccp(
         ms_max: prob.spec.ms_max.unwrap_or(f64::INFINITY),
         bounds: prob.spec.gain_bounds.intervals(n),
     };
-    let solves0 = ws.counters.socp_solves;
     let mut st = CcpState::init(ws, x0);
-    let mut converged = false;
     let mut reason = format!("inner iteration limit {max_iter} reached");
     for _ in 0..max_iter {
-        if let Next::Done {
-            converged: c,
-            reason: r,
-        } = next_iter(ws, &run, &mut st)?
-        {
-            (converged, reason) = (c, r);
+        if let Next::Done { reason: r } = next_iter(ws, &run, &mut st)? {
+            reason = r;
             break;
         }
     }
@@ -855,8 +842,6 @@ pub fn run_ccp(
         x: st.x,
         eval: st.ev,
         steps: st.steps,
-        socp_solves: ws.counters.socp_solves - solves0,
-        converged,
         reason,
     })
 }

@@ -10,16 +10,17 @@
 //!
 //! Method, one file per concept: [`structure`] gives the basis responses,
 //! L = Σ x_i B_i(jω; θ), linear in the gains; for fixed θ the
-//! convex-concave procedure of [`ccp`] solves a sequence of SOCPs
+//! convex-concave procedure (`ccp`; its public face is [`evaluator`]) solves a sequence of SOCPs
 //! (`socp`, Clarabel) from a stable start (`start`) with a stability
 //! check and backtracking after every step, then verifies the continuous
 //! peak and constraints; `outer` searches θ with argmin's Nelder–Mead
 //! (optionally from several starts) or its particle swarm;
 //! [`report`] is the output.
 
-pub mod ccp;
+pub(crate) mod ccp;
 pub mod control;
 pub mod envelope;
+pub mod evaluator;
 pub(crate) mod outer;
 pub mod problem;
 pub mod report;
