@@ -1110,15 +1110,27 @@ fn feasible_toward(
         end = run_ccp(ws, x, signs, Objective::MinMs, tol, max_iter)?.x;
         best = passes(ws, &end)?;
     }
-    let Some(mut best) = best else {
+    let Some(best) = best else {
         return Ok(None);
     };
-    // t = 0 is x (fails), t = 1 the verified end.
-    let point = |t: f64| -> Vec<f64> { x.iter().zip(&end).map(|(a, b)| a + t * (b - a)).collect() };
-    let (mut lo, mut hi) = (0.0, 1.0);
+    let (g, (analysis, check)) = bisect_toward(x, &end, best, |g| passes(ws, g))?;
+    Ok(Some((g, analysis, check)))
+}
+
+/// The point of the segment from `x` (t = 0, taken to fail) to `end`
+/// (t = 1, passing with `at_end`) nearest `x` at which `passes` holds, to
+/// t = 2⁻³⁰ by bisection, with what `passes` returned there.
+fn bisect_toward<T>(
+    x: &[f64],
+    end: &[f64],
+    at_end: T,
+    mut passes: impl FnMut(&[f64]) -> Result<Option<T>>,
+) -> Result<(Vec<f64>, T)> {
+    let point = |t: f64| -> Vec<f64> { x.iter().zip(end).map(|(a, b)| a + t * (b - a)).collect() };
+    let (mut lo, mut hi, mut best) = (0.0, 1.0, at_end);
     for _ in 0..RESTORE_BISECTIONS {
         let mid = 0.5 * (lo + hi);
-        match passes(ws, &point(mid))? {
+        match passes(&point(mid))? {
             Some(found) => {
                 hi = mid;
                 best = found;
@@ -1126,10 +1138,10 @@ fn feasible_toward(
             None => lo = mid,
         }
     }
-    Ok(Some((point(hi), best.0, best.1)))
+    Ok((point(hi), best))
 }
 
-/// Bisection steps toward the anchor in [`restore_ms_bound`]: t to 2⁻³⁰.
+/// Bisection steps of [`bisect_toward`]: t to 2⁻³⁰.
 const RESTORE_BISECTIONS: usize = 30;
 
 /// The max_ki CCP starts from gains that meet ms_max on the grid; after
@@ -1154,20 +1166,9 @@ fn restore_ms_bound(
     if meets(ws, x) {
         return Ok(());
     }
-    let toward =
-        |t: f64| -> Vec<f64> { x.iter().zip(anchor).map(|(a, b)| a + t * (b - a)).collect() };
     if meets(ws, anchor) {
-        let (mut lo, mut hi) = (0.0, 1.0);
-        for _ in 0..RESTORE_BISECTIONS {
-            let mid = 0.5 * (lo + hi);
-            if meets(ws, &toward(mid)) {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
-        for t in [hi, 1.0] {
-            let g = toward(t);
+        let (nearest, ()) = bisect_toward(x, anchor, (), |g| Ok(meets(ws, g).then_some(())))?;
+        for g in [nearest, anchor.to_vec()] {
             if ws.is_stable(&g) {
                 *x = g;
                 return Ok(());
