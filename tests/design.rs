@@ -272,6 +272,35 @@ fn max_ki_meets_its_ms_bound_on_an_unstable_plant() {
     }
 }
 
+/// `max_ki` where the search's best gains already break ms_max on the
+/// verification grid and the min-M_s polish from them makes no step (found
+/// by the design fuzzer): the design restarts from a stable start and still
+/// returns gains that meet the bound, verified.
+#[test]
+fn max_ki_recovers_when_the_search_result_breaks_the_bound() {
+    let plant: LoopSpec = serde_json::from_value(json!({"blocks": [
+        {"tf": {"num": [20.2], "den": [1.0, 20.2]}},
+        {"short_period": {"z_alpha": -1.2, "m_alpha": 18.0, "m_q": -1.0, "z_delta": -0.15, "m_delta": 25.0}}]}))
+    .expect("plant");
+    let ms_max = 2.0446684091434446;
+    let j = job(
+        &plant,
+        json!({"bandwidth_cap": 7.310772991808204}),
+        json!({"controller": {"structure": "pi"}, "omega_1": 3.8746265020507296,
+               "optimizer": {"max_iters": 1, "multistart": 1}, "mt_max": 1e7,
+               "objective": "max_ki", "ms_max": ms_max}),
+    );
+    let r = run(&j);
+    check(
+        &r,
+        &plant,
+        7.310772991808204,
+        3.8746265020507296,
+        Some(ms_max),
+    );
+    assert!(r.ms <= ms_max * (1.0 + 1e-6), "M_s {}", r.ms);
+}
+
 #[test]
 fn delayed_process_max_ki() {
     let plant = delayed_process();

@@ -1084,7 +1084,8 @@ fn pull_onto_cap(ws: &mut Workspace, x: &mut Vec<f64>) {
 /// continuous check (M_s ≤ ms_max, the cap, M_t), found by bisection with
 /// the full checks, with its analysis. The verified end is the anchor when
 /// it passes, else the min-M_s design from `x` (M_s below ms_max with room
-/// to spare); `None` when neither passes.
+/// to spare), else the min-M_s design from a fresh stable start; `None`
+/// when none passes.
 fn feasible_toward(
     ws: &mut Workspace,
     x: &[f64],
@@ -1109,6 +1110,13 @@ fn feasible_toward(
     if best.is_none() {
         end = run_ccp(ws, x, signs, Objective::MinMs, tol, max_iter)?.x;
         best = passes(ws, &end)?;
+    }
+    if best.is_none() {
+        // x may sit where the min-M_s CCP finds no step: start afresh.
+        if let Ok(start) = super::start::find_start(ws) {
+            end = run_ccp(ws, &start.x, &start.signs, Objective::MinMs, tol, max_iter)?.x;
+            best = passes(ws, &end)?;
+        }
     }
     let Some(best) = best else {
         return Ok(None);
