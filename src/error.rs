@@ -82,6 +82,14 @@ impl Error {
         )
     }
 
+    /// The JSON field path an invalid-input or precondition error names.
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            Error::InvalidInput { field, .. } | Error::Precondition { field, .. } => Some(field),
+            _ => None,
+        }
+    }
+
     /// The same error with `prefix` put in front of its field path,
     /// e.g. `tf.den` becomes `loop.blocks[2].tf.den`.
     pub fn within(self, prefix: &str) -> Self {

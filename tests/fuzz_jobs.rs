@@ -408,8 +408,10 @@ fn design_job() -> impl Strategy<Value = Value> {
         prop::sample::select(vec![1usize, 1, 2]),
         prop::option::weighted(0.3, prop_oneof![1.0f64..4.0, positive_extreme()]),
         mutation(),
+        // A multi-model job now and then: the plant and up to two more.
+        prop::option::weighted(0.2, prop::collection::vec(small_plant(), 1..3)),
     )
-        .prop_map(|(plant, cap, w1, c, mt, iters, starts, ki_ms, m)| {
+        .prop_map(|(plant, cap, w1, c, mt, iters, starts, ki_ms, m, more)| {
             let mut design = json!({"controller": c, "omega_1": w1,
                 "optimizer": {"max_iters": iters, "multistart": starts}});
             if let Some(mt) = mt {
@@ -419,10 +421,16 @@ fn design_job() -> impl Strategy<Value = Value> {
                 design["objective"] = json!("max_ki");
                 design["ms_max"] = json!(ms_max);
             }
-            mutate(
-                json!({"plant": plant, "limits": {"bandwidth_cap": cap}, "design": design}),
-                &m,
-            )
+            let mut job = json!({"limits": {"bandwidth_cap": cap}, "design": design});
+            match more {
+                Some(more) => {
+                    let mut plants = vec![plant];
+                    plants.extend(more);
+                    job["plants"] = json!(plants);
+                }
+                None => job["plant"] = json!(plant),
+            }
+            mutate(job, &m)
         })
 }
 
@@ -462,7 +470,7 @@ fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
             Ok(())
         }
         Err(e) if e.code == 2 => {
-            let roots = ["loop", "grid", "limits", "plant", "design", "-"];
+            let roots = ["loop", "grid", "limits", "plant", "plants", "design", "-"];
             prop_assert!(
                 names_a_field(&e.message, &roots),
                 "{what}: error names no field: {}",
@@ -569,10 +577,23 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
         0i32..6,
         prop::option::of(positive_extreme()),
         1u32..4,
+        prop::option::weighted(0.2, prop::collection::vec(pb_loop(), 1..3)),
     )
-        .prop_map(
-            |(plant, cap, w1, structure, ratio, iters)| pb::DesignRequest {
+        .prop_map(|(plant, cap, w1, structure, ratio, iters, more)| {
+            // A multi-model request now and then: the plant and up to
+            // two more in `plants`, `plant` unset.
+            let (plant, plants) = match (plant, more) {
+                (Some(p), Some(more)) => (
+                    None,
+                    std::iter::once(p)
+                        .chain(more.into_iter().flatten())
+                        .collect(),
+                ),
+                (plant, _) => (plant, Vec::new()),
+            };
+            pb::DesignRequest {
                 plant,
+                plants,
                 limits: Some(pb::DesignLimits {
                     bandwidth_cap: cap,
                     ..Default::default()
@@ -591,8 +612,8 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
                     ..Default::default()
                 }),
                 plots: false,
-            },
-        )
+            }
+        })
 }
 
 /// Numbers of an analysis report that must be finite (M_s and M_t are +∞

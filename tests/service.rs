@@ -574,7 +574,7 @@ async fn sweep_streams_one_design_per_value_in_order() {
         points.push(p);
     }
     let sweep_job = waterbed::job::SweepJob {
-        plant: job.plant.clone(),
+        plant: job.plant.clone().expect("one plant"),
         limits: job.limits.clone(),
         design: job.design,
         sweep: waterbed::job::SweepSection {

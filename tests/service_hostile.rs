@@ -238,7 +238,7 @@ async fn stream_validations_stay_within_the_worker_limit() {
     still_serving(&server, "start").await;
     let base_threads = threads();
     let mut job = demo_design_job().unwrap();
-    job.plant = hard_plant_spec();
+    job.plant = Some(hard_plant_spec());
     let design = convert::design_request(&job);
     let sweep = pb::SweepRequest {
         base: Some(design.clone()),

@@ -67,14 +67,22 @@ pub struct Counters {
 /// refusal.
 pub const MAX_UNDECIDED_CHECKS: u64 = 8;
 
-/// The plant sampled on the working grid plus the current θ's basis.
+/// The plants sampled on the working grid plus the current θ's basis.
+///
+/// A multi-model design (several plants) keeps one segment of grid points
+/// per plant, concatenated: plant i's points are `segments()[i]`, each with
+/// increasing ω. Every row of a subproblem is a row of one plant, and the
+/// subproblem does not care which; local extrema and Nyquist counts are
+/// taken within a segment.
 #[derive(Debug, Clone)]
 pub struct Workspace<'a> {
     /// The design problem being solved.
     pub problem: &'a DesignProblem,
-    /// rad/s, increasing.
+    /// rad/s, increasing within each plant's segment.
     pub w: Vec<f64>,
-    /// P(jω_k).
+    /// The plant (index into [`DesignProblem::plants`]) of each point.
+    pub plant_of: Vec<usize>,
+    /// P_i(jω_k) of the point's plant i.
     pub p: Vec<Complex64>,
     /// Weight c_k = max(1, Ω₁/ω_k).
     pub c: Vec<f64>,
@@ -82,7 +90,7 @@ pub struct Workspace<'a> {
     pub above_cap: Vec<bool>,
     /// B_ik = b_i(jω_k; θ)·P(jω_k).
     pub b: Vec<[Complex64; 3]>,
-    /// Structural-mode points: (ω, P(jω), |L| bound, basis).
+    /// Structural-mode points, per plant: (ω, P(jω), |L| bound, basis).
     pub modes: Vec<(f64, Complex64, f64, [Complex64; 3])>,
     /// The lead parameters θ (zero, pole; rad/s) the basis is built for.
     pub theta: Vec<f64>,
@@ -112,10 +120,13 @@ impl<'a> Workspace<'a> {
         let cap = problem.limits.bandwidth_cap;
         let o1 = problem.spec.omega_1;
         let mut lo = cap.min(o1);
-        for p in crate::analysis::unstable_poles(&problem.plant) {
-            lo = lo.min(p.norm());
+        let mut hi: f64 = 0.0;
+        for plant in problem.plants() {
+            for p in crate::analysis::unstable_poles(plant) {
+                lo = lo.min(p.norm());
+            }
+            hi = hi.max(characteristic_range(plant).1);
         }
-        let (_, hi) = characteristic_range(&problem.plant);
         // Within [10⁻⁶·min(Ω₁, ω_c), 10⁶·ω_c]: plant features further out (a
         // pole at 1e201 rad/s, an unstable pole at 1e-125) would put
         // thousands of rows into every SOCP for frequencies where a PI/lead
@@ -138,14 +149,17 @@ impl<'a> Workspace<'a> {
         // relative O(ω²) error: two far points catch a supremum at ω → 0.
         w.push(w_lo * 1e-2);
         w.push(w_lo * 1e-4);
-        for p in problem.plant.poles().iter().chain(problem.plant.zeros()) {
-            if p.im > 0.0 && p.re.abs() < 0.2 * p.norm() && p.im > w_lo && p.im < w_hi {
-                w.push(p.im);
+        for plant in problem.plants() {
+            for p in plant.poles().iter().chain(plant.zeros()) {
+                if p.im > 0.0 && p.re.abs() < 0.2 * p.norm() && p.im > w_lo && p.im < w_hi {
+                    w.push(p.im);
+                }
             }
         }
         let mut ws = Workspace {
             problem,
             w: Vec::new(),
+            plant_of: Vec::new(),
             p: Vec::new(),
             c: Vec::new(),
             above_cap: Vec::new(),
@@ -156,12 +170,14 @@ impl<'a> Workspace<'a> {
             control: RunControl::default(),
         };
         ws.insert(&w);
-        for m in &problem.limits.structural_modes {
-            let pw = problem.plant.response(m.freq);
-            ws.counters.response_evaluations += 1;
-            let bound = 10f64.powf(m.max_gain_db / 20.0);
-            ws.modes
-                .push((m.freq, pw, bound, [Complex64::new(0.0, 0.0); 3]));
+        for plant in problem.plants() {
+            for m in &problem.limits.structural_modes {
+                let pw = plant.response(m.freq);
+                ws.counters.response_evaluations += 1;
+                let bound = 10f64.powf(m.max_gain_db / 20.0);
+                ws.modes
+                    .push((m.freq, pw, bound, [Complex64::new(0.0, 0.0); 3]));
+            }
         }
         ws
     }
@@ -170,42 +186,44 @@ impl<'a> Workspace<'a> {
         &self.problem.structure
     }
 
-    /// Adds frequencies (rad/s; duplicates within 1e-12 relative ignored).
+    /// Adds frequencies (rad/s; duplicates within 1e-12 relative ignored)
+    /// to every plant's segment.
     pub fn insert(&mut self, new: &[f64]) {
-        let mut all: Vec<(f64, Option<Complex64>)> = self
-            .w
-            .iter()
-            .zip(&self.p)
-            .map(|(&w, &p)| (w, Some(p)))
-            .collect();
-        all.extend(
-            new.iter()
-                .filter(|w| w.is_finite() && **w > 0.0)
-                .map(|&w| (w, None)),
-        );
-        all.sort_by(|a, b| a.0.total_cmp(&b.0));
-        all.dedup_by(|b, a| {
-            if (b.0 - a.0).abs() <= 1e-12 * a.0 {
-                if a.1.is_none() {
-                    a.1 = b.1;
-                }
-                true
-            } else {
-                false
-            }
-        });
-        let cap = self.problem.limits.bandwidth_cap;
-        let o1 = self.problem.spec.omega_1;
-        self.w.clear();
-        self.p.clear();
+        let segments = self.segments();
+        let old_w = std::mem::take(&mut self.w);
+        let old_p = std::mem::take(&mut self.p);
+        self.plant_of.clear();
         self.c.clear();
         self.above_cap.clear();
-        for (w, p) in all {
+        for plant in 0..self.problem.plant_count() {
+            let range = segments.get(plant).cloned().unwrap_or(0..0);
+            let mut all: Vec<(f64, Option<Complex64>)> = old_w[range.clone()]
+                .iter()
+                .zip(&old_p[range])
+                .map(|(&w, &p)| (w, Some(p)))
+                .collect();
+            all.extend(
+                new.iter()
+                    .filter(|w| w.is_finite() && **w > 0.0)
+                    .map(|&w| (w, None)),
+            );
+            self.push_segment(plant, merge_frequencies(all));
+        }
+        let theta = self.theta.clone();
+        self.set_theta(&theta);
+    }
+
+    /// Appends plant `plant`'s sorted points (a response evaluated where
+    /// missing) with their weights and cap flags.
+    fn push_segment(&mut self, plant: usize, points: Vec<(f64, Option<Complex64>)>) {
+        let cap = self.problem.limits.bandwidth_cap;
+        let o1 = self.problem.spec.omega_1;
+        for (w, p) in points {
             let p = match p {
                 Some(p) => p,
                 None => {
                     self.counters.response_evaluations += 1;
-                    self.problem.plant.response(w)
+                    self.problem.plant_at(plant).response(w)
                 }
             };
             // At a plant pole on the imaginary axis |P| = ∞ and S = 0: no
@@ -215,12 +233,28 @@ impl<'a> Workspace<'a> {
                 continue;
             }
             self.w.push(w);
+            self.plant_of.push(plant);
             self.p.push(p);
             self.c.push(if w < o1 { o1 / w } else { 1.0 });
             self.above_cap.push(w >= cap);
         }
-        let theta = self.theta.clone();
-        self.set_theta(&theta);
+    }
+
+    /// The index range of each plant's points (one range per plant, in
+    /// plant order; empty where a plant has none).
+    pub fn segments(&self) -> Vec<std::ops::Range<usize>> {
+        let n = self.problem.plant_count();
+        let mut out = Vec::with_capacity(n);
+        let mut start = 0;
+        for plant in 0..n {
+            let mut end = start;
+            while end < self.plant_of.len() && self.plant_of[end] == plant {
+                end += 1;
+            }
+            out.push(start..end);
+            start = end;
+        }
+        out
     }
 
     /// Recomputes the basis for θ (rad/s).
@@ -276,10 +310,16 @@ impl<'a> Workspace<'a> {
         GridEval { j, cap_excess, mt }
     }
 
-    /// The controller-plus-plant loop for x at the current θ.
+    /// The controller-plus-plant loop for x at the current θ (the first
+    /// plant's).
     pub fn open_loop(&self, x: &[f64]) -> Result<OpenLoop> {
+        self.open_loop_of(0, x)
+    }
+
+    /// The loop of the controller x (at the current θ) with plant `plant`.
+    pub fn open_loop_of(&self, plant: usize, x: &[f64]) -> Result<OpenLoop> {
         let mut blocks = vec![self.structure().to_block(x, &self.theta)?];
-        blocks.extend(self.problem.plant.blocks().iter().cloned());
+        blocks.extend(self.problem.plant_at(plant).blocks().iter().cloned());
         OpenLoop::new(blocks)
     }
 
@@ -296,12 +336,20 @@ impl<'a> Workspace<'a> {
             self.counters.grid_rejections += 1;
             return false;
         }
+        (0..self.problem.plant_count()).all(|plant| self.is_stable_with(plant, x))
+    }
+
+    /// The core's exact check of the loop with plant `plant`.
+    fn is_stable_with(&mut self, plant: usize, x: &[f64]) -> bool {
         if self.counters.undecided_checks >= MAX_UNDECIDED_CHECKS {
             return false;
         }
         self.counters.stability_checks += 1;
         let t_s = std::time::Instant::now();
-        let r = match self.open_loop(x).and_then(|l| closed_loop_stability(&l)) {
+        let r = match self
+            .open_loop_of(plant, x)
+            .and_then(|l| closed_loop_stability(&l))
+        {
             Ok(s) => s.stable,
             Err(_) => {
                 self.counters.undecided_checks += 1;
@@ -326,8 +374,16 @@ impl<'a> Workspace<'a> {
     /// both sides with opposite directions, so its phase is taken on the
     /// branch nearest −π per such pole.
     pub fn grid_says_stable(&self, x: &[f64]) -> bool {
+        self.segments()
+            .into_iter()
+            .enumerate()
+            .all(|(plant, range)| self.segment_says_stable(plant, range, x))
+    }
+
+    /// [`grid_says_stable`](Self::grid_says_stable) for one plant's points.
+    fn segment_says_stable(&self, plant: usize, range: std::ops::Range<usize>, x: &[f64]) -> bool {
         use std::f64::consts::{PI, TAU};
-        let plant = &self.problem.plant;
+        let plant = self.problem.plant_at(plant);
         let axis: Vec<f64> = plant
             .poles()
             .iter()
@@ -338,7 +394,7 @@ impl<'a> Workspace<'a> {
             .collect();
         let mut delta = 0.0;
         let mut prev: Option<(f64, Complex64)> = None;
-        for (b, &w) in self.b.iter().zip(&self.w) {
+        for (b, &w) in self.b[range.clone()].iter().zip(&self.w[range]) {
             let v = Self::l(b, x) + 1.0;
             if !(v.re.is_finite() && v.im.is_finite()) {
                 continue;
@@ -368,9 +424,9 @@ impl<'a> Workspace<'a> {
     }
 
     /// |S(jω)|·c(ω) and |L(jω)| at an arbitrary frequency (exact plant).
-    fn exact(&mut self, x: &[f64], w: f64) -> (f64, Complex64) {
+    fn exact(&mut self, plant: usize, x: &[f64], w: f64) -> (f64, Complex64) {
         self.counters.response_evaluations += 1;
-        let p = self.problem.plant.response(w);
+        let p = self.problem.plant_at(plant).response(w);
         let mut tmp = [Complex64::new(0.0, 0.0); 3];
         self.structure().basis(w, &self.theta, &mut tmp);
         let l = Self::l(&[tmp[0] * p, tmp[1] * p, tmp[2] * p], x);
@@ -385,61 +441,115 @@ impl<'a> Workspace<'a> {
     /// refined maximum frequency worth adding to the grid (the optimum
     /// usually equalises several peaks, so all of them are added at once).
     pub fn refine(&mut self, x: &[f64]) -> Refined {
-        let n = self.w.len();
         let ls = self.loop_on_grid(x);
-        let sj: Vec<f64> = (0..n).map(|k| self.c[k] / (ls[k] + 1.0).norm()).collect();
+        let sj: Vec<f64> = (0..self.w.len())
+            .map(|k| self.c[k] / (ls[k] + 1.0).norm())
+            .collect();
         let top = sj.iter().cloned().fold(0.0, f64::max);
         let mut out = Refined {
             s: (top, f64::NAN),
             cap: (f64::NEG_INFINITY, f64::NAN),
             add: Vec::new(),
         };
-        for k in 0..n {
-            let left = if k > 0 { sj[k - 1] } else { f64::NEG_INFINITY };
-            let right = if k + 1 < n {
+        for (plant, range) in self.segments().into_iter().enumerate() {
+            self.refine_sensitivity(plant, range.clone(), x, (&sj, top), &mut out);
+            self.refine_cap(plant, range, x, &ls, &mut out);
+        }
+        out
+    }
+
+    /// The sensitivity part of [`refine`](Self::refine) on one plant's
+    /// points `range` (`sj` = |S|·c on the grid, `top` its maximum).
+    fn refine_sensitivity(
+        &mut self,
+        plant: usize,
+        range: std::ops::Range<usize>,
+        x: &[f64],
+        (sj, top): (&[f64], f64),
+        out: &mut Refined,
+    ) {
+        let (first, last) = (range.start, range.end.saturating_sub(1));
+        for k in range {
+            let left = if k > first {
+                sj[k - 1]
+            } else {
+                f64::NEG_INFINITY
+            };
+            let right = if k < last {
                 sj[k + 1]
             } else {
                 f64::NEG_INFINITY
             };
-            if sj[k] >= left && sj[k] >= right && sj[k] >= 0.9 * top {
-                if sj[k] >= out.s.0 {
-                    out.s = (sj[k], self.w[k]);
+            if !(sj[k] >= left && sj[k] >= right && sj[k] >= 0.9 * top) {
+                continue;
+            }
+            if sj[k] >= out.s.0 {
+                out.s = (sj[k], self.w[k]);
+            }
+            let a = self.w[k.saturating_sub(1).max(first)].ln();
+            let b = self.w[(k + 1).min(last)].ln();
+            if b > a {
+                let (wl, v) = brent_maximize(|y| self.exact(plant, x, y.exp()).0, a, b, 1e-10);
+                if v > out.s.0 {
+                    out.s = (v, wl.exp());
                 }
-                let a = self.w[k.saturating_sub(1)].ln();
-                let b = self.w[(k + 1).min(n - 1)].ln();
-                if b > a {
-                    let (wl, v) = brent_maximize(|y| self.exact(x, y.exp()).0, a, b, 1e-10);
-                    if v > out.s.0 {
-                        out.s = (v, wl.exp());
-                    }
-                    if v > top * (1.0 - 1e-3) && v > sj[k] * (1.0 + 1e-9) {
-                        out.add.push(wl.exp());
-                    }
+                if v > top * (1.0 - 1e-3) && v > sj[k] * (1.0 + 1e-9) {
+                    out.add.push(wl.exp());
                 }
             }
         }
-        let cap: Vec<usize> = (0..n).filter(|&k| self.above_cap[k]).collect();
-        for (idx, &k) in cap.iter().enumerate() {
-            let (m, left, right) = with_neighbours(&ls, &cap, idx);
-            if m >= left && m >= right && m >= 0.5 {
-                if m - 1.0 > out.cap.0 {
-                    out.cap = (m - 1.0, self.w[k]);
-                }
-                let a = self.w[cap[idx.saturating_sub(1)]].ln();
-                let b = self.w[cap[(idx + 1).min(cap.len() - 1)]].ln();
-                if b > a {
-                    let (wl, v) = brent_maximize(|y| self.exact(x, y.exp()).1.norm(), a, b, 1e-10);
-                    if v - 1.0 > out.cap.0 {
-                        out.cap = (v - 1.0, wl.exp());
-                    }
-                    if v > 1.0 - 1e-3 && v > m * (1.0 + 1e-9) {
-                        out.add.push(wl.exp());
-                    }
-                }
-            }
-        }
-        out
     }
+
+    /// The cap part of [`refine`](Self::refine) on one plant's points
+    /// `range` (`ls` = L on the grid).
+    fn refine_cap(
+        &mut self,
+        plant: usize,
+        range: std::ops::Range<usize>,
+        x: &[f64],
+        ls: &[Complex64],
+        out: &mut Refined,
+    ) {
+        let cap: Vec<usize> = range.filter(|&k| self.above_cap[k]).collect();
+        for (idx, &k) in cap.iter().enumerate() {
+            let (m, left, right) = with_neighbours(ls, &cap, idx);
+            if !(m >= left && m >= right && m >= 0.5) {
+                continue;
+            }
+            if m - 1.0 > out.cap.0 {
+                out.cap = (m - 1.0, self.w[k]);
+            }
+            let a = self.w[cap[idx.saturating_sub(1)]].ln();
+            let b = self.w[cap[(idx + 1).min(cap.len() - 1)]].ln();
+            if b > a {
+                let (wl, v) =
+                    brent_maximize(|y| self.exact(plant, x, y.exp()).1.norm(), a, b, 1e-10);
+                if v - 1.0 > out.cap.0 {
+                    out.cap = (v - 1.0, wl.exp());
+                }
+                if v > 1.0 - 1e-3 && v > m * (1.0 + 1e-9) {
+                    out.add.push(wl.exp());
+                }
+            }
+        }
+    }
+}
+
+/// Frequencies sorted, with duplicates within 1e-12 relative merged (the
+/// known response kept).
+fn merge_frequencies(mut all: Vec<(f64, Option<Complex64>)>) -> Vec<(f64, Option<Complex64>)> {
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    all.dedup_by(|b, a| {
+        if (b.0 - a.0).abs() <= 1e-12 * a.0 {
+            if a.1.is_none() {
+                a.1 = b.1;
+            }
+            true
+        } else {
+            false
+        }
+    });
+    all
 }
 
 /// Continuous maxima found by [`Workspace::refine`].
@@ -566,11 +676,17 @@ fn active_sets(
         Objective::MinMs => 1.0 / ev.j,
         Objective::MaxKi => 1.0 / run.ms_max,
     };
+    // Neighbours only within a plant's segment.
+    let same = |a: usize, b: usize| ws.plant_of[a] == ws.plant_of[b];
     let sens_idx: Vec<usize> = (0..nk)
         .filter(|&k| {
             let m = margin[k];
-            let left = if k > 0 { margin[k - 1] } else { f64::INFINITY };
-            let right = if k + 1 < nk {
+            let left = if k > 0 && same(k - 1, k) {
+                margin[k - 1]
+            } else {
+                f64::INFINITY
+            };
+            let right = if k + 1 < nk && same(k + 1, k) {
                 margin[k + 1]
             } else {
                 f64::INFINITY
@@ -578,13 +694,17 @@ fn active_sets(
             m <= 1.1 * r_ref || (m <= left && m <= right && m <= 3.0 * r_ref)
         })
         .collect();
-    let cap_idx_all: Vec<usize> = (0..nk).filter(|&k| ws.above_cap[k]).collect();
+    let mut cap_idx_all: Vec<usize> = Vec::new();
     let mut cap_idx: Vec<usize> = Vec::new();
-    for (i, &k) in cap_idx_all.iter().enumerate() {
-        let (m, left, right) = with_neighbours(ls, &cap_idx_all, i);
-        if i == 0 || m >= 0.95 || (m >= left && m >= right && m >= 0.2) {
-            cap_idx.push(k);
+    for range in ws.segments() {
+        let seg: Vec<usize> = range.filter(|&k| ws.above_cap[k]).collect();
+        for (i, &k) in seg.iter().enumerate() {
+            let (m, left, right) = with_neighbours(ls, &seg, i);
+            if i == 0 || m >= 0.95 || (m >= left && m >= right && m >= 0.2) {
+                cap_idx.push(k);
+            }
         }
+        cap_idx_all.extend(seg);
     }
     (sens_idx, cap_idx_all, cap_idx)
 }
@@ -857,8 +977,11 @@ pub struct Verified {
     pub j_true: f64,
     /// Continuous cap excess max |L|/bound − 1 (≤ 1e-6 when verified).
     pub cap_excess: f64,
-    /// The core's analysis of the designed loop.
+    /// The core's analysis of the designed loop (of a multi-model design:
+    /// the loop with the largest M_s).
     pub analysis: AnalysisReport,
+    /// The core's analysis of the loop with each plant, in plant order.
+    pub analyses: Vec<AnalysisReport>,
     /// Whether the continuous checks agree with the grid within VERIFY_TOL.
     pub verified: bool,
     /// Verification rounds run (each a CCP run on a refined grid).
@@ -890,14 +1013,14 @@ pub fn verify(
         let out = run_ccp(ws, &x, signs, objective, tol, max_iter)?;
         steps.extend(out.steps.iter().copied());
         x = out.x;
-        let analysis = analyze_designed(ws, &x)?;
-        let check = RoundCheck::new(ws, &x, objective, &analysis)?;
+        let analyses = analyze_designed(ws, &x)?;
+        let check = RoundCheck::new(ws, &x, objective, &analyses)?;
         if check.ok_s {
             anchor.clone_from(&x);
         }
         let ok = check.ok_s && check.ok_c && check.ok_t;
         if !ok && round == MAX_VERIFY_ROUNDS && objective == Objective::MaxKi {
-            if let Some((x, analysis, check)) =
+            if let Some((x, analyses, check)) =
                 feasible_toward(ws, &x, &anchor, signs, tol, max_iter)?
             {
                 return Ok(Verified {
@@ -905,7 +1028,8 @@ pub fn verify(
                     j_grid: check.j_grid,
                     j_true: check.j_true,
                     cap_excess: check.cap_excess,
-                    analysis,
+                    analysis: worst_loop(&analyses).clone(),
+                    analyses,
                     verified: true,
                     rounds: round,
                     steps,
@@ -922,14 +1046,15 @@ pub fn verify(
                 j_grid: check.j_grid,
                 j_true: check.j_true,
                 cap_excess: check.cap_excess,
-                analysis,
+                analysis: worst_loop(&analyses).clone(),
+                analyses,
                 verified: ok,
                 rounds: round,
                 steps,
                 ccp_reason: out.reason,
             });
         }
-        ws.insert(&check.worst_frequencies(&analysis));
+        ws.insert(&check.worst_frequencies(&analyses));
         pull_onto_cap(ws, &mut x);
         if objective == Objective::MaxKi {
             restore_ms_bound(ws, &mut x, &anchor, signs, tol, max_iter)?;
@@ -941,10 +1066,29 @@ pub fn verify(
     ))
 }
 
-/// The core's analysis of the designed loop with gains `x`, refused when it
-/// finds the closed loop unstable.
-fn analyze_designed(ws: &mut Workspace, x: &[f64]) -> Result<AnalysisReport> {
-    let l = ws.open_loop(x)?;
+/// The loop with the largest M_s of the per-plant analyses (the first on
+/// ties; `analyses` holds one per plant, so it is never empty).
+pub fn worst_loop(analyses: &[AnalysisReport]) -> &AnalysisReport {
+    let mut worst = &analyses[0];
+    for a in &analyses[1..] {
+        if a.ms > worst.ms {
+            worst = a;
+        }
+    }
+    worst
+}
+
+/// The core's analysis of the designed loop with gains `x` and each plant,
+/// refused when it finds a closed loop unstable.
+fn analyze_designed(ws: &mut Workspace, x: &[f64]) -> Result<Vec<AnalysisReport>> {
+    (0..ws.problem.plant_count())
+        .map(|plant| analyze_with(ws, plant, x))
+        .collect()
+}
+
+/// [`analyze_designed`] for one plant.
+fn analyze_with(ws: &mut Workspace, plant: usize, x: &[f64]) -> Result<AnalysisReport> {
+    let l = ws.open_loop_of(plant, x)?;
     let analysis = analyze(&l, &AnalysisOptions::default())?;
     if !analysis.closed_loop_stable {
         // Every step's exact check (without a grid) said stable; the
@@ -953,7 +1097,7 @@ fn analyze_designed(ws: &mut Workspace, x: &[f64]) -> Result<AnalysisReport> {
         // loop reliably (coefficients near 1e300): a property of the
         // plant's scaling, refused as such rather than as a failure.
         return Err(Error::precondition(
-            "plant",
+            ws.problem.plant_field(plant),
             format!(
                 "the designed loop's closed-loop stability is not decided consistently in f64 \
                  (the step checks say stable, the final analysis says unstable{}); rescale the model",
@@ -994,12 +1138,13 @@ impl RoundCheck {
         ws: &mut Workspace,
         x: &[f64],
         objective: Objective,
-        analysis: &AnalysisReport,
+        analyses: &[AnalysisReport],
     ) -> Result<Self> {
         let refined = ws.refine(x);
         let (s_ref, c_ref) = (refined.s.0, refined.cap.0);
         let ev = ws.eval(x);
-        let j_true = s_ref.max(analysis.ms).max(ev.j);
+        let ms = analyses.iter().fold(0.0, |m: f64, a| m.max(a.ms));
+        let j_true = s_ref.max(ms).max(ev.j);
         let cap_excess = c_ref.max(ev.cap_excess);
         let ok_s = match objective {
             Objective::MinMs => j_true <= ev.j * (1.0 + VERIFY_TOL),
@@ -1012,7 +1157,7 @@ impl RoundCheck {
             .problem
             .spec
             .mt_max
-            .is_none_or(|m| analysis.mt <= m * (1.0 + VERIFY_TOL));
+            .is_none_or(|m| analyses.iter().all(|a| a.mt <= m * (1.0 + VERIFY_TOL)));
         if !ws.problem.spec.gain_bounds.contains(x, 1e-12) {
             return Err(Error::numerical(
                 "design verification",
@@ -1037,11 +1182,11 @@ impl RoundCheck {
     /// refined maxima and the worst point of each failed check, each with a
     /// small cluster around it that keeps it on the grid while the next
     /// solve moves it slightly.
-    fn worst_frequencies(&self, analysis: &AnalysisReport) -> Vec<f64> {
+    fn worst_frequencies(&self, analyses: &[AnalysisReport]) -> Vec<f64> {
         let (s_w, c_w) = (self.refined.s.1, self.refined.cap.1);
         let mut add: Vec<f64> = self.refined.add.clone();
         if !self.ok_s {
-            add.extend(analysis.ms_freq);
+            add.extend(analyses.iter().filter_map(|a| a.ms_freq));
             if s_w.is_finite() {
                 add.push(s_w);
             }
@@ -1050,7 +1195,7 @@ impl RoundCheck {
             add.push(c_w);
         }
         if !self.ok_t {
-            add.extend(analysis.mt_freq);
+            add.extend(analyses.iter().filter_map(|a| a.mt_freq));
         }
         add.iter()
             .flat_map(|&f| {
@@ -1093,17 +1238,22 @@ fn feasible_toward(
     signs: &[f64],
     tol: f64,
     max_iter: usize,
-) -> Result<Option<(Vec<f64>, AnalysisReport, RoundCheck)>> {
-    let passes = |ws: &mut Workspace, g: &[f64]| -> Result<Option<(AnalysisReport, RoundCheck)>> {
+) -> Result<Option<(Vec<f64>, Vec<AnalysisReport>, RoundCheck)>> {
+    type Passed = (Vec<AnalysisReport>, RoundCheck);
+    let passes = |ws: &mut Workspace, g: &[f64]| -> Result<Option<Passed>> {
         if !ws.problem.spec.gain_bounds.contains(g, 0.0) || !ws.is_stable(g) {
             return Ok(None);
         }
-        let analysis = analyze(&ws.open_loop(g)?, &AnalysisOptions::default())?;
-        if !analysis.closed_loop_stable {
-            return Ok(None);
+        let mut analyses = Vec::with_capacity(ws.problem.plant_count());
+        for plant in 0..ws.problem.plant_count() {
+            let analysis = analyze(&ws.open_loop_of(plant, g)?, &AnalysisOptions::default())?;
+            if !analysis.closed_loop_stable {
+                return Ok(None);
+            }
+            analyses.push(analysis);
         }
-        let check = RoundCheck::new(ws, g, Objective::MaxKi, &analysis)?;
-        Ok((check.ok_s && check.ok_c && check.ok_t).then_some((analysis, check)))
+        let check = RoundCheck::new(ws, g, Objective::MaxKi, &analyses)?;
+        Ok((check.ok_s && check.ok_c && check.ok_t).then_some((analyses, check)))
     };
     let mut end = anchor.to_vec();
     let mut best = passes(ws, &end)?;
@@ -1121,8 +1271,8 @@ fn feasible_toward(
     let Some(best) = best else {
         return Ok(None);
     };
-    let (g, (analysis, check)) = bisect_toward(x, &end, best, |g| passes(ws, g))?;
-    Ok(Some((g, analysis, check)))
+    let (g, (analyses, check)) = bisect_toward(x, &end, best, |g| passes(ws, g))?;
+    Ok(Some((g, analyses, check)))
 }
 
 /// The point of the segment from `x` (t = 0, taken to fail) to `end`

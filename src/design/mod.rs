@@ -43,7 +43,9 @@ pub use problem::{
     DEFAULT_MULTISTART, DEFAULT_PSO_ITERS, DEFAULT_TOL, DESIGN_FREQUENCY_RANGE, MAX_MULTISTART,
     MAX_OUTER_ITERS, PSO_PARTICLES, VERIFY_TOL,
 };
-pub use report::{ConstraintReport, ControllerReport, DesignReport, Totals};
+pub use report::{
+    ConstraintReport, ControllerReport, DesignReport, PlantResult, Totals, BINDING_TOL,
+};
 pub use structure::{Structure, StructureKind};
 pub use sweep::{sweep, SweepPoint, SweepVariable, MAX_SWEEP_VALUES};
 
@@ -94,19 +96,22 @@ pub fn design(problem: &DesignProblem) -> Result<DesignReport> {
 /// controller with a representable sensitivity peak: refused at once, not
 /// after a search that cannot succeed.
 fn refuse_unbounded_floor(problem: &DesignProblem) -> Result<()> {
-    let Ok(f) = crate::limits::plant_floor(&problem.plant) else {
-        return Ok(());
-    };
-    if f.ms_floor.is_finite() && f.mt_floor.is_finite() {
-        return Ok(());
+    for (i, plant) in problem.plants().enumerate() {
+        let Ok(f) = crate::limits::plant_floor(plant) else {
+            continue;
+        };
+        if f.ms_floor.is_finite() && f.mt_floor.is_finite() {
+            continue;
+        }
+        return Err(crate::Error::precondition(
+            problem.plant_field(i),
+            format!(
+                "the plant's rigorous floor is M_s ≥ {}, M_t ≥ {} ({}): no stabilizing controller has a sensitivity peak within f64",
+                f.ms_floor, f.mt_floor, f.mt_theorem
+            ),
+        ));
     }
-    Err(crate::Error::precondition(
-        "plant",
-        format!(
-            "the plant's rigorous floor is M_s ≥ {}, M_t ≥ {} ({}): no stabilizing controller has a sensitivity peak within f64",
-            f.ms_floor, f.mt_floor, f.mt_theorem
-        ),
-    ))
+    Ok(())
 }
 
 /// [`design`] under `control`: stops with [`crate::Error::Cancelled`] or
@@ -147,20 +152,8 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
         ));
     }
     let (converged, reason) = final_status(&v, outcome.converged, &outcome.reason);
-    let l = ws.open_loop(&v.x)?;
-    let limit = match limit_report(
-        &l,
-        &v.analysis,
-        Some(&problem.plant),
-        &problem.limits.hardware,
-        Some(problem.spec.omega_1),
-    ) {
-        Ok(r) => Some(r),
-        Err(e) => {
-            warnings.push(format!("limit section not computed: {e}"));
-            None
-        }
-    };
+    let binding = binding_plants(problem, &v);
+    let (limit, plants) = per_plant(&ws, problem, &v, &binding, &mut warnings)?;
     let counters = ws.counters;
     let trace = search.trace.into_inner();
     let totals = Totals {
@@ -190,7 +183,91 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
         socp_ms: counters.socp_us as f64 * 1e-3,
         stability_ms: counters.stability_us as f64 * 1e-3,
         warnings,
+        binding_plants: binding,
+        plants,
     })
+}
+
+/// The distance to the limit of the loop with the largest M_s and, for a
+/// multi-model design, every plant's result; a limit section that cannot
+/// be made is left out with a warning.
+fn per_plant(
+    ws: &Workspace,
+    problem: &DesignProblem,
+    v: &Verified,
+    binding: &[usize],
+    warnings: &mut Vec<String>,
+) -> Result<(Option<crate::limits::LimitReport>, Vec<PlantResult>)> {
+    let worst = worst_plant(v);
+    let multi = problem.plant_count() > 1;
+    let mut limit = None;
+    let mut plants = Vec::new();
+    for (i, analysis) in v.analyses.iter().enumerate() {
+        let l = ws.open_loop_of(i, &v.x)?;
+        let section = match limit_report(
+            &l,
+            analysis,
+            Some(problem.plant_at(i)),
+            &problem.limits.hardware,
+            Some(problem.spec.omega_1),
+        ) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                let which = if multi {
+                    format!(" for plants[{i}]")
+                } else {
+                    String::new()
+                };
+                warnings.push(format!("limit section{which} not computed: {e}"));
+                None
+            }
+        };
+        if i == worst {
+            limit.clone_from(&section);
+        }
+        if multi {
+            plants.push(PlantResult {
+                index: i,
+                ms: analysis.ms,
+                ms_freq: analysis.ms_freq,
+                mt: analysis.mt,
+                binding: binding.contains(&i),
+                analysis: analysis.clone(),
+                limit: section,
+            });
+        }
+    }
+    Ok((limit, plants))
+}
+
+/// The plant whose loop has the largest M_s (the first on ties), as
+/// [`ccp::worst_loop`] picks it.
+fn worst_plant(v: &Verified) -> usize {
+    let mut worst = 0;
+    for (i, a) in v.analyses.iter().enumerate() {
+        if a.ms > v.analyses[worst].ms {
+            worst = i;
+        }
+    }
+    worst
+}
+
+/// The plants of a multi-model design whose M_s is within [`BINDING_TOL`]
+/// of the worst (for `max_ki`: of `ms_max`); empty for one plant.
+fn binding_plants(problem: &DesignProblem, v: &Verified) -> Vec<usize> {
+    if problem.plant_count() < 2 {
+        return Vec::new();
+    }
+    let reference = match (problem.spec.objective, problem.spec.ms_max) {
+        (Objective::MaxKi, Some(m)) => m,
+        _ => v.analysis.ms,
+    };
+    v.analyses
+        .iter()
+        .enumerate()
+        .filter(|(_, a)| a.ms >= reference * (1.0 - BINDING_TOL))
+        .map(|(i, _)| i)
+        .collect()
 }
 
 /// The best lead parameters θ: the outer search, or with no θ (PI, PID)

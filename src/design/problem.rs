@@ -217,8 +217,14 @@ impl Default for OptimizerOptions {
 /// ```
 #[derive(Debug, Clone)]
 pub struct DesignProblem {
-    /// Everything in the loop except the controller.
+    /// Everything in the loop except the controller (the first plant of a
+    /// multi-model design).
     pub plant: OpenLoop,
+    /// The further plants of a multi-model design (empty: one plant): one
+    /// controller for `plant` and every one of these, minimising the worst
+    /// M_s (or, for `max_ki`, maximising k_i with every M_s ≤ ms_max), every
+    /// closed loop proven stable and every limit met for every plant.
+    pub other_plants: Vec<OpenLoop>,
     /// The controller structure and its parameter box.
     pub structure: Structure,
     /// Bandwidth cap, structural-mode bounds and hardware limits.
@@ -284,6 +290,7 @@ impl DesignProblem {
     pub fn new(plant: OpenLoop, kind: StructureKind, bandwidth_cap: f64, omega_1: f64) -> Self {
         DesignProblem {
             plant,
+            other_plants: Vec::new(),
             structure: Structure::with_defaults(kind, bandwidth_cap),
             limits: DesignLimits {
                 bandwidth_cap,
@@ -298,6 +305,42 @@ impl DesignProblem {
                 gain_bounds: GainBounds::default(),
             },
             options: OptimizerOptions::default(),
+        }
+    }
+
+    /// The problem over several plants (a multi-model design): one
+    /// controller for all of them; `plants` must not be empty.
+    pub fn with_other_plants(mut self, plants: Vec<OpenLoop>) -> Self {
+        self.other_plants = plants;
+        self
+    }
+
+    /// Every plant of the problem: `plant`, then `other_plants`.
+    pub fn plants(&self) -> impl Iterator<Item = &OpenLoop> {
+        std::iter::once(&self.plant).chain(&self.other_plants)
+    }
+
+    /// Plant `i` of [`plants`](Self::plants) (0 is `plant`).
+    pub fn plant_at(&self, i: usize) -> &OpenLoop {
+        if i == 0 {
+            &self.plant
+        } else {
+            &self.other_plants[i - 1]
+        }
+    }
+
+    /// The number of plants (1 for a single-plant design).
+    pub fn plant_count(&self) -> usize {
+        1 + self.other_plants.len()
+    }
+
+    /// The JSON path of plant `i`: `plant` for a single-plant design,
+    /// `plants[i]` for a multi-model one.
+    pub fn plant_field(&self, i: usize) -> String {
+        if self.other_plants.is_empty() {
+            "plant".to_string()
+        } else {
+            format!("plants[{i}]")
         }
     }
 
@@ -348,6 +391,36 @@ impl DesignProblem {
         self.options = options;
         self
     }
+}
+
+/// One plant's checks (field paths relative to the plant): proper,
+/// strictly proper, no unstable pole–zero cancellation.
+fn validate_plant(plant: &OpenLoop) -> Result<()> {
+    plant.require_proper("")?;
+    if let Some(c) = plant.cancellations().iter().find(|c| c.unstable) {
+        let zero_at = if c.zero_block == c.pole_block {
+            "a zero of the same block".to_string()
+        } else {
+            format!("a zero of blocks[{}]", c.zero_block)
+        };
+        return Err(Error::precondition(
+                format!("blocks[{}]", c.pole_block),
+                format!(
+                    "its pole at {} (Re ≥ 0) is cancelled by {zero_at} at {}: the mode is hidden from \
+                     L(s) but stays in the closed loop, so no controller can stabilize it; remove the \
+                     cancellation or model the mode where it is controllable",
+                    fmt_complex(c.pole),
+                    fmt_complex(c.zero),
+                ),
+            ));
+    }
+    if plant.relative_degree() < 1 {
+        return Err(Error::precondition(
+                "",
+                "the plant must be strictly proper: the PI, lead and filtered-PID controllers are biproper, and only a strictly proper plant gives |L(j∞)| = 0 so that |L| ≤ 1 can hold above the cap",
+            ));
+    }
+    Ok(())
 }
 
 /// A number for messages: plain, or in exponent form when it is very
@@ -408,29 +481,9 @@ impl DesignProblem {
     /// (`limits.bandwidth_cap`, `design.controller.lead_zero`, …).
     pub fn validate(&self) -> Result<()> {
         self.validate_settings()?;
-        self.plant.require_proper("plant")?;
-        if let Some(c) = self.plant.cancellations().iter().find(|c| c.unstable) {
-            let zero_at = if c.zero_block == c.pole_block {
-                "a zero of the same block".to_string()
-            } else {
-                format!("a zero of plant.blocks[{}]", c.zero_block)
-            };
-            return Err(Error::precondition(
-                format!("plant.blocks[{}]", c.pole_block),
-                format!(
-                    "its pole at {} (Re ≥ 0) is cancelled by {zero_at} at {}: the mode is hidden from \
-                     L(s) but stays in the closed loop, so no controller can stabilize it; remove the \
-                     cancellation or model the mode where it is controllable",
-                    fmt_complex(c.pole),
-                    fmt_complex(c.zero),
-                ),
-            ));
-        }
-        if self.plant.relative_degree() < 1 {
-            return Err(Error::precondition(
-                "plant",
-                "the plant must be strictly proper: the PI, lead and filtered-PID controllers are biproper, and only a strictly proper plant gives |L(j∞)| = 0 so that |L| ≤ 1 can hold above the cap",
-            ));
+        for (i, plant) in self.plants().enumerate() {
+            let field = self.plant_field(i);
+            validate_plant(plant).map_err(|e| e.within(&field))?;
         }
         Ok(())
     }

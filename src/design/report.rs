@@ -109,6 +109,40 @@ pub struct DesignReport {
     pub stability_ms: f64,
     /// Notes on the result (only Stein's line binds, no limit section, the analysis' warnings).
     pub warnings: Vec<String>,
+    /// A multi-model design's result with each plant, in the job's order
+    /// (empty for a single plant, whose loop `analysis` and `limit`
+    /// describe). `ms`, `analysis` and `limit` above are then those of the
+    /// loop with the largest M_s.
+    pub plants: Vec<PlantResult>,
+    /// The plants (0-based) whose M_s is within [`BINDING_TOL`] of the
+    /// worst (for `max_ki`: of `ms_max`): those that set the design.
+    pub binding_plants: Vec<usize>,
+}
+
+/// Relative distance to the worst M_s (or to `ms_max`) within which a plant
+/// of a multi-model design is reported as binding.
+pub const BINDING_TOL: f64 = 1e-3;
+
+/// The designed controller with one plant of a multi-model design.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlantResult {
+    /// The plant's 0-based index in the job's `plants`.
+    pub index: usize,
+    /// M_s of this plant's loop (the core analysis' continuous peak).
+    pub ms: f64,
+    /// Its frequency, rad/s.
+    pub ms_freq: Option<f64>,
+    /// M_t of this plant's loop.
+    pub mt: f64,
+    /// Whether this plant's M_s is within [`BINDING_TOL`] of the worst
+    /// (or of `ms_max`).
+    pub binding: bool,
+    /// The core's analysis of this plant's loop (margins, stability,
+    /// Bode integral).
+    pub analysis: AnalysisReport,
+    /// This loop's distance to the Bode-integral limit (absent when it
+    /// cannot be made; see warnings).
+    pub limit: Option<LimitReport>,
 }
 
 impl ControllerReport {

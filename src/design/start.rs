@@ -12,6 +12,7 @@ use super::ccp::Workspace;
 use crate::analysis::unstable_poles;
 use crate::error::{Error, Result};
 use crate::limits::plant_floor;
+use crate::lti::OpenLoop;
 
 /// Crossover candidates of the sweep.
 const N_CROSSOVER: usize = 16;
@@ -45,19 +46,32 @@ fn signs_of(x: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// The candidates of the sweep, ranked by grid M_s bound (best first).
+/// The candidates of the sweep, ranked by grid M_s bound (best first):
+/// for each plant of the problem, directions scaled to that plant's
+/// crossover (a multi-model start must be stable with every plant; the
+/// ranking and the checks are over all of them).
 fn candidates(ws: &Workspace) -> Vec<(f64, Vec<f64>)> {
+    let mut out = Vec::new();
+    for plant in ws.problem.plants() {
+        crossover_candidates(ws, plant, &mut out);
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
+
+/// The sweep's candidates scaled to |L(jω_x)| = 1 with `plant`, pulled
+/// under the cap on the whole grid, appended to `out` with their grid M_s.
+fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<(f64, Vec<f64>)>) {
     let prob = ws.problem;
     let cap = prob.limits.bandwidth_cap;
     let n = prob.structure.n_gains();
     let bounds = prob.spec.gain_bounds.intervals(n);
     let gb = prob.spec.gain_bounds;
-    let mut out = Vec::new();
     let mut basis = [num_complex::Complex64::new(0.0, 0.0); 3];
     for i in 0..N_CROSSOVER {
         let wx = cap * 0.01f64.powf(1.0 - i as f64 / (N_CROSSOVER - 1) as f64);
         ws.problem.structure.basis(wx, &ws.theta, &mut basis);
-        let p = prob.plant.response(wx);
+        let p = plant.response(wx);
         for sp in [1.0, -1.0] {
             for si in [1.0, -1.0] {
                 for &fi in &KI_RATIOS {
@@ -92,8 +106,6 @@ fn candidates(ws: &Workspace) -> Vec<(f64, Vec<f64>)> {
             }
         }
     }
-    out.sort_by(|a, b| a.0.total_cmp(&b.0));
-    out
 }
 
 /// Finds a stable start at the workspace's θ, or explains why none exists.
@@ -134,11 +146,28 @@ pub(crate) fn no_start_error(ws: &Workspace) -> Error {
         );
     }
     let cap = prob.limits.bandwidth_cap;
-    let mut poles = unstable_poles(&prob.plant);
+    // A multi-model design is as hard as its plant with the fastest
+    // unstable pole: that plant's pole and floor explain the refusal.
+    let fastest = |plant: &OpenLoop| {
+        unstable_poles(plant)
+            .iter()
+            .map(|p| p.norm())
+            .fold(0.0, f64::max)
+    };
+    let hardest = (0..prob.plant_count())
+        .max_by(|&a, &b| fastest(prob.plant_at(a)).total_cmp(&fastest(prob.plant_at(b))))
+        .unwrap_or(0);
+    let plant = prob.plant_at(hardest);
+    let which = if prob.plant_count() > 1 {
+        format!(" of {}", prob.plant_field(hardest))
+    } else {
+        String::new()
+    };
+    let mut poles = unstable_poles(plant);
     poles.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
     let pole_text = match poles.first() {
         Some(p) => format!(
-            "the unstable pole at {:.3} rad/s needs a crossover near or above it (Skogestad & \
+            "the unstable pole{which} at {:.3} rad/s needs a crossover near or above it (Skogestad & \
              Postlethwaite's rule of thumb ω_c > 2p ≈ {:.3} rad/s)",
             p.norm(),
             2.0 * p.norm()
@@ -147,9 +176,9 @@ pub(crate) fn no_start_error(ws: &Workspace) -> Error {
                  RHP zeros) at the frequencies below the cap"
             .to_string(),
     };
-    let floor = match plant_floor(&prob.plant) {
+    let floor = match plant_floor(plant) {
         Ok(f) => format!(
-            "; the plant's rigorous floor is M_s ≥ {:.4} ({}), M_t ≥ {:.4}",
+            "; the plant{which}'s rigorous floor is M_s ≥ {:.4} ({}), M_t ≥ {:.4}",
             f.ms_floor, f.ms_theorem, f.mt_floor
         ),
         Err(e) => format!("; the plant floor could not be computed: {e}"),

@@ -139,12 +139,21 @@ pub struct DesignSection {
     pub optimizer: OptimizerSpec,
 }
 
+/// Most plants of a multi-model design job (`plants`): each adds its grid
+/// to every subproblem and its exact stability check to every step.
+pub const MAX_DESIGN_PLANTS: usize = 64;
+
 /// The design job file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DesignJob {
-    /// Everything in the loop except the controller.
-    pub plant: LoopSpec,
+    /// Everything in the loop except the controller (or `plants`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<LoopSpec>,
+    /// A multi-model design's plants, in place of `plant`: one controller
+    /// for all of them (at most [`MAX_DESIGN_PLANTS`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plants: Vec<LoopSpec>,
     /// Bandwidth cap and hardware limits.
     pub limits: DesignLimitsSpec,
     /// Controller, objective, Ω₁ and optimizer.
@@ -154,8 +163,42 @@ pub struct DesignJob {
 impl DesignJob {
     /// The validated problem; errors name the JSON field.
     pub fn to_problem(&self) -> Result<DesignProblem, Error> {
-        let plant = self.plant.to_open_loop("plant")?;
-        design_problem(plant, &self.limits, &self.design)
+        let mut plants = self.open_loops()?.into_iter();
+        let first = plants
+            .next()
+            .ok_or_else(|| Error::invalid("plants", "is empty; give at least one plant"))?;
+        Ok(design_problem(first, &self.limits, &self.design)?.with_other_plants(plants.collect()))
+    }
+
+    /// The plant (`plant`) or the plants (`plants`), exactly one of the two.
+    fn open_loops(&self) -> Result<Vec<crate::lti::OpenLoop>, Error> {
+        match (&self.plant, self.plants.is_empty()) {
+            (Some(p), true) => Ok(vec![p.to_open_loop("plant")?]),
+            (None, false) => {
+                if self.plants.len() > MAX_DESIGN_PLANTS {
+                    return Err(Error::invalid(
+                        "plants",
+                        format!(
+                            "holds {} plants; the limit is {MAX_DESIGN_PLANTS}",
+                            self.plants.len()
+                        ),
+                    ));
+                }
+                self.plants
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| p.to_open_loop(&format!("plants[{i}]")))
+                    .collect()
+            }
+            (Some(_), false) => Err(Error::invalid(
+                "plants",
+                "is given beside plant; give one plant (plant) or several (plants), not both",
+            )),
+            (None, true) => Err(Error::invalid(
+                "plant",
+                "is missing; give the plant (plant) or the plants of a multi-model design (plants)",
+            )),
+        }
     }
 }
 
@@ -209,6 +252,7 @@ pub fn design_problem(
     let o = &design.optimizer;
     Ok(DesignProblem {
         plant,
+        other_plants: Vec::new(),
         structure,
         limits: DesignLimits {
             bandwidth_cap: cap,

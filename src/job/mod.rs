@@ -20,7 +20,7 @@ pub mod limit;
 pub use analyze::{run_analyze, AnalyzeJob, AnalyzeLimits, AnalyzeOutput, GridSpec};
 pub use design::{
     design_problem, run_design, ControllerSpec, DesignJob, DesignLimitsSpec, DesignSection,
-    OptimizerSpec,
+    OptimizerSpec, MAX_DESIGN_PLANTS,
 };
 pub use envelope::{
     default_workers, run_envelope_job, run_envelope_job_with, run_sweep_job, CaseSpec, EnvelopeJob,

@@ -185,10 +185,22 @@ fn range(r: &Option<pb::Range>) -> Option<[f64; 2]> {
 /// The design job of a `Design` request. Errors name `plant…`, `limits…`
 /// and `design…` fields.
 pub fn design_job(r: &pb::DesignRequest) -> Result<DesignJob> {
-    let plant = loop_spec(r.plant.as_ref(), "plant")?;
+    let plant = match &r.plant {
+        Some(p) => Some(loop_spec(Some(p), "plant")?),
+        // One of `plant` and `plants`: the job names the one missing.
+        None if r.plants.is_empty() => Some(loop_spec(None, "plant")?),
+        None => None,
+    };
+    let plants = r
+        .plants
+        .iter()
+        .enumerate()
+        .map(|(i, p)| loop_spec(Some(p), &format!("plants[{i}]")))
+        .collect::<Result<Vec<_>>>()?;
     let (limits, design) = design_sections(r.limits.as_ref(), r.design.as_ref())?;
     Ok(DesignJob {
         plant,
+        plants,
         limits,
         design,
     })
@@ -315,8 +327,15 @@ pub fn sweep_job(r: &pb::SweepRequest) -> Result<SweepJob> {
         Ok(pb::SweepVariable::BandwidthCap) => SweepVariableSpec::BandwidthCap,
         Err(_) => return Err(unknown_value("variable", r.variable)),
     };
+    if !job.plants.is_empty() {
+        return Err(Error::invalid(
+            "base.plants",
+            "a sweep designs one plant; give base.plant",
+        ));
+    }
+    let plant = job.plant.ok_or_else(|| missing("base.plant"))?;
     Ok(SweepJob {
-        plant: job.plant,
+        plant,
         limits: job.limits,
         design: job.design,
         sweep: SweepSection {
@@ -710,6 +729,21 @@ pub fn design_report(r: &DesignReport) -> pb::DesignResponse {
         figures: Vec::new(),
         socp_ms: r.socp_ms,
         stability_ms: r.stability_ms,
+        plants: r.plants.iter().map(plant_result).collect(),
+        binding_plants: r.binding_plants.iter().map(|&i| count(i)).collect(),
+    }
+}
+
+/// One plant's result of a multi-model design.
+fn plant_result(p: &crate::design::PlantResult) -> pb::PlantResult {
+    pb::PlantResult {
+        index: count(p.index),
+        ms: p.ms,
+        ms_freq: p.ms_freq,
+        mt: p.mt,
+        binding: p.binding,
+        analysis: Some(analysis_report(&p.analysis, None)),
+        limit: p.limit.as_ref().map(limit_report),
     }
 }
 
@@ -770,12 +804,14 @@ impl From<pb::DesignRequest> for pb::DesignStreamRequest {
             limits,
             design,
             plots,
+            plants,
         } = r;
         pb::DesignStreamRequest {
             plant,
             limits,
             design,
             plots,
+            plants,
         }
     }
 }
@@ -787,12 +823,14 @@ impl From<pb::DesignStreamRequest> for pb::DesignRequest {
             limits,
             design,
             plots,
+            plants,
         } = r;
         pb::DesignRequest {
             plant,
             limits,
             design,
             plots,
+            plants,
         }
     }
 }
@@ -801,10 +839,11 @@ impl From<pb::DesignStreamRequest> for pb::DesignRequest {
 pub fn design_request(j: &DesignJob) -> pb::DesignRequest {
     let (limits, design) = design_sections_message(&j.limits, &j.design);
     pb::DesignRequest {
-        plant: Some(loop_message(&j.plant)),
+        plant: j.plant.as_ref().map(loop_message),
         limits: Some(limits),
         design: Some(design),
         plots: false,
+        plants: j.plants.iter().map(loop_message).collect(),
     }
 }
 

@@ -78,6 +78,15 @@ fn check_points(field: &str, points: u64) -> Result<(), Status> {
 }
 
 /// Order of each block and of the whole loop ≤ [`MAX_ORDER`].
+/// [`check_order`] for a design's `plant` and each of its `plants`.
+fn check_plant_orders(plant: Option<&pb::Loop>, plants: &[pb::Loop]) -> Result<(), Status> {
+    check_order(plant, "plant")?;
+    for (i, p) in plants.iter().enumerate() {
+        check_order(Some(p), &format!("plants[{i}]"))?;
+    }
+    Ok(())
+}
+
 fn check_order(l: Option<&pb::Loop>, path: &str) -> Result<(), Status> {
     use pb::block::Kind;
     let Some(l) = l else { return Ok(()) };
@@ -334,7 +343,7 @@ impl WaterbedApi for WaterbedService {
         request: Request<pb::DesignRequest>,
     ) -> Result<Response<pb::DesignResponse>, Status> {
         self.unary("Design", request, async |call, r| {
-            check_order(r.plant.as_ref(), "plant")?;
+            check_plant_orders(r.plant.as_ref(), &r.plants)?;
             let job = convert::design_job(&r).map_err(status)?;
             let plots = r.plots;
             let (report, figures) = call
@@ -357,7 +366,7 @@ impl WaterbedApi for WaterbedService {
         use pb::design_stream_response::Event;
         let call = self.shared.begin("DesignStream", &request);
         let design = pb::DesignRequest::from(request.get_ref().clone());
-        if let Err(s) = check_order(design.plant.as_ref(), "plant") {
+        if let Err(s) = check_plant_orders(design.plant.as_ref(), &design.plants) {
             return reject(&call, s);
         }
         let problem = match convert::design_job(&design) {
