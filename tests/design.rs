@@ -961,3 +961,123 @@ fn bad_optimizer_and_gain_bound_values_name_the_field() {
         .to_string();
     assert!(e.contains("unknown field `kx`"), "{e}");
 }
+
+// ---- Issue 13: the default outer search against the best known ----
+//
+// The suite: the demo's design job (`job::demo_design_job`, `pi_lead2`, cap
+// 6.5 rad/s) at Ω₁ ∈ {4, 4.5, 5, 5.5, 5.75, 6, 6.25} (6.5 is the cap itself,
+// which the design refuses), and five cases of the 1303-case synthetic
+// envelope (`job::synthetic_envelope(1303, 0, 3.5)`, the one `waterbed load
+// --envelope 1303` times, `pi_lead`, cap 10, Ω₁ = 1): the five where the
+// default was furthest from 10 Nelder–Mead starts in a scan of every 7th
+// case. The best known values in tests/golden/outer_best_known.json come
+// from `generate_outer_best_known` below (ignored; run it with
+// `cargo test --release --test design -- --ignored generate_outer_best_known`).
+//
+// What is compared is the objective, `constraints.ms_bound`: the M the
+// design minimises with |S| ≤ M and Stein's line |S| ≤ M·ω/Ω₁ (Eq. 11a).
+// Where Stein's line binds (the demo at Ω₁ ≳ 5) the peak |S| (`ms`) sits
+// below M and is not what the search minimises: near-optimal θ along the
+// r = p/z = 20 edge give the same M within 0.01 % but peaks 0.2 % apart.
+
+/// Envelope cases of the suite (indices into the 1303-case envelope).
+const SUITE_ENVELOPE_CASES: [usize; 5] = [0, 672, 861, 1232, 1295];
+/// Ω₁ values of the demo job in the suite, rad/s.
+const SUITE_DEMO_OMEGA_1: [f64; 7] = [4.0, 4.5, 5.0, 5.5, 5.75, 6.0, 6.25];
+
+/// The suite's problems, named, with the default optimizer.
+fn outer_suite() -> Vec<(String, DesignJob)> {
+    let mut out = Vec::new();
+    for o1 in SUITE_DEMO_OMEGA_1 {
+        let mut j = waterbed::job::demo_design_job().expect("demo job");
+        j.design.omega_1 = o1;
+        out.push((format!("demo Ω₁={o1}"), j));
+    }
+    let env = waterbed::job::synthetic_envelope(1303, 0.0, 3.5).expect("envelope");
+    for i in SUITE_ENVELOPE_CASES {
+        let case = &env.cases[i];
+        let j = DesignJob {
+            plant: case.plant.clone(),
+            limits: env.limits.clone().expect("envelope limits"),
+            design: env.design.expect("envelope design"),
+        };
+        out.push((case.name.clone().unwrap_or_default(), j));
+    }
+    out
+}
+
+fn best_known_path() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/outer_best_known.json")
+}
+
+#[test]
+#[ignore = "about 40 s in release: regenerates tests/golden/outer_best_known.json"]
+fn generate_outer_best_known() {
+    let mut methods = vec![("multistart 10".to_string(), json!({"multistart": 10}))];
+    for seed in 0..6u64 {
+        methods.push((
+            format!("particle_swarm seed {seed}"),
+            json!({"outer": "particle_swarm", "seed": seed}),
+        ));
+    }
+    let mut problems = Vec::new();
+    for (name, j) in outer_suite() {
+        let default = run(&j);
+        let mut best = ("default".to_string(), default.clone());
+        for (m, opt) in &methods {
+            let r = run(&with_optimizer(j.clone(), opt.clone()));
+            if r.constraints.ms_bound < best.1.constraints.ms_bound {
+                best = (m.clone(), r);
+            }
+        }
+        eprintln!(
+            "{name}: best M {:.6} ({}), default {:.6}",
+            best.1.constraints.ms_bound, best.0, default.constraints.ms_bound
+        );
+        problems.push(json!({
+            "name": name,
+            "best_ms_bound": best.1.constraints.ms_bound,
+            "best_ms": best.1.ms,
+            "best_method": best.0,
+        }));
+    }
+    let doc = json!({
+        "generated_by": "cargo test --release --test design -- --ignored generate_outer_best_known",
+        "compared": "constraints.ms_bound (the minimised M); best over the default, Nelder–Mead with multistart 10 (seed 0) and particle_swarm seeds 0–5",
+        "problems": problems,
+    });
+    let text = serde_json::to_string_pretty(&doc).expect("json");
+    std::fs::write(best_known_path(), text + "\n").expect("write the golden file");
+}
+
+#[test]
+fn default_outer_within_0p1_percent_of_best_known() {
+    let text = std::fs::read_to_string(best_known_path()).expect("golden file");
+    let golden: serde_json::Value = serde_json::from_str(&text).expect("golden json");
+    let problems = golden["problems"].as_array().expect("problems");
+    let suite = outer_suite();
+    assert_eq!(problems.len(), suite.len(), "regenerate the golden file");
+    let mut worst: (f64, String) = (0.0, String::new());
+    for ((name, j), g) in suite.iter().zip(problems) {
+        assert_eq!(g["name"].as_str(), Some(name.as_str()));
+        let best = g["best_ms_bound"].as_f64().expect("best_ms_bound");
+        let r = run(j);
+        let gap = r.constraints.ms_bound / best - 1.0;
+        eprintln!(
+            "{name}: default M {:.6} (peak |S| {:.6}), best known {best:.6}: {:+.4} %",
+            r.constraints.ms_bound,
+            r.ms,
+            100.0 * gap
+        );
+        if gap > worst.0 {
+            worst = (gap, name.clone());
+        }
+        assert!(
+            gap <= 1e-3,
+            "{name}: default M {} is {:.3} % above the best known {best}",
+            r.constraints.ms_bound,
+            100.0 * gap
+        );
+    }
+    eprintln!("worst gap {:.4} % ({})", 100.0 * worst.0, worst.1);
+}
