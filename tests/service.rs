@@ -788,3 +788,55 @@ async fn plots_flag_returns_the_figures() {
     );
     check_figures(&points[1].figures, &["tradeoff"]);
 }
+
+/// A multi-model design (`plants`) over gRPC: the reply equals the
+/// library's report (wall times aside), lists every plant and names the
+/// binding ones; a bad plant in the list is INVALID_ARGUMENT naming it, as
+/// is `plant` beside `plants`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn multi_model_design_over_grpc() {
+    let (addr, _stop) = start().await;
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
+    let tf = |k: f64, a: f64| waterbed::lti::BlockSpec::Tf {
+        num: vec![k],
+        den: vec![1.0, -a],
+    };
+    let lag = waterbed::lti::BlockSpec::Tf {
+        num: vec![1.0],
+        den: vec![0.02, 1.0],
+    };
+    let plant = |k: f64, a: f64| waterbed::lti::LoopSpec {
+        blocks: vec![tf(k, a), lag.clone()],
+    };
+    let mut job = demo_design_job().unwrap();
+    job.plant = None;
+    job.plants = vec![plant(4.0, 0.8), plant(3.0, 1.0), plant(5.0, 1.3)];
+    job.limits.bandwidth_cap = 20.0;
+    job.design.controller = serde_json::from_value(serde_json::json!({"structure": "pi"})).unwrap();
+    job.design.omega_1 = 1.0;
+    let got = client
+        .design(convert::design_request(&job))
+        .await
+        .unwrap()
+        .into_inner();
+    let mut want = convert::design_report(&waterbed::job::run_design(&job).unwrap());
+    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
+        (got.elapsed_ms, got.socp_ms, got.stability_ms);
+    assert_eq!(got, want);
+    assert_eq!(got.plants.len(), 3);
+    let worst = got.plants.iter().map(|p| p.ms).fold(0.0, f64::max);
+    assert_eq!(worst, got.ms);
+    assert!(!got.binding_plants.is_empty());
+    for &i in &got.binding_plants {
+        assert!(got.plants[i as usize].binding);
+    }
+
+    let mut request = convert::design_request(&job);
+    request.plants[1].blocks.clear();
+    let e = client.design(request).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "plants[1]");
+    let mut request = convert::design_request(&job);
+    request.plant = Some(request.plants[0].clone());
+    let e = client.design(request).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "plants");
+}
