@@ -88,16 +88,41 @@ pub struct Workspace<'a> {
     pub c: Vec<f64>,
     /// ω_k ≥ ω_c.
     pub above_cap: Vec<bool>,
-    /// B_ik = b_i(jω_k; θ)·P(jω_k).
-    pub b: Vec<[Complex64; 3]>,
-    /// Structural-mode points, per plant: (ω, P(jω), |L| bound, basis).
-    pub modes: Vec<(f64, Complex64, f64, [Complex64; 3])>,
+    /// B_vk = b_g(jω_k; θ)·P(jω_k)·φ_j, variable v = j·n + g, stored point
+    /// by point with stride [`nv`](Self::nv) (φ = 1 without a schedule).
+    pub b: Vec<Complex64>,
+    /// Decision variables: the gains, or a schedule's coefficients.
+    pub nv: usize,
+    /// Gains of the structure (k_p, k_i[, k_d]).
+    pub n_gains: usize,
+    /// Each plant's schedule basis values φ (`[1.0]` without a schedule).
+    pub phi: Vec<Vec<f64>>,
+    /// The distinct φ of `phi` (where the gains' signs and bounds are
+    /// imposed).
+    pub law: Vec<Vec<f64>>,
+    /// Structural-mode points of every plant.
+    pub modes: Vec<ModePoint>,
     /// The lead parameters θ (zero, pole; rad/s) the basis is built for.
     pub theta: Vec<f64>,
     /// Work done so far.
     pub counters: Counters,
     /// Cancellation, deadline and progress of the run.
     pub control: RunControl,
+}
+
+/// A structural-mode bound on one plant's loop.
+#[derive(Debug, Clone)]
+pub struct ModePoint {
+    /// The plant (index into [`DesignProblem::plants`]).
+    pub plant: usize,
+    /// rad/s.
+    pub w: f64,
+    /// P(jω).
+    pub p: Complex64,
+    /// Largest |L(jω)|.
+    pub bound: f64,
+    /// Basis at ω (stride-[`Workspace::nv`] row).
+    pub b: Vec<Complex64>,
 }
 
 /// The grid values of one iterate.
@@ -156,6 +181,18 @@ impl<'a> Workspace<'a> {
                 }
             }
         }
+        let n_gains = problem.structure.n_gains();
+        let phi: Vec<Vec<f64>> = match &problem.schedule {
+            Some(s) => s.points.iter().map(|p| s.basis_at(p)).collect(),
+            None => vec![vec![1.0]; problem.plant_count()],
+        };
+        let mut law: Vec<Vec<f64>> = Vec::new();
+        for f in &phi {
+            if !law.contains(f) {
+                law.push(f.clone());
+            }
+        }
+        let nv = n_gains * phi.first().map_or(1, Vec::len);
         let mut ws = Workspace {
             problem,
             w: Vec::new(),
@@ -164,21 +201,31 @@ impl<'a> Workspace<'a> {
             c: Vec::new(),
             above_cap: Vec::new(),
             b: Vec::new(),
+            nv,
+            n_gains,
+            phi,
+            law,
             modes: Vec::new(),
             theta: Vec::new(),
             counters: Counters::default(),
             control: RunControl::default(),
         };
         ws.insert(&w);
-        for plant in problem.plants() {
+        for (i, plant) in problem.plants().enumerate() {
             for m in &problem.limits.structural_modes {
                 let pw = plant.response(m.freq);
                 ws.counters.response_evaluations += 1;
-                let bound = 10f64.powf(m.max_gain_db / 20.0);
-                ws.modes
-                    .push((m.freq, pw, bound, [Complex64::new(0.0, 0.0); 3]));
+                ws.modes.push(ModePoint {
+                    plant: i,
+                    w: m.freq,
+                    p: pw,
+                    bound: 10f64.powf(m.max_gain_db / 20.0),
+                    b: Vec::new(),
+                });
             }
         }
+        let theta = ws.theta.clone();
+        ws.set_theta(&theta);
         ws
     }
 
@@ -260,21 +307,68 @@ impl<'a> Workspace<'a> {
     /// Recomputes the basis for θ (rad/s).
     pub fn set_theta(&mut self, theta: &[f64]) {
         self.theta = theta.to_vec();
-        let st = *self.structure();
-        self.b.clear();
-        let mut tmp = [Complex64::new(0.0, 0.0); 3];
-        for (&w, &p) in self.w.iter().zip(&self.p) {
-            st.basis(w, theta, &mut tmp);
-            self.b.push([tmp[0] * p, tmp[1] * p, tmp[2] * p]);
+        let mut b = std::mem::take(&mut self.b);
+        b.clear();
+        for k in 0..self.w.len() {
+            self.push_basis(&mut b, self.plant_of[k], self.w[k], self.p[k]);
         }
-        for m in &mut self.modes {
-            st.basis(m.0, theta, &mut tmp);
-            m.3 = [tmp[0] * m.1, tmp[1] * m.1, tmp[2] * m.1];
+        self.b = b;
+        let mut modes = std::mem::take(&mut self.modes);
+        for m in &mut modes {
+            m.b.clear();
+            self.push_basis(&mut m.b, m.plant, m.w, m.p);
+        }
+        self.modes = modes;
+    }
+
+    /// Appends the basis row of plant `plant` at ω (response `p`): for each
+    /// schedule term j and gain g, b_g(jω; θ)·P·φ_j.
+    fn push_basis(&self, out: &mut Vec<Complex64>, plant: usize, w: f64, p: Complex64) {
+        let mut tmp = [Complex64::new(0.0, 0.0); 3];
+        self.structure().basis(w, &self.theta, &mut tmp);
+        for &f in &self.phi[plant] {
+            for t in &tmp[..self.n_gains] {
+                out.push(t * p * f);
+            }
         }
     }
 
+    /// Grid point k's basis row.
     #[inline]
-    fn l(b: &[Complex64; 3], x: &[f64]) -> Complex64 {
+    pub fn row(&self, k: usize) -> &[Complex64] {
+        &self.b[k * self.nv..(k + 1) * self.nv]
+    }
+
+    /// Plant `plant`'s gains (k_p, k_i[, k_d]) for the variables `z`.
+    pub fn gains_of(&self, plant: usize, z: &[f64]) -> Vec<f64> {
+        if self.problem.schedule.is_none() {
+            return z.to_vec();
+        }
+        super::schedule::GainSchedule::gains(&self.phi[plant], z, self.n_gains)
+    }
+
+    /// The variables of the same gains `x` at every plant (`x` itself
+    /// without a schedule).
+    pub fn embed(&self, x: &[f64]) -> Vec<f64> {
+        match &self.problem.schedule {
+            None => x.to_vec(),
+            Some(s) => s
+                .constant()
+                .iter()
+                .flat_map(|c| x.iter().map(move |g| c * g))
+                .collect(),
+        }
+    }
+
+    /// Whether every plant's gains lie within the gain bounds (relative
+    /// slack `tol`).
+    pub fn gains_within_bounds(&self, z: &[f64], tol: f64) -> bool {
+        let gb = &self.problem.spec.gain_bounds;
+        (0..self.problem.plant_count()).all(|i| gb.contains(&self.gains_of(i, z), tol))
+    }
+
+    #[inline]
+    fn l(b: &[Complex64], x: &[f64]) -> Complex64 {
         let mut v = Complex64::new(0.0, 0.0);
         for (bi, xi) in b.iter().zip(x) {
             v += bi * xi;
@@ -284,7 +378,10 @@ impl<'a> Workspace<'a> {
 
     /// L(jω_k) for every grid point.
     pub fn loop_on_grid(&self, x: &[f64]) -> Vec<Complex64> {
-        self.b.iter().map(|b| Self::l(b, x)).collect()
+        self.b
+            .chunks_exact(self.nv)
+            .map(|b| Self::l(b, x))
+            .collect()
     }
 
     /// The grid values of x.
@@ -293,7 +390,7 @@ impl<'a> Workspace<'a> {
         let mut cap_excess = f64::NEG_INFINITY;
         let mut mt: f64 = 0.0;
         for k in 0..self.w.len() {
-            let l = Self::l(&self.b[k], x);
+            let l = Self::l(self.row(k), x);
             let d = (l + 1.0).norm();
             j = j.max(self.c[k] / d);
             mt = mt.max(l.norm() / d);
@@ -302,7 +399,7 @@ impl<'a> Workspace<'a> {
             }
         }
         for m in &self.modes {
-            cap_excess = cap_excess.max(Self::l(&m.3, x).norm() / m.2 - 1.0);
+            cap_excess = cap_excess.max(Self::l(&m.b, x).norm() / m.bound - 1.0);
         }
         if !j.is_finite() {
             j = f64::INFINITY;
@@ -318,7 +415,8 @@ impl<'a> Workspace<'a> {
 
     /// The loop of the controller x (at the current θ) with plant `plant`.
     pub fn open_loop_of(&self, plant: usize, x: &[f64]) -> Result<OpenLoop> {
-        let mut blocks = vec![self.structure().to_block(x, &self.theta)?];
+        let gains = self.gains_of(plant, x);
+        let mut blocks = vec![self.structure().to_block(&gains, &self.theta)?];
         blocks.extend(self.problem.plant_at(plant).blocks().iter().cloned());
         OpenLoop::new(blocks)
     }
@@ -383,8 +481,8 @@ impl<'a> Workspace<'a> {
     /// [`grid_says_stable`](Self::grid_says_stable) for one plant's points.
     fn segment_says_stable(&self, plant: usize, range: std::ops::Range<usize>, x: &[f64]) -> bool {
         use std::f64::consts::{PI, TAU};
-        let plant = self.problem.plant_at(plant);
-        let axis: Vec<f64> = plant
+        let plant_loop = self.problem.plant_at(plant);
+        let axis: Vec<f64> = plant_loop
             .poles()
             .iter()
             .filter(|p| {
@@ -394,7 +492,8 @@ impl<'a> Workspace<'a> {
             .collect();
         let mut delta = 0.0;
         let mut prev: Option<(f64, Complex64)> = None;
-        for (b, &w) in self.b[range.clone()].iter().zip(&self.w[range]) {
+        for k in range {
+            let (b, w) = (self.row(k), self.w[k]);
             let v = Self::l(b, x) + 1.0;
             if !(v.re.is_finite() && v.im.is_finite()) {
                 continue;
@@ -412,13 +511,13 @@ impl<'a> Workspace<'a> {
             prev = Some((w, v));
         }
         let origin = |v: &[Complex64]| v.iter().filter(|p| p.norm() <= 1e-12).count() as f64;
-        let integrator = if x.get(1).is_some_and(|ki| *ki != 0.0) {
+        let integrator = if self.gains_of(plant, x).get(1).is_some_and(|ki| *ki != 0.0) {
             1.0
         } else {
             0.0
         };
-        let m = integrator + origin(plant.poles()) - origin(plant.zeros());
-        let p_rhp = crate::analysis::unstable_poles(plant).len() as f64;
+        let m = integrator + origin(plant_loop.poles()) - origin(plant_loop.zeros());
+        let p_rhp = crate::analysis::unstable_poles(plant_loop).len() as f64;
         let z = p_rhp + 0.5 * m - delta / std::f64::consts::PI;
         z.abs() < 0.25
     }
@@ -427,9 +526,9 @@ impl<'a> Workspace<'a> {
     fn exact(&mut self, plant: usize, x: &[f64], w: f64) -> (f64, Complex64) {
         self.counters.response_evaluations += 1;
         let p = self.problem.plant_at(plant).response(w);
-        let mut tmp = [Complex64::new(0.0, 0.0); 3];
-        self.structure().basis(w, &self.theta, &mut tmp);
-        let l = Self::l(&[tmp[0] * p, tmp[1] * p, tmp[2] * p], x);
+        let mut b = Vec::with_capacity(self.nv);
+        self.push_basis(&mut b, plant, w, p);
+        let l = Self::l(&b, x);
         let o1 = self.problem.spec.omega_1;
         let c = if w < o1 { o1 / w } else { 1.0 };
         (c / (l + 1.0).norm(), l)
@@ -726,7 +825,7 @@ fn solve_subproblem(
     let sens: Vec<SensRow> = sens_idx
         .iter()
         .map(|&k| SensRow {
-            b: ws.b[k],
+            b: ws.row(k).to_vec(),
             c: ws.c[k],
             u: u(k),
         })
@@ -734,16 +833,19 @@ fn solve_subproblem(
     let mut caps: Vec<CapRow> = cap_idx
         .iter()
         .map(|&k| CapRow {
-            b: ws.b[k],
+            b: ws.row(k).to_vec(),
             bound: 1.0,
         })
         .collect();
-    caps.extend(ws.modes.iter().map(|m| CapRow { b: m.3, bound: m.2 }));
+    caps.extend(ws.modes.iter().map(|m| CapRow {
+        b: m.b.clone(),
+        bound: m.bound,
+    }));
     let mt_rows: Vec<SensRow> = match mt_target {
         Some(mt) => (0..ws.w.len())
             .filter(|&k| ls[k].norm() / (ls[k] + 1.0).norm() >= 0.6 * mt.min(ev_mt.max(1.0)))
             .map(|k| SensRow {
-                b: ws.b[k],
+                b: ws.row(k).to_vec(),
                 c: 1.0,
                 u: u(k),
             })
@@ -752,6 +854,7 @@ fn solve_subproblem(
     };
     let socp = Socp {
         n: run.n,
+        law: &ws.law,
         sens: &sens,
         caps: &caps,
         mt: mt_target.map(|m| (m, mt_rows.as_slice())),
@@ -941,14 +1044,14 @@ pub fn run_ccp(
     max_iter: usize,
 ) -> Result<CcpOutcome> {
     let prob = ws.problem;
-    let n = prob.structure.n_gains();
+    let n = ws.nv;
     let run = CcpRun {
         signs,
         objective,
         tol,
         n,
         ms_max: prob.spec.ms_max.unwrap_or(f64::INFINITY),
-        bounds: prob.spec.gain_bounds.intervals(n),
+        bounds: prob.spec.gain_bounds.intervals(ws.n_gains),
     };
     let mut st = CcpState::init(ws, x0);
     let mut reason = format!("inner iteration limit {max_iter} reached");
@@ -1158,7 +1261,7 @@ impl RoundCheck {
             .spec
             .mt_max
             .is_none_or(|m| analyses.iter().all(|a| a.mt <= m * (1.0 + VERIFY_TOL)));
-        if !ws.problem.spec.gain_bounds.contains(x, 1e-12) {
+        if !ws.gains_within_bounds(x, 1e-12) {
             return Err(Error::numerical(
                 "design verification",
                 format!(
@@ -1218,7 +1321,7 @@ fn pull_onto_cap(ws: &mut Workspace, x: &mut Vec<f64>) {
     let e = ws.eval(x);
     if e.cap_excess > 0.0 {
         let scaled: Vec<f64> = x.iter().map(|v| v / (1.0 + e.cap_excess)).collect();
-        if ws.problem.spec.gain_bounds.contains(&scaled, 0.0) && ws.is_stable(&scaled) {
+        if ws.gains_within_bounds(&scaled, 0.0) && ws.is_stable(&scaled) {
             *x = scaled;
         }
     }
@@ -1241,7 +1344,7 @@ fn feasible_toward(
 ) -> Result<Option<(Vec<f64>, Vec<AnalysisReport>, RoundCheck)>> {
     type Passed = (Vec<AnalysisReport>, RoundCheck);
     let passes = |ws: &mut Workspace, g: &[f64]| -> Result<Option<Passed>> {
-        if !ws.problem.spec.gain_bounds.contains(g, 0.0) || !ws.is_stable(g) {
+        if !ws.gains_within_bounds(g, 0.0) || !ws.is_stable(g) {
             return Ok(None);
         }
         let mut analyses = Vec::with_capacity(ws.problem.plant_count());
@@ -1319,7 +1422,7 @@ fn restore_ms_bound(
     let ms_max = ws.problem.spec.ms_max.unwrap_or(f64::INFINITY);
     let meets = |ws: &Workspace, g: &[f64]| {
         let e = ws.eval(g);
-        e.j <= ms_max && e.cap_excess <= 1e-9 && ws.problem.spec.gain_bounds.contains(g, 0.0)
+        e.j <= ms_max && e.cap_excess <= 1e-9 && ws.gains_within_bounds(g, 0.0)
     };
     if meets(ws, x) {
         return Ok(());

@@ -24,6 +24,7 @@ pub mod evaluator;
 pub(crate) mod outer;
 pub mod problem;
 pub mod report;
+pub mod schedule;
 pub(crate) mod socp;
 pub(crate) mod start;
 pub mod structure;
@@ -169,7 +170,12 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
         verification_rounds: v.rounds as u64,
     };
     Ok(DesignReport {
-        controller: controller_report(problem.structure, &v.x, &outcome.best.theta),
+        controller: controller_report(
+            problem.structure,
+            &ws.gains_of(0, &v.x),
+            &outcome.best.theta,
+        ),
+        coefficients: v.x.clone(),
         ms: v.analysis.ms,
         ms_freq: v.analysis.ms_freq,
         constraints: constraint_report(problem, &v),
@@ -226,8 +232,13 @@ fn per_plant(
             limit.clone_from(&section);
         }
         if multi {
+            let controller = problem
+                .schedule
+                .as_ref()
+                .map(|_| controller_report(problem.structure, &ws.gains_of(i, &v.x), &ws.theta));
             plants.push(PlantResult {
                 index: i,
+                controller,
                 ms: analysis.ms,
                 ms_freq: analysis.ms_freq,
                 mt: analysis.mt,

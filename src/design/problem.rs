@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::schedule::GainSchedule;
 use super::structure::{Structure, StructureKind};
 use crate::error::{Error, Result};
 use crate::limits::HardwareLimits;
@@ -225,6 +226,10 @@ pub struct DesignProblem {
     /// M_s (or, for `max_ki`, maximising k_i with every M_s ≤ ms_max), every
     /// closed loop proven stable and every limit met for every plant.
     pub other_plants: Vec<OpenLoop>,
+    /// A gain schedule over the plants (`None`: one controller for all):
+    /// the gains are its basis functions' combination at each plant's
+    /// scheduling point, the lead is shared.
+    pub schedule: Option<GainSchedule>,
     /// The controller structure and its parameter box.
     pub structure: Structure,
     /// Bandwidth cap, structural-mode bounds and hardware limits.
@@ -291,6 +296,7 @@ impl DesignProblem {
         DesignProblem {
             plant,
             other_plants: Vec::new(),
+            schedule: None,
             structure: Structure::with_defaults(kind, bandwidth_cap),
             limits: DesignLimits {
                 bandwidth_cap,
@@ -312,6 +318,13 @@ impl DesignProblem {
     /// controller for all of them; `plants` must not be empty.
     pub fn with_other_plants(mut self, plants: Vec<OpenLoop>) -> Self {
         self.other_plants = plants;
+        self
+    }
+
+    /// Schedules the gains over the plants by `schedule` (one scheduling
+    /// point per plant, in plant order).
+    pub fn with_schedule(mut self, schedule: GainSchedule) -> Self {
+        self.schedule = Some(schedule);
         self
     }
 
@@ -484,6 +497,42 @@ impl DesignProblem {
         for (i, plant) in self.plants().enumerate() {
             let field = self.plant_field(i);
             validate_plant(plant).map_err(|e| e.within(&field))?;
+        }
+        self.validate_schedule()
+    }
+
+    /// A schedule needs one finite point per plant, each with a value per
+    /// variable, and the min-M_s objective.
+    fn validate_schedule(&self) -> Result<()> {
+        let Some(s) = &self.schedule else {
+            return Ok(());
+        };
+        if self.spec.objective != Objective::MinMs {
+            return Err(Error::invalid(
+                "design.objective",
+                "a gain schedule minimises the worst M_s over its cases; max_ki is not available for scheduled laws",
+            ));
+        }
+        if s.points.len() != self.plant_count() {
+            return Err(Error::invalid(
+                "schedule",
+                format!(
+                    "has {} scheduling points for {} plants",
+                    s.points.len(),
+                    self.plant_count()
+                ),
+            ));
+        }
+        for (i, p) in s.points.iter().enumerate() {
+            if p.len() != s.variables.len() || p.iter().any(|v| !v.is_finite()) {
+                return Err(Error::invalid(
+                    format!("{}.schedule", self.plant_field(i)),
+                    format!(
+                        "is {p:?}; give a finite value for each of {:?}",
+                        s.variables
+                    ),
+                ));
+            }
         }
         Ok(())
     }

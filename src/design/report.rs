@@ -80,8 +80,12 @@ pub struct Totals {
 /// The result of `waterbed design`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct DesignReport {
-    /// The designed controller's gains and parameters.
+    /// The designed controller's gains and parameters (of a scheduled
+    /// design: the law at the first plant; see `plants`).
     pub controller: ControllerReport,
+    /// The decision variables: the gains, or for a gain schedule the
+    /// table's coefficients z_{j·n + g} (term j, gain g of n).
+    pub coefficients: Vec<f64>,
     /// M_s of the final loop (the core analysis' continuous peak).
     pub ms: f64,
     /// Its frequency, rad/s.
@@ -128,6 +132,9 @@ pub const BINDING_TOL: f64 = 1e-3;
 pub struct PlantResult {
     /// The plant's 0-based index in the job's `plants`.
     pub index: usize,
+    /// A scheduled design's law evaluated at this plant's scheduling point
+    /// (absent when one controller serves every plant).
+    pub controller: Option<ControllerReport>,
     /// M_s of this plant's loop (the core analysis' continuous peak).
     pub ms: f64,
     /// Its frequency, rad/s.

@@ -18,6 +18,12 @@
 //!   rows; the solution is projected onto them to remove the interior-point
 //!   solver's ~1e-9 slack, so reported gains meet them exactly).
 //!
+//! A gain schedule (`super::schedule`) makes the variables the table's
+//! coefficients z, the gains at each scheduling point linear in them,
+//! x_g = Σ_j φ_j z_{j·n + g}; the sign and bound rows then hold at every
+//! distinct point φ of the law (`law`), and the basis B of a row already
+//! carries its case's φ.
+//!
 //! Objectives: `MaxR` (maximise r, i.e. minimise the M_s bound 1/r) or
 //! `MaxKi` (maximise σ_i k_i with r ≥ 1/M_s,max fixed).
 
@@ -32,18 +38,19 @@ use crate::error::Result;
 /// active set holds no high-frequency point.
 const R_MAX: f64 = 100.0;
 
-/// A sensitivity row: basis B_k, weight c_k ≥ 1, direction u_k (|u_k| = 1).
-#[derive(Debug, Clone, Copy)]
+/// A sensitivity row: basis B_k (one entry per variable), weight c_k ≥ 1,
+/// direction u_k (|u_k| = 1).
+#[derive(Debug, Clone)]
 pub(crate) struct SensRow {
-    pub b: [Complex64; 3],
+    pub b: Vec<Complex64>,
     pub c: f64,
     pub u: Complex64,
 }
 
 /// A cone row |L_k(x)| ≤ bound.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(crate) struct CapRow {
-    pub b: [Complex64; 3],
+    pub b: Vec<Complex64>,
     pub bound: f64,
 }
 
@@ -59,12 +66,16 @@ pub(crate) enum SocpObjective {
 /// One subproblem.
 #[derive(Debug, Clone)]
 pub(crate) struct Socp<'a> {
+    /// Variables (gains, or a schedule's coefficients), r excluded.
     pub n: usize,
+    /// The scheduling points' basis values φ (each of length n / gains);
+    /// `[[1.0]]` for a plain controller, whose variables are the gains.
+    pub law: &'a [Vec<f64>],
     pub sens: &'a [SensRow],
     pub caps: &'a [CapRow],
     /// M_t rows: the sensitivity rows' (B, u) with this bound.
     pub mt: Option<(f64, &'a [SensRow])>,
-    /// σ_i per gain: +1 (x_i ≥ 0), −1 (x_i ≤ 0) or 0 (free).
+    /// σ_g per gain: +1 (x_g ≥ 0), −1 (x_g ≤ 0) or 0 (free).
     pub signs: &'a [f64],
     /// (lo, hi) per gain, ±∞ where unbounded (empty: none).
     pub bounds: &'a [(f64, f64)],
@@ -120,12 +131,15 @@ impl Socp<'_> {
         let Conic::Solved(z) = solve_linear_conic(&q, &a_mat, &h, &cones)? else {
             return Ok(None);
         };
+        // The projection onto the bounds is exact only where the variables
+        // are the gains; a law's rows hold to the solver's tolerance.
+        let plain = self.law.len() == 1 && self.law[0] == [1.0];
         let x: Vec<f64> = z[..n]
             .iter()
             .enumerate()
             .map(|(i, &v)| match self.bounds.get(i) {
-                Some(&(lo, hi)) => v.clamp(lo, hi),
-                None => v,
+                Some(&(lo, hi)) if plain => v.clamp(lo, hi),
+                _ => v,
             })
             .collect();
         Ok(Some(SocpSolution { x, r: z[ri] }))
@@ -149,26 +163,35 @@ impl Socp<'_> {
             rows.push(a);
             h.push(row.u.re);
         }
-        for (i, &s) in self.signs.iter().enumerate().take(n) {
-            if s != 0.0 {
-                let mut a = vec![0.0; nv];
-                a[i] = -s;
-                rows.push(a);
-                h.push(0.0);
+        let gains = self.signs.len().max(1);
+        // The row a·z of gain g at the law's point φ: a_{j·gains + g} = s·φ_j.
+        let gain_row = |phi: &[f64], g: usize, s: f64| {
+            let mut a = vec![0.0; nv];
+            for (j, &f) in phi.iter().enumerate() {
+                if j * gains + g < n {
+                    a[j * gains + g] = s * f;
+                }
+            }
+            a
+        };
+        for phi in self.law {
+            for (g, &s) in self.signs.iter().enumerate().take(n) {
+                if s != 0.0 {
+                    rows.push(gain_row(phi, g, -s));
+                    h.push(0.0);
+                }
             }
         }
-        for (i, &(lo, hi)) in self.bounds.iter().enumerate().take(n) {
-            if hi.is_finite() {
-                let mut a = vec![0.0; nv];
-                a[i] = 1.0;
-                rows.push(a);
-                h.push(hi);
-            }
-            if lo.is_finite() {
-                let mut a = vec![0.0; nv];
-                a[i] = -1.0;
-                rows.push(a);
-                h.push(-lo);
+        for phi in self.law {
+            for (g, &(lo, hi)) in self.bounds.iter().enumerate().take(n) {
+                if hi.is_finite() {
+                    rows.push(gain_row(phi, g, 1.0));
+                    h.push(hi);
+                }
+                if lo.is_finite() {
+                    rows.push(gain_row(phi, g, -1.0));
+                    h.push(-lo);
+                }
             }
         }
         let mut a = vec![0.0; nv];
@@ -243,16 +266,18 @@ mod tests {
         let one = Complex64::new(1.0, 0.0);
         let zero = Complex64::new(0.0, 0.0);
         let sens = [SensRow {
-            b: [one, zero, zero],
+            b: vec![one, zero],
             c: 1.0,
             u: one,
         }];
         let caps = [CapRow {
-            b: [one, zero, zero],
+            b: vec![one, zero],
             bound: 0.5,
         }];
+        let law = [vec![1.0]];
         let socp = Socp {
             n: 2,
+            law: &law,
             sens: &sens,
             caps: &caps,
             mt: None,

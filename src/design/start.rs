@@ -92,14 +92,16 @@ fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<(f64, Ve
                             .zip(&bounds)
                             .map(|(d, &(lo, hi))| (d / m).clamp(lo, hi))
                             .collect();
-                        let e = ws.eval(&x);
+                        // A schedule starts from the constant law.
+                        let e = ws.eval(&ws.embed(&x));
                         if e.cap_excess > 0.0 {
                             let s = 1.0 / (1.0 + e.cap_excess) * (1.0 - 1e-9);
                             x.iter_mut().for_each(|v| *v *= s);
                         }
-                        let e = ws.eval(&x);
+                        let z = ws.embed(&x);
+                        let e = ws.eval(&z);
                         if e.j.is_finite() && e.cap_excess <= 1e-9 && gb.contains(&x, 0.0) {
-                            out.push((e.j, x));
+                            out.push((e.j, z));
                         }
                     }
                 }
@@ -121,7 +123,8 @@ pub(crate) fn find_start(ws: &mut Workspace) -> Result<Start> {
         ws.control.check()?;
         if ws.is_stable(&x) {
             return Ok(Start {
-                signs: signs_of(&x),
+                // The constant law's first n coefficients are its gains.
+                signs: signs_of(&x[..ws.n_gains]),
                 x,
                 ms: j,
             });

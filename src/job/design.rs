@@ -253,6 +253,7 @@ pub fn design_problem(
     Ok(DesignProblem {
         plant,
         other_plants: Vec::new(),
+        schedule: None,
         structure,
         limits: DesignLimits {
             bandwidth_cap: cap,

@@ -1,0 +1,380 @@
+//! Gain schedules: gains as linear combinations of basis functions of the
+//! scheduling variables (dynamic pressure, Mach, angle of attack …), so a
+//! whole envelope is designed as one law (issue 13).
+//!
+//! With basis values φ_j(σ) at the scheduling point σ and table
+//! coefficients z, gain g is x_g(σ) = Σ_j φ_j(σ) z_{j·n + g} (n gains): L
+//! stays linear in z at every case, so each step of the convex-concave
+//! procedure is still one SOCP, now over the coefficients of the table.
+//!
+//! - `polynomial`: every monomial of total degree ≤ d in the normalised
+//!   variables σ̂ = (σ − c)/h, with c and h the centre and half-range of the
+//!   cases' values (so the coefficients are of one scale whatever the units);
+//! - `piecewise_linear`: the tensor-product hat functions on the given
+//!   breakpoints, i.e. the gain table flight-control computers load, looked
+//!   up by multilinear interpolation and held constant beyond its edges; the
+//!   coefficients are the table's entries.
+//!
+//! The lead (θ) is shared by the whole envelope.
+
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+
+/// Highest polynomial degree of a schedule.
+pub const MAX_SCHEDULE_DEGREE: usize = 4;
+/// Most basis functions (monomials or table nodes) of a schedule: each adds
+/// one variable per gain to every subproblem.
+pub const MAX_SCHEDULE_BASIS: usize = 64;
+/// Most scheduling variables.
+pub const MAX_SCHEDULE_VARIABLES: usize = 4;
+
+/// The family of basis functions.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScheduleBasis {
+    /// Monomials of total degree ≤ `degree` in the normalised variables.
+    Polynomial {
+        /// The total degree d.
+        degree: usize,
+    },
+    /// Multilinear interpolation on a grid of breakpoints (one increasing
+    /// list per variable, in the variables' order).
+    PiecewiseLinear {
+        /// Breakpoints per variable, in the variable's unit.
+        breakpoints: Vec<Vec<f64>>,
+    },
+}
+
+/// A gain schedule over the plants of a design: the variables, the basis
+/// and each plant's scheduling point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GainSchedule {
+    /// Names of the scheduling variables.
+    pub variables: Vec<String>,
+    /// The basis functions.
+    pub basis: ScheduleBasis,
+    /// Each plant's values of the variables (in `variables` order).
+    pub points: Vec<Vec<f64>>,
+    /// Centre c and half-range h per variable (polynomial normalisation).
+    centre: Vec<f64>,
+    half_range: Vec<f64>,
+    /// Exponents of each monomial (polynomial) or node indices (table).
+    terms: Vec<Vec<usize>>,
+}
+
+impl GainSchedule {
+    /// A polynomial schedule of total degree `degree` in `variables`, with
+    /// each plant's scheduling point in `points`. Errors name
+    /// `schedule.polynomial_degree` and `schedule.variables`.
+    pub fn polynomial(
+        variables: Vec<String>,
+        degree: usize,
+        points: Vec<Vec<f64>>,
+    ) -> Result<Self> {
+        check_variables(&variables)?;
+        if degree > MAX_SCHEDULE_DEGREE {
+            return Err(Error::invalid(
+                "schedule.polynomial_degree",
+                format!("is {degree}; the limit is {MAX_SCHEDULE_DEGREE}"),
+            ));
+        }
+        let terms = monomials(variables.len(), degree);
+        check_basis_size(terms.len())?;
+        let (centre, half_range) = normalisation(&points, variables.len());
+        Ok(GainSchedule {
+            basis: ScheduleBasis::Polynomial { degree },
+            variables,
+            points,
+            centre,
+            half_range,
+            terms,
+        })
+    }
+
+    /// A piecewise-linear table on `breakpoints` (one strictly increasing
+    /// list of at least two finite values per variable). Errors name
+    /// `schedule.breakpoints.<variable>`.
+    pub fn piecewise_linear(
+        variables: Vec<String>,
+        breakpoints: Vec<Vec<f64>>,
+        points: Vec<Vec<f64>>,
+    ) -> Result<Self> {
+        check_variables(&variables)?;
+        for (name, b) in variables.iter().zip(&breakpoints) {
+            let ok = b.len() >= 2
+                && b.iter().all(|v| v.is_finite())
+                && b.windows(2).all(|w| w[0] < w[1]);
+            if !ok {
+                return Err(Error::invalid(
+                    format!("schedule.breakpoints.{name}"),
+                    format!("is {b:?}; give at least two finite, strictly increasing breakpoints"),
+                ));
+            }
+        }
+        let mut terms = vec![Vec::new()];
+        for b in &breakpoints {
+            terms = terms
+                .into_iter()
+                .flat_map(|t| {
+                    (0..b.len()).map(move |i| {
+                        let mut t = t.clone();
+                        t.push(i);
+                        t
+                    })
+                })
+                .collect();
+            check_basis_size(terms.len())?;
+        }
+        let n = variables.len();
+        Ok(GainSchedule {
+            basis: ScheduleBasis::PiecewiseLinear { breakpoints },
+            variables,
+            points,
+            centre: vec![0.0; n],
+            half_range: vec![1.0; n],
+            terms,
+        })
+    }
+
+    /// The number of basis functions (coefficients per gain).
+    pub fn n_basis(&self) -> usize {
+        self.terms.len()
+    }
+
+    /// The basis values φ_j(σ) at the scheduling point σ.
+    pub fn basis_at(&self, sigma: &[f64]) -> Vec<f64> {
+        match &self.basis {
+            ScheduleBasis::Polynomial { .. } => {
+                let s: Vec<f64> = sigma
+                    .iter()
+                    .zip(self.centre.iter().zip(&self.half_range))
+                    .map(|(v, (c, h))| (v - c) / h)
+                    .collect();
+                self.terms
+                    .iter()
+                    .map(|e| e.iter().zip(&s).map(|(&k, v)| v.powi(k as i32)).product())
+                    .collect()
+            }
+            ScheduleBasis::PiecewiseLinear { breakpoints } => {
+                let hats: Vec<Vec<f64>> = breakpoints
+                    .iter()
+                    .zip(sigma)
+                    .map(|(b, &v)| hat_values(b, v))
+                    .collect();
+                self.terms
+                    .iter()
+                    .map(|t| t.iter().zip(&hats).map(|(&i, h)| h[i]).product())
+                    .collect()
+            }
+        }
+    }
+
+    /// The coefficients of the constant function 1: a law whose gains are
+    /// the same at every point embeds as z_{j·n + g} = constant_j · x_g.
+    pub fn constant(&self) -> Vec<f64> {
+        match &self.basis {
+            // The first monomial has every exponent 0.
+            ScheduleBasis::Polynomial { .. } => {
+                let mut c = vec![0.0; self.terms.len()];
+                c[0] = 1.0;
+                c
+            }
+            // The hats are a partition of unity.
+            ScheduleBasis::PiecewiseLinear { .. } => vec![1.0; self.terms.len()],
+        }
+    }
+
+    /// Gain g's value at the point with basis values `phi`, from the
+    /// coefficients `z` of `n` gains.
+    pub fn gains(phi: &[f64], z: &[f64], n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|g| phi.iter().enumerate().map(|(j, f)| f * z[j * n + g]).sum())
+            .collect()
+    }
+
+    /// The table for the report: each term's description and coefficients.
+    pub fn table(&self, z: &[f64], n: usize) -> Vec<ScheduleEntry> {
+        self.terms
+            .iter()
+            .enumerate()
+            .map(|(j, t)| ScheduleEntry {
+                term: t.clone(),
+                at: match &self.basis {
+                    ScheduleBasis::PiecewiseLinear { breakpoints } => {
+                        t.iter().zip(breakpoints).map(|(&i, b)| b[i]).collect()
+                    }
+                    ScheduleBasis::Polynomial { .. } => Vec::new(),
+                },
+                gains: z[j * n..(j + 1) * n].to_vec(),
+            })
+            .collect()
+    }
+
+    /// Centre and half-range of each variable (the polynomial's σ̂ =
+    /// (σ − c)/h; 0 and 1 for a table).
+    pub fn normalisation(&self) -> (&[f64], &[f64]) {
+        (&self.centre, &self.half_range)
+    }
+}
+
+/// One term of a schedule's table.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScheduleEntry {
+    /// The monomial's exponents per variable (polynomial) or the node's
+    /// breakpoint indices (table).
+    pub term: Vec<usize>,
+    /// The node's values of the variables (table; empty for a polynomial).
+    pub at: Vec<f64>,
+    /// The coefficients of (k_p, k_i[, k_d]) for this term: the table's
+    /// gains at the node, or the monomial's coefficients.
+    pub gains: Vec<f64>,
+}
+
+fn check_variables(variables: &[String]) -> Result<()> {
+    if variables.is_empty() || variables.len() > MAX_SCHEDULE_VARIABLES {
+        return Err(Error::invalid(
+            "schedule.variables",
+            format!(
+                "names {} variables; give 1 to {MAX_SCHEDULE_VARIABLES}",
+                variables.len()
+            ),
+        ));
+    }
+    for (i, v) in variables.iter().enumerate() {
+        if v.is_empty() || variables[..i].contains(v) {
+            return Err(Error::invalid(
+                format!("schedule.variables[{i}]"),
+                format!("is {v:?}; the names must be non-empty and distinct"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn check_basis_size(n: usize) -> Result<()> {
+    if n > MAX_SCHEDULE_BASIS {
+        return Err(Error::invalid(
+            "schedule",
+            format!("has {n} basis functions (monomials or table nodes); the limit is {MAX_SCHEDULE_BASIS}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Exponent vectors of every monomial of total degree ≤ d in m variables,
+/// by increasing degree (the constant first).
+fn monomials(m: usize, d: usize) -> Vec<Vec<usize>> {
+    let mut out = Vec::new();
+    for total in 0..=d {
+        let mut stack = vec![(Vec::new(), total)];
+        while let Some((prefix, left)) = stack.pop() {
+            if prefix.len() + 1 == m {
+                let mut e = prefix;
+                e.push(left);
+                out.push(e);
+                continue;
+            }
+            for k in (0..=left).rev() {
+                let mut p = prefix.clone();
+                p.push(k);
+                stack.push((p, left - k));
+            }
+        }
+    }
+    out
+}
+
+/// Centre and half-range of each variable over the points (half-range 1
+/// where every point has the same value).
+fn normalisation(points: &[Vec<f64>], m: usize) -> (Vec<f64>, Vec<f64>) {
+    (0..m)
+        .map(|v| {
+            let (lo, hi) = points
+                .iter()
+                .filter_map(|p| p.get(v))
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                    (a.min(x), b.max(x))
+                });
+            if lo.is_finite() && hi > lo {
+                (0.5 * (lo + hi), 0.5 * (hi - lo))
+            } else if lo.is_finite() {
+                (lo, 1.0)
+            } else {
+                (0.0, 1.0)
+            }
+        })
+        .unzip()
+}
+
+/// The hat functions of breakpoints `b` at v (clamped to [b₀, b_last]):
+/// two neighbours share the weight linearly, the rest are 0.
+fn hat_values(b: &[f64], v: f64) -> Vec<f64> {
+    let mut h = vec![0.0; b.len()];
+    let last = b.len() - 1;
+    if v <= b[0] {
+        h[0] = 1.0;
+    } else if v >= b[last] {
+        h[last] = 1.0;
+    } else {
+        let i = b
+            .partition_point(|&x| x <= v)
+            .saturating_sub(1)
+            .min(last - 1);
+        let t = (v - b[i]) / (b[i + 1] - b[i]);
+        h[i] = 1.0 - t;
+        h[i + 1] = t;
+    }
+    h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn monomials_of_degree_two_in_two_variables() {
+        let m = monomials(2, 2);
+        assert_eq!(m.len(), 6);
+        assert_eq!(m[0], vec![0, 0]);
+        for e in &m {
+            assert!(e.iter().sum::<usize>() <= 2);
+        }
+    }
+
+    #[test]
+    fn hats_interpolate_and_sum_to_one() {
+        let b = [100.0, 200.0, 400.0];
+        assert_eq!(hat_values(&b, 50.0), vec![1.0, 0.0, 0.0]);
+        assert_eq!(hat_values(&b, 300.0), vec![0.0, 0.5, 0.5]);
+        assert_eq!(hat_values(&b, 400.0), vec![0.0, 0.0, 1.0]);
+        let s = GainSchedule::piecewise_linear(
+            vec!["qbar".into(), "mach".into()],
+            vec![b.to_vec(), vec![0.5, 0.9]],
+            vec![vec![150.0, 0.7]],
+        )
+        .expect("valid");
+        let phi = s.basis_at(&[150.0, 0.7]);
+        assert_eq!(phi.len(), 6);
+        assert!((phi.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+        // A table with every entry the same gain is that gain everywhere.
+        let z: Vec<f64> = s
+            .constant()
+            .iter()
+            .flat_map(|c| [2.0 * c, 3.0 * c])
+            .collect();
+        let g = GainSchedule::gains(&phi, &z, 2);
+        assert!((g[0] - 2.0).abs() < 1e-15 && (g[1] - 3.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_polynomial_reproduces_its_constant() {
+        let s = GainSchedule::polynomial(vec!["qbar".into()], 2, vec![vec![100.0], vec![500.0]])
+            .expect("valid");
+        assert_eq!(s.basis_at(&[500.0]), vec![1.0, 1.0, 1.0]);
+        assert_eq!(s.basis_at(&[300.0]), vec![1.0, 0.0, 0.0]);
+        assert_eq!(s.constant(), vec![1.0, 0.0, 0.0]);
+        let e = GainSchedule::polynomial(vec!["q".into(), "q".into()], 1, vec![]).expect_err("dup");
+        assert!(e.to_string().contains("schedule.variables[1]"), "{e}");
+    }
+}
