@@ -95,8 +95,12 @@ pub struct CaseResult {
     /// The phase margin of smallest magnitude, degrees (None without a
     /// gain crossover).
     pub phase_margin_deg: Option<f64>,
-    /// The designed controller (design mode).
+    /// The designed controller (design mode; of a scheduled envelope, the
+    /// law at this case).
     pub controller: Option<ControllerReport>,
+    /// Stein's estimate of M_s for this case's p_u and Ω_a (Eq. 12c;
+    /// designed cases whose limit section could be made).
+    pub stein_ms: Option<f64>,
     /// Why the case gave no stable loop (invalid models, no stabilizing
     /// controller, an unstable closed loop).
     pub error: Option<String>,
@@ -115,6 +119,9 @@ pub struct EnvelopeOutcome {
     pub warnings: Vec<String>,
     /// Wall time of the whole envelope, ms.
     pub elapsed_ms: f64,
+    /// The gain law of a scheduled envelope (None: each case designed on
+    /// its own).
+    pub schedule: Option<super::scheduled::ScheduleOutcome>,
 }
 
 /// Runs every case (see the module docs). `template` designs the cases
@@ -182,6 +189,7 @@ pub fn run_envelope(
         fit,
         warnings,
         elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
+        schedule: None,
     })
 }
 
@@ -226,7 +234,7 @@ fn check_job(cases: &[CaseInput], template: Option<&DesignProblem>, workers: usi
 }
 
 /// The cloud fit over the stable cases, and the warnings of the outcome.
-fn fit_stable_cases(cases: &[CaseResult]) -> (Option<CloudFit>, Vec<String>) {
+pub(crate) fn fit_stable_cases(cases: &[CaseResult]) -> (Option<CloudFit>, Vec<String>) {
     let points: Vec<CloudPoint> = cases
         .iter()
         .filter(|c| c.closed_loop_stable == Some(true))
@@ -264,7 +272,7 @@ fn fit_stable_cases(cases: &[CaseResult]) -> (Option<CloudFit>, Vec<String>) {
 }
 
 /// A case result with nothing computed yet.
-fn blank_result(index: usize, name: &str, mode: CaseMode, p_u: Option<f64>) -> CaseResult {
+pub(crate) fn blank_result(index: usize, name: &str, mode: CaseMode, p_u: Option<f64>) -> CaseResult {
     CaseResult {
         index,
         name: name.to_string(),
@@ -277,13 +285,14 @@ fn blank_result(index: usize, name: &str, mode: CaseMode, p_u: Option<f64>) -> C
         gain_margin_lower_db: None,
         phase_margin_deg: None,
         controller: None,
+        stein_ms: None,
         error: None,
         elapsed_ms: 0.0,
     }
 }
 
 /// The result of a case whose models could not be built.
-fn invalid_result(index: usize, bad: &InvalidCase) -> CaseResult {
+pub(crate) fn invalid_result(index: usize, bad: &InvalidCase) -> CaseResult {
     let mode = if bad.designed {
         CaseMode::Designed
     } else {
@@ -321,6 +330,7 @@ fn run_case(
             design_with(&p, control)
                 .map(|d| {
                     r.controller = Some(d.controller.clone());
+                    r.stein_ms = d.limit.as_ref().and_then(|l| l.stein_ms);
                     d.analysis
                 })
                 // The plant is the case's; the other fields are the job's.
@@ -368,7 +378,7 @@ fn analyze_case(plant: &OpenLoop, controller: &OpenLoop) -> Result<AnalysisRepor
 }
 
 /// M_s, M_t, stability and the critical margins of an analysed case.
-fn record_analysis(r: &mut CaseResult, a: &AnalysisReport) {
+pub(crate) fn record_analysis(r: &mut CaseResult, a: &AnalysisReport) {
     use crate::analysis::MarginSide;
     r.ms = Some(a.ms);
     r.mt = Some(a.mt);

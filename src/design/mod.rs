@@ -25,6 +25,7 @@ pub(crate) mod outer;
 pub mod problem;
 pub mod report;
 pub mod schedule;
+pub mod scheduled;
 pub(crate) mod socp;
 pub(crate) mod start;
 pub mod structure;

@@ -137,6 +137,16 @@ impl GainSchedule {
         })
     }
 
+    /// The same schedule at other scheduling points (a polynomial's
+    /// normalisation is recomputed over them).
+    pub fn with_points(mut self, points: Vec<Vec<f64>>) -> Self {
+        if matches!(self.basis, ScheduleBasis::Polynomial { .. }) {
+            (self.centre, self.half_range) = normalisation(&points, self.variables.len());
+        }
+        self.points = points;
+        self
+    }
+
     /// The number of basis functions (coefficients per gain).
     pub fn n_basis(&self) -> usize {
         self.terms.len()

@@ -17,6 +17,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::design::{design_problem, DesignLimitsSpec, DesignSection};
+use crate::design::schedule::GainSchedule;
+use crate::design::scheduled::run_scheduled_envelope;
 use crate::design::sweep::validate_values;
 use crate::design::{
     run_envelope, sweep, CaseInput, CaseResult, DesignProblem, EnvelopeCase, EnvelopeOutcome,
@@ -24,6 +26,23 @@ use crate::design::{
 };
 use crate::lti::{LoopSpec, OpenLoop};
 use crate::Error;
+
+/// `schedule` of a scheduled envelope job: the gain law's basis. Either
+/// `polynomial_degree` (with `variables`) or `breakpoints` (one list per
+/// variable; `variables` gives their order, else the names' order).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleSpec {
+    /// The scheduling variables (e.g. `["qbar", "mach"]`).
+    #[serde(default)]
+    pub variables: Vec<String>,
+    /// Total degree of a polynomial law.
+    #[serde(default)]
+    pub polynomial_degree: Option<usize>,
+    /// Breakpoints of a piecewise-linear table, per variable.
+    #[serde(default)]
+    pub breakpoints: Option<std::collections::BTreeMap<String, Vec<f64>>>,
+}
 
 /// One flight condition of the envelope job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -37,6 +56,10 @@ pub struct CaseSpec {
     /// The case's own controller: the case is analysed with it instead of designed.
     #[serde(default)]
     pub controller: Option<LoopSpec>,
+    /// The case's scheduling variables (a scheduled job needs every
+    /// variable of its `schedule`), e.g. `{"qbar": 310.0, "mach": 0.9}`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<std::collections::BTreeMap<String, f64>>,
 }
 
 /// The envelope job file.
@@ -54,6 +77,10 @@ pub struct EnvelopeJob {
     /// Worker threads (default: the machine's cores).
     #[serde(default)]
     pub workers: Option<usize>,
+    /// Design one gain law over all cases instead of one controller per
+    /// case (then every case is designed and carries its `schedule` values).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<ScheduleSpec>,
 }
 
 /// The machine's cores (at least 1).
@@ -182,10 +209,100 @@ pub fn run_envelope_job_with(
     on_case: impl Fn(&CaseResult) + Sync,
 ) -> Result<EnvelopeOutcome, Error> {
     let (cases, template) = job.to_domain()?;
+    if let Some(spec) = &job.schedule {
+        let (schedule, points) = job.schedule_law(spec)?;
+        let template = template.ok_or_else(|| {
+            Error::invalid("cases", "no case has valid models: a scheduled law needs at least one")
+        })?;
+        template.validate_settings()?;
+        return run_scheduled_envelope(&cases, &points, &template, schedule, control, on_case);
+    }
     let workers = job
         .workers
         .unwrap_or_else(|| default_workers().min(MAX_ENVELOPE_WORKERS));
     run_envelope(&cases, template.as_ref(), workers, control, on_case)
+}
+
+impl EnvelopeJob {
+    /// The gain law of a scheduled job and each case's scheduling point (in
+    /// the law's variable order). Errors name `schedule…` and
+    /// `cases[i].schedule…` (a value missing, a case with its own controller).
+    pub fn schedule_law(&self, spec: &ScheduleSpec) -> Result<(GainSchedule, Vec<Vec<f64>>), Error> {
+        if self.design.is_none() {
+            return Err(Error::invalid("design", "is required with `schedule`"));
+        }
+        let variables = match (&spec.breakpoints, spec.variables.is_empty()) {
+            (Some(b), true) => b.keys().cloned().collect(),
+            _ => spec.variables.clone(),
+        };
+        let points = self.schedule_points(&variables)?;
+        let schedule = match (spec.polynomial_degree, &spec.breakpoints) {
+            (Some(d), None) => GainSchedule::polynomial(variables, d, points.clone())?,
+            (None, Some(b)) => {
+                let lists = variables
+                    .iter()
+                    .map(|v| {
+                        b.get(v).cloned().ok_or_else(|| {
+                            Error::invalid(
+                                format!("schedule.breakpoints.{v}"),
+                                "is missing: give breakpoints for every variable",
+                            )
+                        })
+                    })
+                    .collect::<Result<Vec<_>, Error>>()?;
+                if b.len() != variables.len() {
+                    return Err(Error::invalid(
+                        "schedule.breakpoints",
+                        format!("names {} variables; schedule.variables names {}", b.len(), variables.len()),
+                    ));
+                }
+                GainSchedule::piecewise_linear(variables, lists, points.clone())?
+            }
+            _ => {
+                return Err(Error::invalid(
+                    "schedule",
+                    "give either polynomial_degree (with variables) or breakpoints",
+                ))
+            }
+        };
+        Ok((schedule, points))
+    }
+
+    /// Each case's values of `variables`; errors name the case.
+    fn schedule_points(&self, variables: &[String]) -> Result<Vec<Vec<f64>>, Error> {
+        self.cases
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                if c.controller.is_some() {
+                    return Err(Error::invalid(
+                        format!("cases[{i}].controller"),
+                        "a scheduled envelope designs one law for every case; remove the case's own controller",
+                    ));
+                }
+                let values = c.schedule.as_ref().ok_or_else(|| {
+                    Error::invalid(
+                        format!("cases[{i}].schedule"),
+                        format!("is missing; a scheduled job needs the case's {variables:?}"),
+                    )
+                })?;
+                variables
+                    .iter()
+                    .map(|v| match values.get(v) {
+                        Some(x) if x.is_finite() => Ok(*x),
+                        Some(x) => Err(Error::invalid(
+                            format!("cases[{i}].schedule.{v}"),
+                            format!("is {x}; must be finite"),
+                        )),
+                        None => Err(Error::invalid(
+                            format!("cases[{i}].schedule.{v}"),
+                            "is missing",
+                        )),
+                    })
+                    .collect()
+            })
+            .collect()
+    }
 }
 
 /// `sweep` of the sweep job.

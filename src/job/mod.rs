@@ -24,7 +24,7 @@ pub use design::{
 };
 pub use envelope::{
     default_workers, run_envelope_job, run_envelope_job_with, run_sweep_job, CaseSpec, EnvelopeJob,
-    SweepJob, SweepSection, SweepVariableSpec,
+    ScheduleSpec, SweepJob, SweepSection, SweepVariableSpec,
 };
 pub use examples::{
     demo_airframe, demo_design_job, demo_hardware, demo_loop, demo_loop_spec, demo_plant,

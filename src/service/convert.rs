@@ -19,7 +19,7 @@ use crate::error::{Error, Result};
 use crate::job::{
     AnalyzeJob, AnalyzeLimits, AnalyzeOutput, CaseSpec, DesignJob, DesignLimitsSpec, DesignSection,
     EnvelopeJob, FitCloudJob, FitPrototypeJob, FitPrototypeOutput, GridSpec, SteinJob, SteinOutput,
-    SweepJob, SweepSection, SweepVariableSpec,
+    ScheduleSpec, SweepJob, SweepSection, SweepVariableSpec,
 };
 use crate::limits::{
     CloudFit, CloudLine, CloudPoint, IdealFit, LimitReport, RealizableFit, SensitivityFloor,
@@ -300,6 +300,8 @@ pub fn envelope_job(r: &pb::EnvelopeRequest, workers: usize) -> Result<EnvelopeJ
                     Some(k) => Some(loop_spec(Some(k), &format!("cases[{i}].controller"))?),
                     None => None,
                 },
+                schedule: (!c.schedule.is_empty())
+                    .then(|| c.schedule.iter().map(|(k, v)| (k.clone(), *v)).collect()),
             })
         })
         .collect::<Result<Vec<_>>>()?;
@@ -315,7 +317,24 @@ pub fn envelope_job(r: &pb::EnvelopeRequest, workers: usize) -> Result<EnvelopeJ
         limits,
         design,
         workers: Some(workers),
+        schedule: r.schedule.as_ref().map(schedule_spec),
     })
+}
+
+/// A schedule message as the job's `schedule`.
+fn schedule_spec(s: &pb::ScheduleSpec) -> ScheduleSpec {
+    ScheduleSpec {
+        variables: s.variables.clone(),
+        polynomial_degree: s
+            .polynomial_degree
+            .map(|d| usize::try_from(d).unwrap_or(usize::MAX)),
+        breakpoints: (!s.breakpoints.is_empty()).then(|| {
+            s.breakpoints
+                .iter()
+                .map(|(k, b)| (k.clone(), b.values.clone()))
+                .collect()
+        }),
+    }
 }
 
 /// A sweep request as the CLI's sweep job; field paths under `base.`.
@@ -696,6 +715,46 @@ pub fn case_result(c: &CaseResult) -> pb::CaseResult {
         controller: c.controller.as_ref().map(controller),
         error: c.error.clone().unwrap_or_default(),
         elapsed_ms: c.elapsed_ms,
+        stein_ms: c.stein_ms,
+    }
+}
+
+/// The law of a scheduled envelope.
+fn schedule_outcome(o: &crate::design::scheduled::ScheduleOutcome) -> pb::ScheduleOutcome {
+    use crate::design::schedule::ScheduleBasis;
+    let (polynomial_degree, breakpoints) = match &o.basis {
+        ScheduleBasis::Polynomial { degree } => (Some(count(*degree)), Vec::new()),
+        ScheduleBasis::PiecewiseLinear { breakpoints } => (
+            None,
+            breakpoints
+                .iter()
+                .map(|b| pb::Breakpoints { values: b.clone() })
+                .collect(),
+        ),
+    };
+    pb::ScheduleOutcome {
+        variables: o.variables.clone(),
+        polynomial_degree,
+        breakpoints,
+        centre: o.centre.clone(),
+        half_range: o.half_range.clone(),
+        table: o
+            .table
+            .iter()
+            .map(|e| pb::ScheduleEntry {
+                term: e.term.iter().map(|&t| count(t)).collect(),
+                at: e.at.clone(),
+                gains: e.gains.clone(),
+            })
+            .collect(),
+        lead_zero: o.lead_zero,
+        lead_pole: o.lead_pole,
+        worst_ms: o.worst_ms,
+        ms_bound: o.ms_bound,
+        binding_cases: o.binding_cases.iter().map(|&i| count(i)).collect(),
+        converged: o.converged,
+        reason: o.reason.clone(),
+        elapsed_ms: o.elapsed_ms,
     }
 }
 
@@ -709,6 +768,7 @@ pub fn envelope_summary(o: &EnvelopeOutcome) -> pb::EnvelopeSummary {
         warnings: o.warnings.clone(),
         elapsed_ms: o.elapsed_ms,
         figures: Vec::new(),
+        schedule: o.schedule.as_ref().map(schedule_outcome),
     }
 }
 
@@ -864,11 +924,27 @@ pub fn envelope_request(j: &EnvelopeJob) -> pb::EnvelopeRequest {
                 name: c.name.clone().unwrap_or_default(),
                 plant: Some(loop_message(&c.plant)),
                 controller: c.controller.as_ref().map(loop_message),
+                schedule: c
+                    .schedule
+                    .iter()
+                    .flatten()
+                    .map(|(k, v)| (k.clone(), *v))
+                    .collect(),
             })
             .collect(),
         limits,
         design,
         plots: false,
+        schedule: j.schedule.as_ref().map(|s| pb::ScheduleSpec {
+            variables: s.variables.clone(),
+            polynomial_degree: s.polynomial_degree.map(count),
+            breakpoints: s
+                .breakpoints
+                .iter()
+                .flatten()
+                .map(|(k, v)| (k.clone(), pb::Breakpoints { values: v.clone() }))
+                .collect(),
+        }),
     }
 }
 

@@ -1,0 +1,220 @@
+//! Gain-scheduled envelopes (issue 13, part 2): one law over every flight
+//! condition. Every reported number is recomputed here from the reported
+//! table alone — the law evaluated at each case by an independent
+//! implementation of the basis (monomials of the normalised variables, or
+//! multilinear interpolation of the table), the loop rebuilt and analysed
+//! by the core — and the law is compared with the multi-model design it
+//! must reduce to (degree 0).
+
+use serde_json::{json, Value};
+use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
+use waterbed::design::scheduled::ScheduleOutcome;
+use waterbed::design::schedule::ScheduleBasis;
+use waterbed::design::{EnvelopeOutcome, RunControl};
+use waterbed::job::{pi_lead2, run_design, run_envelope_job, synthetic_envelope, DesignJob, EnvelopeJob};
+use waterbed::lti::{BlockSpec, LoopSpec};
+
+/// `n` synthetic X-59-sized conditions with p_u in [p_min, p_max] and the
+/// dynamic pressure qbar rising with p_u (100 … 100 + 400 psf), designed
+/// with PI + lead under the synthetic envelope's limits.
+fn scheduled_job(n: usize, p_min: f64, p_max: f64, schedule: Value) -> Value {
+    let base = synthetic_envelope(n, p_min, p_max).expect("synthetic envelope");
+    let mut job = serde_json::to_value(&base).expect("json");
+    let cases = job["cases"].as_array_mut().expect("cases");
+    for (i, c) in cases.iter_mut().enumerate() {
+        let qbar = 100.0 + 400.0 * i as f64 / (n.max(2) - 1) as f64;
+        c["schedule"] = json!({"qbar": qbar, "mach": 0.6 + 0.001 * i as f64});
+    }
+    job["schedule"] = schedule;
+    job
+}
+
+fn run(job: &Value) -> EnvelopeOutcome {
+    let j: EnvelopeJob = serde_json::from_value(job.clone()).expect("valid job");
+    run_envelope_job(&j, &RunControl::new())
+        .map_err(|e| e.to_string())
+        .expect("scheduled envelope")
+}
+
+/// The law's gains at scheduling values `sigma` (in the law's variable
+/// order), from the reported table alone.
+fn law_at(s: &ScheduleOutcome, sigma: &[f64]) -> Vec<f64> {
+    let n = s.table[0].gains.len();
+    let weights: Vec<f64> = match &s.basis {
+        ScheduleBasis::Polynomial { .. } => s
+            .table
+            .iter()
+            .map(|e| {
+                e.term
+                    .iter()
+                    .enumerate()
+                    .map(|(v, &k)| ((sigma[v] - s.centre[v]) / s.half_range[v]).powi(k as i32))
+                    .product()
+            })
+            .collect(),
+        ScheduleBasis::PiecewiseLinear { breakpoints } => s
+            .table
+            .iter()
+            .map(|e| {
+                e.term
+                    .iter()
+                    .enumerate()
+                    .map(|(v, &i)| hat(&breakpoints[v], i, sigma[v]))
+                    .product()
+            })
+            .collect(),
+    };
+    (0..n)
+        .map(|g| s.table.iter().zip(&weights).map(|(e, w)| w * e.gains[g]).sum())
+        .collect()
+}
+
+/// The i-th hat function of breakpoints `b` at v, held constant beyond the
+/// ends (what a table lookup with clamping does).
+fn hat(b: &[f64], i: usize, v: f64) -> f64 {
+    let v = v.clamp(b[0], b[b.len() - 1]);
+    let left = if i > 0 { b[i - 1] } else { f64::NEG_INFINITY };
+    let right = b.get(i + 1).copied().unwrap_or(f64::INFINITY);
+    if v == b[i] {
+        1.0
+    } else if v > left && v < b[i] {
+        (v - left) / (b[i] - left)
+    } else if v > b[i] && v < right {
+        (right - v) / (right - b[i])
+    } else {
+        0.0
+    }
+}
+
+/// Every case recomputed from the table: the law's gains equal the case's
+/// reported controller, the loop is stable, its M_s is the reported one;
+/// the worst M_s and the binding cases follow.
+fn recheck(job: &Value, out: &EnvelopeOutcome) {
+    let s = out.schedule.as_ref().expect("schedule section");
+    let (z, p) = (s.lead_zero.expect("lead"), s.lead_pole.expect("lead"));
+    let mut worst: f64 = 0.0;
+    for (i, c) in out.cases.iter().enumerate() {
+        let values = &job["cases"][i]["schedule"];
+        let sigma: Vec<f64> = s.variables.iter().map(|v| values[v].as_f64().expect("value")).collect();
+        let g = law_at(s, &sigma);
+        let k = c.controller.as_ref().expect("controller");
+        assert!((k.kp - g[0]).abs() <= 1e-9 * g[0].abs().max(1e-12), "case {i}: kp {} vs {}", k.kp, g[0]);
+        assert!((k.ki - g[1]).abs() <= 1e-9 * g[1].abs().max(1e-12), "case {i}: ki {} vs {}", k.ki, g[1]);
+        assert_eq!((k.lead_zero, k.lead_pole), (Some(z), Some(p)));
+        let plant: LoopSpec = serde_json::from_value(job["cases"][i]["plant"].clone()).expect("plant");
+        let controller = BlockSpec::Zpk {
+            zeros: vec![[-g[1] / g[0], 0.0], [-z, 0.0]],
+            poles: vec![[0.0, 0.0], [-p, 0.0]],
+            gain: g[0] * p / z,
+        };
+        let mut blocks = vec![controller];
+        blocks.extend(plant.blocks);
+        let l = LoopSpec { blocks }.to_open_loop("check").expect("loop");
+        assert!(closed_loop_stability(&l).expect("decided").stable, "case {i}");
+        let a = analyze(&l, &AnalysisOptions::default()).expect("analysis");
+        let ms = c.ms.expect("ms");
+        assert!((a.ms - ms).abs() <= 1e-6 * ms, "case {i}: {} vs {ms}", a.ms);
+        assert!(c.stein_ms.is_some_and(|m| m.is_finite()), "case {i}");
+        worst = worst.max(ms);
+    }
+    assert!((worst - s.worst_ms).abs() <= 1e-12 * worst, "{worst} vs {}", s.worst_ms);
+    let binding: Vec<usize> = (0..out.cases.len())
+        .filter(|&i| out.cases[i].ms.expect("ms") >= worst * (1.0 - 1e-3))
+        .collect();
+    assert_eq!(s.binding_cases, binding);
+    assert!(out.fit.is_some(), "the cloud of the law: {:?}", out.warnings);
+}
+
+#[test]
+fn degree_zero_is_the_multi_model_design() {
+    let job = scheduled_job(5, 1.0, 3.0, json!({"variables": ["qbar"], "polynomial_degree": 0}));
+    let out = run(&job);
+    recheck(&job, &out);
+    // The same cases as the plants of one multi-model design job.
+    let plants: Vec<Value> = job["cases"].as_array().expect("cases").iter().map(|c| c["plant"].clone()).collect();
+    let design: DesignJob = serde_json::from_value(json!({
+        "plants": plants, "limits": job["limits"], "design": job["design"]}))
+    .expect("design job");
+    let r = run_design(&design).expect("multi-model design");
+    let s = out.schedule.as_ref().expect("schedule");
+    assert_eq!(s.table.len(), 1);
+    assert_eq!(s.table[0].gains, vec![r.controller.kp, r.controller.ki]);
+    assert_eq!((s.lead_zero, s.lead_pole), (r.controller.lead_zero, r.controller.lead_pole));
+    assert_eq!(s.worst_ms.to_bits(), r.ms.to_bits());
+    for (c, p) in out.cases.iter().zip(&r.plants) {
+        assert_eq!(c.ms, Some(p.ms));
+    }
+}
+
+#[test]
+fn a_linear_law_in_qbar_is_no_worse_than_one_controller() {
+    let constant = run(&scheduled_job(6, 0.5, 3.0, json!({"variables": ["qbar"], "polynomial_degree": 0})));
+    let job = scheduled_job(6, 0.5, 3.0, json!({"variables": ["qbar"], "polynomial_degree": 1}));
+    let out = run(&job);
+    recheck(&job, &out);
+    let (w0, w1) = (
+        constant.schedule.as_ref().expect("law").ms_bound,
+        out.schedule.as_ref().expect("law").ms_bound,
+    );
+    eprintln!("worst bound: one controller {w0}, linear in qbar {w1}");
+    assert!(w1 <= w0 * (1.0 + 1e-6), "{w1} vs {w0}");
+}
+
+#[test]
+fn a_piecewise_linear_table_in_qbar() {
+    let job = scheduled_job(
+        6,
+        0.5,
+        3.0,
+        json!({"breakpoints": {"qbar": [100.0, 300.0, 500.0]}}),
+    );
+    let out = run(&job);
+    recheck(&job, &out);
+    let s = out.schedule.as_ref().expect("law");
+    assert_eq!(s.variables, vec!["qbar".to_string()]);
+    assert_eq!(s.table.len(), 3);
+    assert_eq!(s.table[1].at, vec![300.0]);
+}
+
+fn err(job: &Value) -> waterbed::Error {
+    let j: EnvelopeJob = serde_json::from_value(job.clone()).expect("parses");
+    run_envelope_job(&j, &RunControl::new()).expect_err("refused")
+}
+
+#[test]
+fn bad_schedules_name_the_field() {
+    let ok = json!({"variables": ["qbar"], "polynomial_degree": 1});
+    let mut job = scheduled_job(3, 1.0, 2.0, ok.clone());
+    job["cases"][1]["schedule"] = json!({"mach": 0.8});
+    assert_eq!(err(&job).field(), Some("cases[1].schedule.qbar"));
+    let mut job = scheduled_job(3, 1.0, 2.0, ok.clone());
+    job["cases"][2].as_object_mut().expect("case").remove("schedule");
+    assert_eq!(err(&job).field(), Some("cases[2].schedule"));
+    let mut job = scheduled_job(3, 1.0, 2.0, ok.clone());
+    job["cases"][0]["controller"] = json!({"blocks": [pi_lead2(1.0, 1.0, 1.0, 2.0)]});
+    assert_eq!(err(&job).field(), Some("cases[0].controller"));
+    let job = scheduled_job(3, 1.0, 2.0, json!({"variables": ["qbar"], "polynomial_degree": 1, "breakpoints": {"qbar": [1.0, 2.0]}}));
+    assert_eq!(err(&job).field(), Some("schedule"));
+    let job = scheduled_job(3, 1.0, 2.0, json!({"breakpoints": {"qbar": [2.0, 1.0]}}));
+    assert_eq!(err(&job).field(), Some("schedule.breakpoints.qbar"));
+    let job = scheduled_job(3, 1.0, 2.0, json!({"variables": ["qbar"], "polynomial_degree": 9}));
+    assert_eq!(err(&job).field(), Some("schedule.polynomial_degree"));
+    let mut job = scheduled_job(3, 1.0, 2.0, ok);
+    job["design"]["objective"] = json!("max_ki");
+    job["design"]["ms_max"] = json!(2.0);
+    assert_eq!(err(&job).field(), Some("design.objective"));
+}
+
+#[test]
+fn an_invalid_case_costs_that_case_only() {
+    let mut job = scheduled_job(4, 1.0, 2.0, json!({"variables": ["qbar"], "polynomial_degree": 1}));
+    job["cases"][2]["plant"] = json!({"blocks": [{"tf": {"num": [1.0], "den": [0.0]}}]});
+    let out = run(&job);
+    let bad = &out.cases[2];
+    assert!(bad.error.as_deref().is_some_and(|e| e.starts_with("cases[2].plant")), "{bad:?}");
+    assert!(bad.controller.is_none() && bad.ms.is_none());
+    for i in [0, 1, 3] {
+        assert!(out.cases[i].error.is_none() && out.cases[i].ms.is_some(), "case {i}");
+    }
+    assert!(!out.schedule.as_ref().expect("law").binding_cases.contains(&2));
+}
