@@ -8,10 +8,12 @@
 
 use serde_json::{json, Value};
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
-use waterbed::design::scheduled::ScheduleOutcome;
 use waterbed::design::schedule::ScheduleBasis;
+use waterbed::design::scheduled::ScheduleOutcome;
 use waterbed::design::{EnvelopeOutcome, RunControl};
-use waterbed::job::{pi_lead2, run_design, run_envelope_job, synthetic_envelope, DesignJob, EnvelopeJob};
+use waterbed::job::{
+    pi_lead2, run_design, run_envelope_job, synthetic_envelope, DesignJob, EnvelopeJob,
+};
 use waterbed::lti::{BlockSpec, LoopSpec};
 
 /// `n` synthetic X-59-sized conditions with p_u in [p_min, p_max] and the
@@ -65,7 +67,13 @@ fn law_at(s: &ScheduleOutcome, sigma: &[f64]) -> Vec<f64> {
             .collect(),
     };
     (0..n)
-        .map(|g| s.table.iter().zip(&weights).map(|(e, w)| w * e.gains[g]).sum())
+        .map(|g| {
+            s.table
+                .iter()
+                .zip(&weights)
+                .map(|(e, w)| w * e.gains[g])
+                .sum()
+        })
         .collect()
 }
 
@@ -95,13 +103,28 @@ fn recheck(job: &Value, out: &EnvelopeOutcome) {
     let mut worst: f64 = 0.0;
     for (i, c) in out.cases.iter().enumerate() {
         let values = &job["cases"][i]["schedule"];
-        let sigma: Vec<f64> = s.variables.iter().map(|v| values[v].as_f64().expect("value")).collect();
+        let sigma: Vec<f64> = s
+            .variables
+            .iter()
+            .map(|v| values[v].as_f64().expect("value"))
+            .collect();
         let g = law_at(s, &sigma);
         let k = c.controller.as_ref().expect("controller");
-        assert!((k.kp - g[0]).abs() <= 1e-9 * g[0].abs().max(1e-12), "case {i}: kp {} vs {}", k.kp, g[0]);
-        assert!((k.ki - g[1]).abs() <= 1e-9 * g[1].abs().max(1e-12), "case {i}: ki {} vs {}", k.ki, g[1]);
+        assert!(
+            (k.kp - g[0]).abs() <= 1e-9 * g[0].abs().max(1e-12),
+            "case {i}: kp {} vs {}",
+            k.kp,
+            g[0]
+        );
+        assert!(
+            (k.ki - g[1]).abs() <= 1e-9 * g[1].abs().max(1e-12),
+            "case {i}: ki {} vs {}",
+            k.ki,
+            g[1]
+        );
         assert_eq!((k.lead_zero, k.lead_pole), (Some(z), Some(p)));
-        let plant: LoopSpec = serde_json::from_value(job["cases"][i]["plant"].clone()).expect("plant");
+        let plant: LoopSpec =
+            serde_json::from_value(job["cases"][i]["plant"].clone()).expect("plant");
         let controller = BlockSpec::Zpk {
             zeros: vec![[-g[1] / g[0], 0.0], [-z, 0.0]],
             poles: vec![[0.0, 0.0], [-p, 0.0]],
@@ -110,28 +133,49 @@ fn recheck(job: &Value, out: &EnvelopeOutcome) {
         let mut blocks = vec![controller];
         blocks.extend(plant.blocks);
         let l = LoopSpec { blocks }.to_open_loop("check").expect("loop");
-        assert!(closed_loop_stability(&l).expect("decided").stable, "case {i}");
+        assert!(
+            closed_loop_stability(&l).expect("decided").stable,
+            "case {i}"
+        );
         let a = analyze(&l, &AnalysisOptions::default()).expect("analysis");
         let ms = c.ms.expect("ms");
         assert!((a.ms - ms).abs() <= 1e-6 * ms, "case {i}: {} vs {ms}", a.ms);
         assert!(c.stein_ms.is_some_and(|m| m.is_finite()), "case {i}");
         worst = worst.max(ms);
     }
-    assert!((worst - s.worst_ms).abs() <= 1e-12 * worst, "{worst} vs {}", s.worst_ms);
+    assert!(
+        (worst - s.worst_ms).abs() <= 1e-12 * worst,
+        "{worst} vs {}",
+        s.worst_ms
+    );
     let binding: Vec<usize> = (0..out.cases.len())
         .filter(|&i| out.cases[i].ms.expect("ms") >= worst * (1.0 - 1e-3))
         .collect();
     assert_eq!(s.binding_cases, binding);
-    assert!(out.fit.is_some(), "the cloud of the law: {:?}", out.warnings);
+    assert!(
+        out.fit.is_some(),
+        "the cloud of the law: {:?}",
+        out.warnings
+    );
 }
 
 #[test]
 fn degree_zero_is_the_multi_model_design() {
-    let job = scheduled_job(5, 1.0, 3.0, json!({"variables": ["qbar"], "polynomial_degree": 0}));
+    let job = scheduled_job(
+        5,
+        1.0,
+        3.0,
+        json!({"variables": ["qbar"], "polynomial_degree": 0}),
+    );
     let out = run(&job);
     recheck(&job, &out);
     // The same cases as the plants of one multi-model design job.
-    let plants: Vec<Value> = job["cases"].as_array().expect("cases").iter().map(|c| c["plant"].clone()).collect();
+    let plants: Vec<Value> = job["cases"]
+        .as_array()
+        .expect("cases")
+        .iter()
+        .map(|c| c["plant"].clone())
+        .collect();
     let design: DesignJob = serde_json::from_value(json!({
         "plants": plants, "limits": job["limits"], "design": job["design"]}))
     .expect("design job");
@@ -139,7 +183,10 @@ fn degree_zero_is_the_multi_model_design() {
     let s = out.schedule.as_ref().expect("schedule");
     assert_eq!(s.table.len(), 1);
     assert_eq!(s.table[0].gains, vec![r.controller.kp, r.controller.ki]);
-    assert_eq!((s.lead_zero, s.lead_pole), (r.controller.lead_zero, r.controller.lead_pole));
+    assert_eq!(
+        (s.lead_zero, s.lead_pole),
+        (r.controller.lead_zero, r.controller.lead_pole)
+    );
     assert_eq!(s.worst_ms.to_bits(), r.ms.to_bits());
     for (c, p) in out.cases.iter().zip(&r.plants) {
         assert_eq!(c.ms, Some(p.ms));
@@ -148,8 +195,18 @@ fn degree_zero_is_the_multi_model_design() {
 
 #[test]
 fn a_linear_law_in_qbar_is_no_worse_than_one_controller() {
-    let constant = run(&scheduled_job(6, 0.5, 3.0, json!({"variables": ["qbar"], "polynomial_degree": 0})));
-    let job = scheduled_job(6, 0.5, 3.0, json!({"variables": ["qbar"], "polynomial_degree": 1}));
+    let constant = run(&scheduled_job(
+        6,
+        0.5,
+        3.0,
+        json!({"variables": ["qbar"], "polynomial_degree": 0}),
+    ));
+    let job = scheduled_job(
+        6,
+        0.5,
+        3.0,
+        json!({"variables": ["qbar"], "polynomial_degree": 1}),
+    );
     let out = run(&job);
     recheck(&job, &out);
     let (w0, w1) = (
@@ -188,16 +245,29 @@ fn bad_schedules_name_the_field() {
     job["cases"][1]["schedule"] = json!({"mach": 0.8});
     assert_eq!(err(&job).field(), Some("cases[1].schedule.qbar"));
     let mut job = scheduled_job(3, 1.0, 2.0, ok.clone());
-    job["cases"][2].as_object_mut().expect("case").remove("schedule");
+    job["cases"][2]
+        .as_object_mut()
+        .expect("case")
+        .remove("schedule");
     assert_eq!(err(&job).field(), Some("cases[2].schedule"));
     let mut job = scheduled_job(3, 1.0, 2.0, ok.clone());
     job["cases"][0]["controller"] = json!({"blocks": [pi_lead2(1.0, 1.0, 1.0, 2.0)]});
     assert_eq!(err(&job).field(), Some("cases[0].controller"));
-    let job = scheduled_job(3, 1.0, 2.0, json!({"variables": ["qbar"], "polynomial_degree": 1, "breakpoints": {"qbar": [1.0, 2.0]}}));
+    let job = scheduled_job(
+        3,
+        1.0,
+        2.0,
+        json!({"variables": ["qbar"], "polynomial_degree": 1, "breakpoints": {"qbar": [1.0, 2.0]}}),
+    );
     assert_eq!(err(&job).field(), Some("schedule"));
     let job = scheduled_job(3, 1.0, 2.0, json!({"breakpoints": {"qbar": [2.0, 1.0]}}));
     assert_eq!(err(&job).field(), Some("schedule.breakpoints.qbar"));
-    let job = scheduled_job(3, 1.0, 2.0, json!({"variables": ["qbar"], "polynomial_degree": 9}));
+    let job = scheduled_job(
+        3,
+        1.0,
+        2.0,
+        json!({"variables": ["qbar"], "polynomial_degree": 9}),
+    );
     assert_eq!(err(&job).field(), Some("schedule.polynomial_degree"));
     let mut job = scheduled_job(3, 1.0, 2.0, ok);
     job["design"]["objective"] = json!("max_ki");
@@ -207,14 +277,58 @@ fn bad_schedules_name_the_field() {
 
 #[test]
 fn an_invalid_case_costs_that_case_only() {
-    let mut job = scheduled_job(4, 1.0, 2.0, json!({"variables": ["qbar"], "polynomial_degree": 1}));
+    let mut job = scheduled_job(
+        4,
+        1.0,
+        2.0,
+        json!({"variables": ["qbar"], "polynomial_degree": 1}),
+    );
     job["cases"][2]["plant"] = json!({"blocks": [{"tf": {"num": [1.0], "den": [0.0]}}]});
     let out = run(&job);
     let bad = &out.cases[2];
-    assert!(bad.error.as_deref().is_some_and(|e| e.starts_with("cases[2].plant")), "{bad:?}");
+    assert!(
+        bad.error
+            .as_deref()
+            .is_some_and(|e| e.starts_with("cases[2].plant")),
+        "{bad:?}"
+    );
     assert!(bad.controller.is_none() && bad.ms.is_none());
     for i in [0, 1, 3] {
-        assert!(out.cases[i].error.is_none() && out.cases[i].ms.is_some(), "case {i}");
+        assert!(
+            out.cases[i].error.is_none() && out.cases[i].ms.is_some(),
+            "case {i}"
+        );
     }
-    assert!(!out.schedule.as_ref().expect("law").binding_cases.contains(&2));
+    assert!(!out
+        .schedule
+        .as_ref()
+        .expect("law")
+        .binding_cases
+        .contains(&2));
+}
+
+/// The whole 1 303-case synthetic envelope as one law linear in qbar: the
+/// issue's scale. Minutes in debug, so ignored by default:
+/// `cargo test --release --test scheduled -- --ignored --nocapture`.
+#[test]
+#[ignore = "1 303 cases in one scheduled design: cargo test --release --test scheduled -- --ignored"]
+fn scheduled_envelope_1303() {
+    let job = scheduled_job(
+        1303,
+        0.0,
+        3.5,
+        json!({"variables": ["qbar"], "polynomial_degree": 1}),
+    );
+    let t0 = std::time::Instant::now();
+    let out = run(&job);
+    let s = out.schedule.as_ref().expect("law");
+    eprintln!(
+        "1303 cases: {:.1} s, worst M_s {:.5}, bound {:.5}, binding {:?}, {}",
+        t0.elapsed().as_secs_f64(),
+        s.worst_ms,
+        s.ms_bound,
+        s.binding_cases,
+        s.reason
+    );
+    recheck(&job, &out);
 }

@@ -272,7 +272,12 @@ pub(crate) fn fit_stable_cases(cases: &[CaseResult]) -> (Option<CloudFit>, Vec<S
 }
 
 /// A case result with nothing computed yet.
-pub(crate) fn blank_result(index: usize, name: &str, mode: CaseMode, p_u: Option<f64>) -> CaseResult {
+pub(crate) fn blank_result(
+    index: usize,
+    name: &str,
+    mode: CaseMode,
+    p_u: Option<f64>,
+) -> CaseResult {
     CaseResult {
         index,
         name: name.to_string(),

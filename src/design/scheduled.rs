@@ -15,6 +15,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::control::RunControl;
+use super::design_with;
 use super::envelope::{
     blank_result, fit_stable_cases, invalid_result, record_analysis, CaseInput, CaseMode,
     CaseResult, EnvelopeOutcome,
@@ -22,7 +23,6 @@ use super::envelope::{
 use super::problem::DesignProblem;
 use super::report::{DesignReport, BINDING_TOL};
 use super::schedule::{GainSchedule, ScheduleBasis, ScheduleEntry};
-use super::design_with;
 use crate::analysis::unstable_poles;
 use crate::error::{Error, Result};
 

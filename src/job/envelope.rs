@@ -212,7 +212,10 @@ pub fn run_envelope_job_with(
     if let Some(spec) = &job.schedule {
         let (schedule, points) = job.schedule_law(spec)?;
         let template = template.ok_or_else(|| {
-            Error::invalid("cases", "no case has valid models: a scheduled law needs at least one")
+            Error::invalid(
+                "cases",
+                "no case has valid models: a scheduled law needs at least one",
+            )
         })?;
         template.validate_settings()?;
         return run_scheduled_envelope(&cases, &points, &template, schedule, control, on_case);
@@ -227,7 +230,10 @@ impl EnvelopeJob {
     /// The gain law of a scheduled job and each case's scheduling point (in
     /// the law's variable order). Errors name `schedule…` and
     /// `cases[i].schedule…` (a value missing, a case with its own controller).
-    pub fn schedule_law(&self, spec: &ScheduleSpec) -> Result<(GainSchedule, Vec<Vec<f64>>), Error> {
+    pub fn schedule_law(
+        &self,
+        spec: &ScheduleSpec,
+    ) -> Result<(GainSchedule, Vec<Vec<f64>>), Error> {
         if self.design.is_none() {
             return Err(Error::invalid("design", "is required with `schedule`"));
         }
@@ -253,7 +259,11 @@ impl EnvelopeJob {
                 if b.len() != variables.len() {
                     return Err(Error::invalid(
                         "schedule.breakpoints",
-                        format!("names {} variables; schedule.variables names {}", b.len(), variables.len()),
+                        format!(
+                            "names {} variables; schedule.variables names {}",
+                            b.len(),
+                            variables.len()
+                        ),
                     ));
                 }
                 GainSchedule::piecewise_linear(variables, lists, points.clone())?

@@ -18,8 +18,8 @@ use crate::design::{
 use crate::error::{Error, Result};
 use crate::job::{
     AnalyzeJob, AnalyzeLimits, AnalyzeOutput, CaseSpec, DesignJob, DesignLimitsSpec, DesignSection,
-    EnvelopeJob, FitCloudJob, FitPrototypeJob, FitPrototypeOutput, GridSpec, SteinJob, SteinOutput,
-    ScheduleSpec, SweepJob, SweepSection, SweepVariableSpec,
+    EnvelopeJob, FitCloudJob, FitPrototypeJob, FitPrototypeOutput, GridSpec, ScheduleSpec,
+    SteinJob, SteinOutput, SweepJob, SweepSection, SweepVariableSpec,
 };
 use crate::limits::{
     CloudFit, CloudLine, CloudPoint, IdealFit, LimitReport, RealizableFit, SensitivityFloor,
