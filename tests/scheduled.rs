@@ -12,7 +12,8 @@ use waterbed::design::schedule::ScheduleBasis;
 use waterbed::design::scheduled::ScheduleOutcome;
 use waterbed::design::{EnvelopeOutcome, RunControl};
 use waterbed::job::{
-    pi_lead2, run_design, run_envelope_job, synthetic_envelope, DesignJob, EnvelopeJob,
+    pi_lead2, run_design, run_envelope_job, synthetic_envelope, synthetic_scheduled_envelope,
+    DesignJob, EnvelopeJob,
 };
 use waterbed::lti::{BlockSpec, LoopSpec};
 
@@ -308,23 +309,30 @@ fn an_invalid_case_costs_that_case_only() {
 }
 
 /// The whole 1 303-case synthetic envelope as one law linear in qbar: the
-/// issue's scale. Minutes in debug, so ignored by default:
-/// `cargo test --release --test scheduled -- --ignored --nocapture`.
+/// issue's scale. Minutes, so ignored by default:
+/// `cargo test --release --test scheduled -- --ignored --nocapture`
+/// (`WATERBED_SCHEDULED_CASES=n` for a smaller envelope).
 #[test]
 #[ignore = "1 303 cases in one scheduled design: cargo test --release --test scheduled -- --ignored"]
 fn scheduled_envelope_1303() {
-    let job = scheduled_job(
-        1303,
-        0.0,
-        3.5,
-        json!({"variables": ["qbar"], "polynomial_degree": 1}),
-    );
+    let n = std::env::var("WATERBED_SCHEDULED_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1303);
+    let law =
+        serde_json::from_value(json!({"variables": ["qbar", "mach"], "polynomial_degree": 1}))
+            .expect("schedule");
+    let job = serde_json::to_value(synthetic_scheduled_envelope(n, 0.0, 3.5, law).expect("job"))
+        .expect("json");
     let t0 = std::time::Instant::now();
     let out = run(&job);
     let s = out.schedule.as_ref().expect("law");
     eprintln!(
-        "1303 cases: {:.1} s, worst M_s {:.5}, bound {:.5}, binding {:?}, {}",
+        "{n} cases: {:.1} s (Clarabel {:.1} s, stability {:.1} s), {:?}, worst M_s {:.5}, bound {:.5}, binding {:?}, {}",
         t0.elapsed().as_secs_f64(),
+        s.socp_ms * 1e-3,
+        s.stability_ms * 1e-3,
+        s.totals,
         s.worst_ms,
         s.ms_bound,
         s.binding_cases,

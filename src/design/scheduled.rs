@@ -21,7 +21,7 @@ use super::envelope::{
     CaseResult, EnvelopeOutcome,
 };
 use super::problem::DesignProblem;
-use super::report::{DesignReport, BINDING_TOL};
+use super::report::{DesignReport, Totals, BINDING_TOL};
 use super::schedule::{GainSchedule, ScheduleBasis, ScheduleEntry};
 use crate::analysis::unstable_poles;
 use crate::error::{Error, Result};
@@ -55,6 +55,12 @@ pub struct ScheduleOutcome {
     pub converged: bool,
     /// See `converged`.
     pub reason: String,
+    /// Work done by the law's design.
+    pub totals: Totals,
+    /// Of the wall time, in Clarabel and in the exact stability checks, ms.
+    pub socp_ms: f64,
+    /// See `socp_ms`.
+    pub stability_ms: f64,
     /// Wall time of the law's design, ms.
     pub elapsed_ms: f64,
 }
@@ -195,6 +201,9 @@ fn schedule_outcome(
         binding_cases,
         converged: report.converged,
         reason: report.reason.clone(),
+        totals: report.totals,
+        socp_ms: report.socp_ms,
+        stability_ms: report.stability_ms,
         elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
     }
 }

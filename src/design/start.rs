@@ -47,15 +47,174 @@ fn signs_of(x: &[f64]) -> Vec<f64> {
 }
 
 /// The candidates of the sweep, ranked by grid M_s bound (best first):
-/// for each plant of the problem, directions scaled to that plant's
-/// crossover (a multi-model start must be stable with every plant; the
-/// ranking and the checks are over all of them).
+/// directions scaled to the crossover of each of the [`scaling_plants`]
+/// (a multi-model start must be stable with every plant; the ranking and
+/// the checks are over all of them).
 fn candidates(ws: &Workspace) -> Vec<(f64, Vec<f64>)> {
     let mut out = Vec::new();
-    for plant in ws.problem.plants() {
-        crossover_candidates(ws, plant, &mut out);
+    for i in scaling_plants(ws) {
+        crossover_candidates(ws, ws.problem.plant_at(i), &mut out);
     }
+    scheduled_candidates(ws, &mut out);
     out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
+
+/// A gain schedule's own candidates: for each crossover, sign pattern and
+/// integral corner, every case's gains scaled to its own crossover
+/// (|L_i(jω_x)| = 1), the table fitted to them by least squares, pulled
+/// under the cap; kept when the law keeps the signs at every case. A law
+/// spanning slow and fast cases rarely has a constant stable start.
+fn scheduled_candidates(ws: &Workspace, out: &mut Vec<(f64, Vec<f64>)>) {
+    let Some(fit) = LawFit::new(ws) else {
+        return;
+    };
+    let prob = ws.problem;
+    let cap = prob.limits.bandwidth_cap;
+    let n = ws.n_gains;
+    let mut basis = [num_complex::Complex64::new(0.0, 0.0); 3];
+    for i in 0..N_CROSSOVER {
+        let wx = cap * 0.01f64.powf(1.0 - i as f64 / (N_CROSSOVER - 1) as f64);
+        prob.structure.basis(wx, &ws.theta, &mut basis);
+        let responses: Vec<_> = prob.plants().map(|p| p.response(wx)).collect();
+        for dir in directions(n, wx) {
+            let targets: Option<Vec<Vec<f64>>> = responses
+                .iter()
+                .map(|p| {
+                    let l: num_complex::Complex64 =
+                        dir.iter().zip(&basis).map(|(d, b)| b * p * d).sum();
+                    let m = l.norm();
+                    (m.is_finite() && m > 0.0).then(|| dir.iter().map(|d| d / m).collect())
+                })
+                .collect();
+            let Some(mut z) = targets.and_then(|t| fit.solve(&t)) else {
+                continue;
+            };
+            let e = ws.eval(&z);
+            if e.cap_excess > 0.0 {
+                let s = 1.0 / (1.0 + e.cap_excess) * (1.0 - 1e-9);
+                z.iter_mut().for_each(|v| *v *= s);
+            }
+            let keeps_signs = (0..prob.plant_count()).all(|p| {
+                ws.gains_of(p, &z)
+                    .iter()
+                    .zip(&dir)
+                    .all(|(g, d)| *d == 0.0 || g * d > 0.0)
+            });
+            let e = ws.eval(&z);
+            if keeps_signs
+                && e.j.is_finite()
+                && e.cap_excess <= 1e-9
+                && ws.gains_within_bounds(&z, 0.0)
+            {
+                out.push((e.j, z));
+            }
+        }
+    }
+}
+
+/// The sweep's gain directions at crossover ω_x: both signs of k_p and k_i,
+/// every integral corner (and derivative corner for `pid`).
+fn directions(n: usize, wx: f64) -> Vec<Vec<f64>> {
+    let mut out = Vec::new();
+    for sp in [1.0, -1.0] {
+        for si in [1.0, -1.0] {
+            for &fi in &KI_RATIOS {
+                let kd_list: &[f64] = if n == 3 { &KD_RATIOS } else { &[0.0] };
+                for &g in kd_list {
+                    let mut dir = vec![sp, si * fi * wx];
+                    if n == 3 {
+                        dir.push(sp * g / wx);
+                    }
+                    out.push(dir);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Least squares of a schedule's table to per-case gains: min Σ_i ‖x(σ_i)
+/// − t_i‖², the normal equations (Σ φ_i φ_iᵀ) c_g = Σ φ_i t_ig per gain g,
+/// factored once.
+struct LawFit<'w> {
+    ws: &'w Workspace<'w>,
+    chol: nalgebra::linalg::Cholesky<f64, nalgebra::Dyn>,
+}
+
+impl<'w> LawFit<'w> {
+    /// The fit of `ws`'s schedule (`None` without one, or when the cases do
+    /// not determine the table: fewer distinct points than terms).
+    fn new(ws: &'w Workspace<'w>) -> Option<Self> {
+        ws.problem.schedule.as_ref()?;
+        let nb = ws.phi.first()?.len();
+        let mut a = nalgebra::DMatrix::<f64>::zeros(nb, nb);
+        for phi in &ws.phi {
+            let f = nalgebra::DVector::from_column_slice(phi);
+            a += &f * f.transpose();
+        }
+        // A relative ridge keeps an undetermined term at zero instead of
+        // failing the factorisation.
+        let ridge = 1e-10 * a.trace().max(1e-300);
+        for k in 0..nb {
+            a[(k, k)] += ridge;
+        }
+        Some(LawFit {
+            ws,
+            chol: a.cholesky()?,
+        })
+    }
+
+    /// The coefficients z (z_{j·n + g}) fitting per-case gains `targets`.
+    fn solve(&self, targets: &[Vec<f64>]) -> Option<Vec<f64>> {
+        let n = self.ws.n_gains;
+        let nb = self.ws.phi.first()?.len();
+        let mut z = vec![0.0; nb * n];
+        for g in 0..n {
+            let mut b = nalgebra::DVector::<f64>::zeros(nb);
+            for (phi, t) in self.ws.phi.iter().zip(targets) {
+                for (j, f) in phi.iter().enumerate() {
+                    b[j] += f * t[g];
+                }
+            }
+            let c = self.chol.solve(&b);
+            for j in 0..nb {
+                z[j * n + g] = c[j];
+            }
+        }
+        z.iter().all(|v| v.is_finite()).then_some(z)
+    }
+}
+
+/// Most plants whose crossovers scale the start candidates: each costs a
+/// grid evaluation over every plant per candidate.
+const MAX_SCALING_PLANTS: usize = 4;
+
+/// The plants the candidates are scaled for: all of a small model set;
+/// of a large one the first, the last and those with the slowest and the
+/// fastest unstable pole (the extremes of the envelope a common gain must
+/// bridge).
+fn scaling_plants(ws: &Workspace) -> Vec<usize> {
+    let n = ws.problem.plant_count();
+    if n <= MAX_SCALING_PLANTS {
+        return (0..n).collect();
+    }
+    let pole = |i: usize| {
+        unstable_poles(ws.problem.plant_at(i))
+            .iter()
+            .map(|p| p.norm())
+            .fold(0.0, f64::max)
+    };
+    let poles: Vec<f64> = (0..n).map(pole).collect();
+    let slowest = (0..n)
+        .min_by(|&a, &b| poles[a].total_cmp(&poles[b]))
+        .unwrap_or(0);
+    let fastest = (0..n)
+        .max_by(|&a, &b| poles[a].total_cmp(&poles[b]))
+        .unwrap_or(0);
+    let mut out = vec![0, n - 1, slowest, fastest];
+    out.sort_unstable();
+    out.dedup();
     out
 }
 
@@ -123,8 +282,9 @@ pub(crate) fn find_start(ws: &mut Workspace) -> Result<Start> {
         ws.control.check()?;
         if ws.is_stable(&x) {
             return Ok(Start {
-                // The constant law's first n coefficients are its gains.
-                signs: signs_of(&x[..ws.n_gains]),
+                // Every case's gains have the signs of the first's (a
+                // scheduled candidate is kept only then).
+                signs: signs_of(&ws.gains_of(0, &x)),
                 x,
                 ms: j,
             });

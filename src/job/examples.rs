@@ -141,6 +141,32 @@ pub const ENVELOPE_OMEGA_1: f64 = 1.0;
 /// delay; each designed as PI + pitch-rate lead (`pi_lead`) under a
 /// [`ENVELOPE_BANDWIDTH_CAP`] cap with Ω₁ = [`ENVELOPE_OMEGA_1`].
 pub fn synthetic_envelope(n: usize, p_min: f64, p_max: f64) -> Result<EnvelopeJob> {
+    synthetic_cases(n, p_min, p_max, None)
+}
+
+/// [`synthetic_envelope`] designed as one gain law (`schedule`, e.g.
+/// `{"variables": ["qbar", "mach"], "polynomial_degree": 1}`): each case
+/// carries synthetic scheduling variables that explain its dynamics as
+/// real ones do — control power grows with dynamic pressure, qbar =
+/// 12.5·M_δ psf (100 to 375), and the instability with Mach, mach = 0.3 +
+/// 0.15·p_u.
+pub fn synthetic_scheduled_envelope(
+    n: usize,
+    p_min: f64,
+    p_max: f64,
+    schedule: super::envelope::ScheduleSpec,
+) -> Result<EnvelopeJob> {
+    synthetic_cases(n, p_min, p_max, Some(schedule))
+}
+
+/// The cases of [`synthetic_envelope`], with scheduling variables and the
+/// law when `schedule` is given.
+fn synthetic_cases(
+    n: usize,
+    p_min: f64,
+    p_max: f64,
+    schedule: Option<super::envelope::ScheduleSpec>,
+) -> Result<EnvelopeJob> {
     if n == 0 || !(p_min.is_finite() && p_max.is_finite() && 0.0 <= p_min && p_min <= p_max) {
         return Err(Error::invalid(
             "synthetic envelope",
@@ -184,10 +210,16 @@ pub fn synthetic_envelope(n: usize, p_min: f64, p_max: f64) -> Result<EnvelopeJo
                     BlockSpec::Delay(0.025),
                 ],
             };
-            serde_json::json!({"name": format!("fc{i:04} p_u={p:.3}"), "plant": plant})
+            let mut case =
+                serde_json::json!({"name": format!("fc{i:04} p_u={p:.3}"), "plant": plant});
+            if schedule.is_some() {
+                case["schedule"] =
+                    serde_json::json!({"qbar": 12.5 * m_delta, "mach": 0.3 + 0.15 * p});
+            }
+            case
         })
         .collect();
-    let job = serde_json::json!({
+    let mut job = serde_json::json!({
         "cases": cases,
         "limits": {"bandwidth_cap": ENVELOPE_BANDWIDTH_CAP, "actuator_bandwidth": 20.2},
         "design": {
@@ -195,6 +227,10 @@ pub fn synthetic_envelope(n: usize, p_min: f64, p_max: f64) -> Result<EnvelopeJo
             "omega_1": ENVELOPE_OMEGA_1,
         },
     });
+    if let Some(s) = schedule {
+        job["schedule"] = serde_json::to_value(s)
+            .map_err(|e| Error::numerical("built-in scheduled envelope", e.to_string()))?;
+    }
     built_in("envelope job", job)
 }
 

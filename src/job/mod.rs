@@ -28,7 +28,8 @@ pub use envelope::{
 };
 pub use examples::{
     demo_airframe, demo_design_job, demo_hardware, demo_loop, demo_loop_spec, demo_plant,
-    eq13_actuator, pi_lead2, synthetic_envelope, DEMO_BANDWIDTH_CAP, DEMO_CONTROLLER, DEMO_OMEGA_1,
+    eq13_actuator, pi_lead2, synthetic_envelope, synthetic_scheduled_envelope, DEMO_BANDWIDTH_CAP,
+    DEMO_CONTROLLER, DEMO_OMEGA_1,
 };
 pub use limit::{
     run_fit_cloud, run_fit_prototype, run_floor, run_limit_report, run_stein, FitCloudJob,

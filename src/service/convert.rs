@@ -755,6 +755,9 @@ fn schedule_outcome(o: &crate::design::scheduled::ScheduleOutcome) -> pb::Schedu
         converged: o.converged,
         reason: o.reason.clone(),
         elapsed_ms: o.elapsed_ms,
+        totals: Some(totals(&o.totals)),
+        socp_ms: o.socp_ms,
+        stability_ms: o.stability_ms,
     }
 }
 
