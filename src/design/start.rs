@@ -143,11 +143,15 @@ struct LawFit<'w> {
 }
 
 impl<'w> LawFit<'w> {
-    /// The fit of `ws`'s schedule (`None` without one, or when the cases do
-    /// not determine the table: fewer distinct points than terms).
+    /// The fit of `ws`'s schedule (`None` without one, or for a
+    /// one-term law: a constant law's candidates are the plain sweep's, so
+    /// degree 0 is the multi-model design exactly).
     fn new(ws: &'w Workspace<'w>) -> Option<Self> {
         ws.problem.schedule.as_ref()?;
         let nb = ws.phi.first()?.len();
+        if nb < 2 {
+            return None;
+        }
         let mut a = nalgebra::DMatrix::<f64>::zeros(nb, nb);
         for phi in &ws.phi {
             let f = nalgebra::DVector::from_column_slice(phi);
