@@ -7,17 +7,23 @@
 //! other.
 //!
 //! One file per job: [`analyze`], [`design`], [`envelope`] (envelope and
-//! sweep), [`limit`] (Stein, cloud and prototype fits, floors, the
+//! sweep), [`bench`] (the outer methods on a suite of problems, with a
+//! performance profile), [`limit`] (Stein, cloud and prototype fits, floors, the
 //! distance-to-limit report); [`examples`] holds the built-in models and
 //! jobs (the demo's X-29-class loop, a synthetic X-59-sized envelope).
 
 pub mod analyze;
+pub mod bench;
 pub mod design;
 pub mod envelope;
 pub mod examples;
 pub mod limit;
 
 pub use analyze::{run_analyze, AnalyzeJob, AnalyzeLimits, AnalyzeOutput, GridSpec};
+pub use bench::{
+    bench_methods, bench_suite, run_bench, BenchJob, BenchMethod, BenchOutcome, BenchProblem,
+    BenchRun, PerformanceProfile, ProblemScore, ProfileCurve, SUITES, TARGET_TOLERANCE,
+};
 pub use design::{
     design_problem, run_design, ControllerSpec, DesignJob, DesignLimitsSpec, DesignSection,
     OptimizerSpec, MAX_DESIGN_PLANTS,
