@@ -12,7 +12,9 @@
 //!   (Figs. 4(b), 7, 10);
 //! - [`convergence`]: M_s of a design against outer evaluation, inner
 //!   iteration and wall time;
-//! - [`tradeoff`]: achieved M_s against Ω₁ beside Stein's estimate and the floor.
+//! - [`tradeoff`]: achieved M_s against Ω₁ beside Stein's estimate and the floor;
+//! - [`profile`]: the Dolan–Moré performance profile of the optimizer
+//!   benchmark (ρ_s(τ) per outer method, log τ).
 //!
 //! Every figure is 800 × 500 px, axes labelled with units, one legend below
 //! the plot, styles distinct in greyscale (see [`common`]). [`FigureData`]
@@ -23,6 +25,7 @@ pub mod cloud;
 pub mod common;
 pub mod convergence;
 pub mod nyquist;
+pub mod profile;
 pub mod sensitivity;
 pub mod tradeoff;
 
@@ -43,6 +46,7 @@ pub use nyquist::{
     nyquist_data, nyquist_figure, render_nyquist, GainMarginPoint, NyquistData, NyquistPlotOptions,
     PhaseMarginPoint,
 };
+pub use profile::{profile_figure, PROFILE_FIGURE};
 pub use sensitivity::{
     render_sensitivity, sensitivity_data, sensitivity_figure, IdealCurve, RealizableCurve,
     SensitivityData, SensitivityPlotOptions,
