@@ -17,8 +17,9 @@ use crate::design::{
 };
 use crate::error::{Error, Result};
 use crate::job::{
-    AnalyzeJob, AnalyzeLimits, AnalyzeOutput, CaseSpec, DesignJob, DesignLimitsSpec, DesignSection,
-    EnvelopeJob, FitCloudJob, FitPrototypeJob, FitPrototypeOutput, GridSpec, SteinJob, SteinOutput,
+    AnalyzeJob, AnalyzeLimits, AnalyzeOutput, BenchJob, BenchOutcome, BenchRun, CaseSpec,
+    DesignJob, DesignLimitsSpec, DesignSection, EnvelopeJob, FitCloudJob, FitPrototypeJob,
+    FitPrototypeOutput, GridSpec, PerformanceProfile, ProblemScore, SteinJob, SteinOutput,
     SweepJob, SweepSection, SweepVariableSpec,
 };
 use crate::limits::{
@@ -316,6 +317,14 @@ pub fn envelope_job(r: &pb::EnvelopeRequest, workers: usize) -> Result<EnvelopeJ
         design,
         workers: Some(workers),
     })
+}
+
+/// A bench request as the CLI's bench job (an empty `suite` is the
+/// default suite; the name is validated by the job).
+pub fn bench_job(r: &pb::BenchOptimizersRequest) -> BenchJob {
+    BenchJob {
+        suite: (!r.suite.is_empty()).then(|| r.suite.clone()),
+    }
 }
 
 /// A sweep request as the CLI's sweep job; field paths under `base.`.
@@ -709,6 +718,94 @@ pub fn envelope_summary(o: &EnvelopeOutcome) -> pb::EnvelopeSummary {
         warnings: o.warnings.clone(),
         elapsed_ms: o.elapsed_ms,
         figures: Vec::new(),
+    }
+}
+
+/// The streamed `BenchOptimizers` event of one finished run.
+pub fn bench_run(r: &BenchRun) -> pb::BenchRun {
+    pb::BenchRun {
+        problem_index: count(r.problem_index),
+        problem: r.problem.clone(),
+        suite: r.suite.clone(),
+        method: r.method.clone(),
+        ms_bound: r.ms_bound,
+        ms: r.ms,
+        evaluations: count(r.evaluations),
+        socp_solves: count(r.socp_solves),
+        time_ms: r.time_ms,
+        best_so_far: r
+            .best_so_far
+            .iter()
+            .map(|b| pb::BenchBestSoFar {
+                evaluation: count(b.evaluation),
+                ms: b.ms,
+                elapsed_ms: b.elapsed_ms,
+            })
+            .collect(),
+    }
+}
+
+fn bench_problem(p: &ProblemScore) -> pb::BenchProblem {
+    pb::BenchProblem {
+        index: count(p.index),
+        name: p.name.clone(),
+        suite: p.suite.clone(),
+        best_known: p.best_known,
+        best_ms: p.best_ms,
+        best_method: p.best_method.clone(),
+        target: p.target,
+        methods: p
+            .methods
+            .iter()
+            .map(|m| pb::BenchMethodScore {
+                method: m.method.clone(),
+                ms_bound: m.ms_bound,
+                ms: m.ms,
+                gap: m.gap,
+                evaluations: count(m.evaluations),
+                socp_solves: count(m.socp_solves),
+                time_ms: m.time_ms,
+                within_target: m.within_target,
+                time_to_target_ms: m.time_to_target_ms,
+                evaluations_to_target: m.evaluations_to_target.map(count),
+                ratio: m.ratio,
+            })
+            .collect(),
+    }
+}
+
+fn performance_profile(p: &PerformanceProfile) -> pb::PerformanceProfile {
+    pb::PerformanceProfile {
+        tau: p.tau.clone(),
+        curves: p
+            .curves
+            .iter()
+            .map(|c| pb::ProfileCurve {
+                method: c.method.clone(),
+                rho: c.rho.clone(),
+                solved: c.solved,
+                wins: c.wins,
+            })
+            .collect(),
+        max_ratio: p.max_ratio,
+        problems: count(p.problems),
+    }
+}
+
+/// The `BenchOptimizers` stream's closing summary: per problem the best
+/// known and every method's score, and the performance profile.
+pub fn bench_summary(o: &BenchOutcome) -> pb::BenchSummary {
+    pb::BenchSummary {
+        suite: o.suite.clone(),
+        tolerance: o.tolerance,
+        default_method: o.default_method.clone(),
+        default_within_target: o.default_within_target,
+        summary: o.summary.clone(),
+        problems: o.problems.iter().map(bench_problem).collect(),
+        profile: Some(performance_profile(&o.profile)),
+        elapsed_ms: o.elapsed_ms,
+        figures: Vec::new(),
+        warnings: Vec::new(),
     }
 }
 

@@ -26,7 +26,7 @@ use super::figures;
 use super::pb;
 use super::pb::waterbed_service_server::{WaterbedService as WaterbedApi, WaterbedServiceServer};
 use crate::design::{design_with, MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS, MAX_SWEEP_VALUES};
-use crate::job::{run_fit_prototype, run_stein, run_sweep_job};
+use crate::job::{run_bench, run_fit_prototype, run_stein, run_sweep_job};
 use crate::limits::{fit_cloud, plant_floor, MAX_CLOUD_POINTS};
 use crate::lti::MAX_ORDER;
 
@@ -229,6 +229,7 @@ impl WaterbedApi for WaterbedService {
     type DesignStreamStream = GuardedStream<pb::DesignStreamResponse>;
     type SweepStream = GuardedStream<pb::SweepResponse>;
     type EnvelopeStream = GuardedStream<pb::EnvelopeResponse>;
+    type BenchOptimizersStream = GuardedStream<pb::BenchOptimizersResponse>;
 
     async fn analyze(
         &self,
@@ -503,6 +504,39 @@ impl WaterbedApi for WaterbedService {
                     figures::or_warning(figures::envelope(&outcome), &mut summary.warnings);
             }
             Ok(pb::EnvelopeResponse {
+                event: Some(Event::Summary(summary)),
+            })
+        }))
+    }
+
+    async fn bench_optimizers(
+        &self,
+        request: Request<pb::BenchOptimizersRequest>,
+    ) -> Result<Response<Self::BenchOptimizersStream>, Status> {
+        use pb::bench_optimizers_response::Event;
+        let call = self.shared.begin("BenchOptimizers", &request);
+        let r = request.get_ref();
+        let job = convert::bench_job(r);
+        if let Err(e) = job.suite_name() {
+            return reject(&call, status(e));
+        }
+        let plots = r.plots;
+        Ok(stream_of(call, move |call, tx| async move {
+            // One design at a time on one worker: the wall times compare.
+            let outcome = call
+                .run(move |control| {
+                    run_bench(&job, &control, |run| {
+                        let e = Event::Run(convert::bench_run(run));
+                        let _ = tx.send(Ok(pb::BenchOptimizersResponse { event: Some(e) }));
+                    })
+                })
+                .await?;
+            let mut summary = convert::bench_summary(&outcome);
+            if plots {
+                let figure = crate::plot::profile_figure(&outcome.profile).map(|f| vec![f]);
+                summary.figures = figures::or_warning(figure, &mut summary.warnings);
+            }
+            Ok(pb::BenchOptimizersResponse {
                 event: Some(Event::Summary(summary)),
             })
         }))
