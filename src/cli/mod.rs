@@ -15,12 +15,14 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use crate::job::{
-    run_analyze, run_design, run_envelope_job_with, run_fit_cloud, run_fit_prototype, run_floor,
-    run_limit_report, run_stein, run_sweep_job, AnalyzeJob, DesignJob, EnvelopeJob, FitCloudJob,
-    SteinJob, SweepJob,
+    bench_methods, bench_suite, run_analyze, run_bench, run_design, run_envelope_job_with,
+    run_fit_cloud, run_fit_prototype, run_floor, run_limit_report, run_stein, run_sweep_job,
+    AnalyzeJob, BenchJob, DesignJob, EnvelopeJob, FitCloudJob, SteinJob, SweepJob,
 };
 pub use dialect::{parse_job, RequestJob};
-pub(crate) use plot::{plot_analyze, plot_design, plot_fit_cloud, run_plot, stein_curves};
+pub(crate) use plot::{
+    plot_analyze, plot_bench, plot_design, plot_fit_cloud, run_plot, stein_curves,
+};
 use progress::Progress;
 
 /// Robust flight-control loops for statically unstable aircraft, and their
@@ -88,6 +90,27 @@ pub(crate) enum Command {
         /// Indent the JSON output.
         #[arg(long)]
         pretty: bool,
+        /// No progress bar on stderr (it is drawn only when stderr is a
+        /// terminal).
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Every outer search method (Nelder–Mead, multistart 5, particle swarm)
+    /// on a suite of design problems: per problem the best known M and each
+    /// method's gap, cost and time to within 0.1 %, and the Dolan–Moré
+    /// performance profile; prints JSON.
+    BenchOptimizers {
+        /// The suite: all (default), demo_omega1, envelope, multi_model or
+        /// smoke.
+        #[arg(long)]
+        suite: Option<String>,
+        /// Indent the JSON output.
+        #[arg(long)]
+        pretty: bool,
+        /// Also write `performance_profile.svg` into DIR (its path goes to
+        /// stderr).
+        #[arg(long, value_name = "DIR")]
+        plot: Option<std::path::PathBuf>,
         /// No progress bar on stderr (it is drawn only when stderr is a
         /// terminal).
         #[arg(long, short)]
@@ -334,6 +357,12 @@ pub(crate) fn run(cli: Cli) -> Result<String, CliError> {
             progress.finish();
             to_json(&reply::sweep(&out?)?, pretty)
         }
+        Command::BenchOptimizers {
+            suite,
+            pretty,
+            plot,
+            quiet,
+        } => run_bench_optimizers(BenchJob { suite }, pretty, plot.as_deref(), quiet),
         Command::Serve {
             addr,
             workers,
@@ -347,6 +376,25 @@ pub(crate) fn run(cli: Cli) -> Result<String, CliError> {
         } => serve::run_load(addr.as_deref(), seconds, &clients, envelope),
         Command::Demo { json, figures } => demo::run_demo(json, figures),
     }
+}
+
+/// `waterbed bench-optimizers`: the runs and the summary, the profile
+/// figure with `--plot`.
+fn run_bench_optimizers(
+    job: BenchJob,
+    pretty: bool,
+    plot: Option<&std::path::Path>,
+    quiet: bool,
+) -> Result<String, CliError> {
+    let runs = bench_suite(job.suite_name()?)?.len() * bench_methods().len();
+    let progress = Progress::on_stderr(runs, "designs", quiet);
+    let out = run_bench(&job, &crate::design::RunControl::new(), |_| progress.tick());
+    progress.finish();
+    let out = out?;
+    if let Some(dir) = plot {
+        plot_bench(&out, dir)?;
+    }
+    to_json(&reply::bench(&out)?, pretty)
 }
 
 fn run_limit(command: LimitCommand) -> Result<String, CliError> {

@@ -130,6 +130,12 @@ pub(crate) fn plot_design(
     write(dir, &data.render()?, Some(("design", &data)))
 }
 
+/// `waterbed bench-optimizers --plot DIR`: `performance_profile`.
+pub(crate) fn plot_bench(out: &crate::job::BenchOutcome, dir: &Path) -> Result<(), CliError> {
+    let figure = crate::plot::profile_figure(&out.profile)?;
+    write(dir, &[figure], None)
+}
+
 /// `waterbed limit fit-cloud --plot DIR`: `cloud`.
 pub(crate) fn plot_fit_cloud(
     job: &FitCloudJob,

@@ -8,7 +8,8 @@
 //!
 //! Two commands print what a stream sends: `sweep` the array of its
 //! `SweepResponse`s; `envelope` `{"cases": [CaseResult, ...], "summary":
-//! EnvelopeSummary}` (cases in index order). A design report adds one field
+//! EnvelopeSummary}` (cases in index order); `bench-optimizers`
+//! `{"runs": [BenchRun, ...], "summary": BenchSummary}`. A design report adds one field
 //! the reply does not carry, `trace` (one entry per outer evaluation, for
 //! the convergence figures).
 
@@ -16,7 +17,7 @@ use serde_json::Value;
 
 use super::CliError;
 use crate::design::{DesignReport, EnvelopeOutcome, SweepPoint};
-use crate::job::{AnalyzeOutput, FitPrototypeOutput, SteinOutput};
+use crate::job::{AnalyzeOutput, BenchOutcome, FitPrototypeOutput, SteinOutput};
 use crate::limits::{CloudFit, LimitReport, SensitivityFloor};
 use crate::service::convert;
 use crate::service::json::reply_to_json;
@@ -80,6 +81,18 @@ pub fn envelope(out: &EnvelopeOutcome) -> Result<Value, CliError> {
         .collect::<Result<Vec<_>, _>>()?;
     let summary = reply("EnvelopeSummary", &convert::envelope_summary(out))?;
     Ok(serde_json::json!({"cases": cases, "summary": summary}))
+}
+
+/// `waterbed bench-optimizers`: every `BenchRun` in the order they ran,
+/// then the `BenchSummary`.
+pub fn bench(out: &BenchOutcome) -> Result<Value, CliError> {
+    let runs = out
+        .runs
+        .iter()
+        .map(|r| reply("BenchRun", &convert::bench_run(r)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let summary = reply("BenchSummary", &convert::bench_summary(out))?;
+    Ok(serde_json::json!({"runs": runs, "summary": summary}))
 }
 
 /// `waterbed limit stein`: the `LimitResponse`.
