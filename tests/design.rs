@@ -997,7 +997,8 @@ fn outer_suite() -> Vec<(String, DesignJob)> {
     for i in SUITE_ENVELOPE_CASES {
         let case = &env.cases[i];
         let j = DesignJob {
-            plant: case.plant.clone(),
+            plant: Some(case.plant.clone()),
+            plants: Vec::new(),
             limits: env.limits.clone().expect("envelope limits"),
             design: env.design.expect("envelope design"),
         };
