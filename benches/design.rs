@@ -41,6 +41,7 @@ fn problem() -> DesignProblem {
     .expect("valid plant");
     DesignProblem {
         plant,
+        other_plants: Vec::new(),
         structure: Structure::PiLead {
             order: 2,
             z_min: 0.5,
