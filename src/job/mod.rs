@@ -7,7 +7,7 @@
 //! other.
 //!
 //! One file per job: [`analyze`], [`design`], [`envelope`] (envelope and
-//! sweep), [`bench`] (the outer methods on a suite of problems, with a
+//! sweep), [`bench`](mod@bench) (the outer methods on a suite of problems, with a
 //! performance profile), [`limit`] (Stein, cloud and prototype fits, floors, the
 //! distance-to-limit report); [`examples`] holds the built-in models and
 //! jobs (the demo's X-29-class loop, a synthetic X-59-sized envelope).

@@ -34,7 +34,12 @@ fn steps(tau: &[f64], rho: &[f64], x_end: f64) -> Vec<(f64, f64)> {
 /// increasing from 1) and `profile.curves[i].rho` (length or range).
 pub fn profile_figure(profile: &PerformanceProfile) -> Result<Figure> {
     let tau = &profile.tau;
-    if tau.is_empty() || tau[0] != 1.0 || tau.windows(2).any(|w| !(w[0] < w[1])) {
+    if tau.is_empty()
+        || tau[0] != 1.0
+        || tau
+            .windows(2)
+            .any(|w| w[0].partial_cmp(&w[1]) != Some(std::cmp::Ordering::Less))
+    {
         return Err(Error::invalid(
             "profile.tau",
             "must be a non-empty increasing grid starting at 1",
