@@ -41,6 +41,8 @@ fn problem() -> DesignProblem {
     .expect("valid plant");
     DesignProblem {
         plant,
+        other_plants: Vec::new(),
+        schedule: None,
         structure: Structure::PiLead {
             order: 2,
             z_min: 0.5,

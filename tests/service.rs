@@ -380,6 +380,7 @@ async fn status_codes_name_the_field() {
                 name: "no plant".into(),
                 plant: None,
                 controller: None,
+                ..Default::default()
             }],
             ..Default::default()
         })
@@ -621,6 +622,7 @@ async fn envelope_streams_each_case_then_the_cloud_fit() {
         controller: Some(waterbed::lti::LoopSpec {
             blocks: vec![controller],
         }),
+        schedule: None,
     });
     let mut stream = client
         .envelope(convert::envelope_request(&job))

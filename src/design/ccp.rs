@@ -1123,7 +1123,7 @@ pub fn verify(
         }
         let ok = check.ok_s && check.ok_c && check.ok_t;
         if !ok && round == MAX_VERIFY_ROUNDS && objective == Objective::MaxKi {
-            if let Some((x, analyses, check)) =
+            if let Some((x, (analyses, check))) =
                 feasible_toward(ws, &x, &anchor, signs, tol, max_iter)?
             {
                 return Ok(Verified {
@@ -1341,8 +1341,7 @@ fn feasible_toward(
     signs: &[f64],
     tol: f64,
     max_iter: usize,
-) -> Result<Option<(Vec<f64>, Vec<AnalysisReport>, RoundCheck)>> {
-    type Passed = (Vec<AnalysisReport>, RoundCheck);
+) -> Result<Option<(Vec<f64>, Passed)>> {
     let passes = |ws: &mut Workspace, g: &[f64]| -> Result<Option<Passed>> {
         if !ws.gains_within_bounds(g, 0.0) || !ws.is_stable(g) {
             return Ok(None);
@@ -1374,9 +1373,13 @@ fn feasible_toward(
     let Some(best) = best else {
         return Ok(None);
     };
-    let (g, (analyses, check)) = bisect_toward(x, &end, best, |g| passes(ws, g))?;
-    Ok(Some((g, analyses, check)))
+    let (g, passed) = bisect_toward(x, &end, best, |g| passes(ws, g))?;
+    Ok(Some((g, passed)))
 }
+
+/// Gains that pass every continuous check: each plant's analysis and the
+/// round's comparison.
+type Passed = (Vec<AnalysisReport>, RoundCheck);
 
 /// The point of the segment from `x` (t = 0, taken to fail) to `end`
 /// (t = 1, passing with `at_end`) nearest `x` at which `passes` holds, to
