@@ -18,8 +18,9 @@ use super::render::{
 use super::serve::{connect, runtime, start_in_process};
 use super::{to_json, CliError};
 use crate::job::examples::{
-    demo_design_job, demo_hardware, demo_loop_spec, synthetic_envelope, DEMO_BANDWIDTH_CAP,
-    DEMO_ENVELOPE_CASES, DEMO_OMEGA_1, ENVELOPE_BANDWIDTH_CAP,
+    demo_design_job, demo_hardware, demo_loop_spec, synthetic_envelope,
+    synthetic_scheduled_envelope, DEMO_BANDWIDTH_CAP, DEMO_ENVELOPE_CASES, DEMO_OMEGA_1,
+    ENVELOPE_BANDWIDTH_CAP,
 };
 use crate::service::json::reply_to_json;
 use crate::service::pb::waterbed_service_client::WaterbedServiceClient;
@@ -42,6 +43,10 @@ struct DemoOutput {
     design: Value,
     envelope_cases: Vec<Value>,
     envelope: Option<Value>,
+    /// The same conditions under one gain law (linear in q̄ and Mach).
+    scheduled_cases: Vec<Value>,
+    /// Its summary, with the law's table.
+    scheduled: Option<Value>,
     /// The SVG files written.
     figures: Vec<String>,
 }
@@ -102,6 +107,7 @@ pub(super) fn run_demo(
         let (progress, design) =
             design_live(&mut client, json, &dir, &mut saved, analysis.ms).await?;
         let (cases, summary) = envelope_live(&mut client, json, &dir, &mut saved).await?;
+        let (law_cases, law) = scheduled_live(&mut client, json, &dir, &mut saved, &cases).await?;
         say(json, &format!("\nFigures of this run ({}): {}", dir.display(), saved.join(", ")));
         if json {
             return to_json(
@@ -117,6 +123,14 @@ pub(super) fn run_demo(
                         .map(|c| reply("CaseResult", c))
                         .collect::<Result<_, _>>()?,
                     envelope: summary
+                        .as_ref()
+                        .map(|s| reply("EnvelopeSummary", s))
+                        .transpose()?,
+                    scheduled_cases: law_cases
+                        .iter()
+                        .map(|c| reply("CaseResult", c))
+                        .collect::<Result<_, _>>()?,
+                    scheduled: law
                         .as_ref()
                         .map(|s| reply("EnvelopeSummary", s))
                         .transpose()?,
@@ -258,4 +272,104 @@ async fn envelope_live(
         save(dir, "envelope", &std::mem::take(&mut s.figures), saved)?;
     }
     Ok((cases, summary))
+}
+
+/// The demo envelope's conditions under one gain law, linear in the
+/// synthetic q̄ and Mach (`synthetic_scheduled_envelope`): the law's table,
+/// each case's M_s under the law beside its own optimum (`own`, the
+/// independent designs) and Stein's estimate, and the law's cloud figure
+/// (`scheduled_cloud.svg`).
+async fn scheduled_live(
+    client: &mut WaterbedServiceClient<Channel>,
+    quiet: bool,
+    dir: &std::path::Path,
+    saved: &mut Vec<String>,
+    own: &[pb::CaseResult],
+) -> Result<(Vec<pb::CaseResult>, Option<pb::EnvelopeSummary>), CliError> {
+    say(quiet, &format!(
+        "\nScheduled: the same {DEMO_ENVELOPE_CASES} conditions under ONE gain law, k_p and k_i linear in q̄ and Mach, lead shared"
+    ));
+    let law = crate::job::ScheduleSpec {
+        variables: vec!["qbar".into(), "mach".into()],
+        polynomial_degree: Some(1),
+        breakpoints: None,
+    };
+    let job = synthetic_scheduled_envelope(DEMO_ENVELOPE_CASES, 0.5, 5.0, law)?;
+    let mut request = convert::envelope_request(&job);
+    request.plots = true;
+    let mut stream = client
+        .envelope(request)
+        .await
+        .map_err(rpc("Envelope"))?
+        .into_inner();
+    let (mut cases, mut summary) = (Vec::new(), None);
+    while let Some(ev) = stream.message().await.map_err(rpc("Envelope"))? {
+        match ev.event {
+            Some(pb::envelope_response::Event::Case(c)) => cases.push(c),
+            Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
+            None => {}
+        }
+    }
+    say(quiet, &render_scheduled(&cases, own, summary.as_ref()));
+    if let Some(s) = &mut summary {
+        save(dir, "scheduled", &std::mem::take(&mut s.figures), saved)?;
+    }
+    Ok((cases, summary))
+}
+
+/// The law's table and the per-case comparison, as text.
+fn render_scheduled(
+    cases: &[pb::CaseResult],
+    own: &[pb::CaseResult],
+    summary: Option<&pb::EnvelopeSummary>,
+) -> String {
+    let mut out = String::new();
+    let Some(law) = summary.and_then(|s| s.schedule.as_ref()) else {
+        return "  (no law: see the case errors)".into();
+    };
+    let names = ["1", "q̂", "M̂"];
+    out.push_str(&format!(
+        "  law (σ̂ = (σ − centre)/half-range; centre {:?}, half-range {:?}), lead z = {:.3}, p = {:.3} rad/s:\n",
+        law.centre,
+        law.half_range,
+        law.lead_zero.unwrap_or(f64::NAN),
+        law.lead_pole.unwrap_or(f64::NAN)
+    ));
+    for e in &law.table {
+        let term = e
+            .term
+            .iter()
+            .zip(&names[1..])
+            .filter(|(k, _)| **k > 0)
+            .map(|(_, n)| n.to_string())
+            .collect::<Vec<_>>()
+            .join("·");
+        let term = if term.is_empty() {
+            names[0].to_string()
+        } else {
+            term
+        };
+        out.push_str(&format!(
+            "    {term:>4}: k_p {:>9.5}  k_i {:>9.5}\n",
+            e.gains[0], e.gains[1]
+        ));
+    }
+    out.push_str("    case                    p_u   own M_s   law M_s   Stein M_s\n");
+    for c in cases {
+        let mine = own.iter().find(|o| o.index == c.index).and_then(|o| o.ms);
+        let f = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.4}"));
+        out.push_str(&format!(
+            "    {:<22} {:>5}   {:>7}   {:>7}   {:>9}\n",
+            c.name,
+            f(c.p_u),
+            f(mine),
+            f(c.ms),
+            f(c.stein_ms)
+        ));
+    }
+    out.push_str(&format!(
+        "  worst M_s under the law {:.4} (binding cases {:?}); designed in {:.0} ms",
+        law.worst_ms, law.binding_cases, law.elapsed_ms
+    ));
+    out
 }

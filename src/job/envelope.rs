@@ -208,22 +208,74 @@ pub fn run_envelope_job_with(
     control: &RunControl,
     on_case: impl Fn(&CaseResult) + Sync,
 ) -> Result<EnvelopeOutcome, Error> {
-    let (cases, template) = job.to_domain()?;
-    if let Some(spec) = &job.schedule {
-        let (schedule, points) = job.schedule_law(spec)?;
-        let template = template.ok_or_else(|| {
-            Error::invalid(
-                "cases",
-                "no case has valid models: a scheduled law needs at least one",
-            )
-        })?;
-        template.validate_settings()?;
-        return run_scheduled_envelope(&cases, &points, &template, schedule, control, on_case);
-    }
     let workers = job
         .workers
         .unwrap_or_else(|| default_workers().min(MAX_ENVELOPE_WORKERS));
-    run_envelope(&cases, template.as_ref(), workers, control, on_case)
+    run_prepared(&job.prepare()?, workers, control, on_case)
+}
+
+/// A validated envelope job, ready to run: the cases, the design template
+/// and, for a scheduled job, the law and each case's scheduling point.
+#[derive(Debug, Clone)]
+pub struct PreparedEnvelope {
+    /// The cases (each with its models, or the error naming its field).
+    pub cases: Vec<CaseInput>,
+    /// The design template of the designed cases.
+    pub template: Option<DesignProblem>,
+    /// The gain law and the cases' scheduling points (scheduled jobs).
+    pub law: Option<(GainSchedule, Vec<Vec<f64>>)>,
+}
+
+impl EnvelopeJob {
+    /// Validates the job and builds its models (CPU work: the front ends
+    /// run it once, before any case). Errors name the job-level fields.
+    pub fn prepare(&self) -> Result<PreparedEnvelope, Error> {
+        let (cases, template) = self.to_domain()?;
+        let law = match &self.schedule {
+            Some(spec) => {
+                let law = self.schedule_law(spec)?;
+                if let Some(t) = &template {
+                    t.validate_settings()?;
+                }
+                Some(law)
+            }
+            None => None,
+        };
+        Ok(PreparedEnvelope {
+            cases,
+            template,
+            law,
+        })
+    }
+}
+
+/// Runs a prepared envelope on `workers` threads (a scheduled one designs
+/// its one law), calling `on_case` as each case's result is known.
+pub fn run_prepared(
+    p: &PreparedEnvelope,
+    workers: usize,
+    control: &RunControl,
+    on_case: impl Fn(&CaseResult) + Sync,
+) -> Result<EnvelopeOutcome, Error> {
+    match &p.law {
+        Some((schedule, points)) => {
+            let template = p.template.as_ref().ok_or_else(|| {
+                Error::invalid(
+                    "cases",
+                    "no case has valid models: a scheduled law needs at least one",
+                )
+            })?;
+            run_scheduled_envelope(
+                &p.cases,
+                points,
+                template,
+                schedule.clone(),
+                control,
+                on_case,
+            )
+        }
+        None => run_envelope(&p.cases, p.template.as_ref(), workers, control, on_case),
+    }
 }
 
 impl EnvelopeJob {

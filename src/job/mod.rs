@@ -29,8 +29,9 @@ pub use design::{
     OptimizerSpec, MAX_DESIGN_PLANTS,
 };
 pub use envelope::{
-    default_workers, run_envelope_job, run_envelope_job_with, run_sweep_job, CaseSpec, EnvelopeJob,
-    ScheduleSpec, SweepJob, SweepSection, SweepVariableSpec,
+    default_workers, run_envelope_job, run_envelope_job_with, run_prepared, run_sweep_job,
+    CaseSpec, EnvelopeJob, PreparedEnvelope, ScheduleSpec, SweepJob, SweepSection,
+    SweepVariableSpec,
 };
 pub use examples::{
     demo_airframe, demo_design_job, demo_hardware, demo_loop, demo_loop_spec, demo_plant,

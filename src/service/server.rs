@@ -484,7 +484,7 @@ impl WaterbedApi for WaterbedService {
         };
         // Building up to 10⁴ models (their poles) is CPU work: on a worker,
         // once, before the stream starts (job-level errors fail the call).
-        let (cases, template) = match validate_on_worker(&call, move || job.to_domain()).await {
+        let prepared = match validate_on_worker(&call, move || job.prepare()).await {
             Ok(d) => d,
             Err(s) => return reject(&call, s),
         };
@@ -492,7 +492,7 @@ impl WaterbedApi for WaterbedService {
             // As many threads as there are free workers, `workers` at most.
             let outcome = call
                 .run_wide(workers, move |control, threads| {
-                    crate::design::run_envelope(&cases, template.as_ref(), threads, &control, |c| {
+                    crate::job::run_prepared(&prepared, threads, &control, |c| {
                         let e = Event::Case(convert::case_result(c));
                         let _ = tx.send(Ok(pb::EnvelopeResponse { event: Some(e) }));
                     })
