@@ -842,3 +842,49 @@ async fn multi_model_design_over_grpc() {
     let e = client.design(request).await.unwrap_err();
     assert_status(&e, Code::InvalidArgument, "plants");
 }
+
+/// A scheduled envelope over gRPC: every case streamed with the law's
+/// controller, then the summary with the law, equal to the job runner's
+/// (wall times aside).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn scheduled_envelope_over_grpc() {
+    let (addr, _stop) = start().await;
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
+    let law: waterbed::job::ScheduleSpec =
+        serde_json::from_value(serde_json::json!({"breakpoints": {"qbar": [100.0, 250.0, 400.0]}}))
+            .unwrap();
+    let job = waterbed::job::synthetic_scheduled_envelope(5, 0.5, 2.5, law).unwrap();
+    let mut stream = client
+        .envelope(convert::envelope_request(&job))
+        .await
+        .unwrap()
+        .into_inner();
+    let (mut cases, mut summary) = (Vec::new(), None);
+    while let Some(ev) = stream.message().await.unwrap() {
+        match ev.event.unwrap() {
+            pb::envelope_response::Event::Case(c) => cases.push(c),
+            pb::envelope_response::Event::Summary(s) => summary = Some(s),
+        }
+    }
+    let want = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
+    assert_eq!(cases.len(), 5);
+    for (got, want) in cases.iter().zip(&want.cases) {
+        let mut want = convert::case_result(want);
+        want.elapsed_ms = got.elapsed_ms;
+        assert_eq!(*got, want);
+        assert!(got.controller.is_some() && got.stein_ms.is_some());
+    }
+    let got = summary.unwrap().schedule.unwrap();
+    let mut want = convert::envelope_summary(&want).schedule.unwrap();
+    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
+        (got.elapsed_ms, got.socp_ms, got.stability_ms);
+    assert_eq!(got, want);
+    assert_eq!(got.table.len(), 3);
+    assert_eq!(got.breakpoints[0].values, vec![100.0, 250.0, 400.0]);
+
+    // A case without its scheduling values: INVALID_ARGUMENT naming it.
+    let mut request = convert::envelope_request(&job);
+    request.cases[3].schedule.clear();
+    let e = client.envelope(request).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "cases[3].schedule");
+}
