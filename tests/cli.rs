@@ -173,9 +173,25 @@ fn demo_prints_a_table_and_json() {
     let pus: Vec<f64> = cases.iter().map(|c| c["p_u"].as_f64().unwrap()).collect();
     assert!(pus.iter().any(|&p| p <= 0.5 + 1e-12) && pus.iter().any(|&p| p >= 5.0 - 1e-12));
     assert_eq!(r["envelope"]["cases"], 10);
+    // The same conditions under one law (linear in q̄ and Mach): every case
+    // with the law's controller and Stein's estimate; the worst is the law's.
+    let law_cases = r["scheduled_cases"].as_array().unwrap();
+    assert_eq!(law_cases.len(), 10);
+    let law = &r["scheduled"]["schedule"];
+    assert_eq!(law["variables"], serde_json::json!(["qbar", "mach"]));
+    assert_eq!(law["table"].as_array().unwrap().len(), 3);
+    let mut worst: f64 = 0.0;
+    for c in law_cases {
+        assert!(
+            c["controller"]["kp"].is_number() && c["stein_ms"].is_number(),
+            "{c}"
+        );
+        worst = worst.max(c["ms"].as_f64().unwrap());
+    }
+    assert_eq!(law["worst_ms"].as_f64().unwrap(), worst);
     // The figures of the run, in the folder it names.
     let figures = r["figures"].as_array().unwrap();
-    assert_eq!(figures.len(), 7, "{figures:?}");
+    assert_eq!(figures.len(), 8, "{figures:?}");
     for f in figures {
         let svg = std::fs::read_to_string(f.as_str().unwrap()).unwrap();
         assert!(svg.contains("<svg") && !svg.contains("NaN"));

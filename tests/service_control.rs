@@ -144,8 +144,14 @@ async fn short_deadline_gives_deadline_exceeded() {
     let e = c.design(request).await.unwrap_err();
     assert_eq!(e.code(), Code::DeadlineExceeded, "{e:?}");
     assert!(t0.elapsed() < Duration::from_secs(5));
-    assert_eq!(server.metrics.deadline_exceeded.load(Ordering::Relaxed), 1);
-    assert_eq!(server.metrics.active.load(Ordering::SeqCst), 0);
+    // The client's own timer may fire first; the server counts the call as
+    // its handler ends, within one SOCP solve of the deadline.
+    wait_until(Duration::from_secs(5), || {
+        server.metrics.deadline_exceeded.load(Ordering::Relaxed) == 1
+            && server.metrics.active.load(Ordering::SeqCst) == 0
+    })
+    .await
+    .expect("the server counts the deadline and ends the call");
     // Streams too: the stream ends with the status.
     let mut request = tonic::Request::new(pb::DesignStreamRequest::from(long_design()));
     request.set_timeout(Duration::from_millis(200));
