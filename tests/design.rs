@@ -7,11 +7,14 @@
 //! Run them with `cargo test --release --test design -- --ignored`. A coarse
 //! θ grid (8 × 4) runs by default.
 
+mod common;
+
+use common::{brute_force, lead_grid};
 use num_complex::Complex64;
 use serde_json::json;
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
 use waterbed::design::evaluator::GridEvaluator;
-use waterbed::design::{DesignReport, Objective, StructureKind, FINAL_INNER_TOL};
+use waterbed::design::{DesignReport, StructureKind};
 use waterbed::job::{demo_airframe, eq13_actuator, pi_lead2};
 use waterbed::job::{run_design, DesignJob};
 use waterbed::lti::{BlockSpec, LoopSpec, OpenLoop, Poly, ShortPeriodSpec};
@@ -337,65 +340,10 @@ fn delayed_process_max_ki() {
     );
 }
 
-/// Brute force at each θ of `thetas`: a dense sign × k_p × k_i grid, the
-/// best stable candidate polished by the CCP with the final verification.
-/// Returns the smallest M_s.
-fn brute_force(j: &DesignJob, thetas: &[Vec<f64>], n: usize) -> f64 {
-    let prob = j.to_problem().unwrap();
-    let mut ws = GridEvaluator::new(&prob);
-    let cap = prob.limits.bandwidth_cap;
-    let mut best = f64::INFINITY;
-    for theta in thetas {
-        ws.set_lead(theta);
-        let mut cands = Vec::new();
-        for sp in [1.0, -1.0] {
-            for si in [1.0, -1.0] {
-                for a in 0..n {
-                    // |k_p| over 6 decades around the gain that puts |L| = 1 at the cap.
-                    let kp = sp * 10f64.powf(-4.0 + 6.0 * a as f64 / (n - 1) as f64);
-                    for b in 0..n {
-                        let ki = si
-                            * kp.abs()
-                            * cap
-                            * 10f64.powf(-4.0 + 4.0 * b as f64 / (n - 1) as f64);
-                        let e = ws.eval(&[kp, ki]);
-                        if e.j.is_finite() && e.cap_excess <= 0.0 {
-                            cands.push((e.j, vec![kp, ki]));
-                        }
-                    }
-                }
-            }
-        }
-        cands.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for (_, x) in cands {
-            if ws.is_stable(&x) {
-                let signs: Vec<f64> = x.iter().map(|v| v.signum()).collect();
-                let v = ws
-                    .verify(&x, &signs, Objective::MinMs, FINAL_INNER_TOL, 400)
-                    .unwrap();
-                best = best.min(v.j_true);
-                break;
-            }
-        }
-    }
-    best
-}
-
-/// Brute force for the lead structures: dense θ grid (log z × log p/z),
-/// gains from the dense grid, each polished by the CCP.
+/// Brute force for the lead structures: a log z × log p/z θ grid, gains
+/// from the dense grid, each polished by the CCP (`common::brute_force`).
 fn brute_force_lead(j: &DesignJob, nz: usize, nr: usize, n: usize) -> f64 {
-    let c = j.design.controller;
-    let [z0, z1] = c.lead_zero.unwrap();
-    let r_max = c.lead_ratio_max.unwrap_or(20.0);
-    let mut thetas = Vec::new();
-    for a in 0..nz {
-        let z = z0 * (z1 / z0).powf(a as f64 / (nz - 1) as f64);
-        for b in 1..=nr {
-            let p = z * r_max.powf(b as f64 / nr as f64);
-            thetas.push(vec![z, p]);
-        }
-    }
-    brute_force(j, &thetas, n)
+    brute_force(j, &lead_grid(j, nz, nr), n)
 }
 
 #[test]

@@ -6,11 +6,13 @@
 //! the design is compared with a brute-force reference over the gains (and
 //! a θ grid for the lead) on three multi-plant problems.
 
+mod common;
+
+use common::{brute_force, lead_grid};
 use num_complex::Complex64;
 use serde_json::json;
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
-use waterbed::design::evaluator::GridEvaluator;
-use waterbed::design::{DesignReport, Objective, StructureKind, BINDING_TOL, FINAL_INNER_TOL};
+use waterbed::design::{DesignReport, StructureKind, BINDING_TOL};
 use waterbed::job::{demo_airframe, eq13_actuator, run_design, DesignJob};
 use waterbed::lti::{BlockSpec, LoopSpec, Poly, ShortPeriodSpec};
 
@@ -163,63 +165,6 @@ fn scan(l: &waterbed::lti::OpenLoop, cap: f64, omega_1: f64, bound: f64, i: usiz
             "plant {i}: |S({w})| = {s} above the bound"
         );
     }
-}
-
-/// The brute-force reference of a multi-plant problem: at each θ, a dense
-/// sign × k_p × k_i grid evaluated on every plant's grid (worst weighted
-/// |S| over the plants), the best candidate stable with every plant
-/// polished by the CCP with the final verification. The smallest verified
-/// worst-case M_s bound.
-fn brute_force(j: &DesignJob, thetas: &[Vec<f64>], n: usize) -> f64 {
-    let prob = j.to_problem().expect("problem");
-    let mut ev = GridEvaluator::new(&prob);
-    let cap = prob.limits.bandwidth_cap;
-    let mut best = f64::INFINITY;
-    for theta in thetas {
-        ev.set_lead(theta);
-        let mut cands = Vec::new();
-        for sp in [1.0, -1.0] {
-            for si in [1.0, -1.0] {
-                for a in 0..n {
-                    let kp = sp * 10f64.powf(-4.0 + 6.0 * a as f64 / (n - 1) as f64);
-                    for b in 0..n {
-                        let ki = si
-                            * kp.abs()
-                            * cap
-                            * 10f64.powf(-4.0 + 4.0 * b as f64 / (n - 1) as f64);
-                        let e = ev.eval(&[kp, ki]);
-                        if e.j.is_finite() && e.cap_excess <= 0.0 {
-                            cands.push((e.j, vec![kp, ki]));
-                        }
-                    }
-                }
-            }
-        }
-        cands.sort_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some(x) = cands.into_iter().map(|c| c.1).find(|x| ev.is_stable(x)) {
-            let signs: Vec<f64> = x.iter().map(|v| v.signum()).collect();
-            let v = ev
-                .verify(&x, &signs, Objective::MinMs, FINAL_INNER_TOL, 400)
-                .expect("polish");
-            best = best.min(v.j_true);
-        }
-    }
-    best
-}
-
-/// The lead θ grid: log z × log(p/z) over the job's lead box.
-fn lead_grid(j: &DesignJob, nz: usize, nr: usize) -> Vec<Vec<f64>> {
-    let c = j.design.controller;
-    let [z0, z1] = c.lead_zero.expect("lead box");
-    let r_max = c.lead_ratio_max.unwrap_or(20.0);
-    let mut thetas = Vec::new();
-    for a in 0..nz {
-        let z = z0 * (z1 / z0).powf(a as f64 / (nz - 1) as f64);
-        for b in 1..=nr {
-            thetas.push(vec![z, z * r_max.powf(b as f64 / nr as f64)]);
-        }
-    }
-    thetas
 }
 
 /// Checks a min-M_s multi-model design against its plants one by one, the

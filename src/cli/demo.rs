@@ -251,22 +251,8 @@ async fn envelope_live(
     let job = synthetic_envelope(DEMO_ENVELOPE_CASES, 0.5, 5.0)?;
     let mut request = convert::envelope_request(&job);
     request.plots = true;
-    let mut stream = client
-        .envelope(request)
-        .await
-        .map_err(rpc("Envelope"))?
-        .into_inner();
-    let (mut cases, mut summary) = (Vec::new(), None);
-    while let Some(ev) = stream.message().await.map_err(rpc("Envelope"))? {
-        match ev.event {
-            Some(pb::envelope_response::Event::Case(c)) => {
-                say(quiet, &render_case(&c));
-                cases.push(c);
-            }
-            Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
-            None => {}
-        }
-    }
+    let (cases, mut summary) =
+        envelope_events(client, request, |c| say(quiet, &render_case(c))).await?;
     if let Some(s) = &mut summary {
         say(quiet, &render_envelope_summary(s));
         save(dir, "envelope", &std::mem::take(&mut s.figures), saved)?;
@@ -297,19 +283,7 @@ async fn scheduled_live(
     let job = synthetic_scheduled_envelope(DEMO_ENVELOPE_CASES, 0.5, 5.0, law)?;
     let mut request = convert::envelope_request(&job);
     request.plots = true;
-    let mut stream = client
-        .envelope(request)
-        .await
-        .map_err(rpc("Envelope"))?
-        .into_inner();
-    let (mut cases, mut summary) = (Vec::new(), None);
-    while let Some(ev) = stream.message().await.map_err(rpc("Envelope"))? {
-        match ev.event {
-            Some(pb::envelope_response::Event::Case(c)) => cases.push(c),
-            Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
-            None => {}
-        }
-    }
+    let (cases, mut summary) = envelope_events(client, request, |_| {}).await?;
     say(quiet, &render_scheduled(&cases, own, summary.as_ref()));
     if let Some(s) = &mut summary {
         save(dir, "scheduled", &std::mem::take(&mut s.figures), saved)?;
@@ -372,4 +346,30 @@ fn render_scheduled(
         law.worst_ms, law.binding_cases, law.elapsed_ms
     ));
     out
+}
+
+/// The Envelope stream of `request`: every case (`on_case` sees each as it
+/// arrives) and the summary.
+async fn envelope_events(
+    client: &mut WaterbedServiceClient<Channel>,
+    request: pb::EnvelopeRequest,
+    mut on_case: impl FnMut(&pb::CaseResult),
+) -> Result<(Vec<pb::CaseResult>, Option<pb::EnvelopeSummary>), CliError> {
+    let mut stream = client
+        .envelope(request)
+        .await
+        .map_err(rpc("Envelope"))?
+        .into_inner();
+    let (mut cases, mut summary) = (Vec::new(), None);
+    while let Some(ev) = stream.message().await.map_err(rpc("Envelope"))? {
+        match ev.event {
+            Some(pb::envelope_response::Event::Case(c)) => {
+                on_case(&c);
+                cases.push(c);
+            }
+            Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
+            None => {}
+        }
+    }
+    Ok((cases, summary))
 }

@@ -235,39 +235,27 @@ fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<(f64, Ve
         let wx = cap * 0.01f64.powf(1.0 - i as f64 / (N_CROSSOVER - 1) as f64);
         ws.problem.structure.basis(wx, &ws.theta, &mut basis);
         let p = plant.response(wx);
-        for sp in [1.0, -1.0] {
-            for si in [1.0, -1.0] {
-                for &fi in &KI_RATIOS {
-                    let kd_list: &[f64] = if n == 3 { &KD_RATIOS } else { &[0.0] };
-                    for &g in kd_list {
-                        let mut dir = vec![sp, si * fi * wx];
-                        if n == 3 {
-                            dir.push(sp * g / wx);
-                        }
-                        let l: num_complex::Complex64 =
-                            dir.iter().zip(&basis).map(|(d, b)| b * p * d).sum();
-                        let m = l.norm();
-                        if !(m.is_finite() && m > 0.0) {
-                            continue;
-                        }
-                        let mut x: Vec<f64> = dir
-                            .iter()
-                            .zip(&bounds)
-                            .map(|(d, &(lo, hi))| (d / m).clamp(lo, hi))
-                            .collect();
-                        // A schedule starts from the constant law.
-                        let e = ws.eval(&ws.embed(&x));
-                        if e.cap_excess > 0.0 {
-                            let s = 1.0 / (1.0 + e.cap_excess) * (1.0 - 1e-9);
-                            x.iter_mut().for_each(|v| *v *= s);
-                        }
-                        let z = ws.embed(&x);
-                        let e = ws.eval(&z);
-                        if e.j.is_finite() && e.cap_excess <= 1e-9 && gb.contains(&x, 0.0) {
-                            out.push((e.j, z));
-                        }
-                    }
-                }
+        for dir in directions(n, wx) {
+            let l: num_complex::Complex64 = dir.iter().zip(&basis).map(|(d, b)| b * p * d).sum();
+            let m = l.norm();
+            if !(m.is_finite() && m > 0.0) {
+                continue;
+            }
+            let mut x: Vec<f64> = dir
+                .iter()
+                .zip(&bounds)
+                .map(|(d, &(lo, hi))| (d / m).clamp(lo, hi))
+                .collect();
+            // A schedule starts from the constant law.
+            let e = ws.eval(&ws.embed(&x));
+            if e.cap_excess > 0.0 {
+                let s = 1.0 / (1.0 + e.cap_excess) * (1.0 - 1e-9);
+                x.iter_mut().for_each(|v| *v *= s);
+            }
+            let z = ws.embed(&x);
+            let e = ws.eval(&z);
+            if e.j.is_finite() && e.cap_excess <= 1e-9 && gb.contains(&x, 0.0) {
+                out.push((e.j, z));
             }
         }
     }
