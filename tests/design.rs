@@ -9,13 +9,13 @@
 
 mod common;
 
-use common::{brute_force, lead_grid};
+use common::{brute_force, controller_block, lead_grid};
 use num_complex::Complex64;
 use serde_json::json;
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
 use waterbed::design::evaluator::GridEvaluator;
 use waterbed::design::{DesignReport, StructureKind};
-use waterbed::job::{demo_airframe, eq13_actuator, pi_lead2};
+use waterbed::job::{demo_airframe, eq13_actuator};
 use waterbed::job::{run_design, DesignJob};
 use waterbed::lti::{BlockSpec, LoopSpec, OpenLoop, Poly, ShortPeriodSpec};
 
@@ -90,35 +90,6 @@ fn run(j: &DesignJob) -> DesignReport {
     run_design(j)
         .map_err(|e| e.to_string())
         .expect("design succeeds")
-}
-
-/// The controller rebuilt from the report's numbers, independently of the
-/// design module's own polynomials.
-fn controller_block(r: &DesignReport) -> BlockSpec {
-    let c = &r.controller;
-    match c.structure {
-        StructureKind::Pi => BlockSpec::Tf {
-            num: vec![c.kp, c.ki],
-            den: vec![1.0, 0.0],
-        },
-        StructureKind::PiLead => {
-            let (z, p) = (c.lead_zero.unwrap(), c.lead_pole.unwrap());
-            BlockSpec::Zpk {
-                zeros: vec![[-c.ki / c.kp, 0.0], [-z, 0.0]],
-                poles: vec![[0.0, 0.0], [-p, 0.0]],
-                gain: c.kp * p / z,
-            }
-        }
-        StructureKind::PiLead2 => pi_lead2(c.kp, c.ki, c.lead_zero.unwrap(), c.lead_pole.unwrap()),
-        StructureKind::Pid => {
-            let tf = c.tf.unwrap();
-            let kd = c.kd.unwrap();
-            BlockSpec::Tf {
-                num: vec![c.kp * tf + kd, c.kp + c.ki * tf, c.ki],
-                den: vec![tf, 1.0, 0.0],
-            }
-        }
-    }
 }
 
 /// Independent re-verification of a min-M_s (or max-k_i) design.

@@ -8,11 +8,11 @@
 
 mod common;
 
-use common::{brute_force, lead_grid};
+use common::{brute_force, controller_block, lead_grid};
 use num_complex::Complex64;
 use serde_json::json;
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
-use waterbed::design::{DesignReport, StructureKind, BINDING_TOL};
+use waterbed::design::{DesignReport, BINDING_TOL};
 use waterbed::job::{demo_airframe, eq13_actuator, run_design, DesignJob};
 use waterbed::lti::{BlockSpec, LoopSpec, Poly, ShortPeriodSpec};
 
@@ -81,26 +81,6 @@ fn run(j: &DesignJob) -> DesignReport {
     run_design(j)
         .map_err(|e| e.to_string())
         .expect("design succeeds")
-}
-
-/// The controller rebuilt from the report's numbers (PI and PI + lead).
-fn controller_block(r: &DesignReport) -> BlockSpec {
-    let c = &r.controller;
-    match c.structure {
-        StructureKind::Pi => BlockSpec::Tf {
-            num: vec![c.kp, c.ki],
-            den: vec![1.0, 0.0],
-        },
-        StructureKind::PiLead => {
-            let (z, p) = (c.lead_zero.expect("zero"), c.lead_pole.expect("pole"));
-            BlockSpec::Zpk {
-                zeros: vec![[-c.ki / c.kp, 0.0], [-z, 0.0]],
-                poles: vec![[0.0, 0.0], [-p, 0.0]],
-                gain: c.kp * p / z,
-            }
-        }
-        other => panic!("not used here: {other:?}"),
-    }
 }
 
 /// Every number of a multi-model report recomputed from its controller and

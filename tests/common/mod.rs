@@ -3,8 +3,10 @@
 
 use waterbed::analysis::{analyze, AnalysisOptions, AnalysisReport};
 use waterbed::design::evaluator::GridEvaluator;
-use waterbed::design::{Objective, FINAL_INNER_TOL};
+use waterbed::design::{DesignReport, Objective, StructureKind, FINAL_INNER_TOL};
+use waterbed::job::pi_lead2;
 use waterbed::job::DesignJob;
+use waterbed::lti::BlockSpec;
 use waterbed::lti::{Block, Delay, OpenLoop, TransferFunction};
 
 /// A loop of transfer functions (num, den) and an optional delay (s).
@@ -91,4 +93,33 @@ pub fn lead_grid(j: &DesignJob, nz: usize, nr: usize) -> Vec<Vec<f64>> {
         }
     }
     thetas
+}
+
+/// The controller rebuilt from the report's numbers, independently of the
+/// design module's own polynomials.
+pub fn controller_block(r: &DesignReport) -> BlockSpec {
+    let c = &r.controller;
+    match c.structure {
+        StructureKind::Pi => BlockSpec::Tf {
+            num: vec![c.kp, c.ki],
+            den: vec![1.0, 0.0],
+        },
+        StructureKind::PiLead => {
+            let (z, p) = (c.lead_zero.unwrap(), c.lead_pole.unwrap());
+            BlockSpec::Zpk {
+                zeros: vec![[-c.ki / c.kp, 0.0], [-z, 0.0]],
+                poles: vec![[0.0, 0.0], [-p, 0.0]],
+                gain: c.kp * p / z,
+            }
+        }
+        StructureKind::PiLead2 => pi_lead2(c.kp, c.ki, c.lead_zero.unwrap(), c.lead_pole.unwrap()),
+        StructureKind::Pid => {
+            let tf = c.tf.unwrap();
+            let kd = c.kd.unwrap();
+            BlockSpec::Tf {
+                num: vec![c.kp * tf + kd, c.kp + c.ki * tf, c.ki],
+                den: vec![tf, 1.0, 0.0],
+            }
+        }
+    }
 }
