@@ -110,6 +110,53 @@ pub struct Workspace<'a> {
     pub control: RunControl,
 }
 
+/// The default grid (rad/s, unsorted): from two decades below the slowest
+/// of Ω₁, ω_c and the plants' unstable poles to two decades above the cap
+/// or the plants' fastest corner (within six decades of Ω₁ and ω_c), with
+/// ω_c and Ω₁ themselves and lightly damped plant modes.
+fn default_grid(problem: &DesignProblem) -> Vec<f64> {
+    let cap = problem.limits.bandwidth_cap;
+    let o1 = problem.spec.omega_1;
+    let mut lo = cap.min(o1);
+    let mut hi: f64 = 0.0;
+    for plant in problem.plants() {
+        for p in crate::analysis::unstable_poles(plant) {
+            lo = lo.min(p.norm());
+        }
+        hi = hi.max(characteristic_range(plant).1);
+    }
+    // Within [10⁻⁶·min(Ω₁, ω_c), 10⁶·ω_c]: plant features further out (a
+    // pole at 1e201 rad/s, an unstable pole at 1e-125) would put
+    // thousands of rows into every SOCP for frequencies where a PI/lead
+    // controller's |L| is set by the plant alone.
+    let w_lo = (lo / 100.0).max(cap.min(o1) * 1e-6);
+    let w_hi = (cap * 100.0).max(hi * 3.0).min(cap * 1e6);
+    // (`max(2)`: a problem that skipped validation still gets a grid.)
+    // Logarithms, not their ratio (w_hi/w_lo may overflow); at most
+    // MAX_DESIGN_GRID points whatever the plant's range.
+    let decades = w_hi.log10() - w_lo.log10();
+    let wanted = (decades * GRID_PER_DECADE as f64).ceil();
+    let n = (wanted.min(MAX_DESIGN_GRID as f64) as usize + 1).max(2);
+    let (a, b) = (w_lo.ln(), w_hi.ln());
+    let mut w: Vec<f64> = (0..n)
+        .map(|i| (a + (b - a) * i as f64 / (n - 1) as f64).exp())
+        .collect();
+    w.push(cap);
+    w.push(o1);
+    // |S|·Ω₁/ω tends to a constant as ω → 0 (integral action), with a
+    // relative O(ω²) error: two far points catch a supremum at ω → 0.
+    w.push(w_lo * 1e-2);
+    w.push(w_lo * 1e-4);
+    for plant in problem.plants() {
+        for p in plant.poles().iter().chain(plant.zeros()) {
+            if p.im > 0.0 && p.re.abs() < 0.2 * p.norm() && p.im > w_lo && p.im < w_hi {
+                w.push(p.im);
+            }
+        }
+    }
+    w
+}
+
 /// A structural-mode bound on one plant's loop.
 #[derive(Debug, Clone)]
 pub struct ModePoint {
@@ -137,50 +184,10 @@ pub struct GridEval {
 }
 
 impl<'a> Workspace<'a> {
-    /// The default grid: from two decades below the slowest of Ω₁, ω_c and
-    /// the unstable poles to two decades above the cap or the plant's fastest
-    /// corner (within six decades of Ω₁ and ω_c), with ω_c and Ω₁ themselves
-    /// and lightly damped plant modes.
+    /// The workspace on the default grid ([`default_grid`]) of every plant,
+    /// with each plant's schedule basis values and structural-mode points.
     pub fn new(problem: &'a DesignProblem) -> Self {
-        let cap = problem.limits.bandwidth_cap;
-        let o1 = problem.spec.omega_1;
-        let mut lo = cap.min(o1);
-        let mut hi: f64 = 0.0;
-        for plant in problem.plants() {
-            for p in crate::analysis::unstable_poles(plant) {
-                lo = lo.min(p.norm());
-            }
-            hi = hi.max(characteristic_range(plant).1);
-        }
-        // Within [10⁻⁶·min(Ω₁, ω_c), 10⁶·ω_c]: plant features further out (a
-        // pole at 1e201 rad/s, an unstable pole at 1e-125) would put
-        // thousands of rows into every SOCP for frequencies where a PI/lead
-        // controller's |L| is set by the plant alone.
-        let w_lo = (lo / 100.0).max(cap.min(o1) * 1e-6);
-        let w_hi = (cap * 100.0).max(hi * 3.0).min(cap * 1e6);
-        // (`max(2)`: a problem that skipped validation still gets a grid.)
-        // Logarithms, not their ratio (w_hi/w_lo may overflow); at most
-        // MAX_DESIGN_GRID points whatever the plant's range.
-        let decades = w_hi.log10() - w_lo.log10();
-        let wanted = (decades * GRID_PER_DECADE as f64).ceil();
-        let n = (wanted.min(MAX_DESIGN_GRID as f64) as usize + 1).max(2);
-        let (a, b) = (w_lo.ln(), w_hi.ln());
-        let mut w: Vec<f64> = (0..n)
-            .map(|i| (a + (b - a) * i as f64 / (n - 1) as f64).exp())
-            .collect();
-        w.push(cap);
-        w.push(o1);
-        // |S|·Ω₁/ω tends to a constant as ω → 0 (integral action), with a
-        // relative O(ω²) error: two far points catch a supremum at ω → 0.
-        w.push(w_lo * 1e-2);
-        w.push(w_lo * 1e-4);
-        for plant in problem.plants() {
-            for p in plant.poles().iter().chain(plant.zeros()) {
-                if p.im > 0.0 && p.re.abs() < 0.2 * p.norm() && p.im > w_lo && p.im < w_hi {
-                    w.push(p.im);
-                }
-            }
-        }
+        let w = default_grid(problem);
         let n_gains = problem.structure.n_gains();
         let phi: Vec<Vec<f64>> = match &problem.schedule {
             Some(s) => s.points.iter().map(|p| s.basis_at(p)).collect(),

@@ -285,6 +285,28 @@ pub(crate) fn find_start(ws: &mut Workspace) -> Result<Start> {
     Err(no_start_error(ws))
 }
 
+/// A multi-model design is as hard as its plant with the fastest unstable
+/// pole: that plant's pole and floor explain a refusal. The plant and, for
+/// several, " of plants[i]" for the messages.
+fn hardest_plant<'p>(ws: &Workspace<'p>) -> (&'p OpenLoop, String) {
+    let prob = ws.problem;
+    let fastest = |plant: &OpenLoop| {
+        unstable_poles(plant)
+            .iter()
+            .map(|p| p.norm())
+            .fold(0.0, f64::max)
+    };
+    let hardest = (0..prob.plant_count())
+        .max_by(|&a, &b| fastest(prob.plant_at(a)).total_cmp(&fastest(prob.plant_at(b))))
+        .unwrap_or(0);
+    let which = if prob.plant_count() > 1 {
+        format!(" of {}", prob.plant_field(hardest))
+    } else {
+        String::new()
+    };
+    (prob.plant_at(hardest), which)
+}
+
 /// The infeasibility error: which structure, which cap, the unstable poles
 /// and the plant's rigorous floor.
 pub(crate) fn no_start_error(ws: &Workspace) -> Error {
@@ -301,23 +323,7 @@ pub(crate) fn no_start_error(ws: &Workspace) -> Error {
         );
     }
     let cap = prob.limits.bandwidth_cap;
-    // A multi-model design is as hard as its plant with the fastest
-    // unstable pole: that plant's pole and floor explain the refusal.
-    let fastest = |plant: &OpenLoop| {
-        unstable_poles(plant)
-            .iter()
-            .map(|p| p.norm())
-            .fold(0.0, f64::max)
-    };
-    let hardest = (0..prob.plant_count())
-        .max_by(|&a, &b| fastest(prob.plant_at(a)).total_cmp(&fastest(prob.plant_at(b))))
-        .unwrap_or(0);
-    let plant = prob.plant_at(hardest);
-    let which = if prob.plant_count() > 1 {
-        format!(" of {}", prob.plant_field(hardest))
-    } else {
-        String::new()
-    };
+    let (plant, which) = hardest_plant(ws);
     let mut poles = unstable_poles(plant);
     poles.sort_by(|a, b| b.norm().total_cmp(&a.norm()));
     let pole_text = match poles.first() {

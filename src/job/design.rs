@@ -232,23 +232,7 @@ pub fn design_problem(
             "only applies to the pid structure",
         ));
     }
-    // The domain's defaults, then what the job sets.
-    let mut structure = Structure::with_defaults(c.structure, cap);
-    match &mut structure {
-        Structure::PiLead {
-            z_min,
-            z_max,
-            r_max,
-            ..
-        } => {
-            if let Some([lo, hi]) = c.lead_zero {
-                (*z_min, *z_max) = (lo, hi);
-            }
-            *r_max = c.lead_ratio_max.unwrap_or(*r_max);
-        }
-        Structure::Pid { tf } => *tf = c.tf.unwrap_or(*tf),
-        Structure::Pi => {}
-    }
+    let structure = job_structure(c, cap);
     let o = &design.optimizer;
     Ok(DesignProblem {
         plant,
@@ -285,6 +269,28 @@ pub fn design_problem(
             ..OptimizerOptions::default()
         },
     })
+}
+
+/// The structure of `c`: the domain's defaults for the cap ω_c (rad/s),
+/// then what the job sets.
+fn job_structure(c: &ControllerSpec, cap: f64) -> Structure {
+    let mut structure = Structure::with_defaults(c.structure, cap);
+    match &mut structure {
+        Structure::PiLead {
+            z_min,
+            z_max,
+            r_max,
+            ..
+        } => {
+            if let Some([lo, hi]) = c.lead_zero {
+                (*z_min, *z_max) = (lo, hi);
+            }
+            *r_max = c.lead_ratio_max.unwrap_or(*r_max);
+        }
+        Structure::Pid { tf } => *tf = c.tf.unwrap_or(*tf),
+        Structure::Pi => {}
+    }
+    structure
 }
 
 /// Validates the job and designs the controller.
