@@ -821,10 +821,31 @@ fn solve_subproblem(
     ws: &mut Workspace,
     run: &CcpRun,
     ls: &[Complex64],
-    (sens_idx, cap_idx): (&[usize], &[usize]),
+    active: (&[usize], &[usize]),
     mt_target: Option<f64>,
     ev_mt: f64,
 ) -> Result<Option<SocpSolution>> {
+    // Between SOCP solves: the point where a cancelled or out-of-time
+    // design stops.
+    ws.control.check()?;
+    let (solved, rows, micros) = build_and_solve(ws, run, ls, active, mt_target, ev_mt)?;
+    ws.counters.socp_solves += 1;
+    ws.counters.socp_us += micros;
+    ws.counters.socp_rows += rows as u64;
+    Ok(solved)
+}
+
+/// The subproblem's rows (borrowing the workspace's basis rows) and its
+/// solve: the solution, the number of sensitivity and cap rows, and the
+/// time in Clarabel (µs).
+fn build_and_solve(
+    ws: &Workspace,
+    run: &CcpRun,
+    ls: &[Complex64],
+    (sens_idx, cap_idx): (&[usize], &[usize]),
+    mt_target: Option<f64>,
+    ev_mt: f64,
+) -> Result<(Option<SocpSolution>, usize, u64)> {
     let u = |k: usize| {
         let v = ls[k] + 1.0;
         v / v.norm()
@@ -832,7 +853,7 @@ fn solve_subproblem(
     let sens: Vec<SensRow> = sens_idx
         .iter()
         .map(|&k| SensRow {
-            b: ws.row(k).to_vec(),
+            b: ws.row(k),
             c: ws.c[k],
             u: u(k),
         })
@@ -840,19 +861,19 @@ fn solve_subproblem(
     let mut caps: Vec<CapRow> = cap_idx
         .iter()
         .map(|&k| CapRow {
-            b: ws.row(k).to_vec(),
+            b: ws.row(k),
             bound: 1.0,
         })
         .collect();
     caps.extend(ws.modes.iter().map(|m| CapRow {
-        b: m.b.clone(),
+        b: &m.b,
         bound: m.bound,
     }));
     let mt_rows: Vec<SensRow> = match mt_target {
         Some(mt) => (0..ws.w.len())
             .filter(|&k| ls[k].norm() / (ls[k] + 1.0).norm() >= 0.6 * mt.min(ev_mt.max(1.0)))
             .map(|k| SensRow {
-                b: ws.row(k).to_vec(),
+                b: ws.row(k),
                 c: 1.0,
                 u: u(k),
             })
@@ -879,15 +900,10 @@ fn solve_subproblem(
             },
         },
     };
-    // Between SOCP solves: the point where a cancelled or out-of-time
-    // design stops.
-    ws.control.check()?;
-    ws.counters.socp_solves += 1;
     let t_s = std::time::Instant::now();
     let solved = socp.solve()?;
-    ws.counters.socp_us += t_s.elapsed().as_micros() as u64;
-    ws.counters.socp_rows += (sens.len() + caps.len()) as u64;
-    Ok(solved)
+    let micros = t_s.elapsed().as_micros() as u64;
+    Ok((solved, sens.len() + caps.len(), micros))
 }
 
 /// Solves the subproblem, growing the active sets where the solution

@@ -40,17 +40,17 @@ const R_MAX: f64 = 100.0;
 
 /// A sensitivity row: basis B_k (one entry per variable), weight c_k ≥ 1,
 /// direction u_k (|u_k| = 1).
-#[derive(Debug, Clone)]
-pub(crate) struct SensRow {
-    pub b: Vec<Complex64>,
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SensRow<'a> {
+    pub b: &'a [Complex64],
     pub c: f64,
     pub u: Complex64,
 }
 
 /// A cone row |L_k(x)| ≤ bound.
-#[derive(Debug, Clone)]
-pub(crate) struct CapRow {
-    pub b: Vec<Complex64>,
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CapRow<'a> {
+    pub b: &'a [Complex64],
     pub bound: f64,
 }
 
@@ -71,10 +71,10 @@ pub(crate) struct Socp<'a> {
     /// The scheduling points' basis values φ (each of length n / gains);
     /// `[[1.0]]` for a plain controller, whose variables are the gains.
     pub law: &'a [Vec<f64>],
-    pub sens: &'a [SensRow],
-    pub caps: &'a [CapRow],
+    pub sens: &'a [SensRow<'a>],
+    pub caps: &'a [CapRow<'a>],
     /// M_t rows: the sensitivity rows' (B, u) with this bound.
-    pub mt: Option<(f64, &'a [SensRow])>,
+    pub mt: Option<(f64, &'a [SensRow<'a>])>,
     /// σ_g per gain: +1 (x_g ≥ 0), −1 (x_g ≤ 0) or 0 (free).
     pub signs: &'a [f64],
     /// (lo, hi) per gain, ±∞ where unbounded (empty: none).
@@ -266,12 +266,12 @@ mod tests {
         let one = Complex64::new(1.0, 0.0);
         let zero = Complex64::new(0.0, 0.0);
         let sens = [SensRow {
-            b: vec![one, zero],
+            b: &[one, zero],
             c: 1.0,
             u: one,
         }];
         let caps = [CapRow {
-            b: vec![one, zero],
+            b: &[one, zero],
             bound: 0.5,
         }];
         let law = [vec![1.0]];
