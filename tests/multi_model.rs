@@ -13,28 +13,9 @@ use num_complex::Complex64;
 use serde_json::json;
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
 use waterbed::design::{DesignReport, BINDING_TOL};
-use waterbed::job::{demo_airframe, eq13_actuator, run_design, DesignJob};
-use waterbed::lti::{BlockSpec, LoopSpec, Poly, ShortPeriodSpec};
-
-/// The X-29-class loop (Eq. 13 actuator, short period, gyro lag, 25 ms
-/// delay) with the airframe's M_α: the unstable pole moves with it, as it
-/// does over an envelope.
-fn airframe_plant(m_alpha: f64) -> LoopSpec {
-    LoopSpec {
-        blocks: vec![
-            eq13_actuator(),
-            BlockSpec::ShortPeriod(ShortPeriodSpec {
-                m_alpha,
-                ..demo_airframe()
-            }),
-            BlockSpec::Tf {
-                num: vec![1.0],
-                den: vec![0.02, 1.0],
-            },
-            BlockSpec::Delay(0.025),
-        ],
-    }
-}
+use waterbed::job::bench::airframe_plant;
+use waterbed::job::{run_design, DesignJob};
+use waterbed::lti::{BlockSpec, LoopSpec, Poly};
 
 /// k/((s − a)(0.02 s + 1)²): Skogestad & Postlethwaite's Example 2.5 with
 /// the unstable pole a and the gain k varied.
