@@ -3,15 +3,19 @@
 //!
 //!   minimise qᵀz  subject to  A z + s = h,  s ∈ K,
 //!
-//! solved with Clarabel's default settings, quietly, returning the primal
-//! solution or how the solver ended, and its construction errors as
-//! [`Error::numerical`].
+//! solved first by the dense interior-point method of
+//! [`super::dense_conic`] when it has few variables, and otherwise — or
+//! when that method cannot certify a solution to Clarabel's tolerances
+//! (infeasible and unbounded programs among them) — by Clarabel with its
+//! default settings, quietly, returning the primal solution or how the
+//! solver ended, and its construction errors as [`Error::numerical`].
 
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus};
 
 pub(crate) use clarabel::algebra::CscMatrix;
 pub(crate) use clarabel::solver::{NonnegativeConeT, SecondOrderConeT, SupportedConeT};
 
+use super::dense_conic::{solve_dense_conic, Cone, DenseConic, MAX_VARIABLES};
 use crate::{Error, Result};
 
 /// How a solve ended.
@@ -33,6 +37,9 @@ pub(crate) fn solve_linear_conic(
     h: &[f64],
     cones: &[SupportedConeT<f64>],
 ) -> Result<Conic> {
+    if let Some(z) = dense_first(q, a, h, cones) {
+        return Ok(Conic::Solved(z));
+    }
     let numerical = |e: String| Error::numerical("Clarabel", e);
     let n = q.len();
     let p = CscMatrix::<f64>::zeros((n, n));
@@ -52,6 +59,46 @@ pub(crate) fn solve_linear_conic(
         return Ok(Conic::Failed("a non-finite solution".into()));
     }
     Ok(Conic::Solved(z))
+}
+
+/// The dense method's certified solution, when the program is small and
+/// its cones are nonnegative orthants and second-order cones.
+fn dense_first(
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    h: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Option<Vec<f64>> {
+    let n = q.len();
+    let m = h.len();
+    if n > MAX_VARIABLES || a.n != n || a.m != m {
+        return None;
+    }
+    let mut list = Vec::with_capacity(cones.len());
+    let mut start = 0;
+    for c in cones {
+        let (cone, dim) = match *c {
+            NonnegativeConeT(dim) => (Cone::Nonnegative { start, dim }, dim),
+            SecondOrderConeT(dim) => (Cone::SecondOrder { start, dim }, dim),
+            _ => return None,
+        };
+        start += dim;
+        list.push(cone);
+    }
+    let mut dense = vec![0.0; m * n];
+    for j in 0..n {
+        for k in a.colptr[j]..a.colptr[j + 1] {
+            dense[a.rowval[k] * n + j] += a.nzval[k];
+        }
+    }
+    solve_dense_conic(&DenseConic {
+        n,
+        a: &dense,
+        h,
+        q,
+        cones: &list,
+    })
+    .filter(|z| z.iter().all(|v| v.is_finite()))
 }
 
 #[cfg(test)]

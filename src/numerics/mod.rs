@@ -11,6 +11,7 @@ mod complex;
 pub(crate) mod components;
 pub(crate) mod conic;
 pub(crate) mod dd;
+mod dense_conic;
 pub(crate) mod eigen;
 pub mod interrupt;
 pub(crate) mod log;
