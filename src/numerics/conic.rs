@@ -130,4 +130,90 @@ mod tests {
             .expect("builds");
         assert!(matches!(out, Conic::Failed(_)), "{out:?}");
     }
+
+    /// Clarabel's own solve of the same program (the dense path skipped).
+    fn clarabel(
+        q: &[f64],
+        a: &CscMatrix<f64>,
+        h: &[f64],
+        cones: &[SupportedConeT<f64>],
+    ) -> Vec<f64> {
+        let n = q.len();
+        let p = CscMatrix::<f64>::zeros((n, n));
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .build()
+            .expect("settings");
+        let mut solver = DefaultSolver::new(&p, q, a, h, cones, settings).expect("builds");
+        solver.solve();
+        assert_eq!(solver.solution.status, SolverStatus::Solved);
+        solver.solution.x.clone()
+    }
+
+    /// 300 random bounded, feasible programs shaped like the design's
+    /// subproblems (a box, linear rows and 3-row cones, all met at z = 0)
+    /// and rows scaled over 1e-4..1e4: the dense method certifies each and
+    /// its optimal value equals Clarabel's to 1e-6 relative.
+    #[test]
+    fn dense_method_matches_clarabel_on_random_programs() {
+        let mut seed: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for case in 0..300 {
+            let n = 2 + case % 5;
+            let n_lin = 3 + case % 11;
+            let n_soc = case % 7;
+            let mut rows: Vec<Vec<f64>> = Vec::new();
+            let mut h = Vec::new();
+            for j in 0..n {
+                for s in [1.0, -1.0] {
+                    let mut r = vec![0.0; n];
+                    r[j] = s;
+                    rows.push(r);
+                    h.push(5.0);
+                }
+            }
+            for _ in 0..n_lin {
+                let scale = 10f64.powf(4.0 * next());
+                rows.push((0..n).map(|_| scale * next()).collect());
+                h.push(scale * (0.1 + next().abs()));
+            }
+            let n_nonneg = rows.len();
+            for _ in 0..n_soc {
+                let scale = 10f64.powf(4.0 * next());
+                // s = (1 + a₀z, a₁z, a₂z): rows −a₀, −a₁, −a₂.
+                for _ in 0..3 {
+                    rows.push((0..n).map(|_| -scale * next()).collect());
+                }
+                h.extend([scale, 0.0, 0.0]);
+            }
+            let m = rows.len();
+            let mut colptr = vec![0];
+            let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+            for j in 0..n {
+                for (i, r) in rows.iter().enumerate() {
+                    rowval.push(i);
+                    nzval.push(r[j]);
+                }
+                colptr.push(rowval.len());
+            }
+            let a = CscMatrix::new(m, n, colptr, rowval, nzval);
+            let mut cones = vec![NonnegativeConeT(n_nonneg)];
+            cones.extend((0..n_soc).map(|_| SecondOrderConeT(3)));
+            let q: Vec<f64> = (0..n).map(|_| next()).collect();
+            let dense = dense_first(&q, &a, &h, &cones)
+                .unwrap_or_else(|| panic!("case {case}: the dense method did not certify"));
+            let reference = clarabel(&q, &a, &h, &cones);
+            let value = |z: &[f64]| z.iter().zip(&q).map(|(z, q)| z * q).sum::<f64>();
+            let (vd, vr) = (value(&dense), value(&reference));
+            assert!(
+                (vd - vr).abs() <= 1e-6 * vr.abs().max(1.0),
+                "case {case}: dense {vd} vs Clarabel {vr}"
+            );
+        }
+    }
 }
