@@ -86,6 +86,8 @@ pub struct Workspace<'a> {
     pub p: Vec<Complex64>,
     /// Weight c_k = max(1, Ω₁/ω_k).
     pub c: Vec<f64>,
+    /// 1/c_k², for [`Self::eval`]'s division-free maximum.
+    inv_c2: Vec<f64>,
     /// ω_k ≥ ω_c.
     pub above_cap: Vec<bool>,
     /// B_vk = b_g(jω_k; θ)·P(jω_k)·φ_j, variable v = j·n + g, stored point
@@ -206,6 +208,7 @@ impl<'a> Workspace<'a> {
             plant_of: Vec::new(),
             p: Vec::new(),
             c: Vec::new(),
+            inv_c2: Vec::new(),
             above_cap: Vec::new(),
             b: Vec::new(),
             nv,
@@ -248,6 +251,7 @@ impl<'a> Workspace<'a> {
         let old_p = std::mem::take(&mut self.p);
         self.plant_of.clear();
         self.c.clear();
+        self.inv_c2.clear();
         self.above_cap.clear();
         for plant in 0..self.problem.plant_count() {
             let range = segments.get(plant).cloned().unwrap_or(0..0);
@@ -289,7 +293,9 @@ impl<'a> Workspace<'a> {
             self.w.push(w);
             self.plant_of.push(plant);
             self.p.push(p);
-            self.c.push(if w < o1 { o1 / w } else { 1.0 });
+            let c = if w < o1 { o1 / w } else { 1.0 };
+            self.c.push(c);
+            self.inv_c2.push(1.0 / (c * c));
             self.above_cap.push(w >= cap);
         }
     }
@@ -391,8 +397,68 @@ impl<'a> Workspace<'a> {
             .collect()
     }
 
-    /// The grid values of x.
+    /// The grid values of x, from squared magnitudes and without a division
+    /// per point (min |1 + L|²/c², and the largest |L|²/|1 + L|² kept as a
+    /// pair compared crosswise); a point whose squares overflow sends the
+    /// whole grid through [`Self::eval_scaled`].
     pub fn eval(&self, x: &[f64]) -> GridEval {
+        match *x {
+            [x0, x1] => self.eval_with(|b: &[Complex64]| b[0] * x0 + b[1] * x1, x),
+            [x0, x1, x2] => self.eval_with(|b: &[Complex64]| b[0] * x0 + b[1] * x1 + b[2] * x2, x),
+            _ => self.eval_with(|b: &[Complex64]| Self::l(b, x), x),
+        }
+    }
+
+    /// [`Self::eval`] with L(jω_k) = `loop_at`(B_k) (the common numbers of
+    /// variables get their own unrolled kernel).
+    #[inline(always)]
+    fn eval_with(&self, loop_at: impl Fn(&[Complex64]) -> Complex64, x: &[f64]) -> GridEval {
+        let mut d2_min = f64::INFINITY;
+        let (mut mt_l2, mut mt_d2) = (0.0, 1.0);
+        let mut cap2 = f64::NEG_INFINITY;
+        let points = self
+            .b
+            .chunks_exact(self.nv)
+            .zip(&self.inv_c2)
+            .zip(&self.above_cap);
+        for ((row, &inv_c2), &above_cap) in points {
+            let l = loop_at(row);
+            let l2 = l.norm_sqr();
+            let d2 = (l + 1.0).norm_sqr();
+            if !(l2.is_finite() && d2.is_finite()) {
+                return self.eval_scaled(x);
+            }
+            d2_min = d2_min.min(d2 * inv_c2);
+            if l2 * mt_d2 > mt_l2 * d2 {
+                (mt_l2, mt_d2) = (l2, d2);
+            }
+            if above_cap {
+                cap2 = cap2.max(l2);
+            }
+        }
+        let j2 = 1.0 / d2_min;
+        let mt2 = if mt_l2 == 0.0 { 0.0 } else { mt_l2 / mt_d2 };
+        let mut cap_excess = if cap2 == f64::NEG_INFINITY {
+            cap2
+        } else {
+            cap2.sqrt() - 1.0
+        };
+        for m in &self.modes {
+            cap_excess = cap_excess.max(Self::l(&m.b, x).norm() / m.bound - 1.0);
+        }
+        let mut j = j2.sqrt();
+        if !j.is_finite() {
+            j = f64::INFINITY;
+        }
+        GridEval {
+            j,
+            cap_excess,
+            mt: mt2.sqrt(),
+        }
+    }
+
+    /// [`Self::eval`] with overflow-safe magnitudes (`hypot`).
+    fn eval_scaled(&self, x: &[f64]) -> GridEval {
         let mut j: f64 = 0.0;
         let mut cap_excess = f64::NEG_INFINITY;
         let mut mt: f64 = 0.0;
@@ -487,7 +553,6 @@ impl<'a> Workspace<'a> {
 
     /// [`grid_says_stable`](Self::grid_says_stable) for one plant's points.
     fn segment_says_stable(&self, plant: usize, range: std::ops::Range<usize>, x: &[f64]) -> bool {
-        use std::f64::consts::{PI, TAU};
         let plant_loop = self.problem.plant_at(plant);
         let axis: Vec<f64> = plant_loop
             .poles()
@@ -497,6 +562,64 @@ impl<'a> Workspace<'a> {
             })
             .map(|p| p.im)
             .collect();
+        let delta = if axis.is_empty() {
+            self.phase_change(range, x)
+        } else {
+            self.phase_change_past_axis_poles(range, x, &axis)
+        };
+        let origin = |v: &[Complex64]| v.iter().filter(|p| p.norm() <= 1e-12).count() as f64;
+        let integrator = if self.gains_of(plant, x).get(1).is_some_and(|ki| *ki != 0.0) {
+            1.0
+        } else {
+            0.0
+        };
+        let m = integrator + origin(plant_loop.poles()) - origin(plant_loop.zeros());
+        let p_rhp = crate::analysis::unstable_poles(plant_loop).len() as f64;
+        let z = p_rhp + 0.5 * m - delta / std::f64::consts::PI;
+        z.abs() < 0.25
+    }
+
+    /// The phase change of 1 + L along the grid points `range` (steps below
+    /// π): arg at the last point minus arg at the first, plus 2π per signed
+    /// crossing of the negative real axis by the segments between points —
+    /// the sum of the steps' principal arguments with two `atan2` in all.
+    fn phase_change(&self, range: std::ops::Range<usize>, x: &[f64]) -> f64 {
+        let mut crossings = 0i64;
+        let mut first: Option<Complex64> = None;
+        let mut prev: Option<Complex64> = None;
+        for k in range {
+            let v = Self::l(self.row(k), x) + 1.0;
+            if !(v.re.is_finite() && v.im.is_finite()) {
+                continue;
+            }
+            if let Some(p) = prev {
+                let (up_p, up_v) = (p.im >= 0.0, v.im >= 0.0);
+                // The segment meets the real axis at re = cross/(v.im − p.im).
+                let cross = p.re * v.im - v.re * p.im;
+                if up_p != up_v && cross / (v.im - p.im) < 0.0 {
+                    crossings += if up_p { 1 } else { -1 };
+                }
+            } else {
+                first = Some(v);
+            }
+            prev = Some(v);
+        }
+        match (first, prev) {
+            (Some(a), Some(b)) => b.arg() - a.arg() + std::f64::consts::TAU * crossings as f64,
+            _ => 0.0,
+        }
+    }
+
+    /// [`Self::phase_change`] with plant poles on the imaginary axis at
+    /// `axis` (rad/s): the step across each is taken on the branch nearest
+    /// −π.
+    fn phase_change_past_axis_poles(
+        &self,
+        range: std::ops::Range<usize>,
+        x: &[f64],
+        axis: &[f64],
+    ) -> f64 {
+        use std::f64::consts::{PI, TAU};
         let mut delta = 0.0;
         let mut prev: Option<(f64, Complex64)> = None;
         for k in range {
@@ -517,16 +640,7 @@ impl<'a> Workspace<'a> {
             }
             prev = Some((w, v));
         }
-        let origin = |v: &[Complex64]| v.iter().filter(|p| p.norm() <= 1e-12).count() as f64;
-        let integrator = if self.gains_of(plant, x).get(1).is_some_and(|ki| *ki != 0.0) {
-            1.0
-        } else {
-            0.0
-        };
-        let m = integrator + origin(plant_loop.poles()) - origin(plant_loop.zeros());
-        let p_rhp = crate::analysis::unstable_poles(plant_loop).len() as f64;
-        let z = p_rhp + 0.5 * m - delta / std::f64::consts::PI;
-        z.abs() < 0.25
+        delta
     }
 
     /// |S(jω)|·c(ω) and |L(jω)| at an arbitrary frequency (exact plant).
@@ -618,10 +732,11 @@ impl<'a> Workspace<'a> {
     ) {
         let cap: Vec<usize> = range.filter(|&k| self.above_cap[k]).collect();
         for (idx, &k) in cap.iter().enumerate() {
-            let (m, left, right) = with_neighbours(ls, &cap, idx);
-            if !(m >= left && m >= right && m >= 0.5) {
+            let (m2, left, right) = with_neighbours(ls, &cap, idx);
+            if !(m2 >= left && m2 >= right && m2 >= 0.25) {
                 continue;
             }
+            let m = m2.sqrt();
             if m - 1.0 > out.cap.0 {
                 out.cap = (m - 1.0, self.w[k]);
             }
@@ -712,6 +827,10 @@ struct CcpRun<'s> {
     n: usize,
     ms_max: f64,
     bounds: Vec<(f64, f64)>,
+    /// Whether every step gets the core's exact stability check, or the
+    /// grid's count only (the run's last iterate is then checked exactly,
+    /// and the run repeated with exact steps when it fails).
+    exact_steps: bool,
 }
 
 /// The CCP's state between steps (argmin's shape: [`CcpState::init`], then
@@ -777,11 +896,15 @@ fn active_sets(
     ev: &GridEval,
 ) -> (Vec<usize>, Vec<usize>, Vec<usize>) {
     let nk = ws.w.len();
-    let margin: Vec<f64> = (0..nk).map(|k| (ls[k] + 1.0).norm() / ws.c[k]).collect();
+    // Squared margins |1 + L|²/c² (the tests below compare squares).
+    let margin: Vec<f64> = (0..nk)
+        .map(|k| (ls[k] + 1.0).norm_sqr() / (ws.c[k] * ws.c[k]))
+        .collect();
     let r_ref = match run.objective {
         Objective::MinMs => 1.0 / ev.j,
         Objective::MaxKi => 1.0 / run.ms_max,
     };
+    let r2 = r_ref * r_ref;
     // Neighbours only within a plant's segment.
     let same = |a: usize, b: usize| ws.plant_of[a] == ws.plant_of[b];
     let sens_idx: Vec<usize> = (0..nk)
@@ -797,7 +920,7 @@ fn active_sets(
             } else {
                 f64::INFINITY
             };
-            m <= 1.1 * r_ref || (m <= left && m <= right && m <= 3.0 * r_ref)
+            m <= 1.21 * r2 || (m <= left && m <= right && m <= 9.0 * r2)
         })
         .collect();
     let mut cap_idx_all: Vec<usize> = Vec::new();
@@ -806,7 +929,7 @@ fn active_sets(
         let seg: Vec<usize> = range.filter(|&k| ws.above_cap[k]).collect();
         for (i, &k) in seg.iter().enumerate() {
             let (m, left, right) = with_neighbours(ls, &seg, i);
-            if i == 0 || m >= 0.95 || (m >= left && m >= right && m >= 0.2) {
+            if i == 0 || m >= 0.9025 || (m >= left && m >= right && m >= 0.04) {
                 cap_idx.push(k);
             }
         }
@@ -936,7 +1059,7 @@ fn solve_on_active_sets(
             let ln = ws.loop_on_grid(&sol.x);
             if let Some(&k) = cap_idx_all
                 .iter()
-                .max_by(|&&a, &&b| ln[a].norm().total_cmp(&ln[b].norm()))
+                .max_by(|&&a, &&b| ln[a].norm_sqr().total_cmp(&ln[b].norm_sqr()))
             {
                 if ln[k].norm() > 1.0 + 1e-9 && !cap_idx.contains(&k) {
                     st.sticky_c.push(k);
@@ -952,7 +1075,8 @@ fn solve_on_active_sets(
             let ln = ws.loop_on_grid(&sol.x);
             let worst = (0..nk)
                 .max_by(|&a, &b| {
-                    (ws.c[a] / (ln[a] + 1.0).norm()).total_cmp(&(ws.c[b] / (ln[b] + 1.0).norm()))
+                    let weighted = |k: usize| ws.c[k] * ws.c[k] / (ln[k] + 1.0).norm_sqr();
+                    weighted(a).total_cmp(&weighted(b))
                 })
                 .unwrap_or(0);
             if !sens_idx.contains(&worst) {
@@ -991,7 +1115,12 @@ fn backtrack(
             Objective::MinMs => ce.j <= ev.j * (1.0 + 1e-12),
             Objective::MaxKi => ce.j <= ms_max * (1.0 + 1e-9),
         } && mt_target.is_none_or(|m| ce.mt <= m.max(ev.mt) * (1.0 + 1e-9));
-        if better && ce.cap_excess <= 1e-9 && ws.is_stable(&cand) {
+        let stable = if run.exact_steps {
+            ws.is_stable(&cand)
+        } else {
+            ws.grid_says_stable(&cand)
+        };
+        if better && ce.cap_excess <= 1e-9 && stable {
             return Some((cand, ce, halvings));
         }
         if halvings as usize >= MAX_HALVINGS {
@@ -1067,19 +1196,31 @@ pub fn run_ccp(
     max_iter: usize,
 ) -> Result<CcpOutcome> {
     let prob = ws.problem;
-    let n = ws.nv;
-    let run = CcpRun {
+    let mut run = CcpRun {
         signs,
         objective,
         tol,
-        n,
+        n: ws.nv,
         ms_max: prob.spec.ms_max.unwrap_or(f64::INFINITY),
         bounds: prob.spec.gain_bounds.intervals(ws.n_gains),
+        exact_steps: false,
     };
+    // The grid's count almost never disagrees with the exact check, which
+    // costs ~100× more: steps are screened on the grid, the end proven.
+    let out = ccp_steps(ws, &run, x0, max_iter)?;
+    if out.x == x0 || ws.is_stable(&out.x) {
+        return Ok(out);
+    }
+    run.exact_steps = true;
+    ccp_steps(ws, &run, x0, max_iter)
+}
+
+/// The steps of one CCP run from x0 (at most `max_iter`).
+fn ccp_steps(ws: &mut Workspace, run: &CcpRun, x0: &[f64], max_iter: usize) -> Result<CcpOutcome> {
     let mut st = CcpState::init(ws, x0);
     let mut reason = format!("inner iteration limit {max_iter} reached");
     for _ in 0..max_iter {
-        if let Next::Done { reason: r } = next_iter(ws, &run, &mut st)? {
+        if let Next::Done { reason: r } = next_iter(ws, run, &mut st)? {
             reason = r;
             break;
         }
@@ -1467,10 +1608,10 @@ fn restore_ms_bound(
     Ok(())
 }
 
-/// |L| at `idx[i]` and at its neighbours in the index list `idx` (−∞ past
+/// |L|² at `idx[i]` and at its neighbours in the index list `idx` (−∞ past
 /// either end): the local-maximum test of the cap rows.
 fn with_neighbours(ls: &[Complex64], idx: &[usize], i: usize) -> (f64, f64, f64) {
-    let at = |j: usize| ls[idx[j]].norm();
+    let at = |j: usize| ls[idx[j]].norm_sqr();
     let left = if i > 0 { at(i - 1) } else { f64::NEG_INFINITY };
     let right = if i + 1 < idx.len() {
         at(i + 1)

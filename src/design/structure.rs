@@ -9,7 +9,7 @@ use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::lti::{Block, Poly, TransferFunction};
+use crate::lti::{Block, Poly, TransferFunction, Zpk};
 
 /// The controller structure and the bounds of its nonlinear parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -166,11 +166,52 @@ impl Structure {
     /// The controller as a transfer-function block (for the stability check
     /// and the final analysis). `x` = (k_p, k_i[, k_d]).
     pub fn to_block(&self, x: &[f64], theta: &[f64]) -> Result<Block> {
+        if let Some(zpk) = self.closed_form_zpk(x, theta)? {
+            return Ok(Block::Zpk(zpk));
+        }
         let (num, den) = self.polynomials(x, theta);
         Ok(Block::Tf(TransferFunction::new(
             num.coeffs(),
             den.coeffs(),
         )?))
+    }
+
+    /// The controller's zeros, poles and gain in closed form, sparing the
+    /// stability check a polynomial root finding: PI and PI + lead with
+    /// k_p, k_i ≠ 0 and a lead pole apart from its zero,
+    /// C(s) = k_p (p/z)^order (s + k_i/k_p)(s + z)^order / (s (s + p)^order).
+    /// `None` for the other cases (the transfer-function path).
+    fn closed_form_zpk(&self, x: &[f64], theta: &[f64]) -> Result<Option<Zpk>> {
+        let (kp, ki) = (x[0], x.get(1).copied().unwrap_or(0.0));
+        if !(kp != 0.0 && ki != 0.0 && kp.is_finite() && ki.is_finite()) {
+            return Ok(None);
+        }
+        let pi_zero = [-ki / kp, 0.0];
+        let origin = [0.0, 0.0];
+        match *self {
+            Structure::Pi => Zpk::new(&[pi_zero], &[origin], kp).map(Some),
+            Structure::PiLead { order, .. } => {
+                let [z, p, ..] = *theta else {
+                    return Ok(None);
+                };
+                let apart = (p - z).abs() > 1e-9 * p.abs().max(z.abs());
+                if !(z.is_finite() && p.is_finite() && z > 0.0 && p > 0.0 && apart) {
+                    return Ok(None);
+                }
+                let mut zeros = vec![pi_zero];
+                let mut poles = vec![origin];
+                for _ in 0..order {
+                    zeros.push([-z, 0.0]);
+                    poles.push([-p, 0.0]);
+                }
+                let gain = kp * (p / z).powi(order as i32);
+                if !gain.is_finite() {
+                    return Ok(None);
+                }
+                Zpk::new(&zeros, &poles, gain).map(Some)
+            }
+            Structure::Pid { .. } => Ok(None),
+        }
     }
 
     /// Numerator and denominator of C(s), descending.

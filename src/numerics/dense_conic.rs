@@ -66,70 +66,99 @@ pub(crate) struct DenseConic<'a> {
     pub cones: &'a [Cone],
 }
 
-/// Nesterov–Todd scaling of one cone at (s, y).
-#[derive(Debug, Clone)]
-enum Scaling {
-    /// W = diag(w).
-    Diagonal(Vec<f64>),
-    /// W = η[v₀ v₁ᵀ; v₁ I + v₁v₁ᵀ/(1 + v₀)] with vᵀJv = 1,
-    /// J = diag(1, −1, …, −1) (so W² = η²(2vvᵀ − J)).
-    Soc { eta: f64, v: Vec<f64> },
+/// Nesterov–Todd scalings W of every cone at (s, y) (W y = W⁻¹ s = λ),
+/// stored flat: on nonnegative rows W = diag(w); on a second-order cone
+/// W = η[v₀ v₁ᵀ; v₁ I + v₁v₁ᵀ/(1 + v₀)] with vᵀJv = 1, J = diag(1, −1, …),
+/// so W² = η²(2vvᵀ − J); v sits in the cone's rows of `w`.
+struct Scalings {
+    w: Vec<f64>,
+    /// η per cone (unused for nonnegative cones).
+    eta: Vec<f64>,
 }
 
-impl Scaling {
-    fn of(cone: &Cone, s: &[f64], y: &[f64]) -> Option<Scaling> {
-        match cone {
-            Cone::Nonnegative { .. } => {
-                let w: Vec<f64> = s.iter().zip(y).map(|(s, y)| (s / y).sqrt()).collect();
-                w.iter()
-                    .all(|w| w.is_finite() && *w > 0.0)
-                    .then_some(Scaling::Diagonal(w))
-            }
-            Cone::SecondOrder { .. } => {
-                let sn = soc_norm(s)?;
-                let yn = soc_norm(y)?;
-                let dot: f64 = s.iter().zip(y).map(|(a, b)| a * b).sum::<f64>() / (sn * yn);
-                let gamma = ((1.0 + dot) / 2.0).sqrt();
-                let mut v: Vec<f64> = s.iter().map(|x| x / sn).collect();
-                v[0] += y[0] / yn;
-                for (vi, yi) in v.iter_mut().zip(y).skip(1) {
-                    *vi -= yi / yn;
+impl Scalings {
+    /// The scalings at (s, y); false when either leaves the cone's interior.
+    fn update(&mut self, cones: &[Cone], s: &[f64], y: &[f64]) -> bool {
+        for (c, eta) in cones.iter().zip(&mut self.eta) {
+            let r = c.range();
+            let (s, y, w) = (&s[r.clone()], &y[r.clone()], &mut self.w[r]);
+            match c {
+                Cone::Nonnegative { .. } => {
+                    for ((w, s), y) in w.iter_mut().zip(s).zip(y) {
+                        *w = (s / y).sqrt();
+                        if !(w.is_finite() && *w > 0.0) {
+                            return false;
+                        }
+                    }
                 }
-                for vi in &mut v {
-                    *vi /= 2.0 * gamma;
-                }
-                let eta = (sn / yn).sqrt();
-                (eta.is_finite() && eta > 0.0 && v.iter().all(|x| x.is_finite()))
-                    .then_some(Scaling::Soc { eta, v })
-            }
-        }
-    }
-
-    /// out = W x (`inverse`: W⁻¹ x).
-    fn apply(&self, x: &[f64], out: &mut [f64], inverse: bool) {
-        match self {
-            Scaling::Diagonal(w) => {
-                for ((o, x), w) in out.iter_mut().zip(x).zip(w) {
-                    *o = if inverse { x / w } else { x * w };
-                }
-            }
-            Scaling::Soc { eta, v } => {
-                // W = η[v₀ v₁ᵀ; v₁ I + v₁v₁ᵀ/(1 + v₀)], W⁻¹ = J W J / η².
-                let sign = if inverse { -1.0 } else { 1.0 };
-                let f = if inverse { 1.0 / eta } else { *eta };
-                let v1x1 = dot(&v[1..], &x[1..]);
-                out[0] = f * (v[0] * x[0] + sign * v1x1);
-                let c = sign * x[0] + v1x1 / (1.0 + v[0]);
-                for i in 1..x.len() {
-                    out[i] = f * (x[i] + c * v[i]);
+                Cone::SecondOrder { .. } => {
+                    let (Some(sn), Some(yn)) = (soc_norm(s), soc_norm(y)) else {
+                        return false;
+                    };
+                    let gamma = ((1.0 + dot(s, y) / (sn * yn)) / 2.0).sqrt();
+                    w[0] = (s[0] / sn + y[0] / yn) / (2.0 * gamma);
+                    for i in 1..w.len() {
+                        w[i] = (s[i] / sn - y[i] / yn) / (2.0 * gamma);
+                    }
+                    *eta = (sn / yn).sqrt();
+                    if !(eta.is_finite() && *eta > 0.0 && w.iter().all(|v| v.is_finite())) {
+                        return false;
+                    }
                 }
             }
         }
+        true
+    }
+
+    /// out = W x (`inverse`: W⁻¹ x) over all cones.
+    fn apply(&self, cones: &[Cone], x: &[f64], out: &mut [f64], inverse: bool) {
+        for (c, &eta) in cones.iter().zip(&self.eta) {
+            let r = c.range();
+            let (x, o, w) = (&x[r.clone()], &mut out[r.clone()], &self.w[r]);
+            match c {
+                Cone::Nonnegative { .. } => {
+                    for ((o, x), w) in o.iter_mut().zip(x).zip(w) {
+                        *o = if inverse { x / w } else { x * w };
+                    }
+                }
+                Cone::SecondOrder { .. } => soc_apply(eta, w, x, o, inverse),
+            }
+        }
     }
 }
 
+/// W x (or W⁻¹ x = J W J x / η²) on one second-order cone.
+fn soc_apply(eta: f64, v: &[f64], x: &[f64], out: &mut [f64], inverse: bool) {
+    let sign = if inverse { -1.0 } else { 1.0 };
+    let f = if inverse { 1.0 / eta } else { eta };
+    let v1x1 = dot(&v[1..], &x[1..]);
+    out[0] = f * (v[0] * x[0] + sign * v1x1);
+    let c = sign * x[0] + v1x1 / (1.0 + v[0]);
+    for i in 1..x.len() {
+        out[i] = f * (x[i] + c * v[i]);
+    }
+}
+
+/// Σ aᵢbᵢ over the shorter length, in four interleaved partial sums (so
+/// the compiler can keep them in vector registers).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// out += t·x.
+fn axpy(t: f64, x: &[f64], out: &mut [f64]) {
+    out.iter_mut().zip(x).for_each(|(o, x)| *o += t * x);
 }
 
 /// √(x₀² − ‖x₁‖²) for x strictly inside the cone.
@@ -211,16 +240,16 @@ fn max_step(cone: &Cone, x: &[f64], dx: &[f64], cap: f64) -> f64 {
     }
 }
 
-/// Dense Cholesky factor (lower, row-major n × n) of a symmetric positive
-/// definite matrix, with a relative diagonal shift of 1e-13 that keeps
-/// rank-deficient normal equations factorable.
-fn cholesky(h: &[f64], n: usize) -> Option<Vec<f64>> {
+/// Dense Cholesky factor (lower, row-major n × n, into `l`) of a
+/// symmetric positive definite matrix, with a relative diagonal shift of
+/// 1e-13 that keeps rank-deficient normal equations factorable.
+fn cholesky(h: &[f64], n: usize, l: &mut [f64]) -> Option<()> {
     let scale = (0..n).map(|i| h[i * n + i]).fold(0.0f64, f64::max);
     if !(scale.is_finite() && scale > 0.0) {
         return None;
     }
     let shift = 1e-13 * scale;
-    let mut l = vec![0.0; n * n];
+    l.iter_mut().for_each(|v| *v = 0.0);
     for i in 0..n {
         for j in 0..=i {
             let mut sum = h[i * n + j];
@@ -238,7 +267,7 @@ fn cholesky(h: &[f64], n: usize) -> Option<Vec<f64>> {
             }
         }
     }
-    Some(l)
+    Some(())
 }
 
 fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
@@ -258,28 +287,28 @@ fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
-/// The iterate and the per-iteration work arrays.
+/// A primal–dual point (or a step).
 struct Iterate {
     z: Vec<f64>,
     s: Vec<f64>,
     y: Vec<f64>,
 }
 
-/// The scaled program and its factorisation at the current scaling.
-struct Kkt<'p> {
-    p: &'p Scaled,
-    scalings: Vec<Scaling>,
-    /// W⁻¹A, row-major m × n.
-    wa: Vec<f64>,
-    /// Cholesky factor of (W⁻¹A)ᵀ(W⁻¹A).
-    l: Vec<f64>,
-    hmat: Vec<f64>,
+impl Iterate {
+    fn zeros(m: usize, n: usize) -> Self {
+        Iterate {
+            z: vec![0.0; n],
+            s: vec![0.0; m],
+            y: vec![0.0; m],
+        }
+    }
 }
 
 /// The program after row and column scaling.
 struct Scaled {
     m: usize,
     n: usize,
+    /// Column-major m × n (column j at `j·m..(j + 1)·m`).
     a: Vec<f64>,
     h: Vec<f64>,
     q: Vec<f64>,
@@ -297,29 +326,26 @@ impl Scaled {
         }
         let mut a = p.a.to_vec();
         let mut h = p.h.to_vec();
-        let row_norm = |a: &[f64], i: usize| dot(&a[i * n..(i + 1) * n], &a[i * n..(i + 1) * n]);
+        let row_norm2 = |a: &[f64], i: usize| dot(&a[i * n..(i + 1) * n], &a[i * n..(i + 1) * n]);
         for cone in p.cones {
             let r = cone.range();
-            let rows: Vec<f64> = match cone {
-                Cone::Nonnegative { .. } => r.clone().map(|i| row_norm(&a, i).sqrt()).collect(),
-                Cone::SecondOrder { .. } => {
-                    let big = r
-                        .clone()
-                        .map(|i| row_norm(&a, i))
+            let block = match cone {
+                Cone::Nonnegative { .. } => None,
+                Cone::SecondOrder { .. } => Some(
+                    r.clone()
+                        .map(|i| row_norm2(&a, i))
                         .fold(0.0, f64::max)
-                        .sqrt();
-                    vec![big; r.len()]
-                }
+                        .sqrt(),
+                ),
             };
-            for (i, norm) in r.zip(rows) {
+            for i in r {
+                let norm = block.unwrap_or_else(|| row_norm2(&a, i).sqrt());
                 let d = if norm > 0.0 && norm.is_finite() {
                     1.0 / norm
                 } else {
                     1.0
                 };
-                for v in &mut a[i * n..(i + 1) * n] {
-                    *v *= d;
-                }
+                a[i * n..(i + 1) * n].iter_mut().for_each(|v| *v *= d);
                 h[i] *= d;
             }
         }
@@ -330,17 +356,18 @@ impl Scaled {
                 *c = 1.0 / big;
             }
         }
-        for i in 0..m {
+        let mut columns = vec![0.0; m * n];
+        for (i, row) in a.chunks_exact(n).enumerate() {
             for j in 0..n {
-                a[i * n + j] *= col[j];
+                columns[j * m + i] = row[j] * col[j];
             }
         }
         let q: Vec<f64> = p.q.iter().zip(&col).map(|(q, c)| q * c).collect();
-        let all = a.iter().chain(&h).chain(&q).all(|v| v.is_finite());
+        let all = columns.iter().chain(&h).chain(&q).all(|v| v.is_finite());
         all.then(|| Scaled {
             m,
             n,
-            a,
+            a: columns,
             h,
             q,
             cones: p.cones.to_vec(),
@@ -349,17 +376,15 @@ impl Scaled {
     }
 
     fn a_times(&self, z: &[f64], out: &mut [f64]) {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = dot(&self.a[i * self.n..(i + 1) * self.n], z);
+        out.iter_mut().for_each(|o| *o = 0.0);
+        for (zj, column) in z.iter().zip(self.a.chunks_exact(self.m)) {
+            axpy(*zj, column, out);
         }
     }
 
     fn at_times(&self, y: &[f64], out: &mut [f64]) {
-        out.iter_mut().for_each(|o| *o = 0.0);
-        for (i, yi) in y.iter().enumerate() {
-            for (o, a) in out.iter_mut().zip(&self.a[i * self.n..(i + 1) * self.n]) {
-                *o += a * yi;
-            }
+        for (o, column) in out.iter_mut().zip(self.a.chunks_exact(self.m)) {
+            *o = dot(column, y);
         }
     }
 
@@ -404,27 +429,36 @@ impl Scaled {
         }
     }
 
-    fn initial(&self) -> Option<Iterate> {
-        let (m, n) = (self.m, self.n);
-        let mut h0 = vec![0.0; n * n];
-        for i in 0..m {
-            let r = &self.a[i * n..(i + 1) * n];
-            for j in 0..n {
-                for k in 0..=j {
-                    h0[j * n + k] += r[j] * r[k];
-                }
-            }
+    /// The cone's Jordan product u ∘ v, cone by cone.
+    fn product(&self, u: &[f64], v: &[f64], out: &mut [f64]) {
+        for c in &self.cones {
+            let r = c.range();
+            product(c, &u[r.clone()], &v[r.clone()], &mut out[r]);
         }
-        symmetrise(&mut h0, n);
-        let l = cholesky(&h0, n)?;
+    }
+
+    /// x with λ ∘ x = d, cone by cone.
+    fn divide(&self, lambda: &[f64], d: &[f64], out: &mut [f64]) {
+        for c in &self.cones {
+            let r = c.range();
+            divide(c, &lambda[r.clone()], &d[r.clone()], &mut out[r]);
+        }
+    }
+
+    /// The least-squares start: z minimising ‖Az − h‖, s = h − Az and the
+    /// least-norm y with Aᵀy = −q, each shifted into the cone's interior.
+    fn initial(&self, work: &mut Work) -> Option<Iterate> {
+        let (m, n) = (self.m, self.n);
+        gram(&self.a, m, n, &mut work.hmat);
+        cholesky(&work.hmat, n, &mut work.l)?;
         let mut z = vec![0.0; n];
         self.at_times(&self.h, &mut z);
-        cholesky_solve(&l, n, &mut z);
-        let mut az = vec![0.0; m];
-        self.a_times(&z, &mut az);
-        let mut s: Vec<f64> = self.h.iter().zip(&az).map(|(h, a)| h - a).collect();
+        cholesky_solve(&work.l, n, &mut z);
+        let mut s = vec![0.0; m];
+        self.a_times(&z, &mut s);
+        s.iter_mut().zip(&self.h).for_each(|(s, h)| *s = h - *s);
         let mut w: Vec<f64> = self.q.iter().map(|q| -q).collect();
-        cholesky_solve(&l, n, &mut w);
+        cholesky_solve(&work.l, n, &mut w);
         let mut y = vec![0.0; m];
         self.a_times(&w, &mut y);
         self.push_inside(&mut s);
@@ -433,111 +467,122 @@ impl Scaled {
     }
 }
 
-fn symmetrise(h: &mut [f64], n: usize) {
+/// MᵀM (n × n, row-major) of a column-major m × n matrix M.
+fn gram(columns: &[f64], m: usize, n: usize, out: &mut [f64]) {
     for j in 0..n {
-        for k in 0..j {
-            h[k * n + j] = h[j * n + k];
+        for k in 0..=j {
+            let v = dot(&columns[j * m..(j + 1) * m], &columns[k * m..(k + 1) * m]);
+            out[j * n + k] = v;
+            out[k * n + j] = v;
         }
     }
 }
 
-impl<'p> Kkt<'p> {
-    fn new(p: &'p Scaled, it: &Iterate) -> Option<Kkt<'p>> {
+/// Every array an iteration needs, allocated once per solve.
+struct Work {
+    scalings: Scalings,
+    /// W⁻¹A (column-major m × n), its Gram matrix and Cholesky factor.
+    wa: Vec<f64>,
+    hmat: Vec<f64>,
+    l: Vec<f64>,
+    rp: Vec<f64>,
+    rd: Vec<f64>,
+    lambda: Vec<f64>,
+    lsq: Vec<f64>,
+    t: Vec<f64>,
+    d: Vec<f64>,
+    u: Vec<f64>,
+    ws: Vec<f64>,
+    wy: Vec<f64>,
+    rhs: Vec<f64>,
+    res: Vec<f64>,
+    step: Iterate,
+}
+
+impl Work {
+    fn new(p: &Scaled) -> Work {
+        let (m, n) = (p.m, p.n);
+        Work {
+            scalings: Scalings {
+                w: vec![0.0; m],
+                eta: vec![0.0; p.cones.len()],
+            },
+            wa: vec![0.0; m * n],
+            hmat: vec![0.0; n * n],
+            l: vec![0.0; n * n],
+            rp: vec![0.0; m],
+            rd: vec![0.0; n],
+            lambda: vec![0.0; m],
+            lsq: vec![0.0; m],
+            t: vec![0.0; m],
+            d: vec![0.0; m],
+            u: vec![0.0; m],
+            ws: vec![0.0; m],
+            wy: vec![0.0; m],
+            rhs: vec![0.0; n],
+            res: vec![0.0; n],
+            step: Iterate::zeros(m, n),
+        }
+    }
+
+    /// The scalings at `it`, W⁻¹A, and the Cholesky factor of the normal
+    /// matrix (W⁻¹A)ᵀ(W⁻¹A); false on a numerical breakdown.
+    fn factor(&mut self, p: &Scaled, it: &Iterate) -> bool {
         let n = p.n;
-        let mut scalings = Vec::with_capacity(p.cones.len());
-        let mut wa = vec![0.0; p.m * n];
-        let mut col = vec![0.0; 0];
-        let mut out = vec![0.0; 0];
-        for c in &p.cones {
-            let r = c.range();
-            let w = Scaling::of(c, &it.s[r.clone()], &it.y[r.clone()])?;
-            col.resize(r.len(), 0.0);
-            out.resize(r.len(), 0.0);
-            for j in 0..n {
-                for (t, i) in r.clone().enumerate() {
-                    col[t] = p.a[i * n + j];
-                }
-                w.apply(&col, &mut out, true);
-                for (t, i) in r.clone().enumerate() {
-                    wa[i * n + j] = out[t];
-                }
-            }
-            scalings.push(w);
+        if !self.scalings.update(&p.cones, &it.s, &it.y) {
+            return false;
         }
-        let mut hmat = vec![0.0; n * n];
-        for i in 0..p.m {
-            let r = &wa[i * n..(i + 1) * n];
-            for j in 0..n {
-                let rj = r[j];
-                for k in 0..=j {
-                    hmat[j * n + k] += rj * r[k];
+        let m = p.m;
+        for (src, dst) in p.a.chunks_exact(m).zip(self.wa.chunks_exact_mut(m)) {
+            for (c, &eta) in p.cones.iter().zip(&self.scalings.eta) {
+                let r = c.range();
+                let w = &self.scalings.w[r.clone()];
+                match c {
+                    Cone::Nonnegative { .. } => {
+                        for ((d, a), w) in dst[r.clone()].iter_mut().zip(&src[r]).zip(w) {
+                            *d = a / w;
+                        }
+                    }
+                    Cone::SecondOrder { .. } => {
+                        soc_apply(eta, w, &src[r.clone()], &mut dst[r], true);
+                    }
                 }
             }
         }
-        symmetrise(&mut hmat, n);
-        let l = cholesky(&hmat, n)?;
-        Some(Kkt {
-            p,
-            scalings,
-            wa,
-            l,
-            hmat,
-        })
+        gram(&self.wa, m, n, &mut self.hmat);
+        cholesky(&self.hmat, n, &mut self.l).is_some()
     }
 
-    /// y = W x (or W⁻¹ x) over all cones.
-    fn scale(&self, x: &[f64], out: &mut [f64], inverse: bool) {
-        for (c, w) in self.p.cones.iter().zip(&self.scalings) {
-            let r = c.range();
-            w.apply(&x[r.clone()], &mut out[r], inverse);
+    /// The Newton step for the target `t` (W⁻¹Δs + WΔy = t) into
+    /// `self.step`: AᵀΔy = −rd, AΔz + Δs = −rp.
+    fn solve(&mut self, p: &Scaled) {
+        let n = p.n;
+        self.scalings.apply(&p.cones, &self.rp, &mut self.u, true);
+        self.u.iter_mut().zip(&self.t).for_each(|(u, t)| *u += t);
+        self.rhs.iter_mut().zip(&self.rd).for_each(|(r, d)| *r = -d);
+        for (r, column) in self.rhs.iter_mut().zip(self.wa.chunks_exact(p.m)) {
+            *r -= dot(column, &self.u);
         }
-    }
-
-    /// Solves Aᵀdy = −rd, A dz + ds = −rp, W⁻¹ds + W dy = t.
-    fn solve(&self, rp: &[f64], rd: &[f64], t: &[f64], step: &mut Iterate) {
-        let (m, n) = (self.p.m, self.p.n);
-        let mut u = vec![0.0; m];
-        self.scale(rp, &mut u, true);
-        for (u, t) in u.iter_mut().zip(t) {
-            *u += t;
-        }
-        let mut rhs = vec![0.0; n];
-        for (i, ui) in u.iter().enumerate() {
-            for (r, a) in rhs.iter_mut().zip(&self.wa[i * n..(i + 1) * n]) {
-                *r -= a * ui;
-            }
-        }
-        for (r, d) in rhs.iter_mut().zip(rd) {
-            *r -= d;
-        }
-        let mut dz = rhs.clone();
-        cholesky_solve(&self.l, n, &mut dz);
+        let dz = &mut self.step.z;
+        dz.copy_from_slice(&self.rhs);
+        cholesky_solve(&self.l, n, dz);
         // One step of iterative refinement against the unshifted matrix.
-        let mut res = rhs;
         for j in 0..n {
-            res[j] -= dot(&self.hmat[j * n..(j + 1) * n], &dz);
+            self.res[j] = self.rhs[j] - dot(&self.hmat[j * n..(j + 1) * n], dz);
         }
-        cholesky_solve(&self.l, n, &mut res);
-        for (d, r) in dz.iter_mut().zip(&res) {
-            *d += r;
+        cholesky_solve(&self.l, n, &mut self.res);
+        dz.iter_mut().zip(&self.res).for_each(|(d, r)| *d += r);
+        for (dzj, column) in dz.iter().zip(self.wa.chunks_exact(p.m)) {
+            axpy(*dzj, column, &mut self.u);
         }
-        let mut v = u;
-        for (i, vi) in v.iter_mut().enumerate() {
-            *vi += dot(&self.wa[i * n..(i + 1) * n], &dz);
-        }
-        self.scale(&v, &mut step.y, true);
-        self.p.a_times(&dz, &mut step.s);
-        for (ds, r) in step.s.iter_mut().zip(rp) {
-            *ds = -(*ds + r);
-        }
-        step.z = dz;
-    }
-
-    /// λ = W y.
-    fn lambda(&self, y: &[f64]) -> Vec<f64> {
-        let mut l = vec![0.0; y.len()];
-        self.scale(y, &mut l, false);
-        l
+        self.scalings
+            .apply(&p.cones, &self.u, &mut self.step.y, true);
+        p.a_times(dz, &mut self.step.s);
+        self.step
+            .s
+            .iter_mut()
+            .zip(&self.rp)
+            .for_each(|(ds, r)| *ds = -(*ds + r));
     }
 }
 
@@ -553,6 +598,10 @@ fn step_length(p: &Scaled, it: &Iterate, d: &Iterate) -> f64 {
     (STEP_FRACTION * alpha).min(1.0)
 }
 
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, x| a.max(x.abs()))
+}
+
 /// Solves the program; `None` when the method cannot certify a solution
 /// to [`TOL`] (the caller then uses a general solver).
 pub(crate) fn solve_dense_conic(problem: &DenseConic) -> Option<Vec<f64>> {
@@ -560,100 +609,75 @@ pub(crate) fn solve_dense_conic(problem: &DenseConic) -> Option<Vec<f64>> {
         return None;
     }
     let p = Scaled::new(problem)?;
-    let mut it = p.initial()?;
-    let (m, n) = (p.m, p.n);
-    let hnorm = p.h.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1.0);
-    let qnorm = p.q.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1.0);
+    let mut work = Work::new(&p);
+    let mut it = p.initial(&mut work)?;
+    let hnorm = inf_norm(&p.h).max(1.0);
+    let qnorm = inf_norm(&p.q).max(1.0);
     let degree = p.degree();
-    let mut rp = vec![0.0; m];
-    let mut rd = vec![0.0; n];
-    let mut step = Iterate {
-        z: vec![0.0; n],
-        s: vec![0.0; m],
-        y: vec![0.0; m],
-    };
     for _ in 0..MAX_ITERATIONS {
-        p.a_times(&it.z, &mut rp);
-        for ((r, s), h) in rp.iter_mut().zip(&it.s).zip(&p.h) {
+        p.a_times(&it.z, &mut work.rp);
+        for ((r, s), h) in work.rp.iter_mut().zip(&it.s).zip(&p.h) {
             *r += s - h;
         }
-        p.at_times(&it.y, &mut rd);
-        for (r, q) in rd.iter_mut().zip(&p.q) {
-            *r += q;
-        }
+        p.at_times(&it.y, &mut work.rd);
+        work.rd.iter_mut().zip(&p.q).for_each(|(r, q)| *r += q);
         let gap = dot(&it.s, &it.y);
         let pcost = dot(&p.q, &it.z);
-        let inf = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
         if !(gap.is_finite() && pcost.is_finite()) {
             return None;
         }
-        if inf(&rp) <= TOL * hnorm && inf(&rd) <= TOL * qnorm && gap <= TOL * pcost.abs().max(1.0) {
+        if inf_norm(&work.rp) <= TOL * hnorm
+            && inf_norm(&work.rd) <= TOL * qnorm
+            && gap <= TOL * pcost.abs().max(1.0)
+        {
             return Some(it.z.iter().zip(&p.col).map(|(z, c)| z * c).collect());
         }
-        let kkt = Kkt::new(&p, &it)?;
-        let lambda = kkt.lambda(&it.y);
-        let mu = gap / degree;
-        // Predictor: complementarity target λ ∘ λ → 0.
-        let mut t = vec![0.0; m];
-        let mut lsq = vec![0.0; m];
-        for c in &p.cones {
-            let r = c.range();
-            product(
-                c,
-                &lambda[r.clone()],
-                &lambda[r.clone()],
-                &mut lsq[r.clone()],
-            );
-        }
-        let neg: Vec<f64> = lsq.iter().map(|v| -v).collect();
-        for c in &p.cones {
-            let r = c.range();
-            divide(c, &lambda[r.clone()], &neg[r.clone()], &mut t[r]);
-        }
-        kkt.solve(&rp, &rd, &t, &mut step);
-        let alpha = step_length(&p, &it, &step);
-        let sy: f64 = (0..m)
-            .map(|i| (it.s[i] + alpha * step.s[i]) * (it.y[i] + alpha * step.y[i]))
-            .sum();
-        let sigma = (sy / gap).clamp(0.0, 1.0).powi(3);
-        // Corrector: − λ∘λ − (W⁻¹Δs_a)∘(WΔy_a) + σμe.
-        let mut ws = vec![0.0; m];
-        let mut wy = vec![0.0; m];
-        kkt.scale(&step.s, &mut ws, true);
-        kkt.scale(&step.y, &mut wy, false);
-        let mut d = vec![0.0; m];
-        let mut cross = vec![0.0; m];
-        for c in &p.cones {
-            let r = c.range();
-            product(c, &ws[r.clone()], &wy[r.clone()], &mut cross[r.clone()]);
-        }
-        for i in 0..m {
-            d[i] = -lsq[i] - cross[i];
-        }
-        p.add_identity(&mut d, sigma * mu);
-        for c in &p.cones {
-            let r = c.range();
-            divide(c, &lambda[r.clone()], &d[r.clone()], &mut t[r]);
-        }
-        kkt.solve(&rp, &rd, &t, &mut step);
-        let alpha = step_length(&p, &it, &step);
-        if !(alpha > 0.0 && alpha.is_finite()) {
-            return None;
-        }
-        for (z, d) in it.z.iter_mut().zip(&step.z) {
-            *z += alpha * d;
-        }
-        for (s, d) in it.s.iter_mut().zip(&step.s) {
-            *s += alpha * d;
-        }
-        for (y, d) in it.y.iter_mut().zip(&step.y) {
-            *y += alpha * d;
-        }
+        let alpha = mehrotra_step(&p, &mut work, &it, gap / degree)?;
+        let d = &work.step;
+        it.z.iter_mut().zip(&d.z).for_each(|(z, d)| *z += alpha * d);
+        it.s.iter_mut().zip(&d.s).for_each(|(s, d)| *s += alpha * d);
+        it.y.iter_mut().zip(&d.y).for_each(|(y, d)| *y += alpha * d);
         if it.z.iter().any(|v| !v.is_finite() || v.abs() > 1e30) {
             return None;
         }
     }
     None
+}
+
+/// One predictor–corrector step at `it` (residuals in `work.rp`,
+/// `work.rd`; μ = sᵀy/degree): the combined direction in `work.step` and
+/// its length, `None` on a breakdown.
+fn mehrotra_step(p: &Scaled, work: &mut Work, it: &Iterate, mu: f64) -> Option<f64> {
+    if !work.factor(p, it) {
+        return None;
+    }
+    work.scalings
+        .apply(&p.cones, &it.y, &mut work.lambda, false);
+    // Predictor: complementarity target λ ∘ λ → 0.
+    p.product(&work.lambda, &work.lambda, &mut work.lsq);
+    work.d.iter_mut().zip(&work.lsq).for_each(|(d, l)| *d = -l);
+    p.divide(&work.lambda, &work.d, &mut work.t);
+    work.solve(p);
+    let alpha = step_length(p, it, &work.step);
+    let sy: f64 = (0..p.m)
+        .map(|i| (it.s[i] + alpha * work.step.s[i]) * (it.y[i] + alpha * work.step.y[i]))
+        .sum();
+    let sigma = (sy / dot(&it.s, &it.y)).clamp(0.0, 1.0).powi(3);
+    // Corrector: −λ∘λ − (W⁻¹Δs_a)∘(WΔy_a) + σμe.
+    work.scalings
+        .apply(&p.cones, &work.step.s, &mut work.ws, true);
+    work.scalings
+        .apply(&p.cones, &work.step.y, &mut work.wy, false);
+    p.product(&work.ws, &work.wy, &mut work.d);
+    work.d
+        .iter_mut()
+        .zip(&work.lsq)
+        .for_each(|(d, l)| *d = -l - *d);
+    p.add_identity(&mut work.d, sigma * mu);
+    p.divide(&work.lambda, &work.d, &mut work.t);
+    work.solve(p);
+    let alpha = step_length(p, it, &work.step);
+    (alpha > 0.0 && alpha.is_finite()).then_some(alpha)
 }
 
 /// Whether the cones cover the rows exactly once, in order.
@@ -675,19 +699,23 @@ mod tests {
 
     #[test]
     fn nt_scaling_maps_y_and_s_to_one_point() {
-        let cone = Cone::SecondOrder { start: 0, dim: 3 };
+        let cones = [Cone::SecondOrder { start: 0, dim: 3 }];
         let s = [2.0, 0.5, -1.0];
         let y = [3.0, -1.0, 1.5];
-        let w = Scaling::of(&cone, &s, &y).expect("interior");
+        let mut w = Scalings {
+            w: vec![0.0; 3],
+            eta: vec![0.0],
+        };
+        assert!(w.update(&cones, &s, &y), "interior");
         let mut wy = [0.0; 3];
         let mut winv_s = [0.0; 3];
-        w.apply(&y, &mut wy, false);
-        w.apply(&s, &mut winv_s, true);
+        w.apply(&cones, &y, &mut wy, false);
+        w.apply(&cones, &s, &mut winv_s, true);
         for i in 0..3 {
             assert!((wy[i] - winv_s[i]).abs() < 1e-12, "{wy:?} vs {winv_s:?}");
         }
         let mut back = [0.0; 3];
-        w.apply(&wy, &mut back, true);
+        w.apply(&cones, &wy, &mut back, true);
         for i in 0..3 {
             assert!((back[i] - y[i]).abs() < 1e-12, "W⁻¹W y = {back:?}");
         }
