@@ -34,6 +34,9 @@ const MAX_DESIGN_GRID: usize = 20_000;
 const MAX_HALVINGS: usize = 10;
 /// Re-solves with added violators per CCP step.
 const MAX_RESOLVES: usize = 8;
+/// Most near-active sensitivity rows per plant that enter a subproblem
+/// beside the local minima (an even sample beyond that).
+const MAX_NEAR_ROWS: usize = 48;
 /// Verification rounds (add worst frequencies, re-solve).
 const MAX_VERIFY_ROUNDS: usize = 20;
 
@@ -95,6 +98,13 @@ pub struct Workspace<'a> {
     pub b: Vec<Complex64>,
     /// Decision variables: the gains, or a schedule's coefficients.
     pub nv: usize,
+    /// With a schedule: b_g(jω_k; θ)·P(jω_k) per point and gain (stride
+    /// [`n_gains`](Self::n_gains)), so a grid evaluation forms each case's
+    /// gains once and then costs what a plain controller's does. Empty
+    /// without a schedule (the rows `b` are these already).
+    gain_rows: Vec<Complex64>,
+    /// Each plant's index range (kept by [`Self::insert`]).
+    segment_ranges: Vec<std::ops::Range<usize>>,
     /// Gains of the structure (k_p, k_i[, k_d]).
     pub n_gains: usize,
     /// Each plant's schedule basis values φ (`[1.0]` without a schedule).
@@ -174,6 +184,27 @@ pub struct ModePoint {
     pub b: Vec<Complex64>,
 }
 
+/// Running maxima of a grid evaluation, in squares: min |1 + L|²/c², the
+/// point of largest |L|²/|1 + L|² (as its pair), max |L|² above the cap.
+#[derive(Debug, Clone, Copy)]
+struct GridMaxima {
+    d2_min: f64,
+    mt_l2: f64,
+    mt_d2: f64,
+    cap2: f64,
+}
+
+impl Default for GridMaxima {
+    fn default() -> Self {
+        GridMaxima {
+            d2_min: f64::INFINITY,
+            mt_l2: 0.0,
+            mt_d2: 1.0,
+            cap2: f64::NEG_INFINITY,
+        }
+    }
+}
+
 /// The grid values of one iterate.
 #[derive(Debug, Clone, Copy)]
 pub struct GridEval {
@@ -211,6 +242,8 @@ impl<'a> Workspace<'a> {
             inv_c2: Vec::new(),
             above_cap: Vec::new(),
             b: Vec::new(),
+            gain_rows: Vec::new(),
+            segment_ranges: Vec::new(),
             nv,
             n_gains,
             phi,
@@ -246,7 +279,25 @@ impl<'a> Workspace<'a> {
     /// Adds frequencies (rad/s; duplicates within 1e-12 relative ignored)
     /// to every plant's segment.
     pub fn insert(&mut self, new: &[f64]) {
-        let segments = self.segments();
+        self.insert_with(|_| new.to_vec());
+    }
+
+    /// Adds each (plant, frequency) to that plant's segment only: a
+    /// verification round's worst frequencies belong to the loop they came
+    /// from (over a 1 303-case envelope, adding every case's to every case
+    /// would multiply the grid by the number of cases).
+    pub fn insert_per_plant(&mut self, new: &[(usize, f64)]) {
+        self.insert_with(|plant| {
+            new.iter()
+                .filter(|(p, _)| *p == plant)
+                .map(|(_, w)| *w)
+                .collect()
+        });
+    }
+
+    /// Rebuilds the grid with `new(plant)` added to each plant's segment.
+    fn insert_with(&mut self, new: impl Fn(usize) -> Vec<f64>) {
+        let segments = std::mem::take(&mut self.segment_ranges);
         let old_w = std::mem::take(&mut self.w);
         let old_p = std::mem::take(&mut self.p);
         self.plant_of.clear();
@@ -261,11 +312,14 @@ impl<'a> Workspace<'a> {
                 .map(|(&w, &p)| (w, Some(p)))
                 .collect();
             all.extend(
-                new.iter()
-                    .filter(|w| w.is_finite() && **w > 0.0)
-                    .map(|&w| (w, None)),
+                new(plant)
+                    .into_iter()
+                    .filter(|w| w.is_finite() && *w > 0.0)
+                    .map(|w| (w, None)),
             );
+            let start = self.w.len();
             self.push_segment(plant, merge_frequencies(all));
+            self.segment_ranges.push(start..self.w.len());
         }
         let theta = self.theta.clone();
         self.set_theta(&theta);
@@ -303,18 +357,25 @@ impl<'a> Workspace<'a> {
     /// The index range of each plant's points (one range per plant, in
     /// plant order; empty where a plant has none).
     pub fn segments(&self) -> Vec<std::ops::Range<usize>> {
-        let n = self.problem.plant_count();
-        let mut out = Vec::with_capacity(n);
-        let mut start = 0;
-        for plant in 0..n {
-            let mut end = start;
-            while end < self.plant_of.len() && self.plant_of[end] == plant {
-                end += 1;
-            }
-            out.push(start..end);
-            start = end;
-        }
-        out
+        self.segment_ranges.clone()
+    }
+
+    /// L(jω_k) for the points `range` of plant `plant` (with a schedule,
+    /// from that case's gains and [`Self::gain_rows`]).
+    fn segment_loop<'s>(
+        &'s self,
+        plant: usize,
+        range: std::ops::Range<usize>,
+        x: &[f64],
+    ) -> impl Iterator<Item = Complex64> + 's {
+        let (rows, n, v) = if self.gain_rows.is_empty() {
+            (&self.b, self.nv, x.to_vec())
+        } else {
+            (&self.gain_rows, self.n_gains, self.gains_of(plant, x))
+        };
+        rows[range.start * n..range.end * n]
+            .chunks_exact(n)
+            .map(move |b| Self::l(b, &v))
     }
 
     /// Recomputes the basis for θ (rad/s).
@@ -326,6 +387,16 @@ impl<'a> Workspace<'a> {
             self.push_basis(&mut b, self.plant_of[k], self.w[k], self.p[k]);
         }
         self.b = b;
+        self.gain_rows.clear();
+        if self.nv != self.n_gains {
+            let mut tmp = [Complex64::new(0.0, 0.0); 3];
+            for k in 0..self.w.len() {
+                self.structure().basis(self.w[k], &self.theta, &mut tmp);
+                let p = self.p[k];
+                self.gain_rows
+                    .extend(tmp[..self.n_gains].iter().map(|t| t * p));
+            }
+        }
         let mut modes = std::mem::take(&mut self.modes);
         for m in &mut modes {
             m.b.clear();
@@ -391,10 +462,11 @@ impl<'a> Workspace<'a> {
 
     /// L(jω_k) for every grid point.
     pub fn loop_on_grid(&self, x: &[f64]) -> Vec<Complex64> {
-        self.b
-            .chunks_exact(self.nv)
-            .map(|b| Self::l(b, x))
-            .collect()
+        let mut out = Vec::with_capacity(self.w.len());
+        for (plant, range) in self.segment_ranges.iter().enumerate() {
+            out.extend(self.segment_loop(plant, range.clone(), x));
+        }
+        out
     }
 
     /// The grid values of x, from squared magnitudes and without a division
@@ -402,40 +474,84 @@ impl<'a> Workspace<'a> {
     /// pair compared crosswise); a point whose squares overflow sends the
     /// whole grid through [`Self::eval_scaled`].
     pub fn eval(&self, x: &[f64]) -> GridEval {
+        let mut acc = GridMaxima::default();
+        let finite = if self.gain_rows.is_empty() {
+            self.accumulate(&self.b, 0..self.w.len(), x, &mut acc)
+        } else {
+            self.segments()
+                .into_iter()
+                .enumerate()
+                .all(|(plant, range)| {
+                    let gains = self.gains_of(plant, x);
+                    self.accumulate(&self.gain_rows, range, &gains, &mut acc)
+                })
+        };
+        if !finite {
+            return self.eval_scaled(x);
+        }
+        self.grid_eval(acc, x)
+    }
+
+    /// Adds the points `range` to the running maxima, with L(jω_k) =
+    /// Σ_v rows[k·n + v]·x_v (n = x.len(); two and three variables get
+    /// unrolled kernels); false when a square overflows.
+    fn accumulate(
+        &self,
+        rows: &[Complex64],
+        range: std::ops::Range<usize>,
+        x: &[f64],
+        acc: &mut GridMaxima,
+    ) -> bool {
+        let n = x.len();
+        let rows = &rows[range.start * n..range.end * n];
         match *x {
-            [x0, x1] => self.eval_with(|b: &[Complex64]| b[0] * x0 + b[1] * x1, x),
-            [x0, x1, x2] => self.eval_with(|b: &[Complex64]| b[0] * x0 + b[1] * x1 + b[2] * x2, x),
-            _ => self.eval_with(|b: &[Complex64]| Self::l(b, x), x),
+            [x0, x1] => self.accumulate_with(rows, range, |b| b[0] * x0 + b[1] * x1, n, acc),
+            [x0, x1, x2] => {
+                self.accumulate_with(rows, range, |b| b[0] * x0 + b[1] * x1 + b[2] * x2, n, acc)
+            }
+            _ => self.accumulate_with(rows, range, |b| Self::l(b, x), n, acc),
         }
     }
 
-    /// [`Self::eval`] with L(jω_k) = `loop_at`(B_k) (the common numbers of
-    /// variables get their own unrolled kernel).
     #[inline(always)]
-    fn eval_with(&self, loop_at: impl Fn(&[Complex64]) -> Complex64, x: &[f64]) -> GridEval {
-        let mut d2_min = f64::INFINITY;
-        let (mut mt_l2, mut mt_d2) = (0.0, 1.0);
-        let mut cap2 = f64::NEG_INFINITY;
-        let points = self
-            .b
-            .chunks_exact(self.nv)
-            .zip(&self.inv_c2)
-            .zip(&self.above_cap);
+    fn accumulate_with(
+        &self,
+        rows: &[Complex64],
+        range: std::ops::Range<usize>,
+        loop_at: impl Fn(&[Complex64]) -> Complex64,
+        n: usize,
+        acc: &mut GridMaxima,
+    ) -> bool {
+        let points = rows
+            .chunks_exact(n)
+            .zip(&self.inv_c2[range.clone()])
+            .zip(&self.above_cap[range]);
         for ((row, &inv_c2), &above_cap) in points {
             let l = loop_at(row);
             let l2 = l.norm_sqr();
             let d2 = (l + 1.0).norm_sqr();
             if !(l2.is_finite() && d2.is_finite()) {
-                return self.eval_scaled(x);
+                return false;
             }
-            d2_min = d2_min.min(d2 * inv_c2);
-            if l2 * mt_d2 > mt_l2 * d2 {
-                (mt_l2, mt_d2) = (l2, d2);
+            acc.d2_min = acc.d2_min.min(d2 * inv_c2);
+            if l2 * acc.mt_d2 > acc.mt_l2 * d2 {
+                (acc.mt_l2, acc.mt_d2) = (l2, d2);
             }
             if above_cap {
-                cap2 = cap2.max(l2);
+                acc.cap2 = acc.cap2.max(l2);
             }
         }
+        true
+    }
+
+    /// The [`GridEval`] of the maxima, with the structural-mode points.
+    fn grid_eval(&self, acc: GridMaxima, x: &[f64]) -> GridEval {
+        let GridMaxima {
+            d2_min,
+            mt_l2,
+            mt_d2,
+            cap2,
+        } = acc;
         let j2 = 1.0 / d2_min;
         let mt2 = if mt_l2 == 0.0 { 0.0 } else { mt_l2 / mt_d2 };
         let mut cap_excess = if cap2 == f64::NEG_INFINITY {
@@ -455,6 +571,22 @@ impl<'a> Workspace<'a> {
             cap_excess,
             mt: mt2.sqrt(),
         }
+    }
+
+    /// max |L|/bound − 1 over the above-cap points and structural-mode
+    /// points only ([`GridEval::cap_excess`] without the rest of the grid).
+    pub fn cap_excess(&self, x: &[f64]) -> f64 {
+        let mut cap = f64::NEG_INFINITY;
+        for (row, &above) in self.b.chunks_exact(self.nv).zip(&self.above_cap) {
+            if above {
+                cap = cap.max(Self::l(row, x).norm());
+            }
+        }
+        let mut excess = cap - 1.0;
+        for m in &self.modes {
+            excess = excess.max(Self::l(&m.b, x).norm() / m.bound - 1.0);
+        }
+        excess
     }
 
     /// [`Self::eval`] with overflow-safe magnitudes (`hypot`).
@@ -563,7 +695,7 @@ impl<'a> Workspace<'a> {
             .map(|p| p.im)
             .collect();
         let delta = if axis.is_empty() {
-            self.phase_change(range, x)
+            self.phase_change(plant, range, x)
         } else {
             self.phase_change_past_axis_poles(range, x, &axis)
         };
@@ -583,12 +715,12 @@ impl<'a> Workspace<'a> {
     /// π): arg at the last point minus arg at the first, plus 2π per signed
     /// crossing of the negative real axis by the segments between points —
     /// the sum of the steps' principal arguments with two `atan2` in all.
-    fn phase_change(&self, range: std::ops::Range<usize>, x: &[f64]) -> f64 {
+    fn phase_change(&self, plant: usize, range: std::ops::Range<usize>, x: &[f64]) -> f64 {
         let mut crossings = 0i64;
         let mut first: Option<Complex64> = None;
         let mut prev: Option<Complex64> = None;
-        for k in range {
-            let v = Self::l(self.row(k), x) + 1.0;
+        for l in self.segment_loop(plant, range, x) {
+            let v = l + 1.0;
             if !(v.re.is_finite() && v.im.is_finite()) {
                 continue;
             }
@@ -667,8 +799,8 @@ impl<'a> Workspace<'a> {
             .collect();
         let top = sj.iter().cloned().fold(0.0, f64::max);
         let mut out = Refined {
-            s: (top, f64::NAN),
-            cap: (f64::NEG_INFINITY, f64::NAN),
+            s: (top, f64::NAN, 0),
+            cap: (f64::NEG_INFINITY, f64::NAN, 0),
             add: Vec::new(),
         };
         for (plant, range) in self.segments().into_iter().enumerate() {
@@ -704,17 +836,17 @@ impl<'a> Workspace<'a> {
                 continue;
             }
             if sj[k] >= out.s.0 {
-                out.s = (sj[k], self.w[k]);
+                out.s = (sj[k], self.w[k], plant);
             }
             let a = self.w[k.saturating_sub(1).max(first)].ln();
             let b = self.w[(k + 1).min(last)].ln();
             if b > a {
                 let (wl, v) = brent_maximize(|y| self.exact(plant, x, y.exp()).0, a, b, 1e-10);
                 if v > out.s.0 {
-                    out.s = (v, wl.exp());
+                    out.s = (v, wl.exp(), plant);
                 }
                 if v > top * (1.0 - 1e-3) && v > sj[k] * (1.0 + 1e-9) {
-                    out.add.push(wl.exp());
+                    out.add.push((plant, wl.exp()));
                 }
             }
         }
@@ -738,7 +870,7 @@ impl<'a> Workspace<'a> {
             }
             let m = m2.sqrt();
             if m - 1.0 > out.cap.0 {
-                out.cap = (m - 1.0, self.w[k]);
+                out.cap = (m - 1.0, self.w[k], plant);
             }
             let a = self.w[cap[idx.saturating_sub(1)]].ln();
             let b = self.w[cap[(idx + 1).min(cap.len() - 1)]].ln();
@@ -746,10 +878,10 @@ impl<'a> Workspace<'a> {
                 let (wl, v) =
                     brent_maximize(|y| self.exact(plant, x, y.exp()).1.norm(), a, b, 1e-10);
                 if v - 1.0 > out.cap.0 {
-                    out.cap = (v - 1.0, wl.exp());
+                    out.cap = (v - 1.0, wl.exp(), plant);
                 }
                 if v > 1.0 - 1e-3 && v > m * (1.0 + 1e-9) {
-                    out.add.push(wl.exp());
+                    out.add.push((plant, wl.exp()));
                 }
             }
         }
@@ -776,12 +908,12 @@ fn merge_frequencies(mut all: Vec<(f64, Option<Complex64>)>) -> Vec<(f64, Option
 /// Continuous maxima found by [`Workspace::refine`].
 #[derive(Debug, Clone)]
 pub struct Refined {
-    /// Worst |S|·c and its frequency (rad/s).
-    pub s: (f64, f64),
-    /// Worst |L| − 1 above the cap and its frequency.
-    pub cap: (f64, f64),
-    /// Refined maxima frequencies to add to the grid.
-    pub add: Vec<f64>,
+    /// Worst |S|·c, its frequency (rad/s) and plant.
+    pub s: (f64, f64, usize),
+    /// Worst |L| − 1 above the cap, its frequency and plant.
+    pub cap: (f64, f64, usize),
+    /// Refined maxima to add to the grid: (plant, frequency).
+    pub add: Vec<(usize, f64)>,
 }
 
 /// Per-iteration record of the CCP.
@@ -907,22 +1039,34 @@ fn active_sets(
     let r2 = r_ref * r_ref;
     // Neighbours only within a plant's segment.
     let same = |a: usize, b: usize| ws.plant_of[a] == ws.plant_of[b];
-    let sens_idx: Vec<usize> = (0..nk)
-        .filter(|&k| {
-            let m = margin[k];
-            let left = if k > 0 && same(k - 1, k) {
-                margin[k - 1]
-            } else {
-                f64::INFINITY
-            };
-            let right = if k + 1 < nk && same(k + 1, k) {
-                margin[k + 1]
-            } else {
-                f64::INFINITY
-            };
-            m <= 1.21 * r2 || (m <= left && m <= right && m <= 9.0 * r2)
-        })
-        .collect();
+    let local_minimum = |k: usize| {
+        let left = if k > 0 && same(k - 1, k) {
+            margin[k - 1]
+        } else {
+            f64::INFINITY
+        };
+        let right = if k + 1 < nk && same(k + 1, k) {
+            margin[k + 1]
+        } else {
+            f64::INFINITY
+        };
+        margin[k] <= left && margin[k] <= right && margin[k] <= 9.0 * r2
+    };
+    let mut sens_idx: Vec<usize> = Vec::new();
+    for range in ws.segments() {
+        let near: Vec<usize> = range
+            .clone()
+            .filter(|&k| margin[k] <= 1.21 * r2 && !local_minimum(k))
+            .collect();
+        // A flat stretch (Stein's line over a decade of an integrating
+        // loop) gives hundreds of nearly parallel rows: keep an even
+        // sample of it; a violated point off the sample is added by the
+        // re-solves.
+        let stride = near.len().div_ceil(MAX_NEAR_ROWS).max(1);
+        sens_idx.extend(near.iter().step_by(stride));
+        sens_idx.extend(range.filter(|&k| local_minimum(k)));
+    }
+    sens_idx.sort_unstable();
     let mut cap_idx_all: Vec<usize> = Vec::new();
     let mut cap_idx: Vec<usize> = Vec::new();
     for range in ws.segments() {
@@ -1040,7 +1184,6 @@ fn solve_on_active_sets(
     mt_target: Option<f64>,
 ) -> Result<Option<(SocpSolution, GridEval)>> {
     let (mut sens_idx, cap_idx_all, mut cap_idx) = active_sets(ws, ls, run, &st.ev);
-    let nk = ws.w.len();
     let mut resolves = 0;
     loop {
         sens_idx.extend(st.sticky_s.iter().copied());
@@ -1054,36 +1197,40 @@ fn solve_on_active_sets(
             return Ok(None);
         };
         let e = ws.eval(&sol.x);
-        let mut added = false;
-        if e.cap_excess > 1e-9 {
-            let ln = ws.loop_on_grid(&sol.x);
-            if let Some(&k) = cap_idx_all
-                .iter()
-                .max_by(|&&a, &&b| ln[a].norm_sqr().total_cmp(&ln[b].norm_sqr()))
-            {
-                if ln[k].norm() > 1.0 + 1e-9 && !cap_idx.contains(&k) {
-                    st.sticky_c.push(k);
-                    added = true;
-                }
-            }
-        }
         let bound = match run.objective {
             Objective::MinMs => 1.0 / sol.r.max(1e-300),
             Objective::MaxKi => run.ms_max,
         };
-        if e.j > bound * (1.0 + 1e-9) {
+        let before = (st.sticky_c.len(), st.sticky_s.len());
+        if e.cap_excess > 1e-9 || e.j > bound * (1.0 + 1e-9) {
             let ln = ws.loop_on_grid(&sol.x);
-            let worst = (0..nk)
-                .max_by(|&a, &b| {
+            for range in ws.segments() {
+                if e.cap_excess > 1e-9 {
+                    let worst = cap_idx_all
+                        .iter()
+                        .copied()
+                        .filter(|k| range.contains(k))
+                        .max_by(|&a, &b| ln[a].norm_sqr().total_cmp(&ln[b].norm_sqr()));
+                    if let Some(k) = worst {
+                        if ln[k].norm() > 1.0 + 1e-9 && !cap_idx.contains(&k) {
+                            st.sticky_c.push(k);
+                        }
+                    }
+                }
+                if e.j > bound * (1.0 + 1e-9) {
                     let weighted = |k: usize| ws.c[k] * ws.c[k] / (ln[k] + 1.0).norm_sqr();
-                    weighted(a).total_cmp(&weighted(b))
-                })
-                .unwrap_or(0);
-            if !sens_idx.contains(&worst) {
-                st.sticky_s.push(worst);
-                added = true;
+                    let worst = range
+                        .clone()
+                        .max_by(|&a, &b| weighted(a).total_cmp(&weighted(b)));
+                    if let Some(k) = worst {
+                        if weighted(k).sqrt() > bound * (1.0 + 1e-9) && !sens_idx.contains(&k) {
+                            st.sticky_s.push(k);
+                        }
+                    }
+                }
             }
         }
+        let added = (st.sticky_c.len(), st.sticky_s.len()) != before;
         resolves += 1;
         if !added || resolves >= MAX_RESOLVES {
             return Ok(Some((sol, e)));
@@ -1321,7 +1468,7 @@ pub fn verify(
                 ccp_reason: out.reason,
             });
         }
-        ws.insert(&check.worst_frequencies(&analyses));
+        ws.insert_per_plant(&check.worst_frequencies(&analyses));
         pull_onto_cap(ws, &mut x);
         if objective == Objective::MaxKi {
             restore_ms_bound(ws, &mut x, &anchor, signs, tol, max_iter)?;
@@ -1449,28 +1596,35 @@ impl RoundCheck {
     /// refined maxima and the worst point of each failed check, each with a
     /// small cluster around it that keeps it on the grid while the next
     /// solve moves it slightly.
-    fn worst_frequencies(&self, analyses: &[AnalysisReport]) -> Vec<f64> {
-        let (s_w, c_w) = (self.refined.s.1, self.refined.cap.1);
-        let mut add: Vec<f64> = self.refined.add.clone();
+    fn worst_frequencies(&self, analyses: &[AnalysisReport]) -> Vec<(usize, f64)> {
+        let (s_w, s_plant) = (self.refined.s.1, self.refined.s.2);
+        let (c_w, c_plant) = (self.refined.cap.1, self.refined.cap.2);
+        let mut add: Vec<(usize, f64)> = self.refined.add.clone();
+        let each = |f: fn(&AnalysisReport) -> Option<f64>| {
+            analyses
+                .iter()
+                .enumerate()
+                .filter_map(move |(i, a)| f(a).map(|w| (i, w)))
+        };
         if !self.ok_s {
-            add.extend(analyses.iter().filter_map(|a| a.ms_freq));
+            add.extend(each(|a| a.ms_freq));
             if s_w.is_finite() {
-                add.push(s_w);
+                add.push((s_plant, s_w));
             }
         }
         if !self.ok_c && c_w.is_finite() {
-            add.push(c_w);
+            add.push((c_plant, c_w));
         }
         if !self.ok_t {
-            add.extend(analyses.iter().filter_map(|a| a.mt_freq));
+            add.extend(each(|a| a.mt_freq));
         }
         add.iter()
-            .flat_map(|&f| {
+            .flat_map(|&(plant, f)| {
                 [1.0, 1e-4, -1e-4, 4e-4, -4e-4, 1.5e-3, -1.5e-3, 6e-3, -6e-3].map(|d| {
                     if d == 1.0 {
-                        f
+                        (plant, f)
                     } else {
-                        f * (1.0 + d)
+                        (plant, f * (1.0 + d))
                     }
                 })
             })

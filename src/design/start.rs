@@ -90,9 +90,9 @@ fn scheduled_candidates(ws: &Workspace, out: &mut Vec<(f64, Vec<f64>)>) {
             let Some(mut z) = targets.and_then(|t| fit.solve(&t)) else {
                 continue;
             };
-            let e = ws.eval(&z);
-            if e.cap_excess > 0.0 {
-                let s = 1.0 / (1.0 + e.cap_excess) * (1.0 - 1e-9);
+            let excess = ws.cap_excess(&z);
+            if excess > 0.0 {
+                let s = 1.0 / (1.0 + excess) * (1.0 - 1e-9);
                 z.iter_mut().for_each(|v| *v *= s);
             }
             let keeps_signs = (0..prob.plant_count()).all(|p| {
@@ -247,9 +247,9 @@ fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<(f64, Ve
                 .map(|(d, &(lo, hi))| (d / m).clamp(lo, hi))
                 .collect();
             // A schedule starts from the constant law.
-            let e = ws.eval(&ws.embed(&x));
-            if e.cap_excess > 0.0 {
-                let s = 1.0 / (1.0 + e.cap_excess) * (1.0 - 1e-9);
+            let excess = ws.cap_excess(&ws.embed(&x));
+            if excess > 0.0 {
+                let s = 1.0 / (1.0 + excess) * (1.0 - 1e-9);
                 x.iter_mut().for_each(|v| *v *= s);
             }
             let z = ws.embed(&x);
