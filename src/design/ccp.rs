@@ -34,8 +34,8 @@ const MAX_DESIGN_GRID: usize = 20_000;
 const MAX_HALVINGS: usize = 10;
 /// Re-solves with added violators per CCP step.
 const MAX_RESOLVES: usize = 8;
-/// Most near-active sensitivity rows per plant that enter a subproblem
-/// beside the local minima (an even sample beyond that).
+/// Most near-active sensitivity rows per plant that enter a multi-plant
+/// subproblem beside the local minima (an even sample beyond that).
 const MAX_NEAR_ROWS: usize = 48;
 /// Verification rounds (add worst frequencies, re-solve).
 const MAX_VERIFY_ROUNDS: usize = 20;
@@ -1053,16 +1053,22 @@ fn active_sets(
         margin[k] <= left && margin[k] <= right && margin[k] <= 9.0 * r2
     };
     let mut sens_idx: Vec<usize> = Vec::new();
+    let many_plants = ws.problem.plant_count() > 1;
     for range in ws.segments() {
         let near: Vec<usize> = range
             .clone()
             .filter(|&k| margin[k] <= 1.21 * r2 && !local_minimum(k))
             .collect();
-        // A flat stretch (Stein's line over a decade of an integrating
-        // loop) gives hundreds of nearly parallel rows: keep an even
-        // sample of it; a violated point off the sample is added by the
-        // re-solves.
-        let stride = near.len().div_ceil(MAX_NEAR_ROWS).max(1);
+        // Over many plants, a flat stretch (Stein's line over a decade of
+        // an integrating loop) gives each case hundreds of nearly parallel
+        // rows: keep an even sample of it; a violated point off the sample
+        // is added by the re-solves. A single loop keeps them all (few
+        // enough, and its CCP path stays the one of every earlier release).
+        let stride = if many_plants {
+            near.len().div_ceil(MAX_NEAR_ROWS).max(1)
+        } else {
+            1
+        };
         sens_idx.extend(near.iter().step_by(stride));
         sens_idx.extend(range.filter(|&k| local_minimum(k)));
     }

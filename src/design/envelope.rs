@@ -16,9 +16,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::control::RunControl;
-use super::design_with;
 use super::problem::DesignProblem;
 use super::report::ControllerReport;
+use super::{design_reporting, LimitDepth};
 use crate::analysis::{analyze, unstable_poles, AnalysisOptions, AnalysisReport};
 use crate::error::{Error, Result};
 use crate::limits::{fit_cloud, CloudFit, CloudPoint};
@@ -332,10 +332,10 @@ fn run_case(
             r.mode = CaseMode::Designed;
             let mut p = t.clone();
             p.plant = case.plant.clone();
-            design_with(&p, control)
-                .map(|d| {
+            design_reporting(&p, control, LimitDepth::SteinOnly)
+                .map(|(d, stein)| {
                     r.controller = Some(d.controller.clone());
-                    r.stein_ms = d.limit.as_ref().and_then(|l| l.stein_ms);
+                    r.stein_ms = stein;
                     d.analysis
                 })
                 // The plant is the case's; the other fields are the job's.

@@ -52,7 +52,7 @@ pub use structure::{Structure, StructureKind};
 pub use sweep::{sweep, SweepPoint, SweepVariable, MAX_SWEEP_VALUES};
 
 use crate::error::Result;
-use crate::limits::limit_report;
+use crate::limits::{limit_report, stein_estimate};
 use ccp::{verify, Verified, Workspace};
 use outer::{outer_search, OuterOutcome, Search, SEARCH_INNER_TOL};
 
@@ -120,6 +120,28 @@ fn refuse_unbounded_floor(problem: &DesignProblem) -> Result<()> {
 /// [`crate::Error::DeadlineExceeded`] within one SOCP solve of the flag or
 /// the deadline, and reports [`Progress`] once per outer iteration.
 pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<DesignReport> {
+    design_reporting(problem, control, LimitDepth::Full).map(|(report, _)| report)
+}
+
+/// How much of the distance to the limit a design reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum LimitDepth {
+    /// Every plant's full limit section (floor, decomposition).
+    Full,
+    /// Stein's estimate for the worst loop only, returned beside a report
+    /// whose `limit` is `None` and `plants` empty: an envelope's cases
+    /// report nothing else, and the floor and prototype fits are a tenth of
+    /// a design's time.
+    SteinOnly,
+}
+
+/// [`design_with`] with the limit section at `depth`; also returns Stein's
+/// M_s of the worst loop (`None` where it cannot be formed).
+pub(crate) fn design_reporting(
+    problem: &DesignProblem,
+    control: &RunControl,
+    depth: LimitDepth,
+) -> Result<(DesignReport, Option<f64>)> {
     let t0 = Instant::now();
     problem.validate()?;
     control.check()?;
@@ -155,7 +177,19 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
     }
     let (converged, reason) = final_status(&v, outcome.converged, &outcome.reason);
     let binding = binding_plants(problem, &v);
-    let (limit, plants) = per_plant(&ws, problem, &v, &binding, &mut warnings)?;
+    let (limit, plants, stein) = match depth {
+        LimitDepth::Full => {
+            let (limit, plants) = per_plant(&ws, problem, &v, &binding, &mut warnings)?;
+            let stein = limit.as_ref().and_then(|l| l.stein_ms);
+            (limit, plants, stein)
+        }
+        LimitDepth::SteinOnly => {
+            let l = ws.open_loop_of(worst_plant(&v), &v.x)?;
+            let hw = &problem.limits.hardware;
+            let stein = stein_estimate(&l, &v.analysis, hw, Some(problem.spec.omega_1));
+            (None, Vec::new(), stein.ok().flatten())
+        }
+    };
     let counters = ws.counters;
     let trace = search.trace.into_inner();
     let totals = Totals {
@@ -170,7 +204,7 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
         outer_runs: outcome.runs,
         verification_rounds: v.rounds as u64,
     };
-    Ok(DesignReport {
+    let report = DesignReport {
         controller: controller_report(
             problem.structure,
             &ws.gains_of(0, &v.x),
@@ -192,7 +226,8 @@ pub fn design_with(problem: &DesignProblem, control: &RunControl) -> Result<Desi
         warnings,
         binding_plants: binding,
         plants,
-    })
+    };
+    Ok((report, stein))
 }
 
 /// The distance to the limit of the loop with the largest M_s and, for a

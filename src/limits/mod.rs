@@ -50,7 +50,8 @@ pub use prototype::{
     SensitivitySamples,
 };
 pub use report::{
-    estimate_omega_1, limit_report, Decomposition, LimitReport, Omega1Source, OmegaA, OmegaASource,
+    estimate_omega_1, limit_report, stein_estimate, Decomposition, LimitReport, Omega1Source,
+    OmegaA, OmegaASource,
 };
 pub use stein::{
     ms_for_gain_margin_db, ms_for_phase_margin_deg, stein_max_sum_pu, stein_ms, stein_omega_1,

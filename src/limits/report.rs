@@ -243,6 +243,65 @@ pub fn limit_report(
     hw: &HardwareLimits,
     omega_1: Option<f64>,
 ) -> Result<LimitReport> {
+    let mut warnings = Vec::new();
+    let st = stein_part(l, analysis, hw, omega_1, &mut warnings)?;
+    let ms = st.ms;
+    let stein = st.stein;
+    let ratio = stein.map(|s| ms / s);
+    let log_ratio = stein.map(|s| ms.ln() / s.ln());
+    let floor = floor_of(l, plant, ms, &mut warnings);
+    let decomposition = decompose(
+        l,
+        analysis,
+        st.omega_1,
+        st.omega_a.value_for_stein,
+        stein,
+        &mut warnings,
+    );
+    Ok(LimitReport {
+        sum_unstable_real: st.p_u,
+        omega_1: st.omega_1,
+        omega_1_source: st.omega_1_source,
+        omega_a: st.omega_a,
+        stein_ms: stein,
+        achieved_ms: ms,
+        ratio,
+        log_ratio,
+        floor,
+        decomposition,
+        warnings,
+    })
+}
+
+/// Stein's estimate of M_s (Eq. 12c) for loop `l` alone — the part of
+/// [`limit_report`] an envelope's cases report — with the same errors;
+/// `None` when Ω_a is not known or the estimate cannot be formed.
+pub fn stein_estimate(
+    l: &OpenLoop,
+    analysis: &AnalysisReport,
+    hw: &HardwareLimits,
+    omega_1: Option<f64>,
+) -> Result<Option<f64>> {
+    Ok(stein_part(l, analysis, hw, omega_1, &mut Vec::new())?.stein)
+}
+
+/// The inputs of Stein's estimate and the estimate.
+struct SteinPart {
+    ms: f64,
+    p_u: f64,
+    omega_1: f64,
+    omega_1_source: Omega1Source,
+    omega_a: OmegaA,
+    stein: Option<f64>,
+}
+
+fn stein_part(
+    l: &OpenLoop,
+    analysis: &AnalysisReport,
+    hw: &HardwareLimits,
+    omega_1: Option<f64>,
+    warnings: &mut Vec<String>,
+) -> Result<SteinPart> {
     if !analysis.closed_loop_stable {
         return Err(Error::precondition(
             "analysis.closed_loop_stable",
@@ -252,10 +311,9 @@ pub fn limit_report(
     }
     let ms = positive("analysis.ms", analysis.ms, "M_s")?;
     let p_u = analysis.sum_unstable_real;
-    let mut warnings = Vec::new();
     let w_peak = analysis.ms_freq.filter(|w| *w > 0.0 && w.is_finite());
-    let (omega_1, omega_1_source) = resolve_omega_1(l, ms, w_peak, omega_1, &mut warnings)?;
-    let omega_a = available_bandwidths(l, hw, p_u, omega_1, ms, w_peak, &mut warnings)?;
+    let (omega_1, omega_1_source) = resolve_omega_1(l, ms, w_peak, omega_1, warnings)?;
+    let omega_a = available_bandwidths(l, hw, p_u, omega_1, ms, w_peak, warnings)?;
     let stein = omega_a
         .value_for_stein
         .and_then(|oa| match stein_ms(p_u, omega_1, oa) {
@@ -265,29 +323,13 @@ pub fn limit_report(
                 None
             }
         });
-    let ratio = stein.map(|s| ms / s);
-    let log_ratio = stein.map(|s| ms.ln() / s.ln());
-    let floor = floor_of(l, plant, ms, &mut warnings);
-    let decomposition = decompose(
-        l,
-        analysis,
-        omega_1,
-        omega_a.value_for_stein,
-        stein,
-        &mut warnings,
-    );
-    Ok(LimitReport {
-        sum_unstable_real: p_u,
+    Ok(SteinPart {
+        ms,
+        p_u,
         omega_1,
         omega_1_source,
         omega_a,
-        stein_ms: stein,
-        achieved_ms: ms,
-        ratio,
-        log_ratio,
-        floor,
-        decomposition,
-        warnings,
+        stein,
     })
 }
 
