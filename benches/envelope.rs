@@ -12,10 +12,10 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use waterbed::design::RunControl;
 use waterbed::job::{
     run_envelope_job, synthetic_envelope, synthetic_scheduled_envelope, ScheduleSpec,
 };
-use waterbed::design::RunControl;
 
 fn cases() -> usize {
     std::env::var("WATERBED_BENCH_CASES")

@@ -7,7 +7,7 @@
 //! - [`lti`]: models, polynomials, exact frequency response;
 //! - [`analysis`]: margins, peaks, closed-loop stability, Bode integral;
 //! - [`limits`]: Stein's estimate, prototype and point-cloud fits, M_s floors, the distance-to-limit report;
-//! - [`design`]: PI/lead/PID design minimising M_s under a bandwidth cap (Clarabel SOCPs, argmin outer search);
+//! - [`design`]: PI/lead/PID design minimising M_s under a bandwidth cap (SOCPs by a dense interior-point method or Clarabel, argmin outer search);
 //! - [`job`]: the job contract both front ends share — job types,
 //!   validation, defaults, runners;
 //! - [`plot`]: SVG figures of analyses, limits and designs (plotters, pure

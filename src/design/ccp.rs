@@ -53,7 +53,7 @@ pub struct Counters {
     pub grid_rejections: u64,
     /// CCP iterations summed over the runs.
     pub inner_iterations: u64,
-    /// Time in Clarabel, µs.
+    /// Time in the subproblem solves, µs.
     pub socp_us: u64,
     /// Time in the exact stability checks, µs.
     pub stability_us: u64,
@@ -1110,7 +1110,7 @@ fn solve_subproblem(
 
 /// The subproblem's rows (borrowing the workspace's basis rows) and its
 /// solve: the solution, the number of sensitivity and cap rows, and the
-/// time in Clarabel (µs).
+/// time in the solve (µs).
 fn build_and_solve(
     ws: &Workspace,
     run: &CcpRun,

@@ -11,8 +11,9 @@
 //! Method, one file per concept: [`structure`] gives the basis responses,
 //! L = Σ x_i B_i(jω; θ), linear in the gains; for fixed θ the
 //! convex-concave procedure (`ccp`; its public face is [`evaluator`]) solves a sequence of SOCPs
-//! (`socp`, Clarabel) from a stable start (`start`) with a stability
-//! check and backtracking after every step, then verifies the continuous
+//! (`socp`, a dense interior-point method with Clarabel as fallback) from a stable start (`start`) with a stability
+//! screen and backtracking after every step and an exact stability proof of
+//! each run's result, then verifies the continuous
 //! peak and constraints; `outer` searches θ with argmin's Nelder–Mead
 //! (optionally from several starts) or its particle swarm;
 //! [`report`] is the output.

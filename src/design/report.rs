@@ -53,7 +53,7 @@ pub struct ConstraintReport {
 /// Work done.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Totals {
-    /// SOCP subproblems solved by Clarabel.
+    /// SOCP subproblems solved (dense interior point, Clarabel as fallback).
     pub socp_solves: u64,
     /// Plant frequency-response evaluations.
     pub response_evaluations: u64,
@@ -107,7 +107,7 @@ pub struct DesignReport {
     pub totals: Totals,
     /// Wall time, ms.
     pub elapsed_ms: f64,
-    /// Of which in Clarabel, ms.
+    /// Of which in the subproblem solves, ms.
     pub socp_ms: f64,
     /// Of which in the exact stability checks, ms.
     pub stability_ms: f64,

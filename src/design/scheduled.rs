@@ -57,7 +57,7 @@ pub struct ScheduleOutcome {
     pub reason: String,
     /// Work done by the law's design.
     pub totals: Totals,
-    /// Of the wall time, in Clarabel and in the exact stability checks, ms.
+    /// Of the wall time, in the subproblem solves and in the exact stability checks, ms.
     pub socp_ms: f64,
     /// See `socp_ms`.
     pub stability_ms: f64,

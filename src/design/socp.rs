@@ -1,4 +1,5 @@
-//! One convex subproblem of the convex-concave procedure, solved by Clarabel.
+//! One convex subproblem of the convex-concave procedure, solved by the dense
+//! interior-point method (Clarabel when that cannot certify a solution).
 //!
 //! Variables z = (x, r): the gains x = (k_p, k_i[, k_d]) and r, a lower
 //! bound on the weighted return difference. With u_k = (1 + L_k(x_j))/

@@ -11,7 +11,7 @@
 //!   worst case.
 //!
 //! Each bound is a linear program in (a, b) with one inequality row per
-//! point, solved by Clarabel; rows that cannot bind (points off the relevant
+//! point, solved by `numerics::conic` (dense interior point, else Clarabel); rows that cannot bind (points off the relevant
 //! convex hull) are dropped first, which leaves the LP unchanged (see
 //! `hull_rows`). An interior-point answer is accurate to ~1e-8, so it is then
 //! moved onto the exact vertex: the line through the extreme touching points
