@@ -309,7 +309,7 @@ fn an_invalid_case_costs_that_case_only() {
 }
 
 /// The whole 1 303-case synthetic envelope as one law linear in qbar: the
-/// issue's scale. Minutes, so ignored by default:
+/// issue's scale. About 40 s in release (much longer unoptimised), so ignored by default:
 /// `cargo test --release --test scheduled -- --ignored --nocapture`
 /// (`WATERBED_SCHEDULED_CASES=n` for a smaller envelope).
 #[test]
@@ -328,7 +328,7 @@ fn scheduled_envelope_1303() {
     let out = run(&job);
     let s = out.schedule.as_ref().expect("law");
     eprintln!(
-        "{n} cases: {:.1} s (Clarabel {:.1} s, stability {:.1} s), {:?}, worst M_s {:.5}, bound {:.5}, binding {:?}, {}",
+        "{n} cases: {:.1} s (subproblems {:.1} s, stability {:.1} s), {:?}, worst M_s {:.5}, bound {:.5}, binding {:?}, {}",
         t0.elapsed().as_secs_f64(),
         s.socp_ms * 1e-3,
         s.stability_ms * 1e-3,
