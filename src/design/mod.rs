@@ -178,33 +178,10 @@ pub(crate) fn design_reporting(
     }
     let (converged, reason) = final_status(&v, outcome.converged, &outcome.reason);
     let binding = binding_plants(problem, &v);
-    let (limit, plants, stein) = match depth {
-        LimitDepth::Full => {
-            let (limit, plants) = per_plant(&ws, problem, &v, &binding, &mut warnings)?;
-            let stein = limit.as_ref().and_then(|l| l.stein_ms);
-            (limit, plants, stein)
-        }
-        LimitDepth::SteinOnly => {
-            let l = ws.open_loop_of(worst_plant(&v), &v.x)?;
-            let hw = &problem.limits.hardware;
-            let stein = stein_estimate(&l, &v.analysis, hw, Some(problem.spec.omega_1));
-            (None, Vec::new(), stein.ok().flatten())
-        }
-    };
+    let (limit, plants, stein) = limit_section(&ws, problem, &v, &binding, &mut warnings, depth)?;
     let counters = ws.counters;
     let trace = search.trace.into_inner();
-    let totals = Totals {
-        socp_solves: counters.socp_solves,
-        response_evaluations: counters.response_evaluations,
-        stability_checks: counters.stability_checks,
-        grid_rejections: counters.grid_rejections,
-        socp_rows: counters.socp_rows,
-        inner_iterations: counters.inner_iterations,
-        outer_evaluations: trace.len() as u64,
-        outer_iterations: outcome.iterations,
-        outer_runs: outcome.runs,
-        verification_rounds: v.rounds as u64,
-    };
+    let totals = totals_of(&counters, trace.len(), &outcome, &v);
     let report = DesignReport {
         controller: controller_report(
             problem.structure,
@@ -229,6 +206,56 @@ pub(crate) fn design_reporting(
         plants,
     };
     Ok((report, stein))
+}
+
+/// The report's limit section at `depth`, its per-plant results and
+/// Stein's M_s of the worst loop.
+fn limit_section(
+    ws: &Workspace,
+    problem: &DesignProblem,
+    v: &Verified,
+    binding: &[usize],
+    warnings: &mut Vec<String>,
+    depth: LimitDepth,
+) -> Result<(
+    Option<crate::limits::LimitReport>,
+    Vec<PlantResult>,
+    Option<f64>,
+)> {
+    Ok(match depth {
+        LimitDepth::Full => {
+            let (limit, plants) = per_plant(ws, problem, v, binding, warnings)?;
+            let stein = limit.as_ref().and_then(|l| l.stein_ms);
+            (limit, plants, stein)
+        }
+        LimitDepth::SteinOnly => {
+            let l = ws.open_loop_of(worst_plant(v), &v.x)?;
+            let hw = &problem.limits.hardware;
+            let stein = stein_estimate(&l, &v.analysis, hw, Some(problem.spec.omega_1));
+            (None, Vec::new(), stein.ok().flatten())
+        }
+    })
+}
+
+/// The work counts of a design.
+fn totals_of(
+    counters: &ccp::Counters,
+    outer_evaluations: usize,
+    outcome: &OuterOutcome,
+    v: &Verified,
+) -> Totals {
+    Totals {
+        socp_solves: counters.socp_solves,
+        response_evaluations: counters.response_evaluations,
+        stability_checks: counters.stability_checks,
+        grid_rejections: counters.grid_rejections,
+        socp_rows: counters.socp_rows,
+        inner_iterations: counters.inner_iterations,
+        outer_evaluations: outer_evaluations as u64,
+        outer_iterations: outcome.iterations,
+        outer_runs: outcome.runs,
+        verification_rounds: v.rounds as u64,
+    }
 }
 
 /// The distance to the limit of the loop with the largest M_s and, for a
