@@ -16,6 +16,24 @@ use waterbed::limits::CloudPoint;
 use waterbed::service::pb::waterbed_service_client::WaterbedServiceClient;
 use waterbed::service::{convert, pb, serve_with_shutdown};
 
+/// The Design reply for `job`, checked equal to the job runner's report
+/// (the service's conversion of it; wall times differ run to run).
+async fn design_equal_to_runner(
+    client: &mut WaterbedServiceClient<Channel>,
+    job: &waterbed::job::DesignJob,
+) -> pb::DesignResponse {
+    let got = client
+        .design(convert::design_request(job))
+        .await
+        .unwrap()
+        .into_inner();
+    let mut want = convert::design_report(&waterbed::job::run_design(job).unwrap());
+    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
+        (got.elapsed_ms, got.socp_ms, got.stability_ms);
+    assert_eq!(got, want);
+    got
+}
+
 /// Starts the server; it stops when the returned sender is dropped.
 async fn start() -> (SocketAddr, tokio::sync::oneshot::Sender<()>) {
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -238,16 +256,7 @@ async fn every_rpc_matches_the_library() {
 
     // Design (deterministic; only the timings differ).
     let job = demo_design_job().unwrap();
-    let got = client
-        .design(convert::design_request(&job))
-        .await
-        .unwrap()
-        .into_inner();
-    let mut want = convert::design_report(&waterbed::job::run_design(&job).unwrap());
-    // Wall times differ run to run.
-    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
-        (got.elapsed_ms, got.socp_ms, got.stability_ms);
-    assert_eq!(got, want);
+    let got = design_equal_to_runner(&mut client, &job).await;
     assert!(got.analysis.as_ref().unwrap().closed_loop_stable);
 }
 
@@ -816,15 +825,7 @@ async fn multi_model_design_over_grpc() {
     job.limits.bandwidth_cap = 20.0;
     job.design.controller = serde_json::from_value(serde_json::json!({"structure": "pi"})).unwrap();
     job.design.omega_1 = 1.0;
-    let got = client
-        .design(convert::design_request(&job))
-        .await
-        .unwrap()
-        .into_inner();
-    let mut want = convert::design_report(&waterbed::job::run_design(&job).unwrap());
-    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
-        (got.elapsed_ms, got.socp_ms, got.stability_ms);
-    assert_eq!(got, want);
+    let got = design_equal_to_runner(&mut client, &job).await;
     assert_eq!(got.plants.len(), 3);
     let worst = got.plants.iter().map(|p| p.ms).fold(0.0, f64::max);
     assert_eq!(worst, got.ms);
