@@ -965,6 +965,22 @@ struct CcpRun<'s> {
     exact_steps: bool,
 }
 
+impl<'a> CcpRun<'a> {
+    /// A run with grid-screened steps, its bounds and M_s cap from `ws`'s problem.
+    fn new(ws: &Workspace, signs: &'a [f64], objective: Objective, tol: f64) -> Self {
+        let prob = ws.problem;
+        CcpRun {
+            signs,
+            objective,
+            tol,
+            n: ws.nv,
+            ms_max: prob.spec.ms_max.unwrap_or(f64::INFINITY),
+            bounds: prob.spec.gain_bounds.intervals(ws.n_gains),
+            exact_steps: false,
+        }
+    }
+}
+
 /// The CCP's state between steps (argmin's shape: [`CcpState::init`], then
 /// [`next_iter`] until it says the run is done).
 struct CcpState {
@@ -1348,16 +1364,7 @@ pub fn run_ccp(
     tol: f64,
     max_iter: usize,
 ) -> Result<CcpOutcome> {
-    let prob = ws.problem;
-    let mut run = CcpRun {
-        signs,
-        objective,
-        tol,
-        n: ws.nv,
-        ms_max: prob.spec.ms_max.unwrap_or(f64::INFINITY),
-        bounds: prob.spec.gain_bounds.intervals(ws.n_gains),
-        exact_steps: false,
-    };
+    let mut run = CcpRun::new(ws, signs, objective, tol);
     // The grid's count almost never disagrees with the exact check, which
     // costs ~100× more: steps are screened on the grid, the end proven.
     let out = ccp_steps(ws, &run, x0, max_iter)?;
@@ -1366,6 +1373,33 @@ pub fn run_ccp(
     }
     run.exact_steps = true;
     ccp_steps(ws, &run, x0, max_iter)
+}
+
+/// [`run_ccp`] from an x0 that only the grid's count found stable (a warm
+/// start): the run's end is proven, and x0 only when the end is not, so a
+/// warm start costs no exact check of its own. `Ok(None)` when x0 is not
+/// stable after all (the caller then needs another start).
+pub fn run_ccp_from_screened(
+    ws: &mut Workspace,
+    x0: &[f64],
+    signs: &[f64],
+    objective: Objective,
+    tol: f64,
+    max_iter: usize,
+) -> Result<Option<CcpOutcome>> {
+    let mut run = CcpRun::new(ws, signs, objective, tol);
+    let out = ccp_steps(ws, &run, x0, max_iter)?;
+    if out.x != x0 && ws.is_stable(&out.x) {
+        return Ok(Some(out));
+    }
+    if !ws.is_stable(x0) {
+        return Ok(None);
+    }
+    if out.x == x0 {
+        return Ok(Some(out));
+    }
+    run.exact_steps = true;
+    ccp_steps(ws, &run, x0, max_iter).map(Some)
 }
 
 /// The steps of one CCP run from x0 (at most `max_iter`).

@@ -26,7 +26,7 @@ use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Serialize;
 
-use super::ccp::{ki_objective, run_ccp, InnerStep, Workspace};
+use super::ccp::{ki_objective, run_ccp, run_ccp_from_screened, InnerStep, Workspace};
 use super::control::{Progress, RunControl};
 use super::problem::{Objective, OptimizerOptions, OuterMethod, PSO_PARTICLES};
 use super::start::{find_start, Start};
@@ -209,8 +209,12 @@ impl<'a> Search<'a> {
         from_cost.or(from_observer)
     }
 
-    /// A start at θ: the nearest cached designs first, then the sweep.
-    fn start(&self, y: &[f64]) -> Result<(Start, bool)> {
+    /// A start at θ: the nearest cached designs first, then the sweep. With
+    /// `exact`, a cached design must pass the core's exact stability check;
+    /// otherwise the grid's count suffices and the start is marked unproven
+    /// (the CCP's end proof then covers it, see
+    /// [`run_ccp_from_screened`]).
+    fn start(&self, y: &[f64], exact: bool) -> Result<(Start, bool)> {
         let mut ws = self.ws.borrow_mut();
         let mut near: Vec<(f64, Vec<f64>, Vec<f64>)> = self
             .cache
@@ -233,12 +237,25 @@ impl<'a> Search<'a> {
                 x
             };
             let e = ws.eval(&x);
+            let stable = |ws: &mut Workspace, x: &[f64]| {
+                if exact {
+                    ws.is_stable(x)
+                } else {
+                    ws.grid_says_stable(x)
+                }
+            };
             if e.j.is_finite()
                 && e.cap_excess <= 1e-9
                 && ws.problem.spec.gain_bounds.contains(&x, 0.0)
-                && ws.is_stable(&x)
+                && stable(&mut ws, &x)
             {
-                return Ok((Start { x, signs, ms: e.j }, true));
+                let start = Start {
+                    x,
+                    signs,
+                    ms: e.j,
+                    proven: exact,
+                };
+                return Ok((start, true));
             }
         }
         Ok((find_start(&mut ws)?, false))
@@ -315,28 +332,26 @@ impl<'a> Search<'a> {
             ms_max,
             max_inner,
         } = settings;
-        let (start, warm) = match self.start(y) {
-            Ok(s) => s,
-            Err(e @ Error::Precondition { .. }) => {
-                if self.infeasible.borrow().is_none() {
-                    *self.infeasible.borrow_mut() = Some(e);
-                }
-                return Ok(None);
-            }
-            Err(e) => return Err(e),
+        // Only the min-M_s CCP can prove a screened warm start (max_ki may
+        // skip it).
+        let Some((start, warm)) = self.start_or_none(y, objective != Objective::MinMs)? else {
+            return Ok(None);
         };
         record.warm_start = warm;
+        let (start, mut x, mut j) = if objective == Objective::MinMs || start.ms > ms_max {
+            match self.min_ms_from(y, start, max_inner, record)? {
+                Some(found) => found,
+                None => return Ok(None),
+            }
+        } else {
+            (start.clone(), start.x, start.ms)
+        };
         let mut ws = self.ws.borrow_mut();
-        let mut x = start.x;
-        let mut j = start.ms;
         let ccp = |ws: &mut Workspace, x: &[f64], objective, record: &mut OuterEval| {
             let out = run_ccp(ws, x, &start.signs, objective, self.inner_tol, max_inner)?;
             record.inner.extend(out.steps.iter().copied());
             Ok::<_, Error>((out.x, out.eval.j))
         };
-        if objective == Objective::MinMs || j > ms_max {
-            (x, j) = ccp(&mut ws, &x, Objective::MinMs, record)?;
-        }
         let cost = match objective {
             Objective::MinMs => j,
             Objective::MaxKi => {
@@ -367,6 +382,73 @@ impl<'a> Search<'a> {
             cost,
             run: self.phase.get().0,
         }))
+    }
+
+    /// [`Self::start`], `None` (recorded as the design's refusal) where θ
+    /// has no stable start.
+    fn start_or_none(&self, y: &[f64], exact: bool) -> Result<Option<(Start, bool)>> {
+        match self.start(y, exact) {
+            Ok(s) => Ok(Some(s)),
+            Err(e @ Error::Precondition { .. }) => {
+                if self.infeasible.borrow().is_none() {
+                    *self.infeasible.borrow_mut() = Some(e);
+                }
+                Ok(None)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The min-M_s CCP from `start` at θ (`y`): the start (replaced by a
+    /// proven one when the exact check refutes a screened warm start), the
+    /// optimum's gains and grid M_s bound; `None` when θ has no stable start.
+    fn min_ms_from(
+        &self,
+        y: &[f64],
+        start: Start,
+        max_inner: usize,
+        record: &mut OuterEval,
+    ) -> Result<Option<(Start, Vec<f64>, f64)>> {
+        let (x, signs, tol) = (&start.x, &start.signs, self.inner_tol);
+        let objective = Objective::MinMs;
+        let out = if start.proven {
+            Some(run_ccp(
+                &mut self.ws.borrow_mut(),
+                x,
+                signs,
+                objective,
+                tol,
+                max_inner,
+            )?)
+        } else {
+            run_ccp_from_screened(
+                &mut self.ws.borrow_mut(),
+                x,
+                signs,
+                objective,
+                tol,
+                max_inner,
+            )?
+        };
+        let (start, out) = match out {
+            Some(out) => (start, out),
+            None => {
+                let Some((proven, _)) = self.start_or_none(y, true)? else {
+                    return Ok(None);
+                };
+                let out = run_ccp(
+                    &mut self.ws.borrow_mut(),
+                    &proven.x,
+                    &proven.signs,
+                    objective,
+                    tol,
+                    max_inner,
+                )?;
+                (proven, out)
+            }
+        };
+        record.inner.extend(out.steps.iter().copied());
+        Ok(Some((start, out.x, out.eval.j)))
     }
 
     /// Keeps the smallest M_s bound `j` reached at a θ that missed ms_max

@@ -30,6 +30,9 @@ pub(crate) struct Start {
     pub signs: Vec<f64>,
     /// Grid M_s bound of the start.
     pub ms: f64,
+    /// Whether the core's exact check found it stable (otherwise only the
+    /// grid's count did).
+    pub proven: bool,
 }
 
 fn signs_of(x: &[f64]) -> Vec<f64> {
@@ -279,6 +282,7 @@ pub(crate) fn find_start(ws: &mut Workspace) -> Result<Start> {
                 signs: signs_of(&ws.gains_of(0, &x)),
                 x,
                 ms: j,
+                proven: true,
             });
         }
     }
