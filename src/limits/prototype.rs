@@ -299,6 +299,9 @@ struct IdealCost {
     e2: Vec<f64>,
     d1: Vec<f64>,
     d2: Vec<f64>,
+    /// `plateau_best[i]`: the step position i2 ≥ i minimising J for any Ω₁
+    /// with i samples on or below it (see [`IdealCost::best_step`]).
+    plateau_best: Vec<usize>,
     ln_box: (f64, f64),
 }
 
@@ -326,6 +329,24 @@ fn segment(s1: &[f64], s2: &[f64], a: usize, b: usize, c: f64) -> f64 {
     v.max(0.0)
 }
 
+/// For each i, the i2 ≥ i minimising the plateau-and-tail cost of a step
+/// after i2 samples: with i1 ≤ i2 samples on the rising segment, J(i2) − J(i1)
+/// = Σ_{k∈[i1,i2)} (M²_dB − 2 M_dB d_k) = G(i2) − G(i1), G(i) = i·M²_dB − 2 M_dB·D₁(i)
+/// (D₁ the prefix sums of d), so the best i2 is the suffix minimum of G,
+/// the first on ties.
+fn plateau_best(d1: &[f64], ms_db: f64) -> Vec<usize> {
+    let g = |i: usize| i as f64 * ms_db * ms_db - 2.0 * ms_db * d1[i];
+    let mut best = vec![0; d1.len()];
+    let mut arg = d1.len() - 1;
+    for i in (0..d1.len()).rev() {
+        if g(i) <= g(arg) {
+            arg = i;
+        }
+        best[i] = arg;
+    }
+    best
+}
+
 fn param_box(w: &[f64]) -> (f64, f64) {
     (w[0].ln() - 1e3f64.ln(), w[w.len() - 1].ln() + 1e3f64.ln())
 }
@@ -335,13 +356,16 @@ impl IdealCost {
         let n = s.w.len();
         let (e1, e2) = prefix(s.w.iter().zip(&s.db).map(|(w, d)| d - DB * w.ln()), n);
         let (d1, d2) = prefix(s.db.iter().copied(), n);
+        let ms_db = DB * ms.ln();
+        let plateau_best = plateau_best(&d1, ms_db);
         IdealCost {
             w: s.w.clone(),
-            ms_db: DB * ms.ln(),
+            ms_db,
             e1,
             e2,
             d1,
             d2,
+            plateau_best,
             ln_box: param_box(&s.w),
         }
     }
@@ -365,10 +389,14 @@ impl IdealCost {
         self.j_counts(omega_1, self.count_le(omega_1), self.count_le(omega_a))
     }
 
-    /// The best step position for a given Ω₁: (samples ≤ Ω_a, J).
+    /// The best step position for a given Ω₁: (samples ≤ Ω_a, J). A step
+    /// at or past Ω₁ (i2 ≥ i1) changes J only through the plateau term, whose
+    /// best position is tabulated; a step before Ω₁ is scanned.
     fn best_step(&self, omega_1: f64) -> (usize, f64) {
         let i1 = self.count_le(omega_1);
-        (0..=self.w.len())
+        let past = self.plateau_best[i1];
+        (0..i1)
+            .chain(std::iter::once(past))
             .map(|i2| (i2, self.j_counts(omega_1, i1, i2)))
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .unwrap_or((0, f64::INFINITY))
@@ -912,4 +940,43 @@ pub fn fit_ideal_loop(l: &OpenLoop, ms: Option<f64>, opts: &FitOptions) -> Resul
 pub fn fit_realizable_loop(l: &OpenLoop, opts: &FitOptions) -> Result<RealizableFit> {
     let samples = SensitivitySamples::from_loop(l, opts)?;
     fit_realizable(&samples, opts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The tabulated plateau step gives the same best step as scanning every
+    /// position, on |S| data with several local optima and for Ω₁ across
+    /// (and beyond) the band.
+    #[test]
+    fn best_step_equals_the_full_scan() {
+        let pairs: Vec<(f64, f64)> = (0..300)
+            .map(|k| {
+                let w = 10f64.powf(-1.0 + 3.0 * k as f64 / 299.0);
+                let ripple = 1.0 + 0.4 * (3.0 * w.ln()).sin() * (-w / 50.0).exp();
+                (
+                    w,
+                    ripple * w / (1.0 + w) * (1.0 + 0.6 / (1.0 + (w - 8.0).powi(2))),
+                )
+            })
+            .collect();
+        let samples = SensitivitySamples::from_pairs(&pairs).expect("valid samples");
+        for ms in [1.05, 1.4, 2.0, 6.0] {
+            let cost = IdealCost::new(&samples, ms);
+            for k in 0..=60 {
+                let omega_1 = 10f64.powf(-1.5 + 4.0 * k as f64 / 60.0);
+                let i1 = cost.count_le(omega_1);
+                let (i_scan, j_scan) = (0..=cost.w.len())
+                    .map(|i2| (i2, cost.j_counts(omega_1, i1, i2)))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .expect("positions");
+                let (i2, j) = cost.best_step(omega_1);
+                assert!(
+                    (j - j_scan).abs() <= 1e-9 * j_scan.max(1.0),
+                    "ms {ms} Ω₁ {omega_1}: tabulated {i2} J {j}, scan {i_scan} J {j_scan}"
+                );
+            }
+        }
+    }
 }
