@@ -29,7 +29,7 @@
 //! `MaxKi` (maximise σ_i k_i with r ≥ 1/M_s,max fixed).
 
 use crate::numerics::conic::{
-    solve_linear_conic, Conic, CscMatrix, NonnegativeConeT, SecondOrderConeT, SupportedConeT,
+    solve_linear_conic_dense, Conic, NonnegativeConeT, SecondOrderConeT, SupportedConeT,
 };
 use num_complex::Complex64;
 
@@ -90,23 +90,26 @@ pub(crate) struct SocpSolution {
     pub r: f64,
 }
 
-/// Dense rows (each of length `ncols`) to a CSC matrix, exact zeros left out.
-fn dense_to_csc(rows: &[Vec<f64>], ncols: usize) -> CscMatrix<f64> {
-    let m = rows.len();
-    let mut colptr = Vec::with_capacity(ncols + 1);
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    colptr.push(0);
-    for j in 0..ncols {
-        for (i, row) in rows.iter().enumerate() {
-            if row[j] != 0.0 {
-                rowval.push(i);
-                nzval.push(row[j]);
-            }
-        }
-        colptr.push(rowval.len());
+/// The rows A z ≤ h (or A z + s = h, s in a cone) of a subproblem, A dense
+/// and row-major over the variables z = (gains, r).
+struct Rows {
+    nv: usize,
+    a: Vec<f64>,
+    h: Vec<f64>,
+}
+
+impl Rows {
+    /// Appends a zero row with right-hand side `h`, returned to be filled.
+    fn push(&mut self, h: f64) -> &mut [f64] {
+        let start = self.a.len();
+        self.a.resize(start + self.nv, 0.0);
+        self.h.push(h);
+        &mut self.a[start..]
     }
-    CscMatrix::new(m, ncols, colptr, rowval, nzval)
+
+    fn len(&self) -> usize {
+        self.h.len()
+    }
 }
 
 impl Socp<'_> {
@@ -117,19 +120,21 @@ impl Socp<'_> {
         let n = self.n;
         let nv = n + 1; // gains, then r
         let ri = n;
-        let mut rows: Vec<Vec<f64>> = Vec::new();
-        let mut h: Vec<f64> = Vec::new();
-        self.push_nonnegative_rows(&mut rows, &mut h);
-        let n_nonneg = rows.len();
-        let mut cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(n_nonneg)];
-        self.push_cone_rows(&mut rows, &mut h, &mut cones);
-        let a_mat = dense_to_csc(&rows, nv);
+        let rows_hint = self.sens.len() + 3 * (self.caps.len() + self.mt.map_or(0, |m| m.1.len()));
+        let mut rows = Rows {
+            nv,
+            a: Vec::with_capacity((rows_hint + 2 * nv + 2) * nv),
+            h: Vec::with_capacity(rows_hint + 2 * nv + 2),
+        };
+        self.push_nonnegative_rows(&mut rows);
+        let mut cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(rows.len())];
+        self.push_cone_rows(&mut rows, &mut cones);
         let mut q = vec![0.0; nv];
         match self.objective {
             SocpObjective::MaxR => q[ri] = -1.0,
             SocpObjective::MaxKi { sign, .. } => q[1] = -sign,
         }
-        let Conic::Solved(z) = solve_linear_conic(&q, &a_mat, &h, &cones)? else {
+        let Conic::Solved(z) = solve_linear_conic_dense(&q, &rows.a, &rows.h, &cones)? else {
             return Ok(None);
         };
         // The projection onto the bounds is exact only where the variables
@@ -149,108 +154,79 @@ impl Socp<'_> {
     /// Appends the linear rows A z ≤ h of z = (gains, r): the sensitivity
     /// rows, the gains' signs and bounds, r ≤ [`R_MAX`] and, for
     /// [`SocpObjective::MaxKi`], r ≥ r_min.
-    fn push_nonnegative_rows(&self, rows: &mut Vec<Vec<f64>>, h: &mut Vec<f64>) {
+    fn push_nonnegative_rows(&self, rows: &mut Rows) {
         let n = self.n;
-        let nv = n + 1;
         let ri = n;
         // Nonnegative block: A z + s = h, s ≥ 0  ⇔  A z ≤ h.
         for row in self.sens {
             // c r − Σ x_i Re(ū B_i) ≤ Re(ū)
-            let mut a = vec![0.0; nv];
-            for (i, ai) in a.iter_mut().enumerate().take(n) {
-                *ai = -(row.u.conj() * row.b[i]).re;
+            let a = rows.push(row.u.re);
+            for (ai, b) in a.iter_mut().zip(row.b).take(n) {
+                *ai = -(row.u.conj() * b).re;
             }
             a[ri] = row.c;
-            rows.push(a);
-            h.push(row.u.re);
         }
         let gains = self.signs.len().max(1);
         // The row a·z of gain g at the law's point φ: a_{j·gains + g} = s·φ_j.
-        let gain_row = |phi: &[f64], g: usize, s: f64| {
-            let mut a = vec![0.0; nv];
+        let gain_row = |rows: &mut Rows, h: f64, phi: &[f64], g: usize, s: f64| {
+            let a = rows.push(h);
             for (j, &f) in phi.iter().enumerate() {
                 if j * gains + g < n {
                     a[j * gains + g] = s * f;
                 }
             }
-            a
         };
         for phi in self.law {
             for (g, &s) in self.signs.iter().enumerate().take(n) {
                 if s != 0.0 {
-                    rows.push(gain_row(phi, g, -s));
-                    h.push(0.0);
+                    gain_row(rows, 0.0, phi, g, -s);
                 }
             }
         }
         for phi in self.law {
             for (g, &(lo, hi)) in self.bounds.iter().enumerate().take(n) {
                 if hi.is_finite() {
-                    rows.push(gain_row(phi, g, 1.0));
-                    h.push(hi);
+                    gain_row(rows, hi, phi, g, 1.0);
                 }
                 if lo.is_finite() {
-                    rows.push(gain_row(phi, g, -1.0));
-                    h.push(-lo);
+                    gain_row(rows, -lo, phi, g, -1.0);
                 }
             }
         }
-        let mut a = vec![0.0; nv];
-        a[ri] = 1.0;
-        rows.push(a);
-        h.push(R_MAX);
+        rows.push(R_MAX)[ri] = 1.0;
         if let SocpObjective::MaxKi { r_min, .. } = self.objective {
-            let mut a = vec![0.0; nv];
-            a[ri] = -1.0;
-            rows.push(a);
-            h.push(-r_min);
+            rows.push(-r_min)[ri] = -1.0;
         }
     }
 
     /// Appends the second-order cones, three rows each: the bandwidth caps
     /// |L_k| ≤ bound and, with an M_t bound, |L_k| ≤ M_t,max·Re(ū_k(1 + L_k))
     /// per sensitivity row.
-    fn push_cone_rows(
-        &self,
-        rows: &mut Vec<Vec<f64>>,
-        h: &mut Vec<f64>,
-        cones: &mut Vec<SupportedConeT<f64>>,
-    ) {
+    fn push_cone_rows(&self, rows: &mut Rows, cones: &mut Vec<SupportedConeT<f64>>) {
         let n = self.n;
-        let nv = n + 1;
+        // The (Re L, Im L) rows of a cone: s = −A z.
+        let push_l = |rows: &mut Rows, b: &[Complex64]| {
+            for (a, b) in rows.push(0.0).iter_mut().zip(b).take(n) {
+                *a = -b.re;
+            }
+            for (a, b) in rows.push(0.0).iter_mut().zip(b).take(n) {
+                *a = -b.im;
+            }
+        };
         // Cones: s = h − A z ∈ SOC(3) with s = (bound, Re L, Im L).
         for cap in self.caps {
-            rows.push(vec![0.0; nv]);
-            h.push(cap.bound);
-            let mut re = vec![0.0; nv];
-            let mut im = vec![0.0; nv];
-            for i in 0..n {
-                re[i] = -cap.b[i].re;
-                im[i] = -cap.b[i].im;
-            }
-            rows.push(re);
-            rows.push(im);
-            h.push(0.0);
-            h.push(0.0);
+            rows.push(cap.bound);
+            push_l(rows, cap.b);
             cones.push(SecondOrderConeT(3));
         }
         if let Some((mt, mrows)) = self.mt {
             for row in mrows {
                 // s0 = M_t Re(ū (1 + L)) = M_t Re ū + Σ x_i M_t Re(ū B_i)
-                let mut a0 = vec![0.0; nv];
-                let mut re = vec![0.0; nv];
-                let mut im = vec![0.0; nv];
-                for i in 0..n {
-                    a0[i] = -mt * (row.u.conj() * row.b[i]).re;
-                    re[i] = -row.b[i].re;
-                    im[i] = -row.b[i].im;
+                let a0 = rows.push(mt * row.u.re);
+                for (a, b) in a0.iter_mut().zip(row.b).take(n) {
+                    *a = -mt * (row.u.conj() * b).re;
                 }
-                rows.push(a0);
-                h.push(mt * row.u.re);
-                rows.push(re);
-                rows.push(im);
-                h.push(0.0);
-                h.push(0.0);
+                push_l(rows, row.b);
                 cones.push(SecondOrderConeT(3));
             }
         }

@@ -40,6 +40,57 @@ pub(crate) fn solve_linear_conic(
     if let Some(z) = dense_first(q, a, h, cones) {
         return Ok(Conic::Solved(z));
     }
+    clarabel_solve(q, a, h, cones)
+}
+
+/// [`solve_linear_conic`] with A given dense, row-major (`a[i·n + j]`,
+/// m × n with m = `h.len()`, n = `q.len()`): the subproblems build it so,
+/// and Clarabel's sparse copy is made only when the dense method declines.
+pub(crate) fn solve_linear_conic_dense(
+    q: &[f64],
+    a: &[f64],
+    h: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Result<Conic> {
+    let (m, n) = (h.len(), q.len());
+    if a.len() != m * n {
+        return Err(Error::numerical(
+            "conic program",
+            format!("A has {} entries, not {m} × {n}", a.len()),
+        ));
+    }
+    if let Some(z) = dense_solution(q, a, h, cones) {
+        return Ok(Conic::Solved(z));
+    }
+    clarabel_solve(q, &csc_of_rows(a, m, n), h, cones)
+}
+
+/// Row-major dense m × n to CSC, exact zeros left out.
+fn csc_of_rows(a: &[f64], m: usize, n: usize) -> CscMatrix<f64> {
+    let mut colptr = Vec::with_capacity(n + 1);
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    colptr.push(0);
+    for j in 0..n {
+        for i in 0..m {
+            let v = a[i * n + j];
+            if v != 0.0 {
+                rowval.push(i);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(m, n, colptr, rowval, nzval)
+}
+
+/// Clarabel with default settings, quietly.
+fn clarabel_solve(
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    h: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Result<Conic> {
     let numerical = |e: String| Error::numerical("Clarabel", e);
     let n = q.len();
     let p = CscMatrix::<f64>::zeros((n, n));
@@ -74,6 +125,25 @@ fn dense_first(
     if n > MAX_VARIABLES || a.n != n || a.m != m {
         return None;
     }
+    let mut dense = vec![0.0; m * n];
+    for j in 0..n {
+        for k in a.colptr[j]..a.colptr[j + 1] {
+            dense[a.rowval[k] * n + j] += a.nzval[k];
+        }
+    }
+    dense_solution(q, &dense, h, cones)
+}
+
+/// The dense method on row-major `a` (see [`solve_linear_conic_dense`]).
+fn dense_solution(
+    q: &[f64],
+    a: &[f64],
+    h: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Option<Vec<f64>> {
+    if q.len() > MAX_VARIABLES {
+        return None;
+    }
     let mut list = Vec::with_capacity(cones.len());
     let mut start = 0;
     for c in cones {
@@ -85,15 +155,9 @@ fn dense_first(
         start += dim;
         list.push(cone);
     }
-    let mut dense = vec![0.0; m * n];
-    for j in 0..n {
-        for k in a.colptr[j]..a.colptr[j + 1] {
-            dense[a.rowval[k] * n + j] += a.nzval[k];
-        }
-    }
     solve_dense_conic(&DenseConic {
-        n,
-        a: &dense,
+        n: q.len(),
+        a,
         h,
         q,
         cones: &list,
