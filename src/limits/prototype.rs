@@ -389,17 +389,26 @@ impl IdealCost {
         self.j_counts(omega_1, self.count_le(omega_1), self.count_le(omega_a))
     }
 
-    /// The best step position for a given Ω₁: (samples ≤ Ω_a, J). A step
-    /// at or past Ω₁ (i2 ≥ i1) changes J only through the plateau term, whose
-    /// best position is tabulated; a step before Ω₁ is scanned.
+    /// The best step position for a given Ω₁: (samples ≤ Ω_a, J), the first
+    /// on ties. A step at or past Ω₁ (i2 ≥ i1) changes J only through the
+    /// plateau term, whose best position is tabulated. A step before Ω₁
+    /// costs at least its tail ½Σ_{k≥i2} d_k², which grows as i2 falls, so
+    /// those are scanned downwards until the tail alone exceeds the best.
     fn best_step(&self, omega_1: f64) -> (usize, f64) {
+        let n = self.w.len();
         let i1 = self.count_le(omega_1);
         let past = self.plateau_best[i1];
-        (0..i1)
-            .chain(std::iter::once(past))
-            .map(|i2| (i2, self.j_counts(omega_1, i1, i2)))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap_or((0, f64::INFINITY))
+        let mut best = (past, self.j_counts(omega_1, i1, past));
+        for i2 in (0..i1).rev() {
+            if 0.5 * (self.d2[n] - self.d2[i2]).max(0.0) > best.1 {
+                break;
+            }
+            let j = self.j_counts(omega_1, i1, i2);
+            if j <= best.1 {
+                best = (i2, j);
+            }
+        }
+        best
     }
 
     /// Ω_a range for a step after `i2` samples, and its geometric centre

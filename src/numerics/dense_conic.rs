@@ -72,21 +72,34 @@ pub(crate) struct DenseConic<'a> {
 /// so W² = η²(2vvᵀ − J); v sits in the cone's rows of `w`.
 struct Scalings {
     w: Vec<f64>,
+    /// 1/w on nonnegative rows (W⁻¹ applied by products, not divisions).
+    winv: Vec<f64>,
     /// η per cone (unused for nonnegative cones).
     eta: Vec<f64>,
 }
 
 impl Scalings {
+    /// Room for `m` rows in `cones` cones.
+    fn zeros(m: usize, cones: usize) -> Self {
+        Scalings {
+            w: vec![0.0; m],
+            winv: vec![0.0; m],
+            eta: vec![0.0; cones],
+        }
+    }
+
     /// The scalings at (s, y); false when either leaves the cone's interior.
     fn update(&mut self, cones: &[Cone], s: &[f64], y: &[f64]) -> bool {
         for (c, eta) in cones.iter().zip(&mut self.eta) {
             let r = c.range();
+            let winv = &mut self.winv[r.clone()];
             let (s, y, w) = (&s[r.clone()], &y[r.clone()], &mut self.w[r]);
             match c {
                 Cone::Nonnegative { .. } => {
-                    for ((w, s), y) in w.iter_mut().zip(s).zip(y) {
+                    for (((w, wi), s), y) in w.iter_mut().zip(winv).zip(s).zip(y) {
                         *w = (s / y).sqrt();
-                        if !(w.is_finite() && *w > 0.0) {
+                        *wi = 1.0 / *w;
+                        if !(w.is_finite() && *w > 0.0 && wi.is_finite()) {
                             return false;
                         }
                     }
@@ -114,11 +127,12 @@ impl Scalings {
     fn apply(&self, cones: &[Cone], x: &[f64], out: &mut [f64], inverse: bool) {
         for (c, &eta) in cones.iter().zip(&self.eta) {
             let r = c.range();
-            let (x, o, w) = (&x[r.clone()], &mut out[r.clone()], &self.w[r]);
+            let scale = if inverse { &self.winv } else { &self.w };
+            let (x, o, w) = (&x[r.clone()], &mut out[r.clone()], &self.w[r.clone()]);
             match c {
                 Cone::Nonnegative { .. } => {
-                    for ((o, x), w) in o.iter_mut().zip(x).zip(w) {
-                        *o = if inverse { x / w } else { x * w };
+                    for ((o, x), f) in o.iter_mut().zip(x).zip(&scale[r]) {
+                        *o = x * f;
                     }
                 }
                 Cone::SecondOrder { .. } => soc_apply(eta, w, x, o, inverse),
@@ -212,11 +226,17 @@ fn divide(cone: &Cone, lambda: &[f64], d: &[f64], out: &mut [f64]) {
 /// Largest α ≤ `cap` with x + α dx in the cone (x inside it).
 fn max_step(cone: &Cone, x: &[f64], dx: &[f64], cap: f64) -> f64 {
     match cone {
-        Cone::Nonnegative { .. } => x
-            .iter()
-            .zip(dx)
-            .filter(|(_, d)| **d < 0.0)
-            .fold(cap, |m, (x, d)| m.min(-x / d)),
+        Cone::Nonnegative { .. } => {
+            // x + α·dx ≥ 0 binds where dx < 0 at α = x/(−dx); dividing only
+            // where that beats the best so far (x/(−dx) < α ⇔ x < α·(−dx)).
+            let mut alpha = cap;
+            for (&x, &d) in x.iter().zip(dx) {
+                if d < 0.0 && x < alpha * -d {
+                    alpha = x / -d;
+                }
+            }
+            alpha
+        }
         Cone::SecondOrder { .. } => {
             // (x₀ + αd₀)² − ‖x₁ + αd₁‖² = aα² + bα + c with c > 0.
             let a = dx[0] * dx[0] - dot(&dx[1..], &dx[1..]);
@@ -503,10 +523,7 @@ impl Work {
     fn new(p: &Scaled) -> Work {
         let (m, n) = (p.m, p.n);
         Work {
-            scalings: Scalings {
-                w: vec![0.0; m],
-                eta: vec![0.0; p.cones.len()],
-            },
+            scalings: Scalings::zeros(m, p.cones.len()),
             wa: vec![0.0; m * n],
             hmat: vec![0.0; n * n],
             l: vec![0.0; n * n],
@@ -539,8 +556,9 @@ impl Work {
                 let w = &self.scalings.w[r.clone()];
                 match c {
                     Cone::Nonnegative { .. } => {
-                        for ((d, a), w) in dst[r.clone()].iter_mut().zip(&src[r]).zip(w) {
-                            *d = a / w;
+                        let winv = &self.scalings.winv[r.clone()];
+                        for ((d, a), wi) in dst[r.clone()].iter_mut().zip(&src[r]).zip(winv) {
+                            *d = a * wi;
                         }
                     }
                     Cone::SecondOrder { .. } => {
@@ -702,10 +720,7 @@ mod tests {
         let cones = [Cone::SecondOrder { start: 0, dim: 3 }];
         let s = [2.0, 0.5, -1.0];
         let y = [3.0, -1.0, 1.5];
-        let mut w = Scalings {
-            w: vec![0.0; 3],
-            eta: vec![0.0],
-        };
+        let mut w = Scalings::zeros(3, 1);
         assert!(w.update(&cones, &s, &y), "interior");
         let mut wy = [0.0; 3];
         let mut winv_s = [0.0; 3];
