@@ -576,12 +576,25 @@ impl<'a> Workspace<'a> {
     /// max |L|/bound − 1 over the above-cap points and structural-mode
     /// points only ([`GridEval::cap_excess`] without the rest of the grid).
     pub fn cap_excess(&self, x: &[f64]) -> f64 {
-        let mut cap = f64::NEG_INFINITY;
+        // Squared magnitudes, one root at the end; `hypot` only on overflow.
+        let mut cap2 = f64::NEG_INFINITY;
         for (row, &above) in self.b.chunks_exact(self.nv).zip(&self.above_cap) {
             if above {
-                cap = cap.max(Self::l(row, x).norm());
+                cap2 = cap2.max(Self::l(row, x).norm_sqr());
             }
         }
+        let cap = if cap2 == f64::NEG_INFINITY {
+            cap2
+        } else if cap2.is_finite() {
+            cap2.sqrt()
+        } else {
+            self.b
+                .chunks_exact(self.nv)
+                .zip(&self.above_cap)
+                .filter(|(_, &above)| above)
+                .map(|(row, _)| Self::l(row, x).norm())
+                .fold(f64::NEG_INFINITY, f64::max)
+        };
         let mut excess = cap - 1.0;
         for m in &self.modes {
             excess = excess.max(Self::l(&m.b, x).norm() / m.bound - 1.0);
