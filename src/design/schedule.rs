@@ -319,7 +319,7 @@ fn normalisation(points: &[Vec<f64>], m: usize) -> (Vec<f64>, Vec<f64>) {
 
 /// The hat functions of breakpoints `b` at v (clamped to [b₀, b_last]):
 /// two neighbours share the weight linearly, the rest are 0.
-fn hat_values(b: &[f64], v: f64) -> Vec<f64> {
+pub(super) fn hat_values(b: &[f64], v: f64) -> Vec<f64> {
     let mut h = vec![0.0; b.len()];
     let last = b.len() - 1;
     if v <= b[0] {

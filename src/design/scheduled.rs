@@ -22,7 +22,7 @@ use super::envelope::{
 };
 use super::problem::DesignProblem;
 use super::report::{DesignReport, Totals, BINDING_TOL};
-use super::schedule::{GainSchedule, ScheduleBasis, ScheduleEntry};
+use super::schedule::{hat_values, GainSchedule, ScheduleBasis, ScheduleEntry};
 use crate::analysis::unstable_poles;
 use crate::error::{Error, Result};
 
@@ -63,6 +63,59 @@ pub struct ScheduleOutcome {
     pub stability_ms: f64,
     /// Wall time of the law's design, ms.
     pub elapsed_ms: f64,
+}
+
+impl ScheduleOutcome {
+    /// The law's gains (k_p, k_i[, k_d]; k_i in 1/s, k_d in s) at the
+    /// scheduling point `sigma` (the variables' values in `variables`
+    /// order, in the cases' units), from the reported table alone: what a
+    /// flight computer loading the table would fly there. Errors name
+    /// `sigma` (wrong length or a value not finite) and `table[j].term`.
+    pub fn gains_at(&self, sigma: &[f64]) -> Result<Vec<f64>> {
+        if sigma.len() != self.variables.len() || sigma.iter().any(|v| !v.is_finite()) {
+            return Err(Error::invalid(
+                "sigma",
+                format!(
+                    "is {sigma:?}; give a finite value of each of {:?}",
+                    self.variables
+                ),
+            ));
+        }
+        let n = self.table.first().map_or(0, |e| e.gains.len());
+        let mut gains = vec![0.0; n];
+        for (j, entry) in self.table.iter().enumerate() {
+            if entry.term.len() != sigma.len() || entry.gains.len() != n {
+                return Err(Error::invalid(
+                    format!("table[{j}].term"),
+                    "does not match the law's variables and gains",
+                ));
+            }
+            let phi = self.basis_value(&entry.term, sigma);
+            for (g, c) in gains.iter_mut().zip(&entry.gains) {
+                *g += phi * c;
+            }
+        }
+        Ok(gains)
+    }
+
+    /// One basis function's value at σ: the monomial of the normalised
+    /// variables, or the product of the node's hat functions.
+    fn basis_value(&self, term: &[usize], sigma: &[f64]) -> f64 {
+        match &self.basis {
+            ScheduleBasis::Polynomial { .. } => term
+                .iter()
+                .zip(sigma)
+                .zip(self.centre.iter().zip(&self.half_range))
+                .map(|((&k, v), (c, h))| ((v - c) / h).powi(k as i32))
+                .product(),
+            ScheduleBasis::PiecewiseLinear { breakpoints } => term
+                .iter()
+                .zip(breakpoints)
+                .zip(sigma)
+                .map(|((&i, b), &v)| hat_values(b, v).get(i).copied().unwrap_or(0.0))
+                .product(),
+        }
+    }
 }
 
 /// Designs one law over the valid cases of `cases` (`points[i]`: case i's

@@ -208,10 +208,16 @@ pub fn run_envelope_job_with(
     control: &RunControl,
     on_case: impl Fn(&CaseResult) + Sync,
 ) -> Result<EnvelopeOutcome, Error> {
-    let workers = job
-        .workers
-        .unwrap_or_else(|| default_workers().min(MAX_ENVELOPE_WORKERS));
-    run_prepared(&job.prepare()?, workers, control, on_case)
+    run_prepared(&job.prepare()?, job.worker_count(), control, on_case)
+}
+
+impl EnvelopeJob {
+    /// The job's `workers`, else the machine's cores (at most
+    /// [`MAX_ENVELOPE_WORKERS`]).
+    pub fn worker_count(&self) -> usize {
+        self.workers
+            .unwrap_or_else(|| default_workers().min(MAX_ENVELOPE_WORKERS))
+    }
 }
 
 /// A validated envelope job, ready to run: the cases, the design template
@@ -276,6 +282,20 @@ pub fn run_prepared(
         }
         None => run_envelope(&p.cases, p.template.as_ref(), workers, control, on_case),
     }
+}
+
+/// Each case of a prepared envelope designed on its own with the same
+/// template, exactly as the job without its `schedule` would run: the
+/// per-case optima a scheduled law is compared with (the `gains` figure).
+/// `workers` threads; `on_case` sees each result as it finishes. Errors as
+/// [`run_envelope`]'s (no designed case, interrupts).
+pub fn run_independent(
+    p: &PreparedEnvelope,
+    workers: usize,
+    control: &RunControl,
+    on_case: impl Fn(&CaseResult) + Sync,
+) -> Result<EnvelopeOutcome, Error> {
+    run_envelope(&p.cases, p.template.as_ref(), workers, control, on_case)
 }
 
 impl EnvelopeJob {

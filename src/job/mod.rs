@@ -29,8 +29,8 @@ pub use design::{
     OptimizerSpec, MAX_DESIGN_PLANTS,
 };
 pub use envelope::{
-    default_workers, run_envelope_job, run_envelope_job_with, run_prepared, run_sweep_job,
-    CaseSpec, EnvelopeJob, PreparedEnvelope, ScheduleSpec, SweepJob, SweepSection,
+    default_workers, run_envelope_job, run_envelope_job_with, run_independent, run_prepared,
+    run_sweep_job, CaseSpec, EnvelopeJob, PreparedEnvelope, ScheduleSpec, SweepJob, SweepSection,
     SweepVariableSpec,
 };
 pub use examples::{
