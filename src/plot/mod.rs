@@ -10,6 +10,9 @@
 //!   margin points (Fig. 3);
 //! - [`cloud`]: M_s against p_u with Stein's curves and the fitted lines
 //!   (Figs. 4(b), 7, 10);
+//! - [`schedule`]: a scheduled envelope's gains (k_p, k_i[, k_d]) against a
+//!   scheduling variable: the law at each case beside each case's own
+//!   optimum (the independent design of that case alone);
 //! - [`convergence`]: M_s of a design against outer evaluation, inner
 //!   iteration and wall time;
 //! - [`tradeoff`]: achieved M_s against Ω₁ beside Stein's estimate and the floor;
@@ -26,6 +29,7 @@ pub mod common;
 pub mod convergence;
 pub mod nyquist;
 pub mod profile;
+pub mod schedule;
 pub mod sensitivity;
 pub mod tradeoff;
 
@@ -47,6 +51,10 @@ pub use nyquist::{
     PhaseMarginPoint,
 };
 pub use profile::{profile_figure, PROFILE_FIGURE};
+pub use schedule::{
+    render_schedule_gains, schedule_gains_data, schedule_gains_figure, GainCase, GainCurvePoint,
+    ScheduleGainsData, GAINS_FIGURE,
+};
 pub use sensitivity::{
     render_sensitivity, sensitivity_data, sensitivity_figure, IdealCurve, RealizableCurve,
     SensitivityData, SensitivityPlotOptions,
@@ -54,8 +62,10 @@ pub use sensitivity::{
 pub use tradeoff::{tradeoff_figure, TradeoffPoint};
 
 use crate::analysis::AnalysisReport;
-use crate::design::{DesignProblem, DesignReport};
+use crate::design::{DesignProblem, DesignReport, EnvelopeOutcome};
 use crate::error::{Error, Result};
+use crate::job::PreparedEnvelope;
+use crate::limits::CloudPoint;
 use crate::lti::OpenLoop;
 
 /// Value of [`FigureData::format`].
@@ -77,6 +87,9 @@ pub struct FigureData {
     /// The (p_u, M_s) cloud figure's data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cloud: Option<CloudData>,
+    /// The scheduled gains figure's data (`gains`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gains: Option<ScheduleGainsData>,
     /// The convergence figures' data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub convergence: Option<ConvergenceData>,
@@ -92,6 +105,7 @@ impl Default for FigureData {
             sensitivity: None,
             nyquist: None,
             cloud: None,
+            gains: None,
             convergence: None,
             tradeoff: None,
         }
@@ -100,7 +114,8 @@ impl Default for FigureData {
 
 impl FigureData {
     /// Renders every figure the data holds, in the order sensitivity,
-    /// nyquist, cloud, convergence (two), tradeoff. Errors name the section.
+    /// nyquist, cloud, gains, convergence (two), tradeoff. Errors name the
+    /// section.
     pub fn render(&self) -> Result<Vec<Figure>> {
         if self.format != FIGURE_DATA_FORMAT {
             return Err(Error::invalid(
@@ -121,6 +136,9 @@ impl FigureData {
         if let Some(d) = &self.cloud {
             out.push(render_cloud(d).map_err(|e| e.within("cloud"))?);
         }
+        if let Some(d) = &self.gains {
+            out.push(render_schedule_gains(d).map_err(|e| e.within("gains"))?);
+        }
         if let Some(d) = &self.convergence {
             out.extend(render_convergence(d).map_err(|e| e.within("convergence"))?);
         }
@@ -130,7 +148,7 @@ impl FigureData {
         if out.is_empty() {
             return Err(Error::invalid(
                 "format",
-                "the figure data holds no figure (sensitivity, nyquist, cloud, convergence, tradeoff)",
+                "the figure data holds no figure (sensitivity, nyquist, cloud, gains, convergence, tradeoff)",
             ));
         }
         Ok(out)
@@ -207,6 +225,42 @@ pub fn design_figure_data(problem: &DesignProblem, report: &DesignReport) -> Res
 /// `convergence_time`.
 pub fn design_figures(problem: &DesignProblem, report: &DesignReport) -> Result<Vec<Figure>> {
     design_figure_data(problem, report)?.render()
+}
+
+/// The (p_u, M_s) points of an envelope's stable cases.
+pub fn envelope_cloud_points(o: &EnvelopeOutcome) -> Vec<CloudPoint> {
+    o.cases
+        .iter()
+        .filter(|c| c.closed_loop_stable == Some(true))
+        .filter_map(|c| {
+            Some(CloudPoint {
+                p_u: c.p_u?,
+                ms: c.ms?,
+            })
+        })
+        .collect()
+}
+
+/// The figures' data of an envelope run of `prepared`: the cloud of its
+/// stable cases with its fit and Stein's Fig. 4(b) curves, and, given the
+/// independent designs of a scheduled envelope's cases, the `gains`
+/// figure over `variable` (default: the law's first; see
+/// [`schedule_gains_data`]).
+pub fn envelope_figure_data(
+    prepared: &PreparedEnvelope,
+    outcome: &EnvelopeOutcome,
+    independent: Option<&EnvelopeOutcome>,
+    variable: Option<&str>,
+) -> Result<FigureData> {
+    let points = envelope_cloud_points(outcome);
+    let gains = independent
+        .map(|own| schedule_gains_data(prepared, outcome, own, variable))
+        .transpose()?;
+    Ok(FigureData {
+        cloud: Some(cloud_data(&points, outcome.fit.as_ref(), &STEIN_FIG4B)?),
+        gains,
+        ..FigureData::default()
+    })
 }
 
 fn io_error(path: &Path, e: std::io::Error) -> Error {
