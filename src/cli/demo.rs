@@ -263,8 +263,10 @@ async fn envelope_live(
 /// The demo envelope's conditions under one gain law, linear in the
 /// synthetic q̄ and Mach (`synthetic_scheduled_envelope`): the law's table,
 /// each case's M_s under the law beside its own optimum (`own`, the
-/// independent designs) and Stein's estimate, and the law's cloud figure
-/// (`scheduled_cloud.svg`).
+/// independent designs) and Stein's estimate, the law's cloud figure
+/// (`scheduled_cloud.svg`) and its gains over q̄ beside each case's own
+/// optimum (`scheduled_gains.svg`; the server designs each of the ten
+/// cases on its own for it, a fraction of a second).
 async fn scheduled_live(
     client: &mut WaterbedServiceClient<Channel>,
     quiet: bool,

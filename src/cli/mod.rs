@@ -21,7 +21,7 @@ use crate::job::{
 };
 pub use dialect::{parse_job, RequestJob};
 pub(crate) use plot::{
-    plot_analyze, plot_bench, plot_design, plot_fit_cloud, run_plot, stein_curves,
+    plot_analyze, plot_bench, plot_design, plot_envelope, plot_fit_cloud, run_plot, stein_curves,
 };
 use progress::Progress;
 
@@ -81,6 +81,16 @@ pub(crate) enum Command {
         /// terminal).
         #[arg(long, short)]
         quiet: bool,
+        /// Also write SVG figures (and their data as JSON) into DIR: the
+        /// (p_u, M_s) cloud, and for a scheduled job the law's gains
+        /// beside each case's own optimum (each case is then also designed
+        /// on its own); their paths go to stderr.
+        #[arg(long, value_name = "DIR")]
+        plot: Option<std::path::PathBuf>,
+        /// The scheduling variable the gains figure is drawn against
+        /// (default: the schedule's first).
+        #[arg(long, value_name = "VARIABLE", requires = "plot")]
+        gains_over: Option<String>,
     },
     /// The trade-off curve: one design per Ω₁ (or bandwidth cap) value
     /// beside Stein's estimate and the floor (JSON job); prints JSON.
@@ -338,14 +348,9 @@ pub(crate) fn run(cli: Cli) -> Result<String, CliError> {
             file,
             pretty,
             quiet,
-        } => {
-            let job: EnvelopeJob = parse_job(&read_input(&file)?, &file)?;
-            let progress = Progress::on_stderr(job.cases.len(), "cases", quiet);
-            let out =
-                run_envelope_job_with(&job, &crate::design::RunControl::new(), |_| progress.tick());
-            progress.finish();
-            to_json(&reply::envelope(&out?)?, pretty)
-        }
+            plot,
+            gains_over,
+        } => run_envelope(&file, pretty, quiet, plot.as_deref(), gains_over.as_deref()),
         Command::Sweep {
             file,
             pretty,
@@ -376,6 +381,27 @@ pub(crate) fn run(cli: Cli) -> Result<String, CliError> {
         } => serve::run_load(addr.as_deref(), seconds, &clients, envelope),
         Command::Demo { json, figures } => demo::run_demo(json, figures),
     }
+}
+
+/// `waterbed envelope FILE`: the JSON report, with the figures (and the
+/// independent designs a scheduled job's gains figure needs) only when
+/// `--plot DIR` is given.
+fn run_envelope(
+    file: &str,
+    pretty: bool,
+    quiet: bool,
+    plot: Option<&std::path::Path>,
+    gains_over: Option<&str>,
+) -> Result<String, CliError> {
+    let job: EnvelopeJob = parse_job(&read_input(file)?, file)?;
+    if let Some(dir) = plot {
+        let out = plot_envelope(&job, dir, gains_over, quiet)?;
+        return to_json(&reply::envelope(&out)?, pretty);
+    }
+    let progress = Progress::on_stderr(job.cases.len(), "cases", quiet);
+    let out = run_envelope_job_with(&job, &crate::design::RunControl::new(), |_| progress.tick());
+    progress.finish();
+    to_json(&reply::envelope(&out?)?, pretty)
 }
 
 /// `waterbed bench-optimizers`: the runs and the summary, the profile

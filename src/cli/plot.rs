@@ -1,4 +1,4 @@
-//! `--plot DIR` of `analyze`, `design` and `limit fit-cloud`, and
+//! `--plot DIR` of `analyze`, `design`, `envelope` and `limit fit-cloud`, and
 //! `waterbed plot FILE.json --out DIR`: SVG figures ([`crate::plot`]).
 //!
 //! `--plot DIR` writes the figures of the run as `DIR/<name>.svg` and their
@@ -21,14 +21,19 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use super::progress::Progress;
 use super::{parse_json, read_input, CliError};
-use crate::design::DesignReport;
-use crate::job::{AnalyzeJob, AnalyzeOutput, DesignJob, FitCloudJob};
+use crate::design::{DesignReport, EnvelopeOutcome, RunControl};
+use crate::job::{
+    run_independent, run_prepared, AnalyzeJob, AnalyzeOutput, DesignJob, EnvelopeJob, FitCloudJob,
+    PreparedEnvelope,
+};
 use crate::limits::{fit_cloud, CloudFit};
 use crate::plot::{
-    analysis_figure_data, cloud_data, design_figure_data, render_cloud, render_convergence,
-    tradeoff_figure, write_figure_data, write_figures, CloudData, CloudLineData, ConvergenceData,
-    DesignTrace, Figure, FigureData, SteinCurve, TracePoint, TradeoffPoint, STEIN_FIG4B,
+    analysis_figure_data, cloud_data, design_figure_data, envelope_figure_data, render_cloud,
+    render_convergence, tradeoff_figure, write_figure_data, write_figures, CloudData,
+    CloudLineData, ConvergenceData, DesignTrace, Figure, FigureData, SteinCurve, TracePoint,
+    TradeoffPoint, STEIN_FIG4B,
 };
 
 /// Parses `--stein OMEGA_1:OMEGA_A` values (rad/s); none gives Stein's
@@ -128,6 +133,58 @@ pub(crate) fn plot_design(
     let problem = job.to_problem()?;
     let data = design_figure_data(&problem, report)?;
     write(dir, &data.render()?, Some(("design", &data)))
+}
+
+/// `waterbed envelope FILE --plot DIR [--gains-over VARIABLE]`: runs the
+/// job (progress on stderr unless `quiet`) and writes `cloud` and, for a
+/// scheduled job, `gains` over `variable` (default: the law's first), for
+/// which every case is also designed on its own; returns the job's
+/// outcome. An unknown `variable` is refused before anything runs.
+pub(crate) fn plot_envelope(
+    job: &EnvelopeJob,
+    dir: &Path,
+    variable: Option<&str>,
+    quiet: bool,
+) -> Result<EnvelopeOutcome, CliError> {
+    let prepared = job.prepare()?;
+    check_gains_variable(&prepared, variable)?;
+    let (workers, control) = (job.worker_count(), RunControl::new());
+    let progress = Progress::on_stderr(job.cases.len(), "cases", quiet);
+    let out = run_prepared(&prepared, workers, &control, |_| progress.tick());
+    progress.finish();
+    let out = out?;
+    let independent = match &prepared.law {
+        Some(_) => {
+            let progress = Progress::on_stderr(job.cases.len(), "cases on their own", quiet);
+            let own = run_independent(&prepared, workers, &control, |_| progress.tick());
+            progress.finish();
+            Some(own?)
+        }
+        None => None,
+    };
+    let data = envelope_figure_data(&prepared, &out, independent.as_ref(), variable)?;
+    write(dir, &data.render()?, Some(("envelope", &data)))?;
+    Ok(out)
+}
+
+/// `--gains-over`: a variable of the job's schedule (and a scheduled job).
+fn check_gains_variable(
+    prepared: &PreparedEnvelope,
+    variable: Option<&str>,
+) -> Result<(), CliError> {
+    let Some(v) = variable else {
+        return Ok(());
+    };
+    match &prepared.law {
+        Some((law, _)) if law.variables.iter().any(|n| n == v) => Ok(()),
+        Some((law, _)) => Err(CliError::input(format!(
+            "--gains-over: {v:?} is not a scheduling variable of the job ({})",
+            law.variables.join(", ")
+        ))),
+        None => Err(CliError::input(format!(
+            "--gains-over {v}: the job has no `schedule`, so no gains figure"
+        ))),
+    }
 }
 
 /// `waterbed bench-optimizers --plot DIR`: `performance_profile`.

@@ -6,11 +6,11 @@
 use super::pb;
 use crate::design::{DesignProblem, DesignReport, EnvelopeOutcome, SweepPoint};
 use crate::error::Result;
-use crate::job::{AnalyzeJob, AnalyzeOutput};
+use crate::job::{AnalyzeJob, AnalyzeOutput, PreparedEnvelope};
 use crate::limits::{CloudFit, CloudPoint};
 use crate::plot::{
-    analysis_figures, cloud_figure, design_figures, tradeoff_figure, Figure, TradeoffPoint,
-    STEIN_FIG4B,
+    analysis_figures, cloud_figure, design_figures, envelope_figure_data, tradeoff_figure, Figure,
+    TradeoffPoint, STEIN_FIG4B,
 };
 
 /// Figures as proto messages.
@@ -56,20 +56,15 @@ pub fn cloud(points: &[CloudPoint], fit: &CloudFit) -> Result<Vec<Figure>> {
     Ok(vec![cloud_figure(points, Some(fit), &STEIN_FIG4B)?])
 }
 
-/// `cloud` of an envelope's stable cases.
-pub fn envelope(o: &EnvelopeOutcome) -> Result<Vec<Figure>> {
-    let points: Vec<CloudPoint> = o
-        .cases
-        .iter()
-        .filter(|c| c.closed_loop_stable == Some(true))
-        .filter_map(|c| {
-            Some(CloudPoint {
-                p_u: c.p_u?,
-                ms: c.ms?,
-            })
-        })
-        .collect();
-    Ok(vec![cloud_figure(&points, o.fit.as_ref(), &STEIN_FIG4B)?])
+/// `cloud` of an envelope's stable cases and, given the independent
+/// designs of a scheduled envelope's cases, `gains` (the law's gains over
+/// its first scheduling variable beside each case's own optimum).
+pub fn envelope(
+    prepared: &PreparedEnvelope,
+    o: &EnvelopeOutcome,
+    independent: Option<&EnvelopeOutcome>,
+) -> Result<Vec<Figure>> {
+    envelope_figure_data(prepared, o, independent, None)?.render()
 }
 
 /// `tradeoff` of a sweep over Ω₁.

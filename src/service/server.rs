@@ -490,18 +490,29 @@ impl WaterbedApi for WaterbedService {
         };
         Ok(stream_of(call, move |call, tx| async move {
             // As many threads as there are free workers, `workers` at most.
-            let outcome = call
+            let (prepared, outcome, independent) = call
                 .run_wide(workers, move |control, threads| {
-                    crate::job::run_prepared(&prepared, threads, &control, |c| {
+                    let outcome = crate::job::run_prepared(&prepared, threads, &control, |c| {
                         let e = Event::Case(convert::case_result(c));
                         let _ = tx.send(Ok(pb::EnvelopeResponse { event: Some(e) }));
-                    })
+                    })?;
+                    let independent = independent_for_figure(&prepared, plots, threads, &control)?;
+                    Ok((prepared, outcome, independent))
                 })
                 .await?;
             let mut summary = convert::envelope_summary(&outcome);
             if plots {
-                summary.figures =
-                    figures::or_warning(figures::envelope(&outcome), &mut summary.warnings);
+                let own = match independent {
+                    Some(Err(e)) => {
+                        summary.warnings.push(format!(
+                            "gains figure not drawn: the independent designs failed: {e}"
+                        ));
+                        None
+                    }
+                    other => other.and_then(Result::ok),
+                };
+                let figures = figures::envelope(&prepared, &outcome, own.as_ref());
+                summary.figures = figures::or_warning(figures, &mut summary.warnings);
             }
             Ok(pb::EnvelopeResponse {
                 event: Some(Event::Summary(summary)),
@@ -540,6 +551,26 @@ impl WaterbedApi for WaterbedService {
                 event: Some(Event::Summary(summary)),
             })
         }))
+    }
+}
+
+/// The per-case optima the `gains` figure of a scheduled envelope sets its
+/// law beside: each case designed on its own (streamed to nobody; only
+/// when the figures are asked for, as they cost a design per case). None
+/// for an unscheduled envelope or without `plots`; an error other than an
+/// interrupt is kept for the figure's warning rather than failing the call.
+fn independent_for_figure(
+    prepared: &crate::job::PreparedEnvelope,
+    plots: bool,
+    threads: usize,
+    control: &crate::design::RunControl,
+) -> Result<Option<crate::Result<crate::design::EnvelopeOutcome>>, crate::Error> {
+    if !plots || prepared.law.is_none() {
+        return Ok(None);
+    }
+    match crate::job::run_independent(prepared, threads, control, |_| {}) {
+        Err(e) if e.is_interrupt() => Err(e),
+        r => Ok(Some(r)),
     }
 }
 
