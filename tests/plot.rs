@@ -3,16 +3,24 @@
 //! colours), keeps the drawn data inside the axis window, and never
 //! contains NaN; the CLI's `--plot` and `waterbed plot` write them.
 
+mod common;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use common::law_at;
 use waterbed::analysis::{analyze, AnalysisOptions};
-use waterbed::job::{demo_design_job, demo_loop, run_design};
+use waterbed::design::{EnvelopeOutcome, RunControl};
+use waterbed::job::{
+    demo_design_job, demo_loop, run_design, run_envelope_job, run_independent, run_prepared,
+    synthetic_scheduled_envelope, EnvelopeJob, ScheduleSpec,
+};
 use waterbed::limits::{fit_cloud, CloudPoint};
 use waterbed::plot::{
-    analysis_figures, cloud_figure, convergence_figures, design_figures, tradeoff_figure,
-    write_figures, Figure, FigureData, Mark, SeriesKind, TradeoffPoint, STEIN_FIG4B,
+    analysis_figures, cloud_figure, convergence_figures, design_figures, render_schedule_gains,
+    schedule_gains_data, tradeoff_figure, write_figures, Figure, FigureData, Mark,
+    ScheduleGainsData, SeriesKind, TradeoffPoint, STEIN_FIG4B,
 };
 
 /// Per colour: polylines and their points, circles, polygons, rects.
@@ -615,4 +623,212 @@ fn cli_plot_bad_input_exits_2_with_a_message() {
     ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--only"));
+}
+
+// ------------------------------------------------------ scheduled gains
+
+/// The demo's kind of scheduled envelope, small: `n` synthetic conditions
+/// with qbar and Mach, under `law`.
+fn scheduled(n: usize, law: ScheduleSpec) -> EnvelopeJob {
+    synthetic_scheduled_envelope(n, 0.5, 5.0, law).expect("scheduled job")
+}
+
+fn linear_law() -> ScheduleSpec {
+    ScheduleSpec {
+        variables: vec!["qbar".into(), "mach".into()],
+        polynomial_degree: Some(1),
+        breakpoints: None,
+    }
+}
+
+/// The law's run, the independent run and the figure data over `variable`.
+fn gains_of_job(job: &EnvelopeJob, variable: Option<&str>) -> (EnvelopeOutcome, ScheduleGainsData) {
+    let prepared = job.prepare().expect("prepared");
+    let control = RunControl::new();
+    let law = run_prepared(&prepared, 2, &control, |_| {}).expect("law");
+    let own = run_independent(&prepared, 2, &control, |_| {}).expect("independent");
+    let data = schedule_gains_data(&prepared, &law, &own, variable).expect("gains data");
+    (law, data)
+}
+
+/// The case's value of `variable`, from the job file.
+fn sigma_of(job: &EnvelopeJob, i: usize, variables: &[String]) -> Vec<f64> {
+    let values = job.cases[i].schedule.as_ref().expect("schedule values");
+    variables.iter().map(|v| values[v]).collect()
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * b.abs().max(1e-12)
+}
+
+/// The figure data holds, per case, the table evaluated there (by this
+/// file's own implementation of the basis) and exactly the controller that
+/// the same job without `schedule` designs for that case.
+#[test]
+fn gains_data_is_the_table_at_each_case_beside_the_independent_designs() {
+    let job = scheduled(6, linear_law());
+    let (law, data) = gains_of_job(&job, None);
+    let s = law.schedule.as_ref().expect("a law");
+    assert_eq!(data.variable, "qbar");
+    assert_eq!(data.n_gains, 2);
+    assert!(data.curve.is_empty() && data.breakpoints.is_empty());
+    let mut alone = job.clone();
+    alone.schedule = None;
+    for c in &mut alone.cases {
+        c.schedule = None;
+    }
+    let own = run_envelope_job(&alone, &RunControl::new()).expect("independent envelope");
+    assert_eq!(data.cases.len(), 6);
+    let mut differs = 0;
+    for (i, c) in data.cases.iter().enumerate() {
+        let sigma = sigma_of(&job, i, &s.variables);
+        assert_eq!(c.x, sigma[0], "case {i}: x is its qbar");
+        let want = law_at(s, &sigma);
+        let got = c.law.as_ref().expect("law at a valid case");
+        assert!(
+            got.iter().zip(&want).all(|(a, b)| close(*a, *b)),
+            "case {i}: {got:?} vs the table's {want:?}"
+        );
+        let k = own.cases[i].controller.as_ref().expect("own design");
+        let opt = c.optimum.as_ref().expect("optimum");
+        assert_eq!(opt, &vec![k.kp, k.ki], "case {i}: the independent design");
+        // A law linear in qbar and Mach is not every case's optimum.
+        if (opt[0] - got[0]).abs() > 1e-3 * opt[0].abs() {
+            differs += 1;
+        }
+    }
+    assert!(differs > 0, "the law differs from some case's optimum");
+}
+
+/// The SVG: one panel per gain with its axis labels, the two series in the
+/// legend with one marker per case, the table's breakpoints and the
+/// one-variable law's curve; the saved data re-renders identically through
+/// `waterbed plot`.
+#[test]
+fn gains_figure_draws_law_optima_curve_and_breakpoints_and_re_renders() {
+    let bp = std::collections::BTreeMap::from([("qbar".to_string(), vec![100.0, 240.0, 380.0])]);
+    let law = ScheduleSpec {
+        variables: vec![],
+        polynomial_degree: None,
+        breakpoints: Some(bp),
+    };
+    let job = scheduled(5, law);
+    let (out, data) = gains_of_job(&job, Some("qbar"));
+    let s = out.schedule.as_ref().expect("a law");
+    assert_eq!(data.breakpoints, vec![100.0, 240.0, 380.0]);
+    assert!(!data.curve.is_empty());
+    for p in &data.curve {
+        let want = law_at(s, &[p.x]);
+        assert!(close(p.gains[0], want[0]) && close(p.gains[1], want[1]));
+    }
+    let fig = render_schedule_gains(&data).expect("figure");
+    check_figure(&fig);
+    assert_eq!(fig.name, "gains");
+    assert_eq!(fig.panels.len(), 2);
+    let labels = texts(&fig.svg);
+    for t in [
+        "k_p",
+        "k_i",
+        "proportional gain k_p (loop units)",
+        "integral gain k_i, 1/s",
+    ] {
+        assert!(labels.iter().any(|l| l == t), "{t:?} drawn");
+    }
+    assert!(fig.panels[0].x_label.starts_with("qbar"));
+    let law_pts = series(&fig, "the law at each case");
+    assert_eq!((law_pts.kind, law_pts.points), (SeriesKind::Markers, 5));
+    assert!(law_pts.in_legend);
+    let own = series(&fig, "each case's own optimum");
+    assert_eq!(
+        own.points,
+        data.cases.iter().filter(|c| c.optimum.is_some()).count()
+    );
+    assert_eq!(series(&fig, "table breakpoints").segments, 3);
+    assert!(series(&fig, "the law along qbar").points > 100);
+    // The second panel's series share the first panel's legend entries.
+    assert!(fig.panels[1].series.iter().all(|s| !s.in_legend));
+
+    let dir = tmp("gains");
+    let saved = FigureData {
+        gains: Some(data),
+        ..FigureData::default()
+    };
+    let file = dir.join("gains.figures.json");
+    std::fs::write(&file, serde_json::to_string(&saved).expect("json")).expect("write");
+    plot_ok(&file, &dir.join("re"));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("re/gains.svg")).expect("re-rendered"),
+        fig.svg
+    );
+}
+
+#[test]
+fn gains_data_refuses_an_unscheduled_run_and_an_unknown_variable() {
+    let job = scheduled(3, linear_law());
+    let prepared = job.prepare().expect("prepared");
+    let control = RunControl::new();
+    let own = run_independent(&prepared, 2, &control, |_| {}).expect("independent");
+    let e = schedule_gains_data(&prepared, &own, &own, None).expect_err("no law");
+    assert!(e.to_string().contains("schedule"), "{e}");
+    let law = run_prepared(&prepared, 2, &control, |_| {}).expect("law");
+    let e = schedule_gains_data(&prepared, &law, &own, Some("alpha")).expect_err("unknown");
+    assert!(e.to_string().contains("\"alpha\""), "{e}");
+    let mut bad = schedule_gains_data(&prepared, &law, &own, None).expect("data");
+    bad.cases[1].law = Some(vec![1.0]);
+    let e = render_schedule_gains(&bad).expect_err("one gain");
+    assert!(e.to_string().contains("cases[1].law"), "{e}");
+}
+
+/// `waterbed envelope --plot` on a scheduled job writes the cloud and the
+/// gains figure (over the chosen variable) with their data, keeps the JSON
+/// report on stdout, and refuses an unknown `--gains-over` before running.
+#[test]
+fn cli_envelope_plot_writes_cloud_and_gains_of_a_scheduled_job() {
+    let dir = tmp("envelope");
+    let job = dir.join("scheduled.json");
+    std::fs::write(
+        &job,
+        serde_json::to_string(&scheduled(4, linear_law())).expect("json"),
+    )
+    .expect("write");
+    let out_dir = dir.join("figs");
+    let run = waterbed(&[
+        "envelope",
+        job.to_str().expect("utf-8"),
+        "--plot",
+        out_dir.to_str().expect("utf-8"),
+        "--gains-over",
+        "mach",
+    ]);
+    assert_ok(&run);
+    let report: serde_json::Value = serde_json::from_slice(&run.stdout).expect("JSON report");
+    assert!(
+        report["summary"]["schedule"]["table"].is_array(),
+        "{report}"
+    );
+    assert_eq!(report["cases"].as_array().map(Vec::len), Some(4));
+    let err = String::from_utf8_lossy(&run.stderr);
+    for f in ["cloud.svg", "gains.svg", "envelope.figures.json"] {
+        assert!(err.contains(f), "stderr names {f}: {err}");
+    }
+    svg_ok(&out_dir.join("cloud.svg"));
+    let svg = std::fs::read_to_string(out_dir.join("gains.svg")).expect("gains.svg");
+    assert!(svg.contains("mach (scheduling variable"), "x axis is mach");
+    let re = dir.join("re");
+    plot_ok(&out_dir.join("envelope.figures.json"), &re);
+    assert_eq!(
+        std::fs::read_to_string(re.join("gains.svg")).expect("re-rendered"),
+        svg
+    );
+
+    let bad = waterbed(&[
+        "envelope",
+        job.to_str().expect("utf-8"),
+        "--plot",
+        out_dir.to_str().expect("utf-8"),
+        "--gains-over",
+        "alpha",
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--gains-over"));
 }

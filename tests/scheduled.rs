@@ -6,10 +6,11 @@
 //! by the core — and the law is compared with the multi-model design it
 //! must reduce to (degree 0).
 
+mod common;
+
+use common::law_at;
 use serde_json::{json, Value};
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
-use waterbed::design::schedule::ScheduleBasis;
-use waterbed::design::scheduled::ScheduleOutcome;
 use waterbed::design::{EnvelopeOutcome, RunControl};
 use waterbed::job::{
     pi_lead2, run_design, run_envelope_job, synthetic_envelope, synthetic_scheduled_envelope,
@@ -37,62 +38,6 @@ fn run(job: &Value) -> EnvelopeOutcome {
     run_envelope_job(&j, &RunControl::new())
         .map_err(|e| e.to_string())
         .expect("scheduled envelope")
-}
-
-/// The law's gains at scheduling values `sigma` (in the law's variable
-/// order), from the reported table alone.
-fn law_at(s: &ScheduleOutcome, sigma: &[f64]) -> Vec<f64> {
-    let n = s.table[0].gains.len();
-    let weights: Vec<f64> = match &s.basis {
-        ScheduleBasis::Polynomial { .. } => s
-            .table
-            .iter()
-            .map(|e| {
-                e.term
-                    .iter()
-                    .enumerate()
-                    .map(|(v, &k)| ((sigma[v] - s.centre[v]) / s.half_range[v]).powi(k as i32))
-                    .product()
-            })
-            .collect(),
-        ScheduleBasis::PiecewiseLinear { breakpoints } => s
-            .table
-            .iter()
-            .map(|e| {
-                e.term
-                    .iter()
-                    .enumerate()
-                    .map(|(v, &i)| hat(&breakpoints[v], i, sigma[v]))
-                    .product()
-            })
-            .collect(),
-    };
-    (0..n)
-        .map(|g| {
-            s.table
-                .iter()
-                .zip(&weights)
-                .map(|(e, w)| w * e.gains[g])
-                .sum()
-        })
-        .collect()
-}
-
-/// The i-th hat function of breakpoints `b` at v, held constant beyond the
-/// ends (what a table lookup with clamping does).
-fn hat(b: &[f64], i: usize, v: f64) -> f64 {
-    let v = v.clamp(b[0], b[b.len() - 1]);
-    let left = if i > 0 { b[i - 1] } else { f64::NEG_INFINITY };
-    let right = b.get(i + 1).copied().unwrap_or(f64::INFINITY);
-    if v == b[i] {
-        1.0
-    } else if v > left && v < b[i] {
-        (v - left) / (b[i] - left)
-    } else if v > b[i] && v < right {
-        (right - v) / (right - b[i])
-    } else {
-        0.0
-    }
 }
 
 /// Every case recomputed from the table: the law's gains equal the case's

@@ -779,6 +779,32 @@ async fn plots_flag_returns_the_figures() {
     }
     check_figures(&summary.unwrap().figures, &["cloud"]);
 
+    // A scheduled envelope adds the gains figure; the independent designs
+    // behind it are not streamed as cases.
+    let law = waterbed::job::ScheduleSpec {
+        variables: vec!["qbar".into(), "mach".into()],
+        polynomial_degree: Some(1),
+        breakpoints: None,
+    };
+    let job = waterbed::job::synthetic_scheduled_envelope(3, 1.0, 3.0, law).unwrap();
+    let mut request = convert::envelope_request(&job);
+    request.plots = true;
+    let mut stream = client.envelope(request).await.unwrap().into_inner();
+    let (mut cases, mut summary) = (0, None);
+    while let Some(e) = stream.message().await.unwrap() {
+        match e.event {
+            Some(Event::Summary(s)) => summary = Some(s),
+            Some(Event::Case(_)) => cases += 1,
+            None => {}
+        }
+    }
+    assert_eq!(cases, 3);
+    let summary = summary.unwrap();
+    assert!(summary.schedule.is_some());
+    check_figures(&summary.figures, &["cloud", "gains"]);
+    let svg = String::from_utf8(summary.figures[1].svg.clone()).unwrap();
+    assert!(svg.contains("the law at each case (from its table)"));
+
     let mut stream = client
         .sweep(pb::SweepRequest {
             base: Some(convert::design_request(&demo_design_job().unwrap())),

@@ -3,6 +3,8 @@
 
 use waterbed::analysis::{analyze, AnalysisOptions, AnalysisReport};
 use waterbed::design::evaluator::GridEvaluator;
+use waterbed::design::schedule::ScheduleBasis;
+use waterbed::design::scheduled::ScheduleOutcome;
 use waterbed::design::{DesignReport, Objective, StructureKind, FINAL_INNER_TOL};
 use waterbed::job::pi_lead2;
 use waterbed::job::DesignJob;
@@ -121,5 +123,61 @@ pub fn controller_block(r: &DesignReport) -> BlockSpec {
                 den: vec![tf, 1.0, 0.0],
             }
         }
+    }
+}
+
+/// The law's gains at scheduling values `sigma` (in the law's variable
+/// order), from the reported table alone.
+pub fn law_at(s: &ScheduleOutcome, sigma: &[f64]) -> Vec<f64> {
+    let n = s.table[0].gains.len();
+    let weights: Vec<f64> = match &s.basis {
+        ScheduleBasis::Polynomial { .. } => s
+            .table
+            .iter()
+            .map(|e| {
+                e.term
+                    .iter()
+                    .enumerate()
+                    .map(|(v, &k)| ((sigma[v] - s.centre[v]) / s.half_range[v]).powi(k as i32))
+                    .product()
+            })
+            .collect(),
+        ScheduleBasis::PiecewiseLinear { breakpoints } => s
+            .table
+            .iter()
+            .map(|e| {
+                e.term
+                    .iter()
+                    .enumerate()
+                    .map(|(v, &i)| hat(&breakpoints[v], i, sigma[v]))
+                    .product()
+            })
+            .collect(),
+    };
+    (0..n)
+        .map(|g| {
+            s.table
+                .iter()
+                .zip(&weights)
+                .map(|(e, w)| w * e.gains[g])
+                .sum()
+        })
+        .collect()
+}
+
+/// The i-th hat function of breakpoints `b` at v, held constant beyond the
+/// ends (what a table lookup with clamping does).
+pub fn hat(b: &[f64], i: usize, v: f64) -> f64 {
+    let v = v.clamp(b[0], b[b.len() - 1]);
+    let left = if i > 0 { b[i - 1] } else { f64::NEG_INFINITY };
+    let right = b.get(i + 1).copied().unwrap_or(f64::INFINITY);
+    if v == b[i] {
+        1.0
+    } else if v > left && v < b[i] {
+        (v - left) / (b[i] - left)
+    } else if v > b[i] && v < right {
+        (right - v) / (right - b[i])
+    } else {
+        0.0
     }
 }
