@@ -191,7 +191,13 @@ fn demo_prints_a_table_and_json() {
     assert_eq!(law["worst_ms"].as_f64().unwrap(), worst);
     // The figures of the run, in the folder it names.
     let figures = r["figures"].as_array().unwrap();
-    assert_eq!(figures.len(), 8, "{figures:?}");
+    assert_eq!(figures.len(), 9, "{figures:?}");
+    assert!(
+        figures
+            .iter()
+            .any(|f| f.as_str().unwrap().ends_with("scheduled_gains.svg")),
+        "the law's gains beside each case's own optimum: {figures:?}"
+    );
     for f in figures {
         let svg = std::fs::read_to_string(f.as_str().unwrap()).unwrap();
         assert!(svg.contains("<svg") && !svg.contains("NaN"));
