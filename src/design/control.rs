@@ -94,6 +94,16 @@ impl RunControl {
         self
     }
 
+    /// The same flag, deadline and counter without the progress hook: for
+    /// work whose outer iterations nobody follows (the independent cases
+    /// of an envelope, which report per case instead).
+    pub fn without_progress(&self) -> Self {
+        Self {
+            progress: None,
+            ..self.clone()
+        }
+    }
+
     /// Counts the checks in `counter` (e.g. a server-wide counter, to see
     /// that work goes on or has stopped).
     pub fn with_check_counter(mut self, counter: Arc<AtomicU64>) -> Self {
@@ -186,5 +196,11 @@ mod tests {
             elapsed_ms: 0.0,
         });
         assert_eq!(seen.load(Ordering::Relaxed), 5);
+        // Without the hook: nothing reported, the flag still shared.
+        let flag = Arc::new(AtomicBool::new(false));
+        let quiet = c.with_cancel(flag.clone()).without_progress();
+        assert!(!quiet.on_progress());
+        flag.store(true, Ordering::Relaxed);
+        assert!(quiet.check().is_err());
     }
 }

@@ -129,6 +129,8 @@ pub struct EnvelopeOutcome {
 /// required when such a case exists. `workers` threads, 1 to
 /// [`MAX_ENVELOPE_WORKERS`] (no more than there are cases are started).
 /// The thread's [`interrupt`] watch, if any, is carried to every case.
+/// `control`'s progress hook is not called: the cases' outer iterations
+/// would interleave from every worker, and `on_case` is the progress here.
 /// Err only for invalid job-level input (no cases, too many, no template)
 /// and interrupts; a case that fails is a result with `error` set.
 pub fn run_envelope(
@@ -140,6 +142,7 @@ pub fn run_envelope(
 ) -> Result<EnvelopeOutcome> {
     let t0 = Instant::now();
     check_job(cases, template, workers)?;
+    let control = &control.without_progress();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(workers.clamp(1, cases.len()))
         .build()

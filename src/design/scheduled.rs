@@ -69,7 +69,9 @@ pub struct ScheduleOutcome {
 /// scheduling values) from `template` (limits, structure, specification)
 /// and `schedule` (its points are replaced by the valid cases'); every case
 /// gets a result, in index order, with the law's controller at it, and the
-/// outcome holds the law (`schedule`).
+/// outcome holds the law (`schedule`). `control`'s progress hook sees each
+/// outer iteration of the law's design, all before the first `on_case`:
+/// the cases are known only once the law is.
 pub fn run_scheduled_envelope(
     cases: &[CaseInput],
     points: &[Vec<f64>],

@@ -202,7 +202,8 @@ pub fn run_envelope_job(job: &EnvelopeJob, control: &RunControl) -> Result<Envel
 }
 
 /// [`run_envelope_job`], calling `on_case` as each case finishes (from the
-/// worker that ran it, in any order): for progress and streaming.
+/// worker that ran it, in any order): for progress and streaming. See
+/// [`run_prepared`] for what `control`'s progress hook reports.
 pub fn run_envelope_job_with(
     job: &EnvelopeJob,
     control: &RunControl,
@@ -251,6 +252,8 @@ impl EnvelopeJob {
 
 /// Runs a prepared envelope on `workers` threads (a scheduled one designs
 /// its one law), calling `on_case` as each case's result is known.
+/// `control`'s progress hook reports the outer iterations of a scheduled
+/// law's design (before any case); independent cases report per case only.
 pub fn run_prepared(
     p: &PreparedEnvelope,
     workers: usize,
