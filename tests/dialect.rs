@@ -243,6 +243,9 @@ fn the_cli_report_is_the_service_reply() {
             match &e.event {
                 Some(pb::envelope_response::Event::Case(c)) => cases.push(c.clone()),
                 Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s.clone()),
+                Some(pb::envelope_response::Event::Progress(p)) => {
+                    panic!("{file}: progress of independent designs: {p:?}")
+                }
                 None => panic!("{file}: empty event"),
             }
         }

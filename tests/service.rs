@@ -844,9 +844,36 @@ async fn multi_model_design_over_grpc() {
     assert_status(&e, Code::InvalidArgument, "plants");
 }
 
-/// A scheduled envelope over gRPC: every case streamed with the law's
-/// controller, then the summary with the law, equal to the job runner's
-/// (wall times aside).
+/// The progress events of a scheduled envelope's stream: indices 0, 1, …;
+/// within a run the iteration counter rises; evaluations and elapsed time
+/// never go back; the best M_s so far never grows once known.
+fn check_law_progress(progress: &[pb::DesignProgress]) {
+    for (i, p) in progress.iter().enumerate() {
+        assert_eq!(p.index, i as u32, "event {i}");
+        assert_eq!(p.phase, "nelder_mead", "event {i}");
+        assert_eq!(p.theta.len(), 2, "pi_lead: lead zero and pole");
+        let Some(prev) = i.checked_sub(1).map(|j| &progress[j]) else {
+            continue;
+        };
+        if p.run == prev.run {
+            assert!(
+                p.iteration > prev.iteration,
+                "event {i}: {p:?} after {prev:?}"
+            );
+        } else {
+            assert!(p.run > prev.run, "event {i}: run goes back");
+        }
+        assert!(p.evaluations >= prev.evaluations, "event {i}");
+        assert!(p.elapsed_ms >= prev.elapsed_ms, "event {i}");
+        if let (Some(ms), Some(before)) = (p.ms, prev.ms) {
+            assert!(ms <= before, "event {i}: best M_s grows {before} → {ms}");
+        }
+    }
+}
+
+/// A scheduled envelope over gRPC: live progress of the law's design
+/// first, then every case with the law's controller, then the summary
+/// with the law, equal to the job runner's (wall times aside).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn scheduled_envelope_over_grpc() {
     let (addr, _stop) = start().await;
@@ -860,14 +887,32 @@ async fn scheduled_envelope_over_grpc() {
         .await
         .unwrap()
         .into_inner();
-    let (mut cases, mut summary) = (Vec::new(), None);
+    let (mut progress, mut cases, mut summary) = (Vec::new(), Vec::new(), None);
     while let Some(ev) = stream.message().await.unwrap() {
+        assert!(summary.is_none(), "an event after the summary");
         match ev.event.unwrap() {
+            pb::envelope_response::Event::Progress(p) => {
+                assert!(cases.is_empty(), "progress after a case: {p:?}");
+                progress.push(p);
+            }
             pb::envelope_response::Event::Case(c) => cases.push(c),
             pb::envelope_response::Event::Summary(s) => summary = Some(s),
         }
     }
     let want = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
+    assert!(!progress.is_empty(), "no progress before the first case");
+    check_law_progress(&progress);
+    // One event per outer iteration of the law's design; the last one's
+    // best is the search's grid bound, which the final verification
+    // polishes into the law's bound.
+    let law = want.schedule.as_ref().unwrap();
+    assert_eq!(progress.len() as u64, law.totals.outer_iterations);
+    let best = progress.last().and_then(|p| p.ms).unwrap();
+    assert!(
+        (best - law.ms_bound).abs() <= 1e-3 * law.ms_bound,
+        "{best} vs {}",
+        law.ms_bound
+    );
     assert_eq!(cases.len(), 5);
     for (got, want) in cases.iter().zip(&want.cases) {
         let mut want = convert::case_result(want);

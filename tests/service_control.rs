@@ -114,6 +114,53 @@ async fn dropped_design_stream_stops_the_work() {
     eprintln!("stream dropped → work stopped in {:?}", t_drop.elapsed());
 }
 
+/// A scheduled envelope whose law's design runs for many seconds (the
+/// settings of [`long_design`]).
+fn long_scheduled_envelope() -> pb::EnvelopeRequest {
+    let law = serde_json::from_value(serde_json::json!({"breakpoints": {"qbar": [100.0, 375.0]}}))
+        .unwrap();
+    let mut job = waterbed::job::synthetic_scheduled_envelope(6, 0.5, 2.5, law).unwrap();
+    let design = job.design.as_mut().expect("a designed envelope");
+    design.optimizer.multistart = Some(40);
+    design.optimizer.max_iters = Some(400);
+    design.optimizer.tol = Some(1e-15);
+    convert::envelope_request(&job)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dropped_scheduled_envelope_stream_stops_the_work() {
+    let server = start(ServerConfig::default()).await;
+    let mut c = client(server.addr).await;
+    let mut stream = c
+        .envelope(long_scheduled_envelope())
+        .await
+        .unwrap()
+        .into_inner();
+    // The law's design progress arrives live, before any case.
+    for i in 0..3 {
+        let ev = stream.message().await.unwrap().unwrap();
+        let Some(pb::envelope_response::Event::Progress(p)) = ev.event else {
+            panic!("event {i} is not progress: {ev:?}");
+        };
+        assert_eq!(p.index, i);
+    }
+    assert_eq!(server.metrics.active.load(Ordering::SeqCst), 1);
+    drop(stream);
+    let stopped = wait_until(Duration::from_secs(10), || {
+        server.metrics.active.load(Ordering::SeqCst) == 0
+    })
+    .await
+    .expect("the law's design never stopped after the stream was dropped");
+    assert!(
+        stopped < Duration::from_millis(100),
+        "work stopped {stopped:?} after the drop (limit 100 ms)"
+    );
+    assert_eq!(server.metrics.cancelled.load(Ordering::Relaxed), 1);
+    let checks = server.metrics.checks.load(Ordering::Relaxed);
+    let _ = wait_until(Duration::from_millis(30), || false).await;
+    assert_eq!(server.metrics.checks.load(Ordering::Relaxed), checks);
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn dropped_unary_design_stops_the_work() {
     let server = start(ServerConfig::default()).await;

@@ -528,6 +528,9 @@ async fn bad_envelope_cases_lose_no_data() {
         match ev.event {
             Some(pb::envelope_response::Event::Case(r)) => cases.push(r),
             Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
+            Some(pb::envelope_response::Event::Progress(p)) => {
+                panic!("progress of independent designs: {p:?}")
+            }
             None => panic!("empty event"),
         }
     }

@@ -368,7 +368,9 @@ async fn envelope_events(
                 cases.push(c);
             }
             Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
-            None => {}
+            // The scheduled law's design progress: the demo's law designs in
+            // about a second, and its DesignStream already shows progress.
+            Some(pb::envelope_response::Event::Progress(_)) | None => {}
         }
     }
     Ok((cases, summary))

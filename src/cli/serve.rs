@@ -290,7 +290,8 @@ async fn write_envelope_timing(
         match ev.event {
             Some(pb::envelope_response::Event::Case(_)) => cases += 1,
             Some(pb::envelope_response::Event::Summary(s)) => summary = Some(s),
-            None => {}
+            // Independent designs: no law, no design progress.
+            Some(pb::envelope_response::Event::Progress(_)) | None => {}
         }
     }
     let wall = t0.elapsed().as_secs_f64();

@@ -190,6 +190,22 @@ where
     })
 }
 
+/// The progress hook of a stream: each outer iteration as a
+/// `DesignProgress` event (`index` counting them), wrapped by `event` into
+/// the stream's response and sent live.
+fn progress_sender<T: Send + 'static>(
+    tx: mpsc::UnboundedSender<Result<T, Status>>,
+    event: impl Fn(pb::DesignProgress) -> T + Send + Sync + 'static,
+) -> impl Fn(&crate::design::Progress) + Send + Sync + 'static {
+    let sent = AtomicU64::new(0);
+    move |p| {
+        let i = sent.fetch_add(1, Ordering::Relaxed);
+        // A closed channel means the client has gone; the drop guard
+        // cancels the work.
+        let _ = tx.send(Ok(event(convert::design_progress(p, i))));
+    }
+}
+
 /// A design reply with its figures (when asked for).
 fn design_reply(
     report: &crate::design::DesignReport,
@@ -389,12 +405,10 @@ impl WaterbedApi for WaterbedService {
         Ok(stream_of(call, move |call, tx| async move {
             let (report, figures) = call
                 .run(move |control| {
-                    let sent = AtomicU64::new(0);
-                    let control = control.with_progress(move |p| {
-                        let i = sent.fetch_add(1, Ordering::Relaxed);
-                        let e = Event::Progress(convert::design_progress(p, i));
-                        let _ = tx.send(Ok(pb::DesignStreamResponse { event: Some(e) }));
-                    });
+                    let control =
+                        control.with_progress(progress_sender(tx, |p| pb::DesignStreamResponse {
+                            event: Some(Event::Progress(p)),
+                        }));
                     let report = design_with(&problem, &control)?;
                     let figures = plots.then(|| figures::design(&problem, &report));
                     Ok((report, figures))
@@ -489,9 +503,13 @@ impl WaterbedApi for WaterbedService {
             Err(s) => return reject(&call, s),
         };
         Ok(stream_of(call, move |call, tx| async move {
+            let progress = progress_sender(tx.clone(), |p| pb::EnvelopeResponse {
+                event: Some(Event::Progress(p)),
+            });
             // As many threads as there are free workers, `workers` at most.
             let outcome = call
                 .run_wide(workers, move |control, threads| {
+                    let control = control.with_progress(progress);
                     crate::job::run_prepared(&prepared, threads, &control, |c| {
                         let e = Event::Case(convert::case_result(c));
                         let _ = tx.send(Ok(pb::EnvelopeResponse { event: Some(e) }));
