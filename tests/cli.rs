@@ -604,6 +604,20 @@ fn envelope_and_sweep_progress_never_touches_piped_output() {
         );
         assert_eq!(json_of(&out)["cases"].as_array().map(Vec::len), Some(2));
     }
+    // A scheduled envelope's law design progress too.
+    let scheduled = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/docs/examples/envelope_scheduled.json"
+    );
+    let out = waterbed(&["envelope", scheduled], None);
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(json_of(&out)["summary"]["schedule"]["worst_ms"]
+        .as_f64()
+        .is_some());
     let mut sweep = serde_json::to_value(waterbed::job::demo_design_job().unwrap()).unwrap();
     sweep["sweep"] = serde_json::json!({"values": [2.0]});
     let out = waterbed(&["sweep", "-q", "-"], Some(&sweep.to_string()));
@@ -613,6 +627,60 @@ fn envelope_and_sweep_progress_never_touches_piped_output() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert_eq!(json_of(&out).as_array().map(Vec::len), Some(1));
+}
+
+/// `waterbed envelope FILE > OUT` with stderr on a pseudo-terminal (util-linux
+/// `script`): what the terminal showed and the JSON written to OUT; None
+/// when `script` is not installed.
+fn envelope_on_a_terminal(file: &str, quiet: bool, out: &std::path::Path) -> Option<String> {
+    let command = format!(
+        "'{}' envelope {} '{file}' > '{}'",
+        env!("CARGO_BIN_EXE_waterbed"),
+        if quiet { "--quiet" } else { "" },
+        out.display()
+    );
+    let run = Command::new("script")
+        .args(["-q", "-e", "-c", &command, "/dev/null"])
+        .stdin(Stdio::null())
+        .output()
+        .ok()?;
+    assert!(run.status.success(), "{command}: {run:?}");
+    Some(String::from_utf8_lossy(&run.stdout).into_owned())
+}
+
+/// A scheduled envelope has no case done until its law is designed: on a
+/// terminal its bar follows the law's design, one outer iteration at a
+/// time; `--quiet` draws nothing; the JSON on stdout is the same report.
+#[test]
+fn scheduled_envelope_shows_the_law_design_on_a_terminal() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/docs/examples/envelope_scheduled.json"
+    );
+    let dir = std::env::temp_dir().join(format!("waterbed-tty-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (loud, silent) = (dir.join("loud.json"), dir.join("quiet.json"));
+    let Some(shown) = envelope_on_a_terminal(file, false, &loud) else {
+        eprintln!("util-linux `script` not found: no pseudo-terminal to draw on");
+        return;
+    };
+    assert!(
+        shown.contains("cases; law design: nelder_mead run 0 it "),
+        "{shown:?}"
+    );
+    assert!(shown.contains("best M_s 1."), "{shown:?}");
+    let quiet = envelope_on_a_terminal(file, true, &silent).unwrap();
+    assert!(!quiet.contains("law design"), "{quiet:?}");
+    let report = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    let (a, b) = (report(&loud), report(&silent));
+    assert_eq!(
+        a["summary"]["schedule"]["table"],
+        b["summary"]["schedule"]["table"]
+    );
+    assert_eq!(a["cases"].as_array().map(Vec::len), Some(4));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

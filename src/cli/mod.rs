@@ -341,8 +341,10 @@ pub(crate) fn run(cli: Cli) -> Result<String, CliError> {
         } => {
             let job: EnvelopeJob = parse_job(&read_input(&file)?, &file)?;
             let progress = Progress::on_stderr(job.cases.len(), "cases", quiet);
-            let out =
-                run_envelope_job_with(&job, &crate::design::RunControl::new(), |_| progress.tick());
+            // Only a scheduled law's design reports outer iterations.
+            let control =
+                crate::design::RunControl::new().with_progress(progress.design_hook("cases"));
+            let out = run_envelope_job_with(&job, &control, |_| progress.tick());
             progress.finish();
             to_json(&reply::envelope(&out?)?, pretty)
         }
