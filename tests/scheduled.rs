@@ -270,6 +270,29 @@ fn bad_schedules_name_the_field() {
         json!({"variables": ["qbar"], "polynomial_degree": 9}),
     );
     assert_eq!(err(&job).field(), Some("schedule.polynomial_degree"));
+    // The law's own fields come before the cases' values: a bad name is
+    // itself the error, not a value that every case lacks.
+    for (law, field) in [
+        (
+            json!({"variables": [""], "polynomial_degree": 1}),
+            "schedule.variables[0]",
+        ),
+        (
+            json!({"variables": ["qbar", "qbar"], "breakpoints": {"qbar": [1.0, 2.0]}}),
+            "schedule.variables[1]",
+        ),
+        (
+            json!({"variables": ["alpha"], "polynomial_degree": 9}),
+            "schedule.polynomial_degree",
+        ),
+        (
+            json!({"breakpoints": {"alpha": [1.0]}}),
+            "schedule.breakpoints.alpha",
+        ),
+    ] {
+        let job = scheduled_job(3, 1.0, 2.0, law.clone());
+        assert_eq!(err(&job).field(), Some(field), "{law}");
+    }
     let mut job = scheduled_job(3, 1.0, 2.0, ok);
     job["design"]["objective"] = json!("max_ki");
     job["design"]["ms_max"] = json!(2.0);

@@ -241,7 +241,9 @@ pub struct ScheduleEntry {
     pub gains: Vec<f64>,
 }
 
-fn check_variables(variables: &[String]) -> Result<()> {
+/// 1 to [`MAX_SCHEDULE_VARIABLES`] names, non-empty and distinct; errors
+/// name `schedule.variables…`.
+pub(crate) fn check_variables(variables: &[String]) -> Result<()> {
     if variables.is_empty() || variables.len() > MAX_SCHEDULE_VARIABLES {
         return Err(Error::invalid(
             "schedule.variables",

@@ -17,7 +17,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::design::{design_problem, DesignLimitsSpec, DesignSection};
-use crate::design::schedule::GainSchedule;
+use crate::design::schedule::{check_variables, GainSchedule};
 use crate::design::scheduled::run_scheduled_envelope;
 use crate::design::sweep::validate_values;
 use crate::design::{
@@ -284,7 +284,9 @@ pub fn run_prepared(
 impl EnvelopeJob {
     /// The gain law of a scheduled job and each case's scheduling point (in
     /// the law's variable order). Errors name `schedule…` and
-    /// `cases[i].schedule…` (a value missing, a case with its own controller).
+    /// `cases[i].schedule…` (a value missing, a case with its own
+    /// controller); the law's own fields are checked first, so that a bad
+    /// variable name is reported as itself, not as a value every case lacks.
     pub fn schedule_law(
         &self,
         spec: &ScheduleSpec,
@@ -292,36 +294,16 @@ impl EnvelopeJob {
         if self.design.is_none() {
             return Err(Error::invalid("design", "is required with `schedule`"));
         }
-        let variables = match (&spec.breakpoints, spec.variables.is_empty()) {
+        let variables: Vec<String> = match (&spec.breakpoints, spec.variables.is_empty()) {
             (Some(b), true) => b.keys().cloned().collect(),
             _ => spec.variables.clone(),
         };
-        let points = self.schedule_points(&variables)?;
-        let schedule = match (spec.polynomial_degree, &spec.breakpoints) {
-            (Some(d), None) => GainSchedule::polynomial(variables, d, points.clone())?,
+        check_variables(&variables)?;
+        let law = match (spec.polynomial_degree, &spec.breakpoints) {
+            (Some(d), None) => GainSchedule::polynomial(variables.clone(), d, Vec::new())?,
             (None, Some(b)) => {
-                let lists = variables
-                    .iter()
-                    .map(|v| {
-                        b.get(v).cloned().ok_or_else(|| {
-                            Error::invalid(
-                                format!("schedule.breakpoints.{v}"),
-                                "is missing: give breakpoints for every variable",
-                            )
-                        })
-                    })
-                    .collect::<Result<Vec<_>, Error>>()?;
-                if b.len() != variables.len() {
-                    return Err(Error::invalid(
-                        "schedule.breakpoints",
-                        format!(
-                            "names {} variables; schedule.variables names {}",
-                            b.len(),
-                            variables.len()
-                        ),
-                    ));
-                }
-                GainSchedule::piecewise_linear(variables, lists, points.clone())?
+                let lists = breakpoint_lists(&variables, b)?;
+                GainSchedule::piecewise_linear(variables.clone(), lists, Vec::new())?
             }
             _ => {
                 return Err(Error::invalid(
@@ -330,7 +312,8 @@ impl EnvelopeJob {
                 ))
             }
         };
-        Ok((schedule, points))
+        let points = self.schedule_points(&variables)?;
+        Ok((law.with_points(points.clone()), points))
     }
 
     /// Each case's values of `variables`; errors name the case.
@@ -368,6 +351,37 @@ impl EnvelopeJob {
             })
             .collect()
     }
+}
+
+/// The breakpoints of each of `variables`, in their order; errors name
+/// `schedule.breakpoints…` (a variable without breakpoints, or
+/// breakpoints of a variable the law does not have).
+fn breakpoint_lists(
+    variables: &[String],
+    b: &std::collections::BTreeMap<String, Vec<f64>>,
+) -> Result<Vec<Vec<f64>>, Error> {
+    let lists = variables
+        .iter()
+        .map(|v| {
+            b.get(v).cloned().ok_or_else(|| {
+                Error::invalid(
+                    format!("schedule.breakpoints.{v}"),
+                    "is missing: give breakpoints for every variable",
+                )
+            })
+        })
+        .collect::<Result<Vec<_>, Error>>()?;
+    if b.len() != variables.len() {
+        return Err(Error::invalid(
+            "schedule.breakpoints",
+            format!(
+                "names {} variables; schedule.variables names {}",
+                b.len(),
+                variables.len()
+            ),
+        ));
+    }
+    Ok(lists)
 }
 
 /// `sweep` of the sweep job.
