@@ -5,7 +5,11 @@
 //! CLI's in-process entry points (`parse_job`, which reads the CLI's JSON
 //! or protobuf's JSON mapping, then `run_analyze` / `run_design`), and
 //! random proto requests (built at random, and random bytes decoded)
-//! through the gRPC handlers in-process.
+//! through the gRPC handlers in-process; and envelope jobs and Envelope
+//! requests the same ways, scheduled or not (`schedule` sections with
+//! unsorted, duplicate, NaN and huge breakpoints, cases missing their
+//! scheduling values, unknown variables), with a sentinel case whose
+//! result must not depend on the bad cases around it.
 //!
 //! Each case must: not panic (`catch_unwind`), finish within [`HANG_GUARD`],
 //! and either give a report whose every number is finite (`null` only where
@@ -770,4 +774,668 @@ fn fuzz_proto_random_bytes() {
             Err(_) => Ok(()),
         },
     );
+}
+
+// ------------------------------------------------------------ envelope targets
+
+/// The scheduling variables the generators use: the first two are real
+/// ones, `alpha` is one that cases seldom carry.
+const VARIABLES: [&str; 3] = ["qbar", "mach", "alpha"];
+
+/// A plant of the demo family (actuator and short period) with a
+/// hand-tuned PI, as in docs/examples/envelope.json: the sentinel case
+/// analysed in every independent envelope, whose result must not depend
+/// on the cases around it.
+fn sentinel_case() -> (Value, Value) {
+    let plant = json!({"blocks": [{"tf": {"num": [20.2], "den": [1.0, 20.2]}},
+        {"short_period": {"z_alpha": -1.2, "m_alpha": 18.0, "m_q": -1.0, "z_delta": -0.15, "m_delta": 25.0}}]});
+    let controller = json!({"blocks": [{"tf": {"num": [0.18, 1.9], "den": [1.0, 0.0]}}]});
+    (plant, controller)
+}
+
+/// M_s of the sentinel loop (plant · controller), analysed on its own.
+fn sentinel_ms() -> f64 {
+    let (plant, controller) = sentinel_case();
+    let blocks: Vec<Value> = [plant, controller]
+        .iter()
+        .flat_map(|l| l["blocks"].as_array().cloned().unwrap_or_default())
+        .collect();
+    let spec: waterbed::lti::LoopSpec =
+        serde_json::from_value(json!({ "blocks": blocks })).expect("the sentinel loop's spec");
+    let open_loop = spec.to_open_loop("loop").expect("the sentinel loop builds");
+    waterbed::analysis::analyze(&open_loop, &Default::default())
+        .expect("the sentinel loop analyses")
+        .ms
+}
+
+/// A scheduling value: mostly in a flight envelope's range, sometimes
+/// extreme.
+fn schedule_value() -> impl Strategy<Value = f64> {
+    prop_oneof![4 => 50.0f64..500.0, 1 => extreme()]
+}
+
+/// Breakpoints as users get them wrong: sorted, unsorted, duplicated,
+/// huge, too few.
+fn breakpoint_list() -> impl Strategy<Value = Vec<f64>> {
+    prop_oneof![
+        3 => prop::collection::btree_set(0u32..500, 2..4)
+            .prop_map(|s| s.into_iter().map(f64::from).collect::<Vec<f64>>()),
+        1 => prop::collection::vec(extreme(), 0..5),
+        1 => schedule_value().prop_map(|v| vec![v, v, v + 1.0]),
+        1 => Just(vec![1e308, -1e308]),
+    ]
+}
+
+/// A case's `schedule` values: each variable present or missing, now and
+/// then a wrong type or an out-of-range number.
+fn case_schedule() -> impl Strategy<Value = Option<Value>> {
+    let one = prop_oneof![
+        40 => schedule_value().prop_map(|v| json!(v)),
+        2 => Just(json!(1e308)),
+        1 => prop::sample::select(vec![json!("NaN"), json!(null), json!([1.0])]),
+    ];
+    prop::option::weighted(
+        0.95,
+        prop::collection::vec(prop::option::weighted(0.95, one), VARIABLES.len()).prop_map(
+            |values| {
+                let mut m = serde_json::Map::new();
+                for (name, v) in VARIABLES.iter().zip(values) {
+                    if let Some(v) = v {
+                        m.insert((*name).to_string(), v);
+                    }
+                }
+                Value::Object(m)
+            },
+        ),
+    )
+}
+
+/// The plant of a flight condition: mostly the demo's family (its
+/// instability varies), sometimes anything [`small_plant`] makes.
+fn envelope_plant() -> impl Strategy<Value = Value> {
+    prop_oneof![
+        3 => (4.0f64..30.0).prop_map(|m_alpha| json!({"blocks": [
+            {"tf": {"num": [20.2], "den": [1.0, 20.2]}},
+            {"short_period": {"z_alpha": -1.2, "m_alpha": m_alpha, "m_q": -1.0,
+                              "z_delta": -0.15, "m_delta": 25.0}}]})),
+        1 => small_plant(),
+    ]
+}
+
+/// One case: a plant, now and then its own controller, usually its
+/// scheduling values.
+fn envelope_case() -> impl Strategy<Value = Value> {
+    (
+        envelope_plant(),
+        prop::option::weighted(0.08, (coeffs(3), coeffs(3))),
+        case_schedule(),
+    )
+        .prop_map(|(plant, controller, schedule)| {
+            let mut c = json!({"plant": plant});
+            if let Some((num, den)) = controller {
+                c["controller"] = json!({"blocks": [{"tf": {"num": num, "den": den}}]});
+            }
+            if let Some(s) = schedule {
+                c["schedule"] = s;
+            }
+            c
+        })
+}
+
+/// Which of a law's two bases a `schedule` section gives: one (valid),
+/// both or neither (both invalid).
+fn basis_choice() -> impl Strategy<Value = (bool, bool)> {
+    prop_oneof![
+        4 => Just((true, false)),
+        4 => Just((false, true)),
+        1 => Just((true, true)),
+        1 => Just((false, false)),
+    ]
+}
+
+/// A job-level `schedule`: a polynomial law, a table, both or neither, over
+/// any of the variables (unknown ones included, none now and then).
+fn schedule_section() -> impl Strategy<Value = Value> {
+    let names = || {
+        prop_oneof![
+            9 => prop::sample::subsequence(VARIABLES.to_vec(), 1..=2),
+            1 => Just(Vec::new()),
+        ]
+    };
+    (
+        names(),
+        prop_oneof![6 => 0usize..5, 1 => 5usize..7, 1 => Just(usize::MAX), 1 => Just(1_000_000)],
+        // The table's variables: usually the law's, now and then others.
+        prop::option::weighted(0.15, names()),
+        prop::collection::vec(breakpoint_list(), 2),
+        basis_choice(),
+    )
+        .prop_map(|(variables, degree, others, lists, (poly, table))| {
+            let mut s = json!({});
+            if !variables.is_empty() {
+                s["variables"] = json!(variables);
+            }
+            if poly {
+                s["polynomial_degree"] = json!(degree);
+            }
+            if table {
+                let keys = others.unwrap_or_else(|| variables.clone());
+                let b: serde_json::Map<_, _> = keys
+                    .iter()
+                    .zip(lists)
+                    .map(|(k, v)| ((*k).to_string(), json!(v)))
+                    .collect();
+                s["breakpoints"] = Value::Object(b);
+            }
+            s
+        })
+}
+
+/// The design settings of an envelope: quick designs (one start, a few
+/// iterations), an extreme number now and then.
+fn envelope_design() -> impl Strategy<Value = Value> {
+    (
+        prop::sample::select(vec!["pi", "pi_lead", "pi_lead", "pid"]),
+        prop_oneof![3 => 0.5f64..2.0, 1 => positive_extreme()],
+        1u64..4,
+    )
+        .prop_map(|(s, w1, iters)| {
+            json!({"controller": {"structure": s}, "omega_1": w1,
+                   "optimizer": {"max_iters": iters, "multistart": 1}})
+        })
+}
+
+/// An envelope job: 1 to 4 cases, scheduled about half the time; an
+/// independent one carries the sentinel case at a random index. Returns
+/// the job and the sentinel's index.
+fn envelope_job() -> impl Strategy<Value = (Value, Option<usize>)> {
+    (
+        prop::collection::vec(envelope_case(), 1..4),
+        prop_oneof![3 => 4.0f64..10.0, 1 => positive_extreme()],
+        envelope_design(),
+        prop::option::weighted(0.5, schedule_section()),
+        prop::option::weighted(
+            0.2,
+            prop_oneof![4 => 1usize..3, 1 => Just(0), 1 => Just(10_000)],
+        ),
+        mutation(),
+        any::<usize>(),
+    )
+        .prop_map(|(cases, cap, design, schedule, workers, m, at)| {
+            let mut job =
+                json!({"cases": cases, "limits": {"bandwidth_cap": cap}, "design": design});
+            if let Some(w) = workers {
+                job["workers"] = json!(w);
+            }
+            let scheduled = schedule.is_some();
+            if let Some(s) = schedule {
+                job["schedule"] = s;
+            }
+            // The sentinel goes in after the mutation: it is never edited.
+            let mut job = mutate(job, &m);
+            let sentinel = match job.get_mut("cases").and_then(Value::as_array_mut) {
+                Some(cases) if !scheduled => {
+                    let (plant, controller) = sentinel_case();
+                    let i = at % (cases.len() + 1);
+                    cases.insert(
+                        i,
+                        json!({"name": "sentinel", "plant": plant, "controller": controller}),
+                    );
+                    Some(i)
+                }
+                _ => None,
+            };
+            (job, sentinel)
+        })
+}
+
+/// The index `i` of every `cases[i]` that `text` names.
+fn named_cases(text: &str) -> Vec<usize> {
+    text.match_indices("cases[")
+        .filter_map(|(at, m)| {
+            let rest = &text[at + m.len()..];
+            rest[..rest.find(']')?].parse().ok()
+        })
+        .collect()
+}
+
+/// A case's own error names no other case.
+fn check_case_errors(cases: &[Value], what: &str) -> Result<(), TestCaseError> {
+    for (i, c) in cases.iter().enumerate() {
+        prop_assert_eq!(c["index"].as_u64(), Some(i as u64), "{}: order", what);
+        // The reply writes every field, `error` empty when there is none.
+        if let Some(e) = c.get("error").and_then(Value::as_str) {
+            prop_assert!(
+                named_cases(e).iter().all(|&k| k == i),
+                "{}: case {}'s error names another case: {}",
+                what,
+                i,
+                e
+            );
+        }
+    }
+    Ok(())
+}
+
+/// An envelope job as `waterbed envelope -` runs it.
+fn run_envelope_json(job: Value, sentinel: Option<usize>) -> Result<(), TestCaseError> {
+    let text = job.to_string();
+    log_case(&text);
+    let what = format!("envelope {text:.2000}");
+    let out = guarded(&what, move || -> Result<Value, waterbed::cli::CliError> {
+        let job: waterbed::job::EnvelopeJob = waterbed::cli::parse_job(&text, "-")?;
+        let control = waterbed::design::RunControl::new();
+        waterbed::cli::reply::envelope(&waterbed::job::run_envelope_job(&job, &control)?)
+    })?;
+    let report = match out {
+        Ok(r) => r,
+        Err(e) if e.code == 2 => {
+            let roots = ["cases", "limits", "design", "schedule", "workers", "-"];
+            prop_assert!(
+                names_a_field(&e.message, &roots),
+                "{what}: error names no field: {}",
+                e.message
+            );
+            let n = job["cases"].as_array().map_or(0, Vec::len);
+            prop_assert!(
+                named_cases(&e.message).iter().all(|&k| k < n),
+                "{what}: error names a case that is not there: {}",
+                e.message
+            );
+            return Ok(());
+        }
+        Err(e) => {
+            return Err(TestCaseError::fail(format!(
+                "{what}: exit code {} ({}) on generated input",
+                e.code, e.message
+            )))
+        }
+    };
+    check_report(&report, "").map_err(|e| TestCaseError::fail(format!("{what}: {e}")))?;
+    let cases = report["cases"].as_array().cloned().unwrap_or_default();
+    prop_assert_eq!(
+        Some(cases.len()),
+        job["cases"].as_array().map(Vec::len),
+        "{}: one result per case",
+        &what
+    );
+    check_case_errors(&cases, &what)?;
+    // A mutation may have set `schedule` to null: no law then.
+    let scheduled = job.get("schedule").is_some_and(|s| !s.is_null());
+    prop_assert_eq!(
+        report["summary"].get("schedule").is_some(),
+        scheduled,
+        "{}: the law iff scheduled",
+        &what
+    );
+    if let Some(i) = sentinel {
+        let s = &cases[i];
+        prop_assert_eq!(
+            s["closed_loop_stable"].as_bool(),
+            Some(true),
+            "{}: sentinel {}",
+            &what,
+            s
+        );
+        // The envelope multiplies plant and controller in its own order:
+        // equal to rounding.
+        let (got, want) = (s["ms"].as_f64().unwrap_or(f64::NAN), sentinel_ms());
+        prop_assert!(
+            (got - want).abs() <= 1e-12 * want,
+            "{}: sentinel M_s {} alone {}",
+            what,
+            got,
+            want
+        );
+    }
+    Ok(())
+}
+
+#[test]
+fn fuzz_envelope_json_jobs() {
+    fuzz("envelope JSON", 6, envelope_job(), |(job, sentinel)| {
+        run_envelope_json(job, sentinel)
+    });
+}
+
+/// The demo family's plant in the proto: actuator and short period.
+fn pb_demo_plant(m_alpha: f64) -> pb::Loop {
+    use pb::block::Kind;
+    let blocks = vec![
+        Kind::Tf(pb::Tf {
+            num: vec![20.2],
+            den: vec![1.0, 20.2],
+        }),
+        Kind::ShortPeriod(pb::ShortPeriod {
+            z_alpha: -1.2,
+            m_alpha,
+            m_q: -1.0,
+            z_delta: -0.15,
+            m_delta: 25.0,
+            ..Default::default()
+        }),
+    ];
+    pb::Loop {
+        blocks: blocks
+            .into_iter()
+            .map(|k| pb::Block { kind: Some(k) })
+            .collect(),
+    }
+}
+
+/// The sentinel case in the proto (see [`sentinel_case`]).
+fn pb_sentinel() -> pb::EnvelopeCase {
+    pb::EnvelopeCase {
+        name: "sentinel".into(),
+        plant: Some(pb_demo_plant(18.0)),
+        controller: Some(pb::Loop {
+            blocks: vec![pb::Block {
+                kind: Some(pb::block::Kind::Tf(pb::Tf {
+                    num: vec![0.18, 1.9],
+                    den: vec![1.0, 0.0],
+                })),
+            }],
+        }),
+        schedule: Default::default(),
+    }
+}
+
+/// A number the proto can carry and JSON cannot: NaN and ±∞ too.
+fn pb_number() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        6 => schedule_value(),
+        1 => prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0]),
+    ]
+}
+
+fn pb_envelope_case() -> impl Strategy<Value = pb::EnvelopeCase> {
+    (
+        prop_oneof![8 => (4.0f64..30.0).prop_map(|m| Some(pb_demo_plant(m))), 1 => pb_loop()],
+        prop::option::weighted(0.05, pb_loop()),
+        prop::collection::vec(prop::option::weighted(0.95, pb_number()), VARIABLES.len()),
+        "[a-z]{0,6}",
+    )
+        .prop_map(|(plant, controller, values, name)| pb::EnvelopeCase {
+            name,
+            plant,
+            controller: controller.flatten(),
+            schedule: VARIABLES
+                .iter()
+                .zip(values)
+                .filter_map(|(k, v)| Some(((*k).to_string(), v?)))
+                .collect(),
+        })
+}
+
+fn pb_schedule() -> impl Strategy<Value = pb::ScheduleSpec> {
+    let names = || {
+        prop_oneof![
+            9 => prop::sample::subsequence(VARIABLES.to_vec(), 1..=2),
+            1 => prop::sample::subsequence(vec!["qbar", "qbar", ""], 0..=2),
+        ]
+    };
+    let list = prop_oneof![
+        3 => breakpoint_list(),
+        1 => prop::collection::vec(pb_number(), 0..4),
+    ];
+    (
+        names(),
+        prop_oneof![6 => 0u32..5, 1 => Just(5u32), 1 => Just(u32::MAX)],
+        prop::option::weighted(0.15, names()),
+        prop::collection::vec(list, 2),
+        basis_choice(),
+    )
+        .prop_map(|(variables, degree, others, lists, (poly, table))| {
+            let keys = others.unwrap_or_else(|| variables.clone());
+            let breakpoints = keys
+                .iter()
+                .zip(lists)
+                .map(|(k, values)| ((*k).to_string(), pb::Breakpoints { values }))
+                .collect();
+            pb::ScheduleSpec {
+                variables: variables.into_iter().map(String::from).collect(),
+                polynomial_degree: poly.then_some(degree),
+                breakpoints: if table {
+                    breakpoints
+                } else {
+                    Default::default()
+                },
+            }
+        })
+}
+
+/// An Envelope request: 1 to 4 cases, scheduled about half the time, the
+/// sentinel in an independent one. Returns the request and the sentinel's
+/// index.
+fn pb_envelope() -> impl Strategy<Value = (pb::EnvelopeRequest, Option<usize>)> {
+    (
+        prop::collection::vec(pb_envelope_case(), 1..4),
+        prop_oneof![3 => 4.0f64..10.0, 1 => positive_extreme()],
+        prop_oneof![9 => 1i32..5, 1 => prop::sample::select(vec![0, 5, -1, i32::MAX])],
+        prop_oneof![3 => 0.5f64..2.0, 1 => positive_extreme()],
+        1u32..4,
+        prop::option::weighted(0.5, pb_schedule()),
+        any::<usize>(),
+    )
+        .prop_map(|(mut cases, cap, structure, w1, iters, schedule, at)| {
+            let sentinel = schedule.is_none().then(|| {
+                let i = at % (cases.len() + 1);
+                cases.insert(i, pb_sentinel());
+                i
+            });
+            let request = pb::EnvelopeRequest {
+                cases,
+                limits: Some(pb::DesignLimits {
+                    bandwidth_cap: cap,
+                    ..Default::default()
+                }),
+                design: Some(pb::DesignSection {
+                    controller: Some(pb::ControllerSpec {
+                        structure,
+                        ..Default::default()
+                    }),
+                    omega_1: w1,
+                    optimizer: Some(pb::OptimizerSpec {
+                        max_iters: Some(iters),
+                        multistart: Some(1),
+                        ..Default::default()
+                    }),
+                    ..Default::default()
+                }),
+                plots: false,
+                schedule,
+            };
+            (request, sentinel)
+        })
+}
+
+/// The events of an Envelope stream, or the status that refused it or
+/// ended it.
+fn envelope_events(
+    req: pb::EnvelopeRequest,
+) -> Result<Vec<pb::envelope_response::Event>, tonic::Status> {
+    runtime().block_on(async move {
+        let mut stream = service()
+            .envelope(tonic::Request::new(req))
+            .await?
+            .into_inner();
+        let mut events = Vec::new();
+        while let Some(item) = tokio_stream::StreamExt::next(&mut stream).await {
+            events.extend(item?.event);
+        }
+        Ok(events)
+    })
+}
+
+/// A streamed case's numbers as [`check_report`] has them: finite, but
+/// M_s, M_t and Stein's estimate may be +∞ (a marginal or improper loop).
+fn check_pb_case(c: &pb::CaseResult) -> Result<(), String> {
+    let mut finite = vec![("elapsed_ms", Some(c.elapsed_ms)), ("p_u", c.p_u)];
+    finite.extend([
+        ("gain_margin_upper_db", c.gain_margin_upper_db),
+        ("gain_margin_lower_db", c.gain_margin_lower_db),
+        ("phase_margin_deg", c.phase_margin_deg),
+    ]);
+    if let Some(k) = &c.controller {
+        finite.extend([("controller.kp", Some(k.kp)), ("controller.ki", Some(k.ki))]);
+        finite.extend([
+            ("controller.kd", k.kd),
+            ("controller.lead_zero", k.lead_zero),
+        ]);
+        finite.push(("controller.lead_pole", k.lead_pole));
+    }
+    let unbounded = [("ms", c.ms), ("mt", c.mt), ("stein_ms", c.stein_ms)];
+    let bad = finite
+        .iter()
+        .find(|(_, x)| x.is_some_and(|x| !x.is_finite()))
+        .or_else(|| {
+            unbounded
+                .iter()
+                .find(|(_, x)| x.is_some_and(|x| x.is_nan() || x == f64::NEG_INFINITY))
+        });
+    match bad {
+        Some((k, x)) => Err(format!("case {}: {k} = {x:?}", c.index)),
+        None => Ok(()),
+    }
+}
+
+/// The law and the fit of a summary: every number finite.
+fn check_pb_summary(s: &pb::EnvelopeSummary) -> Result<(), String> {
+    let mut xs = vec![("elapsed_ms", s.elapsed_ms)];
+    if let Some(l) = &s.schedule {
+        xs.extend([("worst_ms", l.worst_ms), ("ms_bound", l.ms_bound)]);
+        xs.extend(l.lead_zero.map(|x| ("lead_zero", x)));
+        xs.extend(l.lead_pole.map(|x| ("lead_pole", x)));
+        for e in &l.table {
+            xs.extend(e.gains.iter().chain(&e.at).map(|&x| ("table", x)));
+        }
+        xs.extend(
+            l.centre
+                .iter()
+                .chain(&l.half_range)
+                .map(|&x| ("normalisation", x)),
+        );
+    }
+    if let Some(f) = &s.fit {
+        for line in [&f.mean, &f.lower, &f.upper].into_iter().flatten() {
+            xs.extend([("fit.a", line.a), ("fit.b", line.b)]);
+        }
+    }
+    match xs.iter().find(|(_, x)| !x.is_finite()) {
+        Some((k, x)) => Err(format!("summary {k} = {x}")),
+        None => Ok(()),
+    }
+}
+
+/// A finished Envelope stream: progress (scheduled only) before any case,
+/// one result per case, the summary last; the sentinel as analysed alone.
+fn check_envelope_stream(
+    what: &str,
+    req_cases: usize,
+    scheduled: bool,
+    sentinel: Option<usize>,
+    events: &[pb::envelope_response::Event],
+) -> Result<(), TestCaseError> {
+    use pb::envelope_response::Event;
+    let fail = |e: String| TestCaseError::fail(format!("{what}: {e}"));
+    let Some((Event::Summary(summary), rest)) = events.split_last() else {
+        return Err(fail("the stream ended without the summary".into()));
+    };
+    let mut cases: Vec<Option<&pb::CaseResult>> = vec![None; req_cases];
+    for e in rest {
+        match e {
+            Event::Progress(p) => {
+                prop_assert!(scheduled, "{}: progress of an independent envelope", what);
+                prop_assert!(
+                    cases.iter().all(Option::is_none),
+                    "{}: progress after a case",
+                    what
+                );
+                prop_assert!(
+                    p.ms.is_none_or(f64::is_finite),
+                    "{}: progress M_s {:?}",
+                    what,
+                    p.ms
+                );
+            }
+            Event::Case(c) => {
+                check_pb_case(c).map_err(fail)?;
+                let slot = cases.get_mut(c.index as usize);
+                prop_assert!(
+                    slot.as_ref().is_some_and(|s| s.is_none()),
+                    "{}: case {} again or out of range",
+                    what,
+                    c.index
+                );
+                if let Some(s) = slot {
+                    *s = Some(c);
+                }
+                prop_assert!(
+                    named_cases(&c.error).iter().all(|&k| k == c.index as usize),
+                    "{}: case {}'s error names another case: {}",
+                    what,
+                    c.index,
+                    c.error
+                );
+            }
+            Event::Summary(_) => return Err(fail("two summaries".into())),
+        }
+    }
+    prop_assert!(
+        cases.iter().all(Option::is_some),
+        "{}: a case is missing",
+        what
+    );
+    prop_assert_eq!(
+        summary.schedule.is_some(),
+        scheduled,
+        "{}: the law iff scheduled",
+        what
+    );
+    check_pb_summary(summary).map_err(fail)?;
+    if let Some(s) = sentinel.and_then(|i| cases[i]) {
+        let want = sentinel_ms();
+        prop_assert_eq!(
+            s.closed_loop_stable,
+            Some(true),
+            "{}: sentinel {:?}",
+            what,
+            s
+        );
+        let got = s.ms.unwrap_or(f64::NAN);
+        prop_assert!(
+            (got - want).abs() <= 1e-12 * want,
+            "{}: sentinel M_s {} alone {}",
+            what,
+            got,
+            want
+        );
+    }
+    Ok(())
+}
+
+fn send_envelope(req: pb::EnvelopeRequest, sentinel: Option<usize>) -> Result<(), TestCaseError> {
+    let what: String = format!("Envelope {req:?}").chars().take(2000).collect();
+    log_case(&what);
+    let (n, scheduled) = (req.cases.len(), req.schedule.is_some());
+    let out = guarded(&what, move || envelope_events(req))?;
+    match out {
+        Ok(events) => check_envelope_stream(&what, n, scheduled, sentinel, &events),
+        Err(s) => {
+            prop_assert!(
+                named_cases(s.message()).iter().all(|&k| k < n),
+                "{}: status names a case that is not there: {}",
+                what,
+                s.message()
+            );
+            check_status(&what, &s)
+        }
+    }
+}
+
+#[test]
+fn fuzz_proto_envelope_requests() {
+    fuzz("proto Envelope", 6, pb_envelope(), |(req, sentinel)| {
+        send_envelope(req, sentinel)
+    });
 }
