@@ -294,16 +294,49 @@ fn decoded<M: Message + Default>(bytes: &[u8]) -> M {
     M::decode(bytes).expect("re-encoded request decodes")
 }
 
-async fn drain<S, T>(mut s: S, what: &str)
+/// Every event of a stream, none of them an error.
+async fn events<S, T>(mut s: S, what: &str) -> Vec<T>
 where
     S: tokio_stream::Stream<Item = Result<T, tonic::Status>> + Unpin,
 {
-    let mut n = 0;
+    let mut out = Vec::new();
     while let Some(item) = s.next().await {
-        item.unwrap_or_else(|e| panic!("{what}: {e:?}"));
-        n += 1;
+        out.push(item.unwrap_or_else(|e| panic!("{what}: {e:?}")));
     }
-    assert!(n > 0, "{what}: empty stream");
+    assert!(!out.is_empty(), "{what}: empty stream");
+    out
+}
+
+async fn drain<S, T>(s: S, what: &str)
+where
+    S: tokio_stream::Stream<Item = Result<T, tonic::Status>> + Unpin,
+{
+    events(s, what).await;
+}
+
+/// A BenchOptimizers stream: one run per problem × method, then the
+/// summary scoring every problem of the suite.
+async fn check_bench<S>(s: S, what: &str)
+where
+    S: tokio_stream::Stream<Item = Result<pb::BenchOptimizersResponse, tonic::Status>> + Unpin,
+{
+    use pb::bench_optimizers_response::Event;
+    let mut all = events(s, what).await;
+    let Some(Event::Summary(summary)) = all.pop().and_then(|e| e.event) else {
+        panic!("{what}: the last event is not the summary");
+    };
+    let problems = waterbed::job::bench_suite(&summary.suite).expect("the suite run");
+    let runs = all
+        .iter()
+        .filter(|e| matches!(e.event, Some(Event::Run(_))))
+        .count();
+    assert_eq!(runs, all.len(), "{what}: only runs before the summary");
+    assert_eq!(
+        runs,
+        problems.len() * waterbed::job::bench_methods().len(),
+        "{what}"
+    );
+    assert_eq!(summary.problems.len(), problems.len(), "{what}");
 }
 
 fn ok<T>(r: Result<T, tonic::Status>, what: &str) -> T {
@@ -333,6 +366,10 @@ async fn call(method: &str, bytes: &[u8], what: &str) {
         "Envelope" => {
             let r = ok(s.envelope(Request::new(decoded(bytes))).await, what);
             drain(r.into_inner(), what).await
+        }
+        "BenchOptimizers" => {
+            let r = ok(s.bench_optimizers(Request::new(decoded(bytes))).await, what);
+            check_bench(r.into_inner(), what).await
         }
         _ => panic!("{what}: unknown method {method}"),
     }
@@ -367,7 +404,7 @@ fn grpcurl_bodies_are_valid_requests_that_succeed() {
     }
     assert_eq!(
         methods.len(),
-        8,
+        9,
         "every RPC has a documented call: {methods:?}"
     );
 }
