@@ -808,6 +808,23 @@ fn sentinel_ms() -> f64 {
         .ms
 }
 
+/// The sentinel's result among the other cases: stable, with its M_s
+/// analysed alone (to rounding: the envelope multiplies plant and
+/// controller in its own order).
+fn check_sentinel(what: &str, stable: Option<bool>, ms: Option<f64>) -> Result<(), TestCaseError> {
+    let want = sentinel_ms();
+    prop_assert_eq!(stable, Some(true), "{}: the sentinel is not stable", what);
+    let got = ms.unwrap_or(f64::NAN);
+    prop_assert!(
+        (got - want).abs() <= 1e-12 * want,
+        "{}: sentinel M_s {} alone {}",
+        what,
+        got,
+        want
+    );
+    Ok(())
+}
+
 /// A scheduling value: mostly in a flight envelope's range, sometimes
 /// extreme.
 fn schedule_value() -> impl Strategy<Value = f64> {
@@ -1068,25 +1085,8 @@ fn run_envelope_json(job: Value, sentinel: Option<usize>) -> Result<(), TestCase
         "{}: the law iff scheduled",
         &what
     );
-    if let Some(i) = sentinel {
-        let s = &cases[i];
-        prop_assert_eq!(
-            s["closed_loop_stable"].as_bool(),
-            Some(true),
-            "{}: sentinel {}",
-            &what,
-            s
-        );
-        // The envelope multiplies plant and controller in its own order:
-        // equal to rounding.
-        let (got, want) = (s["ms"].as_f64().unwrap_or(f64::NAN), sentinel_ms());
-        prop_assert!(
-            (got - want).abs() <= 1e-12 * want,
-            "{}: sentinel M_s {} alone {}",
-            what,
-            got,
-            want
-        );
+    if let Some(s) = sentinel.and_then(|i| cases.get(i)) {
+        check_sentinel(&what, s["closed_loop_stable"].as_bool(), s["ms"].as_f64())?;
     }
     Ok(())
 }
@@ -1394,22 +1394,7 @@ fn check_envelope_stream(
     );
     check_pb_summary(summary).map_err(fail)?;
     if let Some(s) = sentinel.and_then(|i| cases[i]) {
-        let want = sentinel_ms();
-        prop_assert_eq!(
-            s.closed_loop_stable,
-            Some(true),
-            "{}: sentinel {:?}",
-            what,
-            s
-        );
-        let got = s.ms.unwrap_or(f64::NAN);
-        prop_assert!(
-            (got - want).abs() <= 1e-12 * want,
-            "{}: sentinel M_s {} alone {}",
-            what,
-            got,
-            want
-        );
+        check_sentinel(what, s.closed_loop_stable, s.ms)?;
     }
     Ok(())
 }
