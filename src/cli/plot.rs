@@ -148,8 +148,10 @@ pub(crate) fn plot_envelope(
 ) -> Result<EnvelopeOutcome, CliError> {
     let prepared = job.prepare()?;
     check_gains_variable(&prepared, variable)?;
-    let (workers, control) = (job.worker_count(), RunControl::new());
+    let workers = job.worker_count();
     let progress = Progress::on_stderr(job.cases.len(), "cases", quiet);
+    // Only a scheduled law's design reports outer iterations.
+    let control = RunControl::new().with_progress(progress.design_hook("cases"));
     let out = run_prepared(&prepared, workers, &control, |_| progress.tick());
     progress.finish();
     let out = out?;
