@@ -1001,3 +1001,63 @@ fn default_outer_within_0p1_percent_of_best_known() {
     }
     eprintln!("worst gap {:.4} % ({})", 100.0 * worst.0, worst.1);
 }
+
+// ---- Envelope continuation ----
+
+/// Envelope cases are designed in fixed blocks, each from the previous
+/// case's gains (`design::CONTINUATION_BLOCK`). The results must not depend
+/// on the number of workers, and each case must match its design from a
+/// cold start (the sweep) within 1e-4 relative in M_s, the tolerance the
+/// speed work is held to; the reported M_s is the re-analysed loop's.
+#[test]
+fn envelope_continuation_matches_cold_designs_for_any_worker_count() {
+    let env = waterbed::job::synthetic_envelope(1303, 0.0, 3.5).expect("envelope");
+    let mut job = env.clone();
+    // Three blocks and a part block, across a stretch where p_u varies.
+    job.cases = env.cases[600..627].to_vec();
+    let outcome = |workers: usize| {
+        let mut j = job.clone();
+        j.workers = Some(workers);
+        waterbed::job::run_envelope_job(&j, &waterbed::design::RunControl::new())
+            .expect("envelope runs")
+    };
+    let (one, two) = (outcome(1), outcome(2));
+    assert_eq!(one.cases.len(), job.cases.len());
+    for (a, b) in one.cases.iter().zip(&two.cases) {
+        assert_eq!(a.ms, b.ms, "case {}: M_s depends on the workers", a.index);
+        assert_eq!(a.controller, b.controller, "case {}", a.index);
+    }
+    for (c, case) in one.cases.iter().zip(&job.cases) {
+        let cold = run(&DesignJob {
+            plant: Some(case.plant.clone()),
+            plants: Vec::new(),
+            limits: job.limits.clone().expect("limits"),
+            design: job.design.clone().expect("design"),
+        });
+        let ms = c.ms.expect("designed");
+        assert!(
+            (ms - cold.ms).abs() <= 1e-4 * cold.ms,
+            "case {}: continued M_s {ms} vs cold {}",
+            c.index,
+            cold.ms
+        );
+        let k = c.controller.as_ref().expect("controller");
+        let (z, p) = (k.lead_zero.expect("lead"), k.lead_pole.expect("lead"));
+        // C = (k_p + k_i/s)·(s/z + 1)/(s/p + 1).
+        let mut blocks = vec![BlockSpec::Zpk {
+            zeros: vec![[-k.ki / k.kp, 0.0], [-z, 0.0]],
+            poles: vec![[0.0, 0.0], [-p, 0.0]],
+            gain: k.kp * p / z,
+        }];
+        blocks.extend(case.plant.blocks.iter().cloned());
+        let l = LoopSpec { blocks }.to_open_loop("loop").expect("loop");
+        let a = analyze(&l, &AnalysisOptions::default()).expect("analysis");
+        assert!(
+            (a.ms - ms).abs() <= 1e-9 * ms,
+            "case {}: {} vs {ms}",
+            c.index,
+            a.ms
+        );
+        assert!(closed_loop_stability(&l).expect("check").stable);
+    }
+}

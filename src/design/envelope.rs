@@ -18,7 +18,7 @@ use serde::Serialize;
 use super::control::RunControl;
 use super::problem::DesignProblem;
 use super::report::ControllerReport;
-use super::{design_reporting, LimitDepth};
+use super::{design_reporting_from, LimitDepth};
 use crate::analysis::{analyze, unstable_poles, AnalysisOptions, AnalysisReport};
 use crate::error::{Error, Result};
 use crate::limits::{fit_cloud, CloudFit, CloudPoint};
@@ -157,28 +157,36 @@ pub fn run_envelope(
     };
     let results: Vec<Option<CaseResult>> = pool.install(|| {
         cases
-            .par_iter()
+            .par_chunks(CONTINUATION_BLOCK)
             .enumerate()
-            .map(|(index, case)| {
+            .flat_map_iter(|(b, block)| {
                 let _watch = watch.clone().map(interrupt::watch);
-                if interrupt.lock().map_or(true, |g| g.is_some()) {
-                    return None;
-                }
-                let out = control.check().and_then(|()| match case {
-                    Ok(c) => run_case(index, c, template, control),
-                    Err(bad) => Ok(invalid_result(index, bad)),
-                });
-                // A result computed past the interrupt may be partial.
-                match out.and_then(|r| interrupt::check().map(|()| r)) {
-                    Ok(r) => {
-                        on_case(&r);
-                        Some(r)
+                let mut hint: Option<Vec<f64>> = None;
+                let mut out = Vec::with_capacity(block.len());
+                for (k, case) in block.iter().enumerate() {
+                    let index = b * CONTINUATION_BLOCK + k;
+                    if interrupt.lock().map_or(true, |g| g.is_some()) {
+                        out.push(None);
+                        continue;
                     }
-                    Err(e) => {
-                        stop(e);
-                        None
+                    let result = control.check().and_then(|()| match case {
+                        Ok(c) => run_case(index, c, template, control, hint.take()),
+                        Err(bad) => Ok(invalid_result(index, bad)),
+                    });
+                    // A result computed past the interrupt may be partial.
+                    match result.and_then(|r| interrupt::check().map(|()| r)) {
+                        Ok(r) => {
+                            on_case(&r);
+                            hint = r.controller.as_ref().map(gains_of);
+                            out.push(Some(r));
+                        }
+                        Err(e) => {
+                            stop(e);
+                            out.push(None);
+                        }
                     }
                 }
+                out
             })
             .collect()
     });
@@ -312,13 +320,30 @@ pub(crate) fn invalid_result(index: usize, bad: &InvalidCase) -> CaseResult {
     }
 }
 
-/// One case; Err only for interrupts (a case that is invalid or cannot be
-/// stabilized is an Ok result with `error` naming why).
+/// Consecutive cases are designed in blocks of this many, one after
+/// another, each from the previous case's gains (continuation: neighbours
+/// in a swept envelope have similar plants, so those gains usually start
+/// the first outer evaluation and save its sweep). The blocks run in
+/// parallel; their size is fixed, so results do not depend on the number
+/// of workers.
+pub const CONTINUATION_BLOCK: usize = 8;
+
+/// A designed controller's gains (k_p, k_i[, k_d]).
+fn gains_of(c: &ControllerReport) -> Vec<f64> {
+    let mut g = vec![c.kp, c.ki];
+    g.extend(c.kd);
+    g
+}
+
+/// One case (designed from `hint`, a neighbour's gains, when given); Err
+/// only for interrupts (a case that is invalid or cannot be stabilized is
+/// an Ok result with `error` naming why).
 fn run_case(
     index: usize,
     case: &EnvelopeCase,
     template: Option<&DesignProblem>,
     control: &RunControl,
+    hint: Option<Vec<f64>>,
 ) -> Result<CaseResult> {
     let t0 = Instant::now();
     // `+ 0.0`: an empty sum is −0.0.
@@ -335,7 +360,7 @@ fn run_case(
             r.mode = CaseMode::Designed;
             let mut p = t.clone();
             p.plant = case.plant.clone();
-            design_reporting(&p, control, LimitDepth::SteinOnly)
+            design_reporting_from(&p, control, LimitDepth::SteinOnly, hint)
                 .map(|(d, stein)| {
                     r.controller = Some(d.controller.clone());
                     r.stein_ms = stein;

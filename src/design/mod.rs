@@ -143,13 +143,26 @@ pub(crate) fn design_reporting(
     control: &RunControl,
     depth: LimitDepth,
 ) -> Result<(DesignReport, Option<f64>)> {
+    design_reporting_from(problem, control, depth, None)
+}
+
+/// [`design_reporting`] with `hint`, the gains of a design of a nearby
+/// problem (an envelope's previous case), tried as the start of the first
+/// outer evaluation before the start sweep. The hint only saves the sweep:
+/// it must pass the same cap, bound and stability checks as any start.
+pub(crate) fn design_reporting_from(
+    problem: &DesignProblem,
+    control: &RunControl,
+    depth: LimitDepth,
+    hint: Option<Vec<f64>>,
+) -> Result<(DesignReport, Option<f64>)> {
     let t0 = Instant::now();
     problem.validate()?;
     control.check()?;
     refuse_unbounded_floor(problem)?;
     let mut ws = Workspace::new(problem);
     ws.control = control.clone();
-    let search = Search::new(ws, t0, SEARCH_INNER_TOL);
+    let search = Search::new(ws, t0, SEARCH_INNER_TOL).with_hint(hint);
     let outcome = search_theta(&search, problem, control, t0)?;
     let mut ws = search.ws.into_inner();
     ws.set_theta(&outcome.best.theta);

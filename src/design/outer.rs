@@ -116,6 +116,9 @@ pub struct Search<'a> {
     /// Best design so far and the interrupt, shared with the progress
     /// observer (argmin wants observers `'static`).
     pub shared: Arc<Mutex<SharedBest>>,
+    /// Gains to try as a start where no cached design serves (a
+    /// neighbouring envelope case's controller: continuation).
+    pub hint: Option<Vec<f64>>,
 }
 
 /// What the progress observer needs from the search.
@@ -186,7 +189,15 @@ impl<'a> Search<'a> {
             inner_tol,
             phase: Cell::new((0, "nelder_mead")),
             shared: Arc::new(Mutex::new(SharedBest::default())),
+            hint: None,
         }
+    }
+
+    /// The search with `gains` as the start tried where no cached design
+    /// serves (before the sweep); ignored when they do not fit the problem.
+    pub fn with_hint(mut self, gains: Option<Vec<f64>>) -> Self {
+        self.hint = gains;
+        self
     }
 
     /// The observer of one argmin run in the current phase.
@@ -228,33 +239,17 @@ impl<'a> Search<'a> {
             .collect();
         near.sort_by(|a, b| a.0.total_cmp(&b.0));
         for (_, x, signs) in near.into_iter().take(WARM_TRIES) {
-            let e = ws.eval(&x);
-            let x: Vec<f64> = if e.cap_excess > 0.0 {
-                x.iter()
-                    .map(|v| v / (1.0 + e.cap_excess) * (1.0 - 1e-9))
-                    .collect()
-            } else {
-                x
-            };
-            let e = ws.eval(&x);
-            let stable = |ws: &mut Workspace, x: &[f64]| {
-                if exact {
-                    ws.is_stable(x)
-                } else {
-                    ws.grid_says_stable(x)
-                }
-            };
-            if e.j.is_finite()
-                && e.cap_excess <= 1e-9
-                && ws.problem.spec.gain_bounds.contains(&x, 0.0)
-                && stable(&mut ws, &x)
-            {
-                let start = Start {
-                    x,
-                    signs,
-                    ms: e.j,
-                    proven: exact,
-                };
+            if let Some(start) = warm_start(&mut ws, x, signs, exact) {
+                return Ok((start, true));
+            }
+        }
+        let hint = self.hint.as_ref().filter(|h| h.len() == ws.nv);
+        if let Some(x) = hint {
+            let signs = x
+                .iter()
+                .map(|v| if *v == 0.0 { 0.0 } else { v.signum() })
+                .collect();
+            if let Some(start) = warm_start(&mut ws, x.clone(), signs, exact) {
                 return Ok((start, true));
             }
         }
@@ -576,6 +571,36 @@ fn simplex_at(bx: &[(f64, f64)], y0: &[f64], frac: f64) -> Vec<Vec<f64>> {
         simplex.push(v);
     }
     simplex
+}
+
+/// Gains `x` (signs `signs`) known to work nearby as a start at the
+/// workspace's θ: pulled under the cap, within the gain bounds, finite grid
+/// M_s, and stable — by the exact check with `exact`, else by the grid's
+/// count (the start is then unproven).
+fn warm_start(ws: &mut Workspace, x: Vec<f64>, signs: Vec<f64>, exact: bool) -> Option<Start> {
+    let e = ws.eval(&x);
+    let x: Vec<f64> = if e.cap_excess > 0.0 {
+        x.iter()
+            .map(|v| v / (1.0 + e.cap_excess) * (1.0 - 1e-9))
+            .collect()
+    } else {
+        x
+    };
+    let e = ws.eval(&x);
+    let fits =
+        e.j.is_finite() && e.cap_excess <= 1e-9 && ws.problem.spec.gain_bounds.contains(&x, 0.0);
+    let stable = fits
+        && if exact {
+            ws.is_stable(&x)
+        } else {
+            ws.grid_says_stable(&x)
+        };
+    stable.then_some(Start {
+        x,
+        signs,
+        ms: e.j,
+        proven: exact,
+    })
 }
 
 /// One argmin Nelder–Mead run from `simplex` (relative tolerance on the
