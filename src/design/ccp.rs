@@ -655,6 +655,12 @@ impl<'a> Workspace<'a> {
         (0..self.problem.plant_count()).all(|plant| self.is_stable_with(plant, x))
     }
 
+    /// The core's exact check with every plant (no grid screen: for gains
+    /// the screen already passed).
+    pub(crate) fn is_stable_exactly(&mut self, x: &[f64]) -> bool {
+        (0..self.problem.plant_count()).all(|plant| self.is_stable_with(plant, x))
+    }
+
     /// The core's exact check of the loop with plant `plant`.
     fn is_stable_with(&mut self, plant: usize, x: &[f64]) -> bool {
         if self.counters.undecided_checks >= MAX_UNDECIDED_CHECKS {

@@ -3,10 +3,11 @@
 //! Sweep: for crossover candidates ω_x log-spaced over [ω_c/100, ω_c], every
 //! sign pattern of the gains and a few integral (and derivative) corner
 //! ratios, the gain direction is scaled so |L(jω_x)| = 1 and then pulled
-//! down until |L| ≤ 1 holds on the grid above the cap. The candidates are
-//! ranked by their grid M_s bound and checked for closed-loop stability
-//! (the core's check) in that order; the first stable one is the start and
-//! fixes the signs of the gains for the CCP.
+//! down until |L| ≤ 1 holds on the grid above the cap. The candidates the
+//! grid's winding count finds stable are ranked by their grid M_s bound and
+//! checked for closed-loop stability (the core's check) in that order; the
+//! first stable one is the start and fixes the signs of the gains for the
+//! CCP.
 
 use super::ccp::Workspace;
 use crate::analysis::unstable_poles;
@@ -49,18 +50,38 @@ fn signs_of(x: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// The candidates of the sweep, ranked by grid M_s bound (best first):
-/// directions scaled to the crossover of each of the [`scaling_plants`]
-/// (a multi-model start must be stable with every plant; the ranking and
-/// the checks are over all of them).
-fn candidates(ws: &Workspace) -> Vec<(f64, Vec<f64>)> {
+/// The candidates of the sweep, in sweep order: directions scaled to the
+/// crossover of each of the [`scaling_plants`] (a multi-model start must be
+/// stable with every plant; the ranking and the checks are over all of
+/// them), pulled under the cap, within the gain bounds.
+fn candidates(ws: &Workspace) -> Vec<Vec<f64>> {
     let mut out = Vec::new();
     for i in scaling_plants(ws) {
         crossover_candidates(ws, ws.problem.plant_at(i), &mut out);
     }
     scheduled_candidates(ws, &mut out);
-    out.sort_by(|a, b| a.0.total_cmp(&b.0));
     out
+}
+
+/// The candidates the grid's count finds stable, ranked by grid M_s bound
+/// (best first; sweep order on ties), those with a finite bound under the
+/// cap. Screening before ranking spares the bound of the many candidates
+/// the count rejects; the ranking of the rest is that of all candidates.
+fn ranked_candidates(ws: &mut Workspace) -> Result<Vec<(f64, Vec<f64>)>> {
+    let mut ranked = Vec::new();
+    for z in candidates(ws) {
+        ws.control.check()?;
+        if z.iter().any(|v| !v.is_finite()) || !ws.grid_says_stable(&z) {
+            ws.counters.grid_rejections += 1;
+            continue;
+        }
+        let e = ws.eval(&z);
+        if e.j.is_finite() && e.cap_excess <= 1e-9 {
+            ranked.push((e.j, z));
+        }
+    }
+    ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(ranked)
 }
 
 /// A gain schedule's own candidates: for each crossover, sign pattern and
@@ -68,7 +89,7 @@ fn candidates(ws: &Workspace) -> Vec<(f64, Vec<f64>)> {
 /// (|L_i(jω_x)| = 1), the table fitted to them by least squares, pulled
 /// under the cap; kept when the law keeps the signs at every case. A law
 /// spanning slow and fast cases rarely has a constant stable start.
-fn scheduled_candidates(ws: &Workspace, out: &mut Vec<(f64, Vec<f64>)>) {
+fn scheduled_candidates(ws: &Workspace, out: &mut Vec<Vec<f64>>) {
     let Some(fit) = LawFit::new(ws) else {
         return;
     };
@@ -104,13 +125,8 @@ fn scheduled_candidates(ws: &Workspace, out: &mut Vec<(f64, Vec<f64>)>) {
                     .zip(&dir)
                     .all(|(g, d)| *d == 0.0 || g * d > 0.0)
             });
-            let e = ws.eval(&z);
-            if keeps_signs
-                && e.j.is_finite()
-                && e.cap_excess <= 1e-9
-                && ws.gains_within_bounds(&z, 0.0)
-            {
-                out.push((e.j, z));
+            if keeps_signs && ws.gains_within_bounds(&z, 0.0) {
+                out.push(z);
             }
         }
     }
@@ -227,7 +243,7 @@ fn scaling_plants(ws: &Workspace) -> Vec<usize> {
 
 /// The sweep's candidates scaled to |L(jω_x)| = 1 with `plant`, pulled
 /// under the cap on the whole grid, appended to `out` with their grid M_s.
-fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<(f64, Vec<f64>)>) {
+fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<Vec<f64>>) {
     let prob = ws.problem;
     let cap = prob.limits.bandwidth_cap;
     let n = prob.structure.n_gains();
@@ -255,10 +271,8 @@ fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<(f64, Ve
                 let s = 1.0 / (1.0 + excess) * (1.0 - 1e-9);
                 x.iter_mut().for_each(|v| *v *= s);
             }
-            let z = ws.embed(&x);
-            let e = ws.eval(&z);
-            if e.j.is_finite() && e.cap_excess <= 1e-9 && gb.contains(&x, 0.0) {
-                out.push((e.j, z));
+            if gb.contains(&x, 0.0) {
+                out.push(ws.embed(&x));
             }
         }
     }
@@ -268,14 +282,14 @@ fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<(f64, Ve
 /// With `max_ki`, a start must also meet M_s ≤ ms_max (otherwise the
 /// min-M_s CCP is run first by the caller).
 pub(crate) fn find_start(ws: &mut Workspace) -> Result<Start> {
-    let cands = candidates(ws);
+    let cands = ranked_candidates(ws)?;
     let checks0 = ws.counters.stability_checks;
     for (j, x) in cands {
         if ws.counters.stability_checks - checks0 >= MAX_CHECKS {
             break;
         }
         ws.control.check()?;
-        if ws.is_stable(&x) {
+        if ws.is_stable_exactly(&x) {
             return Ok(Start {
                 // Every case's gains have the signs of the first's (a
                 // scheduled candidate is kept only then).
