@@ -1032,7 +1032,7 @@ fn envelope_continuation_matches_cold_designs_for_any_worker_count() {
             plant: Some(case.plant.clone()),
             plants: Vec::new(),
             limits: job.limits.clone().expect("limits"),
-            design: job.design.clone().expect("design"),
+            design: job.design.expect("design"),
         });
         let ms = c.ms.expect("designed");
         assert!(

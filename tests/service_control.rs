@@ -97,21 +97,27 @@ async fn dropped_design_stream_stops_the_work() {
     assert!(checks_running > 0);
     drop(stream);
     let t_drop = Instant::now();
+    work_stops_after_the_drop(&server, "the design").await;
+    eprintln!("stream dropped → work stopped in {:?}", t_drop.elapsed());
+}
+
+/// After a dropped stream: the server's only job stops within 100 ms, is
+/// counted as cancelled, and makes no further checks (the work is really
+/// gone). `what` names the work in the failure message.
+async fn work_stops_after_the_drop(server: &Server, what: &str) {
     let stopped = wait_until(Duration::from_secs(10), || {
         server.metrics.active.load(Ordering::SeqCst) == 0
     })
     .await
-    .expect("the design never stopped after the stream was dropped");
+    .unwrap_or_else(|| panic!("{what} never stopped after the stream was dropped"));
     assert!(
         stopped < Duration::from_millis(100),
         "work stopped {stopped:?} after the drop (limit 100 ms)"
     );
     assert_eq!(server.metrics.cancelled.load(Ordering::Relaxed), 1);
-    // No further checks once stopped: the work is really gone.
     let checks = server.metrics.checks.load(Ordering::Relaxed);
     let _ = wait_until(Duration::from_millis(30), || false).await;
     assert_eq!(server.metrics.checks.load(Ordering::Relaxed), checks);
-    eprintln!("stream dropped → work stopped in {:?}", t_drop.elapsed());
 }
 
 /// A scheduled envelope whose law's design runs for many seconds (the
@@ -146,19 +152,7 @@ async fn dropped_scheduled_envelope_stream_stops_the_work() {
     }
     assert_eq!(server.metrics.active.load(Ordering::SeqCst), 1);
     drop(stream);
-    let stopped = wait_until(Duration::from_secs(10), || {
-        server.metrics.active.load(Ordering::SeqCst) == 0
-    })
-    .await
-    .expect("the law's design never stopped after the stream was dropped");
-    assert!(
-        stopped < Duration::from_millis(100),
-        "work stopped {stopped:?} after the drop (limit 100 ms)"
-    );
-    assert_eq!(server.metrics.cancelled.load(Ordering::Relaxed), 1);
-    let checks = server.metrics.checks.load(Ordering::Relaxed);
-    let _ = wait_until(Duration::from_millis(30), || false).await;
-    assert_eq!(server.metrics.checks.load(Ordering::Relaxed), checks);
+    work_stops_after_the_drop(&server, "the law's design").await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

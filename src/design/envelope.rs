@@ -244,9 +244,10 @@ fn check_job(cases: &[CaseInput], template: Option<&DesignProblem>, workers: usi
     Ok(())
 }
 
-/// The cloud fit over the stable cases, and the warnings of the outcome.
-pub(crate) fn fit_stable_cases(cases: &[CaseResult]) -> (Option<CloudFit>, Vec<String>) {
-    let points: Vec<CloudPoint> = cases
+/// The (p_u, M_s) points of the stable cases (what the cloud fit and its
+/// figure use).
+pub fn stable_cloud_points(cases: &[CaseResult]) -> Vec<CloudPoint> {
+    cases
         .iter()
         .filter(|c| c.closed_loop_stable == Some(true))
         .filter_map(|c| {
@@ -255,7 +256,12 @@ pub(crate) fn fit_stable_cases(cases: &[CaseResult]) -> (Option<CloudFit>, Vec<S
                 ms: c.ms?,
             })
         })
-        .collect();
+        .collect()
+}
+
+/// The cloud fit over the stable cases, and the warnings of the outcome.
+pub(crate) fn fit_stable_cases(cases: &[CaseResult]) -> (Option<CloudFit>, Vec<String>) {
+    let points = stable_cloud_points(cases);
     let mut warnings = Vec::new();
     let failed = cases.iter().filter(|c| c.error.is_some()).count();
     if failed > 0 {

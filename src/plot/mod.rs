@@ -229,16 +229,7 @@ pub fn design_figures(problem: &DesignProblem, report: &DesignReport) -> Result<
 
 /// The (p_u, M_s) points of an envelope's stable cases.
 pub fn envelope_cloud_points(o: &EnvelopeOutcome) -> Vec<CloudPoint> {
-    o.cases
-        .iter()
-        .filter(|c| c.closed_loop_stable == Some(true))
-        .filter_map(|c| {
-            Some(CloudPoint {
-                p_u: c.p_u?,
-                ms: c.ms?,
-            })
-        })
-        .collect()
+    crate::design::envelope::stable_cloud_points(&o.cases)
 }
 
 /// The figures' data of an envelope run of `prepared`: the cloud of its
