@@ -1064,6 +1064,66 @@ fn design_with_an_unbounded_floor_is_refused_at_once() {
     assert!(run.stderr.contains("M_t ≥ inf"), "{}", run.stderr);
 }
 
+/// |L| = k/(1 + ω/100)² with k = 1 − 1.5e-7 stays within 1.5e-7 of 1 over
+/// (0, ~1) rad/s: stable for every delay (|L| < 1), with M_s → 1/(1 − k)
+/// once the delay turns L through −1 near ω = 0. With a delay the sweep
+/// cannot follow, |L| < 1 must be proven step by step.
+#[test]
+fn delay_beyond_resolution_with_gain_within_1e7_of_one_is_stable() {
+    let k = 0.999_999_85;
+    let sup = 1.0 / (1.0 - k);
+    let mut bad = Vec::new();
+    for tau in [1e6, 1e12, 1e150, 1e300] {
+        sub_case(&mut bad, |bad| {
+            let what = format!("k/(1 + s/100)² e^(-s {tau:e})");
+            let job = loop_job(serde_json::json!([
+                { "tf": { "num": [k], "den": [1e-4, 2e-2, 1.0] } }, { "delay": tau }]));
+            let r = analyze(&what, &job).report();
+            if r["closed_loop_stable"] != Value::Bool(true) {
+                bad.push(format!("{what}: not called stable (|L| < 1 everywhere)"));
+            }
+            // sup |S| = 1/(1 − k), approached where the delay puts L on −1;
+            // the peak search samples the spin, so it may fall short.
+            let ms = f(&r, "ms");
+            if !(ms <= sup * (1.0 + 1e-9) && ms >= sup * (1.0 - 1e-4)) {
+                bad.push(format!("{what}: M_s {ms}, sup 1/(1 − k) = {sup}"));
+            }
+        });
+    }
+    assert!(
+        bad.is_empty(),
+        "near-unit gain behind huge delays:\n  {}",
+        bad.join("\n  ")
+    );
+}
+
+/// Found by fuzzing (a slow refusal: 38 s): a stable first-order plant
+/// behind a delay of 1e150 s with `pi_lead2` under a bandwidth cap. Every
+/// start candidate passes the grid's winding count, which cannot see the
+/// delay, and its exact check used to spend up to 10⁵ evaluations where
+/// |L| runs within 1e-7 of 1 (the crossover on the cap, flat lead
+/// stretches), ~1 400 checks in all. No stabilising controller exists
+/// (|L| > 1 near ω = 0, where the delay turns L through −1 ~1e150
+/// times): a refusal naming the cap.
+#[test]
+fn design_behind_a_delay_of_1e150_is_refused_naming_the_cap() {
+    let job = serde_json::json!({
+        "plant": {"blocks": [
+            {"ss": {"a": [[-6.58833414292925]], "b": [[8.080478974667017]],
+                    "c": [[-4.061588929333219]], "d": []}},
+            {"delay": 1e150}]},
+        "limits": {"bandwidth_cap": 71.90909355407175},
+        "design": {"controller": {"structure": "pi_lead2", "lead_ratio_max": 52.62601515137887},
+                   "omega_1": 56.531720693681905, "optimizer": {"max_iters": 3}}
+    });
+    let run = waterbed(
+        "design behind τ = 1e150",
+        &["design", "-"],
+        &job.to_string(),
+    );
+    run.refusal("limits.bandwidth_cap");
+}
+
 /// Stable, with every reported closed-loop pole a finite number with Re < 0.
 fn check_stable_with_poles(bad: &mut Vec<String>, what: &str, r: &Value) {
     if r["closed_loop_stable"] != Value::Bool(true) {

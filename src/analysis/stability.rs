@@ -285,31 +285,7 @@ const NYQUIST_MAX_EVALS: usize = 400_000;
 /// open-loop poles in the right half plane.
 fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability> {
     let p_rhp = unstable_poles(l).len();
-    // On the axis L(jω) by the fast path (`response`); on the indentations
-    // the general complex evaluation.
-    let f = |seg: &Segment, t: f64| {
-        let v = match seg {
-            Segment::Axis { .. } => l.response(t),
-            Segment::Arc { .. } => l.eval(seg.point(t)),
-        };
-        1.0 + finite_value(l, seg.point(t), v)
-    };
-    // Grid samples usable as initial samples: only where the grid is at
-    // least as dense as the sweep's own ten points per decade.
-    let grid = g.filter(|g| {
-        g.w.len() >= 2
-            && g.w.len() == g.l.len()
-            && g.w.windows(2).all(|p| p[1] <= p[0] * SWEEP_RATIO)
-    });
-    let mut tracker = WindingTracker::new(l, NYQUIST_MAX_EVALS, resonance_samples(l));
-    let mut first: Option<Complex64> = None;
-    for seg in &nyquist_contour(l) {
-        tracker.segment(&f, seg, grid);
-        first = first.or(tracker.first);
-        if tracker.interrupted {
-            break;
-        }
-    }
+    let (tracker, first) = nyquist_sweep(l, g);
     interrupt::check()?;
     if tracker.out_of_budget {
         return Err(Error::precondition(
@@ -340,6 +316,40 @@ fn nyquist_stability(l: &OpenLoop, g: Option<&GridResponse>) -> Result<Stability
         return Ok(marginal);
     }
     winding_verdict(l, p_rhp, first, &tracker)
+}
+
+/// Follows 1 + L along the half contour ([`nyquist_contour`]): the
+/// tracker with its count, and the first sample of 1 + L.
+fn nyquist_sweep<'a>(
+    l: &'a OpenLoop,
+    g: Option<&GridResponse>,
+) -> (WindingTracker<'a>, Option<Complex64>) {
+    // On the axis L(jω) by the fast path (`response`); on the indentations
+    // the general complex evaluation.
+    let f = |seg: &Segment, t: f64| {
+        let v = match seg {
+            Segment::Axis { .. } => l.response(t),
+            Segment::Arc { .. } => l.eval(seg.point(t)),
+        };
+        1.0 + finite_value(l, seg.point(t), v)
+    };
+    // Grid samples usable as initial samples: only where the grid is at
+    // least as dense as the sweep's own ten points per decade.
+    let grid = g.filter(|g| {
+        g.w.len() >= 2
+            && g.w.len() == g.l.len()
+            && g.w.windows(2).all(|p| p[1] <= p[0] * SWEEP_RATIO)
+    });
+    let mut tracker = WindingTracker::new(l, NYQUIST_MAX_EVALS, resonance_samples(l));
+    let mut first: Option<Complex64> = None;
+    for seg in &nyquist_contour(l) {
+        tracker.segment(&f, seg, grid);
+        first = first.or(tracker.first);
+        if tracker.interrupted {
+            break;
+        }
+    }
+    (tracker, first)
 }
 
 /// A Nyquist verdict without closed-loop poles (the criterion counts them,
@@ -650,8 +660,9 @@ enum Band {
     Below,
     /// |L| > 1 on the whole step.
     Above,
-    /// Neither.
-    Mixed,
+    /// Neither; `near_unity` when ln|L| is within 4η of 0 on the whole
+    /// step (η the rounding of L), where no bisection can decide it.
+    Mixed { near_unity: bool },
 }
 
 /// Deepest bisection of one step (2⁻⁴⁸ of it: the resolution of f64 in ω).
@@ -660,6 +671,18 @@ const MAX_DEPTH: u32 = 48;
 /// Largest delay rotation τ·Δω, rad, of a step accepted from its chord:
 /// well below π, so that the chord cannot alias whole turns.
 const MAX_STEP_ROTATION: f64 = 1.0;
+
+/// Relative width (of its frequency) below which a step that the delay
+/// turns too fast to ever resolve is enclosed rather than bisected: 2⁻³⁶,
+/// so the band where |L| > 1 is measured to 1.5e-11 of ω, and the
+/// enclosure (which the verdict needs only to prove instability) loses no
+/// more.
+const HOPELESS_WIDTH: f64 = 1.455_191_522_836_685_2e-11;
+
+/// Turns of the delay on a step where |L| is within rounding of 1 beyond
+/// which the step is enclosed, not bisected (each turn would cost a
+/// bisection to full depth near the origin).
+const HOPELESS_TURNS: f64 = 2.0;
 
 /// (floor, ceil) of the number of odd multiples of π a continuous phase
 /// crosses (net, counter-clockwise positive) when it changes by Δ ∈ [lo, hi]
@@ -725,6 +748,32 @@ impl<'a> WindingTracker<'a> {
         }
     }
 
+    /// Whether refining the axis step [ta, tb] at bisection depth `depth`
+    /// is pointless, so that its count is enclosed at once:
+    /// - |L| is within rounding of 1 all over it (`near_unity`) and the
+    ///   delay turns L more than [`HOPELESS_TURNS`] times on it: 1 + L
+    ///   passes within rounding of the origin on every turn, so no
+    ///   bisection can classify any part or decide any crossing;
+    /// - or even its finest bisection (2^(depth − 48) of it) turns the
+    ///   delay by more than [`MAX_STEP_ROTATION`], so no part of it will
+    ///   ever be accepted from a chord, and it is narrower than
+    ///   [`HOPELESS_WIDTH`] of its frequency (or near unity), so refining
+    ///   it only moves a sliver between the bands.
+    ///
+    /// Without this, a loop whose |L| runs within rounding of 1 over a band
+    /// (a design with its crossover on the bandwidth cap) bisects that band
+    /// to the full depth at every level: ~10⁵ evaluations per check.
+    fn hopeless(&self, seg: &Segment, ta: f64, tb: f64, depth: u32, near_unity: bool) -> bool {
+        if !matches!(seg, Segment::Axis { .. }) {
+            return false;
+        }
+        let rotation = self.tau * (tb - ta);
+        let finest = rotation * 0.5f64.powi((MAX_DEPTH - depth.min(MAX_DEPTH)) as i32);
+        let never_slow = finest > MAX_STEP_ROTATION;
+        (near_unity && (never_slow || rotation > HOPELESS_TURNS * std::f64::consts::TAU))
+            || (never_slow && tb - ta <= HOPELESS_WIDTH * tb)
+    }
+
     /// Counts a crossing of the negative real axis on the straight step a → b
     /// (valid because accepted steps are short against |1 + L|). Points on
     /// the real axis count as upper half plane, matching arg = π there.
@@ -771,24 +820,37 @@ impl<'a> WindingTracker<'a> {
         }
     }
 
-    /// Classifies the axis step [a, b] (rad/s) with L = la, lb at its ends:
-    /// |d ln|L(jω)|/dω| ≤ B = Σ 1/dist(root, j[a, b]) over the poles and
-    /// zeros, so ln|L| lies within (ℓa + ℓb)/2 ± B·(b − a)/2 on the step.
+    /// Classifies the axis step [a, b] (rad/s) with L = la, lb at its ends
+    /// by two bounds on ℓ = ln|L(jω)|, whichever is tighter:
+    /// - first order: |dℓ/dω| ≤ B = Σ 1/dist(root, j[a, b]) over the poles
+    ///   and zeros, so ℓ lies within (ℓa + ℓb)/2 ± B·(b − a)/2;
+    /// - second order: |d²ℓ/dω²| ≤ C = Σ 1/dist(root, j[a, b])², so ℓ lies
+    ///   within C·(b − a)²/8 of its chord, between min and max of ℓa, ℓb
+    ///   widened by that much. Where |L| stays near 1 over a wide band
+    ///   (a flat lead, a crossover on the bandwidth cap) the first bound
+    ///   needs steps of 2η/B; the second proves the band with steps of
+    ///   √(8η/C).
     fn band(&self, a: f64, b: f64, la: Complex64, lb: Complex64) -> Band {
         let (ma, mb) = (la.norm(), lb.norm());
         if !(ma.is_finite() && mb.is_finite()) {
-            return Band::Mixed;
+            return Band::Mixed { near_unity: false };
         }
-        let slope = self.slope_bound(a, b);
-        let mid = 0.5 * (ma.ln() + mb.ln());
+        let (slope, curvature) = self.log_bounds(a, b);
+        let (ea, eb) = (ma.ln(), mb.ln());
         let half = 0.5 * slope * (b - a);
+        let bow = 0.125 * curvature * (b - a) * (b - a);
+        let mid = 0.5 * (ea + eb);
+        let upper = (mid + half).min(ea.max(eb) + bow);
+        let lower = (mid - half).max(ea.min(eb) - bow);
         // A margin of the rounding of L keeps |L| = 1 exactly out of both.
-        if mid + half < -self.eta {
+        if upper < -self.eta {
             Band::Below
-        } else if mid - half > self.eta {
+        } else if lower > self.eta {
             Band::Above
         } else {
-            Band::Mixed
+            Band::Mixed {
+                near_unity: upper <= 4.0 * self.eta && lower >= -4.0 * self.eta,
+            }
         }
     }
 
@@ -848,7 +910,14 @@ impl<'a> WindingTracker<'a> {
     /// |d ln L(jω)/dω| on [a, b] (rad/s), so on both |d ln|L|/dω| and
     /// |d arg L/dω|.
     fn slope_bound(&self, a: f64, b: f64) -> f64 {
-        let mut slope = 0.0;
+        self.log_bounds(a, b).0
+    }
+
+    /// (B, C): B as in [`WindingTracker::slope_bound`] and
+    /// C = Σ 1/dist(root, j[a, b])², a bound on |d² ln L(jω)/dω²| (each
+    /// factor jω − r contributes 1/(jω − r)²; the delay's −jωτ none).
+    fn log_bounds(&self, a: f64, b: f64) -> (f64, f64) {
+        let (mut slope, mut curvature) = (0.0, 0.0);
         for r in &self.roots {
             let dy = if r.im < a {
                 a - r.im
@@ -857,9 +926,18 @@ impl<'a> WindingTracker<'a> {
             } else {
                 0.0
             };
-            slope += 1.0 / r.re.hypot(dy);
+            let d2 = r.re * r.re + dy * dy;
+            // Squares near the underflow (or overflow) range lose their
+            // relative accuracy: the distance by hypot there.
+            let d = if (1e-290..1e290).contains(&d2) {
+                d2.sqrt()
+            } else {
+                r.re.hypot(dy)
+            };
+            slope += 1.0 / d;
+            curvature += 1.0 / (d * d);
         }
-        slope
+        (slope, curvature)
     }
 
     /// A step refined to the resolution limit (or out of budget) without
@@ -1084,6 +1162,7 @@ impl<'a> WindingTracker<'a> {
             self.step(fa, fb);
             return;
         }
+        let mut near_unity = false;
         if let Segment::Axis { .. } = seg {
             let (la, lb) = (fa - 1.0, fb - 1.0);
             match self.band(ta, tb, la, lb) {
@@ -1093,10 +1172,13 @@ impl<'a> WindingTracker<'a> {
                         return;
                     }
                 }
-                Band::Mixed => {}
+                Band::Mixed { near_unity: n } => near_unity = n,
             }
         }
-        if depth >= MAX_DEPTH || self.evals >= self.max_evals {
+        if depth >= MAX_DEPTH
+            || self.evals >= self.max_evals
+            || self.hopeless(seg, ta, tb, depth, near_unity)
+        {
             self.unresolved(seg, ta, tb, fa, fb);
             return;
         }
@@ -1186,4 +1268,55 @@ fn uncertain_poles_warning(cl: &closed_loop::ClosedLoopPoles, count: usize) -> S
 #[inline]
 fn chord_short(a: Complex64, b: Complex64) -> bool {
     (b - a).norm_sqr() <= 0.0625 * a.norm_sqr().min(b.norm_sqr())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lti::{Block, Delay, TransferFunction};
+
+    /// k/(1 + s/c)² · e^(−sτ).
+    fn lag2(k: f64, c: f64, tau: f64) -> OpenLoop {
+        let tf = TransferFunction::new(&[k], &[1.0 / (c * c), 2.0 / c, 1.0]).unwrap();
+        OpenLoop::new(vec![Block::Tf(tf), Block::Delay(Delay::new(tau).unwrap())]).unwrap()
+    }
+
+    /// The evaluations the Nyquist sweep spends on `l`, and its verdict.
+    fn sweep_cost(l: &OpenLoop) -> (usize, Result<Stability>) {
+        let (tracker, _) = nyquist_sweep(l, None);
+        (tracker.evals, nyquist_stability(l, None))
+    }
+
+    /// |L| within 1.5e-7 of 1 over (0, ~1) rad/s behind a delay: |L| < 1
+    /// must be proven step by step. The first-order bound on ln|L| alone
+    /// needs steps of ~1e-5 rad/s there (5 430 evaluations at τ = 1e6 s,
+    /// 7 158 at 1e150 s); with the second-order bound the sweep takes 162
+    /// and 1 890.
+    #[test]
+    fn gain_near_one_behind_a_huge_delay_is_proven_cheaply() {
+        for (tau, most) in [(1e6, 500), (1e150, 2_500)] {
+            let (evals, verdict) = sweep_cost(&lag2(0.999_999_85, 100.0, tau));
+            assert!(evals < most, "τ = {tau:e}: {evals} evaluations");
+            assert!(verdict.unwrap().stable, "τ = {tau:e}");
+        }
+    }
+
+    /// |L| within 1e-15 of 1 near ω = 0, below the rounding of L: 1 + L
+    /// passes within rounding of the origin where the delay first turns L
+    /// onto −1 (ω = π/τ), and a delay of 1e150 s turns it ~1e146 more
+    /// times before |L| leaves rounding. The sweep reports the first pass
+    /// (marginal) and encloses the rest at once instead of bisecting turn
+    /// by turn to the evaluation budget (400 000 evaluations, then
+    /// "not decided").
+    #[test]
+    fn gain_within_rounding_of_one_behind_a_huge_delay_is_enclosed_at_once() {
+        let tau = 1e150;
+        let l = lag2(1.0 - 1e-15, 1e3, tau);
+        let (evals, verdict) = sweep_cost(&l);
+        assert!(evals < 20_000, "{evals} evaluations");
+        let v = verdict.unwrap();
+        assert!(!v.stable && v.marginal, "{v:?}");
+        let w = v.marginal_freq.unwrap();
+        assert!((w * tau / std::f64::consts::PI - 1.0).abs() < 1e-6, "{w:e}");
+    }
 }
