@@ -1332,6 +1332,88 @@ fn class9_envelope_with_one_bad_case() {
     );
 }
 
+/// Cases that do not even read — a block of unknown type, a block with no
+/// type, a gain given as text, a schedule value as text, a case that is not
+/// an object — cost those cases only: each is a result with the error
+/// naming its field, and the other cases' results are exactly those of the
+/// job without the bad cases.
+#[test]
+fn envelope_cases_that_do_not_read_cost_only_themselves() {
+    let controller =
+        serde_json::json!({ "blocks": [{ "tf": { "num": [0.18, 1.9], "den": [1.0, 0.0] } }] });
+    let good = |i: usize| serde_json::json!({ "name": format!("good {i}"), "plant": demo_plant(), "controller": controller });
+    let bad = [
+        (
+            serde_json::json!({ "name": "tff", "plant": { "blocks": [{ "tff": { "num": [1.0], "den": [1.0, 1.0] } }] }, "controller": controller }),
+            "cases[1].plant.blocks[0]",
+        ),
+        (
+            serde_json::json!({ "name": "typeless", "plant": { "blocks": [{ "delay": 0.01 }, {}] }, "controller": controller }),
+            "cases[3].plant.blocks[1]",
+        ),
+        (
+            serde_json::json!({ "name": "text gain", "plant": demo_plant(), "controller": { "blocks": [{ "zpk": { "gain": "high" } }] } }),
+            "cases[5].controller.blocks[0]",
+        ),
+        (
+            serde_json::json!({ "name": "unknown field", "plant": demo_plant(), "controller": controller, "mach": 0.9 }),
+            "cases[7]",
+        ),
+        (serde_json::json!(17), "cases[9]"),
+    ];
+    let mut cases = Vec::new();
+    for (i, (b, _)) in bad.iter().enumerate() {
+        cases.push(good(i));
+        cases.push(b.clone());
+    }
+    let job = serde_json::json!({ "cases": cases, "workers": 2 });
+    let run = waterbed(
+        "envelope with unreadable cases",
+        &["envelope", "-"],
+        &job.to_string(),
+    );
+    let r = run.report();
+    let results = r["cases"].as_array().cloned().unwrap_or_default();
+    assert_eq!(
+        results.len(),
+        10,
+        "one result per case: {:.400}",
+        run.stdout
+    );
+    let clean: Vec<Value> = (0..bad.len()).map(good).collect();
+    let alone = waterbed(
+        "envelope of the good cases",
+        &["envelope", "-"],
+        &serde_json::json!({ "cases": clean, "workers": 2 }).to_string(),
+    )
+    .report();
+    for (k, (_, field)) in bad.iter().enumerate() {
+        let (g, b) = (&results[2 * k], &results[2 * k + 1]);
+        let error = b["error"].as_str().unwrap_or("");
+        assert!(
+            error.starts_with(&format!("{field}:")),
+            "case {}: error {error:?} should name {field}",
+            2 * k + 1
+        );
+        // Equal but for the index and the time taken.
+        let strip = |c: &Value| {
+            let mut c = c.clone();
+            if let Some(o) = c.as_object_mut() {
+                o.remove("index");
+                o.remove("elapsed_ms");
+            }
+            c
+        };
+        assert_eq!(g["index"], 2 * k, "results in case order");
+        assert_eq!(
+            strip(g),
+            strip(&alone["cases"][k]),
+            "good case {} differs from its result without the bad cases",
+            2 * k
+        );
+    }
+}
+
 /// Class 10: contract and limits.
 #[test]
 fn class10_contract_and_limits() {

@@ -382,20 +382,34 @@ async fn status_codes_name_the_field() {
         .unwrap_err();
     assert_eq!(e.code(), Code::ResourceExhausted, "{e:?}");
 
-    // Envelope and sweep field paths.
-    let e = client
+    // Envelope and sweep field paths. A case without a plant costs that
+    // case only: its result carries the error.
+    let mut stream = client
         .envelope(pb::EnvelopeRequest {
             cases: vec![pb::EnvelopeCase {
                 name: "no plant".into(),
                 plant: None,
-                controller: None,
+                controller: Some(convert::loop_message(&waterbed::lti::LoopSpec {
+                    blocks: vec![waterbed::job::pi_lead2(0.15, 1.3, 11.0, 230.0)],
+                })),
                 ..Default::default()
             }],
             ..Default::default()
         })
         .await
-        .unwrap_err();
-    assert_status(&e, Code::InvalidArgument, "cases[0].plant: missing");
+        .unwrap()
+        .into_inner();
+    let mut errors = Vec::new();
+    while let Some(ev) = stream.message().await.unwrap() {
+        if let Some(pb::envelope_response::Event::Case(r)) = ev.event {
+            errors.push(r.error);
+        }
+    }
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].starts_with("cases[0].plant: missing"),
+        "{errors:?}"
+    );
     let e = client
         .sweep(pb::SweepRequest {
             base: Some(convert::design_request(&demo_design_job().unwrap())),
@@ -632,6 +646,7 @@ async fn envelope_streams_each_case_then_the_cloud_fit() {
             blocks: vec![controller],
         }),
         schedule: None,
+        unreadable: None,
     });
     let mut stream = client
         .envelope(convert::envelope_request(&job))

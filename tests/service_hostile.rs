@@ -512,12 +512,13 @@ async fn bad_envelope_cases_lose_no_data() {
         ]}))
         .unwrap(),
     );
+    // Case 2 with a block that has no type, case 7 with no plant at all:
+    // models that do not even convert.
+    let mut request = convert::envelope_request(&job);
+    request.cases[2].plant.as_mut().unwrap().blocks[0].kind = None;
+    request.cases[7].plant = None;
     let mut c = client(server.addr).await;
-    let mut stream = c
-        .envelope(convert::envelope_request(&job))
-        .await
-        .unwrap()
-        .into_inner();
+    let mut stream = c.envelope(request.clone()).await.unwrap().into_inner();
     let mut cases = Vec::new();
     let mut summary = None;
     while let Some(ev) = tokio::time::timeout(GUARD, stream.message())
@@ -547,10 +548,18 @@ async fn bad_envelope_cases_lose_no_data() {
                 r.index,
                 r.error
             ),
+            2 => assert!(
+                r.error
+                    .starts_with("cases[2].plant.blocks[0]: no block kind"),
+                "{}",
+                r.error
+            ),
+            7 => assert!(r.error.starts_with("cases[7].plant:"), "{}", r.error),
             _ => assert!(r.ms.is_some(), "case {} lost: {}", r.index, r.error),
         }
     }
-    // The CLI gives the same cases.
+    // The job layer gives the same cases.
+    let job = convert::envelope_job(&request, 2).unwrap();
     let out = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
     assert_eq!(out.cases.len(), 9);
     for (got, want) in cases.iter().zip(&out.cases) {

@@ -24,6 +24,12 @@ pub trait RequestJob: DeserializeOwned + Sized {
     type Request: prost::Message + Default;
     /// The job the service would run for this request.
     fn from_request(r: &Self::Request) -> crate::Result<Self>;
+    /// Whether every part of the job read (an envelope keeps the cases
+    /// that do not read as results with their errors; such a job is tried
+    /// in the other dialect before it is taken).
+    fn fully_read(&self) -> bool {
+        true
+    }
 }
 
 macro_rules! request_job {
@@ -47,25 +53,41 @@ request_job!(FitCloudJob, FitCloudRequest, |r| Ok(
 request_job!(FitPrototypeJob, FitPrototypeRequest, |r| {
     convert::fit_prototype_job(r)
 });
-request_job!(EnvelopeJob, EnvelopeRequest, |r| {
-    let mut job = convert::envelope_job(r, default_workers())?;
-    // The request carries no worker count: the machine's cores, as a
-    // CLI job without `workers`.
-    job.workers = None;
-    Ok(job)
-});
+impl RequestJob for EnvelopeJob {
+    const MESSAGE: &'static str = "EnvelopeRequest";
+    type Request = pb::EnvelopeRequest;
+    fn from_request(r: &pb::EnvelopeRequest) -> crate::Result<Self> {
+        let mut job = convert::envelope_job(r, default_workers())?;
+        // The request carries no worker count: the machine's cores, as a
+        // CLI job without `workers`.
+        job.workers = None;
+        Ok(job)
+    }
+    fn fully_read(&self) -> bool {
+        self.cases.iter().all(|c| c.unreadable.is_none())
+    }
+}
 
 /// The job in `text` (from `what`), in either dialect. When neither reads
 /// it, the error gives both reasons, the CLI's first.
 pub fn parse_job<J: RequestJob>(text: &str, what: &str) -> Result<J, CliError> {
     let own = match serde_json::from_str::<J>(text) {
-        Ok(job) => return Ok(job),
-        Err(e) => e,
+        Ok(job) if job.fully_read() => return Ok(job),
+        Ok(partly) => Ok(partly),
+        Err(e) => Err(e),
     };
-    match request_from_json::<J::Request>(J::MESSAGE, text) {
-        Ok(request) => Ok(J::from_request(&request)?),
-        Err(mapped) => Err(CliError::input(format!(
+    let (request, own) = match (request_from_json::<J::Request>(J::MESSAGE, text), own) {
+        (Ok(request), own) => (request, own),
+        // Read in the CLI's own JSON, some cases with their errors.
+        (Err(_), Ok(partly)) => return Ok(partly),
+        (Err(mapped), Err(own)) => return Err(CliError::input(format!(
             "{what}: invalid job: {own} (nor is it a request in protobuf's JSON mapping: {mapped})"
         ))),
+    };
+    match (J::from_request(&request), own) {
+        (Ok(job), Ok(partly)) if !job.fully_read() => Ok(partly),
+        (Ok(job), _) => Ok(job),
+        (Err(_), Ok(partly)) => Ok(partly),
+        (Err(e), Err(_)) => Err(e.into()),
     }
 }

@@ -60,13 +60,103 @@ pub struct CaseSpec {
     /// variable of its `schedule`), e.g. `{"qbar": 310.0, "mach": 0.9}`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub schedule: Option<std::collections::BTreeMap<String, f64>>,
+    /// Why the case could not be read (a block of unknown type, a field of
+    /// the wrong type), naming the field: the case reports this error and
+    /// costs no other case. Set by the readers of JSON and of requests;
+    /// never part of the JSON itself.
+    #[serde(skip)]
+    pub unreadable: Option<Unreadable>,
+}
+
+/// A case that did not read: the error naming its field, and whether the
+/// case was to be designed (it gave no `controller`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unreadable {
+    /// The error, naming `cases[i]…`.
+    pub error: Error,
+    /// The case gave no controller of its own.
+    pub designed: bool,
+}
+
+impl CaseSpec {
+    /// Case `i` of an envelope job from its JSON: the case, or, when it
+    /// does not read, a case carrying the error (its name and `schedule`
+    /// kept where they read, so that the case is still named and placed).
+    pub fn from_json(i: usize, v: serde_json::Value) -> CaseSpec {
+        match serde_json::from_value::<CaseSpec>(v.clone()) {
+            Ok(case) => case,
+            Err(e) => CaseSpec {
+                name: v.get("name").and_then(|n| n.as_str()).map(str::to_string),
+                plant: LoopSpec { blocks: Vec::new() },
+                controller: None,
+                schedule: v
+                    .get("schedule")
+                    .and_then(|s| serde_json::from_value(s.clone()).ok()),
+                unreadable: Some(Unreadable {
+                    error: unreadable_field(i, &v, &e),
+                    designed: v.is_object() && v.get("controller").is_none(),
+                }),
+            },
+        }
+    }
+
+    /// Whether the case read and is to be designed (it has no controller
+    /// of its own). A case that did not read reports its own error.
+    fn designed(&self) -> bool {
+        self.unreadable.is_none() && self.controller.is_none()
+    }
+}
+
+/// The error of case `i` that did not read (`e` the reader's message),
+/// naming the innermost field it can: `cases[i].plant.blocks[j]`,
+/// `cases[i].controller`, `cases[i].schedule`, else `cases[i]`.
+fn unreadable_field(i: usize, v: &serde_json::Value, e: &serde_json::Error) -> Error {
+    for key in ["plant", "controller"] {
+        let Some(l) = v.get(key) else { continue };
+        let blocks = l.get("blocks").and_then(|b| b.as_array());
+        for (j, b) in blocks.into_iter().flatten().enumerate() {
+            if b.as_object().is_some_and(|o| o.is_empty()) {
+                return Error::invalid(
+                    format!("cases[{i}].{key}.blocks[{j}]"),
+                    "no block kind set (one of tf, zpk, ss, delay, short_period)",
+                );
+            }
+            if let Err(e) = serde_json::from_value::<crate::lti::BlockSpec>(b.clone()) {
+                return Error::invalid(format!("cases[{i}].{key}.blocks[{j}]"), e.to_string());
+            }
+        }
+        if let Err(e) = serde_json::from_value::<LoopSpec>(l.clone()) {
+            return Error::invalid(format!("cases[{i}].{key}"), e.to_string());
+        }
+    }
+    if let Some(s) = v.get("schedule") {
+        if let Err(e) = serde_json::from_value::<std::collections::BTreeMap<String, f64>>(s.clone())
+        {
+            return Error::invalid(format!("cases[{i}].schedule"), e.to_string());
+        }
+    }
+    Error::invalid(format!("cases[{i}]"), e.to_string())
+}
+
+/// `cases` of an envelope job, each read on its own
+/// ([`CaseSpec::from_json`]): a case that does not read costs that case
+/// only. Anything but a list is an error of the job.
+fn read_cases<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<CaseSpec>, D::Error> {
+    let raw = Vec::<serde_json::Value>::deserialize(d)?;
+    Ok(raw
+        .into_iter()
+        .enumerate()
+        .map(|(i, v)| CaseSpec::from_json(i, v))
+        .collect())
 }
 
 /// The envelope job file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvelopeJob {
-    /// The flight conditions (1 to 10 000).
+    /// The flight conditions (1 to 10 000); a case that does not read is
+    /// a result with its error, not a failure of the job.
+    #[serde(deserialize_with = "read_cases")]
     pub cases: Vec<CaseSpec>,
     /// Bandwidth cap and hardware limits of the designed cases.
     #[serde(default)]
@@ -121,7 +211,7 @@ impl EnvelopeJob {
             }
         }
         if self.design.is_none() {
-            if let Some(i) = self.cases.iter().position(|c| c.controller.is_none()) {
+            if let Some(i) = self.cases.iter().position(CaseSpec::designed) {
                 return Err(Error::invalid(
                     format!("cases[{i}].controller"),
                     "is absent and no `design` section was given: give a controller to analyse or `limits` and `design` to design one",
@@ -160,6 +250,13 @@ impl CaseSpec {
     /// `cases[i].controller…`.
     fn to_domain(&self, i: usize) -> CaseInput {
         let name = self.name.clone().unwrap_or_else(|| format!("case[{i}]"));
+        if let Some(u) = &self.unreadable {
+            return Err(InvalidCase {
+                name,
+                designed: u.designed,
+                error: u.error.clone(),
+            });
+        }
         let built = self
             .plant
             .to_open_loop(&format!("cases[{i}].plant"))
@@ -333,15 +430,30 @@ impl EnvelopeJob {
             }
         };
         let points = self.schedule_points(&variables)?;
-        Ok((law.with_points(points.clone()), points))
+        let read: Vec<Vec<f64>> = points
+            .iter()
+            .zip(&self.cases)
+            .filter(|(_, c)| c.unreadable.is_none())
+            .map(|(p, _)| p.clone())
+            .collect();
+        Ok((law.with_points(read), points))
     }
 
-    /// Each case's values of `variables`; errors name the case.
+    /// Each case's values of `variables`; errors name the case. A case
+    /// that did not read is reported with its own error and not designed:
+    /// its point is whatever of it read (zero elsewhere), and unused.
     fn schedule_points(&self, variables: &[String]) -> Result<Vec<Vec<f64>>, Error> {
         self.cases
             .iter()
             .enumerate()
             .map(|(i, c)| {
+                if c.unreadable.is_some() {
+                    let values = c.schedule.clone().unwrap_or_default();
+                    return Ok(variables
+                        .iter()
+                        .map(|v| values.get(v).copied().filter(|x| x.is_finite()).unwrap_or(0.0))
+                        .collect());
+                }
                 if c.controller.is_some() {
                     return Err(Error::invalid(
                         format!("cases[{i}].controller"),

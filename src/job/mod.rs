@@ -31,7 +31,7 @@ pub use design::{
 pub use envelope::{
     default_workers, run_envelope_job, run_envelope_job_with, run_independent, run_prepared,
     run_sweep_job, CaseSpec, EnvelopeJob, PreparedEnvelope, ScheduleSpec, SweepJob, SweepSection,
-    SweepVariableSpec,
+    SweepVariableSpec, Unreadable,
 };
 pub use examples::{
     demo_airframe, demo_design_job, demo_hardware, demo_loop, demo_loop_spec, demo_plant,

@@ -20,7 +20,7 @@ use crate::job::{
     AnalyzeJob, AnalyzeLimits, AnalyzeOutput, BenchJob, BenchOutcome, BenchRun, CaseSpec,
     DesignJob, DesignLimitsSpec, DesignSection, EnvelopeJob, FitCloudJob, FitPrototypeJob,
     FitPrototypeOutput, GridSpec, PerformanceProfile, ProblemScore, ScheduleSpec, SteinJob,
-    SteinOutput, SweepJob, SweepSection, SweepVariableSpec,
+    SteinOutput, SweepJob, SweepSection, SweepVariableSpec, Unreadable,
 };
 use crate::limits::{
     CloudFit, CloudLine, CloudPoint, IdealFit, LimitReport, RealizableFit, SensitivityFloor,
@@ -287,25 +287,49 @@ pub fn design_sections(
     ))
 }
 
+/// Case `i` of an envelope request. A case whose models do not convert
+/// (a block without a type, a missing plant) carries the error naming its
+/// field and costs that case only.
+fn envelope_case(i: usize, c: &pb::EnvelopeCase) -> CaseSpec {
+    let models = loop_spec(c.plant.as_ref(), &format!("cases[{i}].plant")).and_then(|plant| {
+        let controller = match &c.controller {
+            Some(k) => Some(loop_spec(Some(k), &format!("cases[{i}].controller"))?),
+            None => None,
+        };
+        Ok((plant, controller))
+    });
+    let schedule =
+        (!c.schedule.is_empty()).then(|| c.schedule.iter().map(|(k, v)| (k.clone(), *v)).collect());
+    let name = (!c.name.is_empty()).then(|| c.name.clone());
+    match models {
+        Ok((plant, controller)) => CaseSpec {
+            name,
+            plant,
+            controller,
+            schedule,
+            unreadable: None,
+        },
+        Err(error) => CaseSpec {
+            name,
+            plant: LoopSpec { blocks: Vec::new() },
+            controller: None,
+            schedule,
+            unreadable: Some(Unreadable {
+                error,
+                designed: c.controller.is_none(),
+            }),
+        },
+    }
+}
+
 /// An envelope request as the CLI's envelope job.
 pub fn envelope_job(r: &pb::EnvelopeRequest, workers: usize) -> Result<EnvelopeJob> {
     let cases = r
         .cases
         .iter()
         .enumerate()
-        .map(|(i, c)| {
-            Ok(CaseSpec {
-                name: (!c.name.is_empty()).then(|| c.name.clone()),
-                plant: loop_spec(c.plant.as_ref(), &format!("cases[{i}].plant"))?,
-                controller: match &c.controller {
-                    Some(k) => Some(loop_spec(Some(k), &format!("cases[{i}].controller"))?),
-                    None => None,
-                },
-                schedule: (!c.schedule.is_empty())
-                    .then(|| c.schedule.iter().map(|(k, v)| (k.clone(), *v)).collect()),
-            })
-        })
-        .collect::<Result<Vec<_>>>()?;
+        .map(|(i, c)| envelope_case(i, c))
+        .collect();
     let (limits, design) = match (&r.limits, &r.design) {
         (None, None) => (None, None),
         (l, d) => {
