@@ -80,9 +80,11 @@ pub fn parse_job<J: RequestJob>(text: &str, what: &str) -> Result<J, CliError> {
         (Ok(request), own) => (request, own),
         // Read in the CLI's own JSON, some cases with their errors.
         (Err(_), Ok(partly)) => return Ok(partly),
-        (Err(mapped), Err(own)) => return Err(CliError::input(format!(
+        (Err(mapped), Err(own)) => {
+            return Err(CliError::input(format!(
             "{what}: invalid job: {own} (nor is it a request in protobuf's JSON mapping: {mapped})"
-        ))),
+        )))
+        }
     };
     match (J::from_request(&request), own) {
         (Ok(job), Ok(partly)) if !job.fully_read() => Ok(partly),

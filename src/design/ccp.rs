@@ -93,6 +93,8 @@ pub struct Workspace<'a> {
     inv_c2: Vec<f64>,
     /// ω_k ≥ ω_c.
     pub above_cap: Vec<bool>,
+    /// The indices k of the points with ω_k ≥ ω_c, ascending.
+    cap_rows: Vec<usize>,
     /// B_vk = b_g(jω_k; θ)·P(jω_k)·φ_j, variable v = j·n + g, stored point
     /// by point with stride [`nv`](Self::nv) (φ = 1 without a schedule).
     pub b: Vec<Complex64>,
@@ -241,6 +243,7 @@ impl<'a> Workspace<'a> {
             c: Vec::new(),
             inv_c2: Vec::new(),
             above_cap: Vec::new(),
+            cap_rows: Vec::new(),
             b: Vec::new(),
             gain_rows: Vec::new(),
             segment_ranges: Vec::new(),
@@ -304,6 +307,7 @@ impl<'a> Workspace<'a> {
         self.c.clear();
         self.inv_c2.clear();
         self.above_cap.clear();
+        self.cap_rows.clear();
         for plant in 0..self.problem.plant_count() {
             let range = segments.get(plant).cloned().unwrap_or(0..0);
             let mut all: Vec<(f64, Option<Complex64>)> = old_w[range.clone()]
@@ -351,6 +355,9 @@ impl<'a> Workspace<'a> {
             self.c.push(c);
             self.inv_c2.push(1.0 / (c * c));
             self.above_cap.push(w >= cap);
+            if w >= cap {
+                self.cap_rows.push(self.w.len() - 1);
+            }
         }
     }
 
@@ -577,12 +584,16 @@ impl<'a> Workspace<'a> {
     /// points only ([`GridEval::cap_excess`] without the rest of the grid).
     pub fn cap_excess(&self, x: &[f64]) -> f64 {
         // Squared magnitudes, one root at the end; `hypot` only on overflow.
-        let mut cap2 = f64::NEG_INFINITY;
-        for (row, &above) in self.b.chunks_exact(self.nv).zip(&self.above_cap) {
-            if above {
-                cap2 = cap2.max(Self::l(row, x).norm_sqr());
-            }
-        }
+        // Runs for every start candidate: unrolled for two and three gains.
+        let cap2 = match (self.nv, x) {
+            (2, &[a, b]) => self.max_cap_norm_sqr(&[a, b]),
+            (3, &[a, b, c]) => self.max_cap_norm_sqr(&[a, b, c]),
+            _ => self
+                .cap_rows
+                .iter()
+                .map(|&k| Self::l(self.row(k), x).norm_sqr())
+                .fold(f64::NEG_INFINITY, f64::max),
+        };
         let cap = if cap2 == f64::NEG_INFINITY {
             cap2
         } else if cap2.is_finite() {
@@ -600,6 +611,21 @@ impl<'a> Workspace<'a> {
             excess = excess.max(Self::l(&m.b, x).norm() / m.bound - 1.0);
         }
         excess
+    }
+
+    /// max |L|² over the above-cap points for the `N` variables `x`
+    /// (summed as [`Self::l`] sums them).
+    fn max_cap_norm_sqr<const N: usize>(&self, x: &[f64; N]) -> f64 {
+        let mut cap2 = f64::NEG_INFINITY;
+        for &k in &self.cap_rows {
+            let row = &self.b[k * N..k * N + N];
+            let mut v = Complex64::new(0.0, 0.0);
+            for i in 0..N {
+                v += row[i] * x[i];
+            }
+            cap2 = cap2.max(v.norm_sqr());
+        }
+        cap2
     }
 
     /// [`Self::eval`] with overflow-safe magnitudes (`hypot`).
@@ -735,29 +761,23 @@ impl<'a> Workspace<'a> {
     /// crossing of the negative real axis by the segments between points —
     /// the sum of the steps' principal arguments with two `atan2` in all.
     fn phase_change(&self, plant: usize, range: std::ops::Range<usize>, x: &[f64]) -> f64 {
-        let mut crossings = 0i64;
-        let mut first: Option<Complex64> = None;
-        let mut prev: Option<Complex64> = None;
-        for l in self.segment_loop(plant, range, x) {
-            let v = l + 1.0;
-            if !(v.re.is_finite() && v.im.is_finite()) {
-                continue;
-            }
-            if let Some(p) = prev {
-                let (up_p, up_v) = (p.im >= 0.0, v.im >= 0.0);
-                // The segment meets the real axis at re = cross/(v.im − p.im).
-                let cross = p.re * v.im - v.re * p.im;
-                if up_p != up_v && cross / (v.im - p.im) < 0.0 {
-                    crossings += if up_p { 1 } else { -1 };
-                }
-            } else {
-                first = Some(v);
-            }
-            prev = Some(v);
-        }
-        match (first, prev) {
-            (Some(a), Some(b)) => b.arg() - a.arg() + std::f64::consts::TAU * crossings as f64,
-            _ => 0.0,
+        let (rows, n, v) = if self.gain_rows.is_empty() {
+            (&self.b, self.nv, std::borrow::Cow::Borrowed(x))
+        } else {
+            let gains = self.gains_of(plant, x);
+            (
+                &self.gain_rows,
+                self.n_gains,
+                std::borrow::Cow::Owned(gains),
+            )
+        };
+        let rows = &rows[range.start * n..range.end * n];
+        // The count runs for every start candidate: unrolled for the usual
+        // two and three gains (the same sums, in the same order, as `l`).
+        match (n, &v[..]) {
+            (2, &[a, b]) => phase_change_of_rows(rows, &[a, b]),
+            (3, &[a, b, c]) => phase_change_of_rows(rows, &[a, b, c]),
+            _ => phase_change_of(rows.chunks_exact(n).map(|b| Self::l(b, &v))),
         }
     }
 
@@ -1832,4 +1852,47 @@ fn with_neighbours(ls: &[Complex64], idx: &[usize], i: usize) -> (f64, f64, f64)
         f64::NEG_INFINITY
     };
     (at(i), left, right)
+}
+
+/// [`phase_change_of`] over grid rows of `N` basis values each, with the
+/// gains `x`: L = Σ bᵢ·xᵢ summed as [`Workspace::l`] sums it.
+fn phase_change_of_rows<const N: usize>(rows: &[Complex64], x: &[f64; N]) -> f64 {
+    phase_change_of(rows.chunks_exact(N).map(|b| {
+        let mut v = Complex64::new(0.0, 0.0);
+        for i in 0..N {
+            v += b[i] * x[i];
+        }
+        v
+    }))
+}
+
+/// The phase change of 1 + L along the samples `l` of L (steps below π):
+/// arg at the last point minus arg at the first, plus 2π per signed
+/// crossing of the negative real axis by the segments between points;
+/// non-finite samples are skipped.
+fn phase_change_of(l: impl Iterator<Item = Complex64>) -> f64 {
+    let mut crossings = 0i64;
+    let mut first: Option<Complex64> = None;
+    let mut prev: Option<Complex64> = None;
+    for l in l {
+        let v = l + 1.0;
+        if !(v.re.is_finite() && v.im.is_finite()) {
+            continue;
+        }
+        if let Some(p) = prev {
+            let (up_p, up_v) = (p.im >= 0.0, v.im >= 0.0);
+            // The segment meets the real axis at re = cross/(v.im − p.im).
+            let cross = p.re * v.im - v.re * p.im;
+            if up_p != up_v && cross / (v.im - p.im) < 0.0 {
+                crossings += if up_p { 1 } else { -1 };
+            }
+        } else {
+            first = Some(v);
+        }
+        prev = Some(v);
+    }
+    match (first, prev) {
+        (Some(a), Some(b)) => b.arg() - a.arg() + std::f64::consts::TAU * crossings as f64,
+        _ => 0.0,
+    }
 }
