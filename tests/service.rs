@@ -819,6 +819,34 @@ async fn plots_flag_returns_the_figures() {
     check_figures(&summary.figures, &["cloud", "gains"]);
     let svg = String::from_utf8(summary.figures[1].svg.clone()).unwrap();
     assert!(svg.contains("the law at each case (from its table)"));
+    // `gains_over` picks the variable the gains are drawn over: the figure
+    // is the job layer's own over that variable; an unknown name fails
+    // the call naming the field.
+    let mut request = convert::envelope_request(&job);
+    request.plots = true;
+    request.gains_over = "mach".into();
+    let mut stream = client.envelope(request.clone()).await.unwrap().into_inner();
+    let mut over_mach = None;
+    while let Some(e) = stream.message().await.unwrap() {
+        if let Some(Event::Summary(s)) = e.event {
+            over_mach = Some(s);
+        }
+    }
+    let over_mach = over_mach.unwrap();
+    check_figures(&over_mach.figures, &["cloud", "gains"]);
+    let prepared = job.prepare().unwrap();
+    let control = waterbed::design::RunControl::new();
+    let law = waterbed::job::run_prepared(&prepared, 2, &control, |_| {}).unwrap();
+    let own = waterbed::job::run_independent(&prepared, 2, &control, |_| {}).unwrap();
+    let want = waterbed::plot::envelope_figure_data(&prepared, &law, Some(&own), Some("mach"))
+        .unwrap()
+        .render()
+        .unwrap();
+    assert_eq!(over_mach.figures[1].svg, want[1].svg.as_bytes());
+    assert_ne!(over_mach.figures[1].svg, summary.figures[1].svg);
+    request.gains_over = "altitude".into();
+    let e = client.envelope(request).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "gains_over");
 
     let mut stream = client
         .sweep(pb::SweepRequest {

@@ -26,7 +26,6 @@ use super::{parse_json, read_input, CliError};
 use crate::design::{DesignReport, EnvelopeOutcome, RunControl};
 use crate::job::{
     run_independent, run_prepared, AnalyzeJob, AnalyzeOutput, DesignJob, EnvelopeJob, FitCloudJob,
-    PreparedEnvelope,
 };
 use crate::limits::{fit_cloud, CloudFit};
 use crate::plot::{
@@ -147,7 +146,9 @@ pub(crate) fn plot_envelope(
     quiet: bool,
 ) -> Result<EnvelopeOutcome, CliError> {
     let prepared = job.prepare()?;
-    check_gains_variable(&prepared, variable)?;
+    prepared
+        .check_gains_variable(variable)
+        .map_err(|e| CliError::input(format!("--gains-over: {e}")))?;
     let workers = job.worker_count();
     let progress = Progress::on_stderr(job.cases.len(), "cases", quiet);
     // Only a scheduled law's design reports outer iterations.
@@ -167,26 +168,6 @@ pub(crate) fn plot_envelope(
     let data = envelope_figure_data(&prepared, &out, independent.as_ref(), variable)?;
     write(dir, &data.render()?, Some(("envelope", &data)))?;
     Ok(out)
-}
-
-/// `--gains-over`: a variable of the job's schedule (and a scheduled job).
-fn check_gains_variable(
-    prepared: &PreparedEnvelope,
-    variable: Option<&str>,
-) -> Result<(), CliError> {
-    let Some(v) = variable else {
-        return Ok(());
-    };
-    match &prepared.law {
-        Some((law, _)) if law.variables.iter().any(|n| n == v) => Ok(()),
-        Some((law, _)) => Err(CliError::input(format!(
-            "--gains-over: {v:?} is not a scheduling variable of the job ({})",
-            law.variables.join(", ")
-        ))),
-        None => Err(CliError::input(format!(
-            "--gains-over {v}: the job has no `schedule`, so no gains figure"
-        ))),
-    }
 }
 
 /// `waterbed bench-optimizers --plot DIR`: `performance_profile`.

@@ -330,6 +330,31 @@ pub struct PreparedEnvelope {
     pub law: Option<(GainSchedule, Vec<Vec<f64>>)>,
 }
 
+impl PreparedEnvelope {
+    /// Checks `variable` for the `gains` figure (the variable its gains are
+    /// drawn over; None: the law's first): a scheduling variable of the
+    /// job's law. Errors name `gains_over`.
+    pub fn check_gains_variable(&self, variable: Option<&str>) -> Result<(), Error> {
+        let Some(v) = variable else {
+            return Ok(());
+        };
+        match &self.law {
+            Some((law, _)) if law.variables.iter().any(|n| n == v) => Ok(()),
+            Some((law, _)) => Err(Error::invalid(
+                "gains_over",
+                format!(
+                    "{v:?} is not a scheduling variable of the job ({})",
+                    law.variables.join(", ")
+                ),
+            )),
+            None => Err(Error::invalid(
+                "gains_over",
+                format!("is {v:?}, but the job has no `schedule`, so no gains figure"),
+            )),
+        }
+    }
+}
+
 impl EnvelopeJob {
     /// Validates the job and builds its models (CPU work: the front ends
     /// run it once, before any case). Errors name the job-level fields.

@@ -1059,6 +1059,7 @@ pub fn envelope_request(j: &EnvelopeJob) -> pb::EnvelopeRequest {
         limits,
         design,
         plots: false,
+        gains_over: String::new(),
         schedule: j.schedule.as_ref().map(|s| pb::ScheduleSpec {
             variables: s.variables.clone(),
             polynomial_degree: s.polynomial_degree.map(count),

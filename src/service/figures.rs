@@ -58,13 +58,15 @@ pub fn cloud(points: &[CloudPoint], fit: &CloudFit) -> Result<Vec<Figure>> {
 
 /// `cloud` of an envelope's stable cases and, given the independent
 /// designs of a scheduled envelope's cases, `gains` (the law's gains over
-/// its first scheduling variable beside each case's own optimum).
+/// `gains_over`, by default its first scheduling variable, beside each
+/// case's own optimum).
 pub fn envelope(
     prepared: &PreparedEnvelope,
     o: &EnvelopeOutcome,
     independent: Option<&EnvelopeOutcome>,
+    gains_over: Option<&str>,
 ) -> Result<Vec<Figure>> {
-    envelope_figure_data(prepared, o, independent, None)?.render()
+    envelope_figure_data(prepared, o, independent, gains_over)?.render()
 }
 
 /// `tradeoff` of a sweep over Ω₁.

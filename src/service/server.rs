@@ -498,10 +498,14 @@ impl WaterbedApi for WaterbedService {
         };
         // Building up to 10⁴ models (their poles) is CPU work: on a worker,
         // once, before the stream starts (job-level errors fail the call).
+        let gains_over = (!r.gains_over.is_empty()).then(|| r.gains_over.clone());
         let prepared = match validate_on_worker(&call, move || job.prepare()).await {
             Ok(d) => d,
             Err(s) => return reject(&call, s),
         };
+        if let Err(e) = prepared.check_gains_variable(gains_over.as_deref()) {
+            return reject(&call, status(e));
+        }
         Ok(stream_of(call, move |call, tx| async move {
             let progress = progress_sender(tx.clone(), |p| pb::EnvelopeResponse {
                 event: Some(Event::Progress(p)),
@@ -529,7 +533,8 @@ impl WaterbedApi for WaterbedService {
                     }
                     other => other.and_then(Result::ok),
                 };
-                let figures = figures::envelope(&prepared, &outcome, own.as_ref());
+                let figures =
+                    figures::envelope(&prepared, &outcome, own.as_ref(), gains_over.as_deref());
                 summary.figures = figures::or_warning(figures, &mut summary.warnings);
             }
             Ok(pb::EnvelopeResponse {
