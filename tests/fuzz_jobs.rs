@@ -1244,7 +1244,6 @@ fn pb_envelope() -> impl Strategy<Value = (pb::EnvelopeRequest, Option<usize>)> 
                 }),
                 plots: false,
                 schedule,
-                // Figures are off, so the name is checked but never drawn.
                 gains_over: String::new(),
             };
             (request, sentinel)
