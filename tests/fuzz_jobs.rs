@@ -335,6 +335,17 @@ fn at<'a>(v: &'a mut Value, path: &[String]) -> Option<&'a mut Value> {
     Some(cur)
 }
 
+/// The path `m` edits in `v` (None: no edit).
+fn mutated_path(v: &Value, m: &Mutation) -> Option<Vec<String>> {
+    let mut all = Vec::new();
+    fields(v, &mut Vec::new(), &mut all);
+    let i = match m {
+        Mutation::None => return None,
+        Mutation::WrongType(i, _) | Mutation::Remove(i) | Mutation::Unknown(i) => *i,
+    };
+    (!all.is_empty()).then(|| all[i % all.len()].clone())
+}
+
 fn mutate(mut v: Value, m: &Mutation) -> Value {
     let mut all = Vec::new();
     fields(&v, &mut Vec::new(), &mut all);
@@ -965,7 +976,10 @@ fn envelope_design() -> impl Strategy<Value = Value> {
 /// An envelope job: 1 to 4 cases, scheduled about half the time; an
 /// independent one carries the sentinel case at a random index. Returns
 /// the job and the sentinel's index.
-fn envelope_job() -> impl Strategy<Value = (Value, Option<usize>)> {
+/// An envelope job, the index of its sentinel case (unscheduled jobs),
+/// and whether its one edit lies inside a case of an unscheduled job
+/// (which then may cost that case only, never the job).
+fn envelope_job() -> impl Strategy<Value = (Value, Option<usize>, bool)> {
     (
         prop::collection::vec(envelope_case(), 1..4),
         prop_oneof![3 => 4.0f64..10.0, 1 => positive_extreme()],
@@ -988,6 +1002,8 @@ fn envelope_job() -> impl Strategy<Value = (Value, Option<usize>)> {
             if let Some(s) = schedule {
                 job["schedule"] = s;
             }
+            let inside_a_case = !scheduled
+                && mutated_path(&job, &m).is_some_and(|p| p.len() >= 3 && p[0] == "cases");
             // The sentinel goes in after the mutation: it is never edited.
             let mut job = mutate(job, &m);
             let sentinel = match job.get_mut("cases").and_then(Value::as_array_mut) {
@@ -1002,7 +1018,7 @@ fn envelope_job() -> impl Strategy<Value = (Value, Option<usize>)> {
                 }
                 _ => None,
             };
-            (job, sentinel)
+            (job, sentinel, inside_a_case)
         })
 }
 
@@ -1035,7 +1051,11 @@ fn check_case_errors(cases: &[Value], what: &str) -> Result<(), TestCaseError> {
 }
 
 /// An envelope job as `waterbed envelope -` runs it.
-fn run_envelope_json(job: Value, sentinel: Option<usize>) -> Result<(), TestCaseError> {
+fn run_envelope_json(
+    job: Value,
+    sentinel: Option<usize>,
+    inside_a_case: bool,
+) -> Result<(), TestCaseError> {
     let text = job.to_string();
     log_case(&text);
     let what = format!("envelope {text:.2000}");
@@ -1047,6 +1067,14 @@ fn run_envelope_json(job: Value, sentinel: Option<usize>) -> Result<(), TestCase
     let report = match out {
         Ok(r) => r,
         Err(e) if e.code == 2 => {
+            // An edit inside one case of an independent envelope costs that
+            // case only (its result carries the error): the job may fail
+            // for its own fields only.
+            prop_assert!(
+                !inside_a_case || named_cases(&e.message).is_empty(),
+                "{what}: an edit inside a case failed the whole job: {}",
+                e.message
+            );
             let roots = ["cases", "limits", "design", "schedule", "workers", "-"];
             prop_assert!(
                 names_a_field(&e.message, &roots),
@@ -1093,9 +1121,12 @@ fn run_envelope_json(job: Value, sentinel: Option<usize>) -> Result<(), TestCase
 
 #[test]
 fn fuzz_envelope_json_jobs() {
-    fuzz("envelope JSON", 6, envelope_job(), |(job, sentinel)| {
-        run_envelope_json(job, sentinel)
-    });
+    fuzz(
+        "envelope JSON",
+        6,
+        envelope_job(),
+        |(job, sentinel, inside_a_case)| run_envelope_json(job, sentinel, inside_a_case),
+    );
 }
 
 /// The demo family's plant in the proto: actuator and short period.
@@ -1411,6 +1442,14 @@ fn send_envelope(req: pb::EnvelopeRequest, sentinel: Option<usize>) -> Result<()
             prop_assert!(
                 named_cases(s.message()).iter().all(|&k| k < n),
                 "{}: status names a case that is not there: {}",
+                what,
+                s.message()
+            );
+            // Cases of independent designs cost themselves only: a bad
+            // case is a result with its error, never a failed call.
+            prop_assert!(
+                scheduled || named_cases(s.message()).is_empty(),
+                "{}: one case failed the whole call: {}",
                 what,
                 s.message()
             );
