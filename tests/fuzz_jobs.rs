@@ -973,11 +973,11 @@ fn envelope_design() -> impl Strategy<Value = Value> {
         })
 }
 
-/// An envelope job: 1 to 4 cases, scheduled about half the time; an
-/// independent one carries the sentinel case at a random index. Returns
-/// the job and the sentinel's index.
-/// An envelope job, the index of its sentinel case (unscheduled jobs),
-/// and whether its one edit lies inside a case of an unscheduled job
+/// An envelope job: 1 to 4 cases, scheduled about half the time and
+/// robust (one controller for all, now and then together with a
+/// schedule: an error) a tenth; an independent one carries the sentinel
+/// case at a random index. Returns the job, the sentinel's index, and
+/// whether the job's one edit lies inside a case of an independent job
 /// (which then may cost that case only, never the job).
 fn envelope_job() -> impl Strategy<Value = (Value, Option<usize>, bool)> {
     (
@@ -990,15 +990,18 @@ fn envelope_job() -> impl Strategy<Value = (Value, Option<usize>, bool)> {
             prop_oneof![4 => 1usize..3, 1 => Just(0), 1 => Just(10_000)],
         ),
         mutation(),
-        any::<usize>(),
+        (any::<usize>(), prop::bool::weighted(0.1)),
     )
-        .prop_map(|(cases, cap, design, schedule, workers, m, at)| {
+        .prop_map(|(cases, cap, design, schedule, workers, m, (at, robust))| {
             let mut job =
                 json!({"cases": cases, "limits": {"bandwidth_cap": cap}, "design": design});
             if let Some(w) = workers {
                 job["workers"] = json!(w);
             }
-            let scheduled = schedule.is_some();
+            if robust {
+                job["robust"] = json!(true);
+            }
+            let scheduled = schedule.is_some() || robust;
             if let Some(s) = schedule {
                 job["schedule"] = s;
             }
@@ -1106,7 +1109,8 @@ fn run_envelope_json(
     );
     check_case_errors(&cases, &what)?;
     // A mutation may have set `schedule` to null: no law then.
-    let scheduled = job.get("schedule").is_some_and(|s| !s.is_null());
+    let scheduled = job.get("schedule").is_some_and(|s| !s.is_null())
+        || job.get("robust") == Some(&Value::Bool(true));
     prop_assert_eq!(
         report["summary"].get("schedule").is_some(),
         scheduled,
@@ -1276,6 +1280,7 @@ fn pb_envelope() -> impl Strategy<Value = (pb::EnvelopeRequest, Option<usize>)> 
                 plots: false,
                 schedule,
                 gains_over: String::new(),
+                robust: false,
             };
             (request, sentinel)
         })

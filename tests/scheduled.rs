@@ -139,6 +139,45 @@ fn degree_zero_is_the_multi_model_design() {
     }
 }
 
+/// Robust mode (`"robust": true`): one controller for all cases, with no
+/// scheduling values at all, is the degree-0 law bit for bit (and so the
+/// multi-model design, by the test above), every case recomputed from it.
+#[test]
+fn robust_mode_is_the_degree_zero_law() {
+    let law = scheduled_job(
+        5,
+        1.0,
+        3.0,
+        json!({"variables": ["qbar"], "polynomial_degree": 0}),
+    );
+    let mut job = law.clone();
+    let o = job.as_object_mut().expect("job");
+    o.remove("schedule");
+    o.insert("robust".into(), json!(true));
+    for c in job["cases"].as_array_mut().expect("cases") {
+        c.as_object_mut().expect("case").remove("schedule");
+    }
+    let (robust, by_law) = (run(&job), run(&law));
+    recheck(&job, &robust);
+    let (r, l) = (
+        robust.schedule.as_ref().expect("one law"),
+        by_law.schedule.as_ref().expect("law"),
+    );
+    assert!(r.variables.is_empty(), "{:?}", r.variables);
+    assert_eq!(r.table.len(), 1);
+    assert_eq!(r.table[0].gains, l.table[0].gains);
+    assert_eq!((r.lead_zero, r.lead_pole), (l.lead_zero, l.lead_pole));
+    assert_eq!(r.worst_ms.to_bits(), l.worst_ms.to_bits());
+    assert_eq!(r.binding_cases, l.binding_cases);
+    for (a, b) in robust.cases.iter().zip(&by_law.cases) {
+        assert_eq!(a.ms, b.ms);
+    }
+    // Not both ways of saying what the law is.
+    let mut both = law.clone();
+    both["robust"] = json!(true);
+    assert_eq!(err(&both).field(), Some("robust"));
+}
+
 #[test]
 fn a_linear_law_in_qbar_is_no_worse_than_one_controller() {
     let constant = run(&scheduled_job(

@@ -848,6 +848,31 @@ async fn plots_flag_returns_the_figures() {
     let e = client.envelope(request).await.unwrap_err();
     assert_status(&e, Code::InvalidArgument, "gains_over");
 
+    // Robust mode: one controller for all cases, over no scheduling
+    // variable, so the cloud only; the law is the job layer's.
+    let mut robust = job.clone();
+    robust.schedule = None;
+    robust.robust = true;
+    let mut request = convert::envelope_request(&robust);
+    request.plots = true;
+    assert!(request.robust);
+    let mut stream = client.envelope(request).await.unwrap().into_inner();
+    let mut summary = None;
+    while let Some(e) = stream.message().await.unwrap() {
+        if let Some(Event::Summary(s)) = e.event {
+            summary = Some(s);
+        }
+    }
+    let summary = summary.unwrap();
+    check_figures(&summary.figures, &["cloud"]);
+    let law = summary.schedule.expect("the one controller as a law");
+    let want = waterbed::job::run_envelope_job(&robust, &control).unwrap();
+    let want = want.schedule.unwrap();
+    assert!(law.variables.is_empty());
+    assert_eq!(law.worst_ms, want.worst_ms);
+    assert_eq!(law.table.len(), 1);
+    assert_eq!(law.table[0].gains, want.table[0].gains);
+
     let mut stream = client
         .sweep(pb::SweepRequest {
             base: Some(convert::design_request(&demo_design_job().unwrap())),

@@ -156,14 +156,13 @@ pub(crate) fn plot_envelope(
     let out = run_prepared(&prepared, workers, &control, |_| progress.tick());
     progress.finish();
     let out = out?;
-    let independent = match &prepared.law {
-        Some(_) => {
-            let progress = Progress::on_stderr(job.cases.len(), "cases on their own", quiet);
-            let own = run_independent(&prepared, workers, &control, |_| progress.tick());
-            progress.finish();
-            Some(own?)
-        }
-        None => None,
+    let independent = if prepared.draws_gains() {
+        let progress = Progress::on_stderr(job.cases.len(), "cases on their own", quiet);
+        let own = run_independent(&prepared, workers, &control, |_| progress.tick());
+        progress.finish();
+        Some(own?)
+    } else {
+        None
     };
     let data = envelope_figure_data(&prepared, &out, independent.as_ref(), variable)?;
     write(dir, &data.render()?, Some(("envelope", &data)))?;

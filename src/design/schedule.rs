@@ -92,6 +92,20 @@ impl GainSchedule {
         })
     }
 
+    /// One controller for every plant (`n` of them): the law of degree 0
+    /// over no variable, its one term the constant 1. The CCP over it is
+    /// the multi-model design (the worst M_s over all plants).
+    pub fn one_controller(n: usize) -> Self {
+        GainSchedule {
+            basis: ScheduleBasis::Polynomial { degree: 0 },
+            variables: Vec::new(),
+            points: vec![Vec::new(); n],
+            centre: Vec::new(),
+            half_range: Vec::new(),
+            terms: vec![Vec::new()],
+        }
+    }
+
     /// A piecewise-linear table on `breakpoints` (one strictly increasing
     /// list of at least two finite values per variable). Errors name
     /// `schedule.breakpoints.<variable>`.

@@ -171,6 +171,11 @@ pub struct EnvelopeJob {
     /// case (then every case is designed and carries its `schedule` values).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub schedule: Option<ScheduleSpec>,
+    /// Design one controller for all cases (robust mode): the multi-model
+    /// design over the cases' plants, reported as a law of degree 0 over
+    /// no scheduling variable (the cases need no `schedule` values).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub robust: bool,
 }
 
 /// The machine's cores (at least 1).
@@ -331,6 +336,14 @@ pub struct PreparedEnvelope {
 }
 
 impl PreparedEnvelope {
+    /// Whether the job has a `gains` figure: a law over at least one
+    /// scheduling variable (a robust job's one controller has none).
+    pub fn draws_gains(&self) -> bool {
+        self.law
+            .as_ref()
+            .is_some_and(|(l, _)| !l.variables.is_empty())
+    }
+
     /// Checks `variable` for the `gains` figure (the variable its gains are
     /// drawn over; None: the law's first): a scheduling variable of the
     /// job's law. Errors name `gains_over`.
@@ -360,16 +373,19 @@ impl EnvelopeJob {
     /// run it once, before any case). Errors name the job-level fields.
     pub fn prepare(&self) -> Result<PreparedEnvelope, Error> {
         let (cases, template) = self.to_domain()?;
-        let law = match &self.schedule {
-            Some(spec) => {
-                let law = self.schedule_law(spec)?;
-                if let Some(t) = &template {
-                    t.validate_settings()?;
-                }
-                Some(law)
-            }
-            None => None,
-        };
+        let law =
+            match (&self.schedule, self.robust) {
+                (Some(_), true) => return Err(Error::invalid(
+                    "robust",
+                    "give either `robust` (one controller for all cases) or a `schedule`, not both",
+                )),
+                (Some(spec), false) => Some(self.schedule_law(spec)?),
+                (None, true) => Some(self.robust_law()?),
+                (None, false) => None,
+            };
+        if let (Some(_), Some(t)) = (&law, &template) {
+            t.validate_settings()?;
+        }
         Ok(PreparedEnvelope {
             cases,
             template,
@@ -464,7 +480,20 @@ impl EnvelopeJob {
         Ok((law.with_points(read), points))
     }
 
-    /// Each case's values of `variables`; errors name the case. A case
+    /// The law of robust mode: one constant controller for every case
+    /// ([`GainSchedule::one_controller`]). Errors name `design` and the cases
+    /// with their own controller.
+    fn robust_law(&self) -> Result<(GainSchedule, Vec<Vec<f64>>), Error> {
+        if self.design.is_none() {
+            return Err(Error::invalid("design", "is required with `robust`"));
+        }
+        let points = self.schedule_points(&[])?;
+        let readable = self.cases.iter().filter(|c| c.unreadable.is_none()).count();
+        Ok((GainSchedule::one_controller(readable), points))
+    }
+
+    /// Each case's values of `variables` (none for a robust job, whose
+    /// cases need no `schedule`); errors name the case. A case
     /// that did not read is reported with its own error and not designed:
     /// its point is whatever of it read (zero elsewhere), and unused.
     fn schedule_points(&self, variables: &[String]) -> Result<Vec<Vec<f64>>, Error> {
@@ -482,8 +511,11 @@ impl EnvelopeJob {
                 if c.controller.is_some() {
                     return Err(Error::invalid(
                         format!("cases[{i}].controller"),
-                        "a scheduled envelope designs one law for every case; remove the case's own controller",
+                        "a scheduled or robust envelope designs one law for every case; remove the case's own controller",
                     ));
+                }
+                if variables.is_empty() {
+                    return Ok(Vec::new());
                 }
                 let values = c.schedule.as_ref().ok_or_else(|| {
                     Error::invalid(

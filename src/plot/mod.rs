@@ -245,6 +245,7 @@ pub fn envelope_figure_data(
 ) -> Result<FigureData> {
     let points = envelope_cloud_points(outcome);
     let gains = independent
+        .filter(|_| prepared.draws_gains())
         .map(|own| schedule_gains_data(prepared, outcome, own, variable))
         .transpose()?;
     Ok(FigureData {

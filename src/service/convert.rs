@@ -343,6 +343,7 @@ pub fn envelope_job(r: &pb::EnvelopeRequest, workers: usize) -> Result<EnvelopeJ
         design,
         workers: Some(workers),
         schedule: r.schedule.as_ref().map(schedule_spec),
+        robust: r.robust,
     })
 }
 
@@ -1060,6 +1061,7 @@ pub fn envelope_request(j: &EnvelopeJob) -> pb::EnvelopeRequest {
         design,
         plots: false,
         gains_over: String::new(),
+        robust: j.robust,
         schedule: j.schedule.as_ref().map(|s| pb::ScheduleSpec {
             variables: s.variables.clone(),
             polynomial_degree: s.polynomial_degree.map(count),

@@ -588,7 +588,7 @@ fn independent_for_figure(
     threads: usize,
     control: &crate::design::RunControl,
 ) -> Result<Option<crate::Result<crate::design::EnvelopeOutcome>>, crate::Error> {
-    if !plots || prepared.law.is_none() {
+    if !plots || !prepared.draws_gains() {
         return Ok(None);
     }
     match crate::job::run_independent(prepared, threads, control, |_| {}) {
