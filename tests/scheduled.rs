@@ -105,14 +105,19 @@ fn recheck(job: &Value, out: &EnvelopeOutcome) {
     );
 }
 
-#[test]
-fn degree_zero_is_the_multi_model_design() {
-    let job = scheduled_job(
+/// Five cases under a law of degree 0 in qbar: one controller for all.
+fn degree_zero_job() -> Value {
+    scheduled_job(
         5,
         1.0,
         3.0,
         json!({"variables": ["qbar"], "polynomial_degree": 0}),
-    );
+    )
+}
+
+#[test]
+fn degree_zero_is_the_multi_model_design() {
+    let job = degree_zero_job();
     let out = run(&job);
     recheck(&job, &out);
     // The same cases as the plants of one multi-model design job.
@@ -144,12 +149,7 @@ fn degree_zero_is_the_multi_model_design() {
 /// multi-model design, by the test above), every case recomputed from it.
 #[test]
 fn robust_mode_is_the_degree_zero_law() {
-    let law = scheduled_job(
-        5,
-        1.0,
-        3.0,
-        json!({"variables": ["qbar"], "polynomial_degree": 0}),
-    );
+    let law = degree_zero_job();
     let mut job = law.clone();
     let o = job.as_object_mut().expect("job");
     o.remove("schedule");
