@@ -1250,40 +1250,46 @@ fn pb_envelope() -> impl Strategy<Value = (pb::EnvelopeRequest, Option<usize>)> 
         prop_oneof![3 => 0.5f64..2.0, 1 => positive_extreme()],
         1u32..4,
         prop::option::weighted(0.5, pb_schedule()),
-        any::<usize>(),
+        (
+            any::<usize>(),
+            prop::bool::weighted(0.1),
+            prop::sample::select(vec!["", "", "", "qbar", "mach", "nope"]),
+        ),
     )
-        .prop_map(|(mut cases, cap, structure, w1, iters, schedule, at)| {
-            let sentinel = schedule.is_none().then(|| {
-                let i = at % (cases.len() + 1);
-                cases.insert(i, pb_sentinel());
-                i
-            });
-            let request = pb::EnvelopeRequest {
-                cases,
-                limits: Some(pb::DesignLimits {
-                    bandwidth_cap: cap,
-                    ..Default::default()
-                }),
-                design: Some(pb::DesignSection {
-                    controller: Some(pb::ControllerSpec {
-                        structure,
+        .prop_map(
+            |(mut cases, cap, structure, w1, iters, schedule, (at, robust, over))| {
+                let sentinel = (schedule.is_none() && !robust).then(|| {
+                    let i = at % (cases.len() + 1);
+                    cases.insert(i, pb_sentinel());
+                    i
+                });
+                let request = pb::EnvelopeRequest {
+                    cases,
+                    limits: Some(pb::DesignLimits {
+                        bandwidth_cap: cap,
                         ..Default::default()
                     }),
-                    omega_1: w1,
-                    optimizer: Some(pb::OptimizerSpec {
-                        max_iters: Some(iters),
-                        multistart: Some(1),
+                    design: Some(pb::DesignSection {
+                        controller: Some(pb::ControllerSpec {
+                            structure,
+                            ..Default::default()
+                        }),
+                        omega_1: w1,
+                        optimizer: Some(pb::OptimizerSpec {
+                            max_iters: Some(iters),
+                            multistart: Some(1),
+                            ..Default::default()
+                        }),
                         ..Default::default()
                     }),
-                    ..Default::default()
-                }),
-                plots: false,
-                schedule,
-                gains_over: String::new(),
-                robust: false,
-            };
-            (request, sentinel)
-        })
+                    plots: false,
+                    schedule,
+                    gains_over: over.to_string(),
+                    robust,
+                };
+                (request, sentinel)
+            },
+        )
 }
 
 /// The events of an Envelope stream, or the status that refused it or
@@ -1439,7 +1445,7 @@ fn check_envelope_stream(
 fn send_envelope(req: pb::EnvelopeRequest, sentinel: Option<usize>) -> Result<(), TestCaseError> {
     let what: String = format!("Envelope {req:?}").chars().take(2000).collect();
     log_case(&what);
-    let (n, scheduled) = (req.cases.len(), req.schedule.is_some());
+    let (n, scheduled) = (req.cases.len(), req.schedule.is_some() || req.robust);
     let out = guarded(&what, move || envelope_events(req))?;
     match out {
         Ok(events) => check_envelope_stream(&what, n, scheduled, sentinel, &events),
