@@ -618,12 +618,7 @@ impl<'a> Workspace<'a> {
     fn max_cap_norm_sqr<const N: usize>(&self, x: &[f64; N]) -> f64 {
         let mut cap2 = f64::NEG_INFINITY;
         for &k in &self.cap_rows {
-            let row = &self.b[k * N..k * N + N];
-            let mut v = Complex64::new(0.0, 0.0);
-            for i in 0..N {
-                v += row[i] * x[i];
-            }
-            cap2 = cap2.max(v.norm_sqr());
+            cap2 = cap2.max(loop_of(&self.b[k * N..k * N + N], x).norm_sqr());
         }
         cap2
     }
@@ -1854,16 +1849,21 @@ fn with_neighbours(ls: &[Complex64], idx: &[usize], i: usize) -> (f64, f64, f64)
     (at(i), left, right)
 }
 
+/// L = Σ bᵢ·xᵢ for `N` variables, summed as [`Workspace::l`] sums it (so
+/// to the same bits), with the loop unrolled.
+#[inline(always)]
+fn loop_of<const N: usize>(b: &[Complex64], x: &[f64; N]) -> Complex64 {
+    let mut v = Complex64::new(0.0, 0.0);
+    for i in 0..N {
+        v += b[i] * x[i];
+    }
+    v
+}
+
 /// [`phase_change_of`] over grid rows of `N` basis values each, with the
-/// gains `x`: L = Σ bᵢ·xᵢ summed as [`Workspace::l`] sums it.
+/// gains `x`.
 fn phase_change_of_rows<const N: usize>(rows: &[Complex64], x: &[f64; N]) -> f64 {
-    phase_change_of(rows.chunks_exact(N).map(|b| {
-        let mut v = Complex64::new(0.0, 0.0);
-        for i in 0..N {
-            v += b[i] * x[i];
-        }
-        v
-    }))
+    phase_change_of(rows.chunks_exact(N).map(|b| loop_of(b, x)))
 }
 
 /// The phase change of 1 + L along the samples `l` of L (steps below π):
