@@ -277,6 +277,28 @@ fn bad_schedules_name_the_field() {
         let job = scheduled_job(3, 1.0, 2.0, law.clone());
         assert_eq!(err(&job).field(), Some(field), "{law}");
     }
+    // A law the cases do not determine: a breakpoint beyond every case's
+    // qbar (100, 300, 500), and a quadratic in qbar through two values.
+    let job = scheduled_job(
+        3,
+        1.0,
+        2.0,
+        json!({"breakpoints": {"qbar": [100.0, 500.0, 900.0]}}),
+    );
+    let e = err(&job);
+    assert_eq!(e.field(), Some("schedule.breakpoints.qbar"));
+    assert!(
+        e.to_string().contains("breakpoint 900 carries no case"),
+        "{e}"
+    );
+    let mut job = scheduled_job(
+        3,
+        1.0,
+        2.0,
+        json!({"variables": ["qbar"], "polynomial_degree": 2}),
+    );
+    job["cases"][2]["schedule"]["qbar"] = json!(100.0);
+    assert_eq!(err(&job).field(), Some("schedule.polynomial_degree"));
     let mut job = scheduled_job(3, 1.0, 2.0, ok);
     job["design"]["objective"] = json!("max_ki");
     job["design"]["ms_max"] = json!(2.0);

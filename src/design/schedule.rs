@@ -161,6 +161,82 @@ impl GainSchedule {
         self
     }
 
+    /// Refuses a law that the scheduling points do not determine: a table
+    /// breakpoint where no point's hat weight is nonzero, or a basis whose
+    /// values at the points are linearly dependent (rank of the points ×
+    /// terms matrix below the number of terms, singular values under
+    /// 1e-10 of the largest). Such a law's free coefficients would be
+    /// arbitrary: the cases say nothing about the gains there. Errors name
+    /// `schedule.breakpoints.<variable>`, `schedule.breakpoints` or
+    /// `schedule.polynomial_degree`.
+    pub fn check_determined(&self) -> Result<()> {
+        if let ScheduleBasis::PiecewiseLinear { breakpoints } = &self.basis {
+            for (v, (name, b)) in self.variables.iter().zip(breakpoints).enumerate() {
+                self.check_breakpoints_carry_points(v, name, b)?;
+            }
+        }
+        let mut rows: Vec<Vec<f64>> = Vec::new();
+        for p in &self.points {
+            let phi = self.basis_at(p);
+            if !rows.contains(&phi) {
+                rows.push(phi);
+            }
+        }
+        let m = self.terms.len();
+        let rank = numerical_rank(&rows, m);
+        if rank >= m {
+            return Ok(());
+        }
+        let (field, what) = match &self.basis {
+            ScheduleBasis::Polynomial { degree } => (
+                "schedule.polynomial_degree",
+                format!(
+                    "a polynomial of degree {degree} in {} variable(s)",
+                    self.variables.len()
+                ),
+            ),
+            ScheduleBasis::PiecewiseLinear { .. } => (
+                "schedule.breakpoints",
+                "the table on these breakpoints".to_string(),
+            ),
+        };
+        Err(Error::invalid(
+            field,
+            format!(
+                "the cases' {} distinct scheduling points determine only {rank} of the {m} terms of {what}: the other coefficients would be arbitrary; lower the degree, remove breakpoints or add cases",
+                rows.len()
+            ),
+        ))
+    }
+
+    /// Breakpoint i of variable `v` must carry some point (a nonzero hat).
+    fn check_breakpoints_carry_points(&self, v: usize, name: &str, b: &[f64]) -> Result<()> {
+        let values: Vec<f64> = self
+            .points
+            .iter()
+            .filter_map(|p| p.get(v).copied())
+            .collect();
+        let (lo, hi) = values
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, c), &x| {
+                (a.min(x), c.max(x))
+            });
+        for (i, node) in b.iter().enumerate() {
+            if values.iter().any(|&x| hat_values(b, x)[i] > 0.0) {
+                continue;
+            }
+            let left = if i > 0 { b[i - 1] } else { *node };
+            let right = b.get(i + 1).copied().unwrap_or(*node);
+            return Err(Error::invalid(
+                format!("schedule.breakpoints.{name}"),
+                format!(
+                    "breakpoint {node} carries no case: the cases' {name} lie in [{lo}, {hi}], so the table's gains at {name} = {node} would be arbitrary; remove the breakpoint or add a case with {name} in ({left}, {right})"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// The number of basis functions (coefficients per gain).
     pub fn n_basis(&self) -> usize {
         self.terms.len()
@@ -333,6 +409,18 @@ fn normalisation(points: &[Vec<f64>], m: usize) -> (Vec<f64>, Vec<f64>) {
         .unzip()
 }
 
+/// The numerical rank of the rows (each of length `m`): singular values
+/// above 1e-10 of the largest.
+fn numerical_rank(rows: &[Vec<f64>], m: usize) -> usize {
+    if rows.is_empty() || m == 0 {
+        return 0;
+    }
+    let a = nalgebra::DMatrix::from_fn(rows.len(), m, |i, j| rows[i][j]);
+    let sv = a.singular_values();
+    let largest = sv.iter().fold(0.0f64, |x, &y| x.max(y));
+    sv.iter().filter(|&&s| s > 1e-10 * largest).count()
+}
+
 /// The hat functions of breakpoints `b` at v (clamped to [b₀, b_last]):
 /// two neighbours share the weight linearly, the rest are 0.
 pub(super) fn hat_values(b: &[f64], v: f64) -> Vec<f64> {
@@ -391,6 +479,55 @@ mod tests {
             .collect();
         let g = GainSchedule::gains(&phi, &z, 2);
         assert!((g[0] - 2.0).abs() < 1e-15 && (g[1] - 3.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_law_the_points_do_not_determine_is_refused() {
+        let q = |v: &[f64]| v.iter().map(|&x| vec![x]).collect::<Vec<_>>();
+        let table = |b: Vec<f64>, pts: &[f64]| {
+            GainSchedule::piecewise_linear(vec!["qbar".into()], vec![b], q(pts)).expect("valid")
+        };
+        // Breakpoints beyond the cases at both ends: 0 and 900 carry none.
+        let e = table(vec![0.0, 150.0, 450.0, 900.0], &[150.0, 300.0, 450.0])
+            .check_determined()
+            .expect_err("undetermined");
+        assert_eq!(e.field(), Some("schedule.breakpoints.qbar"));
+        assert!(
+            e.to_string().contains("breakpoint 0 carries no case"),
+            "{e}"
+        );
+        // Two breakpoints with no case between them: the one at 200 carries none.
+        let e = table(vec![100.0, 200.0, 300.0], &[100.0, 300.0])
+            .check_determined()
+            .expect_err("undetermined");
+        assert!(e.to_string().contains("breakpoint 200"), "{e}");
+        table(vec![100.0, 200.0, 300.0], &[100.0, 250.0, 300.0])
+            .check_determined()
+            .expect("every node carries a case");
+        // A quadratic through two distinct points is not determined.
+        let e = GainSchedule::polynomial(vec!["qbar".into()], 2, q(&[100.0, 500.0, 100.0]))
+            .expect("valid")
+            .check_determined()
+            .expect_err("rank 2 of 3");
+        assert_eq!(e.field(), Some("schedule.polynomial_degree"));
+        assert!(e.to_string().contains("determine only 2 of the 3"), "{e}");
+        GainSchedule::polynomial(vec!["qbar".into()], 2, q(&[100.0, 300.0, 500.0]))
+            .expect("valid")
+            .check_determined()
+            .expect("three points fix a quadratic");
+        // A 2 × 2 table whose cases lie on its diagonal: every node carries
+        // a case, yet the bilinear term is not determined.
+        let diag = GainSchedule::piecewise_linear(
+            vec!["qbar".into(), "mach".into()],
+            vec![vec![0.0, 1.0], vec![0.0, 1.0]],
+            vec![vec![0.0, 0.0], vec![0.5, 0.5], vec![1.0, 1.0]],
+        )
+        .expect("valid");
+        let e = diag.check_determined().expect_err("rank 3 of 4");
+        assert_eq!(e.field(), Some("schedule.breakpoints"));
+        GainSchedule::one_controller(5)
+            .check_determined()
+            .expect("one controller");
     }
 
     #[test]

@@ -146,6 +146,7 @@ pub fn run_scheduled_envelope(
     problem.plant = plant_of(first).unwrap_or_else(|| template.plant.clone());
     problem.other_plants = valid[1..].iter().filter_map(|&i| plant_of(i)).collect();
     let schedule = schedule.with_points(valid.iter().map(|&i| points[i].clone()).collect());
+    schedule.check_determined()?;
     problem.schedule = Some(schedule.clone());
     let report = design_with(&problem, control).map_err(|e| to_case_field(e, &valid))?;
     let results = case_results(cases, &valid, &report, &on_case);
