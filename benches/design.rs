@@ -43,6 +43,7 @@ fn problem() -> DesignProblem {
         plant,
         other_plants: Vec::new(),
         schedule: None,
+        leads: None,
         structure: Structure::PiLead {
             order: 2,
             z_min: 0.5,

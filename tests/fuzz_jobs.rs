@@ -921,6 +921,20 @@ fn basis_choice() -> impl Strategy<Value = (bool, bool)> {
     ]
 }
 
+/// Now and then (a quarter of the laws) boundaries of lead regions: on
+/// one or two of the variables (unknown ones included), sorted or not.
+fn lead_regions() -> impl Strategy<Value = Option<Vec<(&'static str, Vec<f64>)>>> {
+    let one = (
+        prop::sample::select(vec!["qbar", "mach", "alpha", ""]),
+        prop_oneof![
+            4 => prop::collection::btree_set(0u32..500, 1..3)
+                .prop_map(|s| s.into_iter().map(f64::from).collect::<Vec<f64>>()),
+            1 => breakpoint_list(),
+        ],
+    );
+    prop::option::weighted(0.25, prop::collection::vec(one, 0..3))
+}
+
 /// A job-level `schedule`: a polynomial law, a table, both or neither, over
 /// any of the variables (unknown ones included, none now and then).
 fn schedule_section() -> impl Strategy<Value = Value> {
@@ -937,26 +951,36 @@ fn schedule_section() -> impl Strategy<Value = Value> {
         prop::option::weighted(0.15, names()),
         prop::collection::vec(breakpoint_list(), 2),
         basis_choice(),
+        lead_regions(),
     )
-        .prop_map(|(variables, degree, others, lists, (poly, table))| {
-            let mut s = json!({});
-            if !variables.is_empty() {
-                s["variables"] = json!(variables);
-            }
-            if poly {
-                s["polynomial_degree"] = json!(degree);
-            }
-            if table {
-                let keys = others.unwrap_or_else(|| variables.clone());
-                let b: serde_json::Map<_, _> = keys
-                    .iter()
-                    .zip(lists)
-                    .map(|(k, v)| ((*k).to_string(), json!(v)))
-                    .collect();
-                s["breakpoints"] = Value::Object(b);
-            }
-            s
-        })
+        .prop_map(
+            |(variables, degree, others, lists, (poly, table), regions)| {
+                let mut s = json!({});
+                if let Some(r) = regions {
+                    s["lead_regions"] = Value::Object(
+                        r.into_iter()
+                            .map(|(k, v)| (k.to_string(), json!(v)))
+                            .collect(),
+                    );
+                }
+                if !variables.is_empty() {
+                    s["variables"] = json!(variables);
+                }
+                if poly {
+                    s["polynomial_degree"] = json!(degree);
+                }
+                if table {
+                    let keys = others.unwrap_or_else(|| variables.clone());
+                    let b: serde_json::Map<_, _> = keys
+                        .iter()
+                        .zip(lists)
+                        .map(|(k, v)| ((*k).to_string(), json!(v)))
+                        .collect();
+                    s["breakpoints"] = Value::Object(b);
+                }
+                s
+            },
+        )
 }
 
 /// The design settings of an envelope: quick designs (one start, a few
@@ -1219,24 +1243,32 @@ fn pb_schedule() -> impl Strategy<Value = pb::ScheduleSpec> {
         prop::option::weighted(0.15, names()),
         prop::collection::vec(list, 2),
         basis_choice(),
+        lead_regions(),
     )
-        .prop_map(|(variables, degree, others, lists, (poly, table))| {
-            let keys = others.unwrap_or_else(|| variables.clone());
-            let breakpoints = keys
-                .iter()
-                .zip(lists)
-                .map(|(k, values)| ((*k).to_string(), pb::Breakpoints { values }))
-                .collect();
-            pb::ScheduleSpec {
-                variables: variables.into_iter().map(String::from).collect(),
-                polynomial_degree: poly.then_some(degree),
-                breakpoints: if table {
-                    breakpoints
-                } else {
-                    Default::default()
-                },
-            }
-        })
+        .prop_map(
+            |(variables, degree, others, lists, (poly, table), regions)| {
+                let keys = others.unwrap_or_else(|| variables.clone());
+                let breakpoints = keys
+                    .iter()
+                    .zip(lists)
+                    .map(|(k, values)| ((*k).to_string(), pb::Breakpoints { values }))
+                    .collect();
+                pb::ScheduleSpec {
+                    variables: variables.into_iter().map(String::from).collect(),
+                    polynomial_degree: poly.then_some(degree),
+                    breakpoints: if table {
+                        breakpoints
+                    } else {
+                        Default::default()
+                    },
+                    lead_regions: regions
+                        .into_iter()
+                        .flatten()
+                        .map(|(k, values)| (k.to_string(), pb::Breakpoints { values }))
+                        .collect(),
+                }
+            },
+        )
 }
 
 /// An Envelope request: 1 to 4 cases, scheduled about half the time, the

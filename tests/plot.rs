@@ -638,6 +638,7 @@ fn linear_law() -> ScheduleSpec {
         variables: vec!["qbar".into(), "mach".into()],
         polynomial_degree: Some(1),
         breakpoints: None,
+        lead_regions: None,
     }
 }
 
@@ -711,6 +712,7 @@ fn gains_figure_draws_law_optima_curve_and_breakpoints_and_re_renders() {
         variables: vec![],
         polynomial_degree: None,
         breakpoints: Some(bp),
+        lead_regions: None,
     };
     let job = scheduled(5, law);
     let (out, data) = gains_of_job(&job, Some("qbar"));

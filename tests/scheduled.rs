@@ -11,6 +11,7 @@ mod common;
 use common::law_at;
 use serde_json::{json, Value};
 use waterbed::analysis::{analyze, closed_loop_stability, AnalysisOptions};
+use waterbed::design::lead_regions::LeadOrigin;
 use waterbed::design::{EnvelopeOutcome, RunControl};
 use waterbed::job::{
     pi_lead2, run_design, run_envelope_job, synthetic_envelope, synthetic_scheduled_envelope,
@@ -45,9 +46,24 @@ fn run(job: &Value) -> EnvelopeOutcome {
 /// the worst M_s and the binding cases follow.
 fn recheck(job: &Value, out: &EnvelopeOutcome) {
     let s = out.schedule.as_ref().expect("schedule section");
-    let (z, p) = (s.lead_zero.expect("lead"), s.lead_pole.expect("lead"));
+    // Each case's lead: the shared one, or its region's (every case in
+    // exactly one region, the region recomputed from its boundaries).
+    let lead_of = |i: usize| -> (f64, f64) {
+        if s.lead_regions.is_empty() {
+            return (s.lead_zero.expect("lead"), s.lead_pole.expect("lead"));
+        }
+        assert_eq!((s.lead_zero, s.lead_pole), (None, None));
+        let holding: Vec<_> = s
+            .lead_regions
+            .iter()
+            .filter(|r| r.cases.contains(&i))
+            .collect();
+        assert_eq!(holding.len(), 1, "case {i} in one region");
+        (holding[0].lead_zero, holding[0].lead_pole)
+    };
     let mut worst: f64 = 0.0;
     for (i, c) in out.cases.iter().enumerate() {
+        let (z, p) = lead_of(i);
         let values = &job["cases"][i]["schedule"];
         let sigma: Vec<f64> = s
             .variables
@@ -218,6 +234,117 @@ fn a_piecewise_linear_table_in_qbar() {
     assert_eq!(s.table[1].at, vec![300.0]);
 }
 
+/// A table in qbar whose lead is fixed below and above qbar = 300: every
+/// case recomputed with its region's lead; each region's own law equal to
+/// the law designed as a separate job (its cases only, the breakpoints
+/// that carry them); each region flying that law's lead or the shared
+/// law's; the worst M_s no worse than the shared law's, which is one
+/// assignment of leads to the regions.
+#[test]
+fn a_lead_fixed_per_region() {
+    let breakpoints = [100.0, 300.0, 500.0];
+    let table = |b: &[f64]| json!({"breakpoints": {"qbar": b}});
+    let shared = run(&scheduled_job(12, 0.5, 4.0, table(&breakpoints)));
+    let shared = shared.schedule.as_ref().expect("shared law");
+    let mut law = table(&breakpoints);
+    law["lead_regions"] = json!({"qbar": [400.0]});
+    let job = scheduled_job(12, 0.5, 4.0, law);
+    let out = run(&job);
+    recheck(&job, &out);
+    let s = out.schedule.as_ref().expect("law");
+    // Here the shared lead is a compromise: the law flying the lower
+    // region's own lead is strictly better.
+    assert!(
+        s.worst_ms < shared.worst_ms,
+        "{} vs {}",
+        s.worst_ms,
+        shared.worst_ms
+    );
+    assert!(s
+        .lead_regions
+        .iter()
+        .any(|r| r.lead_origin == LeadOrigin::Region));
+    // qbar = 100 + 400·i/11: cases 0–8 lie below 400, cases 9–11 above.
+    let regions = &s.lead_regions;
+    assert_eq!(regions.len(), 2);
+    assert_eq!(regions[0].cases, (0..9).collect::<Vec<_>>());
+    assert_eq!(regions[1].cases, vec![9, 10, 11]);
+    assert_eq!(regions[0].description, "qbar < 400");
+    assert_eq!(regions[1].description, "qbar ≥ 400");
+    let qbar = |i: usize| job["cases"][i]["schedule"]["qbar"].as_f64().expect("qbar");
+    for r in regions {
+        // The breakpoints whose hat is nonzero at one of the region's cases.
+        let carried: Vec<f64> = (0..breakpoints.len())
+            .filter(|&n| {
+                let left = if n > 0 {
+                    breakpoints[n - 1]
+                } else {
+                    f64::NEG_INFINITY
+                };
+                let right = breakpoints.get(n + 1).copied().unwrap_or(f64::INFINITY);
+                r.cases.iter().any(|&i| qbar(i) > left && qbar(i) < right)
+            })
+            .map(|n| breakpoints[n])
+            .collect();
+        let worst = r
+            .cases
+            .iter()
+            .map(|&i| out.cases[i].ms.expect("ms"))
+            .fold(0.0, f64::max);
+        assert_eq!(r.worst_ms, worst);
+        let mut alone = job.clone();
+        alone["cases"] = json!(r
+            .cases
+            .iter()
+            .map(|&i| job["cases"][i].clone())
+            .collect::<Vec<_>>());
+        alone["schedule"] = table(&carried);
+        let own = run(&alone);
+        let own = own.schedule.as_ref().expect("region's own law");
+        assert_eq!(r.region_ms, Some(own.worst_ms));
+        let flown = (Some(r.lead_zero), Some(r.lead_pole));
+        match r.lead_origin {
+            LeadOrigin::Region => assert_eq!(flown, (own.lead_zero, own.lead_pole)),
+            LeadOrigin::Shared => assert_eq!(flown, (shared.lead_zero, shared.lead_pole)),
+        }
+        eprintln!(
+            "{}: flies the {:?} lead ({:.4}, {:.4}); own law {:.6}, under the envelope's law {:.6} (shared law {:.6})",
+            r.description, r.lead_origin, r.lead_zero, r.lead_pole, own.worst_ms, r.worst_ms, shared.worst_ms
+        );
+    }
+}
+
+/// With every case in one region, the region's own law is the shared law
+/// (bit for bit), so is its lead, and the worst M_s agrees within the
+/// design's tolerance.
+#[test]
+fn one_lead_region_is_the_shared_lead() {
+    let mut law = json!({"breakpoints": {"qbar": [100.0, 300.0, 500.0]}});
+    let shared = run(&scheduled_job(6, 0.5, 3.0, law.clone()));
+    law["lead_regions"] = json!({"qbar": [1000.0]});
+    let job = scheduled_job(6, 0.5, 3.0, law);
+    let out = run(&job);
+    recheck(&job, &out);
+    let (a, b) = (
+        shared.schedule.as_ref().expect("law"),
+        out.schedule.as_ref().expect("law"),
+    );
+    let r = &b.lead_regions[0];
+    assert_eq!(b.lead_regions.len(), 1);
+    assert_eq!(
+        (Some(r.lead_zero), Some(r.lead_pole)),
+        (a.lead_zero, a.lead_pole)
+    );
+    assert_eq!(r.region_ms, Some(a.worst_ms));
+    assert!(b.worst_ms <= a.worst_ms, "{} vs {}", b.worst_ms, a.worst_ms);
+    assert!(
+        (b.worst_ms - a.worst_ms).abs() <= 1e-6 * a.worst_ms,
+        "{} vs {}",
+        b.worst_ms,
+        a.worst_ms
+    );
+}
+
 fn err(job: &Value) -> waterbed::Error {
     let j: EnvelopeJob = serde_json::from_value(job.clone()).expect("parses");
     run_envelope_job(&j, &RunControl::new()).expect_err("refused")
@@ -273,6 +400,18 @@ fn bad_schedules_name_the_field() {
             json!({"breakpoints": {"alpha": [1.0]}}),
             "schedule.breakpoints.alpha",
         ),
+        (
+            json!({"variables": ["qbar"], "polynomial_degree": 1, "lead_regions": {"alpha": [1.0]}}),
+            "schedule.lead_regions.alpha",
+        ),
+        (
+            json!({"variables": ["qbar"], "polynomial_degree": 1, "lead_regions": {"qbar": []}}),
+            "schedule.lead_regions.qbar",
+        ),
+        (
+            json!({"variables": ["qbar"], "polynomial_degree": 1, "lead_regions": {}}),
+            "schedule.lead_regions",
+        ),
     ] {
         let job = scheduled_job(3, 1.0, 2.0, law.clone());
         assert_eq!(err(&job).field(), Some(field), "{law}");
@@ -299,6 +438,14 @@ fn bad_schedules_name_the_field() {
     );
     job["cases"][2]["schedule"]["qbar"] = json!(100.0);
     assert_eq!(err(&job).field(), Some("schedule.polynomial_degree"));
+    let mut job = scheduled_job(
+        3,
+        1.0,
+        2.0,
+        json!({"variables": ["qbar"], "polynomial_degree": 1, "lead_regions": {"qbar": [200.0]}}),
+    );
+    job["design"]["controller"] = json!({"structure": "pi"});
+    assert_eq!(err(&job).field(), Some("schedule.lead_regions"));
     let mut job = scheduled_job(3, 1.0, 2.0, ok);
     job["design"]["objective"] = json!("max_ki");
     job["design"]["ms_max"] = json!(2.0);

@@ -800,6 +800,7 @@ async fn plots_flag_returns_the_figures() {
         variables: vec!["qbar".into(), "mach".into()],
         polynomial_degree: Some(1),
         breakpoints: None,
+        lead_regions: None,
     };
     let job = waterbed::job::synthetic_scheduled_envelope(3, 1.0, 3.0, law).unwrap();
     let mut request = convert::envelope_request(&job);
@@ -1027,4 +1028,47 @@ async fn scheduled_envelope_over_grpc() {
     request.cases[3].schedule.clear();
     let e = client.envelope(request).await.unwrap_err();
     assert_status(&e, Code::InvalidArgument, "cases[3].schedule");
+
+    // The lead fixed per region: the summary's law, regions included,
+    // equals the job runner's; a boundary on an unknown variable is
+    // INVALID_ARGUMENT naming it.
+    let law: waterbed::job::ScheduleSpec = serde_json::from_value(serde_json::json!({
+        "breakpoints": {"qbar": [100.0, 250.0, 400.0]},
+        "lead_regions": {"qbar": [250.0]}
+    }))
+    .unwrap();
+    let job = waterbed::job::synthetic_scheduled_envelope(5, 0.5, 2.5, law).unwrap();
+    let mut stream = client
+        .envelope(convert::envelope_request(&job))
+        .await
+        .unwrap()
+        .into_inner();
+    let mut summary = None;
+    while let Some(ev) = stream.message().await.unwrap() {
+        if let Some(pb::envelope_response::Event::Summary(s)) = ev.event {
+            summary = Some(s);
+        }
+    }
+    let want = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
+    let got = summary.unwrap().schedule.unwrap();
+    let mut want = convert::envelope_summary(&want).schedule.unwrap();
+    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
+        (got.elapsed_ms, got.socp_ms, got.stability_ms);
+    assert_eq!(got, want);
+    assert_eq!(got.lead_regions.len(), 2);
+    assert_eq!((got.lead_zero, got.lead_pole), (None, None));
+    // Every case in exactly one region.
+    let mut cases: Vec<u32> = got
+        .lead_regions
+        .iter()
+        .flat_map(|r| r.cases.clone())
+        .collect();
+    cases.sort_unstable();
+    assert_eq!(cases, vec![0, 1, 2, 3, 4]);
+    let mut request = convert::envelope_request(&job);
+    let spec = request.schedule.as_mut().unwrap();
+    spec.lead_regions
+        .insert("alpha".into(), pb::Breakpoints { values: vec![1.0] });
+    let e = client.envelope(request).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "schedule.lead_regions.alpha");
 }

@@ -281,6 +281,7 @@ async fn scheduled_live(
         variables: vec!["qbar".into(), "mach".into()],
         polynomial_degree: Some(1),
         breakpoints: None,
+        lead_regions: None,
     };
     let job = synthetic_scheduled_envelope(DEMO_ENVELOPE_CASES, 0.5, 5.0, law)?;
     let mut request = convert::envelope_request(&job);

@@ -385,6 +385,15 @@ impl<'a> Workspace<'a> {
             .map(move |b| Self::l(b, &v))
     }
 
+    /// Plant `plant`'s lead θ (rad/s): its fixed lead when the problem
+    /// gives one per plant, the searched θ otherwise.
+    pub fn theta_of(&self, plant: usize) -> &[f64] {
+        match &self.problem.leads {
+            Some(leads) => leads.get(plant).map_or(&self.theta, |t| t.as_slice()),
+            None => &self.theta,
+        }
+    }
+
     /// Recomputes the basis for θ (rad/s).
     pub fn set_theta(&mut self, theta: &[f64]) {
         self.theta = theta.to_vec();
@@ -398,7 +407,8 @@ impl<'a> Workspace<'a> {
         if self.nv != self.n_gains {
             let mut tmp = [Complex64::new(0.0, 0.0); 3];
             for k in 0..self.w.len() {
-                self.structure().basis(self.w[k], &self.theta, &mut tmp);
+                let theta = self.theta_of(self.plant_of[k]);
+                self.structure().basis(self.w[k], theta, &mut tmp);
                 let p = self.p[k];
                 self.gain_rows
                     .extend(tmp[..self.n_gains].iter().map(|t| t * p));
@@ -416,7 +426,7 @@ impl<'a> Workspace<'a> {
     /// schedule term j and gain g, b_g(jω; θ)·P·φ_j.
     fn push_basis(&self, out: &mut Vec<Complex64>, plant: usize, w: f64, p: Complex64) {
         let mut tmp = [Complex64::new(0.0, 0.0); 3];
-        self.structure().basis(w, &self.theta, &mut tmp);
+        self.structure().basis(w, self.theta_of(plant), &mut tmp);
         for &f in &self.phi[plant] {
             for t in &tmp[..self.n_gains] {
                 out.push(t * p * f);
@@ -655,7 +665,7 @@ impl<'a> Workspace<'a> {
     /// The loop of the controller x (at the current θ) with plant `plant`.
     pub fn open_loop_of(&self, plant: usize, x: &[f64]) -> Result<OpenLoop> {
         let gains = self.gains_of(plant, x);
-        let mut blocks = vec![self.structure().to_block(&gains, &self.theta)?];
+        let mut blocks = vec![self.structure().to_block(&gains, self.theta_of(plant))?];
         blocks.extend(self.problem.plant_at(plant).blocks().iter().cloned());
         OpenLoop::new(blocks)
     }

@@ -22,6 +22,7 @@ pub(crate) mod ccp;
 pub mod control;
 pub mod envelope;
 pub mod evaluator;
+pub mod lead_regions;
 pub(crate) mod outer;
 pub mod problem;
 pub mod report;
@@ -196,11 +197,7 @@ pub(crate) fn design_reporting_from(
     let trace = search.trace.into_inner();
     let totals = totals_of(&counters, trace.len(), &outcome, &v);
     let report = DesignReport {
-        controller: controller_report(
-            problem.structure,
-            &ws.gains_of(0, &v.x),
-            &outcome.best.theta,
-        ),
+        controller: controller_report(problem.structure, &ws.gains_of(0, &v.x), ws.theta_of(0)),
         coefficients: v.x.clone(),
         ms: v.analysis.ms,
         ms_freq: v.analysis.ms_freq,
@@ -309,10 +306,9 @@ fn per_plant(
             limit.clone_from(&section);
         }
         if multi {
-            let controller = problem
-                .schedule
-                .as_ref()
-                .map(|_| controller_report(problem.structure, &ws.gains_of(i, &v.x), &ws.theta));
+            let controller = problem.schedule.as_ref().map(|_| {
+                controller_report(problem.structure, &ws.gains_of(i, &v.x), ws.theta_of(i))
+            });
             plants.push(PlantResult {
                 index: i,
                 controller,
@@ -366,7 +362,7 @@ fn search_theta(
     control: &RunControl,
     t0: Instant,
 ) -> Result<OuterOutcome> {
-    if problem.structure.n_theta() != 0 {
+    if problem.searches_lead() {
         return outer_search(search, &problem.options);
     }
     search.phase.set((0, "inner_only"));

@@ -228,8 +228,12 @@ pub struct DesignProblem {
     pub other_plants: Vec<OpenLoop>,
     /// A gain schedule over the plants (`None`: one controller for all):
     /// the gains are its basis functions' combination at each plant's
-    /// scheduling point, the lead is shared.
+    /// scheduling point, the lead is shared (or fixed per plant: `leads`).
     pub schedule: Option<GainSchedule>,
+    /// Each plant's own lead θ = (zero, pole), rad/s, fixed (`None`: one
+    /// lead for all plants, searched): a scheduled law whose lead is fixed
+    /// per region. With it the outer search over θ is skipped.
+    pub leads: Option<Vec<Vec<f64>>>,
     /// The controller structure and its parameter box.
     pub structure: Structure,
     /// Bandwidth cap, structural-mode bounds and hardware limits.
@@ -297,6 +301,7 @@ impl DesignProblem {
             plant,
             other_plants: Vec::new(),
             schedule: None,
+            leads: None,
             structure: Structure::with_defaults(kind, bandwidth_cap),
             limits: DesignLimits {
                 bandwidth_cap,
@@ -498,7 +503,48 @@ impl DesignProblem {
             let field = self.plant_field(i);
             validate_plant(plant).map_err(|e| e.within(&field))?;
         }
-        self.validate_schedule()
+        self.validate_schedule()?;
+        self.validate_leads()
+    }
+
+    /// Whether the outer search looks for θ: the structure has a lead and
+    /// no plant's lead is fixed.
+    pub fn searches_lead(&self) -> bool {
+        self.structure.n_theta() != 0 && self.leads.is_none()
+    }
+
+    /// Fixed leads: one (zero, pole) per plant, finite and positive, and
+    /// only for a structure with a lead.
+    fn validate_leads(&self) -> Result<()> {
+        let Some(leads) = &self.leads else {
+            return Ok(());
+        };
+        let n = self.structure.n_theta();
+        if n == 0 {
+            return Err(Error::invalid(
+                "leads",
+                format!("the {} structure has no lead", self.structure.name()),
+            ));
+        }
+        if leads.len() != self.plant_count() {
+            return Err(Error::invalid(
+                "leads",
+                format!(
+                    "has {} leads for {} plants",
+                    leads.len(),
+                    self.plant_count()
+                ),
+            ));
+        }
+        for (i, t) in leads.iter().enumerate() {
+            if t.len() != n || t.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(Error::invalid(
+                    format!("leads[{i}]"),
+                    format!("is {t:?}; give a finite, positive zero and pole (rad/s)"),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// A schedule needs one finite point per plant, each with a value per

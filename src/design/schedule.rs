@@ -15,9 +15,12 @@
 //!   up by multilinear interpolation and held constant beyond its edges; the
 //!   coefficients are the table's entries.
 //!
-//! The lead (θ) is shared by the whole envelope.
+//! The lead (θ) is shared by the whole envelope, or fixed per region of
+//! the scheduling space ([`LeadRegions`]).
 
 use serde::Serialize;
+
+pub use super::lead_regions::LeadRegions;
 
 use crate::error::{Error, Result};
 
@@ -61,6 +64,9 @@ pub struct GainSchedule {
     half_range: Vec<f64>,
     /// Exponents of each monomial (polynomial) or node indices (table).
     terms: Vec<Vec<usize>>,
+    /// Regions of the scheduling space each with its own fixed lead
+    /// (`None`: one lead shared by the whole envelope).
+    pub lead_regions: Option<LeadRegions>,
 }
 
 impl GainSchedule {
@@ -89,6 +95,7 @@ impl GainSchedule {
             centre,
             half_range,
             terms,
+            lead_regions: None,
         })
     }
 
@@ -103,6 +110,7 @@ impl GainSchedule {
             centre: Vec::new(),
             half_range: Vec::new(),
             terms: vec![Vec::new()],
+            lead_regions: None,
         }
     }
 
@@ -148,7 +156,14 @@ impl GainSchedule {
             centre: vec![0.0; n],
             half_range: vec![1.0; n],
             terms,
+            lead_regions: None,
         })
+    }
+
+    /// The law with its lead fixed per region of `regions`.
+    pub fn with_lead_regions(mut self, regions: LeadRegions) -> Self {
+        self.lead_regions = Some(regions);
+        self
     }
 
     /// The same schedule at other scheduling points (a polynomial's
@@ -235,6 +250,50 @@ impl GainSchedule {
             ));
         }
         Ok(())
+    }
+
+    /// The same family of law over `points` only (a lead region's cases),
+    /// reduced until those points determine it: a polynomial keeps its
+    /// degree; a table keeps, per variable, the breakpoints that carry one
+    /// of the points (a variable left with fewer than two is dropped: the
+    /// law is constant along it there). A law the points still do not
+    /// determine is one controller. The hats at the points are unchanged,
+    /// since a dropped breakpoint carries none of them.
+    pub fn restricted_to(&self, points: Vec<Vec<f64>>) -> GainSchedule {
+        let n = points.len();
+        let law = match &self.basis {
+            ScheduleBasis::Polynomial { degree } => {
+                GainSchedule::polynomial(self.variables.clone(), *degree, points)
+            }
+            ScheduleBasis::PiecewiseLinear { breakpoints } => {
+                let mut variables = Vec::new();
+                let mut lists = Vec::new();
+                let mut keep = Vec::new();
+                for (v, (name, b)) in self.variables.iter().zip(breakpoints).enumerate() {
+                    let carried: Vec<f64> = (0..b.len())
+                        .filter(|&i| points.iter().any(|p| hat_values(b, p[v])[i] > 0.0))
+                        .map(|i| b[i])
+                        .collect();
+                    if carried.len() >= 2 {
+                        variables.push(name.clone());
+                        lists.push(carried);
+                        keep.push(v);
+                    }
+                }
+                if variables.is_empty() {
+                    return GainSchedule::one_controller(n);
+                }
+                let reduced = points
+                    .iter()
+                    .map(|p| keep.iter().map(|&v| p[v]).collect())
+                    .collect();
+                GainSchedule::piecewise_linear(variables, lists, reduced)
+            }
+        };
+        match law {
+            Ok(l) if l.check_determined().is_ok() => l,
+            _ => GainSchedule::one_controller(n),
+        }
     }
 
     /// The number of basis functions (coefficients per gain).

@@ -1,7 +1,7 @@
 //! A scheduled envelope: one gain law over every flight condition (issue
 //! 13). The valid cases become the plants of one multi-model design whose
 //! gains follow a [`GainSchedule`] of the cases' scheduling variables; the
-//! lead is shared. Each case's result is the law evaluated there, its loop
+//! lead is shared, or fixed per region ([`super::lead_regions`]). Each case's result is the law evaluated there, its loop
 //! analysed, and its distance to Stein's estimate; the cloud fit of
 //! (p_u, M_s) is that of the law, as Grauer's Figs. 7 and 10 show a flown
 //! law's clouds.
@@ -20,6 +20,7 @@ use super::envelope::{
     blank_result, fit_stable_cases, invalid_result, record_analysis, CaseInput, CaseMode,
     CaseResult, EnvelopeOutcome,
 };
+use super::lead_regions::{describe, design_with_region_leads, LeadRegionOutcome};
 use super::problem::DesignProblem;
 use super::report::{DesignReport, Totals, BINDING_TOL};
 use super::schedule::{hat_values, GainSchedule, ScheduleBasis, ScheduleEntry};
@@ -41,10 +42,14 @@ pub struct ScheduleOutcome {
     /// The coefficients per term: table entries (gains at the nodes) or
     /// monomial coefficients, each (k_p, k_i[, k_d]).
     pub table: Vec<ScheduleEntry>,
-    /// The shared lead zero and pole, rad/s (leads only).
+    /// The shared lead zero and pole, rad/s (leads shared by the whole
+    /// envelope only; see `lead_regions` otherwise).
     pub lead_zero: Option<f64>,
     /// See `lead_zero`.
     pub lead_pole: Option<f64>,
+    /// Each lead region's cases, lead and M_s (empty: one shared lead).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub lead_regions: Vec<LeadRegionOutcome>,
     /// The largest M_s over the cases under the law.
     pub worst_ms: f64,
     /// The minimised bound max |S|·max(1, Ω₁/ω) over the cases (Eq. 11a).
@@ -148,10 +153,35 @@ pub fn run_scheduled_envelope(
     let schedule = schedule.with_points(valid.iter().map(|&i| points[i].clone()).collect());
     schedule.check_determined()?;
     problem.schedule = Some(schedule.clone());
-    let report = design_with(&problem, control).map_err(|e| to_case_field(e, &valid))?;
+    let (report, regions) = match &schedule.lead_regions {
+        Some(lr) => {
+            let (report, mut regions) = design_with_region_leads(&problem, control)
+                .map_err(|e| to_case_field(e, &valid))?;
+            describe(&mut regions, lr);
+            (report, regions)
+        }
+        None => (
+            design_with(&problem, control).map_err(|e| to_case_field(e, &valid))?,
+            Vec::new(),
+        ),
+    };
     let results = case_results(cases, &valid, &report, &on_case);
     let (fit, warnings) = fit_stable_cases(&results);
-    let outcome = schedule_outcome(&schedule, &problem, &report, &valid, t0);
+    let mut outcome = schedule_outcome(&schedule, &problem, &report, &valid, t0);
+    outcome.lead_regions = regions
+        .into_iter()
+        .map(|mut r| {
+            r.cases = r
+                .cases
+                .iter()
+                .filter_map(|&k| valid.get(k).copied())
+                .collect();
+            r
+        })
+        .collect();
+    if !outcome.lead_regions.is_empty() {
+        (outcome.lead_zero, outcome.lead_pole) = (None, None);
+    }
     Ok(EnvelopeOutcome {
         cases: results,
         fit,
@@ -252,6 +282,7 @@ fn schedule_outcome(
         table: schedule.table(&report.coefficients, n),
         lead_zero: report.controller.lead_zero,
         lead_pole: report.controller.lead_pole,
+        lead_regions: Vec::new(),
         worst_ms: report.ms,
         ms_bound: report.constraints.ms_bound,
         binding_cases,

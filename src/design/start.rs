@@ -57,7 +57,7 @@ fn signs_of(x: &[f64]) -> Vec<f64> {
 fn candidates(ws: &Workspace) -> Vec<Vec<f64>> {
     let mut out = Vec::new();
     for i in scaling_plants(ws) {
-        crossover_candidates(ws, ws.problem.plant_at(i), &mut out);
+        crossover_candidates(ws, i, &mut out);
     }
     scheduled_candidates(ws, &mut out);
     out
@@ -99,14 +99,22 @@ fn scheduled_candidates(ws: &Workspace, out: &mut Vec<Vec<f64>>) {
     let mut basis = [num_complex::Complex64::new(0.0, 0.0); 3];
     for i in 0..N_CROSSOVER {
         let wx = cap * 0.01f64.powf(1.0 - i as f64 / (N_CROSSOVER - 1) as f64);
-        prob.structure.basis(wx, &ws.theta, &mut basis);
-        let responses: Vec<_> = prob.plants().map(|p| p.response(wx)).collect();
+        // Each plant's basis times its response (its own lead when the
+        // leads are fixed per plant).
+        let rows: Vec<[num_complex::Complex64; 3]> = prob
+            .plants()
+            .enumerate()
+            .map(|(i, plant)| {
+                prob.structure.basis(wx, ws.theta_of(i), &mut basis);
+                let p = plant.response(wx);
+                basis.map(|b| b * p)
+            })
+            .collect();
         for dir in directions(n, wx) {
-            let targets: Option<Vec<Vec<f64>>> = responses
+            let targets: Option<Vec<Vec<f64>>> = rows
                 .iter()
-                .map(|p| {
-                    let l: num_complex::Complex64 =
-                        dir.iter().zip(&basis).map(|(d, b)| b * p * d).sum();
+                .map(|bp| {
+                    let l: num_complex::Complex64 = dir.iter().zip(bp).map(|(d, b)| b * d).sum();
                     let m = l.norm();
                     (m.is_finite() && m > 0.0).then(|| dir.iter().map(|d| d / m).collect())
                 })
@@ -241,9 +249,11 @@ fn scaling_plants(ws: &Workspace) -> Vec<usize> {
     out
 }
 
-/// The sweep's candidates scaled to |L(jω_x)| = 1 with `plant`, pulled
-/// under the cap on the whole grid, appended to `out` with their grid M_s.
-fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<Vec<f64>>) {
+/// The sweep's candidates scaled to |L(jω_x)| = 1 with plant `index`,
+/// pulled under the cap on the whole grid, appended to `out` with their
+/// grid M_s.
+fn crossover_candidates(ws: &Workspace, index: usize, out: &mut Vec<Vec<f64>>) {
+    let plant = ws.problem.plant_at(index);
     let prob = ws.problem;
     let cap = prob.limits.bandwidth_cap;
     let n = prob.structure.n_gains();
@@ -252,7 +262,9 @@ fn crossover_candidates(ws: &Workspace, plant: &OpenLoop, out: &mut Vec<Vec<f64>
     let mut basis = [num_complex::Complex64::new(0.0, 0.0); 3];
     for i in 0..N_CROSSOVER {
         let wx = cap * 0.01f64.powf(1.0 - i as f64 / (N_CROSSOVER - 1) as f64);
-        ws.problem.structure.basis(wx, &ws.theta, &mut basis);
+        ws.problem
+            .structure
+            .basis(wx, ws.theta_of(index), &mut basis);
         let p = plant.response(wx);
         for dir in directions(n, wx) {
             let l: num_complex::Complex64 = dir.iter().zip(&basis).map(|(d, b)| b * p * d).sum();

@@ -245,10 +245,10 @@ impl Structure {
 
     /// θ from the outer search coordinates (log z, log(p/z)).
     pub(crate) fn theta_from_log(&self, y: &[f64]) -> Vec<f64> {
-        match self {
-            Structure::PiLead { .. } => {
-                let z = y[0].exp();
-                vec![z, z * y[1].exp()]
+        match (self, y) {
+            (Structure::PiLead { .. }, [log_z, log_r, ..]) => {
+                let z = log_z.exp();
+                vec![z, z * log_r.exp()]
             }
             _ => Vec::new(),
         }

@@ -238,6 +238,7 @@ pub fn design_problem(
         plant,
         other_plants: Vec::new(),
         schedule: None,
+        leads: None,
         structure,
         limits: DesignLimits {
             bandwidth_cap: cap,

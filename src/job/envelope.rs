@@ -17,7 +17,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::design::{design_problem, DesignLimitsSpec, DesignSection};
-use crate::design::schedule::{check_variables, GainSchedule};
+use crate::design::schedule::{check_variables, GainSchedule, LeadRegions};
 use crate::design::scheduled::run_scheduled_envelope;
 use crate::design::sweep::validate_values;
 use crate::design::{
@@ -42,6 +42,10 @@ pub struct ScheduleSpec {
     /// Breakpoints of a piecewise-linear table, per variable.
     #[serde(default)]
     pub breakpoints: Option<std::collections::BTreeMap<String, Vec<f64>>>,
+    /// The lead fixed per region instead of shared: interior boundaries
+    /// per scheduling variable (e.g. `{"mach": [1.0]}`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lead_regions: Option<std::collections::BTreeMap<String, Vec<f64>>>,
 }
 
 /// One flight condition of the envelope job.
@@ -470,6 +474,14 @@ impl EnvelopeJob {
                 ))
             }
         };
+        let law = match &spec.lead_regions {
+            Some(b) => {
+                let regions = LeadRegions::new(&variables, b)?;
+                self.check_structure_has_lead()?;
+                law.with_lead_regions(regions)
+            }
+            None => law,
+        };
         let points = self.schedule_points(&variables)?;
         let read: Vec<Vec<f64>> = points
             .iter()
@@ -478,6 +490,19 @@ impl EnvelopeJob {
             .map(|(p, _)| p.clone())
             .collect();
         Ok((law.with_points(read), points))
+    }
+
+    /// A law with its lead fixed per region needs a structure with a lead
+    /// (`design` is present: checked before).
+    fn check_structure_has_lead(&self) -> Result<(), Error> {
+        use crate::design::StructureKind;
+        match self.design.as_ref().map(|d| d.controller.structure) {
+            Some(StructureKind::PiLead | StructureKind::PiLead2) | None => Ok(()),
+            Some(_) => Err(Error::invalid(
+                "schedule.lead_regions",
+                "design.controller.structure has no lead to fix per region (pi and pid have none); use pi_lead or pi_lead2",
+            )),
+        }
     }
 
     /// The law of robust mode: one constant controller for every case

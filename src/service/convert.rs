@@ -360,6 +360,12 @@ fn schedule_spec(s: &pb::ScheduleSpec) -> ScheduleSpec {
                 .map(|(k, b)| (k.clone(), b.values.clone()))
                 .collect()
         }),
+        lead_regions: (!s.lead_regions.is_empty()).then(|| {
+            s.lead_regions
+                .iter()
+                .map(|(k, b)| (k.clone(), b.values.clone()))
+                .collect()
+        }),
     }
 }
 
@@ -755,6 +761,7 @@ pub fn case_result(c: &CaseResult) -> pb::CaseResult {
 
 /// The law of a scheduled envelope.
 fn schedule_outcome(o: &crate::design::scheduled::ScheduleOutcome) -> pb::ScheduleOutcome {
+    use crate::design::lead_regions::LeadOrigin;
     use crate::design::schedule::ScheduleBasis;
     let (polynomial_degree, breakpoints) = match &o.basis {
         ScheduleBasis::Polynomial { degree } => (Some(count(*degree)), Vec::new()),
@@ -792,6 +799,24 @@ fn schedule_outcome(o: &crate::design::scheduled::ScheduleOutcome) -> pb::Schedu
         totals: Some(totals(&o.totals)),
         socp_ms: o.socp_ms,
         stability_ms: o.stability_ms,
+        lead_regions: o
+            .lead_regions
+            .iter()
+            .map(|r| pb::LeadRegion {
+                cell: r.cell.iter().map(|&c| count(c)).collect(),
+                description: r.description.clone(),
+                cases: r.cases.iter().map(|&c| count(c)).collect(),
+                lead_zero: r.lead_zero,
+                lead_pole: r.lead_pole,
+                region_ms: r.region_ms,
+                worst_ms: r.worst_ms,
+                lead_origin: match r.lead_origin {
+                    LeadOrigin::Region => pb::LeadOrigin::Region,
+                    LeadOrigin::Shared => pb::LeadOrigin::Shared,
+                } as i32,
+                note: r.note.clone().unwrap_or_default(),
+            })
+            .collect(),
     }
 }
 
@@ -1067,6 +1092,12 @@ pub fn envelope_request(j: &EnvelopeJob) -> pb::EnvelopeRequest {
             polynomial_degree: s.polynomial_degree.map(count),
             breakpoints: s
                 .breakpoints
+                .iter()
+                .flatten()
+                .map(|(k, v)| (k.clone(), pb::Breakpoints { values: v.clone() }))
+                .collect(),
+            lead_regions: s
+                .lead_regions
                 .iter()
                 .flatten()
                 .map(|(k, v)| (k.clone(), pb::Breakpoints { values: v.clone() }))
