@@ -260,6 +260,7 @@ fn a_lead_fixed_per_region() {
         s.worst_ms,
         shared.worst_ms
     );
+    assert_eq!(s.shared_lead_ms, Some(shared.worst_ms));
     assert!(s
         .lead_regions
         .iter()
@@ -514,5 +515,48 @@ fn scheduled_envelope_1303() {
         s.binding_cases,
         s.reason
     );
+    recheck(&job, &out);
+}
+
+/// The 1 303-case envelope's linear law in (qbar, Mach) with its lead
+/// fixed below and above Mach 0.55 (p_u ≈ 1.67 rad/s): time, worst M_s
+/// beside the shared lead's, every case recomputed.
+/// `cargo test --release --test scheduled -- --ignored lead_per_region --nocapture`
+#[test]
+#[ignore = "1 303 cases, two lead regions: cargo test --release --test scheduled -- --ignored"]
+fn scheduled_envelope_1303_lead_per_region() {
+    let n = std::env::var("WATERBED_SCHEDULED_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1303);
+    let law = serde_json::from_value(json!({
+        "variables": ["qbar", "mach"], "polynomial_degree": 1, "lead_regions": {"mach": [0.55]}
+    }))
+    .expect("schedule");
+    let job = serde_json::to_value(synthetic_scheduled_envelope(n, 0.0, 3.5, law).expect("job"))
+        .expect("json");
+    let t0 = std::time::Instant::now();
+    let out = run(&job);
+    let s = out.schedule.as_ref().expect("law");
+    eprintln!(
+        "{n} cases: {:.1} s, worst M_s {:.5} (shared lead {:.5}), binding {:?}",
+        t0.elapsed().as_secs_f64(),
+        s.worst_ms,
+        s.shared_lead_ms.expect("shared"),
+        s.binding_cases
+    );
+    for r in &s.lead_regions {
+        eprintln!(
+            "  {} ({} cases): {:?} lead ({:.4}, {:.4}), own law {:?}, under the law {:.5}",
+            r.description,
+            r.cases.len(),
+            r.lead_origin,
+            r.lead_zero,
+            r.lead_pole,
+            r.region_ms,
+            r.worst_ms
+        );
+    }
+    assert!(s.worst_ms <= s.shared_lead_ms.expect("shared"));
     recheck(&job, &out);
 }

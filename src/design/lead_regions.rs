@@ -181,15 +181,17 @@ struct RegionDesign {
 /// did better — each region switched in turn to its own lead and kept
 /// there when the worst M_s does not grow. Every candidate is a complete
 /// verified design over all cases; the best is returned with the regions
-/// (their cases as plant indices of `problem`). Errors: the shared law's,
+/// (their cases as plant indices of `problem`) and the shared-lead law's
+/// worst M_s. Errors: the shared law's,
 /// and interruptions; a region or candidate that fails only loses its
 /// option.
 pub(crate) fn design_with_region_leads(
     problem: &DesignProblem,
     control: &RunControl,
-) -> Result<(DesignReport, Vec<LeadRegionOutcome>)> {
+) -> Result<(DesignReport, Vec<LeadRegionOutcome>, f64)> {
     let regions = region_designs(problem, control)?;
     let shared = design_with(problem, control)?;
+    let shared_ms = shared.ms;
     let shared_theta = vec![
         shared.controller.lead_zero.unwrap_or(f64::NAN),
         shared.controller.lead_pole.unwrap_or(f64::NAN),
@@ -238,7 +240,7 @@ pub(crate) fn design_with_region_leads(
         .zip(choice)
         .map(|(r, own)| region_outcome(r, own, &shared_theta, &best))
         .collect();
-    Ok((best, outcomes))
+    Ok((best, outcomes, shared_ms))
 }
 
 /// The outcome of region `r` under the chosen law `law`, flying its own

@@ -50,6 +50,10 @@ pub struct ScheduleOutcome {
     /// Each lead region's cases, lead and M_s (empty: one shared lead).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub lead_regions: Vec<LeadRegionOutcome>,
+    /// With `lead_regions`: the worst M_s of the law with one lead shared
+    /// by every case (what fixing the lead per region is compared with).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shared_lead_ms: Option<f64>,
     /// The largest M_s over the cases under the law.
     pub worst_ms: f64,
     /// The minimised bound max |S|·max(1, Ω₁/ω) over the cases (Eq. 11a).
@@ -153,21 +157,23 @@ pub fn run_scheduled_envelope(
     let schedule = schedule.with_points(valid.iter().map(|&i| points[i].clone()).collect());
     schedule.check_determined()?;
     problem.schedule = Some(schedule.clone());
-    let (report, regions) = match &schedule.lead_regions {
+    let (report, regions, shared_lead_ms) = match &schedule.lead_regions {
         Some(lr) => {
-            let (report, mut regions) = design_with_region_leads(&problem, control)
+            let (report, mut regions, shared_ms) = design_with_region_leads(&problem, control)
                 .map_err(|e| to_case_field(e, &valid))?;
             describe(&mut regions, lr);
-            (report, regions)
+            (report, regions, Some(shared_ms))
         }
         None => (
             design_with(&problem, control).map_err(|e| to_case_field(e, &valid))?,
             Vec::new(),
+            None,
         ),
     };
     let results = case_results(cases, &valid, &report, &on_case);
     let (fit, warnings) = fit_stable_cases(&results);
     let mut outcome = schedule_outcome(&schedule, &problem, &report, &valid, t0);
+    outcome.shared_lead_ms = shared_lead_ms;
     outcome.lead_regions = regions
         .into_iter()
         .map(|mut r| {
@@ -283,6 +289,7 @@ fn schedule_outcome(
         lead_zero: report.controller.lead_zero,
         lead_pole: report.controller.lead_pole,
         lead_regions: Vec::new(),
+        shared_lead_ms: None,
         worst_ms: report.ms,
         ms_bound: report.constraints.ms_bound,
         binding_cases,

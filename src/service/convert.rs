@@ -799,6 +799,7 @@ fn schedule_outcome(o: &crate::design::scheduled::ScheduleOutcome) -> pb::Schedu
         totals: Some(totals(&o.totals)),
         socp_ms: o.socp_ms,
         stability_ms: o.stability_ms,
+        shared_lead_ms: o.shared_lead_ms,
         lead_regions: o
             .lead_regions
             .iter()
