@@ -8,7 +8,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use waterbed::analysis::{
     analyze, bode_integral, closed_loop_stability, closed_loop_stability_on, crossovers,
-    peak_sensitivity, AnalysisOptions, GridResponse,
+    disk_margins, peak_sensitivity, AnalysisOptions, GridResponse,
 };
 use waterbed::lti::FrequencyGrid;
 
@@ -46,6 +46,13 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("part_peaks", |b| {
         b.iter(|| black_box(peak_sensitivity(&l, black_box(&g), &[])))
+    });
+    // The balanced disk margin (α = 1/‖S − 1/2‖∞, its gain and phase
+    // margins), refined as M_s is; python-control's disk_margins samples a
+    // given grid only (benches/python_control_bench.py times it on 10⁴
+    // points).
+    c.bench_function("part_disk_margin_balanced", |b| {
+        b.iter(|| black_box(disk_margins(&l, black_box(&g), &[], &[0.0], true)))
     });
     let pu = 3.143_819_034_784_589;
     c.bench_function("part_bode_integral", |b| {

@@ -22,7 +22,9 @@ Timed (timeit, best and median of REPEAT runs, per call):
     on a 10^4-point np.logspace grid (two decades beyond the loop's slowest
     and fastest corners, as waterbed's automatic grid) and its max;
   * the two parts separately, and control.feedback(L, 1).poles() (the
-    closed-loop stability check, not in the total) for reference.
+    closed-loop stability check, not in the total) and
+    control.disk_margins(L, w, skew=0) (the balanced disk margin on the same
+    grid, not in the total) for reference.
 Building L from the JSON (ss2tf, pade, products) is not timed.
 Times are printed in microseconds as JSON on stdout.
 """
@@ -151,6 +153,10 @@ def main():
     def cl_poles():
         return control.feedback(L, 1).poles()
 
+    def disk():
+        # python-control's balanced disk margin on the same 10^4-point grid.
+        return control.disk_margins(L, w, skew=0.0)
+
     (gm, pm, sm, wpc, wgc, wms), ms = total()
     out = {
         "python_control_version": control.__version__,
@@ -166,6 +172,7 @@ def main():
         "stability_margins": time_us(margins),
         "ms_grid": time_us(ms_grid),
         "feedback_poles_not_in_total": time_us(cl_poles),
+        "disk_margins_not_in_total": time_us(disk),
         "results": {
             "gm": np.asarray(gm).tolist(),
             "wpc": np.asarray(wpc).tolist(),
@@ -173,6 +180,7 @@ def main():
             "wgc": np.asarray(wgc).tolist(),
             "ms_grid": ms,
             "closed_loop_stable": bool(np.all(cl_poles().real < 0)),
+            "disk_margin_alpha": float(disk()[0]),
         },
     }
     json.dump(out, sys.stdout, indent=2)

@@ -33,6 +33,7 @@ SELECT = {
         "ms_freq": None,
         "mt": None,
         "guaranteed": None,
+        "disk_margins": None,
         "bode_integral": {"numeric": None, "theory": None, "relative_error": None},
         "limit": {"stein_ms": None, "achieved_ms": None, "omega_1": None,
                   "ratio": None},

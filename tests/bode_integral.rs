@@ -246,6 +246,7 @@ fn non_uniform_grid_falls_back_to_gauss_kronrod() {
     let opts = AnalysisOptions {
         grid: Some(FrequencyGrid::custom(w).unwrap()),
         points_per_decade: None,
+        disk_skews: None,
     };
     let r = analyze(&l, &opts).unwrap();
     let b = r.bode_integral.expect("strictly proper");

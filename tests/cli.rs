@@ -447,6 +447,7 @@ fn analyze_with_limits_adds_the_limit_section() {
         loop_spec: waterbed::job::demo_loop_spec(),
         grid: None,
         limits: None,
+        disk_skews: None,
     })
     .unwrap();
     job["limits"] = serde_json::json!({"actuator_bandwidth": 20.2, "structural_mode": 70.0, "sample_rate_hz": 40.0});

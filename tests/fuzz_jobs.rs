@@ -146,17 +146,21 @@ fn log_case(text: &str) {
 /// Every number finite, never a `null` (an unset optional field is left
 /// out), and `"Infinity"` (protobuf's JSON mapping of +∞) only where the
 /// contract allows an unbounded value: `ms`/`mt` of a marginal or improper
-/// loop, Stein's estimate and its ratios, the floors of the limit section.
+/// loop, Stein's estimate and its ratios, the floors of the limit section,
+/// a disk margin's gain interval and α.
 fn check_report(v: &Value, path: &str) -> Result<(), String> {
     const UNBOUNDED: [&str; 5] = ["ms", "mt", "stein_ms", "ratio", "log_ratio"];
     match v {
         Value::Null => return Err(format!("null at {path}")),
         Value::String(s) if ["Infinity", "-Infinity", "NaN"].contains(&s.as_str()) => {
             let last = path.rsplit('.').next().unwrap_or("");
-            if s == "NaN"
-                || path.ends_with(']')
-                || !(UNBOUNDED.contains(&last) || path.contains("limit"))
-            {
+            // A disk reaching gain 0 or ∞ (an unbounded side of its
+            // interval), or of unbounded size (S + (σ − 1)/2 ≡ 0).
+            let disk_side = path.contains("disk_margins")
+                && ["gain_margin_db[0]", "gain_margin_db[1]", "alpha"].contains(&last);
+            let allowed = disk_side
+                || (!path.ends_with(']') && (UNBOUNDED.contains(&last) || path.contains("limit")));
+            if s == "NaN" || !allowed {
                 return Err(format!("{s} at {path} where a number belongs"));
             }
         }
@@ -375,11 +379,27 @@ fn mutate(mut v: Value, m: &Mutation) -> Value {
     v
 }
 
+/// Disk-margin skews: none (the default) most of the time, else a few
+/// ordinary or extreme ones, now and then too many.
+fn disk_skews() -> impl Strategy<Value = Option<Vec<f64>>> {
+    prop::option::weighted(
+        0.3,
+        prop_oneof![
+            6 => prop::collection::vec(-3.0f64..3.0, 0..4),
+            2 => prop::collection::vec(extreme(), 1..3),
+            1 => Just(vec![0.0; 17]),
+        ],
+    )
+}
+
 fn analyze_job() -> impl Strategy<Value = Value> {
-    (loop_spec(), grid(), mutation()).prop_map(|(l, g, m)| {
+    (loop_spec(), grid(), disk_skews(), mutation()).prop_map(|(l, g, skews, m)| {
         let mut job = json!({"loop": l});
         if let Some(g) = g {
             job["grid"] = g;
+        }
+        if let Some(k) = skews {
+            job["disk_skews"] = json!(k);
         }
         mutate(job, &m)
     })
@@ -485,7 +505,16 @@ fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
             Ok(())
         }
         Err(e) if e.code == 2 => {
-            let roots = ["loop", "grid", "limits", "plant", "plants", "design", "-"];
+            let roots = [
+                "loop",
+                "grid",
+                "limits",
+                "plant",
+                "plants",
+                "design",
+                "disk_skews",
+                "-",
+            ];
             prop_assert!(
                 names_a_field(&e.message, &roots),
                 "{what}: error names no field: {}",
@@ -575,12 +604,14 @@ fn pb_analyze() -> impl Strategy<Value = pb::AnalyzeRequest> {
                     points,
                 }),
         ),
+        disk_skews(),
     )
-        .prop_map(|(l, grid)| pb::AnalyzeRequest {
+        .prop_map(|(l, grid, skews)| pb::AnalyzeRequest {
             r#loop: l,
             grid,
             limits: None,
             plots: false,
+            disk_skews: skews.unwrap_or_default(),
         })
 }
 

@@ -163,17 +163,23 @@ fn analyze(what: &str, job: &Value) -> Run {
 /// optional field is left out), and `"Infinity"` (protobuf's JSON mapping
 /// of +∞) appears only where the contract allows an unbounded value: M_s
 /// and M_t of a marginal or improper loop (T = 1 − S), Stein's estimate and
-/// its ratios, the floors of the limit section.
+/// its ratios, the floors of the limit section, a disk margin's gain
+/// interval and α (∞ where S + (σ − 1)/2 ≡ 0, e.g. L = 1 at σ = 0).
 fn assert_numbers_finite(what: &str, v: &Value, path: &str) {
     const UNBOUNDED: [&str; 5] = ["ms", "mt", "stein_ms", "ratio", "log_ratio"];
     match v {
         Value::Null => panic!("{what}: null at {path}"),
         Value::String(s) if ["Infinity", "-Infinity", "NaN"].contains(&s.as_str()) => {
             let last = path.rsplit('.').next().unwrap_or("");
+            // A disk that reaches gain 0 or ∞ guarantees an unbounded
+            // gain margin on that side.
+            let disk_side = path.contains("disk_margins")
+                && ["gain_margin_db[0]", "gain_margin_db[1]", "alpha"].contains(&last);
             assert!(
                 s != "NaN"
-                    && !path.ends_with(']')
-                    && (UNBOUNDED.contains(&last) || path.contains("limit")),
+                    && (disk_side
+                        || (!path.ends_with(']')
+                            && (UNBOUNDED.contains(&last) || path.contains("limit")))),
                 "{what}: {s} at {path} where a number belongs"
             );
         }
@@ -1650,6 +1656,7 @@ async fn service_scenario() -> Result<(), String> {
         loop_spec: waterbed::job::demo_loop_spec(),
         grid: None,
         limits: None,
+        disk_skews: None,
     };
     let want = waterbed::job::run_analyze(&job)
         .map(|o| convert::analyze_output(&o))

@@ -123,6 +123,7 @@ async fn every_rpc_matches_the_library() {
         loop_spec: demo_loop_spec(),
         grid: None,
         limits: Some(demo_limits()),
+        disk_skews: None,
     };
     let lim = demo_limits();
     let request = pb::AnalyzeRequest {
@@ -135,6 +136,7 @@ async fn every_rpc_matches_the_library() {
             ..Default::default()
         }),
         plots: false,
+        disk_skews: Vec::new(),
     };
     let got = client.analyze(request).await.unwrap().into_inner();
     let want = waterbed::job::run_analyze(&job).unwrap();
@@ -145,6 +147,28 @@ async fn every_rpc_matches_the_library() {
         pb::StabilityMethod::Nyquist as i32,
         "the demo loop has a delay"
     );
+
+    // Disk margins at the skews asked for, as the job runner gives them; a
+    // skew that is not finite is INVALID_ARGUMENT naming it.
+    let mut skewed = job.clone();
+    skewed.disk_skews = Some(vec![0.0, 0.5, -1.0]);
+    let request = pb::AnalyzeRequest {
+        r#loop: Some(convert::loop_message(&job.loop_spec)),
+        disk_skews: vec![0.0, 0.5, -1.0],
+        ..Default::default()
+    };
+    let got = client.analyze(request.clone()).await.unwrap().into_inner();
+    skewed.limits = None;
+    let want = waterbed::job::run_analyze(&skewed).unwrap();
+    assert_eq!(
+        got.disk_margins,
+        convert::analyze_output(&want).disk_margins
+    );
+    assert_eq!(got.disk_margins.len(), 3);
+    let mut bad = request;
+    bad.disk_skews = vec![0.0, f64::NAN];
+    let e = client.analyze(bad).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "disk_skews[1]");
 
     // Limit: Stein's estimate and an inverse.
     let got = client
@@ -318,6 +342,7 @@ async fn status_codes_name_the_field() {
             }),
             limits: None,
             plots: false,
+            disk_skews: Vec::new(),
         })
         .await
         .unwrap_err();

@@ -108,6 +108,7 @@ async fn still_serving(server: &Server, after: &str) -> Duration {
         loop_spec: demo_loop_spec(),
         grid: None,
         limits: None,
+        disk_skews: None,
     };
     let want = convert::analyze_output(&waterbed::job::run_analyze(&job).unwrap());
     let request = pb::AnalyzeRequest {
@@ -328,6 +329,7 @@ async fn still_serving_while_busy(server: &Server) -> Duration {
         loop_spec: demo_loop_spec(),
         grid: None,
         limits: None,
+        disk_skews: None,
     };
     let want = convert::analyze_output(&waterbed::job::run_analyze(&job).unwrap());
     let mut c = client(server.addr).await;

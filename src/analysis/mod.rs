@@ -9,6 +9,7 @@
 
 pub mod bode_integral;
 pub mod closed_loop;
+pub mod disk;
 pub mod margins;
 pub mod peaks;
 pub mod report;
@@ -16,8 +17,11 @@ pub mod sensitivity;
 pub mod stability;
 
 pub use bode_integral::{bode_integral, BodeIntegral};
+pub use disk::{disk_margins, DiskMargin, DEFAULT_DISK_SKEWS, MAX_DISK_SKEWS};
 pub use margins::{crossovers, GainMargin, MarginSide, Margins, PhaseMargin};
-pub use peaks::{guaranteed_margins, peak_sensitivity, GuaranteedMargins, Peak, Peaks};
+pub use peaks::{
+    guaranteed_margins, peak_disk_sensitivity, peak_sensitivity, GuaranteedMargins, Peak, Peaks,
+};
 pub use report::{analyze, AnalysisOptions, AnalysisReport, GridInfo};
 pub use sensitivity::{
     complementary_sensitivity, ln_sensitivity, ln_sensitivity_into, ln_sensitivity_of, sensitivity,

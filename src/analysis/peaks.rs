@@ -72,10 +72,72 @@ pub fn peak_sensitivity(l: &OpenLoop, g: &GridResponse, resonances: &[f64]) -> P
         }
     };
     // With more integrators than differentiators |L(0)| = ∞: S(0) = 0, T(0) = 1.
+    let l_inf = limit_at_infinity(l);
     Peaks {
-        ms: peak_of(l, g, resonances, s_mag, s_top, &s_bounds, 0.0),
-        mt: peak_of(l, g, resonances, t_mag, t_top, &t_bounds, 1.0),
+        ms: peak_of(
+            l,
+            g,
+            resonances,
+            s_mag,
+            (s_top, &s_bounds),
+            (0.0, s_mag(l_inf)),
+        ),
+        mt: peak_of(
+            l,
+            g,
+            resonances,
+            t_mag,
+            (t_top, &t_bounds),
+            (1.0, t_mag(l_inf)),
+        ),
     }
+}
+
+/// sup |S(jω) + c| over ω with c = (σ − 1)/2 (the disk margin's
+/// sensitivity at skew σ; σ = 1 gives |S|, σ = −1 gives |T|), by the same
+/// grid search, interval bounds and Brent refinement as M_s: S + c =
+/// 1/(1 + v) with v = ((1 − c)L − c)/((1 + c) + cL), a Möbius image of the
+/// sampled curve L, so the bound on 1/|1 + v| between samples applies.
+pub fn peak_disk_sensitivity(
+    l: &OpenLoop,
+    g: &GridResponse,
+    resonances: &[f64],
+    skew: f64,
+) -> Peak {
+    let c = 0.5 * (skew - 1.0);
+    let v: Vec<Complex64> =
+        g.l.iter()
+            .map(|&x| ((1.0 - c) * x - c) / ((1.0 + c) + c * x))
+            .collect();
+    let d2: Vec<f64> = v.iter().map(|x| (1.0 + x).norm_sqr()).collect();
+    let top = grid_top(&d2);
+    let bounds = interval_bounds(&v, &d2, top.0);
+    let mag = |x: Complex64| {
+        let m = modulus((1.0 + c) + c * x) / modulus(1.0 + x);
+        if m.is_nan() {
+            // |L| = ∞ (an integrator at ω = 0): S + c = c.
+            c.abs()
+        } else {
+            m
+        }
+    };
+    // As ω → ∞ a biproper loop behind a delay winds on |L| = |k|, where
+    // |S + c|² is a ratio of linear functions of cos φ: its supremum is at
+    // L = ±|k|.
+    let at_infinity = if l.relative_degree() == 0 && l.delay() > 0.0 {
+        let k = (l.num().leading() / l.den().leading()).abs();
+        mag(Complex64::new(k, 0.0)).max(mag(Complex64::new(-k, 0.0)))
+    } else {
+        mag(limit_at_infinity(l))
+    };
+    peak_of(
+        l,
+        g,
+        resonances,
+        mag,
+        (top, &bounds),
+        (c.abs(), at_infinity),
+    )
 }
 
 /// (max over the grid of 1/√d2, its index): the first smallest squared
@@ -194,15 +256,16 @@ fn chord_distance_sqr(a: Complex64, b: Complex64) -> f64 {
 /// Supremum of `mag(L(jω))` given its largest grid value and index
 /// `grid_top` and the grid intervals whose upper bound of it exceeds that
 /// value, with those bounds (from [`interval_bounds`]).
-#[allow(clippy::too_many_arguments)]
+/// `at_infinite_gain` is its value where |L| = ∞ (ω → 0 with an
+/// integrator) and `at_infinity` its supremum as ω → ∞ (∞ for an improper
+/// closed loop).
 fn peak_of<M: Fn(Complex64) -> f64>(
     l: &OpenLoop,
     g: &GridResponse,
     resonances: &[f64],
     mag: M,
-    grid_top: (f64, usize),
-    bounds: &[(f64, usize)],
-    at_infinite_gain: f64,
+    (grid_top, bounds): ((f64, usize), &[(f64, usize)]),
+    (at_infinite_gain, at_infinity): (f64, f64),
 ) -> Peak {
     // Searched in ω itself (brackets span a few grid intervals, a few per
     // cent, where ω and ln ω are equally good variables; no exponential per
@@ -226,7 +289,6 @@ fn peak_of<M: Fn(Complex64) -> f64>(
     }
     // 1 + L(∞) = 0 (an improper closed loop): |S| and |T| grow without
     // bound as ω → ∞, whatever the grid shows.
-    let at_infinity = mag(limit_at_infinity(l));
     if at_infinity == f64::INFINITY {
         return Peak {
             value: f64::INFINITY,

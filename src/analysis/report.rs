@@ -3,9 +3,10 @@
 use serde::Serialize;
 
 use super::{
-    bode_integral, closed_loop, closed_loop_stability_on, crossovers, guaranteed_margins,
-    peak_sensitivity, unstable_poles, BodeIntegral, GainMargin, GridResponse, GuaranteedMargins,
-    Peak, Peaks, PhaseMargin, Stability, StabilityMethod,
+    bode_integral, closed_loop, closed_loop_stability_on, crossovers, disk_margins,
+    guaranteed_margins, peak_sensitivity, unstable_poles, BodeIntegral, DiskMargin, GainMargin,
+    GridResponse, GuaranteedMargins, Peak, Peaks, PhaseMargin, Stability, StabilityMethod,
+    DEFAULT_DISK_SKEWS,
 };
 use crate::lti::{FrequencyGrid, OpenLoop};
 use crate::Result;
@@ -21,6 +22,9 @@ pub struct AnalysisOptions {
     pub grid: Option<FrequencyGrid>,
     /// Density of the automatic grid (default 60 per decade).
     pub points_per_decade: Option<usize>,
+    /// Skews σ of the disk margins (`None`: [`DEFAULT_DISK_SKEWS`], the
+    /// balanced disk; at most [`crate::analysis::MAX_DISK_SKEWS`], finite).
+    pub disk_skews: Option<Vec<f64>>,
 }
 
 /// Everything the analysis says about a loop. Field names are a contract
@@ -54,6 +58,9 @@ pub struct AnalysisReport {
     pub stability_margin: f64,
     /// Margins guaranteed by M_s (Eq. 7).
     pub guaranteed: GuaranteedMargins,
+    /// Disk margins, one per skew asked for (the balanced disk, σ = 0, by
+    /// default): the simultaneous gain and phase variation tolerated.
+    pub disk_margins: Vec<DiskMargin>,
     /// Eq. 8; null for a biproper loop (with a warning).
     pub bode_integral: Option<BodeIntegral>,
     /// Relative degree of L.
@@ -125,6 +132,12 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
     warnings.extend(margins.warnings.iter().cloned());
     let resonances = resonance_frequencies(l, &stability);
     let peaks = peaks_of(l, &g, &stability, &resonances, &mut warnings);
+    let skews = opts.disk_skews.as_deref().unwrap_or(&DEFAULT_DISK_SKEWS);
+    crate::analysis::disk::check_skews(skews, "disk_skews")?;
+    // The disks of a loop whose M_s is unbounded are empty, as those of an
+    // unstable one.
+    let disk_stable = stability.stable && peaks.ms.value.is_finite();
+    let disks = disk_margins(l, &g, &resonances, skews, disk_stable);
     // Split (and check the grid's resolution) at the peak, the gain
     // crossovers and the lightly damped modes, where ln|S| can have features
     // narrower than the grid spacing.
@@ -157,6 +170,7 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
         // min |1 + L| beyond f64 (a gain near f64::MAX): its largest value.
         stability_margin: (1.0 / peaks.ms.value).min(f64::MAX),
         guaranteed: guaranteed_margins(peaks.ms.value),
+        disk_margins: disks,
         bode_integral: bode,
         relative_degree: l.relative_degree(),
         delay: l.delay(),

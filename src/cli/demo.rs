@@ -163,6 +163,7 @@ async fn analyze_hand_tuned(
                 ..Default::default()
             }),
             plots: true,
+            disk_skews: Vec::new(),
         })
         .await
         .map_err(rpc("Analyze"))?

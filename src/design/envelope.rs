@@ -101,6 +101,8 @@ pub struct CaseResult {
     /// Stein's estimate of M_s for this case's p_u and Ω_a (Eq. 12c;
     /// designed cases whose limit section could be made).
     pub stein_ms: Option<f64>,
+    /// The loop's disk margins (the balanced disk; empty without a loop).
+    pub disk_margins: Vec<crate::analysis::DiskMargin>,
     /// Why the case gave no stable loop (invalid models, no stabilizing
     /// controller, an unstable closed loop).
     pub error: Option<String>,
@@ -308,6 +310,7 @@ pub(crate) fn blank_result(
         phase_margin_deg: None,
         controller: None,
         stein_ms: None,
+        disk_margins: Vec::new(),
         error: None,
         elapsed_ms: 0.0,
     }
@@ -421,6 +424,7 @@ pub(crate) fn record_analysis(r: &mut CaseResult, a: &AnalysisReport) {
     use crate::analysis::MarginSide;
     r.ms = Some(a.ms);
     r.mt = Some(a.mt);
+    r.disk_margins.clone_from(&a.disk_margins);
     r.closed_loop_stable = Some(a.closed_loop_stable);
     if !a.closed_loop_stable {
         r.error = Some("the closed loop is unstable".into());

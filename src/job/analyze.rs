@@ -73,6 +73,10 @@ pub struct AnalyzeJob {
     /// Hardware limits and Ω₁ for the `limit` section.
     #[serde(default)]
     pub limits: Option<AnalyzeLimits>,
+    /// Skews σ of the disk margins (default `[0]`, the balanced disk; at
+    /// most 16, finite).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disk_skews: Option<Vec<f64>>,
 }
 
 /// The analysis report, plus the `limit` section when limits were given.
@@ -93,9 +97,13 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
         Some(g) => Some(FrequencyGrid::log(g.w_min, g.w_max, g.points)?),
         None => None,
     };
+    if let Some(s) = &job.disk_skews {
+        crate::analysis::disk::check_skews(s, "disk_skews")?;
+    }
     let opts = AnalysisOptions {
         grid,
         points_per_decade: None,
+        disk_skews: job.disk_skews.clone(),
     };
     // Invalid limits are the user's to fix: reject them before any work.
     if let Some(lim) = &job.limits {

@@ -252,6 +252,7 @@ pub fn run_limit_report(job: &LimitReportJob) -> crate::Result<LimitReport> {
         &AnalysisOptions {
             grid,
             points_per_decade: None,
+            disk_skews: None,
         },
     )?;
     let hw = job.hardware.unwrap_or_default();

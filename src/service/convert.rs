@@ -143,6 +143,7 @@ pub fn analyze_job(r: &pb::AnalyzeRequest) -> Result<AnalyzeJob> {
             sample_divisor: l.sample_divisor,
             omega_1: l.omega_1,
         }),
+        disk_skews: (!r.disk_skews.is_empty()).then(|| r.disk_skews.clone()),
     })
 }
 
@@ -406,6 +407,17 @@ pub fn sweep_job(r: &pb::SweepRequest) -> Result<SweepJob> {
 
 // ----------------------------------------------------------------- reports
 
+/// One disk margin as its message.
+pub fn disk_margin(d: &crate::analysis::DiskMargin) -> pb::DiskMargin {
+    pb::DiskMargin {
+        skew: d.skew,
+        alpha: d.alpha,
+        freq: d.freq,
+        gain_margin_db: d.gain_margin_db.to_vec(),
+        phase_margin_deg: d.phase_margin_deg,
+    }
+}
+
 fn guaranteed(g: &GuaranteedMargins) -> pb::GuaranteedMargins {
     pb::GuaranteedMargins {
         gain_margin_upper_db: g.gain_margin_upper_db,
@@ -471,6 +483,7 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
         mt_freq: a.mt_freq,
         stability_margin: a.stability_margin,
         guaranteed: Some(guaranteed(&a.guaranteed)),
+        disk_margins: a.disk_margins.iter().map(disk_margin).collect(),
         bode_integral: a.bode_integral.as_ref().map(bode),
         relative_degree: i32::try_from(a.relative_degree).unwrap_or(i32::MAX),
         delay: a.delay,
@@ -756,6 +769,7 @@ pub fn case_result(c: &CaseResult) -> pb::CaseResult {
         error: c.error.clone().unwrap_or_default(),
         elapsed_ms: c.elapsed_ms,
         stein_ms: c.stein_ms,
+        disk_margins: c.disk_margins.iter().map(disk_margin).collect(),
     }
 }
 
