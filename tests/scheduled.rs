@@ -487,15 +487,20 @@ fn an_invalid_case_costs_that_case_only() {
 
 /// The whole 1 303-case synthetic envelope as one law linear in qbar: the
 /// issue's scale. About 40 s in release (much longer unoptimised), so ignored by default:
+/// The size of the ignored envelopes: 1 303, or `WATERBED_SCHEDULED_CASES`.
+fn scheduled_cases() -> usize {
+    std::env::var("WATERBED_SCHEDULED_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1303)
+}
+
 /// `cargo test --release --test scheduled -- --ignored --nocapture`
 /// (`WATERBED_SCHEDULED_CASES=n` for a smaller envelope).
 #[test]
 #[ignore = "1 303 cases in one scheduled design: cargo test --release --test scheduled -- --ignored"]
 fn scheduled_envelope_1303() {
-    let n = std::env::var("WATERBED_SCHEDULED_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1303);
+    let n = scheduled_cases();
     let law =
         serde_json::from_value(json!({"variables": ["qbar", "mach"], "polynomial_degree": 1}))
             .expect("schedule");
@@ -525,10 +530,7 @@ fn scheduled_envelope_1303() {
 #[test]
 #[ignore = "1 303 cases, two lead regions: cargo test --release --test scheduled -- --ignored"]
 fn scheduled_envelope_1303_lead_per_region() {
-    let n = std::env::var("WATERBED_SCHEDULED_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1303);
+    let n = scheduled_cases();
     let law = serde_json::from_value(json!({
         "variables": ["qbar", "mach"], "polynomial_degree": 1, "lead_regions": {"mach": [0.55]}
     }))

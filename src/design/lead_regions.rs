@@ -23,6 +23,7 @@ use super::design_with;
 use super::problem::DesignProblem;
 use super::report::DesignReport;
 use super::schedule::GainSchedule;
+use super::scheduled::rename_plants;
 use crate::error::{Error, Result};
 
 /// Most lead regions of one law: each is designed on its own first.
@@ -362,25 +363,8 @@ fn region_lead(
 /// A region design's error with its `plants[j]` (and a bare `plant`, the
 /// region's first) named as the whole problem's `plants[k]`.
 fn to_whole_problem(e: Error, plants: &[usize]) -> Error {
-    let rename = |text: &str| {
-        let mut t = text.to_string();
-        // Longest indices first, so plants[1] does not rewrite plants[12].
-        for (j, k) in plants.iter().enumerate().rev() {
-            t = t.replace(&format!("plants[{j}]"), &format!("plants[#{k}]"));
-        }
-        t.replace("plants[#", "plants[")
-    };
-    let field_of = |field: &str| match field.strip_prefix("plant") {
-        Some(rest) if !rest.starts_with('s') => format!("plants[{}]{rest}", plants[0]),
-        _ => rename(field),
-    };
-    match e {
-        Error::InvalidInput { field, reason } => Error::invalid(field_of(&field), rename(&reason)),
-        Error::Precondition { field, reason } => {
-            Error::precondition(field_of(&field), rename(&reason))
-        }
-        other => other,
-    }
+    let names: Vec<String> = plants.iter().map(|k| format!("plants[{k}]")).collect();
+    rename_plants(e, &names)
 }
 
 #[cfg(test)]

@@ -200,17 +200,28 @@ pub fn run_scheduled_envelope(
 /// A design error naming `plants[k]` (or `plant`) names the case it is,
 /// in its field and its text.
 fn to_case_field(e: Error, valid: &[usize]) -> Error {
+    let names: Vec<String> = valid.iter().map(|c| format!("cases[{c}].plant")).collect();
+    rename_plants(e, &names)
+}
+
+/// The error with `plants[k]` renamed `names[k]` in its field and text,
+/// and a field under a bare `plant` (the first plant's) put under
+/// `names[0]`. Each name is put in one pass, so a name that reads like
+/// another plant's index is not renamed again.
+pub(crate) fn rename_plants(e: Error, names: &[String]) -> Error {
     let rename = |text: &str| {
         let mut t = text.to_string();
-        for (k, case) in valid.iter().enumerate() {
-            t = t.replace(&format!("plants[{k}]"), &format!("cases[{case}].plant"));
+        // The closing bracket keeps plants[1] from matching plants[12].
+        for k in 0..names.len() {
+            t = t.replace(&format!("plants[{k}]"), &format!("\u{0}{k}\u{0}"));
+        }
+        for (k, name) in names.iter().enumerate() {
+            t = t.replace(&format!("\u{0}{k}\u{0}"), name);
         }
         t
     };
-    let field_of = |field: &str| match field.strip_prefix("plant") {
-        Some(rest) if !rest.starts_with('s') && !valid.is_empty() => {
-            format!("cases[{}].plant{rest}", valid[0])
-        }
+    let field_of = |field: &str| match (field.strip_prefix("plant"), names.first()) {
+        (Some(rest), Some(first)) if !rest.starts_with('s') => format!("{first}{rest}"),
         _ => rename(field),
     };
     match e {

@@ -31,10 +31,15 @@ the Rust test compares DPM only where it is finite and gamma_max is too.
 import json
 import math
 import os
+import sys
 
 import control
 import numpy as np
 import scipy.optimize
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import gen_python_control  # noqa: E402  (the golden loops' own helpers)
+from gen_python_control import clean, loop_tf  # noqa: E402
 
 SKEWS = [0.0, 0.5, -0.5]
 GRID_POINTS = 200_000
@@ -43,25 +48,9 @@ SOURCE = os.path.join(HERE, "python_control.json")
 OUT = os.path.join(HERE, "disk_margins.json")
 
 
-def loop_tf(blocks):
-    L = control.tf([1.0], [1.0])
-    for num, den in blocks:
-        L = L * control.tf(num, den)
-    return L
-
-
 def corners(blocks):
-    c = []
-    for num, den in blocks:
-        for p in (num, den):
-            r = np.roots(p) if len(p) > 1 else np.array([])
-            c.extend(abs(z) for z in r if abs(z) > 1e-12)
-    return c or [1.0]
-
-
-def clean(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
+    """The loop's corners (gen_python_control's), 1 rad/s for a loop with none."""
+    return gen_python_control.corners(blocks) or [1.0]
 
 
 def disk_at(L, w, skew):
