@@ -487,12 +487,19 @@ fn an_invalid_case_costs_that_case_only() {
 
 /// The whole 1 303-case synthetic envelope as one law linear in qbar: the
 /// issue's scale. About 40 s in release (much longer unoptimised), so ignored by default:
-/// The size of the ignored envelopes: 1 303, or `WATERBED_SCHEDULED_CASES`.
-fn scheduled_cases() -> usize {
-    std::env::var("WATERBED_SCHEDULED_CASES")
+/// The synthetic envelope of 1 303 cases (or `WATERBED_SCHEDULED_CASES`)
+/// under `law`, run: its size, the job, the outcome and the wall time, s.
+fn run_synthetic_law(law: Value) -> (usize, Value, EnvelopeOutcome, f64) {
+    let n = std::env::var("WATERBED_SCHEDULED_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(1303)
+        .unwrap_or(1303);
+    let law = serde_json::from_value(law).expect("schedule");
+    let job = serde_json::to_value(synthetic_scheduled_envelope(n, 0.0, 3.5, law).expect("job"))
+        .expect("json");
+    let t0 = std::time::Instant::now();
+    let out = run(&job);
+    (n, job, out, t0.elapsed().as_secs_f64())
 }
 
 /// `cargo test --release --test scheduled -- --ignored --nocapture`
@@ -500,18 +507,11 @@ fn scheduled_cases() -> usize {
 #[test]
 #[ignore = "1 303 cases in one scheduled design: cargo test --release --test scheduled -- --ignored"]
 fn scheduled_envelope_1303() {
-    let n = scheduled_cases();
-    let law =
-        serde_json::from_value(json!({"variables": ["qbar", "mach"], "polynomial_degree": 1}))
-            .expect("schedule");
-    let job = serde_json::to_value(synthetic_scheduled_envelope(n, 0.0, 3.5, law).expect("job"))
-        .expect("json");
-    let t0 = std::time::Instant::now();
-    let out = run(&job);
+    let (n, job, out, secs) =
+        run_synthetic_law(json!({"variables": ["qbar", "mach"], "polynomial_degree": 1}));
     let s = out.schedule.as_ref().expect("law");
     eprintln!(
-        "{n} cases: {:.1} s (subproblems {:.1} s, stability {:.1} s), {:?}, worst M_s {:.5}, bound {:.5}, binding {:?}, {}",
-        t0.elapsed().as_secs_f64(),
+        "{n} cases: {secs:.1} s (subproblems {:.1} s, stability {:.1} s), {:?}, worst M_s {:.5}, bound {:.5}, binding {:?}, {}",
         s.socp_ms * 1e-3,
         s.stability_ms * 1e-3,
         s.totals,
@@ -530,19 +530,12 @@ fn scheduled_envelope_1303() {
 #[test]
 #[ignore = "1 303 cases, two lead regions: cargo test --release --test scheduled -- --ignored"]
 fn scheduled_envelope_1303_lead_per_region() {
-    let n = scheduled_cases();
-    let law = serde_json::from_value(json!({
+    let (n, job, out, secs) = run_synthetic_law(json!({
         "variables": ["qbar", "mach"], "polynomial_degree": 1, "lead_regions": {"mach": [0.55]}
-    }))
-    .expect("schedule");
-    let job = serde_json::to_value(synthetic_scheduled_envelope(n, 0.0, 3.5, law).expect("job"))
-        .expect("json");
-    let t0 = std::time::Instant::now();
-    let out = run(&job);
+    }));
     let s = out.schedule.as_ref().expect("law");
     eprintln!(
-        "{n} cases: {:.1} s, worst M_s {:.5} (shared lead {:.5}), binding {:?}",
-        t0.elapsed().as_secs_f64(),
+        "{n} cases: {secs:.1} s, worst M_s {:.5} (shared lead {:.5}), binding {:?}",
         s.worst_ms,
         s.shared_lead_ms.expect("shared"),
         s.binding_cases
