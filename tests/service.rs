@@ -991,6 +991,20 @@ fn check_law_progress(progress: &[pb::DesignProgress]) {
     }
 }
 
+/// The five-case synthetic envelope under `law` (the job's `schedule`).
+fn five_case_law(law: serde_json::Value) -> waterbed::job::EnvelopeJob {
+    let law: waterbed::job::ScheduleSpec = serde_json::from_value(law).unwrap();
+    waterbed::job::synthetic_scheduled_envelope(5, 0.5, 2.5, law).unwrap()
+}
+
+/// A reply's law equals the job runner's (wall times aside).
+fn assert_law_is_the_runners(got: &pb::ScheduleOutcome, want: &waterbed::design::EnvelopeOutcome) {
+    let mut want = convert::envelope_summary(want).schedule.unwrap();
+    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
+        (got.elapsed_ms, got.socp_ms, got.stability_ms);
+    assert_eq!(*got, want);
+}
+
 /// A scheduled envelope over gRPC: live progress of the law's design
 /// first, then every case with the law's controller, then the summary
 /// with the law, equal to the job runner's (wall times aside).
@@ -998,10 +1012,7 @@ fn check_law_progress(progress: &[pb::DesignProgress]) {
 async fn scheduled_envelope_over_grpc() {
     let (addr, _stop) = start().await;
     let mut client = WaterbedServiceClient::new(channel(addr).await);
-    let law: waterbed::job::ScheduleSpec =
-        serde_json::from_value(serde_json::json!({"breakpoints": {"qbar": [100.0, 250.0, 400.0]}}))
-            .unwrap();
-    let job = waterbed::job::synthetic_scheduled_envelope(5, 0.5, 2.5, law).unwrap();
+    let job = five_case_law(serde_json::json!({"breakpoints": {"qbar": [100.0, 250.0, 400.0]}}));
     let mut stream = client
         .envelope(convert::envelope_request(&job))
         .await
@@ -1041,10 +1052,7 @@ async fn scheduled_envelope_over_grpc() {
         assert!(got.controller.is_some() && got.stein_ms.is_some());
     }
     let got = summary.unwrap().schedule.unwrap();
-    let mut want = convert::envelope_summary(&want).schedule.unwrap();
-    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
-        (got.elapsed_ms, got.socp_ms, got.stability_ms);
-    assert_eq!(got, want);
+    assert_law_is_the_runners(&got, &want);
     assert_eq!(got.table.len(), 3);
     assert_eq!(got.breakpoints[0].values, vec![100.0, 250.0, 400.0]);
 
@@ -1057,12 +1065,10 @@ async fn scheduled_envelope_over_grpc() {
     // The lead fixed per region: the summary's law, regions included,
     // equals the job runner's; a boundary on an unknown variable is
     // INVALID_ARGUMENT naming it.
-    let law: waterbed::job::ScheduleSpec = serde_json::from_value(serde_json::json!({
+    let job = five_case_law(serde_json::json!({
         "breakpoints": {"qbar": [100.0, 250.0, 400.0]},
         "lead_regions": {"qbar": [250.0]}
-    }))
-    .unwrap();
-    let job = waterbed::job::synthetic_scheduled_envelope(5, 0.5, 2.5, law).unwrap();
+    }));
     let mut stream = client
         .envelope(convert::envelope_request(&job))
         .await
@@ -1076,10 +1082,7 @@ async fn scheduled_envelope_over_grpc() {
     }
     let want = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
     let got = summary.unwrap().schedule.unwrap();
-    let mut want = convert::envelope_summary(&want).schedule.unwrap();
-    (want.elapsed_ms, want.socp_ms, want.stability_ms) =
-        (got.elapsed_ms, got.socp_ms, got.stability_ms);
-    assert_eq!(got, want);
+    assert_law_is_the_runners(&got, &want);
     assert_eq!(got.lead_regions.len(), 2);
     assert_eq!((got.lead_zero, got.lead_pole), (None, None));
     // Every case in exactly one region.
