@@ -448,6 +448,7 @@ fn analyze_with_limits_adds_the_limit_section() {
         grid: None,
         limits: None,
         disk_skews: None,
+        requirements: None,
     })
     .unwrap();
     job["limits"] = serde_json::json!({"actuator_bandwidth": 20.2, "structural_mode": 70.0, "sample_rate_hz": 40.0});

@@ -392,17 +392,40 @@ fn disk_skews() -> impl Strategy<Value = Option<Vec<f64>>> {
     )
 }
 
+/// A `requirements` section now and then: defaults, ordinary limits or
+/// extreme ones.
+fn requirements() -> impl Strategy<Value = Option<Value>> {
+    prop::option::weighted(
+        0.25,
+        prop_oneof![
+            2 => Just(json!({})),
+            3 => (0.5f64..20.0, 5.0f64..90.0).prop_map(|(g, p)| json!({"gain_margin_db": g, "phase_margin_deg": p})),
+            2 => (extreme(), extreme(), extreme()).prop_map(|(g, p, m)| json!({"gain_margin_db": g, "phase_margin_deg": p, "ms_max": m})),
+        ],
+    )
+}
+
 fn analyze_job() -> impl Strategy<Value = Value> {
-    (loop_spec(), grid(), disk_skews(), mutation()).prop_map(|(l, g, skews, m)| {
-        let mut job = json!({"loop": l});
-        if let Some(g) = g {
-            job["grid"] = g;
-        }
-        if let Some(k) = skews {
-            job["disk_skews"] = json!(k);
-        }
-        mutate(job, &m)
-    })
+    (
+        loop_spec(),
+        grid(),
+        disk_skews(),
+        requirements(),
+        mutation(),
+    )
+        .prop_map(|(l, g, skews, req, m)| {
+            let mut job = json!({"loop": l});
+            if let Some(g) = g {
+                job["grid"] = g;
+            }
+            if let Some(k) = skews {
+                job["disk_skews"] = json!(k);
+            }
+            if let Some(r) = req {
+                job["requirements"] = r;
+            }
+            mutate(job, &m)
+        })
 }
 
 /// Plants of low order (designs are expensive), with extreme numbers.
@@ -513,6 +536,7 @@ fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
                 "plants",
                 "design",
                 "disk_skews",
+                "requirements",
                 "-",
             ];
             prop_assert!(
@@ -605,13 +629,27 @@ fn pb_analyze() -> impl Strategy<Value = pb::AnalyzeRequest> {
                 }),
         ),
         disk_skews(),
+        prop::option::weighted(
+            0.25,
+            (
+                prop::option::of(extreme()),
+                prop::option::of(extreme()),
+                prop::option::of(extreme()),
+            )
+                .prop_map(|(g, p, m)| pb::Requirements {
+                    gain_margin_db: g,
+                    phase_margin_deg: p,
+                    ms_max: m,
+                }),
+        ),
     )
-        .prop_map(|(l, grid, skews)| pb::AnalyzeRequest {
+        .prop_map(|(l, grid, skews, req)| pb::AnalyzeRequest {
             r#loop: l,
             grid,
             limits: None,
             plots: false,
             disk_skews: skews.unwrap_or_default(),
+            requirements: req,
         })
 }
 
@@ -1045,39 +1083,44 @@ fn envelope_job() -> impl Strategy<Value = (Value, Option<usize>, bool)> {
             prop_oneof![4 => 1usize..3, 1 => Just(0), 1 => Just(10_000)],
         ),
         mutation(),
-        (any::<usize>(), prop::bool::weighted(0.1)),
+        (any::<usize>(), prop::bool::weighted(0.1), requirements()),
     )
-        .prop_map(|(cases, cap, design, schedule, workers, m, (at, robust))| {
-            let mut job =
-                json!({"cases": cases, "limits": {"bandwidth_cap": cap}, "design": design});
-            if let Some(w) = workers {
-                job["workers"] = json!(w);
-            }
-            if robust {
-                job["robust"] = json!(true);
-            }
-            let scheduled = schedule.is_some() || robust;
-            if let Some(s) = schedule {
-                job["schedule"] = s;
-            }
-            let inside_a_case = !scheduled
-                && mutated_path(&job, &m).is_some_and(|p| p.len() >= 3 && p[0] == "cases");
-            // The sentinel goes in after the mutation: it is never edited.
-            let mut job = mutate(job, &m);
-            let sentinel = match job.get_mut("cases").and_then(Value::as_array_mut) {
-                Some(cases) if !scheduled => {
-                    let (plant, controller) = sentinel_case();
-                    let i = at % (cases.len() + 1);
-                    cases.insert(
-                        i,
-                        json!({"name": "sentinel", "plant": plant, "controller": controller}),
-                    );
-                    Some(i)
+        .prop_map(
+            |(cases, cap, design, schedule, workers, m, (at, robust, req))| {
+                let mut job =
+                    json!({"cases": cases, "limits": {"bandwidth_cap": cap}, "design": design});
+                if let Some(r) = req {
+                    job["requirements"] = r;
                 }
-                _ => None,
-            };
-            (job, sentinel, inside_a_case)
-        })
+                if let Some(w) = workers {
+                    job["workers"] = json!(w);
+                }
+                if robust {
+                    job["robust"] = json!(true);
+                }
+                let scheduled = schedule.is_some() || robust;
+                if let Some(s) = schedule {
+                    job["schedule"] = s;
+                }
+                let inside_a_case = !scheduled
+                    && mutated_path(&job, &m).is_some_and(|p| p.len() >= 3 && p[0] == "cases");
+                // The sentinel goes in after the mutation: it is never edited.
+                let mut job = mutate(job, &m);
+                let sentinel = match job.get_mut("cases").and_then(Value::as_array_mut) {
+                    Some(cases) if !scheduled => {
+                        let (plant, controller) = sentinel_case();
+                        let i = at % (cases.len() + 1);
+                        cases.insert(
+                            i,
+                            json!({"name": "sentinel", "plant": plant, "controller": controller}),
+                        );
+                        Some(i)
+                    }
+                    _ => None,
+                };
+                (job, sentinel, inside_a_case)
+            },
+        )
 }
 
 /// The index `i` of every `cases[i]` that `text` names.
@@ -1133,7 +1176,15 @@ fn run_envelope_json(
                 "{what}: an edit inside a case failed the whole job: {}",
                 e.message
             );
-            let roots = ["cases", "limits", "design", "schedule", "workers", "-"];
+            let roots = [
+                "cases",
+                "limits",
+                "design",
+                "schedule",
+                "workers",
+                "requirements",
+                "-",
+            ];
             prop_assert!(
                 names_a_field(&e.message, &roots),
                 "{what}: error names no field: {}",
@@ -1349,6 +1400,7 @@ fn pb_envelope() -> impl Strategy<Value = (pb::EnvelopeRequest, Option<usize>)> 
                     schedule,
                     gains_over: over.to_string(),
                     robust,
+                    requirements: None,
                 };
                 (request, sentinel)
             },

@@ -1657,6 +1657,7 @@ async fn service_scenario() -> Result<(), String> {
         grid: None,
         limits: None,
         disk_skews: None,
+        requirements: None,
     };
     let want = waterbed::job::run_analyze(&job)
         .map(|o| convert::analyze_output(&o))

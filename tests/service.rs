@@ -124,6 +124,7 @@ async fn every_rpc_matches_the_library() {
         grid: None,
         limits: Some(demo_limits()),
         disk_skews: None,
+        requirements: None,
     };
     let lim = demo_limits();
     let request = pb::AnalyzeRequest {
@@ -137,6 +138,7 @@ async fn every_rpc_matches_the_library() {
         }),
         plots: false,
         disk_skews: Vec::new(),
+        requirements: None,
     };
     let got = client.analyze(request).await.unwrap().into_inner();
     let want = waterbed::job::run_analyze(&job).unwrap();
@@ -159,16 +161,45 @@ async fn every_rpc_matches_the_library() {
     };
     let got = client.analyze(request.clone()).await.unwrap().into_inner();
     skewed.limits = None;
+    skewed.requirements = None;
     let want = waterbed::job::run_analyze(&skewed).unwrap();
     assert_eq!(
         got.disk_margins,
         convert::analyze_output(&want).disk_margins
     );
     assert_eq!(got.disk_margins.len(), 3);
-    let mut bad = request;
+    let mut bad = request.clone();
     bad.disk_skews = vec![0.0, f64::NAN];
     let e = client.analyze(bad).await.unwrap_err();
     assert_status(&e, Code::InvalidArgument, "disk_skews[1]");
+
+    // Requirements (absent fields at their defaults) as the job runner
+    // checks them; a bad limit is INVALID_ARGUMENT naming it.
+    let mut checked = request.clone();
+    checked.requirements = Some(pb::Requirements {
+        phase_margin_deg: Some(50.0),
+        ..Default::default()
+    });
+    let got = client.analyze(checked.clone()).await.unwrap().into_inner();
+    skewed.requirements = Some(waterbed::analysis::requirements::Requirements {
+        phase_margin_deg: 50.0,
+        ..Default::default()
+    });
+    let want = waterbed::job::run_analyze(&skewed).unwrap();
+    assert_eq!(
+        got.requirements,
+        convert::analyze_output(&want).requirements
+    );
+    assert!(got
+        .requirements
+        .iter()
+        .any(|r| r.name == "phase_margin_deg" && r.limit == 50.0));
+    checked.requirements = Some(pb::Requirements {
+        gain_margin_db: Some(-3.0),
+        ..Default::default()
+    });
+    let e = client.analyze(checked).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "requirements.gain_margin_db");
 
     // Limit: Stein's estimate and an inverse.
     let got = client
@@ -343,6 +374,7 @@ async fn status_codes_name_the_field() {
             limits: None,
             plots: false,
             disk_skews: Vec::new(),
+            requirements: None,
         })
         .await
         .unwrap_err();

@@ -109,6 +109,7 @@ async fn still_serving(server: &Server, after: &str) -> Duration {
         grid: None,
         limits: None,
         disk_skews: None,
+        requirements: None,
     };
     let want = convert::analyze_output(&waterbed::job::run_analyze(&job).unwrap());
     let request = pb::AnalyzeRequest {
@@ -330,6 +331,7 @@ async fn still_serving_while_busy(server: &Server) -> Duration {
         grid: None,
         limits: None,
         disk_skews: None,
+        requirements: None,
     };
     let want = convert::analyze_output(&waterbed::job::run_analyze(&job).unwrap());
     let mut c = client(server.addr).await;

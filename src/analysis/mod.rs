@@ -13,6 +13,7 @@ pub mod disk;
 pub mod margins;
 pub mod peaks;
 pub mod report;
+pub mod requirements;
 pub mod sensitivity;
 pub mod stability;
 

@@ -164,6 +164,7 @@ async fn analyze_hand_tuned(
             }),
             plots: true,
             disk_skews: Vec::new(),
+            requirements: None,
         })
         .await
         .map_err(rpc("Analyze"))?

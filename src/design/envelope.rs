@@ -19,6 +19,7 @@ use super::control::RunControl;
 use super::problem::DesignProblem;
 use super::report::ControllerReport;
 use super::{design_reporting_from, LimitDepth};
+use crate::analysis::requirements::{LoopMargins, RequirementResult};
 use crate::analysis::{analyze, unstable_poles, AnalysisOptions, AnalysisReport};
 use crate::error::{Error, Result};
 use crate::limits::{fit_cloud, CloudFit, CloudPoint};
@@ -103,6 +104,9 @@ pub struct CaseResult {
     pub stein_ms: Option<f64>,
     /// The loop's disk margins (the balanced disk; empty without a loop).
     pub disk_margins: Vec<crate::analysis::DiskMargin>,
+    /// The job's clearance requirements checked on the case's loop (empty
+    /// without `requirements`, or without a loop).
+    pub requirements: Vec<RequirementResult>,
     /// Why the case gave no stable loop (invalid models, no stabilizing
     /// controller, an unstable closed loop).
     pub error: Option<String>,
@@ -124,6 +128,9 @@ pub struct EnvelopeOutcome {
     /// The gain law of a scheduled envelope (None: each case designed on
     /// its own).
     pub schedule: Option<super::scheduled::ScheduleOutcome>,
+    /// With `requirements`: the cases that fail clearance (a clearance
+    /// requirement failed, or no loop), in index order.
+    pub clearance_failed: Vec<usize>,
 }
 
 /// Runs every case (see the module docs). `template` designs the cases
@@ -203,6 +210,7 @@ pub fn run_envelope(
         warnings,
         elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
         schedule: None,
+        clearance_failed: Vec::new(),
     })
 }
 
@@ -311,6 +319,7 @@ pub(crate) fn blank_result(
         controller: None,
         stein_ms: None,
         disk_margins: Vec::new(),
+        requirements: Vec::new(),
         error: None,
         elapsed_ms: 0.0,
     }
@@ -421,7 +430,6 @@ fn analyze_case(plant: &OpenLoop, controller: &OpenLoop) -> Result<AnalysisRepor
 
 /// M_s, M_t, stability and the critical margins of an analysed case.
 pub(crate) fn record_analysis(r: &mut CaseResult, a: &AnalysisReport) {
-    use crate::analysis::MarginSide;
     r.ms = Some(a.ms);
     r.mt = Some(a.mt);
     r.disk_margins.clone_from(&a.disk_margins);
@@ -429,21 +437,22 @@ pub(crate) fn record_analysis(r: &mut CaseResult, a: &AnalysisReport) {
     if !a.closed_loop_stable {
         r.error = Some("the closed loop is unstable".into());
     }
-    r.gain_margin_upper_db = a
-        .gain_margins
-        .iter()
-        .filter(|g| g.side == MarginSide::Upper)
-        .map(|g| g.db)
-        .reduce(f64::min);
-    r.gain_margin_lower_db = a
-        .gain_margins
-        .iter()
-        .filter(|g| g.side == MarginSide::Lower)
-        .map(|g| g.db)
-        .reduce(f64::max);
-    r.phase_margin_deg =
-        a.phase_margins
-            .iter()
-            .map(|p| p.deg)
-            .reduce(|x, y| if y.abs() < x.abs() { y } else { x });
+    let m = LoopMargins::of_analysis(a);
+    r.gain_margin_upper_db = m.gain_margin_upper_db;
+    r.gain_margin_lower_db = m.gain_margin_lower_db;
+    r.phase_margin_deg = m.phase_margin_deg;
+}
+
+impl CaseResult {
+    /// The margins the case's result holds (`None` without a loop).
+    pub fn margins(&self) -> Option<LoopMargins> {
+        Some(LoopMargins {
+            stable: self.closed_loop_stable?,
+            gain_margin_upper_db: self.gain_margin_upper_db,
+            gain_margin_lower_db: self.gain_margin_lower_db,
+            phase_margin_deg: self.phase_margin_deg,
+            ms: self.ms?,
+            disk: self.disk_margins.iter().find(|d| d.skew == 0.0).copied(),
+        })
+    }
 }

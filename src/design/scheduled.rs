@@ -194,6 +194,7 @@ pub fn run_scheduled_envelope(
         warnings,
         elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
         schedule: Some(outcome),
+        clearance_failed: Vec::new(),
     })
 }
 

@@ -3,6 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::analysis::requirements::{
+    check_requirements, LoopMargins, RequirementResult, Requirements,
+};
 use crate::analysis::{analyze, AnalysisOptions, AnalysisReport};
 use crate::limits::{hardware_bandwidth, limit_report, HardwareLimits, LimitReport};
 use crate::lti::{FrequencyGrid, LoopSpec};
@@ -77,6 +80,10 @@ pub struct AnalyzeJob {
     /// most 16, finite).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub disk_skews: Option<Vec<f64>>,
+    /// Clearance requirements to check (gain margin ±6 dB and phase margin
+    /// 45° by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub requirements: Option<Requirements>,
 }
 
 /// The analysis report, plus the `limit` section when limits were given.
@@ -88,6 +95,9 @@ pub struct AnalyzeOutput {
     /// Distance to the Bode-integral limit (when `limits` was given and it could be computed).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub limit: Option<LimitReport>,
+    /// The requirements checked (when `requirements` was given).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub requirements: Vec<RequirementResult>,
 }
 
 /// Validates the job and analyses its loop.
@@ -99,6 +109,9 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
     };
     if let Some(s) = &job.disk_skews {
         crate::analysis::disk::check_skews(s, "disk_skews")?;
+    }
+    if let Some(r) = &job.requirements {
+        r.validate()?;
     }
     let opts = AnalysisOptions {
         grid,
@@ -132,5 +145,13 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
             }
         },
     };
-    Ok(AnalyzeOutput { analysis, limit })
+    let requirements = job
+        .requirements
+        .map(|r| check_requirements(&r, &LoopMargins::of_analysis(&analysis)))
+        .unwrap_or_default();
+    Ok(AnalyzeOutput {
+        analysis,
+        limit,
+        requirements,
+    })
 }

@@ -17,6 +17,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::design::{design_problem, DesignLimitsSpec, DesignSection};
+use crate::analysis::requirements::{check_requirements, clears, Requirements};
 use crate::design::schedule::{check_variables, GainSchedule, LeadRegions};
 use crate::design::scheduled::run_scheduled_envelope;
 use crate::design::sweep::validate_values;
@@ -180,6 +181,10 @@ pub struct EnvelopeJob {
     /// no scheduling variable (the cases need no `schedule` values).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub robust: bool,
+    /// Clearance requirements checked on every case's loop (gain margin
+    /// ±6 dB and phase margin 45° by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub requirements: Option<Requirements>,
 }
 
 /// The machine's cores (at least 1).
@@ -315,7 +320,8 @@ pub fn run_envelope_job_with(
     control: &RunControl,
     on_case: impl Fn(&CaseResult) + Sync,
 ) -> Result<EnvelopeOutcome, Error> {
-    run_prepared(&job.prepare()?, job.worker_count(), control, on_case)
+    let prepared = job.prepare()?;
+    run_prepared(&prepared, job.worker_count(), control, on_case)
 }
 
 impl EnvelopeJob {
@@ -337,6 +343,8 @@ pub struct PreparedEnvelope {
     pub template: Option<DesignProblem>,
     /// The gain law and the cases' scheduling points (scheduled jobs).
     pub law: Option<(GainSchedule, Vec<Vec<f64>>)>,
+    /// The clearance requirements checked on every case.
+    pub requirements: Option<Requirements>,
 }
 
 impl PreparedEnvelope {
@@ -390,10 +398,14 @@ impl EnvelopeJob {
         if let (Some(_), Some(t)) = (&law, &template) {
             t.validate_settings()?;
         }
+        if let Some(r) = &self.requirements {
+            r.validate()?;
+        }
         Ok(PreparedEnvelope {
             cases,
             template,
             law,
+            requirements: self.requirements,
         })
     }
 }
@@ -403,6 +415,39 @@ impl EnvelopeJob {
 /// `control`'s progress hook reports the outer iterations of a scheduled
 /// law's design (before any case); independent cases report per case only.
 pub fn run_prepared(
+    p: &PreparedEnvelope,
+    workers: usize,
+    control: &RunControl,
+    on_case: impl Fn(&CaseResult) + Sync,
+) -> Result<EnvelopeOutcome, Error> {
+    let Some(req) = p.requirements else {
+        return run_law_or_cases(p, workers, control, on_case);
+    };
+    // Each case's requirements before anyone sees it, then the cases
+    // that fail clearance.
+    let checked = |c: &CaseResult| {
+        let mut c = c.clone();
+        c.requirements = c
+            .margins()
+            .map(|m| check_requirements(&req, &m))
+            .unwrap_or_default();
+        c
+    };
+    let mut out = run_law_or_cases(p, workers, control, |c| on_case(&checked(c)))?;
+    for c in &mut out.cases {
+        *c = checked(c);
+    }
+    out.clearance_failed = out
+        .cases
+        .iter()
+        .filter(|c| c.requirements.is_empty() || !clears(&c.requirements))
+        .map(|c| c.index)
+        .collect();
+    Ok(out)
+}
+
+/// [`run_prepared`] without the requirements.
+fn run_law_or_cases(
     p: &PreparedEnvelope,
     workers: usize,
     control: &RunControl,

@@ -6,6 +6,7 @@
 use serde::Serialize;
 
 use super::pb;
+use crate::analysis::requirements::{RequirementResult, Requirements};
 use crate::analysis::{
     AnalysisReport, BodeIntegral, GainMargin, GuaranteedMargins, MarginSide, PhaseMargin,
     StabilityMethod,
@@ -144,6 +145,7 @@ pub fn analyze_job(r: &pb::AnalyzeRequest) -> Result<AnalyzeJob> {
             omega_1: l.omega_1,
         }),
         disk_skews: (!r.disk_skews.is_empty()).then(|| r.disk_skews.clone()),
+        requirements: r.requirements.as_ref().map(requirements_spec),
     })
 }
 
@@ -345,7 +347,30 @@ pub fn envelope_job(r: &pb::EnvelopeRequest, workers: usize) -> Result<EnvelopeJ
         workers: Some(workers),
         schedule: r.schedule.as_ref().map(schedule_spec),
         robust: r.robust,
+        requirements: r.requirements.as_ref().map(requirements_spec),
     })
+}
+
+/// A requirements message as the job's section (absent fields: defaults).
+fn requirements_spec(r: &pb::Requirements) -> Requirements {
+    let d = Requirements::default();
+    Requirements {
+        gain_margin_db: r.gain_margin_db.unwrap_or(d.gain_margin_db),
+        phase_margin_deg: r.phase_margin_deg.unwrap_or(d.phase_margin_deg),
+        ms_max: r.ms_max,
+    }
+}
+
+/// The requirements checked, as messages.
+fn requirement_results(rs: &[RequirementResult]) -> Vec<pb::RequirementResult> {
+    rs.iter()
+        .map(|r| pb::RequirementResult {
+            name: r.name.to_string(),
+            pass: r.pass,
+            value: r.value,
+            limit: r.limit,
+        })
+        .collect()
 }
 
 /// A schedule message as the job's `schedule`.
@@ -484,6 +509,7 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
         stability_margin: a.stability_margin,
         guaranteed: Some(guaranteed(&a.guaranteed)),
         disk_margins: a.disk_margins.iter().map(disk_margin).collect(),
+        requirements: Vec::new(),
         bode_integral: a.bode_integral.as_ref().map(bode),
         relative_degree: i32::try_from(a.relative_degree).unwrap_or(i32::MAX),
         delay: a.delay,
@@ -500,7 +526,10 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
 
 /// The `Analyze` response of an analyze job's output.
 pub fn analyze_output(o: &AnalyzeOutput) -> pb::AnalyzeResponse {
-    analysis_report(&o.analysis, o.limit.as_ref())
+    pb::AnalyzeResponse {
+        requirements: requirement_results(&o.requirements),
+        ..analysis_report(&o.analysis, o.limit.as_ref())
+    }
 }
 
 fn stein_terms(t: &SteinTerms) -> pb::SteinTerms {
@@ -770,6 +799,7 @@ pub fn case_result(c: &CaseResult) -> pb::CaseResult {
         elapsed_ms: c.elapsed_ms,
         stein_ms: c.stein_ms,
         disk_margins: c.disk_margins.iter().map(disk_margin).collect(),
+        requirements: requirement_results(&c.requirements),
     }
 }
 
@@ -846,6 +876,7 @@ pub fn envelope_summary(o: &EnvelopeOutcome) -> pb::EnvelopeSummary {
         elapsed_ms: o.elapsed_ms,
         figures: Vec::new(),
         schedule: o.schedule.as_ref().map(schedule_outcome),
+        clearance_failed: o.clearance_failed.iter().map(|&i| count(i)).collect(),
     }
 }
 
@@ -1102,6 +1133,11 @@ pub fn envelope_request(j: &EnvelopeJob) -> pb::EnvelopeRequest {
         plots: false,
         gains_over: String::new(),
         robust: j.robust,
+        requirements: j.requirements.map(|r| pb::Requirements {
+            gain_margin_db: Some(r.gain_margin_db),
+            phase_margin_deg: Some(r.phase_margin_deg),
+            ms_max: r.ms_max,
+        }),
         schedule: j.schedule.as_ref().map(|s| pb::ScheduleSpec {
             variables: s.variables.clone(),
             polynomial_degree: s.polynomial_degree.map(count),
