@@ -157,7 +157,9 @@ fn check_report(v: &Value, path: &str) -> Result<(), String> {
             // A disk reaching gain 0 or ∞ (an unbounded side of its
             // interval), or of unbounded size (S + (σ − 1)/2 ≡ 0).
             let disk_side = path.contains("disk_margins")
-                && ["gain_margin_db[0]", "gain_margin_db[1]", "alpha"].contains(&last);
+                && ["gain_margin_db[0]", "gain_margin_db[1]", "alpha"].contains(&last)
+                // A requirement on a side where the loop has no crossing.
+                || (path.contains("requirements") && last == "value");
             let allowed = disk_side
                 || (!path.ends_with(']') && (UNBOUNDED.contains(&last) || path.contains("limit")));
             if s == "NaN" || !allowed {

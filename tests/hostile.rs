@@ -174,7 +174,9 @@ fn assert_numbers_finite(what: &str, v: &Value, path: &str) {
             // A disk that reaches gain 0 or ∞ guarantees an unbounded
             // gain margin on that side.
             let disk_side = path.contains("disk_margins")
-                && ["gain_margin_db[0]", "gain_margin_db[1]", "alpha"].contains(&last);
+                && ["gain_margin_db[0]", "gain_margin_db[1]", "alpha"].contains(&last)
+                // A requirement on a side where the loop has no crossing.
+                || (path.contains("requirements") && last == "value");
             assert!(
                 s != "NaN"
                     && (disk_side

@@ -439,6 +439,18 @@ fn bad_schedules_name_the_field() {
     );
     job["cases"][2]["schedule"]["qbar"] = json!(100.0);
     assert_eq!(err(&job).field(), Some("schedule.polynomial_degree"));
+    // A variable spanning a denormal range (found by the proto fuzzer: the
+    // rank check's decomposition panicked on the overflowing basis).
+    let mut job = scheduled_job(
+        3,
+        1.0,
+        2.0,
+        json!({"variables": ["mach"], "polynomial_degree": 3}),
+    );
+    for (i, v) in [0.0, 5e-324, 0.0].iter().enumerate() {
+        job["cases"][i]["schedule"]["mach"] = json!(v);
+    }
+    assert_eq!(err(&job).field(), Some("schedule"));
     let mut job = scheduled_job(
         3,
         1.0,

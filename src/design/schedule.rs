@@ -193,6 +193,15 @@ impl GainSchedule {
         let mut rows: Vec<Vec<f64>> = Vec::new();
         for p in &self.points {
             let phi = self.basis_at(p);
+            if phi.iter().any(|v| !v.is_finite()) {
+                return Err(Error::invalid(
+                    "schedule",
+                    format!(
+                        "the scheduling point {p:?} gives basis values beyond f64 ({phi:?}): a variable whose cases span too narrow a range to normalise (half-ranges {:?}), or values too large for the degree; rescale the variable or lower the degree",
+                        self.half_range
+                    ),
+                ));
+            }
             if !rows.contains(&phi) {
                 rows.push(phi);
             }
@@ -468,13 +477,22 @@ fn normalisation(points: &[Vec<f64>], m: usize) -> (Vec<f64>, Vec<f64>) {
         .unzip()
 }
 
-/// The numerical rank of the rows (each of length `m`): singular values
-/// above 1e-10 of the largest.
+/// The numerical rank of the rows (each of length `m`, finite): singular
+/// values above 1e-10 of the largest, after each column is scaled to a
+/// largest magnitude of 1 (which keeps the rank and any overflow out of
+/// the decomposition).
 fn numerical_rank(rows: &[Vec<f64>], m: usize) -> usize {
     if rows.is_empty() || m == 0 {
         return 0;
     }
-    let a = nalgebra::DMatrix::from_fn(rows.len(), m, |i, j| rows[i][j]);
+    let scale: Vec<f64> = (0..m)
+        .map(|j| rows.iter().map(|r| r[j].abs()).fold(0.0, f64::max))
+        .map(|s| if s > 0.0 { 1.0 / s } else { 1.0 })
+        .collect();
+    let a = nalgebra::DMatrix::from_fn(rows.len(), m, |i, j| rows[i][j] * scale[j]);
+    if a.iter().any(|v| !v.is_finite()) {
+        return 0;
+    }
     let sv = a.singular_values();
     let largest = sv.iter().fold(0.0f64, |x, &y| x.max(y));
     sv.iter().filter(|&&s| s > 1e-10 * largest).count()
@@ -587,6 +605,19 @@ mod tests {
         GainSchedule::one_controller(5)
             .check_determined()
             .expect("one controller");
+        // A variable spanning a denormal range cannot be normalised: the
+        // cubic's basis values overflow (found by the proto fuzzer, where
+        // the decomposition used to panic on them).
+        let e = GainSchedule::polynomial(vec!["alpha".into()], 3, q(&[0.0, 5e-324]))
+            .expect("valid")
+            .check_determined()
+            .expect_err("beyond f64");
+        assert_eq!(e.field(), Some("schedule"));
+        // Huge but finite values are scaled before the decomposition.
+        GainSchedule::polynomial(vec!["q".into()], 1, q(&[1e300, -1e300, 0.0]))
+            .expect("valid")
+            .check_determined()
+            .expect("a line through three points");
     }
 
     #[test]
