@@ -1106,12 +1106,17 @@ async fn scheduled_envelope_over_grpc() {
         .await
         .unwrap()
         .into_inner();
-    let mut summary = None;
+    let (mut summary, mut progress) = (None, Vec::new());
     while let Some(ev) = stream.message().await.unwrap() {
-        if let Some(pb::envelope_response::Event::Summary(s)) = ev.event {
-            summary = Some(s);
+        match ev.event.unwrap() {
+            pb::envelope_response::Event::Summary(s) => summary = Some(s),
+            pb::envelope_response::Event::Progress(p) => progress.push(p),
+            pb::envelope_response::Event::Case(_) => {}
         }
     }
+    // The progress is the shared-lead law's search alone, in order.
+    assert!(!progress.is_empty());
+    check_law_progress(&progress);
     let want = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
     let got = summary.unwrap().schedule.unwrap();
     assert_law_is_the_runners(&got, &want);

@@ -176,7 +176,8 @@ struct RegionDesign {
 }
 
 /// The law with its lead fixed per region: the shared-lead law first (one
-/// lead for all, which is one assignment of leads to the regions), then
+/// lead for all, which is one assignment of leads to the regions; its
+/// outer iterations are `control`'s progress), then
 /// every region's own law over its cases alone (on up to two threads), the
 /// law with every region flying its own lead, and — where the shared lead
 /// did better — each region switched in turn to its own lead and kept
@@ -190,9 +191,13 @@ pub(crate) fn design_with_region_leads(
     problem: &DesignProblem,
     control: &RunControl,
 ) -> Result<(DesignReport, Vec<LeadRegionOutcome>, f64)> {
-    let regions = region_designs(problem, control)?;
+    // The shared law reports its outer iterations as a scheduled law's
+    // design does; the region designs and the candidates run silent, so
+    // the progress stream stays one search's, in order.
     let shared = design_with(problem, control)?;
     let shared_ms = shared.ms;
+    let control = &control.without_progress();
+    let regions = region_designs(problem, control)?;
     let shared_theta = vec![
         shared.controller.lead_zero.unwrap_or(f64::NAN),
         shared.controller.lead_pole.unwrap_or(f64::NAN),
