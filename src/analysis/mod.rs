@@ -15,7 +15,9 @@ pub mod peaks;
 pub mod report;
 pub mod requirements;
 pub mod sensitivity;
+pub mod simulate;
 pub mod stability;
+pub mod time_response;
 
 pub use bode_integral::{bode_integral, BodeIntegral};
 pub use disk::{disk_margins, DiskMargin, DEFAULT_DISK_SKEWS, MAX_DISK_SKEWS};

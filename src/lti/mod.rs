@@ -10,6 +10,7 @@ mod factored;
 mod grid;
 mod open_loop;
 mod poly;
+mod realization;
 mod spec;
 mod state_space;
 
@@ -20,6 +21,7 @@ pub use grid::{
 };
 pub use open_loop::{Cancellation, OpenLoop, CANCELLATION_TOL};
 pub use poly::{pade_delay, Poly};
+pub use realization::{realize_series, Realization};
 pub use spec::{BlockSpec, LoopSpec, OutputSpec, ShortPeriodSpec};
 pub use state_space::StateSpace;
 

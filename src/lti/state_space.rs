@@ -416,6 +416,18 @@ impl StateSpace {
         self.factorable
     }
 
+    /// A realization (A, B, C, D) similar to the one given: the balanced
+    /// Hessenberg form scaled back by its unit (A = unit·H). Same transfer
+    /// function, better scaled for simulation.
+    pub fn realization(&self) -> (DMatrix<f64>, DVector<f64>, DVector<f64>, f64) {
+        (
+            &self.h * self.unit,
+            self.bq.clone(),
+            self.cq.clone(),
+            self.d,
+        )
+    }
+
     /// Number of states.
     pub fn order(&self) -> usize {
         self.bq.len()

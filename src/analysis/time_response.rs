@@ -1,0 +1,507 @@
+//! Closed-loop step responses with their metrics: a reference step (y = T r,
+//! with the actuator demand u = C S r), an output disturbance (y = S d_o)
+//! and an input (load) disturbance (y = P S d_i), simulated by
+//! [`crate::analysis::simulate`] with the loop's delay exact.
+//!
+//! Where the delay sits: the loop's delays (the sum of its delay blocks)
+//! are taken as one transport delay between the controller's output and
+//! the actuator, where a computation delay sits: the actuator receives
+//! u(t) = u_c(t − τ), and the load disturbance enters at the plant's input
+//! after it. y under r or d_o does not depend on this choice.
+//!
+//! Metrics, as MATLAB's `stepinfo` defines them but with crossings
+//! interpolated between samples: rise time from 10 % to 90 % of the way
+//! from y(0) to the final value; overshoot beyond the final value in % of
+//! that way; settling time when |y − y_final| last leaves 2 % of the way
+//! (2 % of the peak deviation for disturbances, whose way is 0); IAE the
+//! trapezoidal ∫|r − y| dt (∫|y| dt for disturbances). The final value is
+//! the closed loop's exact DC gain, not the last sample. A time not reached
+//! within `t_final` (never rising, never settling) is ∞.
+
+use serde::{Deserialize, Serialize};
+
+use super::simulate::{LoopModel, StepInput, Trace};
+use crate::error::{Error, Result};
+use crate::lti::{realize_series, Block};
+
+/// Most samples per signal (t_final/dt + 1).
+pub const MAX_TIME_SAMPLES: usize = 200_001;
+
+/// Samples over t_final when `dt` is not given.
+pub const DEFAULT_TIME_STEPS: usize = 2_000;
+
+/// `time_response` of a job: simulate to `t_final` s on a fixed step `dt`
+/// s (default t_final/2000).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeResponseSpec {
+    /// End of the simulation, s (> 0).
+    pub t_final: f64,
+    /// Fixed step, s (0 < dt ≤ t_final; at most 200 000 steps).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dt: Option<f64>,
+    /// Analyze jobs: how many of the loop's first blocks are the
+    /// controller (the rest is the plant). Without it the input
+    /// disturbance and actuator responses, which need the split, are not
+    /// computed. Design jobs know their controller and refuse it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_blocks: Option<usize>,
+}
+
+impl TimeResponseSpec {
+    /// The step and the number of steps; errors name
+    /// `time_response.<field>`.
+    pub fn grid(&self) -> Result<(f64, usize)> {
+        let t = self.t_final;
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Error::invalid(
+                "time_response.t_final",
+                format!("is {t}; the simulation needs a positive, finite end time in seconds"),
+            ));
+        }
+        let dt = self.dt.unwrap_or(t / DEFAULT_TIME_STEPS as f64);
+        if !(dt.is_finite() && dt > 0.0 && dt <= t) {
+            return Err(Error::invalid(
+                "time_response.dt",
+                format!("is {dt}; the step must be positive and at most t_final ({t} s)"),
+            ));
+        }
+        let steps = (t / dt * (1.0 + 1e-12)).floor();
+        if steps + 1.0 > MAX_TIME_SAMPLES as f64 {
+            return Err(Error::invalid(
+                "time_response.dt",
+                format!(
+                    "t_final/dt = {steps:.3e} steps; at most {} are simulated (raise dt)",
+                    MAX_TIME_SAMPLES - 1
+                ),
+            ));
+        }
+        Ok((dt, steps as usize))
+    }
+}
+
+/// The response to a unit reference step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReferenceResponse {
+    /// y(t) at the report's `t`.
+    pub y: Vec<f64>,
+    /// Steady state T(0).
+    pub final_value: f64,
+    /// 10 % → 90 % rise time, s (∞ if not reached).
+    pub rise_time: f64,
+    /// Overshoot, % of the way from y(0) to the final value.
+    pub overshoot_pct: f64,
+    /// 2 % settling time, s (∞ if not settled by t_final).
+    pub settling_time: f64,
+    /// max|y|.
+    pub peak: f64,
+    /// Time of the peak, s.
+    pub peak_time: f64,
+    /// ∫₀^t_final |1 − y| dt, s.
+    pub iae: f64,
+}
+
+/// The response of y to a unit disturbance step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DisturbanceResponse {
+    /// y(t) at the report's `t`.
+    pub y: Vec<f64>,
+    /// Steady state (S(0) or P(0)S(0)).
+    pub final_value: f64,
+    /// max|y|.
+    pub peak: f64,
+    /// Time of the peak, s.
+    pub peak_time: f64,
+    /// When |y − final| last leaves 2 % of its peak deviation, s (∞ if not
+    /// settled by t_final).
+    pub settling_time: f64,
+    /// ∫₀^t_final |y| dt.
+    pub iae: f64,
+}
+
+/// The actuator demand under the reference step, in the actuator's units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActuatorDemand {
+    /// u(t) at the report's `t`: the controller's output after the delay.
+    pub u: Vec<f64>,
+    /// max|u|: what position limits are checked against.
+    pub peak: f64,
+    /// Time of the peak, s.
+    pub peak_time: f64,
+    /// max|Δu/dt| between samples after t = τ (the initial step of a
+    /// proportional path is not a rate), units/s.
+    pub peak_rate: f64,
+}
+
+/// `time_response` of a report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimeResponse {
+    /// Sample times k·dt, s.
+    pub t: Vec<f64>,
+    /// The step used, s.
+    pub dt: f64,
+    /// The loop delay applied exactly, s.
+    pub delay: f64,
+    /// Internal steps per `dt` (1 without delay, where the samples are
+    /// exact; up to 4 with one, within a work budget).
+    pub substeps: usize,
+    /// Estimated largest error of the reported y samples (all responses):
+    /// |y_h − y_2h|/3 against a run at twice the internal step (the
+    /// interpolation of u_c is second order); 0 without delay.
+    pub error_estimate: f64,
+    /// Reference step: y = T r.
+    pub reference: ReferenceResponse,
+    /// Output disturbance step: y = S d_o.
+    pub output_disturbance: DisturbanceResponse,
+    /// Input (load) disturbance step: y = P S d_i (when the controller is
+    /// known).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_disturbance: Option<DisturbanceResponse>,
+    /// Actuator demand under the reference step: u = e^{−sτ} C S r (when
+    /// the controller is known).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actuator: Option<ActuatorDemand>,
+}
+
+/// The step responses of the loop `controller`·`plant` (`None`: the
+/// controller is unknown, the whole loop is taken as the plant and only
+/// the responses of y to r and d_o, which depend on L alone, are given).
+/// The caller checks closed-loop stability first: an unstable loop's
+/// response is refused once it leaves the f64 range.
+pub fn time_response(
+    controller: Option<&[Block]>,
+    plant: &[Block],
+    spec: &TimeResponseSpec,
+) -> Result<TimeResponse> {
+    let (dt, steps) = spec.grid()?;
+    let c_blocks = controller.unwrap_or(&[]);
+    let delay: f64 = c_blocks.iter().chain(plant).map(Block::delay).sum();
+    let c = realize_series(c_blocks).map_err(|e| e.within("controller"))?;
+    let p = realize_series(plant).map_err(|e| e.within("plant"))?;
+    let model = LoopModel::new(&c, &p, delay);
+    let sampler = Sampler::new(&model, dt, steps)?;
+    let t: Vec<f64> = (0..=steps).map(|k| k as f64 * dt).collect();
+    let mut error_estimate = 0.0_f64;
+    let mut run = |input| -> Result<Trace> {
+        let (trace, err) = sampler.run(&model, input)?;
+        error_estimate = error_estimate.max(err);
+        Ok(trace)
+    };
+    let reference = run(StepInput::Reference)?;
+    let output = run(StepInput::OutputDisturbance)?;
+    let input = match controller {
+        Some(_) => Some(run(StepInput::InputDisturbance)?),
+        None => None,
+    };
+    let final_of = |input| -> Result<f64> {
+        model.final_value(input)?.ok_or_else(|| {
+            Error::invalid(
+                "time_response",
+                "the closed loop has a pole at s = 0: no steady state",
+            )
+        })
+    };
+    Ok(TimeResponse {
+        reference: reference_metrics(&t, reference.y.clone(), final_of(StepInput::Reference)?),
+        output_disturbance: disturbance_metrics(
+            &t,
+            output.y,
+            final_of(StepInput::OutputDisturbance)?,
+        ),
+        input_disturbance: match input {
+            Some(trace) => Some(disturbance_metrics(
+                &t,
+                trace.y,
+                final_of(StepInput::InputDisturbance)?,
+            )),
+            None => None,
+        },
+        actuator: controller.map(|_| actuator_metrics(&t, reference, delay)),
+        t,
+        dt,
+        delay,
+        substeps: sampler.substeps,
+        error_estimate,
+    })
+}
+
+/// Multiply-adds a simulation may spend on substeps that refine a delayed
+/// loop (steps × substeps × (n² + 2n) × pieces).
+const REFINE_BUDGET: f64 = 4e9;
+
+/// Multiply-adds beyond which a job is refused (about 10 s here).
+const MAX_WORK: f64 = 2e10;
+
+/// How the reported samples are computed: `substeps` internal steps per
+/// `dt` (a delayed loop's error falls as the step squared; a loop without
+/// delay is exact at any step), and a second run at twice the internal
+/// step for the error estimate.
+struct Sampler {
+    dt: f64,
+    steps: usize,
+    substeps: usize,
+}
+
+impl Sampler {
+    fn new(model: &LoopModel, dt: f64, steps: usize) -> Result<Self> {
+        let n = model.order() as f64;
+        let per_step = 2.0 * (n * n + 2.0 * n + 1.0);
+        let work = |r: usize| steps as f64 * r as f64 * per_step;
+        if work(1) > MAX_WORK {
+            return Err(Error::invalid(
+                "time_response.dt",
+                format!(
+                    "{steps} steps of a closed loop of order {} would take minutes; raise dt or \
+                     shorten t_final",
+                    model.order()
+                ),
+            ));
+        }
+        let substeps = if model.delay() == 0.0 {
+            1
+        } else {
+            [4, 2, 1]
+                .into_iter()
+                .find(|&r| work(r) <= REFINE_BUDGET)
+                .unwrap_or(1)
+        };
+        Ok(Sampler {
+            dt,
+            steps,
+            substeps,
+        })
+    }
+
+    /// The samples at k·dt and the estimated error of y: Richardson's
+    /// |y_h − y_2h|/3 (second order) over the samples both runs share; 0
+    /// without delay.
+    fn run(&self, model: &LoopModel, input: StepInput) -> Result<(Trace, f64)> {
+        let r = self.substeps;
+        let fine = decimate(
+            model.simulate(input, self.dt / r as f64, self.steps * r)?,
+            r,
+        );
+        if model.delay() == 0.0 {
+            return Ok((fine, 0.0));
+        }
+        let (coarse, stride) = if r >= 2 {
+            let half = r / 2;
+            let run = model.simulate(input, self.dt / half as f64, self.steps * half)?;
+            (decimate(run, half), 1)
+        } else {
+            (model.simulate(input, 2.0 * self.dt, self.steps / 2)?, 2)
+        };
+        let err = coarse
+            .y
+            .iter()
+            .enumerate()
+            .map(|(k, y)| (fine.y[k * stride] - y).abs() / 3.0)
+            .fold(0.0, f64::max);
+        Ok((fine, err))
+    }
+}
+
+/// Every `r`-th sample.
+fn decimate(trace: Trace, r: usize) -> Trace {
+    if r == 1 {
+        return trace;
+    }
+    Trace {
+        y: trace.y.into_iter().step_by(r).collect(),
+        u: trace.u.into_iter().step_by(r).collect(),
+    }
+}
+
+/// Metrics of the reference response `y` with steady state `y_final`.
+pub fn reference_metrics(t: &[f64], y: Vec<f64>, y_final: f64) -> ReferenceResponse {
+    let y0 = y[0];
+    let way = y_final - y0;
+    let (peak, peak_time) = peak_of(t, &y);
+    let (rise_time, overshoot_pct, settling_time) = if way == 0.0 {
+        (f64::INFINITY, 0.0, settling(t, &y, y_final, 0.0))
+    } else {
+        let sign = way.signum();
+        let rise = first_crossing(t, &y, y0 + 0.9 * way, sign)
+            .zip(first_crossing(t, &y, y0 + 0.1 * way, sign))
+            .map_or(f64::INFINITY, |(hi, lo)| hi - lo);
+        let beyond = y
+            .iter()
+            .map(|v| sign * (v - y_final))
+            .fold(0.0_f64, f64::max);
+        (
+            rise,
+            100.0 * beyond / way.abs(),
+            settling(t, &y, y_final, 0.02 * way.abs()),
+        )
+    };
+    let error: Vec<f64> = y.iter().map(|v| 1.0 - v).collect();
+    ReferenceResponse {
+        iae: abs_integral(t, &error),
+        y,
+        final_value: y_final,
+        rise_time,
+        overshoot_pct,
+        settling_time,
+        peak,
+        peak_time,
+    }
+}
+
+/// Metrics of a disturbance response `y` with steady state `y_final`.
+pub fn disturbance_metrics(t: &[f64], y: Vec<f64>, y_final: f64) -> DisturbanceResponse {
+    let (peak, peak_time) = peak_of(t, &y);
+    let deviation = y.iter().map(|v| (v - y_final).abs()).fold(0.0, f64::max);
+    DisturbanceResponse {
+        settling_time: settling(t, &y, y_final, 0.02 * deviation),
+        iae: abs_integral(t, &y),
+        y,
+        final_value: y_final,
+        peak,
+        peak_time,
+    }
+}
+
+fn actuator_metrics(t: &[f64], trace: Trace, delay: f64) -> ActuatorDemand {
+    let u = trace.u;
+    let (peak, peak_time) = peak_of(t, &u);
+    let peak_rate = t
+        .windows(2)
+        .zip(u.windows(2))
+        // The interval holding t = τ carries the initial step.
+        .filter(|(tt, _)| tt[0] > delay || (delay == 0.0 && tt[0] >= 0.0))
+        .map(|(tt, uu)| ((uu[1] - uu[0]) / (tt[1] - tt[0])).abs())
+        .fold(0.0, f64::max);
+    ActuatorDemand {
+        u,
+        peak,
+        peak_time,
+        peak_rate,
+    }
+}
+
+/// (max|y|, its time); the first sample on ties.
+fn peak_of(t: &[f64], y: &[f64]) -> (f64, f64) {
+    let mut best = (0.0, 0.0);
+    for (ti, yi) in t.iter().zip(y) {
+        if yi.abs() > best.0 {
+            best = (yi.abs(), *ti);
+        }
+    }
+    best
+}
+
+/// First time y reaches `level` going in direction `sign`, interpolated
+/// linearly between samples.
+fn first_crossing(t: &[f64], y: &[f64], level: f64, sign: f64) -> Option<f64> {
+    if sign * (y[0] - level) >= 0.0 {
+        return Some(t[0]);
+    }
+    (1..y.len()).find_map(|k| {
+        (sign * (y[k] - level) >= 0.0).then(|| {
+            let frac = (level - y[k - 1]) / (y[k] - y[k - 1]);
+            t[k - 1] + frac * (t[k] - t[k - 1])
+        })
+    })
+}
+
+/// When |y − y_final| last leaves `band` (interpolated); 0 if it never
+/// exceeds it, ∞ if it still does at the last sample.
+fn settling(t: &[f64], y: &[f64], y_final: f64, band: f64) -> f64 {
+    let outside = |k: usize| (y[k] - y_final).abs() > band;
+    let Some(last) = (0..y.len()).rev().find(|&k| outside(k)) else {
+        return 0.0;
+    };
+    if last + 1 == y.len() {
+        return f64::INFINITY;
+    }
+    // Between samples `last` (outside) and `last + 1` (inside): where the
+    // deviation meets the band.
+    let (d0, d1) = ((y[last] - y_final).abs(), (y[last + 1] - y_final).abs());
+    let frac = if d0 > d1 {
+        (d0 - band) / (d0 - d1)
+    } else {
+        1.0
+    };
+    t[last] + frac.clamp(0.0, 1.0) * (t[last + 1] - t[last])
+}
+
+/// ∫|e| dt by the trapezoidal rule, with sign changes located linearly
+/// (exact for piecewise-linear e).
+fn abs_integral(t: &[f64], e: &[f64]) -> f64 {
+    t.windows(2)
+        .zip(e.windows(2))
+        .map(|(tt, ee)| {
+            let h = tt[1] - tt[0];
+            let (a, b) = (ee[0], ee[1]);
+            if a * b >= 0.0 {
+                0.5 * h * (a.abs() + b.abs())
+            } else {
+                0.5 * h * (a * a + b * b) / (a.abs() + b.abs())
+            }
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metrics_of_a_ramp_to_one() {
+        // y = min(t, 1) on t ∈ [0, 2]: rise 0.8 s, no overshoot, settles
+        // when y reaches 0.98.
+        let t: Vec<f64> = (0..=200).map(|k| k as f64 * 0.01).collect();
+        let y: Vec<f64> = t.iter().map(|&x| x.min(1.0)).collect();
+        let r = reference_metrics(&t, y, 1.0);
+        assert!((r.rise_time - 0.8).abs() < 1e-12, "{}", r.rise_time);
+        assert_eq!(r.overshoot_pct, 0.0);
+        assert!(
+            (r.settling_time - 0.98).abs() < 1e-12,
+            "{}",
+            r.settling_time
+        );
+        assert!((r.iae - 0.5).abs() < 1e-12, "{}", r.iae);
+        assert_eq!((r.peak, r.peak_time), (1.0, 1.0));
+    }
+
+    #[test]
+    fn unsettled_and_unreached_are_infinite() {
+        let t: Vec<f64> = (0..=10).map(f64::from).collect();
+        let y: Vec<f64> = t.iter().map(|x| 0.05 * x).collect();
+        let r = reference_metrics(&t, y, 1.0);
+        assert_eq!(r.rise_time, f64::INFINITY);
+        assert_eq!(r.settling_time, f64::INFINITY);
+    }
+
+    #[test]
+    fn abs_integral_locates_sign_changes() {
+        // e = 1 − 2t on [0, 1]: ∫|e| = 1/2.
+        let t = [0.0, 1.0];
+        assert!((abs_integral(&t, &[1.0, -1.0]) - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn spec_errors_name_their_field() {
+        let bad = |t_final, dt| {
+            TimeResponseSpec {
+                t_final,
+                dt,
+                controller_blocks: None,
+            }
+            .grid()
+            .expect_err("invalid")
+            .to_string()
+        };
+        assert!(bad(f64::NAN, None).contains("time_response.t_final"));
+        assert!(bad(-1.0, None).contains("time_response.t_final"));
+        assert!(bad(1.0, Some(0.0)).contains("time_response.dt"));
+        assert!(bad(1.0, Some(2.0)).contains("time_response.dt"));
+        assert!(bad(1e6, Some(1e-6)).contains("time_response.dt"));
+        let ok = TimeResponseSpec {
+            t_final: 1.0,
+            dt: Some(0.1),
+            controller_blocks: None,
+        };
+        assert_eq!(ok.grid().expect("valid"), (0.1, 10));
+    }
+}

@@ -1,0 +1,232 @@
+//! Closed-loop step responses against closed forms, identities and
+//! self-convergence (the python-control golden comparison is in
+//! `time_response_golden.rs`).
+
+use waterbed::analysis::time_response::{time_response, TimeResponse, TimeResponseSpec};
+use waterbed::lti::{Block, LoopSpec};
+
+fn blocks(json: &str) -> Vec<Block> {
+    let spec: LoopSpec = serde_json::from_str(json).expect("loop spec");
+    spec.blocks
+        .iter()
+        .map(|b| b.to_block().expect("block"))
+        .collect()
+}
+
+fn respond(controller: &str, plant: &str, t_final: f64, dt: f64) -> TimeResponse {
+    time_response(
+        Some(&blocks(controller)),
+        &blocks(plant),
+        &TimeResponseSpec {
+            t_final,
+            dt: Some(dt),
+            controller_blocks: None,
+        },
+    )
+    .expect("time response")
+}
+
+fn max_error(got: &[f64], t: &[f64], want: impl Fn(f64) -> f64) -> f64 {
+    got.iter()
+        .zip(t)
+        .map(|(g, &t)| (g - want(t)).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn first_order_loop_matches_its_closed_form() {
+    // L = k/s: T = k/(s + k), S = s/(s + k), P S = 1/(s + k), C S = k s/(s + k).
+    let k = 3.0;
+    let r = respond(
+        r#"{"blocks": [{"tf": {"num": [3], "den": [1]}}]}"#,
+        r#"{"blocks": [{"tf": {"num": [1], "den": [1, 0]}}]}"#,
+        4.0,
+        1e-3,
+    );
+    let t = &r.t;
+    let e = |t: f64| (-k * t).exp();
+    assert!(max_error(&r.reference.y, t, |t| 1.0 - e(t)) < 1e-12);
+    assert_eq!((r.substeps, r.error_estimate), (1, 0.0));
+    assert!(max_error(&r.output_disturbance.y, t, e) < 1e-12);
+    let input = r.input_disturbance.as_ref().expect("controller known");
+    assert!(max_error(&input.y, t, |t| (1.0 - e(t)) / k) < 1e-12);
+    let act = r.actuator.as_ref().expect("controller known");
+    assert!(max_error(&act.u, t, |t| k * e(t)) < 1e-12);
+    assert!((act.peak - k).abs() < 1e-12 && act.peak_time == 0.0);
+
+    // Metrics: interpolated crossings of an exponential, O(dt²).
+    assert!((r.reference.rise_time - 9f64.ln() / k).abs() < 1e-6);
+    assert!((r.reference.settling_time - 50f64.ln() / k).abs() < 1e-6);
+    assert_eq!(r.reference.overshoot_pct, 0.0);
+    assert_eq!(r.reference.final_value, 1.0);
+    let iae = (1.0 - e(4.0)) / k;
+    assert!((r.reference.iae - iae).abs() < 1e-6, "{}", r.reference.iae);
+    assert!((input.final_value - 1.0 / k).abs() < 1e-14);
+    assert!(r.output_disturbance.final_value.abs() < 1e-14);
+}
+
+#[test]
+fn second_order_loop_matches_overshoot_and_peak_time() {
+    // L = ωn²/(s(s + 2ζωn)): the standard second-order closed loop.
+    let (wn, zeta) = (4.0_f64, 0.3_f64);
+    let wd = wn * (1.0 - zeta * zeta).sqrt();
+    let controller = format!(
+        r#"{{"blocks": [{{"tf": {{"num": [{}], "den": [1]}}}}]}}"#,
+        wn * wn
+    );
+    let plant = format!(
+        r#"{{"blocks": [{{"tf": {{"num": [1], "den": [1, {}, 0]}}}}]}}"#,
+        2.0 * zeta * wn
+    );
+    let r = respond(&controller, &plant, 8.0, 1e-3);
+    let y = |t: f64| {
+        1.0 - (-zeta * wn * t).exp()
+            * ((wd * t).cos() + zeta / (1.0 - zeta * zeta).sqrt() * (wd * t).sin())
+    };
+    assert!(max_error(&r.reference.y, &r.t, y) < 1e-11);
+    let overshoot = 100.0 * (-std::f64::consts::PI * zeta / (1.0 - zeta * zeta).sqrt()).exp();
+    // The sampled peak is within dt of the true one: O(dt²) in value.
+    assert!(
+        (r.reference.overshoot_pct - overshoot).abs() < 1e-3,
+        "{} vs {overshoot}",
+        r.reference.overshoot_pct
+    );
+    assert!((r.reference.peak_time - std::f64::consts::PI / wd).abs() <= 1e-3);
+}
+
+/// y of the pure-delay loop L = k e^{−sτ}/s under a unit reference step:
+/// Σₙ (−1)ⁿ⁺¹ kⁿ (t − nτ)₊ⁿ / n! (the inverse transform of
+/// Σₙ (−1)ⁿ⁺¹ Lⁿ / s).
+fn delay_loop_y(k: f64, tau: f64, t: f64) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 1;
+    while t > n as f64 * tau {
+        let x = k * (t - n as f64 * tau);
+        let term = (1..=n).fold(1.0, |acc, i| acc * x / i as f64);
+        sum += if n % 2 == 1 { term } else { -term };
+        // xⁿ/n! for x ≤ k·t: past n = 3kt the tail is below rounding.
+        if n as f64 > 3.0 * k * t + 30.0 && term < 1e-18 {
+            break;
+        }
+        n += 1;
+    }
+    sum
+}
+
+fn delay_loop_error(k: f64, tau: f64, dt: f64) -> f64 {
+    let controller = format!(r#"{{"blocks": [{{"tf": {{"num": [{k}], "den": [1]}}}}]}}"#);
+    let plant =
+        format!(r#"{{"blocks": [{{"tf": {{"num": [1], "den": [1, 0]}}}}, {{"delay": {tau}}}]}}"#);
+    let r = respond(&controller, &plant, 6.0, dt);
+    assert_eq!(r.delay, tau);
+    assert_eq!(r.substeps, 4);
+    let err = max_error(&r.reference.y, &r.t, |t| delay_loop_y(k, tau, t));
+    // The report's own estimate is of the right size.
+    assert!(
+        (0.25 * r.error_estimate..=3.0 * r.error_estimate).contains(&err),
+        "τ {tau}, dt {dt}: error {err:.3e}, estimate {:.3e}",
+        r.error_estimate
+    );
+    err
+}
+
+#[test]
+fn pure_delay_loop_matches_the_method_of_steps() {
+    // τ a multiple of dt (the buffer alone), with a fractional part, and
+    // shorter than dt (the implicit step).
+    for (tau, dt, tol) in [(0.35, 1e-3, 1e-6), (0.3505, 1e-3, 1e-6), (4e-4, 1e-3, 1e-6)] {
+        let err = delay_loop_error(1.0, tau, dt);
+        assert!(err < tol, "τ {tau}, dt {dt}: error {err:.3e}");
+    }
+}
+
+#[test]
+fn delayed_loop_converges_at_second_order() {
+    // Neither internal step (dt/4) divides τ = 0.3503, so both runs carry a
+    // fractional delay; the observed order must be at least two.
+    for tau in [0.3503, 4e-4] {
+        let (e1, e2) = (
+            delay_loop_error(1.2, tau, 4e-3),
+            delay_loop_error(1.2, tau, 2e-3),
+        );
+        let order = (e1 / e2).log2();
+        assert!(
+            order >= 1.7,
+            "τ {tau}: errors {e1:.3e}, {e2:.3e}, order {order:.2}"
+        );
+    }
+}
+
+/// The README's loop (`docs/examples/analyze.json`): PI and a double lead,
+/// then actuator, short-period airframe, sensor filter and a 25 ms delay.
+const DEMO_CONTROLLER: &str = r#"{"blocks": [
+    {"tf": {"num": [0.18, 1.9], "den": [1, 0]}},
+    {"zpk": {"zeros": [[-12, 0], [-12, 0]], "poles": [[-60, 0], [-60, 0]], "gain": 25}}]}"#;
+const DEMO_PLANT: &str = r#"{"blocks": [
+    {"tf": {"num": [20.2], "den": [1, 20.2]}},
+    {"short_period": {"z_alpha": -1.2, "m_alpha": 18, "m_q": -1, "z_delta": -0.15, "m_delta": 25}},
+    {"tf": {"num": [1], "den": [0.02, 1]}},
+    {"delay": 0.025}]}"#;
+
+#[test]
+fn output_and_reference_responses_sum_to_one() {
+    // S + T = 1 sample by sample, through the delay.
+    let r = respond(DEMO_CONTROLLER, DEMO_PLANT, 10.0, 1e-3);
+    for (a, b) in r.reference.y.iter().zip(&r.output_disturbance.y) {
+        assert!((a + b - 1.0).abs() < 1e-12, "{a} + {b}");
+    }
+    assert!((r.reference.final_value - 1.0).abs() < 1e-12);
+    assert!((r.reference.y.last().copied().unwrap_or(0.0) - 1.0).abs() < 1e-6);
+    let act = r.actuator.as_ref().expect("controller known");
+    // The actuator receives nothing before the delay has passed.
+    for (t, u) in r.t.iter().zip(&act.u) {
+        if *t < r.delay - 1e-12 {
+            assert_eq!(*u, 0.0, "u({t}) before τ");
+        }
+    }
+}
+
+#[test]
+fn fractional_delay_self_converges_on_the_demo_loop() {
+    let fine = respond(DEMO_CONTROLLER, DEMO_PLANT, 3.0, 2.5e-4);
+    let coarse = respond(DEMO_CONTROLLER, DEMO_PLANT, 3.0, 1e-3);
+    let gap = coarse
+        .reference
+        .y
+        .iter()
+        .enumerate()
+        .map(|(k, y)| (y - fine.reference.y[4 * k]).abs())
+        .fold(0.0, f64::max);
+    assert!(gap < 1e-4, "dt 1e-3 vs 2.5e-4: {gap:.3e}");
+    assert!(
+        gap <= 2.0 * coarse.error_estimate,
+        "{gap:.3e} vs {:.3e}",
+        coarse.error_estimate
+    );
+    assert!(gap > 0.0);
+}
+
+#[test]
+fn without_the_split_only_the_loop_responses_are_given() {
+    let mut all = blocks(DEMO_CONTROLLER);
+    all.extend(blocks(DEMO_PLANT));
+    let r = time_response(
+        None,
+        &all,
+        &TimeResponseSpec {
+            t_final: 2.0,
+            dt: Some(1e-3),
+            controller_blocks: None,
+        },
+    )
+    .expect("response");
+    let with = respond(DEMO_CONTROLLER, DEMO_PLANT, 2.0, 1e-3);
+    assert!(r.input_disturbance.is_none() && r.actuator.is_none());
+    let gap = max_error(&r.reference.y, &r.t, |t| {
+        with.reference.y[(t / 1e-3).round() as usize]
+    });
+    // The same T, but the held signal differs (e here, u with the split), so
+    // the two agree to the discretization error each run estimates.
+    let bound = 2.0 * (r.error_estimate + with.error_estimate);
+    assert!(gap < bound && gap < 1e-4, "{gap:.3e} vs bound {bound:.3e}");
+}
