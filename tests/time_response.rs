@@ -14,6 +14,18 @@ fn blocks(json: &str) -> Vec<Block> {
 }
 
 fn respond(controller: &str, plant: &str, t_final: f64, dt: f64) -> TimeResponse {
+    respond_to(controller, plant, t_final, dt, None)
+}
+
+/// With `max_error`: Some(1.0) keeps the first pair of runs (4 and 2
+/// internal steps per dt), so the error at a given dt can be studied.
+fn respond_to(
+    controller: &str,
+    plant: &str,
+    t_final: f64,
+    dt: f64,
+    max_error: Option<f64>,
+) -> TimeResponse {
     time_response(
         Some(&blocks(controller)),
         &blocks(plant),
@@ -21,6 +33,7 @@ fn respond(controller: &str, plant: &str, t_final: f64, dt: f64) -> TimeResponse
             t_final,
             dt: Some(dt),
             controller_blocks: None,
+            max_error,
         },
     )
     .expect("time response")
@@ -117,7 +130,7 @@ fn delay_loop_error(k: f64, tau: f64, dt: f64) -> f64 {
     let controller = format!(r#"{{"blocks": [{{"tf": {{"num": [{k}], "den": [1]}}}}]}}"#);
     let plant =
         format!(r#"{{"blocks": [{{"tf": {{"num": [1], "den": [1, 0]}}}}, {{"delay": {tau}}}]}}"#);
-    let r = respond(&controller, &plant, 6.0, dt);
+    let r = respond_to(&controller, &plant, 6.0, dt, Some(1.0));
     assert_eq!(r.delay, tau);
     assert_eq!(r.substeps, 4);
     let err = max_error(&r.reference.y, &r.t, |t| delay_loop_y(k, tau, t));
@@ -137,6 +150,34 @@ fn pure_delay_loop_matches_the_method_of_steps() {
     for (tau, dt, tol) in [(0.35, 1e-3, 1e-6), (0.3505, 1e-3, 1e-6), (4e-4, 1e-3, 1e-6)] {
         let err = delay_loop_error(1.0, tau, dt);
         assert!(err < tol, "τ {tau}, dt {dt}: error {err:.3e}");
+    }
+}
+
+#[test]
+fn delayed_loops_are_refined_to_the_error_target() {
+    let (k, tau) = (1.2, 0.3503);
+    let controller = format!(r#"{{"blocks": [{{"tf": {{"num": [{k}], "den": [1]}}}}]}}"#);
+    let plant =
+        format!(r#"{{"blocks": [{{"tf": {{"num": [1], "den": [1, 0]}}}}, {{"delay": {tau}}}]}}"#);
+    // At 4 steps per dt the estimates exceed these targets.
+    for (dt, target) in [(4e-3, Some(1e-8)), (2e-2, None), (2e-2, Some(1e-7))] {
+        let r = respond_to(&controller, &plant, 6.0, dt, target);
+        let want = target.unwrap_or(1e-6);
+        let err = max_error(&r.reference.y, &r.t, |t| delay_loop_y(k, tau, t));
+        assert!(
+            r.error_estimate <= want,
+            "dt {dt}: estimate {:.3e}",
+            r.error_estimate
+        );
+        assert!(
+            err <= 3.0 * want,
+            "dt {dt}: error {err:.3e}, target {want:.1e}"
+        );
+        assert!(
+            r.substeps > 4 && r.substeps.is_power_of_two(),
+            "{}",
+            r.substeps
+        );
     }
 }
 
@@ -188,22 +229,28 @@ fn output_and_reference_responses_sum_to_one() {
 
 #[test]
 fn fractional_delay_self_converges_on_the_demo_loop() {
-    let fine = respond(DEMO_CONTROLLER, DEMO_PLANT, 3.0, 2.5e-4);
-    let coarse = respond(DEMO_CONTROLLER, DEMO_PLANT, 3.0, 1e-3);
-    let gap = coarse
-        .reference
-        .y
-        .iter()
-        .enumerate()
-        .map(|(k, y)| (y - fine.reference.y[4 * k]).abs())
-        .fold(0.0, f64::max);
+    // At 4 internal steps per dt (no refinement): a 4× finer dt agrees
+    // within the estimates.
+    let fine = respond_to(DEMO_CONTROLLER, DEMO_PLANT, 3.0, 2.5e-4, Some(1.0));
+    let coarse = respond_to(DEMO_CONTROLLER, DEMO_PLANT, 3.0, 1e-3, Some(1.0));
+    let gap_to_fine = |r: &TimeResponse| {
+        r.reference
+            .y
+            .iter()
+            .enumerate()
+            .map(|(k, y)| (y - fine.reference.y[4 * k]).abs())
+            .fold(0.0, f64::max)
+    };
+    let gap = gap_to_fine(&coarse);
     assert!(gap < 1e-4, "dt 1e-3 vs 2.5e-4: {gap:.3e}");
-    assert!(
-        gap <= 2.0 * coarse.error_estimate,
-        "{gap:.3e} vs {:.3e}",
-        coarse.error_estimate
-    );
-    assert!(gap > 0.0);
+    let bound = 3.0 * (coarse.error_estimate + fine.error_estimate);
+    assert!(gap <= bound && gap > 0.0, "{gap:.3e} vs {bound:.3e}");
+    // Refined to the default target, dt 1e-3 meets it against the fine run.
+    let refined = respond(DEMO_CONTROLLER, DEMO_PLANT, 3.0, 1e-3);
+    assert!(refined.substeps > 4 && refined.error_estimate <= 1e-6);
+    let gap = gap_to_fine(&refined);
+    let bound = 3.0 * (refined.error_estimate + fine.error_estimate);
+    assert!(gap <= bound, "{gap:.3e} vs {bound:.3e}");
 }
 
 #[test]
@@ -217,6 +264,7 @@ fn without_the_split_only_the_loop_responses_are_given() {
             t_final: 2.0,
             dt: Some(1e-3),
             controller_blocks: None,
+            max_error: None,
         },
     )
     .expect("response");

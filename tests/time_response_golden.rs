@@ -43,6 +43,7 @@ fn step_responses_match_python_control() {
                 t_final: case["t_final"].as_f64().expect("t_final"),
                 dt: Some(dt),
                 controller_blocks: None,
+                max_error: None,
             },
         )
         .expect("time response");

@@ -46,7 +46,15 @@ pub struct TimeResponseSpec {
     /// computed. Design jobs know their controller and refuse it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub controller_blocks: Option<usize>,
+    /// Delayed loops: the estimated error of y the internal step is refined
+    /// to (default 1e-6, for unit steps; > 0), as far as the work budget
+    /// allows — `error_estimate` in the report says what was reached.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_error: Option<f64>,
 }
+
+/// Default `max_error`.
+pub const DEFAULT_MAX_ERROR: f64 = 1e-6;
 
 impl TimeResponseSpec {
     /// The step and the number of steps; errors name
@@ -65,6 +73,14 @@ impl TimeResponseSpec {
                 "time_response.dt",
                 format!("is {dt}; the step must be positive and at most t_final ({t} s)"),
             ));
+        }
+        if let Some(e) = self.max_error {
+            if !(e.is_finite() && e > 0.0) {
+                return Err(Error::invalid(
+                    "time_response.max_error",
+                    format!("is {e}; the error target must be positive and finite"),
+                ));
+            }
         }
         let steps = (t / dt * (1.0 + 1e-12)).floor();
         if steps + 1.0 > MAX_TIME_SAMPLES as f64 {
@@ -143,11 +159,13 @@ pub struct TimeResponse {
     /// The loop delay applied exactly, s.
     pub delay: f64,
     /// Internal steps per `dt` (1 without delay, where the samples are
-    /// exact; up to 4 with one, within a work budget).
+    /// exact; with one, 4 or more until `max_error` is met within the work
+    /// budget).
     pub substeps: usize,
     /// Estimated largest error of the reported y samples (all responses):
     /// |y_h − y_2h|/3 against a run at twice the internal step (the
-    /// interpolation of u_c is second order); 0 without delay.
+    /// interpolation of u_c is second order; tested to within a factor 3 of
+    /// the true error); 0 without delay.
     pub error_estimate: f64,
     /// Reference step: y = T r.
     pub reference: ReferenceResponse,
@@ -179,12 +197,15 @@ pub fn time_response(
     let c = realize_series(c_blocks).map_err(|e| e.within("controller"))?;
     let p = realize_series(plant).map_err(|e| e.within("plant"))?;
     let model = LoopModel::new(&c, &p, delay);
-    let sampler = Sampler::new(&model, dt, steps)?;
+    let target = spec.max_error.unwrap_or(DEFAULT_MAX_ERROR);
+    let sampler = Sampler::new(&model, dt, steps, target)?;
     let t: Vec<f64> = (0..=steps).map(|k| k as f64 * dt).collect();
     let mut error_estimate = 0.0_f64;
+    let mut substeps = 1;
     let mut run = |input| -> Result<Trace> {
-        let (trace, err) = sampler.run(&model, input)?;
+        let (trace, err, r) = sampler.run(&model, input)?;
         error_estimate = error_estimate.max(err);
+        substeps = substeps.max(r);
         Ok(trace)
     };
     let reference = run(StepInput::Reference)?;
@@ -220,34 +241,44 @@ pub fn time_response(
         t,
         dt,
         delay,
-        substeps: sampler.substeps,
+        substeps,
         error_estimate,
     })
 }
 
-/// Multiply-adds a simulation may spend on substeps that refine a delayed
-/// loop (steps × substeps × (n² + 2n) × pieces).
-const REFINE_BUDGET: f64 = 4e9;
+/// Multiply-adds one response may spend refining a delayed loop (about
+/// 0.3 s here).
+const REFINE_BUDGET: f64 = 3e8;
 
-/// Multiply-adds beyond which a job is refused (about 10 s here).
-const MAX_WORK: f64 = 2e10;
+/// Most internal samples one run may hold (memory: three f64 per sample,
+/// two runs alive).
+const MAX_INTERNAL_SAMPLES: usize = 1_000_000;
 
-/// How the reported samples are computed: `substeps` internal steps per
-/// `dt` (a delayed loop's error falls as the step squared; a loop without
-/// delay is exact at any step), and a second run at twice the internal
-/// step for the error estimate.
+/// Most internal steps per `dt`.
+const MAX_SUBSTEPS: usize = 1024;
+
+/// Multiply-adds of one response's first runs beyond which a job is
+/// refused (a few seconds here).
+const MAX_WORK: f64 = 2e9;
+
+/// How the reported samples are computed. A loop without delay is exact
+/// at any step: one run at `dt`. A delayed loop's error falls as the
+/// internal step squared: runs at dt/r for r = 4, 8, 16, … until the
+/// Richardson estimate |y_r − y_{r/2}|/3 meets the target, or the work
+/// budget, the memory cap or [`MAX_SUBSTEPS`] stops the refinement.
 struct Sampler {
     dt: f64,
     steps: usize,
-    substeps: usize,
+    per_step: f64,
+    target: f64,
 }
 
 impl Sampler {
-    fn new(model: &LoopModel, dt: f64, steps: usize) -> Result<Self> {
+    fn new(model: &LoopModel, dt: f64, steps: usize, target: f64) -> Result<Self> {
         let n = model.order() as f64;
         let per_step = 2.0 * (n * n + 2.0 * n + 1.0);
-        let work = |r: usize| steps as f64 * r as f64 * per_step;
-        if work(1) > MAX_WORK {
+        // A run at dt and its comparison at 2·dt, for each of three inputs.
+        if 1.5 * steps as f64 * per_step > MAX_WORK {
             return Err(Error::invalid(
                 "time_response.dt",
                 format!(
@@ -257,48 +288,71 @@ impl Sampler {
                 ),
             ));
         }
-        let substeps = if model.delay() == 0.0 {
-            1
-        } else {
-            [4, 2, 1]
-                .into_iter()
-                .find(|&r| work(r) <= REFINE_BUDGET)
-                .unwrap_or(1)
-        };
         Ok(Sampler {
             dt,
             steps,
-            substeps,
+            per_step,
+            target,
         })
     }
 
-    /// The samples at k·dt and the estimated error of y: Richardson's
-    /// |y_h − y_2h|/3 (second order) over the samples both runs share; 0
-    /// without delay.
-    fn run(&self, model: &LoopModel, input: StepInput) -> Result<(Trace, f64)> {
-        let r = self.substeps;
-        let fine = decimate(
-            model.simulate(input, self.dt / r as f64, self.steps * r)?,
-            r,
-        );
-        if model.delay() == 0.0 {
-            return Ok((fine, 0.0));
-        }
-        let (coarse, stride) = if r >= 2 {
-            let half = r / 2;
-            let run = model.simulate(input, self.dt / half as f64, self.steps * half)?;
-            (decimate(run, half), 1)
-        } else {
-            (model.simulate(input, 2.0 * self.dt, self.steps / 2)?, 2)
-        };
-        let err = coarse
-            .y
-            .iter()
-            .enumerate()
-            .map(|(k, y)| (fine.y[k * stride] - y).abs() / 3.0)
-            .fold(0.0, f64::max);
-        Ok((fine, err))
+    /// Whether a run at r internal steps per `dt` fits the budget with
+    /// `spent` multiply-adds already used.
+    fn affordable(&self, r: usize, spent: f64) -> bool {
+        let samples = self.steps.saturating_mul(r);
+        r <= MAX_SUBSTEPS
+            && samples <= MAX_INTERNAL_SAMPLES
+            && spent + samples as f64 * self.per_step <= REFINE_BUDGET
     }
+
+    /// The samples at k·dt, the estimated error of y (0 without delay) and
+    /// the internal steps per `dt` used.
+    fn run(&self, model: &LoopModel, input: StepInput) -> Result<(Trace, f64, usize)> {
+        if model.delay() == 0.0 {
+            return Ok((model.simulate(input, self.dt, self.steps)?, 0.0, 1));
+        }
+        let at = |r: usize| -> Result<Trace> {
+            Ok(decimate(
+                model.simulate(input, self.dt / r as f64, self.steps * r)?,
+                r,
+            ))
+        };
+        let cost = |r: usize| (self.steps * r) as f64 * self.per_step;
+        // The first pair: (4, 2), (2, 1), or (1, a run at 2·dt).
+        let mut r = [4, 2, 1]
+            .into_iter()
+            .find(|&r| self.affordable(r, cost(r / 2)))
+            .unwrap_or(1);
+        let mut spent = cost(r) + cost(r / 2);
+        let mut fine = at(r)?;
+        let mut err = if r >= 2 {
+            richardson(&fine.y, &at(r / 2)?.y, 1)
+        } else {
+            richardson(
+                &fine.y,
+                &model.simulate(input, 2.0 * self.dt, self.steps / 2)?.y,
+                2,
+            )
+        };
+        while err > self.target && self.affordable(2 * r, spent) {
+            r *= 2;
+            spent += cost(r);
+            let finer = at(r)?;
+            err = richardson(&finer.y, &fine.y, 1);
+            fine = finer;
+        }
+        Ok((fine, err, r))
+    }
+}
+
+/// max |fine[k·stride] − coarse[k]|/3: the error of `fine` when the
+/// method is second order and `coarse` ran at twice its step.
+fn richardson(fine: &[f64], coarse: &[f64], stride: usize) -> f64 {
+    coarse
+        .iter()
+        .enumerate()
+        .map(|(k, y)| (fine[k * stride] - y).abs() / 3.0)
+        .fold(0.0, f64::max)
 }
 
 /// Every `r`-th sample.
@@ -487,6 +541,7 @@ mod tests {
                 t_final,
                 dt,
                 controller_blocks: None,
+                max_error: None,
             }
             .grid()
             .expect_err("invalid")
@@ -501,6 +556,7 @@ mod tests {
             t_final: 1.0,
             dt: Some(0.1),
             controller_blocks: None,
+            max_error: None,
         };
         assert_eq!(ok.grid().expect("valid"), (0.1, 10));
     }
