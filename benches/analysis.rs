@@ -6,11 +6,12 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
+use waterbed::analysis::time_response::{time_response, TimeResponseSpec};
 use waterbed::analysis::{
     analyze, bode_integral, closed_loop_stability, closed_loop_stability_on, crossovers,
     disk_margins, peak_sensitivity, AnalysisOptions, GridResponse,
 };
-use waterbed::lti::FrequencyGrid;
+use waterbed::lti::{Block, FrequencyGrid};
 
 fn bench(c: &mut Criterion) {
     let l = waterbed::job::demo_loop().expect("built-in loop");
@@ -61,6 +62,32 @@ fn bench(c: &mut Criterion) {
     let opts = AnalysisOptions::default();
     c.bench_function("full_analysis_10th_order_delay", |b| {
         b.iter(|| black_box(analyze(black_box(&l), &opts)))
+    });
+    // 10 s of the closed loop's responses to a reference and an output
+    // disturbance step at the default step (5 ms, 2001 samples): with the
+    // delay exact (refined to the default 1e-6 error target), and of the
+    // same loop without its delay (exact ZOH at dt). python-control's
+    // step_response of the Padé loop is timed by
+    // benches/python_control_bench.py.
+    let step = TimeResponseSpec {
+        t_final: 10.0,
+        dt: None,
+        controller_blocks: None,
+        max_error: None,
+    };
+    let delayed = time_response(None, l.blocks(), &step).expect("stable loop");
+    assert!(delayed.error_estimate <= 1e-6);
+    c.bench_function("step_response_10s_10th_order_delay", |b| {
+        b.iter(|| black_box(time_response(None, black_box(l.blocks()), &step)))
+    });
+    let rational: Vec<Block> = l
+        .blocks()
+        .iter()
+        .filter(|b| !matches!(b, Block::Delay(_)))
+        .cloned()
+        .collect();
+    c.bench_function("step_response_10s_10th_order_rational", |b| {
+        b.iter(|| black_box(time_response(None, black_box(&rational), &step)))
     });
 }
 

@@ -21,6 +21,9 @@ Timed (timeit, best and median of REPEAT runs, per call):
   * total: control.stability_margins(L, returnall=True) plus |S| = |1/(1+L)|
     on a 10^4-point np.logspace grid (two decades beyond the loop's slowest
     and fastest corners, as waterbed's automatic grid) and its max;
+  * 10 s of the step responses of T and S at 5 ms (control.step_response
+    of the Padé loop and of the loop without its delay), as the criterion
+    benches step_response_10s_* time waterbed (not in the total);
   * the two parts separately, and control.feedback(L, 1).poles() (the
     closed-loop stability check, not in the total) and
     control.disk_margins(L, w, skew=0) (the balanced disk margin on the same
@@ -139,6 +142,9 @@ def main():
     with open(DATA) as f:
         spec = json.load(f)
     L, tau, lo, hi = build_loop(spec)
+    L_rational = build_loop(
+        {"loop": {"blocks": [b for b in spec["loop"]["blocks"] if "delay" not in b]}}
+    )[0]
     w = np.logspace(math.log10(lo / 100), math.log10(hi * 100), GRID_POINTS)
 
     def margins():
@@ -157,6 +163,19 @@ def main():
         # python-control's balanced disk margin on the same 10^4-point grid.
         return control.disk_margins(L, w, skew=0.0)
 
+    # 10 s of the reference and output-disturbance step responses at 5 ms
+    # (2001 samples), as benches/analysis.rs times waterbed: T and S of the
+    # Padé loop, and of the loop without its delay.
+    t_step = np.linspace(0.0, 10.0, 2001)
+    T_pade, S_pade = control.feedback(L, 1), control.feedback(1, L)
+    T_rat, S_rat = control.feedback(L_rational, 1), control.feedback(1, L_rational)
+
+    def step_pade():
+        return control.step_response(T_pade, t_step), control.step_response(S_pade, t_step)
+
+    def step_rational():
+        return control.step_response(T_rat, t_step), control.step_response(S_rat, t_step)
+
     (gm, pm, sm, wpc, wgc, wms), ms = total()
     out = {
         "python_control_version": control.__version__,
@@ -173,6 +192,8 @@ def main():
         "ms_grid": time_us(ms_grid),
         "feedback_poles_not_in_total": time_us(cl_poles),
         "disk_margins_not_in_total": time_us(disk),
+        "step_response_10s_pade": time_us(step_pade),
+        "step_response_10s_rational": time_us(step_rational),
         "results": {
             "gm": np.asarray(gm).tolist(),
             "wpc": np.asarray(wpc).tolist(),

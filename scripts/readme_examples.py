@@ -51,6 +51,20 @@ SELECT = {
     },
 }
 
+# An analyze job with a `time_response` section: its metrics only (the
+# sample arrays are left out).
+TIME_RESPONSE = {
+    "time_response": {
+        "dt": None, "delay": None, "substeps": None, "error_estimate": None,
+        "reference": {"final_value": None, "rise_time": None, "overshoot_pct": None,
+                      "settling_time": None, "peak": None, "peak_time": None, "iae": None},
+        "output_disturbance": {"peak": None, "settling_time": None, "iae": None},
+        "input_disturbance": {"peak": None, "peak_time": None, "settling_time": None},
+        "actuator": {"peak": None, "peak_time": None, "peak_rate": None},
+    },
+    "warnings": None,
+}
+
 
 def rounded(v):
     if isinstance(v, float):
@@ -75,7 +89,9 @@ def render(cmd):
     args = cmd.split()[1:]
     out = subprocess.run([str(ROOT / "target/release/waterbed"), *args],
                          cwd=ROOT, check=True, capture_output=True, text=True).stdout
-    shown = select(json.loads(out), SELECT[args[0]])
+    report = json.loads(out)
+    spec = TIME_RESPONSE if "time_response" in report else SELECT[args[0]]
+    shown = select(report, spec)
     lines = [f' "{k}": {json.dumps(v, ensure_ascii=False)}' for k, v in shown.items()]
     return "{\n" + ",\n".join(lines) + "\n}"
 

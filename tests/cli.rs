@@ -191,7 +191,22 @@ fn demo_prints_a_table_and_json() {
     assert_eq!(law["worst_ms"].as_f64().unwrap(), worst);
     // The figures of the run, in the folder it names.
     let figures = r["figures"].as_array().unwrap();
-    assert_eq!(figures.len(), 9, "{figures:?}");
+    assert_eq!(figures.len(), 10, "{figures:?}");
+    // The optimal design's step response beside the hand-tuned one, as
+    // data (both replies) and as a figure.
+    assert!(figures
+        .iter()
+        .any(|f| f.as_str().unwrap().ends_with("compare_step_responses.svg")));
+    for reply in [a, &r["design"]] {
+        let t = &reply["time_response"];
+        let final_value = t["reference"]["final_value"].as_f64().unwrap();
+        assert!(
+            (final_value - 1.0).abs() < 1e-9,
+            "integral action: {final_value}"
+        );
+        assert_eq!(t["t"].as_array().unwrap().len(), 2001);
+        assert!(t["actuator"]["peak"].as_f64().unwrap() > 0.0);
+    }
     assert!(
         figures
             .iter()
@@ -449,6 +464,7 @@ fn analyze_with_limits_adds_the_limit_section() {
         limits: None,
         disk_skews: None,
         requirements: None,
+        time_response: None,
     })
     .unwrap();
     job["limits"] = serde_json::json!({"actuator_bandwidth": 20.2, "structural_mode": 70.0, "sample_rate_hz": 40.0});

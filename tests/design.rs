@@ -920,6 +920,7 @@ fn outer_suite() -> Vec<(String, DesignJob)> {
             plants: Vec::new(),
             limits: env.limits.clone().expect("envelope limits"),
             design: env.design.expect("envelope design"),
+            time_response: None,
         };
         out.push((case.name.clone().unwrap_or_default(), j));
     }
@@ -1033,6 +1034,7 @@ fn envelope_continuation_matches_cold_designs_for_any_worker_count() {
             plants: Vec::new(),
             limits: job.limits.clone().expect("limits"),
             design: job.design.expect("design"),
+            time_response: None,
         });
         let ms = c.ms.expect("designed");
         assert!(

@@ -453,6 +453,7 @@ fn job_files_move_unchanged_between_the_cli_and_the_service() {
     for (file, method) in [
         ("docs/examples/analyze.json", "Analyze"),
         ("docs/examples/design.json", "Design"),
+        ("docs/examples/step_response.json", "Analyze"),
     ] {
         let bytes = request_bytes(&pool, method, file);
         let out = waterbed_ok(&cli_args(method, file), file);
@@ -479,7 +480,7 @@ fn job_files_move_unchanged_between_the_cli_and_the_service() {
         );
         n += 1;
     }
-    assert_eq!(n, 8);
+    assert_eq!(n, 9);
 }
 
 /// A job in neither dialect is refused by the CLI with both reasons.

@@ -159,7 +159,10 @@ fn check_report(v: &Value, path: &str) -> Result<(), String> {
             let disk_side = path.contains("disk_margins")
                 && ["gain_margin_db[0]", "gain_margin_db[1]", "alpha"].contains(&last)
                 // A requirement on a side where the loop has no crossing.
-                || (path.contains("requirements") && last == "value");
+                || (path.contains("requirements") && last == "value")
+                // A step response that never rises or settles by t_final.
+                || (path.contains("time_response")
+                    && ["rise_time", "settling_time"].contains(&last));
             let allowed = disk_side
                 || (!path.ends_with(']') && (UNBOUNDED.contains(&last) || path.contains("limit")));
             if s == "NaN" || !allowed {
@@ -407,16 +410,53 @@ fn requirements() -> impl Strategy<Value = Option<Value>> {
     )
 }
 
+/// A `time_response` section now and then: short ordinary runs, or
+/// extreme times, steps, splits and error targets.
+fn time_response() -> impl Strategy<Value = Option<Value>> {
+    let ordinary = (
+        0.05f64..3.0,
+        prop::option::of(1e-3f64..0.05),
+        prop::option::of(0usize..4),
+        prop::option::of(1e-9f64..1e-3),
+    );
+    let wild = (
+        extreme(),
+        prop::option::of(extreme()),
+        prop::option::of(prop::sample::select(vec![0usize, 1, 3, 99, usize::MAX])),
+        prop::option::of(extreme()),
+    );
+    prop::option::weighted(
+        0.25,
+        prop_oneof![3 => ordinary, 1 => wild].prop_map(|(t, dt, k, e)| {
+            let mut v = json!({"t_final": t});
+            if let Some(dt) = dt {
+                v["dt"] = json!(dt);
+            }
+            if let Some(k) = k {
+                v["controller_blocks"] = json!(k);
+            }
+            if let Some(e) = e {
+                v["max_error"] = json!(e);
+            }
+            v
+        }),
+    )
+}
+
 fn analyze_job() -> impl Strategy<Value = Value> {
     (
         loop_spec(),
         grid(),
         disk_skews(),
         requirements(),
+        time_response(),
         mutation(),
     )
-        .prop_map(|(l, g, skews, req, m)| {
+        .prop_map(|(l, g, skews, req, tr, m)| {
             let mut job = json!({"loop": l});
+            if let Some(t) = tr {
+                job["time_response"] = t;
+            }
             if let Some(g) = g {
                 job["grid"] = g;
             }
@@ -470,28 +510,34 @@ fn design_job() -> impl Strategy<Value = Value> {
         mutation(),
         // A multi-model job now and then: the plant and up to two more.
         prop::option::weighted(0.2, prop::collection::vec(small_plant(), 1..3)),
+        time_response(),
     )
-        .prop_map(|(plant, cap, w1, c, mt, iters, starts, ki_ms, m, more)| {
-            let mut design = json!({"controller": c, "omega_1": w1,
+        .prop_map(
+            |(plant, cap, w1, c, mt, iters, starts, ki_ms, m, more, tr)| {
+                let mut design = json!({"controller": c, "omega_1": w1,
                 "optimizer": {"max_iters": iters, "multistart": starts}});
-            if let Some(mt) = mt {
-                design["mt_max"] = json!(mt);
-            }
-            if let Some(ms_max) = ki_ms {
-                design["objective"] = json!("max_ki");
-                design["ms_max"] = json!(ms_max);
-            }
-            let mut job = json!({"limits": {"bandwidth_cap": cap}, "design": design});
-            match more {
-                Some(more) => {
-                    let mut plants = vec![plant];
-                    plants.extend(more);
-                    job["plants"] = json!(plants);
+                if let Some(mt) = mt {
+                    design["mt_max"] = json!(mt);
                 }
-                None => job["plant"] = json!(plant),
-            }
-            mutate(job, &m)
-        })
+                if let Some(ms_max) = ki_ms {
+                    design["objective"] = json!("max_ki");
+                    design["ms_max"] = json!(ms_max);
+                }
+                let mut job = json!({"limits": {"bandwidth_cap": cap}, "design": design});
+                if let Some(t) = tr {
+                    job["time_response"] = t;
+                }
+                match more {
+                    Some(more) => {
+                        let mut plants = vec![plant];
+                        plants.extend(more);
+                        job["plants"] = json!(plants);
+                    }
+                    None => job["plant"] = json!(plant),
+                }
+                mutate(job, &m)
+            },
+        )
 }
 
 // ------------------------------------------------------------ JSON targets
@@ -539,6 +585,7 @@ fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
                 "design",
                 "disk_skews",
                 "requirements",
+                "time_response",
                 "-",
             ];
             prop_assert!(
@@ -644,15 +691,39 @@ fn pb_analyze() -> impl Strategy<Value = pb::AnalyzeRequest> {
                     ms_max: m,
                 }),
         ),
+        pb_time_response(),
     )
-        .prop_map(|(l, grid, skews, req)| pb::AnalyzeRequest {
+        .prop_map(|(l, grid, skews, req, tr)| pb::AnalyzeRequest {
             r#loop: l,
             grid,
             limits: None,
             plots: false,
             disk_skews: skews.unwrap_or_default(),
             requirements: req,
+            time_response: tr,
         })
+}
+
+/// The proto form of [`time_response`]'s sections (`controller_blocks`
+/// up to u32::MAX).
+fn pb_time_response() -> impl Strategy<Value = Option<pb::TimeResponseSpec>> {
+    prop::option::weighted(
+        0.25,
+        (
+            prop_oneof![3 => 0.05f64..3.0, 1 => extreme()],
+            prop::option::of(prop_oneof![3 => 1e-3f64..0.05, 1 => extreme()]),
+            prop::option::of(prop::sample::select(vec![0u32, 1, 3, 99, u32::MAX])),
+            prop::option::of(prop_oneof![3 => 1e-9f64..1e-3, 1 => extreme()]),
+        )
+            .prop_map(
+                |(t_final, dt, controller_blocks, max_error)| pb::TimeResponseSpec {
+                    t_final,
+                    dt,
+                    controller_blocks,
+                    max_error,
+                },
+            ),
+    )
 }
 
 fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
@@ -664,8 +735,9 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
         prop::option::of(positive_extreme()),
         1u32..4,
         prop::option::weighted(0.2, prop::collection::vec(pb_loop(), 1..3)),
+        pb_time_response(),
     )
-        .prop_map(|(plant, cap, w1, structure, ratio, iters, more)| {
+        .prop_map(|(plant, cap, w1, structure, ratio, iters, more, tr)| {
             // A multi-model request now and then: the plant and up to
             // two more in `plants`, `plant` unset.
             let (plant, plants) = match (plant, more) {
@@ -698,6 +770,7 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
                     ..Default::default()
                 }),
                 plots: false,
+                time_response: tr,
             }
         })
 }
@@ -734,6 +807,39 @@ fn check_pb_analysis(r: &pb::AnalyzeResponse) -> Result<(), String> {
         .chain(&r.open_loop_unstable_poles)
     {
         xs.extend([("pole.re", p.re), ("pole.im", p.im)]);
+    }
+    // Step responses: every sample and metric finite, except the rise and
+    // settling times of a response that does not rise or settle (∞).
+    let samples: Vec<f64>;
+    if let Some(t) = &r.time_response {
+        let reference = t.reference.clone().unwrap_or_default();
+        let disturbances = t.output_disturbance.iter().chain(&t.input_disturbance);
+        let actuator = t.actuator.clone().unwrap_or_default();
+        samples =
+            t.t.iter()
+                .chain(&reference.y)
+                .chain(&actuator.u)
+                .chain(disturbances.clone().flat_map(|d| d.y.iter()))
+                .copied()
+                .collect();
+        xs.extend(samples.iter().map(|&x| ("time_response sample", x)));
+        xs.extend([
+            ("time_response.error_estimate", t.error_estimate),
+            ("reference.final_value", reference.final_value),
+            ("reference.overshoot_pct", reference.overshoot_pct),
+            ("reference.iae", reference.iae),
+            ("actuator.peak", actuator.peak),
+            ("actuator.peak_rate", actuator.peak_rate),
+        ]);
+        for d in disturbances {
+            xs.extend([
+                ("disturbance.final_value", d.final_value),
+                ("disturbance.iae", d.iae),
+            ]);
+        }
+        if reference.rise_time.is_nan() || reference.settling_time.is_nan() {
+            return Err("NaN rise or settling time".into());
+        }
     }
     match xs.iter().find(|(_, x)| !x.is_finite()) {
         Some((k, x)) => Err(format!("{k} = {x}")),

@@ -176,7 +176,10 @@ fn assert_numbers_finite(what: &str, v: &Value, path: &str) {
             let disk_side = path.contains("disk_margins")
                 && ["gain_margin_db[0]", "gain_margin_db[1]", "alpha"].contains(&last)
                 // A requirement on a side where the loop has no crossing.
-                || (path.contains("requirements") && last == "value");
+                || (path.contains("requirements") && last == "value")
+                // A step response that never rises or settles by t_final.
+                || (path.contains("time_response")
+                    && ["rise_time", "settling_time"].contains(&last));
             assert!(
                 s != "NaN"
                     && (disk_side
@@ -1660,6 +1663,7 @@ async fn service_scenario() -> Result<(), String> {
         limits: None,
         disk_skews: None,
         requirements: None,
+        time_response: None,
     };
     let want = waterbed::job::run_analyze(&job)
         .map(|o| convert::analyze_output(&o))
@@ -1740,4 +1744,201 @@ fn stated_resonance_error(r: &Value) -> Option<f64> {
         let (_, bound) = tail.split_once("relative error ≤ ")?;
         bound.trim().parse().ok()
     })
+}
+
+/// The README loop (PI and double lead, actuator, short period, sensor,
+/// 25 ms delay) with a `time_response` section.
+fn readme_loop_with(time_response: Value) -> Value {
+    let mut job: Value =
+        serde_json::from_str(include_str!("../docs/examples/analyze.json")).expect("README loop");
+    job["time_response"] = time_response;
+    job
+}
+
+/// Class 11: time responses. Hostile sections are refused naming their
+/// field before any work; loops that cannot be simulated keep their
+/// analysis with a warning; stiff, high-order, delayed and badly scaled
+/// loops give finite responses with the right steady state.
+#[test]
+fn class11_time_responses() {
+    use serde_json::json;
+    let mut bad = Vec::new();
+    for (what, section, field) in [
+        (
+            "t_final 1e308 at dt 1e-3",
+            json!({"t_final": 1e308, "dt": 1e-3}),
+            "time_response.dt",
+        ),
+        (
+            "t_final −1",
+            json!({"t_final": -1.0}),
+            "time_response.t_final",
+        ),
+        (
+            "dt 1e-300",
+            json!({"t_final": 1.0, "dt": 1e-300}),
+            "time_response.dt",
+        ),
+        (
+            "dt > t_final",
+            json!({"t_final": 1.0, "dt": 2.0}),
+            "time_response.dt",
+        ),
+        (
+            "split past the loop",
+            json!({"t_final": 1.0, "controller_blocks": 99}),
+            "time_response.controller_blocks",
+        ),
+        (
+            "max_error 0",
+            json!({"t_final": 1.0, "max_error": 0.0}),
+            "time_response.max_error",
+        ),
+        (
+            "unknown field",
+            json!({"t_final": 1.0, "substeps": 8}),
+            "substeps",
+        ),
+    ] {
+        sub_case(&mut bad, |_| {
+            analyze(what, &readme_loop_with(section)).refusal(field)
+        });
+    }
+    sub_case(&mut bad, |bad| {
+        // Unstable closed loop: analysis kept, no response, a warning.
+        let job = json!({"loop": {"blocks": [{"tf": {"num": [0.5], "den": [1.0, -1.0]}}]},
+                         "time_response": {"t_final": 2.0}});
+        let r = analyze("unstable loop", &job).report();
+        if r.get("time_response").is_some() || !warned(&r, "closed loop is unstable") {
+            bad.push(format!(
+                "unstable loop: response given or no warning: {:.300}",
+                r
+            ));
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // An improper controller (PD) in a proper loop: the split cannot be
+        // simulated, the unsplit loop can.
+        let blocks = json!([{"tf": {"num": [1.0, 1.0], "den": [1.0]}},
+                            {"tf": {"num": [1.0], "den": [1.0, 3.0, 2.0]}}]);
+        let split = json!({"loop": {"blocks": blocks}, "time_response": {"t_final": 5.0, "controller_blocks": 1}});
+        let r = analyze("improper controller", &split).report();
+        if r.get("time_response").is_some() || !warned(&r, "time_response not computed") {
+            bad.push("improper controller: no warning".into());
+        }
+        let whole = json!({"loop": {"blocks": blocks}, "time_response": {"t_final": 5.0}});
+        let r = analyze("improper controller, unsplit", &whole).report();
+        // L = 1/(s + 2): T = 1/(s + 3), y = (1 − e^{−3t})/3.
+        let t = &r["time_response"];
+        let y = t["reference"]["y"].as_array().expect("y");
+        let times = t["t"].as_array().expect("t");
+        let err = y
+            .iter()
+            .zip(times)
+            .map(|(y, t)| {
+                let (y, t) = (
+                    y.as_f64().unwrap_or(f64::NAN),
+                    t.as_f64().unwrap_or(f64::NAN),
+                );
+                (y - (1.0 - (-3.0 * t).exp()) / 3.0).abs()
+            })
+            .fold(0.0, f64::max);
+        if err.is_nan() || err >= 1e-12 {
+            bad.push(format!(
+                "unsplit PD loop: error {err:.3e} against the closed form"
+            ));
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // Stiff: 40 states with poles from −1e-8 to −1e8, L(0) = 0.5.
+        let job =
+            json!({"loop": {"blocks": diagonal_ss_1e8(40)}, "time_response": {"t_final": 1.0}});
+        let r = analyze("stiff 200-state loop", &job).report();
+        let fv = f(&r["time_response"]["reference"], "final_value");
+        if rel(fv, 0.5 / 1.5) > 1e-9 {
+            bad.push(format!("stiff loop: final value {fv}, want 1/3"));
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // A 190-lag chain, gain 0.5: 0.5/(s + 1)^190 behind a 0.3 s delay.
+        let poles: Vec<Value> = (0..190).map(|_| json!([-1.0, 0.0])).collect();
+        let job = json!({"loop": {"blocks": [{"zpk": {"zeros": [], "poles": poles, "gain": 0.5}},
+                                             {"delay": 0.3}]},
+                         "time_response": {"t_final": 20.0, "dt": 0.01}});
+        let r = analyze("190-lag chain", &job).report();
+        match r.get("time_response") {
+            Some(t) => {
+                let fv = f(&t["reference"], "final_value");
+                if rel(fv, 1.0 / 3.0) > 1e-9 {
+                    bad.push(format!("190 lags: final value {fv}, want 1/3"));
+                }
+            }
+            None => {
+                if !warned(&r, "time_response not computed") {
+                    bad.push("190 lags: neither a response nor a warning".into());
+                }
+            }
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // Badly scaled split: 1e150 controller gain, 1e-150 plant gain.
+        let job = json!({"loop": {"blocks": [{"tf": {"num": [1e150], "den": [1.0]}},
+                                             {"tf": {"num": [2e-150], "den": [1.0, 1.0]}},
+                                             {"delay": 1e-3}]},
+                         "time_response": {"t_final": 3.0, "controller_blocks": 1}});
+        let r = analyze("gains 1e±150", &job).report();
+        let t = &r["time_response"];
+        // L = 2/(s + 1): T(0) = 2/3, S(0) = 1/3; u = C S r, C S(0) = 1e150/3.
+        if rel(f(&t["reference"], "final_value"), 2.0 / 3.0) > 1e-12
+            || rel(f(&t["output_disturbance"], "final_value"), 1.0 / 3.0) > 1e-12
+            || rel(f(&t["actuator"], "peak"), 1e150) > 1e-6
+        {
+            bad.push(format!("gains 1e±150: {:.400}", t));
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // A delay far beyond t_final: nothing reaches the plant.
+        let job = json!({"loop": {"blocks": [{"tf": {"num": [0.5], "den": [1.0, 1.0]}}, {"delay": 1e6}]},
+                         "time_response": {"t_final": 1.0}});
+        let r = analyze("delay 1e6 s", &job).report();
+        let t = &r["time_response"];
+        let moved = t["reference"]["y"]
+            .as_array()
+            .is_none_or(|y| y.iter().any(|v| v.as_f64() != Some(0.0)));
+        if moved || t["reference"]["rise_time"] != json!("Infinity") {
+            bad.push(format!(
+                "delay 1e6: the output moved or rose: {:.300}",
+                t["reference"]
+            ));
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // An end time of 1e308 s at the default step: the loop has long
+        // settled, or the section is refused.
+        let run = analyze(
+            "t_final 1e308",
+            &readme_loop_with(json!({"t_final": 1e308})),
+        );
+        if run.ok() {
+            let r = run.report();
+            let y = r["time_response"]["reference"]["y"]
+                .as_array()
+                .cloned()
+                .unwrap_or_default();
+            let last = y.last().and_then(Value::as_f64).unwrap_or(f64::NAN);
+            if rel(last, 1.0) > 1e-9 {
+                bad.push(format!("t_final 1e308: y(t_final) = {last}, want 1"));
+            }
+        } else {
+            run.refusal("time_response");
+        }
+    });
+    sub_case(&mut bad, |_| {
+        // A design job knows its controller.
+        let mut job = design_job(json!({"structure": "pi"}), 10.0, 4.0);
+        job["time_response"] = json!({"t_final": 1.0, "controller_blocks": 1});
+        waterbed("design with a split", &["design", "-"], &job.to_string())
+            .refusal("time_response.controller_blocks");
+    });
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
 }

@@ -125,6 +125,7 @@ async fn every_rpc_matches_the_library() {
         limits: Some(demo_limits()),
         disk_skews: None,
         requirements: None,
+        time_response: None,
     };
     let lim = demo_limits();
     let request = pb::AnalyzeRequest {
@@ -139,6 +140,7 @@ async fn every_rpc_matches_the_library() {
         plots: false,
         disk_skews: Vec::new(),
         requirements: None,
+        time_response: None,
     };
     let got = client.analyze(request).await.unwrap().into_inner();
     let want = waterbed::job::run_analyze(&job).unwrap();
@@ -375,6 +377,7 @@ async fn status_codes_name_the_field() {
             plots: false,
             disk_skews: Vec::new(),
             requirements: None,
+            time_response: None,
         })
         .await
         .unwrap_err();
@@ -1136,4 +1139,75 @@ async fn scheduled_envelope_over_grpc() {
         .insert("alpha".into(), pb::Breakpoints { values: vec![1.0] });
     let e = client.envelope(request).await.unwrap_err();
     assert_status(&e, Code::InvalidArgument, "schedule.lead_regions.alpha");
+}
+
+/// `time_response` over gRPC: Analyze (with the controller split), Design
+/// and DesignStream reply with the job runners' responses; a split past the
+/// loop is INVALID_ARGUMENT naming it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn time_responses_over_grpc_are_the_runners() {
+    use waterbed::analysis::time_response::TimeResponseSpec;
+    let (addr, _stop) = start().await;
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
+    let mut job: AnalyzeJob =
+        serde_json::from_str(include_str!("../docs/examples/analyze.json")).unwrap();
+    let spec = TimeResponseSpec {
+        t_final: 2.0,
+        dt: Some(2e-3),
+        controller_blocks: Some(2),
+        max_error: None,
+    };
+    job.time_response = Some(spec);
+    let request = |job: &AnalyzeJob| pb::AnalyzeRequest {
+        r#loop: Some(convert::loop_message(&job.loop_spec)),
+        time_response: job
+            .time_response
+            .as_ref()
+            .map(convert::time_response_message),
+        ..Default::default()
+    };
+    let got = client.analyze(request(&job)).await.unwrap().into_inner();
+    let want = waterbed::job::run_analyze(&AnalyzeJob {
+        limits: None,
+        ..job.clone()
+    })
+    .unwrap();
+    assert_eq!(got, convert::analyze_output(&want));
+    let t = got.time_response.as_ref().expect("a response");
+    assert_eq!(t.t.len(), 1001);
+    assert!(t.actuator.is_some() && t.input_disturbance.is_some());
+    job.time_response = Some(TimeResponseSpec {
+        controller_blocks: Some(7),
+        ..spec
+    });
+    let e = client.analyze(request(&job)).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "time_response.controller_blocks");
+
+    let mut design = demo_design_job().unwrap();
+    design.time_response = Some(TimeResponseSpec {
+        controller_blocks: None,
+        ..spec
+    });
+    let got = design_equal_to_runner(&mut client, &design).await;
+    let reference = got
+        .time_response
+        .and_then(|t| t.reference)
+        .expect("a response");
+    // The PI's integrator: no steady-state error.
+    assert!((reference.final_value - 1.0).abs() < 1e-9);
+    let mut stream = client
+        .design_stream(pb::DesignStreamRequest::from(convert::design_request(
+            &design,
+        )))
+        .await
+        .unwrap()
+        .into_inner();
+    let mut last = None;
+    while let Some(e) = stream.message().await.unwrap() {
+        last = e.event;
+    }
+    let Some(pb::design_stream_response::Event::Report(r)) = last else {
+        panic!("the stream ends with the report");
+    };
+    assert_eq!(r.time_response.and_then(|t| t.reference), Some(reference));
 }

@@ -110,6 +110,7 @@ async fn still_serving(server: &Server, after: &str) -> Duration {
         limits: None,
         disk_skews: None,
         requirements: None,
+        time_response: None,
     };
     let want = convert::analyze_output(&waterbed::job::run_analyze(&job).unwrap());
     let request = pb::AnalyzeRequest {
@@ -332,6 +333,7 @@ async fn still_serving_while_busy(server: &Server) -> Duration {
         limits: None,
         disk_skews: None,
         requirements: None,
+        time_response: None,
     };
     let want = convert::analyze_output(&waterbed::job::run_analyze(&job).unwrap());
     let mut c = client(server.addr).await;

@@ -22,6 +22,7 @@ use crate::job::examples::{
     synthetic_scheduled_envelope, DEMO_BANDWIDTH_CAP, DEMO_ENVELOPE_CASES, DEMO_OMEGA_1,
     ENVELOPE_BANDWIDTH_CAP,
 };
+use crate::plot::step::{step_figure, StepCurve};
 use crate::service::json::reply_to_json;
 use crate::service::pb::waterbed_service_client::WaterbedServiceClient;
 use crate::service::{convert, pb, ServerConfig};
@@ -106,6 +107,7 @@ pub(super) fn run_demo(
         let analysis = analyze_hand_tuned(&mut client, json, &dir, &mut saved).await?;
         let (progress, design) =
             design_live(&mut client, json, &dir, &mut saved, analysis.ms).await?;
+        compare_steps(&analysis, &design, json, &dir, &mut saved)?;
         let (cases, summary) = envelope_live(&mut client, json, &dir, &mut saved).await?;
         let (law_cases, law) = scheduled_live(&mut client, json, &dir, &mut saved, &cases).await?;
         say(json, &format!("\nFigures of this run ({}): {}", dir.display(), saved.join(", ")));
@@ -165,6 +167,7 @@ async fn analyze_hand_tuned(
             plots: true,
             disk_skews: Vec::new(),
             requirements: None,
+            time_response: Some(demo_step()),
         })
         .await
         .map_err(rpc("Analyze"))?
@@ -188,6 +191,92 @@ async fn analyze_hand_tuned(
     Ok(analysis)
 }
 
+/// The demo's step responses: 5 s at the default step; the hand-tuned
+/// loop's first block is its controller.
+fn demo_step() -> pb::TimeResponseSpec {
+    pb::TimeResponseSpec {
+        t_final: 5.0,
+        dt: None,
+        controller_blocks: Some(1),
+        max_error: None,
+    }
+}
+
+/// The step responses of the optimal design beside the hand-tuned loop's:
+/// printed (unless `quiet`) and drawn as `step_responses.svg`.
+fn compare_steps(
+    hand: &pb::AnalyzeResponse,
+    design: &pb::DesignResponse,
+    quiet: bool,
+    dir: &std::path::Path,
+    saved: &mut Vec<String>,
+) -> Result<(), CliError> {
+    let curves: Vec<StepCurve> = [
+        ("hand-tuned", hand.time_response.as_ref()),
+        ("optimal design", design.time_response.as_ref()),
+    ]
+    .into_iter()
+    .filter_map(|(label, t)| t.map(|t| step_curve(label, t)))
+    .collect();
+    for (label, t) in [
+        ("hand-tuned", hand.time_response.as_ref()),
+        ("optimal", design.time_response.as_ref()),
+    ] {
+        if let Some(line) = t.map(|t| render_step(label, t)) {
+            say(quiet, &line);
+        }
+    }
+    if curves.is_empty() {
+        return Ok(());
+    }
+    let figure = step_figure(&curves).map_err(|e| CliError {
+        code: 1,
+        message: format!("step-response figure: {e}"),
+    })?;
+    save(
+        dir,
+        "compare",
+        &crate::service::figures::to_pb(&[figure]),
+        saved,
+    )
+}
+
+/// A reply's reference response and actuator demand as figure data.
+fn step_curve(label: &str, t: &pb::TimeResponse) -> StepCurve {
+    let reference = t.reference.clone().unwrap_or_default();
+    StepCurve {
+        label: label.to_string(),
+        t: t.t.clone(),
+        y: reference.y,
+        u: t.actuator.as_ref().map(|a| a.u.clone()).unwrap_or_default(),
+        final_value: reference.final_value,
+    }
+}
+
+/// One line of step-response metrics.
+fn render_step(label: &str, t: &pb::TimeResponse) -> String {
+    let r = t.reference.clone().unwrap_or_default();
+    let load = t.input_disturbance.clone().unwrap_or_default();
+    let (u_peak, u_rate) = t
+        .actuator
+        .as_ref()
+        .map_or((f64::NAN, f64::NAN), |a| (a.peak, a.peak_rate));
+    format!(
+        "  step ({label}): rise {:.3} s, overshoot {:.1} %, settling {:.2} s, IAE {:.3} s; \
+         load step peak {:.3} settling {:.2} s; actuator peak {:.3}, rate {:.1}/s \
+         (error ≤ {:.1e})",
+        r.rise_time,
+        r.overshoot_pct,
+        r.settling_time,
+        r.iae,
+        load.peak,
+        load.settling_time,
+        u_peak,
+        u_rate,
+        t.error_estimate
+    )
+}
+
 /// The progress events and the report of the demo's DesignStream, the
 /// improving iterations printed live (unless `quiet`) and the report beside
 /// the hand-tuned `hand_ms`; its figures are saved as `design_*.svg`.
@@ -203,6 +292,10 @@ async fn design_live(
     ));
     let mut request = convert::design_request(&demo_design_job()?);
     request.plots = true;
+    request.time_response = Some(pb::TimeResponseSpec {
+        controller_blocks: None,
+        ..demo_step()
+    });
     let mut stream = client
         .design_stream(pb::DesignStreamRequest::from(request))
         .await

@@ -213,6 +213,7 @@ pub(crate) fn design_reporting_from(
         stability_ms: counters.stability_us as f64 * 1e-3,
         warnings,
         binding_plants: binding,
+        time_response: None,
         plants,
     };
     Ok((report, stein))
@@ -318,6 +319,7 @@ fn per_plant(
                 binding: binding.contains(&i),
                 analysis: analysis.clone(),
                 limit: section,
+                time_response: None,
             });
         }
     }

@@ -5,6 +5,7 @@ use serde::Serialize;
 
 use super::outer::OuterEval;
 use super::structure::StructureKind;
+use crate::analysis::time_response::TimeResponse;
 use crate::analysis::AnalysisReport;
 use crate::limits::LimitReport;
 use crate::lti::{Block, OpenLoop, Poly, TransferFunction};
@@ -121,6 +122,10 @@ pub struct DesignReport {
     /// The plants (0-based) whose M_s is within [`BINDING_TOL`] of the
     /// worst (for `max_ki`: of `ms_max`): those that set the design.
     pub binding_plants: Vec<usize>,
+    /// Step responses of the loop `analysis` describes (when the job asked
+    /// for `time_response`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_response: Option<TimeResponse>,
 }
 
 /// Relative distance to the worst M_s (or to `ms_max`) within which a plant
@@ -150,6 +155,9 @@ pub struct PlantResult {
     /// This loop's distance to the Bode-integral limit (absent when it
     /// cannot be made; see warnings).
     pub limit: Option<LimitReport>,
+    /// This loop's step responses (when the job asked for `time_response`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_response: Option<TimeResponse>,
 }
 
 impl ControllerReport {

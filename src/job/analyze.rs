@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::analysis::requirements::{
     check_requirements, LoopMargins, RequirementResult, Requirements,
 };
+use crate::analysis::time_response::{TimeResponse, TimeResponseSpec};
 use crate::analysis::{analyze, AnalysisOptions, AnalysisReport};
 use crate::limits::{hardware_bandwidth, limit_report, HardwareLimits, LimitReport};
 use crate::lti::{FrequencyGrid, LoopSpec};
@@ -84,6 +85,10 @@ pub struct AnalyzeJob {
     /// 45° by default).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub requirements: Option<Requirements>,
+    /// Closed-loop step responses to simulate (`controller_blocks` says how
+    /// many of the loop's first blocks are the controller).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_response: Option<TimeResponseSpec>,
 }
 
 /// The analysis report, plus the `limit` section when limits were given.
@@ -98,6 +103,10 @@ pub struct AnalyzeOutput {
     /// The requirements checked (when `requirements` was given).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub requirements: Vec<RequirementResult>,
+    /// The step responses (when `time_response` was given and the closed
+    /// loop is stable; otherwise a warning says why not).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_response: Option<TimeResponse>,
 }
 
 /// Validates the job and analyses its loop.
@@ -112,6 +121,9 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
     }
     if let Some(r) = &job.requirements {
         r.validate()?;
+    }
+    if let Some(t) = &job.time_response {
+        super::response::check_time_response(t, Some(l.blocks().len()))?;
     }
     let opts = AnalysisOptions {
         grid,
@@ -149,9 +161,24 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
         .requirements
         .map(|r| check_requirements(&r, &LoopMargins::of_analysis(&analysis)))
         .unwrap_or_default();
+    let time_response = job.time_response.as_ref().and_then(|spec| {
+        let blocks = l.blocks();
+        let (controller, plant) = match spec.controller_blocks {
+            Some(k) => (Some(&blocks[..k]), &blocks[k..]),
+            None => (None, blocks),
+        };
+        super::response::respond_or_warn(
+            controller,
+            plant,
+            spec,
+            analysis.closed_loop_stable,
+            &mut analysis.warnings,
+        )
+    });
     Ok(AnalyzeOutput {
         analysis,
         limit,
         requirements,
+        time_response,
     })
 }

@@ -193,6 +193,7 @@ fn envelope_problems(indices: &[usize]) -> Result<Vec<BenchProblem>> {
                     plants: Vec::new(),
                     limits: limits.clone(),
                     design,
+                    time_response: None,
                 },
             })
         })

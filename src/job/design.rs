@@ -36,12 +36,17 @@
 //!   final verification. Bounds that leave no stabilising controller give a
 //!   `design.controller.gain_bounds` error.
 //!
+//! - `time_response`: `{"t_final": s, "dt"?: s}` adds the step responses
+//!   of the designed loop (and, multi-model, of each plant's loop); see
+//!   [`crate::analysis::time_response`].
+//!
 //! For `pi` and `pid` (θ empty) `outer`, `multistart` and `seed` have no
 //! effect. The hardware fields only feed the distance-to-limit report
 //! (Ω_a); the cap is `bandwidth_cap`.
 
 use serde::{Deserialize, Serialize};
 
+use crate::analysis::time_response::TimeResponseSpec;
 /// `design.optimizer.outer`: the outer search over θ.
 pub use crate::design::OuterMethod;
 use crate::design::{
@@ -158,11 +163,17 @@ pub struct DesignJob {
     pub limits: DesignLimitsSpec,
     /// Controller, objective, Ω₁ and optimizer.
     pub design: DesignSection,
+    /// Step responses of the designed loop(s) to simulate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_response: Option<TimeResponseSpec>,
 }
 
 impl DesignJob {
     /// The validated problem; errors name the JSON field.
     pub fn to_problem(&self) -> Result<DesignProblem, Error> {
+        if let Some(t) = &self.time_response {
+            super::response::check_time_response(t, None)?;
+        }
         let mut plants = self.open_loops()?.into_iter();
         let first = plants
             .next()
@@ -296,5 +307,71 @@ fn job_structure(c: &ControllerSpec, cap: f64) -> Structure {
 
 /// Validates the job and designs the controller.
 pub fn run_design(job: &DesignJob) -> crate::Result<DesignReport> {
-    design(&job.to_problem()?)
+    let problem = job.to_problem()?;
+    let mut report = design(&problem)?;
+    if let Some(spec) = &job.time_response {
+        add_time_responses(&problem, spec, &mut report);
+    }
+    Ok(report)
+}
+
+/// Adds the step responses of `report`'s loops: each plant's of a
+/// multi-model design, and at the top level that of the loop `analysis`
+/// describes (the only plant, or the one with the largest M_s). A loop
+/// that cannot be simulated gets a warning instead.
+pub fn add_time_responses(
+    problem: &DesignProblem,
+    spec: &TimeResponseSpec,
+    report: &mut DesignReport,
+) {
+    let respond = |plant: &crate::lti::OpenLoop,
+                   controller: &crate::design::ControllerReport,
+                   stable: bool,
+                   warnings: &mut Vec<String>| {
+        match controller.to_block() {
+            Ok(c) => super::response::respond_or_warn(
+                Some(std::slice::from_ref(&c)),
+                plant.blocks(),
+                spec,
+                stable,
+                warnings,
+            ),
+            Err(e) => {
+                warnings.push(format!("time_response not computed: {e}"));
+                None
+            }
+        }
+    };
+    if report.plants.is_empty() {
+        let stable = report.analysis.closed_loop_stable;
+        report.time_response = respond(
+            &problem.plant,
+            &report.controller,
+            stable,
+            &mut report.warnings,
+        );
+        return;
+    }
+    let plants = std::iter::once(&problem.plant).chain(&problem.other_plants);
+    let mut warnings = Vec::new();
+    for (p, plant) in report.plants.iter_mut().zip(plants) {
+        let controller = p.controller.as_ref().unwrap_or(&report.controller);
+        let mut notes = Vec::new();
+        p.time_response = respond(plant, controller, p.analysis.closed_loop_stable, &mut notes);
+        warnings.extend(
+            notes
+                .into_iter()
+                .map(|n| format!("plants[{}]: {n}", p.index)),
+        );
+    }
+    report.warnings.extend(warnings);
+    let worst = report
+        .plants
+        .iter()
+        .enumerate()
+        .fold(None::<(usize, f64)>, |best, (i, p)| match best {
+            Some((_, ms)) if ms >= p.ms => best,
+            _ => Some((i, p.ms)),
+        });
+    report.time_response = worst.and_then(|(i, _)| report.plants[i].time_response.clone());
 }

@@ -18,6 +18,7 @@ pub mod design;
 pub mod envelope;
 pub mod examples;
 pub mod limit;
+mod response;
 
 pub use analyze::{run_analyze, AnalyzeJob, AnalyzeLimits, AnalyzeOutput, GridSpec};
 pub use bench::{
@@ -25,8 +26,8 @@ pub use bench::{
     BenchRun, PerformanceProfile, ProblemScore, ProfileCurve, SUITES, TARGET_TOLERANCE,
 };
 pub use design::{
-    design_problem, run_design, ControllerSpec, DesignJob, DesignLimitsSpec, DesignSection,
-    OptimizerSpec, MAX_DESIGN_PLANTS,
+    add_time_responses, design_problem, run_design, ControllerSpec, DesignJob, DesignLimitsSpec,
+    DesignSection, OptimizerSpec, MAX_DESIGN_PLANTS,
 };
 pub use envelope::{
     default_workers, run_envelope_job, run_envelope_job_with, run_independent, run_prepared,

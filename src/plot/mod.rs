@@ -15,6 +15,8 @@
 //!   optimum (the independent design of that case alone);
 //! - [`convergence`]: M_s of a design against outer evaluation, inner
 //!   iteration and wall time;
+//! - [`step`]: closed-loop step responses (y and the actuator demand u)
+//!   of several loops side by side;
 //! - [`tradeoff`]: achieved M_s against Ω₁ beside Stein's estimate and the floor;
 //! - [`profile`]: the Dolan–Moré performance profile of the optimizer
 //!   benchmark (ρ_s(τ) per outer method, log τ).
@@ -31,6 +33,7 @@ pub mod nyquist;
 pub mod profile;
 pub mod schedule;
 pub mod sensitivity;
+pub mod step;
 pub mod tradeoff;
 
 use std::path::{Path, PathBuf};

@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use super::pb;
 use crate::analysis::requirements::{RequirementResult, Requirements};
+use crate::analysis::time_response::{DisturbanceResponse, TimeResponse, TimeResponseSpec};
 use crate::analysis::{
     AnalysisReport, BodeIntegral, GainMargin, GuaranteedMargins, MarginSide, PhaseMargin,
     StabilityMethod,
@@ -146,7 +147,58 @@ pub fn analyze_job(r: &pb::AnalyzeRequest) -> Result<AnalyzeJob> {
         }),
         disk_skews: (!r.disk_skews.is_empty()).then(|| r.disk_skews.clone()),
         requirements: r.requirements.as_ref().map(requirements_spec),
+        time_response: r.time_response.as_ref().map(time_response_spec),
     })
+}
+
+/// A `time_response` message as the job's section.
+fn time_response_spec(t: &pb::TimeResponseSpec) -> TimeResponseSpec {
+    TimeResponseSpec {
+        t_final: t.t_final,
+        dt: t.dt,
+        controller_blocks: t
+            .controller_blocks
+            .map(|k| usize::try_from(k).unwrap_or(usize::MAX)),
+        max_error: t.max_error,
+    }
+}
+
+/// The step responses as a message.
+fn time_response(t: &TimeResponse) -> pb::TimeResponse {
+    let r = &t.reference;
+    let disturbance = |d: &DisturbanceResponse| pb::DisturbanceResponse {
+        y: d.y.clone(),
+        final_value: d.final_value,
+        peak: d.peak,
+        peak_time: d.peak_time,
+        settling_time: d.settling_time,
+        iae: d.iae,
+    };
+    pb::TimeResponse {
+        t: t.t.clone(),
+        dt: t.dt,
+        delay: t.delay,
+        substeps: count(t.substeps),
+        error_estimate: t.error_estimate,
+        reference: Some(pb::ReferenceResponse {
+            y: r.y.clone(),
+            final_value: r.final_value,
+            rise_time: r.rise_time,
+            overshoot_pct: r.overshoot_pct,
+            settling_time: r.settling_time,
+            peak: r.peak,
+            peak_time: r.peak_time,
+            iae: r.iae,
+        }),
+        output_disturbance: Some(disturbance(&t.output_disturbance)),
+        input_disturbance: t.input_disturbance.as_ref().map(disturbance),
+        actuator: t.actuator.as_ref().map(|a| pb::ActuatorDemand {
+            u: a.u.clone(),
+            peak: a.peak,
+            peak_time: a.peak_time,
+            peak_rate: a.peak_rate,
+        }),
+    }
 }
 
 /// The Stein job of a `Limit` request.
@@ -207,6 +259,7 @@ pub fn design_job(r: &pb::DesignRequest) -> Result<DesignJob> {
         plants,
         limits,
         design,
+        time_response: r.time_response.as_ref().map(time_response_spec),
     })
 }
 
@@ -510,6 +563,7 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
         guaranteed: Some(guaranteed(&a.guaranteed)),
         disk_margins: a.disk_margins.iter().map(disk_margin).collect(),
         requirements: Vec::new(),
+        time_response: None,
         bode_integral: a.bode_integral.as_ref().map(bode),
         relative_degree: i32::try_from(a.relative_degree).unwrap_or(i32::MAX),
         delay: a.delay,
@@ -528,6 +582,7 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
 pub fn analyze_output(o: &AnalyzeOutput) -> pb::AnalyzeResponse {
     pb::AnalyzeResponse {
         requirements: requirement_results(&o.requirements),
+        time_response: o.time_response.as_ref().map(time_response),
         ..analysis_report(&o.analysis, o.limit.as_ref())
     }
 }
@@ -987,6 +1042,7 @@ pub fn design_report(r: &DesignReport) -> pb::DesignResponse {
         stability_ms: r.stability_ms,
         plants: r.plants.iter().map(plant_result).collect(),
         binding_plants: r.binding_plants.iter().map(|&i| count(i)).collect(),
+        time_response: r.time_response.as_ref().map(time_response),
     }
 }
 
@@ -1000,6 +1056,7 @@ fn plant_result(p: &crate::design::PlantResult) -> pb::PlantResult {
         binding: p.binding,
         analysis: Some(analysis_report(&p.analysis, None)),
         limit: p.limit.as_ref().map(limit_report),
+        time_response: p.time_response.as_ref().map(time_response),
     }
 }
 
@@ -1061,6 +1118,7 @@ impl From<pb::DesignRequest> for pb::DesignStreamRequest {
             design,
             plots,
             plants,
+            time_response,
         } = r;
         pb::DesignStreamRequest {
             plant,
@@ -1068,6 +1126,7 @@ impl From<pb::DesignRequest> for pb::DesignStreamRequest {
             design,
             plots,
             plants,
+            time_response,
         }
     }
 }
@@ -1080,6 +1139,7 @@ impl From<pb::DesignStreamRequest> for pb::DesignRequest {
             design,
             plots,
             plants,
+            time_response,
         } = r;
         pb::DesignRequest {
             plant,
@@ -1087,6 +1147,7 @@ impl From<pb::DesignStreamRequest> for pb::DesignRequest {
             design,
             plots,
             plants,
+            time_response,
         }
     }
 }
@@ -1100,6 +1161,17 @@ pub fn design_request(j: &DesignJob) -> pb::DesignRequest {
         design: Some(design),
         plots: false,
         plants: j.plants.iter().map(loop_message).collect(),
+        time_response: j.time_response.as_ref().map(time_response_message),
+    }
+}
+
+/// A `time_response` section as a message (the inverse of the request conversion).
+pub fn time_response_message(t: &TimeResponseSpec) -> pb::TimeResponseSpec {
+    pb::TimeResponseSpec {
+        t_final: t.t_final,
+        dt: t.dt,
+        controller_blocks: t.controller_blocks.map(count),
+        max_error: t.max_error,
     }
 }
 

@@ -26,7 +26,7 @@ use super::figures;
 use super::pb;
 use super::pb::waterbed_service_server::{WaterbedService as WaterbedApi, WaterbedServiceServer};
 use crate::design::{design_with, MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS, MAX_SWEEP_VALUES};
-use crate::job::{run_bench, run_fit_prototype, run_stein, run_sweep_job};
+use crate::job::{add_time_responses, run_bench, run_fit_prototype, run_stein, run_sweep_job};
 use crate::limits::{fit_cloud, plant_floor, MAX_CLOUD_POINTS};
 use crate::lti::MAX_ORDER;
 
@@ -366,7 +366,10 @@ impl WaterbedApi for WaterbedService {
             let (report, figures) = call
                 .run(move |c| {
                     let problem = job.to_problem()?;
-                    let report = design_with(&problem, &c)?;
+                    let mut report = design_with(&problem, &c)?;
+                    if let Some(spec) = &job.time_response {
+                        add_time_responses(&problem, spec, &mut report);
+                    }
                     let figures = plots.then(|| figures::design(&problem, &report));
                     Ok((report, figures))
                 })
@@ -388,16 +391,17 @@ impl WaterbedApi for WaterbedService {
         }
         let problem = match convert::design_job(&design) {
             Ok(job) => {
+                let responses = job.time_response;
                 validate_on_worker(&call, move || {
                     let p = job.to_problem()?;
                     p.validate()?;
-                    Ok(p)
+                    Ok((p, responses))
                 })
                 .await
             }
             Err(e) => Err(status(e)),
         };
-        let problem = match problem {
+        let (problem, responses) = match problem {
             Ok(p) => p,
             Err(s) => return reject(&call, s),
         };
@@ -409,7 +413,10 @@ impl WaterbedApi for WaterbedService {
                         control.with_progress(progress_sender(tx, |p| pb::DesignStreamResponse {
                             event: Some(Event::Progress(p)),
                         }));
-                    let report = design_with(&problem, &control)?;
+                    let mut report = design_with(&problem, &control)?;
+                    if let Some(spec) = &responses {
+                        add_time_responses(&problem, spec, &mut report);
+                    }
                     let figures = plots.then(|| figures::design(&problem, &report));
                     Ok((report, figures))
                 })
