@@ -23,7 +23,9 @@ Timed (timeit, best and median of REPEAT runs, per call):
     and fastest corners, as waterbed's automatic grid) and its max;
   * 10 s of the step responses of T and S at 5 ms (control.step_response
     of the Padé loop and of the loop without its delay), as the criterion
-    benches step_response_10s_* time waterbed (not in the total);
+    benches step_response_10s_* time waterbed (not in the total); with
+    target/release/waterbed built, the Padé response's largest error
+    against waterbed's exact-delay one (refined to 1e-9);
   * the two parts separately, and control.feedback(L, 1).poles() (the
     closed-loop stability check, not in the total) and
     control.disk_margins(L, w, skew=0) (the balanced disk margin on the same
@@ -135,6 +137,20 @@ def time_us(fn):
     return {"best_us": float(runs.min()), "median_us": float(np.median(runs)), "calls_per_run": number}
 
 
+def waterbed_step(spec):
+    """y of waterbed's exact-delay reference step on t_step (10 s, 5 ms), or
+    None when target/release/waterbed is not built."""
+    import subprocess
+
+    exe = os.path.join(os.path.dirname(HERE), "target", "release", "waterbed")
+    if not os.path.exists(exe):
+        return None
+    job = dict(spec, time_response={"t_final": 10.0, "dt": 0.005, "max_error": 1e-9})
+    out = subprocess.run([exe, "analyze", "-"], input=json.dumps(job), capture_output=True,
+                         text=True, check=True).stdout
+    return np.asarray(json.loads(out)["time_response"]["reference"]["y"])
+
+
 def main():
     if "--write-data" in sys.argv:
         write_data()
@@ -204,6 +220,13 @@ def main():
             "disk_margin_alpha": float(disk()[0]),
         },
     }
+    exact = waterbed_step(spec)
+    if exact is not None:
+        # How far python-control's Padé loop is from the exact delay.
+        y_pade = control.step_response(T_pade, t_step).outputs
+        out["results"]["step_pade_max_abs_error_vs_exact_delay"] = float(
+            np.max(np.abs(np.asarray(y_pade) - exact))
+        )
     json.dump(out, sys.stdout, indent=2)
     print()
 

@@ -200,20 +200,22 @@ pub fn time_response(
     let target = spec.max_error.unwrap_or(DEFAULT_MAX_ERROR);
     let sampler = Sampler::new(&model, dt, steps, target)?;
     let t: Vec<f64> = (0..=steps).map(|k| k as f64 * dt).collect();
-    let mut error_estimate = 0.0_f64;
-    let mut substeps = 1;
-    let mut run = |input| -> Result<Trace> {
-        let (trace, err, r) = sampler.run(&model, input)?;
-        error_estimate = error_estimate.max(err);
-        substeps = substeps.max(r);
-        Ok(trace)
-    };
-    let reference = run(StepInput::Reference)?;
-    let output = run(StepInput::OutputDisturbance)?;
-    let input = match controller {
-        Some(_) => Some(run(StepInput::InputDisturbance)?),
-        None => None,
-    };
+    // The inputs are independent runs: side by side on the rayon pool.
+    let run = |input| sampler.run(&model, input);
+    let ((reference, output), input) = rayon::join(
+        || {
+            rayon::join(
+                || run(StepInput::Reference),
+                || run(StepInput::OutputDisturbance),
+            )
+        },
+        || controller.map(|_| run(StepInput::InputDisturbance)),
+    );
+    let (reference, output, input) = (reference?, output?, input.transpose()?);
+    let runs = [Some(&reference), Some(&output), input.as_ref()];
+    let error_estimate = runs.iter().flatten().map(|r| r.1).fold(0.0, f64::max);
+    let substeps = runs.iter().flatten().map(|r| r.2).max().unwrap_or(1);
+    let (reference, output, input) = (reference.0, output.0, input.map(|r| r.0));
     let final_of = |input| -> Result<f64> {
         model.final_value(input)?.ok_or_else(|| {
             Error::invalid(
@@ -305,6 +307,25 @@ impl Sampler {
             && spent + samples as f64 * self.per_step <= REFINE_BUDGET
     }
 
+    /// The internal steps per `dt` to try after `r` left the error `err`:
+    /// the power of two the second-order rate says meets the target (at
+    /// least 2r), lowered to what the budget allows with its comparison
+    /// run at half of it; `None` when not even 2r is affordable.
+    fn next_substeps(&self, r: usize, err: f64, spent: f64) -> Option<usize> {
+        let cost = |r: usize| (self.steps * r) as f64 * self.per_step;
+        let want = r as f64 * (err / self.target).sqrt();
+        let mut next = if want < MAX_SUBSTEPS as f64 {
+            (want.ceil() as usize).next_power_of_two().max(2 * r)
+        } else {
+            MAX_SUBSTEPS.max(2 * r)
+        };
+        while next > 2 * r && !self.affordable(next, spent + cost(next / 2)) {
+            next /= 2;
+        }
+        let extra = if next > 2 * r { cost(next / 2) } else { 0.0 };
+        self.affordable(next, spent + extra).then_some(next)
+    }
+
     /// The samples at k·dt, the estimated error of y (0 without delay) and
     /// the internal steps per `dt` used.
     fn run(&self, model: &LoopModel, input: StepInput) -> Result<(Trace, f64, usize)> {
@@ -334,12 +355,22 @@ impl Sampler {
                 2,
             )
         };
-        while err > self.target && self.affordable(2 * r, spent) {
-            r *= 2;
-            spent += cost(r);
-            let finer = at(r)?;
-            err = richardson(&finer.y, &fine.y, 1);
-            fine = finer;
+        while err > self.target {
+            let Some(next) = self.next_substeps(r, err, spent) else {
+                break;
+            };
+            // The estimate compares with next/2 steps: the current run
+            // when next = 2r.
+            let half = if next == 2 * r {
+                fine
+            } else {
+                spent += cost(next / 2);
+                at(next / 2)?
+            };
+            spent += cost(next);
+            fine = at(next)?;
+            err = richardson(&fine.y, &half.y, 1);
+            r = next;
         }
         Ok((fine, err, r))
     }
