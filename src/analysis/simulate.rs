@@ -163,10 +163,30 @@ impl LoopModel {
     /// Simulates `steps` steps of `dt` s from rest under the unit step
     /// `input` applied at t = 0.
     pub fn simulate(&self, input: StepInput, dt: f64, steps: usize) -> Result<Trace> {
+        self.simulate_every(input, dt, steps, 1)
+    }
+
+    /// [`Self::simulate`] keeping every `stride`-th sample of y and u
+    /// (k = 0, stride, 2·stride, …): a fine internal step costs no more
+    /// memory for them than the samples reported.
+    pub fn simulate_every(
+        &self,
+        input: StepInput,
+        dt: f64,
+        steps: usize,
+        stride: usize,
+    ) -> Result<Trace> {
+        let stride = stride.max(1);
         let split = DelaySplit::new(self.delay, dt, steps);
         let trace = match split {
-            None => self.simulate_rational(input, dt, steps)?,
-            Some(split) => self.simulate_delayed(input, dt, steps, split)?,
+            None => {
+                let t = self.simulate_rational(input, dt, steps)?;
+                Trace {
+                    y: t.y.into_iter().step_by(stride).collect(),
+                    u: t.u.into_iter().step_by(stride).collect(),
+                }
+            }
+            Some(split) => self.simulate_delayed(input, dt, steps, split, stride)?,
         };
         if trace.y.iter().chain(&trace.u).any(|v| !v.is_finite()) {
             return Err(Error::invalid(
@@ -206,6 +226,7 @@ impl LoopModel {
         dt: f64,
         steps: usize,
         split: DelaySplit,
+        stride: usize,
     ) -> Result<Trace> {
         let i = input.index();
         let b_ext = self.b_ext.column(i).into_owned();
@@ -219,9 +240,10 @@ impl LoopModel {
             ext: i,
             split,
             u_c: Vec::with_capacity(steps + 1),
+            stride,
             trace: Trace {
-                y: Vec::with_capacity(steps + 1),
-                u: Vec::with_capacity(steps + 1),
+                y: Vec::with_capacity(steps / stride + 1),
+                u: Vec::with_capacity(steps / stride + 1),
             },
         };
         let implicit = match (split.m, holds.last()) {
@@ -399,6 +421,8 @@ struct DelayedRun<'a> {
     ext: usize,
     split: DelaySplit,
     u_c: Vec<f64>,
+    /// y and u are kept at every `stride`-th sample.
+    stride: usize,
     trace: Trace,
 }
 
@@ -454,12 +478,15 @@ impl DelayedRun<'_> {
     /// Records y, u and u_c at the state `x` with the delayed input `w`.
     fn record(&mut self, x: &DVector<f64>, w: f64) {
         let m = self.model;
+        let k = self.u_c.len();
         self.u_c
             .push(m.c_v.dot(x) + m.d_v_ext[self.ext] + m.d_v_w * w);
-        self.trace
-            .y
-            .push(m.c_y.dot(x) + m.d_y_ext[self.ext] + m.d_y_w * w);
-        self.trace.u.push(w);
+        if k.is_multiple_of(self.stride) {
+            self.trace
+                .y
+                .push(m.c_y.dot(x) + m.d_y_ext[self.ext] + m.d_y_w * w);
+            self.trace.u.push(w);
+        }
     }
 }
 

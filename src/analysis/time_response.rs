@@ -252,8 +252,8 @@ pub fn time_response(
 /// 0.3 s here).
 const REFINE_BUDGET: f64 = 3e8;
 
-/// Most internal samples one run may hold (memory: three f64 per sample,
-/// two runs alive).
+/// Most internal samples of one run (memory: its u_c history, one f64 per
+/// sample; y and u are kept at the reported samples only).
 const MAX_INTERNAL_SAMPLES: usize = 1_000_000;
 
 /// Most internal steps per `dt`.
@@ -265,9 +265,10 @@ const MAX_WORK: f64 = 2e9;
 
 /// How the reported samples are computed. A loop without delay is exact
 /// at any step: one run at `dt`. A delayed loop's error falls as the
-/// internal step squared: runs at dt/r for r = 4, 8, 16, … until the
-/// Richardson estimate |y_r − y_{r/2}|/3 meets the target, or the work
-/// budget, the memory cap or [`MAX_SUBSTEPS`] stops the refinement.
+/// internal step squared: runs at dt/r from r = 4 (and r/2 beside it),
+/// then at the powers of two that rate predicts, until the Richardson
+/// estimate |y_r − y_{r/2}|/3 meets the target, or the work budget, the
+/// memory cap or [`MAX_SUBSTEPS`] stops the refinement.
 struct Sampler {
     dt: f64,
     steps: usize,
@@ -332,12 +333,7 @@ impl Sampler {
         if model.delay() == 0.0 {
             return Ok((model.simulate(input, self.dt, self.steps)?, 0.0, 1));
         }
-        let at = |r: usize| -> Result<Trace> {
-            Ok(decimate(
-                model.simulate(input, self.dt / r as f64, self.steps * r)?,
-                r,
-            ))
-        };
+        let at = |r: usize| model.simulate_every(input, self.dt / r as f64, self.steps * r, r);
         let cost = |r: usize| (self.steps * r) as f64 * self.per_step;
         // The first pair: (4, 2), (2, 1), or (1, a run at 2·dt).
         let mut r = [4, 2, 1]
@@ -384,17 +380,6 @@ fn richardson(fine: &[f64], coarse: &[f64], stride: usize) -> f64 {
         .enumerate()
         .map(|(k, y)| (fine[k * stride] - y).abs() / 3.0)
         .fold(0.0, f64::max)
-}
-
-/// Every `r`-th sample.
-fn decimate(trace: Trace, r: usize) -> Trace {
-    if r == 1 {
-        return trace;
-    }
-    Trace {
-        y: trace.y.into_iter().step_by(r).collect(),
-        u: trace.u.into_iter().step_by(r).collect(),
-    }
 }
 
 /// Metrics of the reference response `y` with steady state `y_final`.
