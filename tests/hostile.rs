@@ -1933,6 +1933,29 @@ fn class11_time_responses() {
             run.refusal("time_response");
         }
     });
+    sub_case(&mut bad, |bad| {
+        // Found by the fuzzer: a 1e60 gain puts a closed-loop pole at
+        // −2.5e60, whose matrix exponential must stay bounded (it hung).
+        let job = json!({"loop": {"blocks": [
+                            {"ss": {"a": [[3.662525679148774]], "b": [[-2.5145176313979705]], "c": [[-1e60]]}},
+                            {"delay": 0.0}]},
+                         "time_response": {"t_final": 2.15, "dt": 0.0267, "controller_blocks": 2}});
+        let r = analyze("pole at −2.5e60", &job).report();
+        if r.get("time_response").is_none() && !warned(&r, "time_response not computed") {
+            bad.push("pole at −2.5e60: neither a response nor a warning".into());
+        }
+    });
+    sub_case(&mut bad, |bad| {
+        // Found by the fuzzer: samples within f64 whose IAE is not (a
+        // plant gain of 1e308 behind a 1e-308 controller, L = 1/(s + 1)).
+        let job = json!({"loop": {"blocks": [{"tf": {"num": [1e-308], "den": [1.0]}},
+                                             {"tf": {"num": [1e308], "den": [1.0, 1.0]}}]},
+                         "time_response": {"t_final": 5.0, "controller_blocks": 1}});
+        let r = analyze("IAE beyond f64", &job).report();
+        if r.get("time_response").is_some() || !warned(&r, "leave the f64") {
+            bad.push(format!("IAE beyond f64: {:.300}", r["warnings"]));
+        }
+    });
     sub_case(&mut bad, |_| {
         // A design job knows its controller.
         let mut job = design_job(json!({"structure": "pi"}), 10.0, 4.0);

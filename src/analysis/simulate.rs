@@ -200,7 +200,7 @@ impl LoopModel {
 
     fn simulate_rational(&self, input: StepInput, dt: f64, steps: usize) -> Result<Trace> {
         let cl = self.closed(input)?;
-        let (phi, gamma) = zoh(&cl.a, &cl.b, dt);
+        let (phi, gamma) = zoh(&cl.a, &cl.b, dt)?;
         let n = cl.a.nrows();
         let mut x = DVector::zeros(n);
         let mut next = DVector::zeros(n);
@@ -234,7 +234,7 @@ impl LoopModel {
         let holds: Vec<Hold> = pieces
             .iter()
             .map(|&s| Hold::new(&self.a, &b_ext, &self.b_w, s))
-            .collect();
+            .collect::<Result<_>>()?;
         let mut sim = DelayedRun {
             model: self,
             ext: i,
@@ -340,20 +340,20 @@ struct Hold {
 impl Hold {
     /// From exp of [[sA, s·b, s·b_w, 0], [0, 0, 0, 0], [0, 0, 0, 1], [0; 4]]
     /// on (x, step, w, w₁ − w₀).
-    fn new(a: &DMatrix<f64>, b: &DVector<f64>, b_w: &DVector<f64>, s: f64) -> Self {
+    fn new(a: &DMatrix<f64>, b: &DVector<f64>, b_w: &DVector<f64>, s: f64) -> Result<Self> {
         let n = a.nrows();
         let mut m = DMatrix::zeros(n + 3, n + 3);
         m.view_mut((0, 0), (n, n)).copy_from(&(a * s));
         m.view_mut((0, n), (n, 1)).copy_from(&(b * s));
         m.view_mut((0, n + 1), (n, 1)).copy_from(&(b_w * s));
         m[(n + 1, n + 2)] = 1.0;
-        let e = m.exp();
-        Hold {
+        let e = exponential(&m)?;
+        Ok(Hold {
             phi: e.view((0, 0), (n, n)).into_owned(),
             g: e.view((0, n), (n, 1)).column(0).into_owned(),
             f1: e.view((0, n + 1), (n, 1)).column(0).into_owned(),
             f2: e.view((0, n + 2), (n, 1)).column(0).into_owned(),
-        }
+        })
     }
 
     fn advance(&self, x: &mut DVector<f64>, tmp: &mut DVector<f64>, w0: f64, w1: f64) {
@@ -491,14 +491,25 @@ impl DelayedRun<'_> {
 }
 
 /// Φ = e^{A·dt} and Γ = ∫₀^dt e^{Aσ}dσ·b (exact ZOH).
-fn zoh(a: &DMatrix<f64>, b: &DVector<f64>, dt: f64) -> (DMatrix<f64>, DVector<f64>) {
+fn zoh(a: &DMatrix<f64>, b: &DVector<f64>, dt: f64) -> Result<(DMatrix<f64>, DVector<f64>)> {
     let n = a.nrows();
     let mut m = DMatrix::zeros(n + 1, n + 1);
     m.view_mut((0, 0), (n, n)).copy_from(&(a * dt));
     m.view_mut((0, n), (n, 1)).copy_from(&(b * dt));
-    let e = m.exp();
-    (
+    let e = exponential(&m)?;
+    Ok((
         e.view((0, 0), (n, n)).into_owned(),
         e.view((0, n), (n, 1)).column(0).into_owned(),
-    )
+    ))
+}
+
+/// e^M by [`crate::numerics::expm::expm`], or the error saying why not.
+fn exponential(m: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+    crate::numerics::expm::expm(m).ok_or_else(|| {
+        Error::invalid(
+            "time_response",
+            "the closed loop's matrix exponential over one step is not finite: its \
+             coefficients times dt leave the f64 range (rescale the model or raise dt)",
+        )
+    })
 }

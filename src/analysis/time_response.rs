@@ -224,7 +224,7 @@ pub fn time_response(
             )
         })
     };
-    Ok(TimeResponse {
+    let response = TimeResponse {
         reference: reference_metrics(&t, reference.y.clone(), final_of(StepInput::Reference)?),
         output_disturbance: disturbance_metrics(
             &t,
@@ -245,7 +245,49 @@ pub fn time_response(
         delay,
         substeps,
         error_estimate,
-    })
+    };
+    response.check_finite()?;
+    Ok(response)
+}
+
+impl TimeResponse {
+    /// Every sample and metric finite, but for the rise and settling
+    /// times, which are ∞ when not reached. Samples within f64 can still
+    /// give an IAE, a rate or a DC gain beyond it (a plant gain of 1e300):
+    /// such a response is refused rather than reported with an ∞ where a
+    /// number belongs.
+    fn check_finite(&self) -> Result<()> {
+        let r = &self.reference;
+        let disturbances = std::iter::once(&self.output_disturbance).chain(&self.input_disturbance);
+        let mut numbers = vec![r.final_value, r.overshoot_pct, r.peak, r.peak_time, r.iae];
+        numbers.push(self.error_estimate);
+        for d in disturbances.clone() {
+            numbers.extend([d.final_value, d.peak, d.peak_time, d.iae]);
+        }
+        if let Some(a) = &self.actuator {
+            numbers.extend([a.peak, a.peak_time, a.peak_rate]);
+        }
+        let samples =
+            r.y.iter()
+                .chain(disturbances.flat_map(|d| d.y.iter()))
+                .chain(self.actuator.iter().flat_map(|a| a.u.iter()));
+        let timings = [r.rise_time, r.settling_time].into_iter().chain(
+            std::iter::once(&self.output_disturbance)
+                .chain(&self.input_disturbance)
+                .map(|d| d.settling_time),
+        );
+        if numbers.iter().chain(samples).all(|x| x.is_finite())
+            && timings.into_iter().all(|x| !x.is_nan())
+        {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                "time_response",
+                "the response or its metrics (IAE, peak rate, steady state) leave the f64 \
+                 range: rescale the model",
+            ))
+        }
+    }
 }
 
 /// Multiply-adds one response may spend refining a delayed loop (about

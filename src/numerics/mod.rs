@@ -13,6 +13,7 @@ pub(crate) mod conic;
 pub(crate) mod dd;
 mod dense_conic;
 pub(crate) mod eigen;
+pub(crate) mod expm;
 pub mod interrupt;
 pub(crate) mod log;
 pub(crate) mod nelder_mead;
