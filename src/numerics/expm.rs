@@ -80,8 +80,10 @@ mod tests {
         let d = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![-3.0, 0.5, 20.0]));
         let e = expm(&d).expect("finite");
         for (i, x) in [-3.0f64, 0.5, 20.0].iter().enumerate() {
+            // e^x's relative condition number is |x| (20 here), and each
+            // squaring doubles the relative error: 1e-13 is ~40 times that.
             assert!(
-                (e[(i, i)] - x.exp()).abs() <= 4e-15 * x.exp(),
+                (e[(i, i)] - x.exp()).abs() <= 1e-13 * x.exp(),
                 "{}",
                 e[(i, i)]
             );
