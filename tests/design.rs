@@ -921,6 +921,7 @@ fn outer_suite() -> Vec<(String, DesignJob)> {
             limits: env.limits.clone().expect("envelope limits"),
             design: env.design.expect("envelope design"),
             time_response: None,
+            requirements: None,
         };
         out.push((case.name.clone().unwrap_or_default(), j));
     }
@@ -1035,6 +1036,7 @@ fn envelope_continuation_matches_cold_designs_for_any_worker_count() {
             limits: job.limits.clone().expect("limits"),
             design: job.design.expect("design"),
             time_response: None,
+            requirements: None,
         });
         let ms = c.ms.expect("designed");
         assert!(

@@ -510,10 +510,10 @@ fn design_job() -> impl Strategy<Value = Value> {
         mutation(),
         // A multi-model job now and then: the plant and up to two more.
         prop::option::weighted(0.2, prop::collection::vec(small_plant(), 1..3)),
-        time_response(),
+        (time_response(), requirements()),
     )
         .prop_map(
-            |(plant, cap, w1, c, mt, iters, starts, ki_ms, m, more, tr)| {
+            |(plant, cap, w1, c, mt, iters, starts, ki_ms, m, more, (tr, req))| {
                 let mut design = json!({"controller": c, "omega_1": w1,
                 "optimizer": {"max_iters": iters, "multistart": starts}});
                 if let Some(mt) = mt {
@@ -526,6 +526,9 @@ fn design_job() -> impl Strategy<Value = Value> {
                 let mut job = json!({"limits": {"bandwidth_cap": cap}, "design": design});
                 if let Some(t) = tr {
                     job["time_response"] = t;
+                }
+                if let Some(r) = req {
+                    job["requirements"] = r;
                 }
                 match more {
                     Some(more) => {
@@ -736,8 +739,21 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
         1u32..4,
         prop::option::weighted(0.2, prop::collection::vec(pb_loop(), 1..3)),
         pb_time_response(),
+        prop::option::weighted(
+            0.2,
+            (
+                prop::option::of(extreme()),
+                prop::option::of(extreme()),
+                prop::option::of(extreme()),
+            )
+                .prop_map(|(g, p, m)| pb::Requirements {
+                    gain_margin_db: g,
+                    phase_margin_deg: p,
+                    ms_max: m,
+                }),
+        ),
     )
-        .prop_map(|(plant, cap, w1, structure, ratio, iters, more, tr)| {
+        .prop_map(|(plant, cap, w1, structure, ratio, iters, more, tr, req)| {
             // A multi-model request now and then: the plant and up to
             // two more in `plants`, `plant` unset.
             let (plant, plants) = match (plant, more) {
@@ -771,6 +787,7 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
                 }),
                 plots: false,
                 time_response: tr,
+                requirements: req,
             }
         })
 }

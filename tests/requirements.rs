@@ -140,3 +140,98 @@ fn an_envelope_answers_which_conditions_fail_clearance() {
     assert!(out.clearance_failed.contains(&2));
     eprintln!("cases failing clearance: {:?}", out.clearance_failed);
 }
+
+/// The verdicts of `r` recomputed from the analysis `a` they were checked
+/// on: the nearest gain margin on each side, the smallest |PM|, Eq. 7 and
+/// the balanced disk, and each pass against its limit.
+fn assert_verdicts_of(a: &waterbed::analysis::AnalysisReport, r: &[RequirementResult], what: &str) {
+    let upper = a
+        .gain_margins
+        .iter()
+        .filter(|g| g.factor > 1.0)
+        .map(|g| g.db)
+        .fold(f64::INFINITY, f64::min);
+    let lower = a
+        .gain_margins
+        .iter()
+        .filter(|g| g.factor < 1.0)
+        .map(|g| g.db)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let pm = a
+        .phase_margins
+        .iter()
+        .map(|p| p.deg.abs())
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(
+        by(r, "closed_loop_stable").pass,
+        a.closed_loop_stable,
+        "{what}"
+    );
+    assert_eq!(by(r, "gain_margin_upper_db").value, upper, "{what}");
+    assert_eq!(by(r, "gain_margin_lower_db").value, lower, "{what}");
+    assert_eq!(by(r, "phase_margin_deg").value, pm, "{what}");
+    let g = guaranteed_margins(a.ms);
+    assert_eq!(
+        by(r, "eq7_phase_margin_deg").value,
+        g.phase_margin_deg,
+        "{what}"
+    );
+    assert_eq!(
+        by(r, "disk_phase_margin_deg").value,
+        a.disk_margins[0].phase_margin_deg,
+        "{what}"
+    );
+    for x in r {
+        let met = match x.name {
+            "closed_loop_stable" => x.pass,
+            "gain_margin_lower_db" | "ms" => x.value <= x.limit,
+            _ => x.value >= x.limit,
+        };
+        assert_eq!(x.pass, met, "{what}: {x:?}");
+    }
+}
+
+/// A design job checks its requirements on the designed loop and, for a
+/// multi-model design, on each plant's loop; a bad limit is named before
+/// any design work.
+#[test]
+fn design_jobs_check_requirements_on_the_designed_loops() {
+    use waterbed::job::{run_design, DesignJob};
+    let design =
+        |file: &str, req: Value| -> Result<waterbed::design::DesignReport, waterbed::Error> {
+            let mut j: Value = serde_json::from_str(file).expect("example");
+            j["requirements"] = req;
+            // The examples are in protobuf's JSON mapping, which the CLI reads.
+            let job: DesignJob = waterbed::cli::parse_job(&j.to_string(), "-").expect("job");
+            run_design(&job)
+        };
+    let single = design(include_str!("../docs/examples/design.json"), json!({})).expect("design");
+    assert_verdicts_of(&single.analysis, &single.requirements, "README design");
+    // M_s 1.2156 guarantees −5.2/+15.2 dB and 48.6° by Eq. 7.
+    assert!(by(&single.requirements, "eq7_phase_margin_deg").pass);
+    let multi = design(
+        include_str!("../docs/examples/design_multi.json"),
+        json!({"gain_margin_db": 4.0, "ms_max": 1.5}),
+    )
+    .expect("design");
+    assert!(!multi.plants.is_empty());
+    assert_verdicts_of(
+        &multi.analysis,
+        &multi.requirements,
+        "multi-model, worst loop",
+    );
+    for p in &multi.plants {
+        assert_verdicts_of(
+            &p.analysis,
+            &p.requirements,
+            &format!("plants[{}]", p.index),
+        );
+        assert_eq!(by(&p.requirements, "ms").value, p.ms);
+    }
+    let e = design(
+        include_str!("../docs/examples/design.json"),
+        json!({"ms_max": 0.5}),
+    )
+    .expect_err("invalid");
+    assert_eq!(e.field(), Some("requirements.ms_max"));
+}

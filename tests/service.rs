@@ -1188,7 +1188,13 @@ async fn time_responses_over_grpc_are_the_runners() {
         controller_blocks: None,
         ..spec
     });
+    design.requirements = Some(serde_json::from_value(serde_json::json!({})).unwrap());
     let got = design_equal_to_runner(&mut client, &design).await;
+    // The requirements come back beside the response, as the runner checks them.
+    assert!(got
+        .requirements
+        .iter()
+        .any(|r| r.name == "phase_margin_deg"));
     let reference = got
         .time_response
         .and_then(|t| t.reference)

@@ -214,6 +214,7 @@ pub(crate) fn design_reporting_from(
         warnings,
         binding_plants: binding,
         time_response: None,
+        requirements: Vec::new(),
         plants,
     };
     Ok((report, stein))
@@ -320,6 +321,7 @@ fn per_plant(
                 analysis: analysis.clone(),
                 limit: section,
                 time_response: None,
+                requirements: Vec::new(),
             });
         }
     }

@@ -5,6 +5,7 @@ use serde::Serialize;
 
 use super::outer::OuterEval;
 use super::structure::StructureKind;
+use crate::analysis::requirements::RequirementResult;
 use crate::analysis::time_response::TimeResponse;
 use crate::analysis::AnalysisReport;
 use crate::limits::LimitReport;
@@ -126,6 +127,10 @@ pub struct DesignReport {
     /// for `time_response`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub time_response: Option<TimeResponse>,
+    /// The job's clearance requirements checked on the loop `analysis`
+    /// describes (empty without `requirements`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub requirements: Vec<RequirementResult>,
 }
 
 /// Relative distance to the worst M_s (or to `ms_max`) within which a plant
@@ -158,6 +163,9 @@ pub struct PlantResult {
     /// This loop's step responses (when the job asked for `time_response`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub time_response: Option<TimeResponse>,
+    /// The job's requirements checked on this loop.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub requirements: Vec<RequirementResult>,
 }
 
 impl ControllerReport {

@@ -194,6 +194,7 @@ fn envelope_problems(indices: &[usize]) -> Result<Vec<BenchProblem>> {
                     limits: limits.clone(),
                     design,
                     time_response: None,
+                    requirements: None,
                 },
             })
         })

@@ -36,6 +36,9 @@
 //!   final verification. Bounds that leave no stabilising controller give a
 //!   `design.controller.gain_bounds` error.
 //!
+//! - `requirements`: as in analyze jobs (gain margin ±6 dB, phase margin
+//!   45° by default); checked on the designed loop and, multi-model, on
+//!   each plant's loop.
 //! - `time_response`: `{"t_final": s, "dt"?: s}` adds the step responses
 //!   of the designed loop (and, multi-model, of each plant's loop); see
 //!   [`crate::analysis::time_response`].
@@ -46,6 +49,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::analysis::requirements::{check_requirements, LoopMargins, Requirements};
 use crate::analysis::time_response::TimeResponseSpec;
 /// `design.optimizer.outer`: the outer search over θ.
 pub use crate::design::OuterMethod;
@@ -166,6 +170,19 @@ pub struct DesignJob {
     /// Step responses of the designed loop(s) to simulate.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_response: Option<TimeResponseSpec>,
+    /// Clearance requirements checked on the designed loop(s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub requirements: Option<Requirements>,
+}
+
+/// The sections of a design job computed on the designed loops once the
+/// design is done.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ReportSections {
+    /// `time_response`.
+    pub time_response: Option<TimeResponseSpec>,
+    /// `requirements`.
+    pub requirements: Option<Requirements>,
 }
 
 impl DesignJob {
@@ -174,11 +191,22 @@ impl DesignJob {
         if let Some(t) = &self.time_response {
             super::response::check_time_response(t, None)?;
         }
+        if let Some(r) = &self.requirements {
+            r.validate()?;
+        }
         let mut plants = self.open_loops()?.into_iter();
         let first = plants
             .next()
             .ok_or_else(|| Error::invalid("plants", "is empty; give at least one plant"))?;
         Ok(design_problem(first, &self.limits, &self.design)?.with_other_plants(plants.collect()))
+    }
+
+    /// The sections added to the report after the design.
+    pub fn report_sections(&self) -> ReportSections {
+        ReportSections {
+            time_response: self.time_response,
+            requirements: self.requirements,
+        }
     }
 
     /// The plant (`plant`) or the plants (`plants`), exactly one of the two.
@@ -309,21 +337,34 @@ fn job_structure(c: &ControllerSpec, cap: f64) -> Structure {
 pub fn run_design(job: &DesignJob) -> crate::Result<DesignReport> {
     let problem = job.to_problem()?;
     let mut report = design(&problem)?;
-    if let Some(spec) = &job.time_response {
-        add_time_responses(&problem, spec, &mut report);
-    }
+    add_report_sections(&problem, &job.report_sections(), &mut report);
     Ok(report)
+}
+
+/// Adds the job's `requirements` and `time_response` sections to `report`.
+pub fn add_report_sections(problem: &DesignProblem, s: &ReportSections, report: &mut DesignReport) {
+    if let Some(req) = &s.requirements {
+        add_requirements(req, report);
+    }
+    if let Some(spec) = &s.time_response {
+        add_time_responses(problem, spec, report);
+    }
+}
+
+/// The requirements checked on the loop `analysis` describes and, for a
+/// multi-model design, on each plant's loop.
+fn add_requirements(req: &Requirements, report: &mut DesignReport) {
+    report.requirements = check_requirements(req, &LoopMargins::of_analysis(&report.analysis));
+    for p in &mut report.plants {
+        p.requirements = check_requirements(req, &LoopMargins::of_analysis(&p.analysis));
+    }
 }
 
 /// Adds the step responses of `report`'s loops: each plant's of a
 /// multi-model design, and at the top level that of the loop `analysis`
 /// describes (the only plant, or the one with the largest M_s). A loop
 /// that cannot be simulated gets a warning instead.
-pub fn add_time_responses(
-    problem: &DesignProblem,
-    spec: &TimeResponseSpec,
-    report: &mut DesignReport,
-) {
+fn add_time_responses(problem: &DesignProblem, spec: &TimeResponseSpec, report: &mut DesignReport) {
     let respond = |plant: &crate::lti::OpenLoop,
                    controller: &crate::design::ControllerReport,
                    stable: bool,

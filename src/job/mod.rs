@@ -26,7 +26,7 @@ pub use bench::{
     BenchRun, PerformanceProfile, ProblemScore, ProfileCurve, SUITES, TARGET_TOLERANCE,
 };
 pub use design::{
-    add_time_responses, design_problem, run_design, ControllerSpec, DesignJob, DesignLimitsSpec,
+    add_report_sections, design_problem, run_design, ControllerSpec, DesignJob, DesignLimitsSpec,
     DesignSection, OptimizerSpec, MAX_DESIGN_PLANTS,
 };
 pub use envelope::{

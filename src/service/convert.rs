@@ -260,6 +260,7 @@ pub fn design_job(r: &pb::DesignRequest) -> Result<DesignJob> {
         limits,
         design,
         time_response: r.time_response.as_ref().map(time_response_spec),
+        requirements: r.requirements.as_ref().map(requirements_spec),
     })
 }
 
@@ -1043,6 +1044,7 @@ pub fn design_report(r: &DesignReport) -> pb::DesignResponse {
         plants: r.plants.iter().map(plant_result).collect(),
         binding_plants: r.binding_plants.iter().map(|&i| count(i)).collect(),
         time_response: r.time_response.as_ref().map(time_response),
+        requirements: requirement_results(&r.requirements),
     }
 }
 
@@ -1057,6 +1059,7 @@ fn plant_result(p: &crate::design::PlantResult) -> pb::PlantResult {
         analysis: Some(analysis_report(&p.analysis, None)),
         limit: p.limit.as_ref().map(limit_report),
         time_response: p.time_response.as_ref().map(time_response),
+        requirements: requirement_results(&p.requirements),
     }
 }
 
@@ -1119,6 +1122,7 @@ impl From<pb::DesignRequest> for pb::DesignStreamRequest {
             plots,
             plants,
             time_response,
+            requirements,
         } = r;
         pb::DesignStreamRequest {
             plant,
@@ -1127,6 +1131,7 @@ impl From<pb::DesignRequest> for pb::DesignStreamRequest {
             plots,
             plants,
             time_response,
+            requirements,
         }
     }
 }
@@ -1140,6 +1145,7 @@ impl From<pb::DesignStreamRequest> for pb::DesignRequest {
             plots,
             plants,
             time_response,
+            requirements,
         } = r;
         pb::DesignRequest {
             plant,
@@ -1148,6 +1154,7 @@ impl From<pb::DesignStreamRequest> for pb::DesignRequest {
             plots,
             plants,
             time_response,
+            requirements,
         }
     }
 }
@@ -1162,6 +1169,11 @@ pub fn design_request(j: &DesignJob) -> pb::DesignRequest {
         plots: false,
         plants: j.plants.iter().map(loop_message).collect(),
         time_response: j.time_response.as_ref().map(time_response_message),
+        requirements: j.requirements.map(|r| pb::Requirements {
+            gain_margin_db: Some(r.gain_margin_db),
+            phase_margin_deg: Some(r.phase_margin_deg),
+            ms_max: r.ms_max,
+        }),
     }
 }
 

@@ -26,7 +26,7 @@ use super::figures;
 use super::pb;
 use super::pb::waterbed_service_server::{WaterbedService as WaterbedApi, WaterbedServiceServer};
 use crate::design::{design_with, MAX_ENVELOPE_CASES, MAX_ENVELOPE_WORKERS, MAX_SWEEP_VALUES};
-use crate::job::{add_time_responses, run_bench, run_fit_prototype, run_stein, run_sweep_job};
+use crate::job::{add_report_sections, run_bench, run_fit_prototype, run_stein, run_sweep_job};
 use crate::limits::{fit_cloud, plant_floor, MAX_CLOUD_POINTS};
 use crate::lti::MAX_ORDER;
 
@@ -367,9 +367,7 @@ impl WaterbedApi for WaterbedService {
                 .run(move |c| {
                     let problem = job.to_problem()?;
                     let mut report = design_with(&problem, &c)?;
-                    if let Some(spec) = &job.time_response {
-                        add_time_responses(&problem, spec, &mut report);
-                    }
+                    add_report_sections(&problem, &job.report_sections(), &mut report);
                     let figures = plots.then(|| figures::design(&problem, &report));
                     Ok((report, figures))
                 })
@@ -391,17 +389,17 @@ impl WaterbedApi for WaterbedService {
         }
         let problem = match convert::design_job(&design) {
             Ok(job) => {
-                let responses = job.time_response;
+                let sections = job.report_sections();
                 validate_on_worker(&call, move || {
                     let p = job.to_problem()?;
                     p.validate()?;
-                    Ok((p, responses))
+                    Ok((p, sections))
                 })
                 .await
             }
             Err(e) => Err(status(e)),
         };
-        let (problem, responses) = match problem {
+        let (problem, sections) = match problem {
             Ok(p) => p,
             Err(s) => return reject(&call, s),
         };
@@ -414,9 +412,7 @@ impl WaterbedApi for WaterbedService {
                             event: Some(Event::Progress(p)),
                         }));
                     let mut report = design_with(&problem, &control)?;
-                    if let Some(spec) = &responses {
-                        add_time_responses(&problem, spec, &mut report);
-                    }
+                    add_report_sections(&problem, &sections, &mut report);
                     let figures = plots.then(|| figures::design(&problem, &report));
                     Ok((report, figures))
                 })
