@@ -681,19 +681,7 @@ fn pb_analyze() -> impl Strategy<Value = pb::AnalyzeRequest> {
                 }),
         ),
         disk_skews(),
-        prop::option::weighted(
-            0.25,
-            (
-                prop::option::of(extreme()),
-                prop::option::of(extreme()),
-                prop::option::of(extreme()),
-            )
-                .prop_map(|(g, p, m)| pb::Requirements {
-                    gain_margin_db: g,
-                    phase_margin_deg: p,
-                    ms_max: m,
-                }),
-        ),
+        pb_requirements(0.25),
         pb_time_response(),
     )
         .prop_map(|(l, grid, skews, req, tr)| pb::AnalyzeRequest {
@@ -705,6 +693,24 @@ fn pb_analyze() -> impl Strategy<Value = pb::AnalyzeRequest> {
             requirements: req,
             time_response: tr,
         })
+}
+
+/// A `Requirements` message with probability `weight`, each limit absent
+/// or extreme.
+fn pb_requirements(weight: f64) -> impl Strategy<Value = Option<pb::Requirements>> {
+    prop::option::weighted(
+        weight,
+        (
+            prop::option::of(extreme()),
+            prop::option::of(extreme()),
+            prop::option::of(extreme()),
+        )
+            .prop_map(|(g, p, m)| pb::Requirements {
+                gain_margin_db: g,
+                phase_margin_deg: p,
+                ms_max: m,
+            }),
+    )
 }
 
 /// The proto form of [`time_response`]'s sections (`controller_blocks`
@@ -739,19 +745,7 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
         1u32..4,
         prop::option::weighted(0.2, prop::collection::vec(pb_loop(), 1..3)),
         pb_time_response(),
-        prop::option::weighted(
-            0.2,
-            (
-                prop::option::of(extreme()),
-                prop::option::of(extreme()),
-                prop::option::of(extreme()),
-            )
-                .prop_map(|(g, p, m)| pb::Requirements {
-                    gain_margin_db: g,
-                    phase_margin_deg: p,
-                    ms_max: m,
-                }),
-        ),
+        pb_requirements(0.2),
     )
         .prop_map(|(plant, cap, w1, structure, ratio, iters, more, tr, req)| {
             // A multi-model request now and then: the plant and up to

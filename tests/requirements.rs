@@ -28,34 +28,7 @@ fn the_readme_loop_clears_and_each_verdict_is_its_margin() {
     let out = run_analyze(&analyze_job(json!({}))).expect("analysis");
     let a = &out.analysis;
     let r = &out.requirements;
-    let upper = a
-        .gain_margins
-        .iter()
-        .filter(|g| g.factor > 1.0)
-        .map(|g| g.db)
-        .fold(f64::INFINITY, f64::min);
-    let lower = a
-        .gain_margins
-        .iter()
-        .filter(|g| g.factor < 1.0)
-        .map(|g| g.db)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let pm = a
-        .phase_margins
-        .iter()
-        .map(|p| p.deg.abs())
-        .fold(f64::INFINITY, f64::min);
-    assert_eq!(by(r, "gain_margin_upper_db").value, upper);
-    assert_eq!(by(r, "gain_margin_lower_db").value, lower);
-    assert_eq!(by(r, "phase_margin_deg").value, pm);
-    for x in r {
-        let met = match x.name {
-            "gain_margin_lower_db" => x.value <= x.limit,
-            "ms" => x.value <= x.limit,
-            _ => x.value >= x.limit,
-        };
-        assert_eq!(x.pass, met, "{x:?}");
-    }
+    assert_verdicts_of(a, r, "README loop");
     let g = guaranteed_margins(a.ms);
     assert_eq!(by(r, "eq7_phase_margin_deg").value, g.phase_margin_deg);
     let d = &a.disk_margins[0];
