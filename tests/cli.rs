@@ -191,7 +191,13 @@ fn demo_prints_a_table_and_json() {
     assert_eq!(law["worst_ms"].as_f64().unwrap(), worst);
     // The figures of the run, in the folder it names.
     let figures = r["figures"].as_array().unwrap();
-    assert_eq!(figures.len(), 10, "{figures:?}");
+    assert_eq!(figures.len(), 12, "{figures:?}");
+    for name in ["hand_tuned_nichols.svg", "design_nichols.svg"] {
+        assert!(
+            figures.iter().any(|f| f.as_str().unwrap().ends_with(name)),
+            "{name}: {figures:?}"
+        );
+    }
     // The optimal design's step response beside the hand-tuned one, as
     // data (both replies) and as a figure.
     assert!(figures

@@ -9,7 +9,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use common::law_at;
+use common::{law_at, report, tf_loop};
+use num_complex::Complex64;
 use waterbed::analysis::{analyze, AnalysisOptions};
 use waterbed::design::{EnvelopeOutcome, RunControl};
 use waterbed::job::{
@@ -17,10 +18,12 @@ use waterbed::job::{
     synthetic_scheduled_envelope, EnvelopeJob, ScheduleSpec,
 };
 use waterbed::limits::{fit_cloud, CloudPoint};
+use waterbed::plot::nichols::{disk_region, folded_phase_deg, ms_contour};
 use waterbed::plot::{
-    analysis_figures, cloud_figure, convergence_figures, design_figures, render_schedule_gains,
-    schedule_gains_data, tradeoff_figure, write_figures, Figure, FigureData, Mark,
-    ScheduleGainsData, SeriesKind, TradeoffPoint, STEIN_FIG4B,
+    analysis_figures, cloud_figure, convergence_figures, design_figures, nichols_data,
+    render_nichols, render_schedule_gains, schedule_gains_data, tradeoff_figure, write_figures,
+    Figure, FigureData, Mark, NicholsData, NicholsPlotOptions, ScheduleGainsData, SeriesKind,
+    TradeoffPoint, STEIN_FIG4B,
 };
 
 /// Per colour: polylines and their points, circles, polygons, rects.
@@ -211,7 +214,7 @@ fn analysis_figures_carry_sensitivity_prototypes_and_nyquist() {
     let r = analyze(&l, &AnalysisOptions::default()).expect("analysis");
     let figs = analysis_figures(&l, &r, Some(2.0), Some(20.2)).expect("figures");
     let names: Vec<&str> = figs.iter().map(|f| f.name.as_str()).collect();
-    assert_eq!(names, ["sensitivity", "nyquist"]);
+    assert_eq!(names, ["sensitivity", "nyquist", "nichols"]);
     for f in &figs {
         check_figure(f);
     }
@@ -347,12 +350,18 @@ fn design_figures_include_convergence_against_iteration_and_time() {
     let names: Vec<&str> = figs.iter().map(|f| f.name.as_str()).collect();
     assert_eq!(
         names,
-        ["sensitivity", "nyquist", "convergence", "convergence_time"]
+        [
+            "sensitivity",
+            "nyquist",
+            "nichols",
+            "convergence",
+            "convergence_time"
+        ]
     );
     for f in &figs {
         check_figure(f);
     }
-    let c = &figs[2];
+    let c = &figs[3];
     assert_eq!(c.panels.len(), 2);
     let stable = report.trace.iter().filter(|e| e.ms.is_some()).count();
     let dots = &c.panels[0].series[0];
@@ -408,6 +417,7 @@ fn figure_data_round_trips_through_json() {
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(&b) {
         assert_eq!(x.name, y.name);
+        assert_eq!(x.svg, y.svg, "{} re-rendered from saved data", x.name);
         assert_eq!(x.panels.len(), y.panels.len());
         for (p, q) in x.panels.iter().zip(&y.panels) {
             let np: Vec<usize> = p.series.iter().map(|s| s.points).collect();
@@ -417,7 +427,7 @@ fn figure_data_round_trips_through_json() {
     }
     let dir = tmp("write");
     let paths = write_figures(&dir, &a).expect("write");
-    assert_eq!(paths.len(), 2);
+    assert_eq!(paths.len(), 3);
     for p in paths {
         assert!(p.exists());
     }
@@ -489,12 +499,18 @@ fn cli_plot_flags_write_svgs_and_keep_stdout_json() {
     assert_ok(&with);
     assert_eq!(plain.stdout, with.stdout, "stdout JSON unchanged by --plot");
     let err = String::from_utf8_lossy(&with.stderr);
-    for f in ["sensitivity.svg", "nyquist.svg", "analyze.figures.json"] {
+    for f in [
+        "sensitivity.svg",
+        "nyquist.svg",
+        "nichols.svg",
+        "analyze.figures.json",
+    ] {
         assert!(err.contains(f), "stderr names {f}: {err}");
         assert!(out_dir.join(f).exists());
     }
     svg_ok(&out_dir.join("sensitivity.svg"));
     svg_ok(&out_dir.join("nyquist.svg"));
+    svg_ok(&out_dir.join("nichols.svg"));
 
     // Re-render the saved data without recomputing, only one figure.
     let re = dir.join("re");
@@ -833,4 +849,198 @@ fn cli_envelope_plot_writes_cloud_and_gains_of_a_scheduled_job() {
     ]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--gains-over"));
+}
+
+// ------------------------------------------------------------- Nichols
+
+/// L from a chart point [phase °, dB].
+fn from_chart(p: f64, db: f64) -> Complex64 {
+    Complex64::from_polar(10f64.powf(db / 20.0), p.to_radians())
+}
+
+/// δ with −1/F(δ) = L for the disk factor F = (1 + (1−σ)δ/2)/(1 − (1+σ)δ/2).
+fn disk_delta(l: Complex64, skew: f64) -> Complex64 {
+    let f = -1.0 / l;
+    (f - 1.0) / (0.5 * (1.0 - skew) + 0.5 * (1.0 + skew) * f)
+}
+
+/// Every sample of the chart is L(jω) itself (to the 7 digits saved),
+/// with the phase folded into (−360°, 0°].
+fn assert_samples_are_the_loop(d: &NicholsData, l: &waterbed::lti::OpenLoop) {
+    assert!(d.l.len() > 1000);
+    for &[w, p, g] in &d.l {
+        assert!(p > -360.0 && p <= 0.0, "phase {p} folded");
+        let want = l.response(w);
+        let got = from_chart(p, g);
+        assert!(
+            (got - want).norm() <= 1e-5 * want.norm(),
+            "ω = {w}: chart {got} vs L {want}"
+        );
+    }
+}
+
+#[test]
+fn nichols_chart_of_the_demo_loop_shows_its_contours_and_margins() {
+    let l = demo_loop().expect("demo loop");
+    let r = analyze(&l, &AnalysisOptions::default()).expect("analysis");
+    let d = nichols_data(&l, &r, &NicholsPlotOptions::default()).expect("data");
+    assert_samples_are_the_loop(&d, &l);
+    // The curve never enters the M_s contour and touches it at ms_freq.
+    for &[_, p, g] in &d.l {
+        let dist = (1.0 + from_chart(p, g)).norm();
+        assert!(
+            dist >= (1.0 - 1e-5) / r.ms,
+            "inside the M_s contour: {dist}"
+        );
+    }
+    let [p, g] = d.nearest.expect("M_s point");
+    assert_rel_close((1.0 + from_chart(p, g)).norm(), 1.0 / r.ms, 1e-9);
+    for q in ms_contour(r.ms) {
+        assert_rel_close((1.0 + from_chart(q[0], q[1])).norm(), 1.0 / r.ms, 1e-12);
+    }
+    // Gain-margin points sit at −180° with gain −k_m dB; phase-margin
+    // points at 0 dB with phase −180° + φ_m (mod 360°).
+    assert_eq!(d.gain_margins.len(), r.gain_margins.len());
+    for (q, m) in d.gain_margins.iter().zip(&r.gain_margins) {
+        assert!(
+            (q.phase_deg + 180.0).abs() < 1e-6,
+            "GM phase {}",
+            q.phase_deg
+        );
+        assert!(
+            (q.gain_db + m.db).abs() < 1e-8,
+            "GM {} vs {}",
+            q.gain_db,
+            m.db
+        );
+    }
+    assert_eq!(d.phase_margins.len(), r.phase_margins.len());
+    for (q, m) in d.phase_margins.iter().zip(&r.phase_margins) {
+        assert!(q.gain_db.abs() < 1e-8, "PM gain {}", q.gain_db);
+        let off = (q.phase_deg - (-180.0 + m.deg)).rem_euclid(360.0);
+        assert!(
+            off.min(360.0 - off) < 1e-6,
+            "PM {} vs {}",
+            q.phase_deg,
+            m.deg
+        );
+    }
+    // The balanced disk margin's boundary is |δ| = α, and L at the disk
+    // margin's frequency lies on it.
+    let disk = d.disk.expect("balanced disk margin");
+    assert_eq!(disk.skew, 0.0);
+    for q in disk_region(disk.alpha, 0.0) {
+        assert_rel_close(
+            disk_delta(from_chart(q[0], q[1]), 0.0).norm(),
+            disk.alpha,
+            1e-12,
+        );
+    }
+    let wd = disk.freq.expect("disk margin frequency");
+    assert_rel_close(disk_delta(l.response(wd), 0.0).norm(), disk.alpha, 1e-9);
+
+    let f = render_nichols(&d).expect("figure");
+    check_figure(&f);
+    let p = &f.panels[0];
+    assert_eq!(p.x_range, [-360.0, 0.0]);
+    assert!(p.y_range[0] <= -24.0 && p.y_range[1] >= 24.0);
+    // The exclusion diamond's vertices are the ±6 dB / ±45° requirements.
+    let ex = series(&f, "±6 dB / ±45° exclusion region");
+    assert_eq!(ex.points, 5);
+    assert_eq!(ex.bounds, Some([-225.0, -135.0, -6.0, 6.0]));
+    // Eq. 7a: on the M_s = 2.0048 contour the nearest point below −1 is at
+    // −6 dB (k_m ≥ 1/(1 − s_m) = 6 dB); above it, 20·log10(1 + s_m).
+    let gm6 = series(&f, "M_s = 2.005 contour");
+    let [_, _, lo, hi] = gm6.bounds.expect("drawn");
+    assert!((lo + 6.0).abs() < 1e-3 && (hi - 20.0 * (1.0 + 1.0 / 2.0048f64).log10()).abs() < 1e-3);
+    series(&f, "M_s = 1.307 contour");
+    let curve = series(&f, "L(jω), ω > 0");
+    // Broken at the fold; the delay's high-frequency turns leave the window.
+    assert!(curve.points > 500 && curve.segments >= 2, "{curve:?}");
+    assert_eq!(series(&f, "critical point").points, 1);
+    assert_eq!(series(&f, "L at the M_s frequency").points, 1);
+    assert!(series(&f, "gain-margin points").points >= 2);
+    assert_eq!(
+        series(&f, "phase-margin points").points,
+        r.phase_margins.len()
+    );
+}
+
+fn assert_rel_close(got: f64, want: f64, tol: f64) {
+    assert!(
+        (got - want).abs() <= tol * want.abs(),
+        "{got} vs {want} (tolerance {tol})"
+    );
+}
+
+/// Eq. 7c: the M_s = 1.3066 contour meets 0 dB at −180° ± 45°.
+#[test]
+fn nichols_eq7_phase_contour_crosses_0_db_at_45_degrees() {
+    let c = ms_contour(1.0 / (2.0 * (22.5f64).to_radians().sin()));
+    let mut crossings = Vec::new();
+    for w in c.windows(2) {
+        let ([p0, g0], [p1, g1]) = (w[0], w[1]);
+        if g0 == 0.0 || (g0 < 0.0) != (g1 < 0.0) {
+            crossings.push(p0 + (p1 - p0) * g0 / (g0 - g1));
+        }
+    }
+    crossings.sort_by(f64::total_cmp);
+    assert_eq!(crossings.len(), 2, "{crossings:?}");
+    assert!((crossings[0] + 225.0).abs() < 0.05 && (crossings[1] + 135.0).abs() < 0.05);
+}
+
+/// k·e^{−sτ}/(s(s + 1)): phase −90° − atan ω − ωτ (folded), gain
+/// 20·log10(k/(ω√(1 + ω²))); the chart is broken at every fold and
+/// nowhere else.
+#[test]
+fn nichols_samples_match_the_closed_form_of_a_delayed_loop() {
+    let (k, tau) = (0.8, 0.3);
+    let l = tf_loop(&[(&[k], &[1.0, 1.0, 0.0])], tau);
+    let r = report(&l);
+    let d = nichols_data(&l, &r, &NicholsPlotOptions::default()).expect("data");
+    assert_samples_are_the_loop(&d, &l);
+    let mut folds = 0;
+    for (i, &[w, p, g]) in d.l.iter().enumerate() {
+        let phase = -90.0 - w.atan().to_degrees() - (w * tau).to_degrees();
+        let folded = folded_phase_deg(Complex64::from_polar(1.0, phase.to_radians()));
+        let off = (p - folded).abs();
+        assert!(off.min(360.0 - off) < 1e-4, "ω = {w}: {p} vs {folded}");
+        let gain = 20.0 * (k / (w * (1.0 + w * w).sqrt())).log10();
+        assert!(
+            (g - gain).abs() < 1e-5 * gain.abs().max(1.0),
+            "ω = {w}: {g} vs {gain}"
+        );
+        if i > 0 && (p - d.l[i - 1][1]).abs() > 180.0 {
+            folds += 1;
+        }
+    }
+    let w_max = d.l.last().expect("samples")[0];
+    let turns = ((90.0 + w_max.atan().to_degrees() + (w_max * tau).to_degrees()) / 360.0).floor();
+    assert_eq!(folds as f64, turns, "one break per 360° of phase lag");
+}
+
+#[test]
+fn nichols_refuses_bad_saved_data_naming_the_field() {
+    let l = demo_loop().expect("demo loop");
+    let r = analyze(&l, &AnalysisOptions::default()).expect("analysis");
+    let d = nichols_data(&l, &r, &NicholsPlotOptions::default()).expect("data");
+    let mut bad = d.clone();
+    bad.window[1] = f64::NAN;
+    let e = render_nichols(&bad).expect_err("NaN window");
+    assert!(e.to_string().contains("nichols.window"), "{e}");
+    let mut bad = d.clone();
+    bad.ms = 0.5;
+    let e = render_nichols(&bad).expect_err("M_s below 1");
+    assert!(e.to_string().contains("nichols.ms"), "{e}");
+    let bad_window = NicholsPlotOptions {
+        window: Some([0.0, -360.0, -20.0, 20.0]),
+        ..NicholsPlotOptions::default()
+    };
+    let e = nichols_data(&l, &r, &bad_window).expect_err("empty window");
+    assert!(e.to_string().contains("window"), "{e}");
+    let few = NicholsPlotOptions {
+        points: Some(3),
+        ..NicholsPlotOptions::default()
+    };
+    assert!(nichols_data(&l, &r, &few).is_err());
 }

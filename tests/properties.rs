@@ -1,7 +1,8 @@
 //! Property tests on random loops: S + T = 1, reported margins agree with
 //! L(jω) at the reported frequencies, the Bode identity holds on every
 //! stable loop, the exact Nyquist test agrees with a high-order Padé closed
-//! loop, and no input makes the analysis panic or report a NaN.
+//! loop, and no input makes the analysis panic or report a NaN, nor its
+//! figures draw one.
 
 mod common;
 
@@ -173,6 +174,41 @@ proptest! {
         });
         prop_assume!(!ambiguous);
         prop_assert_eq!(exact.stable, approx.stable, "exact {:?} vs Padé {:?}", exact, approx.closed_loop_poles);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// The analysis figures of any loop, gains from 1e-150 to 1e150 among
+    /// them, render (or refuse with an error) without a NaN, and the
+    /// Nichols chart's every sample is L(jω) with its phase in (−360°, 0°].
+    #[test]
+    fn analysis_figures_of_random_loops_never_carry_nan(
+        rl in loop_strategy(true),
+        scale in prop_oneof![Just(0i32), -150i32..150],
+    ) {
+        let mut rl = rl;
+        rl.gain *= 10f64.powi(scale);
+        let l = rl.open_loop();
+        let Ok(r) = analyze(&l, &AnalysisOptions::default()) else {
+            return Ok(());
+        };
+        if let Ok(figs) = waterbed::plot::analysis_figures(&l, &r, None, None) {
+            for f in &figs {
+                prop_assert!(!f.svg.contains("NaN") && !f.svg.contains("inf\""), "{}", f.name);
+            }
+        }
+        let d = waterbed::plot::nichols_data(&l, &r, &Default::default()).unwrap();
+        for &[w, p, g] in &d.l {
+            prop_assert!(p > -360.0 && p <= 0.0 && g.is_finite());
+            // Saved to 7 significant digits.
+            let z = l.response(w);
+            let db = 20.0 * z.norm().log10();
+            let off = (p - z.arg().to_degrees()).rem_euclid(360.0);
+            prop_assert!((g - db).abs() <= 1e-6 * db.abs().max(1.0), "ω = {}: {} dB vs {}", w, g, db);
+            prop_assert!(off.min(360.0 - off) <= 4e-4, "ω = {}: {}° vs {}", w, p, z);
+        }
     }
 }
 

@@ -808,7 +808,7 @@ async fn plots_flag_returns_the_figures() {
         .await
         .unwrap()
         .into_inner();
-    check_figures(&report.figures, &["sensitivity", "nyquist"]);
+    check_figures(&report.figures, &["sensitivity", "nyquist", "nichols"]);
     // Without the flag: no figures, same numbers.
     let plain = client
         .analyze(pb::AnalyzeRequest {
@@ -826,7 +826,13 @@ async fn plots_flag_returns_the_figures() {
     let d = client.design(request).await.unwrap().into_inner();
     check_figures(
         &d.figures,
-        &["sensitivity", "nyquist", "convergence", "convergence_time"],
+        &[
+            "sensitivity",
+            "nyquist",
+            "nichols",
+            "convergence",
+            "convergence_time",
+        ],
     );
 
     let fit = client

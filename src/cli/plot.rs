@@ -111,7 +111,7 @@ fn analyze_data(job: &AnalyzeJob, out: &AnalyzeOutput) -> Result<FigureData, Cli
     Ok(analysis_figure_data(&l, &out.analysis, o1, oa)?)
 }
 
-/// `waterbed analyze --plot DIR`: `sensitivity` and `nyquist` (Ω₁ and Ω_a
+/// `waterbed analyze --plot DIR`: `sensitivity`, `nyquist` and `nichols` (Ω₁ and Ω_a
 /// from the limit section when the job has limits).
 pub(crate) fn plot_analyze(
     job: &AnalyzeJob,
@@ -122,7 +122,7 @@ pub(crate) fn plot_analyze(
     write(dir, &data.render()?, Some(("analyze", &data)))
 }
 
-/// `waterbed design --plot DIR`: `sensitivity`, `nyquist` of the designed
+/// `waterbed design --plot DIR`: `sensitivity`, `nyquist`, `nichols` of the designed
 /// loop, `convergence` and `convergence_time`.
 pub(crate) fn plot_design(
     job: &DesignJob,

@@ -8,6 +8,9 @@
 //!   M_s, Ω₁ and Ω_a (Grauer Figs. 6, 9);
 //! - [`nyquist`]: L(jω) with the unit circle, −1, the s_m disk and the
 //!   margin points (Fig. 3);
+//! - [`nichols`]: |L| in dB against arg L with the M_s contour, the Eq. 7
+//!   contours, the ±6 dB / ±45° exclusion region, the disk margin's
+//!   excluded region and the margin points;
 //! - [`cloud`]: M_s against p_u with Stein's curves and the fitted lines
 //!   (Figs. 4(b), 7, 10);
 //! - [`schedule`]: a scheduled envelope's gains (k_p, k_i[, k_d]) against a
@@ -29,6 +32,7 @@
 pub mod cloud;
 pub mod common;
 pub mod convergence;
+pub mod nichols;
 pub mod nyquist;
 pub mod profile;
 pub mod schedule;
@@ -48,6 +52,10 @@ pub use common::{Figure, Mark, PanelInfo, SeriesInfo, SeriesKind, HEIGHT, WIDTH}
 pub use convergence::{
     convergence_data, convergence_figures, design_trace, render_convergence, ConvergenceData,
     DesignTrace, InnerPoint, TracePoint,
+};
+pub use nichols::{
+    nichols_data, nichols_figure, render_nichols, NicholsData, NicholsDisk, NicholsPlotOptions,
+    NicholsPoint,
 };
 pub use nyquist::{
     nyquist_data, nyquist_figure, render_nyquist, GainMarginPoint, NyquistData, NyquistPlotOptions,
@@ -87,6 +95,9 @@ pub struct FigureData {
     /// The Nyquist figure's data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub nyquist: Option<NyquistData>,
+    /// The Nichols chart's data.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nichols: Option<NicholsData>,
     /// The (p_u, M_s) cloud figure's data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cloud: Option<CloudData>,
@@ -107,6 +118,7 @@ impl Default for FigureData {
             format: FIGURE_DATA_FORMAT.into(),
             sensitivity: None,
             nyquist: None,
+            nichols: None,
             cloud: None,
             gains: None,
             convergence: None,
@@ -117,7 +129,7 @@ impl Default for FigureData {
 
 impl FigureData {
     /// Renders every figure the data holds, in the order sensitivity,
-    /// nyquist, cloud, gains, convergence (two), tradeoff. Errors name the
+    /// nyquist, nichols, cloud, gains, convergence (two), tradeoff. Errors name the
     /// section.
     pub fn render(&self) -> Result<Vec<Figure>> {
         if self.format != FIGURE_DATA_FORMAT {
@@ -136,6 +148,9 @@ impl FigureData {
         if let Some(d) = &self.nyquist {
             out.push(render_nyquist(d).map_err(|e| e.within("nyquist"))?);
         }
+        if let Some(d) = &self.nichols {
+            out.push(render_nichols(d).map_err(|e| e.within("nichols"))?);
+        }
         if let Some(d) = &self.cloud {
             out.push(render_cloud(d).map_err(|e| e.within("cloud"))?);
         }
@@ -151,14 +166,14 @@ impl FigureData {
         if out.is_empty() {
             return Err(Error::invalid(
                 "format",
-                "the figure data holds no figure (sensitivity, nyquist, cloud, gains, convergence, tradeoff)",
+                "the figure data holds no figure (sensitivity, nyquist, nichols, cloud, gains, convergence, tradeoff)",
             ));
         }
         Ok(out)
     }
 }
 
-/// Sensitivity and Nyquist data of an analysed loop; Ω₁ and Ω_a (rad/s)
+/// Sensitivity, Nyquist and Nichols data of an analysed loop; Ω₁ and Ω_a (rad/s)
 /// for the vertical lines default to the fitted ideal prototype's.
 pub fn analysis_figure_data(
     l: &OpenLoop,
@@ -174,11 +189,12 @@ pub fn analysis_figure_data(
     Ok(FigureData {
         sensitivity: Some(sensitivity_data(l, report, &opts)?),
         nyquist: Some(nyquist_data(l, report, &NyquistPlotOptions::default())?),
+        nichols: Some(nichols_data(l, report, &NicholsPlotOptions::default())?),
         ..FigureData::default()
     })
 }
 
-/// `sensitivity` and `nyquist` figures of an analysed loop (see
+/// `sensitivity`, `nyquist` and `nichols` figures of an analysed loop (see
 /// [`analysis_figure_data`]).
 pub fn analysis_figures(
     l: &OpenLoop,
@@ -203,7 +219,7 @@ pub fn design_open_loop(problem: &DesignProblem, report: &DesignReport) -> Resul
     OpenLoop::new(blocks)
 }
 
-/// Sensitivity, Nyquist and convergence data of a design (Ω₁ the design's,
+/// Sensitivity, Nyquist, Nichols and convergence data of a design (Ω₁ the design's,
 /// Ω_a the one behind Stein's estimate in its limit report).
 pub fn design_figure_data(problem: &DesignProblem, report: &DesignReport) -> Result<FigureData> {
     let l = design_open_loop(problem, report)?;
@@ -224,7 +240,7 @@ pub fn design_figure_data(problem: &DesignProblem, report: &DesignReport) -> Res
     Ok(data)
 }
 
-/// All figures of a design: `sensitivity`, `nyquist`, `convergence`,
+/// All figures of a design: `sensitivity`, `nyquist`, `nichols`, `convergence`,
 /// `convergence_time`.
 pub fn design_figures(problem: &DesignProblem, report: &DesignReport) -> Result<Vec<Figure>> {
     design_figure_data(problem, report)?.render()

@@ -35,7 +35,7 @@ pub fn or_warning(figures: Result<Vec<Figure>>, warnings: &mut Vec<String>) -> V
     }
 }
 
-/// `sensitivity` and `nyquist` of an analysed loop (Ω₁ and Ω_a from its
+/// `sensitivity`, `nyquist` and `nichols` of an analysed loop (Ω₁ and Ω_a from its
 /// limit section when there is one).
 pub fn analyze(job: &AnalyzeJob, out: &AnalyzeOutput) -> Result<Vec<Figure>> {
     let l = job.loop_spec.to_open_loop("loop")?;
@@ -46,7 +46,7 @@ pub fn analyze(job: &AnalyzeJob, out: &AnalyzeOutput) -> Result<Vec<Figure>> {
     analysis_figures(&l, &out.analysis, o1, oa)
 }
 
-/// `sensitivity`, `nyquist`, `convergence`, `convergence_time` of a design.
+/// `sensitivity`, `nyquist`, `nichols`, `convergence`, `convergence_time` of a design.
 pub fn design(problem: &DesignProblem, report: &DesignReport) -> Result<Vec<Figure>> {
     design_figures(problem, report)
 }
