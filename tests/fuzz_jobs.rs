@@ -1123,6 +1123,18 @@ fn lead_regions() -> impl Strategy<Value = Option<Vec<(&'static str, Vec<f64>)>>
     prop::option::weighted(0.25, prop::collection::vec(one, 0..3))
 }
 
+/// A `schedule.smoothness` section: the default, a tolerance (in range,
+/// out of it, not finite), a wrong type or an unknown field.
+fn smoothness_section() -> impl Strategy<Value = Value> {
+    prop_oneof![
+        2 => Just(json!({})),
+        4 => (0.0f64..0.5).prop_map(|v| json!({"ms_tolerance": v})),
+        1 => prop::sample::select(vec![-0.1, 0.6, 1e300, -0.0]).prop_map(|v| json!({"ms_tolerance": v})),
+        1 => Just(json!({"ms_tolerance": "1%"})),
+        1 => Just(json!({"weight": 1.0})),
+    ]
+}
+
 /// A job-level `schedule`: a polynomial law, a table, both or neither, over
 /// any of the variables (unknown ones included, none now and then).
 fn schedule_section() -> impl Strategy<Value = Value> {
@@ -1140,10 +1152,14 @@ fn schedule_section() -> impl Strategy<Value = Value> {
         prop::collection::vec(breakpoint_list(), 2),
         basis_choice(),
         lead_regions(),
+        prop::option::weighted(0.3, smoothness_section()),
     )
         .prop_map(
-            |(variables, degree, others, lists, (poly, table), regions)| {
+            |(variables, degree, others, lists, (poly, table), regions, smooth)| {
                 let mut s = json!({});
+                if let Some(sm) = smooth {
+                    s["smoothness"] = sm;
+                }
                 if let Some(r) = regions {
                     s["lead_regions"] = Value::Object(
                         r.into_iter()
@@ -1445,9 +1461,10 @@ fn pb_schedule() -> impl Strategy<Value = pb::ScheduleSpec> {
         prop::collection::vec(list, 2),
         basis_choice(),
         lead_regions(),
+        prop::option::weighted(0.3, prop::option::of(pb_number())),
     )
         .prop_map(
-            |(variables, degree, others, lists, (poly, table), regions)| {
+            |(variables, degree, others, lists, (poly, table), regions, smooth)| {
                 let keys = others.unwrap_or_else(|| variables.clone());
                 let breakpoints = keys
                     .iter()
@@ -1467,6 +1484,7 @@ fn pb_schedule() -> impl Strategy<Value = pb::ScheduleSpec> {
                         .flatten()
                         .map(|(k, values)| (k.to_string(), pb::Breakpoints { values }))
                         .collect(),
+                    smoothness: smooth.map(|ms_tolerance| pb::SmoothnessSpec { ms_tolerance }),
                 }
             },
         )

@@ -655,6 +655,7 @@ fn linear_law() -> ScheduleSpec {
         polynomial_degree: Some(1),
         breakpoints: None,
         lead_regions: None,
+        smoothness: None,
     }
 }
 
@@ -729,6 +730,7 @@ fn gains_figure_draws_law_optima_curve_and_breakpoints_and_re_renders() {
         polynomial_degree: None,
         breakpoints: Some(bp),
         lead_regions: None,
+        smoothness: None,
     };
     let job = scheduled(5, law);
     let (out, data) = gains_of_job(&job, Some("qbar"));

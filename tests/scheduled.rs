@@ -41,10 +41,20 @@ fn run(job: &Value) -> EnvelopeOutcome {
         .expect("scheduled envelope")
 }
 
+/// [`recheck_cases`], and the cloud of the law is fitted.
+fn recheck(job: &Value, out: &EnvelopeOutcome) {
+    recheck_cases(job, out);
+    assert!(
+        out.fit.is_some(),
+        "the cloud of the law: {:?}",
+        out.warnings
+    );
+}
+
 /// Every case recomputed from the table: the law's gains equal the case's
 /// reported controller, the loop is stable, its M_s is the reported one;
 /// the worst M_s and the binding cases follow.
-fn recheck(job: &Value, out: &EnvelopeOutcome) {
+fn recheck_cases(job: &Value, out: &EnvelopeOutcome) {
     let s = out.schedule.as_ref().expect("schedule section");
     // Each case's lead: the shared one, or its region's (every case in
     // exactly one region, the region recomputed from its boundaries).
@@ -114,11 +124,6 @@ fn recheck(job: &Value, out: &EnvelopeOutcome) {
         .filter(|&i| out.cases[i].ms.expect("ms") >= worst * (1.0 - 1e-3))
         .collect();
     assert_eq!(s.binding_cases, binding);
-    assert!(
-        out.fit.is_some(),
-        "the cloud of the law: {:?}",
-        out.warnings
-    );
 }
 
 /// Five cases under a law of degree 0 in qbar: one controller for all.
@@ -232,6 +237,85 @@ fn a_piecewise_linear_table_in_qbar() {
     assert_eq!(s.variables, vec!["qbar".to_string()]);
     assert_eq!(s.table.len(), 3);
     assert_eq!(s.table[1].at, vec![300.0]);
+}
+
+/// ‖D z‖₂ of a one-variable table recomputed from its entries: per gain
+/// g, the change of slope at each interior breakpoint times the span,
+/// divided by `scale[g]`.
+fn table_roughness(s: &waterbed::design::scheduled::ScheduleOutcome, scale: &[f64]) -> f64 {
+    let b: Vec<f64> = s.table.iter().map(|e| e.at[0]).collect();
+    let span = b[b.len() - 1] - b[0];
+    let mut sum = 0.0;
+    for (g, scale_g) in scale.iter().enumerate() {
+        let z: Vec<f64> = s.table.iter().map(|e| e.gains[g]).collect();
+        for i in 1..b.len() - 1 {
+            let kink =
+                (z[i + 1] - z[i]) / (b[i + 1] - b[i]) - (z[i] - z[i - 1]) / (b[i] - b[i - 1]);
+            sum += (span * kink / scale_g).powi(2);
+        }
+    }
+    sum.sqrt()
+}
+
+/// `schedule.smoothness`: the smoothest table within ε of the optimal
+/// worst M_s. Recomputed from the tables alone: the optimal one's
+/// roughness is `roughness_before`, the smoothed one's is `roughness` and
+/// lower, every case's M_s (rechecked by the core) stays within the bound,
+/// and ε = 0 costs no M_s at all.
+#[test]
+fn smoothing_a_table_lowers_its_roughness_within_the_tolerance() {
+    let table = json!({"breakpoints": {"qbar": [100.0, 200.0, 300.0, 400.0, 500.0]}});
+    let plain = scheduled_job(16, 0.5, 5.0, table.clone());
+    let optimal = run(&plain);
+    recheck_cases(&plain, &optimal);
+    let opt = optimal.schedule.as_ref().expect("law");
+    assert!(opt.smoothing.is_none());
+    for eps in [0.02, 0.0] {
+        let mut law = table.clone();
+        law["smoothness"] = json!({"ms_tolerance": eps});
+        let job = scheduled_job(16, 0.5, 5.0, law);
+        let out = run(&job);
+        recheck_cases(&job, &out);
+        let s = out.schedule.as_ref().expect("law");
+        let sm = s.smoothing.as_ref().expect("smoothing section");
+        assert_eq!(sm.ms_tolerance, eps);
+        let scale: Vec<f64> = (0..2)
+            .map(|g| {
+                opt.table
+                    .iter()
+                    .fold(0.0, |m: f64, e| m.max(e.gains[g].abs()))
+            })
+            .collect();
+        assert_eq!(sm.gain_scale, scale, "scales of the optimal table");
+        let before = table_roughness(opt, &scale);
+        assert!(
+            (sm.roughness_before - before).abs() <= 1e-9 * before.max(1e-12),
+            "{} vs {before}",
+            sm.roughness_before
+        );
+        let after = table_roughness(s, &scale);
+        assert!((sm.roughness - after).abs() <= 1e-9 * before.max(1e-12));
+        assert!(after <= before, "ε = {eps}: {after} vs {before}");
+        assert!(
+            (sm.ms_bound_before - opt.ms_bound).abs() <= 1e-12 * opt.ms_bound,
+            "{} vs {}",
+            sm.ms_bound_before,
+            opt.ms_bound
+        );
+        assert!(s.ms_bound <= opt.ms_bound * (1.0 + eps) * (1.0 + 1e-6));
+        assert!(s.worst_ms <= s.ms_bound * (1.0 + 1e-9));
+        if eps > 0.0 {
+            assert!(
+                after < 0.5 * before,
+                "ε = {eps}: {after} vs {before}: {}",
+                sm.note
+            );
+        }
+        println!(
+            "ε = {eps}: roughness {before:.4} → {after:.4}, worst M_s {:.5} → {:.5}",
+            opt.worst_ms, s.worst_ms
+        );
+    }
 }
 
 /// A table in qbar whose lead is fixed below and above qbar = 300: every
@@ -382,6 +466,37 @@ fn bad_schedules_name_the_field() {
         json!({"variables": ["qbar"], "polynomial_degree": 9}),
     );
     assert_eq!(err(&job).field(), Some("schedule.polynomial_degree"));
+    // Smoothing: a table's, with at least three breakpoints somewhere, at
+    // a tolerance in [0, 0.5]; an unknown field is a parse error.
+    let three = json!({"qbar": [100.0, 300.0, 500.0]});
+    for (law, field) in [
+        (
+            json!({"variables": ["qbar"], "polynomial_degree": 1, "smoothness": {}}),
+            "schedule.smoothness",
+        ),
+        (
+            json!({"breakpoints": {"qbar": [100.0, 500.0]}, "smoothness": {}}),
+            "schedule.smoothness",
+        ),
+        (
+            json!({"breakpoints": three, "smoothness": {"ms_tolerance": 0.6}}),
+            "schedule.smoothness.ms_tolerance",
+        ),
+        (
+            json!({"breakpoints": three, "smoothness": {"ms_tolerance": -0.01}}),
+            "schedule.smoothness.ms_tolerance",
+        ),
+    ] {
+        let job = scheduled_job(6, 1.0, 2.0, law.clone());
+        assert_eq!(err(&job).field(), Some(field), "{law}");
+    }
+    let job = scheduled_job(
+        6,
+        1.0,
+        2.0,
+        json!({"breakpoints": three, "smoothness": {"weight": 1.0}}),
+    );
+    assert!(serde_json::from_value::<EnvelopeJob>(job).is_err());
     // The law's own fields come before the cases' values: a bad name is
     // itself the error, not a value that every case lacks.
     for (law, field) in [

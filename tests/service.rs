@@ -867,6 +867,7 @@ async fn plots_flag_returns_the_figures() {
         polynomial_degree: Some(1),
         breakpoints: None,
         lead_regions: None,
+        smoothness: None,
     };
     let job = waterbed::job::synthetic_scheduled_envelope(3, 1.0, 3.0, law).unwrap();
     let mut request = convert::envelope_request(&job);
@@ -1145,6 +1146,46 @@ async fn scheduled_envelope_over_grpc() {
         .insert("alpha".into(), pb::Breakpoints { values: vec![1.0] });
     let e = client.envelope(request).await.unwrap_err();
     assert_status(&e, Code::InvalidArgument, "schedule.lead_regions.alpha");
+
+    // A smoothed table: the summary's smoothing section is the runner's; a
+    // tolerance out of range is INVALID_ARGUMENT naming it.
+    let job = five_case_law(serde_json::json!({
+        "breakpoints": {"qbar": [100.0, 250.0, 400.0]},
+        "smoothness": {"ms_tolerance": 0.02}
+    }));
+    let request = convert::envelope_request(&job);
+    assert_eq!(
+        request.schedule.as_ref().unwrap().smoothness,
+        Some(pb::SmoothnessSpec {
+            ms_tolerance: Some(0.02)
+        })
+    );
+    let mut stream = client.envelope(request).await.unwrap().into_inner();
+    let mut summary = None;
+    while let Some(ev) = stream.message().await.unwrap() {
+        if let pb::envelope_response::Event::Summary(s) = ev.event.unwrap() {
+            summary = Some(s);
+        }
+    }
+    let want = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
+    let got = summary.unwrap().schedule.unwrap();
+    assert_law_is_the_runners(&got, &want);
+    let sm = got.smoothing.as_ref().unwrap();
+    assert_eq!(sm.ms_tolerance, 0.02);
+    assert!(
+        sm.roughness <= sm.roughness_before
+            && sm.ms_bound <= sm.ms_bound_before * 1.02 * (1.0 + 1e-6)
+    );
+    let mut request = convert::envelope_request(&job);
+    request.schedule.as_mut().unwrap().smoothness = Some(pb::SmoothnessSpec {
+        ms_tolerance: Some(f64::NAN),
+    });
+    let e = client.envelope(request).await.unwrap_err();
+    assert_status(
+        &e,
+        Code::InvalidArgument,
+        "schedule.smoothness.ms_tolerance",
+    );
 }
 
 /// `time_response` over gRPC: Analyze (with the controller split), Design

@@ -377,6 +377,7 @@ async fn scheduled_live(
         polynomial_degree: Some(1),
         breakpoints: None,
         lead_regions: None,
+        smoothness: None,
     };
     let job = synthetic_scheduled_envelope(DEMO_ENVELOPE_CASES, 0.5, 5.0, law)?;
     let mut request = convert::envelope_request(&job);

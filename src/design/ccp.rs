@@ -1003,6 +1003,10 @@ struct CcpRun<'s> {
     n: usize,
     ms_max: f64,
     bounds: Vec<(f64, f64)>,
+    /// A schedule's roughness rows D: the run minimises ‖D z‖₂ with the
+    /// grid M_s bound held at `ms_max` (objective `MaxKi`'s constrained
+    /// form, another objective), see [`smooth_verified`].
+    smooth: Option<&'s [Vec<f64>]>,
     /// Whether every step gets the core's exact stability check, or the
     /// grid's count only (the run's last iterate is then checked exactly,
     /// and the run repeated with exact steps when it fails).
@@ -1020,9 +1024,18 @@ impl<'a> CcpRun<'a> {
             n: ws.nv,
             ms_max: prob.spec.ms_max.unwrap_or(f64::INFINITY),
             bounds: prob.spec.gain_bounds.intervals(ws.n_gains),
+            smooth: None,
             exact_steps: false,
         }
     }
+}
+
+/// ‖D z‖₂ of roughness rows `d`.
+pub(crate) fn roughness(d: &[Vec<f64>], z: &[f64]) -> f64 {
+    d.iter()
+        .map(|row| row.iter().zip(z).map(|(a, b)| a * b).sum::<f64>().powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// The CCP's state between steps (argmin's shape: [`CcpState::init`], then
@@ -1221,9 +1234,13 @@ fn build_and_solve(
         mt: mt_target.map(|m| (m, mt_rows.as_slice())),
         signs: run.signs,
         bounds: &run.bounds,
-        objective: match run.objective {
-            Objective::MinMs => SocpObjective::MaxR,
-            Objective::MaxKi => SocpObjective::MaxKi {
+        objective: match (run.objective, run.smooth) {
+            (Objective::MaxKi, Some(rows)) => SocpObjective::MinNorm {
+                r_min: 1.0 / run.ms_max,
+                rows,
+            },
+            (Objective::MinMs, _) => SocpObjective::MaxR,
+            (Objective::MaxKi, None) => SocpObjective::MaxKi {
                 r_min: 1.0 / run.ms_max,
                 sign: if run.signs[1] != 0.0 {
                     run.signs[1]
@@ -1374,9 +1391,13 @@ fn next_iter(ws: &mut Workspace, run: &CcpRun, st: &mut CcpState) -> Result<Next
             reason: "no stable improving step (stability boundary or grid limit); stopped at the last stable iterate".into(),
         });
     };
-    let progress = match run.objective {
-        Objective::MinMs => (st.ev.j - en.j) / st.ev.j,
-        Objective::MaxKi => {
+    let progress = match (run.objective, run.smooth) {
+        (Objective::MaxKi, Some(d)) => {
+            let (a, b) = (roughness(d, &st.x), roughness(d, &xn));
+            (a - b) / a.max(1e-300)
+        }
+        (Objective::MinMs, _) => (st.ev.j - en.j) / st.ev.j,
+        (Objective::MaxKi, None) => {
             let (a, b) = (ki_objective(&st.x, run.signs), ki_objective(&xn, run.signs));
             (b - a) / a.abs().max(1e-300)
         }
@@ -1512,7 +1533,9 @@ pub fn verify(
         steps.extend(out.steps.iter().copied());
         x = out.x;
         let analyses = analyze_designed(ws, &x)?;
-        let check = RoundCheck::new(ws, &x, objective, &analyses)?;
+        let limit = (objective == Objective::MaxKi)
+            .then(|| ws.problem.spec.ms_max.unwrap_or(f64::INFINITY));
+        let check = RoundCheck::new(ws, &x, limit, &analyses)?;
         if check.ok_s {
             anchor.clone_from(&x);
         }
@@ -1629,13 +1652,15 @@ struct RoundCheck {
 }
 
 impl RoundCheck {
-    /// The checks of gains `x` against their analysis; gains outside the
-    /// bounds are an error (every step stays within them: linear rows,
-    /// projected solutions, convex backtracking, a start inside them).
+    /// The checks of gains `x` against their analysis, the M_s bound held
+    /// at `ms_limit` (max_ki, smoothing) or else at its grid value; gains
+    /// outside the bounds are an error (every step stays within them:
+    /// linear rows, projected solutions, convex backtracking, a start
+    /// inside them).
     fn new(
         ws: &mut Workspace,
         x: &[f64],
-        objective: Objective,
+        ms_limit: Option<f64>,
         analyses: &[AnalysisReport],
     ) -> Result<Self> {
         let refined = ws.refine(x);
@@ -1644,12 +1669,7 @@ impl RoundCheck {
         let ms = analyses.iter().fold(0.0, |m: f64, a| m.max(a.ms));
         let j_true = s_ref.max(ms).max(ev.j);
         let cap_excess = c_ref.max(ev.cap_excess);
-        let ok_s = match objective {
-            Objective::MinMs => j_true <= ev.j * (1.0 + VERIFY_TOL),
-            Objective::MaxKi => {
-                j_true <= ws.problem.spec.ms_max.unwrap_or(f64::INFINITY) * (1.0 + VERIFY_TOL)
-            }
-        };
+        let ok_s = j_true <= ms_limit.unwrap_or(ev.j) * (1.0 + VERIFY_TOL);
         let ok_c = cap_excess <= VERIFY_TOL;
         let ok_t = ws
             .problem
@@ -1744,21 +1764,8 @@ fn feasible_toward(
     tol: f64,
     max_iter: usize,
 ) -> Result<Option<(Vec<f64>, Passed)>> {
-    let passes = |ws: &mut Workspace, g: &[f64]| -> Result<Option<Passed>> {
-        if !ws.gains_within_bounds(g, 0.0) || !ws.is_stable(g) {
-            return Ok(None);
-        }
-        let mut analyses = Vec::with_capacity(ws.problem.plant_count());
-        for plant in 0..ws.problem.plant_count() {
-            let analysis = analyze(&ws.open_loop_of(plant, g)?, &AnalysisOptions::default())?;
-            if !analysis.closed_loop_stable {
-                return Ok(None);
-            }
-            analyses.push(analysis);
-        }
-        let check = RoundCheck::new(ws, g, Objective::MaxKi, &analyses)?;
-        Ok((check.ok_s && check.ok_c && check.ok_t).then_some((analyses, check)))
-    };
+    let ms_max = ws.problem.spec.ms_max.unwrap_or(f64::INFINITY);
+    let passes = |ws: &mut Workspace, g: &[f64]| passes_checks(ws, g, ms_max);
     let mut end = anchor.to_vec();
     let mut best = passes(ws, &end)?;
     if best.is_none() {
@@ -1782,6 +1789,105 @@ fn feasible_toward(
 /// Gains that pass every continuous check: each plant's analysis and the
 /// round's comparison.
 type Passed = (Vec<AnalysisReport>, RoundCheck);
+
+/// Whether gains `g` are within their bounds, stable with every plant and
+/// meet M_s ≤ `ms_limit`, the cap and M_t continuously (what they passed).
+fn passes_checks(ws: &mut Workspace, g: &[f64], ms_limit: f64) -> Result<Option<Passed>> {
+    if !ws.gains_within_bounds(g, 0.0) || !ws.is_stable(g) {
+        return Ok(None);
+    }
+    let mut analyses = Vec::with_capacity(ws.problem.plant_count());
+    for plant in 0..ws.problem.plant_count() {
+        let analysis = analyze(&ws.open_loop_of(plant, g)?, &AnalysisOptions::default())?;
+        if !analysis.closed_loop_stable {
+            return Ok(None);
+        }
+        analyses.push(analysis);
+    }
+    let check = RoundCheck::new(ws, g, Some(ms_limit), &analyses)?;
+    Ok((check.ok_s && check.ok_c && check.ok_t).then_some((analyses, check)))
+}
+
+/// The smoothest gains near a verified design `v` (a schedule's table):
+/// the CCP minimising ‖D z‖₂ (`rows`) with the grid M_s bound held at
+/// `ms_cap` (≥ v's continuous bound), from v's gains with v's `signs`,
+/// verified continuously as [`verify`] does (frequencies added and the
+/// run repeated, at most its rounds). When no round passes, the gains
+/// nearest the smoothest on the segment back to v that pass (bisection);
+/// `None` when v's own gains are the answer.
+pub(crate) fn smooth_verified(
+    ws: &mut Workspace,
+    v: &Verified,
+    signs: &[f64],
+    (rows, ms_cap): (&[Vec<f64>], f64),
+    tol: f64,
+    max_iter: usize,
+) -> Result<Option<Verified>> {
+    let mut run = CcpRun::new(ws, signs, Objective::MaxKi, tol);
+    run.ms_max = ms_cap;
+    run.smooth = Some(rows);
+    let mut x = v.x.clone();
+    let mut steps = Vec::new();
+    let mut last = v.x.clone();
+    for round in 1..=MAX_VERIFY_ROUNDS {
+        run.exact_steps = false;
+        let mut out = ccp_steps(ws, &run, &x, max_iter)?;
+        if out.x != x && !ws.is_stable(&out.x) {
+            run.exact_steps = true;
+            out = ccp_steps(ws, &run, &x, max_iter)?;
+        }
+        steps.extend(out.steps.iter().copied());
+        last.clone_from(&out.x);
+        if let Some((analyses, check)) = passes_checks(ws, &out.x, ms_cap)? {
+            return Ok(Some(Verified {
+                x: out.x,
+                j_grid: check.j_grid,
+                j_true: check.j_true,
+                cap_excess: check.cap_excess,
+                analysis: worst_loop(&analyses).clone(),
+                analyses,
+                verified: true,
+                rounds: v.rounds + round,
+                steps,
+                ccp_reason: format!("{}; smoothed: {}", v.ccp_reason, out.reason),
+            }));
+        }
+        let analyses = analyze_designed(ws, &out.x);
+        match analyses {
+            Ok(a) => {
+                let check = RoundCheck::new(ws, &out.x, Some(ms_cap), &a)?;
+                ws.insert_per_plant(&check.worst_frequencies(&a));
+            }
+            Err(_) => break,
+        }
+        // v meets ms_cap continuously, so on every grid: the next round
+        // starts from it.
+        x.clone_from(&v.x);
+    }
+    let Some(at_v) = passes_checks(ws, &v.x, ms_cap)? else {
+        return Ok(None);
+    };
+    let (g, (analyses, check)) =
+        bisect_toward(&last, &v.x, at_v, |g| passes_checks(ws, g, ms_cap))?;
+    if g == v.x {
+        return Ok(None);
+    }
+    Ok(Some(Verified {
+        x: g,
+        j_grid: check.j_grid,
+        j_true: check.j_true,
+        cap_excess: check.cap_excess,
+        analysis: worst_loop(&analyses).clone(),
+        analyses,
+        verified: true,
+        rounds: v.rounds + MAX_VERIFY_ROUNDS,
+        steps,
+        ccp_reason: format!(
+            "{}; smoothed to the last gains that pass on the segment back to the design",
+            v.ccp_reason
+        ),
+    }))
+}
 
 /// The point of the segment from `x` (t = 0, taken to fail) to `end`
 /// (t = 1, passing with `at_end`) nearest `x` at which `passes` holds, to

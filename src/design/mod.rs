@@ -28,6 +28,7 @@ pub mod problem;
 pub mod report;
 pub mod schedule;
 pub mod scheduled;
+pub mod smoothing;
 pub(crate) mod socp;
 pub(crate) mod start;
 pub mod structure;
@@ -175,6 +176,7 @@ pub(crate) fn design_reporting_from(
         FINAL_INNER_TOL,
         problem.options.max_inner.max(200),
     )?;
+    let (v, smoothing) = smoothing::smooth_design(&mut ws, problem, v, &outcome.best.signs)?;
     check_requirements(problem, &v)?;
     check_finite(&v)?;
     let mut warnings = v.analysis.warnings.clone();
@@ -216,6 +218,7 @@ pub(crate) fn design_reporting_from(
         time_response: None,
         requirements: Vec::new(),
         plants,
+        smoothing,
     };
     Ok((report, stein))
 }

@@ -131,6 +131,9 @@ pub struct DesignReport {
     /// describes (empty without `requirements`).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub requirements: Vec<RequirementResult>,
+    /// What smoothing the scheduled table did (`schedule.smoothness`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub smoothing: Option<super::smoothing::SmoothingReport>,
 }
 
 /// Relative distance to the worst M_s (or to `ms_max`) within which a plant

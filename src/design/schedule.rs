@@ -31,6 +31,8 @@ pub const MAX_SCHEDULE_DEGREE: usize = 4;
 pub const MAX_SCHEDULE_BASIS: usize = 64;
 /// Most scheduling variables.
 pub const MAX_SCHEDULE_VARIABLES: usize = 4;
+/// Largest relative rise of the worst M_s a smoothed table may cost.
+pub const MAX_SMOOTHNESS_TOLERANCE: f64 = 0.5;
 
 /// The family of basis functions.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -67,6 +69,10 @@ pub struct GainSchedule {
     /// Regions of the scheduling space each with its own fixed lead
     /// (`None`: one lead shared by the whole envelope).
     pub lead_regions: Option<LeadRegions>,
+    /// Smoothing of a table: the relative rise ε of the worst M_s allowed
+    /// for the smoothest table (see [`GainSchedule::roughness_rows`];
+    /// `None`: no smoothing).
+    pub smoothness: Option<f64>,
 }
 
 impl GainSchedule {
@@ -96,6 +102,7 @@ impl GainSchedule {
             half_range,
             terms,
             lead_regions: None,
+            smoothness: None,
         })
     }
 
@@ -111,6 +118,7 @@ impl GainSchedule {
             half_range: Vec::new(),
             terms: vec![Vec::new()],
             lead_regions: None,
+            smoothness: None,
         }
     }
 
@@ -157,6 +165,7 @@ impl GainSchedule {
             half_range: vec![1.0; n],
             terms,
             lead_regions: None,
+            smoothness: None,
         })
     }
 
@@ -303,6 +312,81 @@ impl GainSchedule {
             Ok(l) if l.check_determined().is_ok() => l,
             _ => GainSchedule::one_controller(n),
         }
+    }
+
+    /// The table smoothed: the design then returns the smoothest table
+    /// whose worst M_s is at most (1 + `ms_tolerance`) times the optimum's
+    /// (the roughness penalty in its constrained form: the tolerance is
+    /// what an engineer can sign off, a penalty weight is not). Errors name
+    /// `schedule.smoothness.ms_tolerance` (not finite, or outside
+    /// [0, 0.5]) and `schedule.smoothness` (a polynomial law, whose
+    /// smoothness is its degree, or a table without a variable of three
+    /// or more breakpoints, which has no curvature to lower).
+    pub fn with_smoothness(mut self, ms_tolerance: f64) -> Result<Self> {
+        if !(ms_tolerance.is_finite() && (0.0..=MAX_SMOOTHNESS_TOLERANCE).contains(&ms_tolerance)) {
+            return Err(Error::invalid(
+                "schedule.smoothness.ms_tolerance",
+                format!(
+                    "is {ms_tolerance}; give the relative rise of the worst M_s allowed, in [0, {MAX_SMOOTHNESS_TOLERANCE}]"
+                ),
+            ));
+        }
+        let ScheduleBasis::PiecewiseLinear { breakpoints } = &self.basis else {
+            return Err(Error::invalid(
+                "schedule.smoothness",
+                "applies to a piecewise-linear table (breakpoints); a polynomial law's smoothness is its degree",
+            ));
+        };
+        if breakpoints.iter().all(|b| b.len() < 3) {
+            return Err(Error::invalid(
+                "schedule.smoothness",
+                "the table has no variable with three or more breakpoints: a table linear between two has no kink to smooth",
+            ));
+        }
+        self.smoothness = Some(ms_tolerance);
+        Ok(self)
+    }
+
+    /// The roughness of a table as rows D over its coefficients z (gain g
+    /// of term j at z[j·n + g], `n` gains): per gain, per variable with
+    /// three or more breakpoints b and per interior node i, the change of
+    /// slope there, (z₊ − z)/(b_{i+1} − b_i) − (z − z₋)/(b_i − b_{i−1}),
+    /// times the variable's span b_last − b_first (so N·(z₊ − 2z + z₋) on
+    /// N equal intervals) and divided by `scale[g]` (the gain's largest
+    /// |entry|, so k_p and k_i weigh alike). ‖D z‖₂ is 0 exactly for a
+    /// table multilinear in each variable. Empty for a polynomial law.
+    pub fn roughness_rows(&self, n: usize, scale: &[f64]) -> Vec<Vec<f64>> {
+        let ScheduleBasis::PiecewiseLinear { breakpoints } = &self.basis else {
+            return Vec::new();
+        };
+        let index_of = |t: &[usize]| self.terms.iter().position(|u| u == t);
+        let mut rows = Vec::new();
+        for (j, t) in self.terms.iter().enumerate() {
+            for (v, b) in breakpoints.iter().enumerate() {
+                let i = t[v];
+                if i == 0 || i + 1 >= b.len() {
+                    continue;
+                }
+                let mut lo = t.clone();
+                lo[v] = i - 1;
+                let mut hi = t.clone();
+                hi[v] = i + 1;
+                let (Some(jl), Some(jh)) = (index_of(&lo), index_of(&hi)) else {
+                    continue;
+                };
+                let span = b[b.len() - 1] - b[0];
+                let (h1, h2) = (b[i] - b[i - 1], b[i + 1] - b[i]);
+                for g in 0..n {
+                    let w = span / scale.get(g).copied().filter(|s| *s > 0.0).unwrap_or(1.0);
+                    let mut row = vec![0.0; self.terms.len() * n];
+                    row[jh * n + g] = w / h2;
+                    row[j * n + g] = -w / h2 - w / h1;
+                    row[jl * n + g] = w / h1;
+                    rows.push(row);
+                }
+            }
+        }
+        rows
     }
 
     /// The number of basis functions (coefficients per gain).

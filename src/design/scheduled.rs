@@ -54,6 +54,9 @@ pub struct ScheduleOutcome {
     /// by every case (what fixing the lead per region is compared with).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub shared_lead_ms: Option<f64>,
+    /// With `schedule.smoothness`: what smoothing the table did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub smoothing: Option<super::smoothing::SmoothingReport>,
     /// The largest M_s over the cases under the law.
     pub worst_ms: f64,
     /// The minimised bound max |S|·max(1, Ω₁/ω) over the cases (Eq. 11a).
@@ -302,6 +305,7 @@ fn schedule_outcome(
         lead_pole: report.controller.lead_pole,
         lead_regions: Vec::new(),
         shared_lead_ms: None,
+        smoothing: report.smoothing.clone(),
         worst_ms: report.ms,
         ms_bound: report.constraints.ms_bound,
         binding_cases,

@@ -25,8 +25,10 @@
 //! distinct point φ of the law (`law`), and the basis B of a row already
 //! carries its case's φ.
 //!
-//! Objectives: `MaxR` (maximise r, i.e. minimise the M_s bound 1/r) or
-//! `MaxKi` (maximise σ_i k_i with r ≥ 1/M_s,max fixed).
+//! Objectives: `MaxR` (maximise r, i.e. minimise the M_s bound 1/r),
+//! `MaxKi` (maximise σ_i k_i with r ≥ 1/M_s,max fixed) or `MinNorm`
+//! (minimise t ≥ ‖D z‖₂, a schedule's roughness, with r ≥ r_min fixed: one
+//! more variable t and one cone of dimension 1 + rows of D).
 
 use crate::numerics::conic::{
     solve_linear_conic_dense, Conic, NonnegativeConeT, SecondOrderConeT, SupportedConeT,
@@ -55,13 +57,16 @@ pub(crate) struct CapRow<'a> {
     pub bound: f64,
 }
 
-/// What the subproblem maximises.
+/// What the subproblem optimises.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) enum SocpObjective {
+pub(crate) enum SocpObjective<'a> {
     /// Maximise r.
     MaxR,
     /// Maximise sign·k_i subject to r ≥ r_min (= 1/M_s,max).
     MaxKi { r_min: f64, sign: f64 },
+    /// Minimise ‖D z‖₂ (D's rows dense over the variables) subject to
+    /// r ≥ r_min.
+    MinNorm { r_min: f64, rows: &'a [Vec<f64>] },
 }
 
 /// One subproblem.
@@ -80,7 +85,7 @@ pub(crate) struct Socp<'a> {
     pub signs: &'a [f64],
     /// (lo, hi) per gain, ±∞ where unbounded (empty: none).
     pub bounds: &'a [(f64, f64)],
-    pub objective: SocpObjective,
+    pub objective: SocpObjective<'a>,
 }
 
 /// Solution: the gains and r.
@@ -118,7 +123,9 @@ impl Socp<'_> {
     /// for a solver set-up failure.
     pub fn solve(&self) -> Result<Option<SocpSolution>> {
         let n = self.n;
-        let nv = n + 1; // gains, then r
+        // Gains, r, then t for MinNorm.
+        let min_norm = matches!(self.objective, SocpObjective::MinNorm { .. });
+        let nv = n + 1 + usize::from(min_norm);
         let ri = n;
         let rows_hint = self.sens.len() + 3 * (self.caps.len() + self.mt.map_or(0, |m| m.1.len()));
         let mut rows = Rows {
@@ -133,6 +140,17 @@ impl Socp<'_> {
         match self.objective {
             SocpObjective::MaxR => q[ri] = -1.0,
             SocpObjective::MaxKi { sign, .. } => q[1] = -sign,
+            SocpObjective::MinNorm { rows: d, .. } => {
+                // s = (t, D z) ∈ SOC(1 + rows).
+                rows.push(0.0)[ri + 1] = -1.0;
+                for drow in d {
+                    for (a, v) in rows.push(0.0).iter_mut().zip(drow).take(n) {
+                        *a = -v;
+                    }
+                }
+                cones.push(SecondOrderConeT(1 + d.len()));
+                q[ri + 1] = 1.0;
+            }
         }
         let Conic::Solved(z) = solve_linear_conic_dense(&q, &rows.a, &rows.h, &cones)? else {
             return Ok(None);
@@ -194,7 +212,9 @@ impl Socp<'_> {
             }
         }
         rows.push(R_MAX)[ri] = 1.0;
-        if let SocpObjective::MaxKi { r_min, .. } = self.objective {
+        if let SocpObjective::MaxKi { r_min, .. } | SocpObjective::MinNorm { r_min, .. } =
+            self.objective
+        {
             rows.push(-r_min)[ri] = -1.0;
         }
     }
@@ -273,5 +293,19 @@ mod tests {
         let s = bounded.solve().unwrap().unwrap();
         assert!((s.r - 1.2).abs() < 1e-6, "{s:?}");
         assert!(s.x[0] <= 0.2);
+        // Least |x₀ − x₁| with r ≥ 1.3 (x₀ ≥ 0.3): x₀ = 0.3 and x₁ free to
+        // follow it; with x₁ ≤ 0.1 as well, ‖D z‖ = 0.2.
+        let d = [vec![1.0, -1.0]];
+        let norm = Socp {
+            objective: SocpObjective::MinNorm {
+                r_min: 1.3,
+                rows: &d,
+            },
+            bounds: &[(f64::NEG_INFINITY, f64::INFINITY), (f64::NEG_INFINITY, 0.1)],
+            ..socp
+        };
+        let s = norm.solve().unwrap().unwrap();
+        assert!(s.r >= 1.3 - 1e-7 && s.x[0] >= 0.3 - 1e-7, "{s:?}");
+        assert!((s.x[0] - s.x[1] - 0.2).abs() < 1e-6, "{s:?}");
     }
 }

@@ -47,6 +47,27 @@ pub struct ScheduleSpec {
     /// per scheduling variable (e.g. `{"mach": [1.0]}`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lead_regions: Option<std::collections::BTreeMap<String, Vec<f64>>>,
+    /// Smooth a table (breakpoints): the smoothest table whose worst M_s
+    /// is within `ms_tolerance` of the optimum's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smoothness: Option<SmoothnessSpec>,
+}
+
+/// `schedule.smoothness`: how much worst M_s a smoother table may cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SmoothnessSpec {
+    /// Relative rise ε of the worst M_s bound allowed, in [0, 0.5]
+    /// (default 0.01: 1 %).
+    #[serde(default = "default_smoothness_tolerance")]
+    pub ms_tolerance: f64,
+}
+
+/// Default of [`SmoothnessSpec::ms_tolerance`]: 1 %.
+pub const DEFAULT_SMOOTHNESS_TOLERANCE: f64 = 0.01;
+
+fn default_smoothness_tolerance() -> f64 {
+    DEFAULT_SMOOTHNESS_TOLERANCE
 }
 
 /// One flight condition of the envelope job.
@@ -525,6 +546,10 @@ impl EnvelopeJob {
                 self.check_structure_has_lead()?;
                 law.with_lead_regions(regions)
             }
+            None => law,
+        };
+        let law = match &spec.smoothness {
+            Some(sm) => law.with_smoothness(sm.ms_tolerance)?,
             None => law,
         };
         let points = self.schedule_points(&variables)?;

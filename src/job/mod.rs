@@ -31,8 +31,8 @@ pub use design::{
 };
 pub use envelope::{
     default_workers, run_envelope_job, run_envelope_job_with, run_independent, run_prepared,
-    run_sweep_job, CaseSpec, EnvelopeJob, PreparedEnvelope, ScheduleSpec, SweepJob, SweepSection,
-    SweepVariableSpec, Unreadable,
+    run_sweep_job, CaseSpec, EnvelopeJob, PreparedEnvelope, ScheduleSpec, SmoothnessSpec, SweepJob,
+    SweepSection, SweepVariableSpec, Unreadable, DEFAULT_SMOOTHNESS_TOLERANCE,
 };
 pub use examples::{
     demo_airframe, demo_design_job, demo_hardware, demo_loop, demo_loop_spec, demo_plant,

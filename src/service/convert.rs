@@ -446,6 +446,11 @@ fn schedule_spec(s: &pb::ScheduleSpec) -> ScheduleSpec {
                 .map(|(k, b)| (k.clone(), b.values.clone()))
                 .collect()
         }),
+        smoothness: s.smoothness.as_ref().map(|m| crate::job::SmoothnessSpec {
+            ms_tolerance: m
+                .ms_tolerance
+                .unwrap_or(crate::job::DEFAULT_SMOOTHNESS_TOLERANCE),
+        }),
     }
 }
 
@@ -900,6 +905,15 @@ fn schedule_outcome(o: &crate::design::scheduled::ScheduleOutcome) -> pb::Schedu
         socp_ms: o.socp_ms,
         stability_ms: o.stability_ms,
         shared_lead_ms: o.shared_lead_ms,
+        smoothing: o.smoothing.as_ref().map(|m| pb::Smoothing {
+            ms_tolerance: m.ms_tolerance,
+            ms_bound_before: m.ms_bound_before,
+            ms_bound: m.ms_bound,
+            roughness_before: m.roughness_before,
+            roughness: m.roughness,
+            gain_scale: m.gain_scale.clone(),
+            note: m.note.clone(),
+        }),
         lead_regions: o
             .lead_regions
             .iter()
@@ -1237,6 +1251,9 @@ pub fn envelope_request(j: &EnvelopeJob) -> pb::EnvelopeRequest {
                 .flatten()
                 .map(|(k, v)| (k.clone(), pb::Breakpoints { values: v.clone() }))
                 .collect(),
+            smoothness: s.smoothness.as_ref().map(|m| pb::SmoothnessSpec {
+                ms_tolerance: Some(m.ms_tolerance),
+            }),
         }),
     }
 }
