@@ -1218,14 +1218,22 @@ fn envelope_job() -> impl Strategy<Value = (Value, Option<usize>, bool)> {
             prop_oneof![4 => 1usize..3, 1 => Just(0), 1 => Just(10_000)],
         ),
         mutation(),
-        (any::<usize>(), prop::bool::weighted(0.1), requirements()),
+        (
+            any::<usize>(),
+            prop::bool::weighted(0.1),
+            requirements(),
+            time_response(),
+        ),
     )
         .prop_map(
-            |(cases, cap, design, schedule, workers, m, (at, robust, req))| {
+            |(cases, cap, design, schedule, workers, m, (at, robust, req, tr))| {
                 let mut job =
                     json!({"cases": cases, "limits": {"bandwidth_cap": cap}, "design": design});
                 if let Some(r) = req {
                     job["requirements"] = r;
+                }
+                if let Some(t) = tr {
+                    job["time_response"] = t;
                 }
                 if let Some(w) = workers {
                     job["workers"] = json!(w);
@@ -1318,6 +1326,7 @@ fn run_envelope_json(
                 "schedule",
                 "workers",
                 "requirements",
+                "time_response",
                 "-",
             ];
             prop_assert!(
@@ -1505,10 +1514,11 @@ fn pb_envelope() -> impl Strategy<Value = (pb::EnvelopeRequest, Option<usize>)> 
             any::<usize>(),
             prop::bool::weighted(0.1),
             prop::sample::select(vec!["", "", "", "qbar", "mach", "nope"]),
+            pb_time_response(),
         ),
     )
         .prop_map(
-            |(mut cases, cap, structure, w1, iters, schedule, (at, robust, over))| {
+            |(mut cases, cap, structure, w1, iters, schedule, (at, robust, over, tr))| {
                 let sentinel = (schedule.is_none() && !robust).then(|| {
                     let i = at % (cases.len() + 1);
                     cases.insert(i, pb_sentinel());
@@ -1538,6 +1548,7 @@ fn pb_envelope() -> impl Strategy<Value = (pb::EnvelopeRequest, Option<usize>)> 
                     gains_over: over.to_string(),
                     robust,
                     requirements: None,
+                    time_response: tr,
                 };
                 (request, sentinel)
             },

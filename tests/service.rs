@@ -1263,4 +1263,37 @@ async fn time_responses_over_grpc_are_the_runners() {
         panic!("the stream ends with the report");
     };
     assert_eq!(r.time_response.and_then(|t| t.reference), Some(reference));
+
+    // Envelope: every streamed case carries the runner's responses; a split
+    // is INVALID_ARGUMENT naming it.
+    let mut job = waterbed::job::synthetic_envelope(2, 0.5, 2.0).unwrap();
+    job.time_response = Some(waterbed::analysis::time_response::TimeResponseSpec {
+        t_final: 2.0,
+        dt: Some(0.01),
+        controller_blocks: None,
+        max_error: None,
+    });
+    let mut stream = client
+        .envelope(convert::envelope_request(&job))
+        .await
+        .unwrap()
+        .into_inner();
+    let mut cases = Vec::new();
+    while let Some(ev) = stream.message().await.unwrap() {
+        if let Some(pb::envelope_response::Event::Case(c)) = ev.event {
+            cases.push(c);
+        }
+    }
+    let want = waterbed::job::run_envelope_job(&job, &waterbed::design::RunControl::new()).unwrap();
+    assert_eq!(cases.len(), 2);
+    for got in &cases {
+        let mut want = convert::case_result(&want.cases[got.index as usize]);
+        want.elapsed_ms = got.elapsed_ms;
+        assert_eq!(*got, want);
+        assert!(got.time_response.is_some());
+    }
+    let mut request = convert::envelope_request(&job);
+    request.time_response.as_mut().unwrap().controller_blocks = Some(1);
+    let e = client.envelope(request).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "time_response.controller_blocks");
 }

@@ -2,8 +2,15 @@
 //! self-convergence (the python-control golden comparison is in
 //! `time_response_golden.rs`).
 
+mod common;
+
+use serde_json::json;
 use waterbed::analysis::time_response::{time_response, TimeResponse, TimeResponseSpec};
-use waterbed::lti::{Block, LoopSpec};
+use waterbed::design::RunControl;
+use waterbed::job::{
+    run_envelope_job, synthetic_envelope, synthetic_scheduled_envelope, EnvelopeJob, ScheduleSpec,
+};
+use waterbed::lti::{Block, BlockSpec, LoopSpec};
 
 fn blocks(json: &str) -> Vec<Block> {
     let spec: LoopSpec = serde_json::from_str(json).expect("loop spec");
@@ -277,4 +284,158 @@ fn without_the_split_only_the_loop_responses_are_given() {
     // the two agree to the discretization error each run estimates.
     let bound = 2.0 * (r.error_estimate + with.error_estimate);
     assert!(gap < bound && gap < 1e-4, "{gap:.3e} vs bound {bound:.3e}");
+}
+
+// ------------------------------------------------------------ envelopes
+
+fn spec_blocks(specs: &[BlockSpec]) -> Vec<Block> {
+    specs.iter().map(|b| b.to_block().expect("block")).collect()
+}
+
+/// The largest difference between two responses' samples, relative to
+/// the larger magnitude of each signal.
+fn response_gap(a: &TimeResponse, b: &TimeResponse) -> f64 {
+    let gap = |x: &[f64], y: &[f64]| {
+        let scale = x.iter().chain(y).fold(1e-300, |m: f64, v| m.max(v.abs()));
+        assert_eq!(x.len(), y.len());
+        x.iter()
+            .zip(y)
+            .fold(0.0, |m: f64, (p, q)| m.max((p - q).abs() / scale))
+    };
+    assert_eq!(a.t, b.t);
+    [
+        gap(&a.reference.y, &b.reference.y),
+        gap(&a.output_disturbance.y, &b.output_disturbance.y),
+        gap(
+            &a.input_disturbance.as_ref().expect("split").y,
+            &b.input_disturbance.as_ref().expect("split").y,
+        ),
+        gap(
+            &a.actuator.as_ref().expect("split").u,
+            &b.actuator.as_ref().expect("split").u,
+        ),
+    ]
+    .into_iter()
+    .fold(0.0, f64::max)
+}
+
+/// Every case of an envelope gets its own loop's step responses: designed
+/// cases with the reported controller (rebuilt from its numbers), an
+/// analysed case with its own; an unstable case keeps its analysis and a
+/// warning instead, an invalid case only its error.
+#[test]
+fn envelope_cases_get_their_own_step_responses() {
+    let base = synthetic_envelope(3, 0.5, 2.0).expect("envelope");
+    let first = run_envelope_job(&base, &RunControl::new()).expect("designed");
+    let designed = first.cases[0].controller.as_ref().expect("controller");
+    let mut job = serde_json::to_value(&base).expect("json");
+    let plant = job["cases"][0]["plant"].clone();
+    let cases = job["cases"].as_array_mut().expect("cases");
+    cases.push(json!({"name": "own", "plant": plant,
+        "controller": {"blocks": [common::controller_spec(designed)]}}));
+    cases.push(json!({"name": "unstable", "plant": plant,
+        "controller": {"blocks": [{"tf": {"num": [-1.0], "den": [1.0]}}]}}));
+    cases
+        .push(json!({"name": "invalid", "plant": {"blocks": [{"tf": {"num": [1.0], "den": []}}]}}));
+    let spec = TimeResponseSpec {
+        t_final: 4.0,
+        dt: Some(0.01),
+        controller_blocks: None,
+        max_error: None,
+    };
+    job["time_response"] = serde_json::to_value(spec).expect("json");
+    let j: EnvelopeJob = serde_json::from_value(job.clone()).expect("job");
+    let out = run_envelope_job(&j, &RunControl::new()).expect("envelope");
+    assert_eq!(out.cases.len(), 6);
+    for (i, c) in out.cases.iter().enumerate().take(4) {
+        let r = c
+            .time_response
+            .as_ref()
+            .unwrap_or_else(|| panic!("case {i}: {:?}", c.warnings));
+        let own: LoopSpec = match c.controller.as_ref() {
+            Some(designed) => LoopSpec {
+                blocks: vec![common::controller_spec(designed)],
+            },
+            None => serde_json::from_value(job["cases"][i]["controller"].clone()).expect("own"),
+        };
+        let plant: LoopSpec =
+            serde_json::from_value(job["cases"][i]["plant"].clone()).expect("plant");
+        let want = time_response(
+            Some(&spec_blocks(&own.blocks)),
+            &spec_blocks(&plant.blocks),
+            &spec,
+        )
+        .expect("reference");
+        let gap = response_gap(r, &want);
+        assert!(gap <= 1e-9, "case {i}: {gap}");
+        assert_eq!(r.t.len(), 401);
+        assert!(
+            (r.reference.final_value - 1.0).abs() < 1e-9,
+            "case {i}: integral action"
+        );
+        assert!(c.warnings.is_empty(), "case {i}: {:?}", c.warnings);
+    }
+    // Case 3 flies case 0's designed controller on case 0's plant.
+    assert!(
+        response_gap(
+            out.cases[3].time_response.as_ref().expect("own"),
+            out.cases[0].time_response.as_ref().expect("designed")
+        ) <= 1e-9
+    );
+    let unstable = &out.cases[4];
+    assert_eq!(unstable.closed_loop_stable, Some(false));
+    assert!(unstable.ms.is_some() && unstable.time_response.is_none());
+    assert!(
+        unstable.warnings.iter().any(|w| w.contains("unstable")),
+        "{:?}",
+        unstable.warnings
+    );
+    let invalid = &out.cases[5];
+    assert!(
+        invalid.error.is_some() && invalid.time_response.is_none() && invalid.warnings.is_empty()
+    );
+
+    // A scheduled law: every case flies the law at its point.
+    let law = ScheduleSpec {
+        variables: vec!["qbar".into()],
+        polynomial_degree: Some(1),
+        breakpoints: None,
+        lead_regions: None,
+        smoothness: None,
+    };
+    let mut scheduled = synthetic_scheduled_envelope(3, 0.5, 2.0, law).expect("scheduled");
+    scheduled.time_response = Some(spec);
+    let out = run_envelope_job(&scheduled, &RunControl::new()).expect("law");
+    for c in &out.cases {
+        let r = c.time_response.as_ref().expect("law's response");
+        assert!((r.reference.final_value - 1.0).abs() < 1e-9);
+    }
+}
+
+/// A bad envelope `time_response` is refused before any case runs, naming
+/// the field; so are responses that would hold more than 2e6 samples.
+#[test]
+fn bad_envelope_time_responses_name_the_field() {
+    let refuse = |n: usize, t: serde_json::Value, field: &str| {
+        let mut job =
+            serde_json::to_value(synthetic_envelope(n, 0.5, 2.0).expect("envelope")).expect("json");
+        job["time_response"] = t;
+        let j: EnvelopeJob = serde_json::from_value(job).expect("parses");
+        let e = j.prepare().expect_err("refused");
+        assert_eq!(e.field(), Some(field), "{e}");
+        e.to_string()
+    };
+    refuse(
+        2,
+        json!({"t_final": 1.0, "controller_blocks": 1}),
+        "time_response.controller_blocks",
+    );
+    refuse(2, json!({"t_final": 0.0}), "time_response.t_final");
+    refuse(2, json!({"t_final": 1e6, "dt": 1e-3}), "time_response.dt");
+    let e = refuse(
+        20,
+        json!({"t_final": 100.0, "dt": 5e-4}),
+        "time_response.dt",
+    );
+    assert!(e.contains("20 cases × 200001 samples"), "{e}");
 }

@@ -107,6 +107,14 @@ pub struct CaseResult {
     /// The job's clearance requirements checked on the case's loop (empty
     /// without `requirements`, or without a loop).
     pub requirements: Vec<RequirementResult>,
+    /// With the job's `time_response`: the closed loop's step responses
+    /// (None without the section, or with the reason in `warnings`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_response: Option<crate::analysis::time_response::TimeResponse>,
+    /// What the case's result could not include (e.g. why there is no
+    /// `time_response`); the case's numbers stand.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
     /// Why the case gave no stable loop (invalid models, no stabilizing
     /// controller, an unstable closed loop).
     pub error: Option<String>,
@@ -320,6 +328,8 @@ pub(crate) fn blank_result(
         stein_ms: None,
         disk_margins: Vec::new(),
         requirements: Vec::new(),
+        time_response: None,
+        warnings: Vec::new(),
         error: None,
         elapsed_ms: 0.0,
     }

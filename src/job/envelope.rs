@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::design::{design_problem, DesignLimitsSpec, DesignSection};
 use crate::analysis::requirements::{check_requirements, clears, Requirements};
+use crate::analysis::time_response::TimeResponseSpec;
 use crate::design::schedule::{check_variables, GainSchedule, LeadRegions};
 use crate::design::scheduled::run_scheduled_envelope;
 use crate::design::sweep::validate_values;
@@ -206,7 +207,15 @@ pub struct EnvelopeJob {
     /// ±6 dB and phase margin 45° by default).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub requirements: Option<Requirements>,
+    /// Each case's closed-loop step responses (`{t_final, dt?,
+    /// max_error?}`), with the case's own or designed controller.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_response: Option<TimeResponseSpec>,
 }
+
+/// Most samples (cases × samples per response) the time responses of one
+/// envelope may hold: each sample keeps six numbers, so about 100 MB.
+pub const MAX_ENVELOPE_TIME_SAMPLES: usize = 2_000_000;
 
 /// The machine's cores (at least 1).
 pub fn default_workers() -> usize {
@@ -366,6 +375,8 @@ pub struct PreparedEnvelope {
     pub law: Option<(GainSchedule, Vec<Vec<f64>>)>,
     /// The clearance requirements checked on every case.
     pub requirements: Option<Requirements>,
+    /// The step responses simulated for every case's loop.
+    pub time_response: Option<TimeResponseSpec>,
 }
 
 impl PreparedEnvelope {
@@ -422,13 +433,79 @@ impl EnvelopeJob {
         if let Some(r) = &self.requirements {
             r.validate()?;
         }
+        if let Some(t) = &self.time_response {
+            check_envelope_time_response(t, self.cases.len())?;
+        }
         Ok(PreparedEnvelope {
             cases,
             template,
             law,
             requirements: self.requirements,
+            time_response: self.time_response,
         })
     }
+}
+
+/// An envelope's `time_response`: a valid grid, no `controller_blocks`
+/// (each case's controller is its own or the designed one), and at most
+/// [`MAX_ENVELOPE_TIME_SAMPLES`] samples over all `cases`. Errors name
+/// `time_response.<field>`.
+fn check_envelope_time_response(t: &TimeResponseSpec, cases: usize) -> Result<(), Error> {
+    let (_, steps) = t.grid()?;
+    if t.controller_blocks.is_some() {
+        return Err(Error::invalid(
+            "time_response.controller_blocks",
+            "an envelope case's controller is its own `controller` or the designed one; remove controller_blocks",
+        ));
+    }
+    let total = cases.saturating_mul(steps + 1);
+    if total > MAX_ENVELOPE_TIME_SAMPLES {
+        return Err(Error::invalid(
+            "time_response.dt",
+            format!(
+                "{cases} cases × {} samples = {total} samples; an envelope's responses hold at most {MAX_ENVELOPE_TIME_SAMPLES} (raise dt or shorten t_final)",
+                steps + 1
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The job's per-case sections added to case `c`: its requirements and its
+/// step responses (or a warning saying why there are none).
+fn add_case_sections(p: &PreparedEnvelope, c: &mut CaseResult) {
+    if let Some(req) = &p.requirements {
+        c.requirements = c
+            .margins()
+            .map(|m| check_requirements(req, &m))
+            .unwrap_or_default();
+    }
+    let (Some(spec), Some(Ok(case))) = (&p.time_response, p.cases.get(c.index)) else {
+        return;
+    };
+    // No loop (invalid models, no stabilizing controller): nothing to simulate.
+    if c.closed_loop_stable.is_none() {
+        return;
+    }
+    let controller: Vec<crate::lti::Block> = match (&c.controller, &case.controller) {
+        (Some(designed), _) => match designed.to_block() {
+            Ok(b) => vec![b],
+            Err(e) => {
+                c.warnings.push(format!("time_response not computed: {e}"));
+                return;
+            }
+        },
+        (None, Some(own)) => own.blocks().to_vec(),
+        (None, None) => return,
+    };
+    let stable = c.closed_loop_stable == Some(true);
+    c.time_response = super::response::respond_or_warn(
+        Some(&controller),
+        case.plant.blocks(),
+        spec,
+        stable,
+        &mut c.warnings,
+    );
 }
 
 /// Runs a prepared envelope on `workers` threads (a scheduled one designs
@@ -441,29 +518,37 @@ pub fn run_prepared(
     control: &RunControl,
     on_case: impl Fn(&CaseResult) + Sync,
 ) -> Result<EnvelopeOutcome, Error> {
-    let Some(req) = p.requirements else {
+    if p.requirements.is_none() && p.time_response.is_none() {
         return run_law_or_cases(p, workers, control, on_case);
-    };
-    // Each case's requirements before anyone sees it, then the cases
-    // that fail clearance.
-    let checked = |c: &CaseResult| {
+    }
+    // Each case's sections before anyone sees it (computed once: a step
+    // response is the case's dearest part), then the cases that fail
+    // clearance.
+    let finished = std::sync::Mutex::new(std::collections::HashMap::new());
+    let finish = |c: &CaseResult| {
         let mut c = c.clone();
-        c.requirements = c
-            .margins()
-            .map(|m| check_requirements(&req, &m))
-            .unwrap_or_default();
+        add_case_sections(p, &mut c);
         c
     };
-    let mut out = run_law_or_cases(p, workers, control, |c| on_case(&checked(c)))?;
+    let mut out = run_law_or_cases(p, workers, control, |c| {
+        let done = finish(c);
+        on_case(&done);
+        if let Ok(mut m) = finished.lock() {
+            m.insert(done.index, done);
+        }
+    })?;
+    let mut finished = finished.into_inner().unwrap_or_default();
     for c in &mut out.cases {
-        *c = checked(c);
+        *c = finished.remove(&c.index).unwrap_or_else(|| finish(c));
     }
-    out.clearance_failed = out
-        .cases
-        .iter()
-        .filter(|c| c.requirements.is_empty() || !clears(&c.requirements))
-        .map(|c| c.index)
-        .collect();
+    if p.requirements.is_some() {
+        out.clearance_failed = out
+            .cases
+            .iter()
+            .filter(|c| c.requirements.is_empty() || !clears(&c.requirements))
+            .map(|c| c.index)
+            .collect();
+    }
     Ok(out)
 }
 

@@ -402,6 +402,7 @@ pub fn envelope_job(r: &pb::EnvelopeRequest, workers: usize) -> Result<EnvelopeJ
         schedule: r.schedule.as_ref().map(schedule_spec),
         robust: r.robust,
         requirements: r.requirements.as_ref().map(requirements_spec),
+        time_response: r.time_response.as_ref().map(time_response_spec),
     })
 }
 
@@ -860,6 +861,8 @@ pub fn case_result(c: &CaseResult) -> pb::CaseResult {
         elapsed_ms: c.elapsed_ms,
         stein_ms: c.stein_ms,
         disk_margins: c.disk_margins.iter().map(disk_margin).collect(),
+        time_response: c.time_response.as_ref().map(time_response),
+        warnings: c.warnings.clone(),
         requirements: requirement_results(&c.requirements),
     }
 }
@@ -1236,6 +1239,7 @@ pub fn envelope_request(j: &EnvelopeJob) -> pb::EnvelopeRequest {
             phase_margin_deg: Some(r.phase_margin_deg),
             ms_max: r.ms_max,
         }),
+        time_response: j.time_response.as_ref().map(time_response_message),
         schedule: j.schedule.as_ref().map(|s| pb::ScheduleSpec {
             variables: s.variables.clone(),
             polynomial_degree: s.polynomial_degree.map(count),

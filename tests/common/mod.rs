@@ -5,7 +5,7 @@ use waterbed::analysis::{analyze, AnalysisOptions, AnalysisReport};
 use waterbed::design::evaluator::GridEvaluator;
 use waterbed::design::schedule::ScheduleBasis;
 use waterbed::design::scheduled::ScheduleOutcome;
-use waterbed::design::{DesignReport, Objective, StructureKind, FINAL_INNER_TOL};
+use waterbed::design::{ControllerReport, DesignReport, Objective, StructureKind, FINAL_INNER_TOL};
 use waterbed::job::pi_lead2;
 use waterbed::job::DesignJob;
 use waterbed::lti::BlockSpec;
@@ -100,7 +100,11 @@ pub fn lead_grid(j: &DesignJob, nz: usize, nr: usize) -> Vec<Vec<f64>> {
 /// The controller rebuilt from the report's numbers, independently of the
 /// design module's own polynomials.
 pub fn controller_block(r: &DesignReport) -> BlockSpec {
-    let c = &r.controller;
+    controller_spec(&r.controller)
+}
+
+/// [`controller_block`] of a controller report (an envelope case's).
+pub fn controller_spec(c: &ControllerReport) -> BlockSpec {
     match c.structure {
         StructureKind::Pi => BlockSpec::Tf {
             num: vec![c.kp, c.ki],
