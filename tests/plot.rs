@@ -1046,3 +1046,18 @@ fn nichols_refuses_bad_saved_data_naming_the_field() {
     };
     assert!(nichols_data(&l, &r, &few).is_err());
 }
+
+/// A phase just below 0° folds to −359.99999…°, which the saved 7 digits
+/// would round to −360°, outside (−360°, 0°]: it is saved as 0°. Found by
+/// the random-loop property test: −1e-4/(s − 4.11) with a 2 ms delay.
+#[test]
+fn nichols_saved_phases_stay_in_the_fold() {
+    let l = tf_loop(&[(&[-1e-4], &[1.0, -4.109615556731132])], 0.002);
+    let r = report(&l);
+    let d = nichols_data(&l, &r, &NicholsPlotOptions::default()).expect("data");
+    assert!(
+        d.l.iter().any(|p| p[1] == 0.0),
+        "a sample rounds onto the fold"
+    );
+    assert!(d.l.iter().all(|p| p[1] > -360.0 && p[1] <= 0.0));
+}

@@ -1511,6 +1511,32 @@ pub struct Verified {
     pub ccp_reason: String,
 }
 
+impl Verified {
+    /// Gains `x` with their analyses and round check, the verdict, the
+    /// rounds run, the CCP steps and why the last run stopped.
+    fn checked(
+        x: Vec<f64>,
+        (analyses, check): (Vec<AnalysisReport>, &RoundCheck),
+        verified: bool,
+        rounds: usize,
+        steps: Vec<InnerStep>,
+        ccp_reason: String,
+    ) -> Self {
+        Verified {
+            x,
+            j_grid: check.j_grid,
+            j_true: check.j_true,
+            cap_excess: check.cap_excess,
+            analysis: worst_loop(&analyses).clone(),
+            analyses,
+            verified,
+            rounds,
+            steps,
+            ccp_reason,
+        }
+    }
+}
+
 /// CCP to convergence, then the continuous check: the core's `analyze`
 /// M_s and Brent-refined maxima of |S|·c and |L| are compared with the grid
 /// values; the worst frequencies are added and the CCP re-run until they
@@ -1544,36 +1570,29 @@ pub fn verify(
             if let Some((x, (analyses, check))) =
                 feasible_toward(ws, &x, &anchor, signs, tol, max_iter)?
             {
-                return Ok(Verified {
+                let reason = format!(
+                    "{}; the last gains verified continuously on the segment toward a verified design",
+                    out.reason
+                );
+                return Ok(Verified::checked(
                     x,
-                    j_grid: check.j_grid,
-                    j_true: check.j_true,
-                    cap_excess: check.cap_excess,
-                    analysis: worst_loop(&analyses).clone(),
-                    analyses,
-                    verified: true,
-                    rounds: round,
+                    (analyses, &check),
+                    true,
+                    round,
                     steps,
-                    ccp_reason: format!(
-                        "{}; the last gains verified continuously on the segment toward a verified design",
-                        out.reason
-                    ),
-                });
+                    reason,
+                ));
             }
         }
         if ok || round == MAX_VERIFY_ROUNDS {
-            return Ok(Verified {
+            return Ok(Verified::checked(
                 x,
-                j_grid: check.j_grid,
-                j_true: check.j_true,
-                cap_excess: check.cap_excess,
-                analysis: worst_loop(&analyses).clone(),
-                analyses,
-                verified: ok,
-                rounds: round,
+                (analyses, &check),
+                ok,
+                round,
                 steps,
-                ccp_reason: out.reason,
-            });
+                out.reason,
+            ));
         }
         ws.insert_per_plant(&check.worst_frequencies(&analyses));
         pull_onto_cap(ws, &mut x);
@@ -1839,18 +1858,16 @@ pub(crate) fn smooth_verified(
         steps.extend(out.steps.iter().copied());
         last.clone_from(&out.x);
         if let Some((analyses, check)) = passes_checks(ws, &out.x, ms_cap)? {
-            return Ok(Some(Verified {
-                x: out.x,
-                j_grid: check.j_grid,
-                j_true: check.j_true,
-                cap_excess: check.cap_excess,
-                analysis: worst_loop(&analyses).clone(),
-                analyses,
-                verified: true,
-                rounds: v.rounds + round,
+            let reason = format!("{}; smoothed: {}", v.ccp_reason, out.reason);
+            let rounds = v.rounds + round;
+            return Ok(Some(Verified::checked(
+                out.x,
+                (analyses, &check),
+                true,
+                rounds,
                 steps,
-                ccp_reason: format!("{}; smoothed: {}", v.ccp_reason, out.reason),
-            }));
+                reason,
+            )));
         }
         let analyses = analyze_designed(ws, &out.x);
         match analyses {
@@ -1864,29 +1881,38 @@ pub(crate) fn smooth_verified(
         // starts from it.
         x.clone_from(&v.x);
     }
+    smoothed_toward(ws, v, &last, ms_cap, steps)
+}
+
+/// The gains nearest `last` on the segment back to `v` that pass every
+/// continuous check at `ms_cap` (bisection), `None` when only v's do.
+fn smoothed_toward(
+    ws: &mut Workspace,
+    v: &Verified,
+    last: &[f64],
+    ms_cap: f64,
+    steps: Vec<InnerStep>,
+) -> Result<Option<Verified>> {
     let Some(at_v) = passes_checks(ws, &v.x, ms_cap)? else {
         return Ok(None);
     };
-    let (g, (analyses, check)) =
-        bisect_toward(&last, &v.x, at_v, |g| passes_checks(ws, g, ms_cap))?;
+    let (g, (analyses, check)) = bisect_toward(last, &v.x, at_v, |g| passes_checks(ws, g, ms_cap))?;
     if g == v.x {
         return Ok(None);
     }
-    Ok(Some(Verified {
-        x: g,
-        j_grid: check.j_grid,
-        j_true: check.j_true,
-        cap_excess: check.cap_excess,
-        analysis: worst_loop(&analyses).clone(),
-        analyses,
-        verified: true,
-        rounds: v.rounds + MAX_VERIFY_ROUNDS,
+    let reason = format!(
+        "{}; smoothed to the last gains that pass on the segment back to the design",
+        v.ccp_reason
+    );
+    let rounds = v.rounds + MAX_VERIFY_ROUNDS;
+    Ok(Some(Verified::checked(
+        g,
+        (analyses, &check),
+        true,
+        rounds,
         steps,
-        ccp_reason: format!(
-            "{}; smoothed to the last gains that pass on the segment back to the design",
-            v.ccp_reason
-        ),
-    }))
+        reason,
+    )))
 }
 
 /// The point of the segment from `x` (t = 0, taken to fail) to `end`

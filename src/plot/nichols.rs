@@ -19,16 +19,11 @@
 use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
-use super::common::{
-    logspace, num, render, sig, Axis, Figure, Mark, Note, Panel, Series, Shape, Styles,
-};
+use super::common::{num, render, sig, Axis, Figure, Mark, Note, Panel, Series, Shape, Styles};
 use crate::analysis::AnalysisReport;
 use crate::error::{Error, Result};
 use crate::limits::{ms_for_gain_margin_db, ms_for_phase_margin_deg};
 use crate::lti::OpenLoop;
-
-/// Default number of frequency samples.
-pub const DEFAULT_POINTS: usize = 2000;
 
 /// Vertices of each contour (closed curves).
 const CONTOUR_POINTS: usize = 360;
@@ -46,7 +41,8 @@ pub struct NicholsPlotOptions {
     /// default (−360°, 0°] by the larger of ±24 dB and 6 dB beyond the
     /// margin points, at most ±60 dB.
     pub window: Option<[f64; 4]>,
-    /// Frequency samples (log-spaced on the analysis grid; default 2000).
+    /// Frequency samples (log-spaced on the analysis grid; default
+    /// [`super::nyquist::DEFAULT_POINTS`]).
     pub points: Option<usize>,
     /// Figure title.
     pub title: Option<String>,
@@ -129,6 +125,17 @@ pub fn nichols_point(z: Complex64) -> Option<[f64; 2]> {
     p.iter().all(|v| v.is_finite()).then_some(p)
 }
 
+/// A folded phase rounded to 7 digits and still in (−360, 0] (−359.99999…
+/// rounds to −360, which is 0).
+fn saved_phase(p: f64) -> f64 {
+    let r = sig(p);
+    if r <= -360.0 {
+        r + 360.0
+    } else {
+        r
+    }
+}
+
 /// The contour |1 + L| = 1/`ms` as [phase °, dB] points (the point L = 0,
 /// reached only at M_s = 1, is left out).
 pub fn ms_contour(ms: f64) -> Vec<[f64; 2]> {
@@ -188,24 +195,11 @@ pub fn nichols_data(
     if let Some(w) = &opts.window {
         check_window(w, "window")?;
     }
-    let n = opts.points.unwrap_or(DEFAULT_POINTS);
-    if !(10..=50_000).contains(&n) {
-        return Err(Error::invalid(
-            "points",
-            format!("is {n}; must be between 10 and 50000"),
-        ));
-    }
-    let (a, b) = (report.grid.w_min, report.grid.w_max);
-    let (a, b) = if a.is_finite() && b.is_finite() && a > 0.0 && b > a {
-        (a, b)
-    } else {
-        (1e-3, 1e3)
-    };
-    let w = logspace(a, b, n);
+    let w = super::nyquist::polar_frequencies(report, opts.points)?;
     let samples: Vec<[f64; 3]> = w
         .iter()
         .zip(l.response_on(&w))
-        .filter_map(|(&wk, z)| nichols_point(z).map(|[p, g]| [wk, sig(p), sig(g)]))
+        .filter_map(|(&wk, z)| nichols_point(z).map(|[p, g]| [wk, saved_phase(p), sig(g)]))
         .collect();
     let at = |freq: f64| nichols_point(l.response(freq));
     let gain_margins: Vec<NicholsPoint> = report

@@ -91,6 +91,30 @@ pub struct NyquistData {
     pub window: [f64; 4],
 }
 
+/// `points` (default [`DEFAULT_POINTS`], 10 to 50 000; errors name
+/// `points`) log-spaced frequencies, rad/s, over the analysis grid of
+/// `report` (1e-3 to 1e3 when it has none): the samples of the Nyquist and
+/// Nichols curves.
+pub(super) fn polar_frequencies(
+    report: &AnalysisReport,
+    points: Option<usize>,
+) -> Result<Vec<f64>> {
+    let n = points.unwrap_or(DEFAULT_POINTS);
+    if !(10..=50_000).contains(&n) {
+        return Err(Error::invalid(
+            "points",
+            format!("is {n}; must be between 10 and 50000"),
+        ));
+    }
+    let (a, b) = (report.grid.w_min, report.grid.w_max);
+    let (a, b) = if a.is_finite() && b.is_finite() && a > 0.0 && b > a {
+        (a, b)
+    } else {
+        (1e-3, 1e3)
+    };
+    Ok(logspace(a, b, n))
+}
+
 fn default_window(gms: &[GainMarginPoint]) -> [f64; 4] {
     let left = gms
         .iter()
@@ -114,20 +138,7 @@ pub fn nyquist_data(
             ));
         }
     }
-    let n = opts.points.unwrap_or(DEFAULT_POINTS);
-    if !(10..=50_000).contains(&n) {
-        return Err(Error::invalid(
-            "points",
-            format!("is {n}; must be between 10 and 50000"),
-        ));
-    }
-    let (a, b) = (report.grid.w_min, report.grid.w_max);
-    let (a, b) = if a.is_finite() && b.is_finite() && a > 0.0 && b > a {
-        (a, b)
-    } else {
-        (1e-3, 1e3)
-    };
-    let w = logspace(a, b, n);
+    let w = polar_frequencies(report, opts.points)?;
     let resp = l.response_on(&w);
     let samples: Vec<[f64; 3]> = w
         .iter()
