@@ -356,9 +356,11 @@ pub fn render_nichols(d: &NicholsData) -> Result<Figure> {
             5,
         ));
         if let Some(wk) = d.ms_freq {
+            // Right of the point, away from 0 dB, where the phase-margin
+            // label sits.
             notes.push(Note {
                 at: (p, g),
-                offset: (10, 16),
+                offset: (10, if g > 0.0 { -14 } else { 16 }),
                 text: format!("M_s at ω = {} rad/s", num(wk)),
                 anchor_right: false,
             });
@@ -410,8 +412,7 @@ fn margin_marks(d: &NicholsData, st: &mut Styles, series: &mut Vec<Series>, note
         for (j, p) in points.iter().filter(|p| p.critical).enumerate() {
             notes.push(Note {
                 at: (p.phase_deg, p.gain_db),
-                // Above right, the second gain margin below left (apart
-                // from the M_s note, which sits below right).
+                // Above right; the second gain margin below left.
                 offset: if k == 1 || j % 2 == 0 {
                     (8, -14)
                 } else {
