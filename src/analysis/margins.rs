@@ -54,6 +54,9 @@ pub struct PhaseMargin {
     /// in [0°, 360°) divided by ω_gc, seconds (at most f64::MAX, for a
     /// crossover below ~1e-308 rad/s).
     pub delay_margin: f64,
+    /// The delay margin in samples, `delay_margin`/T (discrete loops only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delay_margin_samples: Option<f64>,
     /// Smallest |phase margin| of the loop.
     pub critical: bool,
     /// Smallest delay margin of the loop.
@@ -431,7 +434,7 @@ impl GainMargin {
     }
 }
 
-fn gain_margin(v: Complex64, w: f64) -> GainMargin {
+pub(crate) fn gain_margin(v: Complex64, w: f64) -> GainMargin {
     let factor = 1.0 / v.norm();
     GainMargin {
         factor,
@@ -446,7 +449,7 @@ fn gain_margin(v: Complex64, w: f64) -> GainMargin {
     }
 }
 
-fn phase_margin(v: Complex64, w: f64) -> PhaseMargin {
+pub(crate) fn phase_margin(v: Complex64, w: f64) -> PhaseMargin {
     let mut deg = 180.0 + v.arg().to_degrees();
     if deg > 180.0 {
         deg -= 360.0;
@@ -458,12 +461,13 @@ fn phase_margin(v: Complex64, w: f64) -> PhaseMargin {
         // A crossover below ~1e-308 rad/s: the delay margin exceeds f64 and
         // is reported as its largest value.
         delay_margin: (positive.to_radians() / w).min(f64::MAX),
+        delay_margin_samples: None,
         critical: false,
         critical_delay: false,
     }
 }
 
-fn mark_critical(gms: &mut [GainMargin], pms: &mut [PhaseMargin]) {
+pub(crate) fn mark_critical(gms: &mut [GainMargin], pms: &mut [PhaseMargin]) {
     let lower = gms
         .iter()
         .enumerate()

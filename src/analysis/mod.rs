@@ -9,6 +9,7 @@
 
 pub mod bode_integral;
 pub mod closed_loop;
+pub mod discrete;
 pub mod disk;
 pub mod margins;
 pub mod peaks;
@@ -20,6 +21,7 @@ pub mod stability;
 pub mod time_response;
 
 pub use bode_integral::{bode_integral, BodeIntegral};
+pub use discrete::analyze_discrete;
 pub use disk::{disk_margins, DiskMargin, DEFAULT_DISK_SKEWS, MAX_DISK_SKEWS};
 pub use margins::{crossovers, GainMargin, MarginSide, Margins, PhaseMargin};
 pub use peaks::{

@@ -71,6 +71,11 @@ pub struct AnalysisReport {
     pub grid: GridInfo,
     /// What the analysis could not do or found doubtful, in words.
     pub warnings: Vec<String>,
+    /// The sample time T, s, of a discrete loop (analysed on the unit
+    /// circle up to π/T; see [`crate::analysis::discrete`]); absent for a
+    /// continuous loop.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sample_time: Option<f64>,
 }
 
 /// The grid used for the searches.
@@ -180,6 +185,7 @@ pub fn analyze(l: &OpenLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
             points: grid.len(),
         },
         warnings,
+        sample_time: None,
     })
 }
 

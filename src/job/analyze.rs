@@ -7,7 +7,7 @@ use crate::analysis::requirements::{
     check_requirements, LoopMargins, RequirementResult, Requirements,
 };
 use crate::analysis::time_response::{TimeResponse, TimeResponseSpec};
-use crate::analysis::{analyze, AnalysisOptions, AnalysisReport};
+use crate::analysis::{analyze, analyze_discrete, AnalysisOptions, AnalysisReport};
 use crate::limits::{hardware_bandwidth, limit_report, HardwareLimits, LimitReport};
 use crate::lti::{FrequencyGrid, LoopSpec};
 
@@ -109,39 +109,25 @@ pub struct AnalyzeOutput {
     pub time_response: Option<TimeResponse>,
 }
 
-/// Validates the job and analyses its loop.
+/// Validates the job and analyses its loop (on the unit circle when its
+/// blocks are in z).
 pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
+    if job.loop_spec.is_discrete() {
+        return run_discrete_analyze(job);
+    }
     let l = job.loop_spec.to_open_loop("loop")?;
-    let grid = match job.grid {
-        Some(g) => Some(FrequencyGrid::log(g.w_min, g.w_max, g.points)?),
-        None => None,
-    };
-    if let Some(s) = &job.disk_skews {
-        crate::analysis::disk::check_skews(s, "disk_skews")?;
-    }
-    if let Some(r) = &job.requirements {
-        r.validate()?;
-    }
+    let grid = job_grid(job)?;
     if let Some(t) = &job.time_response {
         super::response::check_time_response(t, Some(l.blocks().len()))?;
+    }
+    if let Some(lim) = &job.limits {
+        check_limits(lim)?;
     }
     let opts = AnalysisOptions {
         grid,
         points_per_decade: None,
         disk_skews: job.disk_skews.clone(),
     };
-    // Invalid limits are the user's to fix: reject them before any work.
-    if let Some(lim) = &job.limits {
-        hardware_bandwidth(&lim.hardware()).map_err(|e| e.within("limits"))?;
-        if let Some(w) = lim.omega_1 {
-            if !(w.is_finite() && w > 0.0) {
-                return Err(crate::Error::invalid(
-                    "limits.omega_1",
-                    format!("is {w}; the performance bandwidth Ω₁ must be a positive frequency in rad/s"),
-                ));
-            }
-        }
-    }
     let mut analysis = analyze(&l, &opts)?;
     let limit = match &job.limits {
         None => None,
@@ -180,5 +166,77 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
         limit,
         requirements,
         time_response,
+    })
+}
+
+/// The job's explicit grid, and its skews and requirements checked (the
+/// validation both kinds of loop share).
+fn job_grid(job: &AnalyzeJob) -> crate::Result<Option<FrequencyGrid>> {
+    let grid = match job.grid {
+        Some(g) => Some(FrequencyGrid::log(g.w_min, g.w_max, g.points)?),
+        None => None,
+    };
+    if let Some(s) = &job.disk_skews {
+        crate::analysis::disk::check_skews(s, "disk_skews")?;
+    }
+    if let Some(r) = &job.requirements {
+        r.validate()?;
+    }
+    Ok(grid)
+}
+
+/// Invalid limits are the user's to fix: rejected before any work.
+fn check_limits(lim: &AnalyzeLimits) -> crate::Result<()> {
+    hardware_bandwidth(&lim.hardware()).map_err(|e| e.within("limits"))?;
+    if let Some(w) = lim.omega_1 {
+        if !(w.is_finite() && w > 0.0) {
+            return Err(crate::Error::invalid(
+                "limits.omega_1",
+                format!(
+                    "is {w}; the performance bandwidth Ω₁ must be a positive frequency in rad/s"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The analyze job of a loop in z: the unit-circle analysis and the
+/// requirements; time responses are refused and the `limit` section is
+/// left out with a warning (both are continuous-time only so far).
+fn run_discrete_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
+    let l = job.loop_spec.to_discrete_loop("loop")?;
+    let grid = job_grid(job)?;
+    if job.time_response.is_some() {
+        return Err(crate::Error::precondition(
+            "time_response",
+            "step responses of a discrete loop are not available yet (continuous loops only)",
+        ));
+    }
+    if let Some(lim) = &job.limits {
+        check_limits(lim)?;
+    }
+    let opts = AnalysisOptions {
+        grid,
+        points_per_decade: None,
+        disk_skews: job.disk_skews.clone(),
+    };
+    let mut analysis = analyze_discrete(&l, &opts)?;
+    if job.limits.is_some() {
+        analysis.warnings.push(
+            "limit section not computed: the distance to Stein's limit is computed for \
+             continuous loops only; the discrete Bode integral is in bode_integral"
+                .into(),
+        );
+    }
+    let requirements = job
+        .requirements
+        .map(|r| check_requirements(&r, &LoopMargins::of_analysis(&analysis)))
+        .unwrap_or_default();
+    Ok(AnalyzeOutput {
+        analysis,
+        limit: None,
+        requirements,
+        time_response: None,
     })
 }

@@ -6,6 +6,7 @@
 //! responses are exact: a delay is e^{−jωτ}, never a Padé approximant.
 
 mod block;
+mod discrete;
 mod factored;
 mod grid;
 mod open_loop;
@@ -15,6 +16,9 @@ mod spec;
 mod state_space;
 
 pub use block::{Block, Delay, PitchOutput, ShortPeriod, TransferFunction, Zpk, MAX_ORDER};
+pub use discrete::{
+    c2d, DiscreteBlock, DiscreteLoop, Discretization, MAX_DELAY_SAMPLES, SAMPLE_TIME_TOL,
+};
 pub(crate) use factored::Factored;
 pub use grid::{
     characteristic_range, FrequencyGrid, MAX_AUTO_POINTS, MAX_GRID_POINTS, NEGLIGIBLE_GAIN,
@@ -22,7 +26,7 @@ pub use grid::{
 pub use open_loop::{Cancellation, OpenLoop, CANCELLATION_TOL};
 pub use poly::{pade_delay, Poly};
 pub use realization::{realize_series, Realization};
-pub use spec::{BlockSpec, LoopSpec, OutputSpec, ShortPeriodSpec};
+pub use spec::{BlockSpec, C2dMethod, C2dSpec, LoopSpec, OutputSpec, ShortPeriodSpec};
 pub use state_space::StateSpace;
 
 use num_complex::Complex64;

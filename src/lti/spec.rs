@@ -4,7 +4,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Block, Delay, OpenLoop, PitchOutput, ShortPeriod, StateSpace, TransferFunction, Zpk};
+use super::{
+    c2d, Block, Delay, DiscreteBlock, DiscreteLoop, Discretization, OpenLoop, PitchOutput,
+    ShortPeriod, StateSpace, TransferFunction, Zpk,
+};
 use crate::error::{Error, Result};
 
 /// One block, externally tagged: `{"tf": {...}}`, `{"delay": 0.02}`, …
@@ -46,6 +49,63 @@ pub enum BlockSpec {
     Delay(f64),
     /// The paper's Eq. 9.
     ShortPeriod(ShortPeriodSpec),
+    /// Transfer function num(z)/den(z) with sample time `dt` s (causal:
+    /// deg num ≤ deg den).
+    Dtf {
+        /// Numerator, descending powers of z.
+        num: Vec<f64>,
+        /// Denominator, descending powers of z.
+        den: Vec<f64>,
+        /// Sample time, s.
+        dt: f64,
+    },
+    /// SISO state space x[k+1] = A x[k] + B u[k], y[k] = C x[k] + D u[k];
+    /// `d` may be omitted (zero).
+    Dss {
+        /// A, n × n, row by row.
+        a: Vec<Vec<f64>>,
+        /// B, n × 1.
+        b: Vec<Vec<f64>>,
+        /// C, 1 × n.
+        c: Vec<Vec<f64>>,
+        /// D, 1 × 1, or empty for zero.
+        #[serde(default)]
+        d: Vec<Vec<f64>>,
+        /// Sample time, s.
+        dt: f64,
+    },
+    /// Continuous blocks in series (delays included) sampled every `dt` s.
+    C2d(C2dSpec),
+}
+
+/// `{"c2d": {"dt", "method"?, "prewarp"?, "blocks"}}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct C2dSpec {
+    /// Sample time, s.
+    pub dt: f64,
+    /// `"zoh"` (default) or `"tustin"`.
+    #[serde(default)]
+    pub method: C2dMethod,
+    /// Tustin only: the frequency, rad/s, where the sampled response is
+    /// made exact (0 < prewarp < π/dt).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prewarp: Option<f64>,
+    /// The continuous blocks sampled together.
+    pub blocks: Vec<BlockSpec>,
+}
+
+/// How `c2d` samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum C2dMethod {
+    /// Exact zero-order hold (a fractional delay by the modified z-transform).
+    #[default]
+    #[serde(alias = "C2D_METHOD_ZOH")]
+    Zoh,
+    /// Tustin's bilinear map, optionally prewarped.
+    #[serde(alias = "C2D_METHOD_TUSTIN")]
+    Tustin,
 }
 
 /// Complex numbers in JSON: read as `{"re", "im"}` objects (protobuf's JSON
@@ -152,11 +212,103 @@ impl BlockSpec {
                 }
                 .to_state_space()?,
             ),
+            BlockSpec::Dtf { .. } | BlockSpec::Dss { .. } | BlockSpec::C2d(_) => {
+                return Err(Error::precondition(
+                    self.kind(),
+                    "a discrete block in a continuous loop: a loop is continuous or discrete, \
+                     never a mix (sample the continuous blocks with c2d; discrete loops are \
+                     analysed by the analyze job, not yet designed)",
+                ))
+            }
         })
+    }
+
+    /// The JSON tag of the block: `tf`, `dtf`, `c2d`, …
+    pub fn kind(&self) -> &'static str {
+        match self {
+            BlockSpec::Tf { .. } => "tf",
+            BlockSpec::Zpk { .. } => "zpk",
+            BlockSpec::Ss { .. } => "ss",
+            BlockSpec::Delay(_) => "delay",
+            BlockSpec::ShortPeriod(_) => "short_period",
+            BlockSpec::Dtf { .. } => "dtf",
+            BlockSpec::Dss { .. } => "dss",
+            BlockSpec::C2d(_) => "c2d",
+        }
+    }
+
+    /// Whether the block is in z (`dtf`, `dss`, `c2d`).
+    pub fn is_discrete(&self) -> bool {
+        matches!(
+            self,
+            BlockSpec::Dtf { .. } | BlockSpec::Dss { .. } | BlockSpec::C2d(_)
+        )
+    }
+
+    /// The validated discrete block; errors carry paths relative to the
+    /// block, and a continuous block is refused.
+    pub fn to_discrete_block(&self) -> Result<DiscreteBlock> {
+        match self {
+            BlockSpec::Dtf { num, den, dt } => DiscreteBlock::tf(num, den, *dt),
+            BlockSpec::Dss { a, b, c, d, dt } => DiscreteBlock::ss(a, b, c, d, *dt),
+            BlockSpec::C2d(spec) => spec.to_discrete_block().map_err(|e| e.within("c2d")),
+            other => Err(Error::precondition(
+                other.kind(),
+                "a continuous block in a discrete loop: a loop is continuous or discrete, \
+                 never a mix; sample it with {\"c2d\": {\"dt\", \"blocks\": [...]}}",
+            )),
+        }
+    }
+}
+
+impl C2dSpec {
+    /// The sampled block; errors name `dt`, `method`, `prewarp` or
+    /// `blocks[i]…`.
+    pub fn to_discrete_block(&self) -> Result<DiscreteBlock> {
+        if self.blocks.is_empty() {
+            return Err(Error::invalid("blocks", "c2d needs at least one block"));
+        }
+        let blocks = self
+            .blocks
+            .iter()
+            .enumerate()
+            .map(|(i, b)| b.to_block().map_err(|e| e.within(&format!("blocks[{i}]"))))
+            .collect::<Result<Vec<_>>>()?;
+        let method =
+            match (self.method, self.prewarp) {
+                (C2dMethod::Zoh, Some(_)) => return Err(Error::invalid(
+                    "prewarp",
+                    "prewarping applies to tustin only; zoh is exact at every frequency's samples",
+                )),
+                (C2dMethod::Zoh, None) => Discretization::Zoh,
+                (C2dMethod::Tustin, prewarp) => Discretization::Tustin { prewarp },
+            };
+        c2d(&blocks, self.dt, method)
     }
 }
 
 impl LoopSpec {
+    /// Whether any block is in z: the loop is then analysed as a
+    /// discrete loop (see [`LoopSpec::to_discrete_loop`]).
+    pub fn is_discrete(&self) -> bool {
+        self.blocks.iter().any(BlockSpec::is_discrete)
+    }
+
+    /// The validated discrete loop; `prefix` as for
+    /// [`LoopSpec::to_open_loop`]. Every block must be in z.
+    pub fn to_discrete_loop(&self, prefix: &str) -> Result<DiscreteLoop> {
+        let blocks = self
+            .blocks
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                b.to_discrete_block()
+                    .map_err(|e| e.within(&format!("{prefix}.blocks[{i}]")))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        DiscreteLoop::new(blocks).map_err(|e| e.within(prefix))
+    }
+
     /// The validated loop; `prefix` is the path of this loop in the input
     /// (e.g. `loop` or `plant`), so errors read `loop.blocks[2].tf.den: …`.
     pub fn to_open_loop(&self, prefix: &str) -> Result<OpenLoop> {

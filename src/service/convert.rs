@@ -28,7 +28,7 @@ use crate::limits::{
     CloudFit, CloudLine, CloudPoint, IdealFit, LimitReport, RealizableFit, SensitivityFloor,
     SteinTerms,
 };
-use crate::lti::{BlockSpec, LoopSpec, OutputSpec, ShortPeriodSpec};
+use crate::lti::{BlockSpec, C2dMethod, C2dSpec, LoopSpec, OutputSpec, ShortPeriodSpec};
 
 fn missing(field: &str) -> Error {
     Error::invalid(field, "missing")
@@ -72,7 +72,7 @@ pub fn block_spec(b: &pb::Block, path: &str) -> Result<BlockSpec> {
         None => {
             return Err(Error::invalid(
                 path,
-                "no block kind set (one of tf, zpk, ss, delay, short_period)",
+                "no block kind set (one of tf, zpk, ss, delay, short_period, dtf, dss, c2d)",
             ))
         }
         Some(Kind::Tf(tf)) => BlockSpec::Tf {
@@ -91,6 +91,38 @@ pub fn block_spec(b: &pb::Block, path: &str) -> Result<BlockSpec> {
             d: rows(&ss.d),
         },
         Some(Kind::Delay(t)) => BlockSpec::Delay(*t),
+        Some(Kind::Dtf(tf)) => BlockSpec::Dtf {
+            num: tf.num.clone(),
+            den: tf.den.clone(),
+            dt: tf.dt,
+        },
+        Some(Kind::Dss(ss)) => BlockSpec::Dss {
+            a: rows(&ss.a),
+            b: rows(&ss.b),
+            c: rows(&ss.c),
+            d: rows(&ss.d),
+            dt: ss.dt,
+        },
+        Some(Kind::C2d(c)) => BlockSpec::C2d(C2dSpec {
+            dt: c.dt,
+            method: match pb::C2dMethod::try_from(c.method) {
+                Ok(pb::C2dMethod::Unspecified | pb::C2dMethod::Zoh) => C2dMethod::Zoh,
+                Ok(pb::C2dMethod::Tustin) => C2dMethod::Tustin,
+                Err(_) => {
+                    return Err(Error::invalid(
+                        format!("{path}.c2d.method"),
+                        format!("unknown value {}", c.method),
+                    ))
+                }
+            },
+            prewarp: c.prewarp,
+            blocks: c
+                .blocks
+                .iter()
+                .enumerate()
+                .map(|(i, b)| block_spec(b, &format!("{path}.c2d.blocks[{i}]")))
+                .collect::<Result<Vec<_>>>()?,
+        }),
         Some(Kind::ShortPeriod(sp)) => BlockSpec::ShortPeriod(ShortPeriodSpec {
             z_alpha: sp.z_alpha,
             z_q: sp.z_q,
@@ -531,6 +563,7 @@ fn phase_margin(m: &PhaseMargin) -> pb::PhaseMargin {
         delay_margin: m.delay_margin,
         critical: m.critical,
         critical_delay: m.critical_delay,
+        delay_margin_samples: m.delay_margin_samples,
     }
 }
 
@@ -582,6 +615,7 @@ pub fn analysis_report(a: &AnalysisReport, limit: Option<&LimitReport>) -> pb::A
         warnings: a.warnings.clone(),
         limit: limit.map(limit_report),
         figures: Vec::new(),
+        sample_time: a.sample_time,
     }
 }
 
@@ -1084,47 +1118,69 @@ fn plant_result(p: &crate::design::PlantResult) -> pb::PlantResult {
 
 /// A loop as a proto message (for clients such as the demo and the tests).
 pub fn loop_message(l: &LoopSpec) -> pb::Loop {
+    pb::Loop {
+        blocks: l.blocks.iter().map(block_message).collect(),
+    }
+}
+
+/// One block as a proto message.
+fn block_message(b: &BlockSpec) -> pb::Block {
     use pb::block::Kind;
     let rows = |m: &[Vec<f64>]| -> Vec<pb::Row> {
         m.iter().map(|r| pb::Row { values: r.clone() }).collect()
     };
-    let blocks = l
-        .blocks
-        .iter()
-        .map(|b| pb::Block {
-            kind: Some(match b {
-                BlockSpec::Tf { num, den } => Kind::Tf(pb::Tf {
-                    num: num.clone(),
-                    den: den.clone(),
-                }),
-                BlockSpec::Zpk { zeros, poles, gain } => Kind::Zpk(pb::Zpk {
-                    zeros: zeros.iter().map(complex).collect(),
-                    poles: poles.iter().map(complex).collect(),
-                    gain: *gain,
-                }),
-                BlockSpec::Ss { a, b, c, d } => Kind::Ss(pb::Ss {
-                    a: rows(a),
-                    b: rows(b),
-                    c: rows(c),
-                    d: rows(d),
-                }),
-                BlockSpec::Delay(t) => Kind::Delay(*t),
-                BlockSpec::ShortPeriod(sp) => Kind::ShortPeriod(pb::ShortPeriod {
-                    z_alpha: sp.z_alpha,
-                    z_q: sp.z_q,
-                    m_alpha: sp.m_alpha,
-                    m_q: sp.m_q,
-                    z_delta: sp.z_delta,
-                    m_delta: sp.m_delta,
-                    output: match sp.output {
-                        OutputSpec::Q => pb::PitchOutput::Q,
-                        OutputSpec::Alpha => pb::PitchOutput::Alpha,
-                    } as i32,
-                }),
-            }),
-        })
-        .collect();
-    pb::Loop { blocks }
+    let kind = match b {
+        BlockSpec::Tf { num, den } => Kind::Tf(pb::Tf {
+            num: num.clone(),
+            den: den.clone(),
+        }),
+        BlockSpec::Zpk { zeros, poles, gain } => Kind::Zpk(pb::Zpk {
+            zeros: zeros.iter().map(complex).collect(),
+            poles: poles.iter().map(complex).collect(),
+            gain: *gain,
+        }),
+        BlockSpec::Ss { a, b, c, d } => Kind::Ss(pb::Ss {
+            a: rows(a),
+            b: rows(b),
+            c: rows(c),
+            d: rows(d),
+        }),
+        BlockSpec::Delay(t) => Kind::Delay(*t),
+        BlockSpec::ShortPeriod(sp) => Kind::ShortPeriod(pb::ShortPeriod {
+            z_alpha: sp.z_alpha,
+            z_q: sp.z_q,
+            m_alpha: sp.m_alpha,
+            m_q: sp.m_q,
+            z_delta: sp.z_delta,
+            m_delta: sp.m_delta,
+            output: match sp.output {
+                OutputSpec::Q => pb::PitchOutput::Q,
+                OutputSpec::Alpha => pb::PitchOutput::Alpha,
+            } as i32,
+        }),
+        BlockSpec::Dtf { num, den, dt } => Kind::Dtf(pb::Dtf {
+            num: num.clone(),
+            den: den.clone(),
+            dt: *dt,
+        }),
+        BlockSpec::Dss { a, b, c, d, dt } => Kind::Dss(pb::Dss {
+            a: rows(a),
+            b: rows(b),
+            c: rows(c),
+            d: rows(d),
+            dt: *dt,
+        }),
+        BlockSpec::C2d(c) => Kind::C2d(pb::C2d {
+            dt: c.dt,
+            method: match c.method {
+                C2dMethod::Zoh => pb::C2dMethod::Zoh,
+                C2dMethod::Tustin => pb::C2dMethod::Tustin,
+            } as i32,
+            prewarp: c.prewarp,
+            blocks: c.blocks.iter().map(block_message).collect(),
+        }),
+    };
+    pb::Block { kind: Some(kind) }
 }
 
 /// DesignStream's request carries Design's fields (the same JSON body); the
