@@ -77,7 +77,7 @@ pub fn analyze_discrete(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Anal
     let sum_ln: f64 = unstable.iter().map(|p| p.norm().ln()).sum::<f64>() + 0.0;
     let cl = closed_loop_poles(l)?;
     let radius = cl.iter().map(|z| z.norm()).fold(0.0, f64::max);
-    let marginal = radius >= 1.0 - UNIT_CIRCLE_TOL && radius <= 1.0 + UNIT_CIRCLE_TOL;
+    let marginal = (1.0 - UNIT_CIRCLE_TOL..=1.0 + UNIT_CIRCLE_TOL).contains(&radius);
     let stable = radius < 1.0 - UNIT_CIRCLE_TOL;
     if marginal {
         warnings.push(format!(
@@ -163,7 +163,6 @@ pub fn analyze_discrete(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Anal
 /// ladder across every root near the unit circle.
 fn frequencies(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Vec<f64>> {
     let nyquist = l.nyquist_frequency();
-    let dt = l.dt();
     let mut w: Vec<f64> = match &opts.grid {
         Some(g) => {
             let below: Vec<f64> = g
@@ -193,7 +192,6 @@ fn frequencies(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Vec<f64>> {
     w.push(nyquist);
     w.sort_by(f64::total_cmp);
     w.dedup();
-    let _ = dt;
     Ok(w)
 }
 

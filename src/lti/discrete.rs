@@ -110,7 +110,7 @@ impl DiscreteBlock {
         })
     }
 
-    /// x[k+1] = A x[k] + B u[k], y[k] = C x[k] + D u[k], sample time `dt` s.
+    /// `x[k+1] = A x[k] + B u[k]`, `y[k] = C x[k] + D u[k]`, sample time `dt` s.
     pub fn ss(
         a: &[Vec<f64>],
         b: &[Vec<f64>],
@@ -265,7 +265,7 @@ fn hold_matrices(r: &Realization, h: f64) -> Result<(DMatrix<f64>, DVector<f64>)
     Ok((phi, gamma))
 }
 
-/// Exact zero-order-hold sampling: x[k+1] = Φx[k] + Γu[k].
+/// Exact zero-order-hold sampling: `x[k+1] = Φx[k] + Γu[k]`.
 fn zoh(r: &Realization, dt: f64) -> Result<Realization> {
     let (phi, gamma) = hold_matrices(r, dt)?;
     Ok(Realization {
@@ -279,9 +279,9 @@ fn zoh(r: &Realization, dt: f64) -> Result<Realization> {
 /// Zero-order hold of a loop delayed by τ = (ℓ − m)T, 0 < m < 1, without
 /// its z^{−(ℓ−1)} (Franklin, Powell & Workman, "Digital Control of Dynamic
 /// Systems", §4.3.4, the modified z-transform in state space):
-/// x[k+1] = Φx[k] + Γ₁v[k] + Γ₂v[k−1], y[k] = Cx[k] + D v[k−1], with
+/// `x[k+1] = Φx[k] + Γ₁v[k] + Γ₂v[k−1]`, `y[k] = Cx[k] + D v[k−1]`, with
 /// Γ₁ = ∫₀^{mT} e^{Aσ}dσ B and Γ₂ = e^{AmT} ∫₀^{(1−m)T} e^{Aσ}dσ B; the
-/// previous input v[k−1] is one more state.
+/// previous input `v[k−1]` is one more state.
 fn zoh_fractional(r: &Realization, dt: f64, m: f64) -> Result<Realization> {
     let n = r.order();
     let (phi, _) = hold_matrices(r, dt)?;

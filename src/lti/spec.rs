@@ -59,7 +59,7 @@ pub enum BlockSpec {
         /// Sample time, s.
         dt: f64,
     },
-    /// SISO state space x[k+1] = A x[k] + B u[k], y[k] = C x[k] + D u[k];
+    /// SISO state space `x[k+1] = A x[k] + B u[k]`, `y[k] = C x[k] + D u[k]`;
     /// `d` may be omitted (zero).
     Dss {
         /// A, n × n, row by row.

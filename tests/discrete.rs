@@ -1,0 +1,393 @@
+//! Discrete loops: c2d and the unit-circle analysis against python-control
+//! (tests/golden/gen_discrete.py: `sample_system`, discrete
+//! `stability_margins`, a dense M_s reference), closed forms, the discrete
+//! Bode integral on random loops, and refusals naming the field.
+
+mod common;
+
+use num_complex::Complex64;
+use proptest::prelude::*;
+use serde::Deserialize;
+use waterbed::analysis::{analyze_discrete, AnalysisOptions, AnalysisReport};
+use waterbed::job::{run_analyze, AnalyzeJob};
+use waterbed::lti::{BlockSpec, DiscreteBlock, DiscreteLoop, LoopSpec};
+
+const GOLDEN: &str = include_str!("golden/discrete.json");
+
+#[derive(Deserialize)]
+struct Golden {
+    sampled: Vec<Sampled>,
+    loops: Vec<GoldenLoop>,
+}
+
+#[derive(Deserialize)]
+struct Sampled {
+    name: String,
+    block: BlockSpec,
+    thetas: Vec<f64>,
+    response: Vec<[f64; 2]>,
+}
+
+#[derive(Deserialize)]
+struct GoldenLoop {
+    name: String,
+    #[serde(rename = "loop")]
+    spec: LoopSpec,
+    dt: f64,
+    gm: Vec<Option<f64>>,
+    wpc: Vec<Option<f64>>,
+    gm_residual: Vec<Option<f64>>,
+    phase_crossovers: Vec<[f64; 2]>,
+    gain_crossovers: Vec<[f64; 2]>,
+    pm: Vec<Option<f64>>,
+    wgc: Vec<Option<f64>>,
+    closed_loop_stable: bool,
+    ms: f64,
+    ms_freq: f64,
+}
+
+fn golden() -> Golden {
+    serde_json::from_str(GOLDEN).expect("golden/discrete.json parses")
+}
+
+fn analyze_spec(spec: &LoopSpec) -> AnalysisReport {
+    let job = AnalyzeJob {
+        loop_spec: spec.clone(),
+        grid: None,
+        limits: None,
+        disk_skews: None,
+        requirements: None,
+        time_response: None,
+    };
+    run_analyze(&job).expect("discrete analysis").analysis
+}
+
+#[test]
+fn c2d_matches_python_control_sample_system() {
+    let mut worst: f64 = 0.0;
+    for case in golden().sampled {
+        let block = case.block.to_discrete_block().expect(&case.name);
+        for (theta, want) in case.thetas.iter().zip(&case.response) {
+            let want = Complex64::new(want[0], want[1]);
+            let got = block.eval(Complex64::from_polar(1.0, *theta));
+            let err = (got - want).norm() / want.norm();
+            worst = worst.max(err);
+            assert!(
+                err < 1e-9,
+                "{} at θ = {theta}: {got} vs {want} ({err:.1e})",
+                case.name
+            );
+        }
+    }
+    eprintln!("c2d vs python-control sample_system: worst relative error {worst:.1e}");
+}
+
+#[test]
+fn margins_and_peaks_match_python_control() {
+    for case in golden().loops {
+        let r = analyze_spec(&case.spec);
+        let name = &case.name;
+        assert_eq!(r.sample_time, Some(case.dt), "{name}");
+        assert_eq!(r.closed_loop_stable, case.closed_loop_stable, "{name}");
+        common::assert_rel(&format!("{name} M_s"), r.ms, case.ms, 1e-9);
+        common::assert_rel(
+            &format!("{name} M_s frequency"),
+            r.ms_freq.expect("finite peak"),
+            case.ms_freq,
+            1e-5,
+        );
+        // Against the dense reference: every crossover, to 1e-8.
+        for &[w, gm] in &case.phase_crossovers {
+            let m = r
+                .gain_margins
+                .iter()
+                .find(|m| (m.freq - w).abs() <= 1e-8 * w)
+                .unwrap_or_else(|| panic!("{name}: no gain margin at {w}: {:?}", r.gain_margins));
+            common::assert_rel(&format!("{name} gain margin at {w}"), m.factor, gm, 1e-8);
+        }
+        for &[w, pm] in &case.gain_crossovers {
+            let m = r
+                .phase_margins
+                .iter()
+                .find(|m| (m.freq - w).abs() <= 1e-8 * w)
+                .unwrap_or_else(|| panic!("{name}: no phase margin at {w}"));
+            assert!((m.deg - pm).abs() < 1e-7, "{name}: {} vs {pm}", m.deg);
+            let samples = m.delay_margin_samples.expect("discrete delay margin");
+            common::assert_rel(
+                "delay margin in samples",
+                samples * case.dt,
+                m.delay_margin,
+                1e-12,
+            );
+        }
+        assert_eq!(r.phase_margins.len(), case.gain_crossovers.len(), "{name}");
+        // Against python-control's stability_margins: its crossovers at
+        // ω = 0 (the dense grid starts above 0) and wherever its own
+        // crossover satisfies Im L = 0 to 1e-6. It reports gm ≈ 1e-8 at
+        // ω = 0 for a loop with an integrator, where L is infinite, not on
+        // the negative real axis: no margin there.
+        let mut at_dc = 0;
+        for ((gm, w), res) in case.gm.iter().zip(&case.wpc).zip(&case.gm_residual) {
+            let (Some(gm), Some(w)) = (*gm, *w) else {
+                continue;
+            };
+            if gm < 1e-6 || (w > 0.0 && !res.is_some_and(|x| x < 1e-6)) {
+                continue;
+            }
+            at_dc += usize::from(w == 0.0);
+            let m = r
+                .gain_margins
+                .iter()
+                .find(|m| (m.freq - w).abs() <= 1e-6 * w.max(1.0))
+                .unwrap_or_else(|| panic!("{name}: no gain margin at {w}: {:?}", r.gain_margins));
+            common::assert_rel(
+                &format!("{name} python-control gm at {w}"),
+                m.factor,
+                gm,
+                1e-6,
+            );
+        }
+        assert_eq!(
+            r.gain_margins.len(),
+            case.phase_crossovers.len() + at_dc,
+            "{name}: {:?}",
+            r.gain_margins
+        );
+        for (pm, w) in case.pm.iter().zip(&case.wgc) {
+            let (pm, w) = (pm.expect("finite"), w.expect("finite"));
+            let m = r
+                .phase_margins
+                .iter()
+                .find(|m| (m.freq - w).abs() <= 1e-6 * w);
+            let m = m.unwrap_or_else(|| panic!("{name}: no phase margin at {w}"));
+            assert!((m.deg - pm).abs() < 1e-5, "{name}: {} vs {pm}", m.deg);
+        }
+    }
+}
+
+#[test]
+fn first_order_unstable_loop_has_its_closed_forms() {
+    // L = 1/(z − 1.5), T = 0.1 s: closed-loop pole 0.5; |S| = |z − 1.5|/|z − 0.5|
+    // peaks at z = −1 (5/3); stable for 0.5 < k < 2.5; the integral is ln 1.5.
+    let l = DiscreteLoop::new(vec![DiscreteBlock::tf(&[1.0], &[1.0, -1.5], 0.1).unwrap()]).unwrap();
+    let r = analyze_discrete(&l, &AnalysisOptions::default()).unwrap();
+    let nyquist = std::f64::consts::PI / 0.1;
+    assert!(r.closed_loop_stable);
+    assert_eq!(r.closed_loop_poles.len(), 1);
+    assert!((r.closed_loop_poles[0][0] - 0.5).abs() < 1e-15);
+    assert!((r.ms - 5.0 / 3.0).abs() < 1e-14 && r.ms_freq == Some(nyquist));
+    assert!((r.mt - 2.0).abs() < 1e-14 && r.mt_freq == Some(0.0));
+    let factors: Vec<(f64, f64)> = r.gain_margins.iter().map(|m| (m.factor, m.freq)).collect();
+    assert_eq!(factors, vec![(0.5, 0.0), (2.5, nyquist)]);
+    let b = r.bode_integral.expect("integral");
+    assert!(b.applies && (b.theory - 1.5f64.ln()).abs() < 1e-15);
+    assert!(b.relative_error < 1e-12, "{}", b.relative_error);
+    assert!(b.formula.contains("discrete"));
+    // One sample of extra delay puts the closed-loop poles of z² − 1.5z + 1
+    // on the circle: the delay margin is exactly one sample.
+    let pm = &r.phase_margins[0];
+    assert!((pm.delay_margin_samples.unwrap() - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn a_pole_on_the_unit_circle_is_marginal() {
+    // L = 1/z: 1 + L = 0 at z = −1.
+    let l = DiscreteLoop::new(vec![DiscreteBlock::tf(&[1.0], &[1.0, 0.0], 0.02).unwrap()]).unwrap();
+    let r = analyze_discrete(&l, &AnalysisOptions::default()).unwrap();
+    assert!(!r.closed_loop_stable);
+    assert!(r.ms.is_infinite());
+    assert!(
+        r.warnings.iter().any(|w| w.contains("unit circle")),
+        "{:?}",
+        r.warnings
+    );
+    assert!(r.disk_margins.iter().all(|d| d.alpha == 0.0));
+}
+
+#[test]
+fn biproper_loop_integral_includes_the_feedthrough() {
+    // L = (0.5z + 0.2)/(z − 1.2): L(∞) = 0.5, theory ln 1.2 − ln 1.5.
+    let l = DiscreteLoop::new(vec![
+        DiscreteBlock::tf(&[0.5, 0.2], &[1.0, -1.2], 0.1).unwrap()
+    ])
+    .unwrap();
+    let r = analyze_discrete(&l, &AnalysisOptions::default()).unwrap();
+    assert!(r.closed_loop_stable, "{:?}", r.closed_loop_poles);
+    let b = r.bode_integral.unwrap();
+    assert!((b.theory - (1.2f64.ln() - 1.5f64.ln())).abs() < 1e-15);
+    assert!(b.relative_error < 1e-9, "{b:?}");
+    assert!(b.formula.contains("L(∞)"));
+}
+
+/// A random discrete loop: k·Π(z − zᵢ)/Π(z − pᵢ) with real and complex
+/// roots inside and outside the unit circle, and optional delay samples.
+fn random_loop() -> impl Strategy<Value = (Vec<f64>, Vec<f64>, usize, f64)> {
+    (
+        prop::collection::vec((0.05f64..1.6, 0.0f64..3.1), 1..5),
+        prop::collection::vec((0.05f64..1.3, 0.0f64..3.1), 0..3),
+        0usize..3,
+        0.01f64..3.0,
+    )
+        .prop_map(|(poles, zeros, delay, k)| {
+            let poly = |roots: &[(f64, f64)]| {
+                let mut c = vec![1.0];
+                for &(r, a) in roots {
+                    let factor: Vec<f64> = if a < 0.3 {
+                        vec![1.0, -r]
+                    } else {
+                        vec![1.0, -2.0 * r * a.cos(), r * r]
+                    };
+                    let mut next = vec![0.0; c.len() + factor.len() - 1];
+                    for (i, x) in c.iter().enumerate() {
+                        for (j, y) in factor.iter().enumerate() {
+                            next[i + j] += x * y;
+                        }
+                    }
+                    c = next;
+                }
+                c
+            };
+            let den = poly(&poles);
+            let num: Vec<f64> = poly(&zeros).iter().map(|x| x * k).collect();
+            (num, den, delay, k)
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, max_global_rejects: 100_000, ..ProptestConfig::default() })]
+
+    /// The discrete Bode integral equals Σ ln|λᵤ| − ln|1 + L(∞)| to 1e-6
+    /// of its scale on every closed-loop stable random loop; S + T = 1
+    /// bounds M_t by M_s + 1.
+    #[test]
+    fn discrete_bode_integral_holds_on_random_loops((num, den, delay, _k) in random_loop()) {
+        let causal = num.len() <= den.len();
+        prop_assume!(causal);
+        let dt = 0.01;
+        let mut blocks = vec![DiscreteBlock::tf(&num, &den, dt).unwrap()];
+        if delay > 0 {
+            blocks.push(DiscreteBlock::delay(delay, dt).unwrap());
+        }
+        let l = DiscreteLoop::new(blocks).unwrap();
+        let r = analyze_discrete(&l, &AnalysisOptions::default()).unwrap();
+        prop_assert!(r.ms.is_finite() || !r.closed_loop_stable);
+        prop_assert!(r.mt <= r.ms + 1.0 + 1e-9 * r.ms);
+        let radius = r.closed_loop_poles.iter().map(|p| p[0].hypot(p[1])).fold(0.0, f64::max);
+        prop_assume!(r.closed_loop_stable && radius < 0.999);
+        let b = r.bode_integral.unwrap();
+        let unstable: f64 = l.poles().iter().filter(|p| p.norm() > 1.0).map(|p| p.norm().ln()).sum();
+        prop_assert!((b.theory - (unstable - (1.0 + l.at_infinity()).abs().ln())).abs() < 1e-12);
+        prop_assert!(b.relative_error < 1e-6, "{:?} num {:?} den {:?}", b, num, den);
+        // The peak is the supremum: no point of a dense θ grid exceeds it.
+        for k in 1..=4000 {
+            let w = std::f64::consts::PI / dt * k as f64 / 4000.0;
+            let s = 1.0 / (1.0 + l.response(w)).norm();
+            prop_assert!(s <= r.ms * (1.0 + 1e-9), "|S| = {} > M_s = {} at {}", s, r.ms, w);
+        }
+    }
+}
+
+fn refusal(job: &str) -> String {
+    let job: AnalyzeJob = serde_json::from_str(job).expect("job parses");
+    run_analyze(&job).expect_err("refused").to_string()
+}
+
+#[test]
+fn bad_discrete_loops_are_refused_naming_the_field() {
+    let cases = [
+        (
+            r#"{"loop": {"blocks": [{"dtf": {"num": [1], "den": [1, -0.5], "dt": 0.1}}, {"tf": {"num": [1], "den": [1, 1]}}]}}"#,
+            "loop.blocks[1].tf:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"dtf": {"num": [1], "den": [1, -0.5], "dt": 0.1}}, {"dtf": {"num": [1], "den": [1, 0], "dt": 0.2}}]}}"#,
+            "loop.blocks[1]:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"dtf": {"num": [1], "den": [1, -0.5], "dt": 0}}]}}"#,
+            "loop.blocks[0].dtf.dt:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"dtf": {"num": [1, 0, 0], "den": [1, -0.5], "dt": 0.1}}]}}"#,
+            "loop.blocks[0].dtf.num:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"dtf": {"num": [1, "NaN"], "den": [1, -0.5], "dt": 0.1}}]}}"#,
+            "",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"c2d": {"dt": 0.1, "method": "tustin", "blocks": [{"tf": {"num": [1], "den": [1, 1]}}, {"delay": 0.05}]}}]}}"#,
+            "loop.blocks[0].c2d.method:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"c2d": {"dt": 0.1, "prewarp": 3, "blocks": [{"tf": {"num": [1], "den": [1, 1]}}]}}]}}"#,
+            "loop.blocks[0].c2d.prewarp:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"c2d": {"dt": 0.1, "method": "tustin", "prewarp": 40, "blocks": [{"tf": {"num": [1], "den": [1, 1]}}]}}]}}"#,
+            "loop.blocks[0].c2d.prewarp:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"c2d": {"dt": 0.1, "blocks": [{"dtf": {"num": [1], "den": [1, 0], "dt": 0.1}}]}}]}}"#,
+            "loop.blocks[0].c2d.blocks[0].dtf:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"c2d": {"dt": 0.1, "blocks": [{"tf": {"num": [1], "den": [1, -8000]}}]}}]}}"#,
+            "loop.blocks[0].c2d.dt:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"c2d": {"dt": 1e-4, "blocks": [{"tf": {"num": [1], "den": [1, 1]}}, {"delay": 1}]}}]}}"#,
+            "loop.blocks[0].c2d.blocks:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"dtf": {"num": [1], "den": [1, -0.5], "dt": 0.1}}]}, "time_response": {"t_final": 1}}"#,
+            "time_response:",
+        ),
+        (
+            r#"{"loop": {"blocks": [{"dtf": {"num": [1], "den": [1, 1], "dt": 0.1}}]}, "grid": {"w_min": 40, "w_max": 50, "points": 10}}"#,
+            "grid.w_min:",
+        ),
+    ];
+    for (job, field) in cases {
+        if field.is_empty() {
+            // NaN is not JSON: the parser refuses it before validation.
+            assert!(serde_json::from_str::<AnalyzeJob>(job).is_err());
+            continue;
+        }
+        let e = refusal(job);
+        assert!(e.starts_with(field), "{job}\n→ {e}\nwanted {field}");
+    }
+}
+
+#[test]
+fn design_jobs_refuse_discrete_plants_naming_the_block() {
+    let job: waterbed::job::DesignJob = serde_json::from_str(
+        r#"{"plant": {"blocks": [{"dtf": {"num": [1], "den": [1, -1.2], "dt": 0.025}}]},
+            "limits": {"bandwidth_cap": 6.5},
+            "design": {"controller": {"structure": "STRUCTURE_PI"}, "omega_1": 2}}"#,
+    )
+    .unwrap();
+    let e = waterbed::job::run_design(&job)
+        .expect_err("refused")
+        .to_string();
+    assert!(e.starts_with("plant.blocks[0].dtf:"), "{e}");
+}
+
+#[test]
+fn sampling_the_demo_loop_at_40_hz_costs_margin() {
+    // The docs' example: Tustin controller, ZOH plant with the 25 ms delay
+    // (one sample), against the continuous demo loop with the same delay.
+    let digital: AnalyzeJob =
+        serde_json::from_str(include_str!("../docs/examples/analyze_digital.json")).unwrap();
+    let continuous: AnalyzeJob =
+        serde_json::from_str(include_str!("../docs/examples/analyze.json")).unwrap();
+    let d = run_analyze(&digital).unwrap().analysis;
+    let c = run_analyze(&continuous).unwrap().analysis;
+    assert!(d.closed_loop_stable && c.closed_loop_stable);
+    assert!(d.ms > c.ms * 1.1, "digital {} vs continuous {}", d.ms, c.ms);
+    // The open-loop unstable pole maps to e^{pT}: the discrete Σ ln|λ| /T
+    // is the continuous Σ Re p.
+    common::assert_rel("Σ ln|λ|/T", d.sum_unstable_real, c.sum_unstable_real, 1e-9);
+    let b = d.bode_integral.unwrap();
+    assert!(b.relative_error < 1e-9, "{b:?}");
+}
