@@ -8,8 +8,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 use waterbed::analysis::time_response::{time_response, TimeResponseSpec};
 use waterbed::analysis::{
-    analyze, bode_integral, closed_loop_stability, closed_loop_stability_on, crossovers,
-    disk_margins, peak_sensitivity, AnalysisOptions, GridResponse,
+    analyze, analyze_discrete, bode_integral, closed_loop_stability, closed_loop_stability_on,
+    crossovers, disk_margins, peak_sensitivity, AnalysisOptions, GridResponse,
 };
 use waterbed::lti::{Block, FrequencyGrid};
 
@@ -88,6 +88,27 @@ fn bench(c: &mut Criterion) {
         .collect();
     c.bench_function("step_response_10s_10th_order_rational", |b| {
         b.iter(|| black_box(time_response(None, black_box(&rational), &step)))
+    });
+    bench_discrete(c);
+}
+
+/// The demo loop at 40 Hz (docs/examples/analyze_digital.json: Tustin
+/// controller, zero-order-hold plant with the 25 ms delay as one sample):
+/// sampling it, and its whole unit-circle analysis.
+fn bench_discrete(c: &mut Criterion) {
+    let job: waterbed::job::AnalyzeJob =
+        serde_json::from_str(include_str!("../docs/examples/analyze_digital.json"))
+            .expect("docs example parses");
+    let spec = job.loop_spec.clone();
+    let l = spec.to_discrete_loop("loop").expect("discrete loop");
+    let r = analyze_discrete(&l, &AnalysisOptions::default()).expect("analysis");
+    assert!(r.closed_loop_stable);
+    assert!(r.bode_integral.expect("integral").relative_error < 1e-9);
+    c.bench_function("c2d_demo_loop_40hz", |b| {
+        b.iter(|| black_box(black_box(&spec).to_discrete_loop("loop")))
+    });
+    c.bench_function("full_discrete_analysis_demo_40hz", |b| {
+        b.iter(|| black_box(analyze_discrete(black_box(&l), &AnalysisOptions::default())))
     });
 }
 

@@ -65,6 +65,21 @@ TIME_RESPONSE = {
     "warnings": None,
 }
 
+# An analyze job of a discrete loop: what the unit circle says.
+DISCRETE = {
+    "sample_time": None,
+    "closed_loop_stable": None,
+    "open_loop_unstable_poles": None,
+    "gain_margins": (3, None),
+    "phase_margins": (1, None),
+    "ms": None,
+    "ms_freq": None,
+    "disk_margins": None,
+    "bode_integral": {"numeric": None, "theory": None, "relative_error": None,
+                      "formula": None},
+    "warnings": None,
+}
+
 
 def rounded(v):
     if isinstance(v, float):
@@ -90,7 +105,12 @@ def render(cmd):
     out = subprocess.run([str(ROOT / "target/release/waterbed"), *args],
                          cwd=ROOT, check=True, capture_output=True, text=True).stdout
     report = json.loads(out)
-    spec = TIME_RESPONSE if "time_response" in report else SELECT[args[0]]
+    if "time_response" in report:
+        spec = TIME_RESPONSE
+    elif "sample_time" in report:
+        spec = DISCRETE
+    else:
+        spec = SELECT[args[0]]
     shown = select(report, spec)
     lines = [f' "{k}": {json.dumps(v, ensure_ascii=False)}' for k, v in shown.items()]
     return "{\n" + ",\n".join(lines) + "\n}"

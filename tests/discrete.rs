@@ -391,3 +391,75 @@ fn sampling_the_demo_loop_at_40_hz_costs_margin() {
     let b = d.bode_integral.unwrap();
     assert!(b.relative_error < 1e-9, "{b:?}");
 }
+
+/// Hard but valid discrete models finish with a finite report or a clear
+/// refusal: order 200 behind a zero-order hold, 200 samples of delay,
+/// clustered poles near z = 1 from fast sampling, extreme coefficient
+/// scales.
+#[test]
+fn hard_discrete_loops_finish_with_a_report_or_a_named_refusal() {
+    let lag = |order: usize| {
+        let mut c = vec![1.0];
+        for _ in 0..order {
+            let mut next = vec![0.0; c.len() + 1];
+            for (i, x) in c.iter().enumerate() {
+                next[i] += x;
+                next[i + 1] += x;
+            }
+            c = next;
+        }
+        c
+    };
+    let job = |blocks: serde_json::Value| -> Result<AnalysisReport, String> {
+        let job: AnalyzeJob =
+            serde_json::from_value(serde_json::json!({"loop": {"blocks": blocks}}))
+                .map_err(|e| e.to_string())?;
+        run_analyze(&job)
+            .map(|o| o.analysis)
+            .map_err(|e| e.to_string())
+    };
+    // (s + 1)^-80 sampled at 100 Hz: 80 poles clustered at e^{-0.01}.
+    let r = job(serde_json::json!([{"c2d": {"dt": 0.01, "blocks": [{"tf": {"num": [0.5], "den": lag(80)}}]}}]))
+        .expect("order 80 is analysed");
+    assert!(r.closed_loop_stable && r.ms.is_finite(), "{:?}", r.warnings);
+    assert!(r.bode_integral.as_ref().unwrap().relative_error < 1e-6);
+    // At order 200 the sampled model's first Markov parameter, ~T^200/200!,
+    // is below f64: a known limit of the state-space block, refused naming
+    // the c2d (not a wrong answer).
+    let e = job(serde_json::json!([{"c2d": {"dt": 0.01, "blocks": [{"tf": {"num": [0.5], "den": lag(200)}}]}}]))
+        .unwrap_err();
+    assert!(
+        e.starts_with("loop.blocks[0].c2d.blocks: the sampled model"),
+        "{e}"
+    );
+    let lag200 = lag(200);
+    let e = job(serde_json::json!([{"c2d": {"dt": 0.01, "blocks": [
+        {"tf": {"num": [1.0], "den": lag200}}, {"tf": {"num": [1.0], "den": [1.0, 1.0]}}]}}]))
+    .unwrap_err();
+    assert!(e.starts_with("loop.blocks[0].c2d.blocks:"), "{e}");
+    // 200 samples of delay on a fast lag: a 400-state closed loop.
+    let r = job(serde_json::json!([
+        {"dtf": {"num": [0.004], "den": [1.0, -0.99], "dt": 0.001}},
+        {"c2d": {"dt": 0.001, "blocks": [{"tf": {"num": [1.0], "den": [1.0, 1.0]}}, {"delay": 0.2}]}}]))
+    .expect("200 samples are within the limits");
+    assert_eq!(r.delay, 0.2);
+    assert!(r.ms.is_finite() && r.closed_loop_poles.len() >= 200);
+    let e = job(serde_json::json!([{"c2d": {"dt": 0.001, "blocks": [{"tf": {"num": [1.0], "den": [1.0, 1.0]}}, {"delay": 0.3}]}}]))
+        .unwrap_err();
+    assert!(e.starts_with("loop.blocks[0].c2d.blocks:"), "{e}");
+    // Coefficients near the ends of f64, a fast sample of a stiff plant,
+    // and a very slow one: each a report with finite numbers.
+    for blocks in [
+        serde_json::json!([{"dtf": {"num": [1e-300, 5e-301], "den": [1e-300, -1.2e-300, 3e-301], "dt": 1e-6}}]),
+        serde_json::json!([{"c2d": {"dt": 1e-7, "blocks": [{"tf": {"num": [1e12], "den": [1.0, 1e6, 1e12]}}]}}]),
+        serde_json::json!([{"c2d": {"dt": 1e4, "method": "tustin", "blocks": [{"tf": {"num": [1e-3], "den": [1.0, 1e-3]}}]}}]),
+    ] {
+        let r = job(blocks.clone()).unwrap_or_else(|e| panic!("{blocks}: {e}"));
+        let text = serde_json::to_string(&r).unwrap();
+        assert!(
+            !text.contains("NaN") && !text.contains("null,\"mt"),
+            "{blocks}: {text}"
+        );
+        assert!(r.ms.is_finite() || !r.closed_loop_stable, "{blocks}");
+    }
+}

@@ -1297,3 +1297,85 @@ async fn time_responses_over_grpc_are_the_runners() {
     let e = client.envelope(request).await.unwrap_err();
     assert_status(&e, Code::InvalidArgument, "time_response.controller_blocks");
 }
+
+/// A discrete loop over gRPC: the runner's report (poles in z, the
+/// discrete Bode integral, `sample_time`), plots refused with a warning,
+/// and bad discrete blocks INVALID_ARGUMENT / FAILED_PRECONDITION naming
+/// the field.
+#[tokio::test]
+async fn discrete_loops_over_grpc_are_the_runners() {
+    let (addr, _stop) = start().await;
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
+    let job: AnalyzeJob =
+        serde_json::from_str(include_str!("../docs/examples/analyze_digital.json")).unwrap();
+    let request = pb::AnalyzeRequest {
+        r#loop: Some(convert::loop_message(&job.loop_spec)),
+        ..Default::default()
+    };
+    let got = client.analyze(request.clone()).await.unwrap().into_inner();
+    let want = waterbed::job::run_analyze(&job).unwrap();
+    assert_eq!(got, convert::analyze_output(&want));
+    assert_eq!(got.sample_time, Some(0.025));
+    let b = got.bode_integral.as_ref().expect("discrete Bode integral");
+    assert!(b.formula.contains("discrete") && b.relative_error < 1e-9);
+    assert!(got.phase_margins[0].delay_margin_samples.is_some());
+
+    let plotted = client
+        .analyze(pb::AnalyzeRequest {
+            plots: true,
+            ..request.clone()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(plotted.figures.is_empty());
+    assert!(
+        plotted
+            .warnings
+            .iter()
+            .any(|w| w.contains("discrete loops")),
+        "{:?}",
+        plotted.warnings
+    );
+
+    let mut lp = request.r#loop.clone().unwrap();
+    let Some(pb::block::Kind::C2d(c)) = lp.blocks[0].kind.as_mut() else {
+        panic!("the example's first block is a c2d");
+    };
+    c.method = 7;
+    let e = client
+        .analyze(pb::AnalyzeRequest {
+            r#loop: Some(lp.clone()),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "loop.blocks[0].c2d.method");
+    let Some(pb::block::Kind::C2d(c)) = lp.blocks[0].kind.as_mut() else {
+        unreachable!()
+    };
+    c.method = pb::C2dMethod::Tustin as i32;
+    c.blocks.push(pb::Block {
+        kind: Some(pb::block::Kind::Delay(0.01)),
+    });
+    let e = client
+        .analyze(pb::AnalyzeRequest {
+            r#loop: Some(lp.clone()),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_status(&e, Code::FailedPrecondition, "loop.blocks[0].c2d.method");
+    lp.blocks[1].kind = Some(pb::block::Kind::Tf(pb::Tf {
+        num: vec![1.0],
+        den: vec![1.0, 1.0],
+    }));
+    let e = client
+        .analyze(pb::AnalyzeRequest {
+            r#loop: Some(lp),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_status(&e, Code::FailedPrecondition, "loop.blocks");
+}

@@ -35,7 +35,7 @@ use super::sensitivity::ln_sensitivity_of;
 use super::{guaranteed_margins, BodeIntegral, DiskMargin, Peak, StabilityMethod};
 use super::{DEFAULT_DISK_SKEWS, MAX_DISK_SKEWS};
 use crate::lti::DiscreteLoop;
-use crate::numerics::{brent_maximize, brent_root, gauss_kronrod_adaptive};
+use crate::numerics::{brent_maximize, brent_root, gauss_kronrod_bounded};
 use crate::{Error, Result};
 
 /// A closed-loop pole with 1 − |z| below this is taken to lie on the unit
@@ -52,6 +52,10 @@ const UNIFORM_POINTS: usize = 512;
 /// Roots within this distance of the unit circle get a ladder of grid
 /// points across their feature (its width is the distance).
 const LADDER_DISTANCE: f64 = 0.05;
+
+/// Evaluations of the Bode integrand in all (the pieces share it); spent,
+/// the integral is reported with a warning that it is approximate.
+const MAX_INTEGRAND_EVALS: usize = 400_000;
 
 /// Local maxima of a grid that are refined, at most (the largest first).
 const MAX_REFINED_PEAKS: usize = 32;
@@ -120,7 +124,7 @@ pub fn analyze_discrete(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Anal
     let mut split: Vec<f64> = ms.freq.into_iter().collect();
     split.extend(margins.phase_margins.iter().map(|m| m.freq));
     let bode = discrete_bode_integral(l, sum_ln, stable, &split);
-    if bode.evaluations >= crate::numerics::MAX_ADAPTIVE_EVALS {
+    if bode.evaluations >= MAX_INTEGRAND_EVALS {
         warnings.push(
             "the discrete Bode integral spent its evaluation budget: it is approximate".into(),
         );
@@ -420,8 +424,17 @@ fn discrete_bode_integral(
     breaks.sort_by(f64::total_cmp);
     breaks.dedup_by(|a, b| (*a - *b).abs() <= 1e-15 * pi);
     let (mut total, mut error, mut evaluations) = (0.0, 0.0, 0usize);
+    let left = |used: usize| MAX_INTEGRAND_EVALS.saturating_sub(used).max(15);
     for piece in breaks.windows(2) {
-        let q = gauss_kronrod_adaptive(smooth, piece[0], piece[1], 1e-13, 1e-11, 50);
+        let q = gauss_kronrod_bounded(
+            &mut { smooth },
+            piece[0],
+            piece[1],
+            1e-13,
+            1e-11,
+            50,
+            left(evaluations),
+        );
         total += q.value;
         error += q.error;
         evaluations += q.evaluations;
@@ -429,7 +442,15 @@ fn discrete_bode_integral(
     let positive_breaks = sign_change_breaks(&breaks, &ln_s);
     let mut positive = 0.0;
     for piece in positive_breaks.windows(2) {
-        let q = gauss_kronrod_adaptive(|t| ln_s(t).max(0.0), piece[0], piece[1], 1e-13, 1e-11, 50);
+        let q = gauss_kronrod_bounded(
+            &mut |t| ln_s(t).max(0.0),
+            piece[0],
+            piece[1],
+            1e-13,
+            1e-11,
+            50,
+            left(evaluations),
+        );
         positive += q.value;
         error += q.error;
         evaluations += q.evaluations;

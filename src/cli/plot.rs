@@ -118,6 +118,10 @@ pub(crate) fn plot_analyze(
     out: &AnalyzeOutput,
     dir: &Path,
 ) -> Result<(), CliError> {
+    if job.loop_spec.is_discrete() {
+        eprintln!("warning: figures are not drawn for discrete loops yet; none written");
+        return Ok(());
+    }
     let data = analyze_data(job, out)?;
     write(dir, &data.render()?, Some(("analyze", &data)))
 }

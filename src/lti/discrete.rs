@@ -21,7 +21,7 @@ use crate::numerics::expm::expm;
 
 /// Most samples of delay in one loop (the closed loop's state grows by one
 /// per sample).
-pub const MAX_DELAY_SAMPLES: usize = 1000;
+pub const MAX_DELAY_SAMPLES: usize = 200;
 
 /// Relative distance |T₁ − T₂|/T₁ within which two blocks' sample times are
 /// the same.
@@ -205,6 +205,13 @@ fn unit_gain() -> Result<Block> {
 /// seconds by `method`. Errors name `dt`, `method`, `prewarp` or `blocks`.
 pub fn c2d(blocks: &[Block], dt: f64, method: Discretization) -> Result<DiscreteBlock> {
     check_dt(dt, "dt")?;
+    let order: usize = blocks.iter().map(|b| b.rational().1.degree()).sum();
+    if order > MAX_ORDER {
+        return Err(Error::invalid(
+            "blocks",
+            format!("total order {order} exceeds the limit of {MAX_ORDER}"),
+        ));
+    }
     let r = realize_series(blocks)?;
     let tau: f64 = blocks.iter().map(|b| b.delay()).sum();
     let q = tau / dt;
@@ -372,7 +379,14 @@ fn to_block(r: &Realization) -> Result<Block> {
     let b: Vec<Vec<f64>> = r.b.iter().map(|&x| vec![x]).collect();
     let c = vec![r.c.iter().copied().collect::<Vec<f64>>()];
     let d = vec![vec![r.d]];
-    Ok(Block::Ss(StateSpace::new(&a, &b, &c, &d)?))
+    StateSpace::new(&a, &b, &c, &d)
+        .map(Block::Ss)
+        .map_err(|e| match e {
+            Error::InvalidInput { reason, .. } | Error::Precondition { reason, .. } => {
+                Error::invalid("blocks", format!("the sampled model: {reason}"))
+            }
+            other => other,
+        })
 }
 
 impl Realization {

@@ -38,6 +38,12 @@ pub fn or_warning(figures: Result<Vec<Figure>>, warnings: &mut Vec<String>) -> V
 /// `sensitivity`, `nyquist` and `nichols` of an analysed loop (Ω₁ and Ω_a from its
 /// limit section when there is one).
 pub fn analyze(job: &AnalyzeJob, out: &AnalyzeOutput) -> Result<Vec<Figure>> {
+    if job.loop_spec.is_discrete() {
+        return Err(crate::Error::precondition(
+            "plots",
+            "figures are not drawn for discrete loops yet",
+        ));
+    }
     let l = job.loop_spec.to_open_loop("loop")?;
     let (o1, oa) = match &out.limit {
         Some(r) => (Some(r.omega_1), r.omega_a.value_for_stein),
