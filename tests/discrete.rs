@@ -463,3 +463,37 @@ fn hard_discrete_loops_finish_with_a_report_or_a_named_refusal() {
         assert!(r.ms.is_finite() || !r.closed_loop_stable, "{blocks}");
     }
 }
+
+/// Inputs the fuzzers (tests/fuzz_jobs.rs) found, kept as a corpus: each
+/// gives a report without NaN, infinity outside M_s/M_t, or a refusal
+/// naming the loop.
+#[test]
+fn fuzzer_found_discrete_inputs_stay_fixed() {
+    let corpus = [
+        r#"{"loop":{"blocks":[{"dss":{"a":[[0.0,0.0],[1e+300,0.0]],"b":[[-0.4],[-1.0]],"c":[[-1.0,4.45]],"dt":5e-324}}]}}"#,
+        r#"{"loop":{"blocks":[{"dtf":{"num":[4.6355734774595945],"den":[-1e-149,0.0,-1e160],"dt":5.57}}]}}"#,
+        r#"{"loop":{"blocks":[{"dtf":{"num":[1e-320],"den":[-2.5036309745605254],"dt":0.001}}]}}"#,
+        r#"{"loop":{"blocks":[{"dtf":{"num":[1.0000000000000002e+155],"den":[5.560877660128002],"dt":0.001}}]}}"#,
+        r#"{"loop":{"blocks":[{"c2d":{"dt":0.1637,"method":"tustin","blocks":[{"short_period":{"z_alpha":0.0,"m_alpha":0.0,"m_q":0.0,"m_delta":1.7976931348623157e+308,"output":"alpha"}},{"zpk":{"zeros":[],"poles":[[7.22,0.0],[-7.34,0.0],[1.0,-1e-156],[1.0,1e-156]],"gain":-8.86}}]}}]}}"#,
+        r#"{"loop":{"blocks":[{"dtf":{"num":[-2.395804020530959],"den":[0.0,1.7976931348623157e+308],"dt":0.14774471118286472}},{"c2d":{"dt":0.14774471118286472,"method":"zoh","blocks":[{"short_period":{"z_alpha":-0.0,"m_alpha":-7.109848440420282,"m_q":1e-300,"m_delta":-9.143373123466866,"output":"alpha"}}]}}]}}"#,
+    ];
+    for text in corpus {
+        let job: AnalyzeJob = serde_json::from_str(text).unwrap();
+        match run_analyze(&job) {
+            Ok(out) => {
+                let r = out.analysis;
+                let numbers = r
+                    .gain_margins
+                    .iter()
+                    .map(|m| m.factor)
+                    .chain(r.phase_margins.iter().map(|m| m.deg))
+                    .chain(r.bode_integral.iter().flat_map(|b| [b.numeric, b.theory]));
+                for x in numbers {
+                    assert!(x.is_finite(), "{text}: {x}");
+                }
+                assert!(!r.ms.is_nan() && !r.mt.is_nan(), "{text}");
+            }
+            Err(e) => assert!(e.to_string().starts_with("loop"), "{text}: {e}"),
+        }
+    }
+}

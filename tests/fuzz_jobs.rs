@@ -282,6 +282,61 @@ fn loop_spec() -> impl Strategy<Value = Value> {
     prop::collection::vec(block(), 1..4).prop_map(|b| json!({"blocks": b}))
 }
 
+/// A sample time: ordinary, extreme, zero or negative.
+fn sample_time() -> impl Strategy<Value = f64> {
+    prop_oneof![6 => 1e-3f64..0.2, 2 => positive_extreme(), 1 => Just(0.0), 1 => -1.0f64..0.0]
+}
+
+/// Blocks in z: dtf, dss, c2d of random continuous blocks (any method,
+/// prewarp, delay), and now and then a continuous block (a mixed loop).
+fn discrete_block() -> impl Strategy<Value = Value> {
+    let method = prop_oneof![
+        Just(json!("zoh")),
+        Just(json!("tustin")),
+        Just(json!("foh"))
+    ];
+    prop_oneof![
+        4 => (coeffs(5), coeffs(7), sample_time()).prop_map(|(n, d, dt)| json!({"dtf": {"num": n, "den": d, "dt": dt}})),
+        2 => (1usize..5).prop_flat_map(|n| (
+            prop::collection::vec(prop::collection::vec(extreme(), n), n),
+            prop::collection::vec(prop::collection::vec(extreme(), 1), n),
+            prop::collection::vec(extreme(), n),
+            sample_time(),
+        )).prop_map(|(a, b, c, dt)| json!({"dss": {"a": a, "b": b, "c": [c], "dt": dt}})),
+        4 => (prop::collection::vec(block(), 1..3), sample_time(), method,
+              prop::option::weighted(0.3, prop_oneof![1.0f64..100.0, extreme()]))
+            .prop_map(|(blocks, dt, m, prewarp)| {
+                let mut c = json!({"dt": dt, "method": m, "blocks": blocks});
+                if let Some(p) = prewarp {
+                    c["prewarp"] = json!(p);
+                }
+                json!({"c2d": c})
+            }),
+        1 => block(),
+    ]
+}
+
+fn discrete_loop_spec() -> impl Strategy<Value = Value> {
+    // One sample time for most loops, so that the analysis itself is reached.
+    (
+        prop::collection::vec(discrete_block(), 1..4),
+        any::<bool>(),
+        sample_time(),
+    )
+        .prop_map(|(mut blocks, same, dt)| {
+            if same {
+                for b in &mut blocks {
+                    for kind in ["dtf", "dss", "c2d"] {
+                        if let Some(x) = b.get_mut(kind) {
+                            x["dt"] = json!(dt);
+                        }
+                    }
+                }
+            }
+            json!({"blocks": blocks})
+        })
+}
+
 fn grid() -> impl Strategy<Value = Option<Value>> {
     prop::option::weighted(
         0.3,
@@ -445,7 +500,7 @@ fn time_response() -> impl Strategy<Value = Option<Value>> {
 
 fn analyze_job() -> impl Strategy<Value = Value> {
     (
-        loop_spec(),
+        prop_oneof![3 => loop_spec(), 1 => discrete_loop_spec()],
         grid(),
         disk_skews(),
         requirements(),
@@ -651,6 +706,21 @@ fn pb_block() -> impl Strategy<Value = pb::Block> {
             Kind::ShortPeriod(pb::ShortPeriod { z_alpha: za, m_alpha: ma, m_q: mq, m_delta: md, output: o,
                 ..Default::default() })
         }),
+        2 => (prop::collection::vec(extreme(), 0..5), prop::collection::vec(extreme(), 0..7),
+              prop_oneof![3 => 1e-3f64..0.2, 1 => extreme()])
+            .prop_map(|(num, den, dt)| Kind::Dtf(pb::Dtf { num, den, dt })),
+        2 => (prop::collection::vec(extreme(), 1..4), prop::collection::vec(extreme(), 1..5),
+              prop_oneof![3 => 1e-3f64..0.2, 1 => extreme()], 0i32..4,
+              prop::option::of(extreme()), 0.0f64..0.3)
+            .prop_map(|(num, den, dt, method, prewarp, tau)| Kind::C2d(pb::C2d {
+                dt,
+                method,
+                prewarp,
+                blocks: vec![
+                    pb::Block { kind: Some(Kind::Tf(pb::Tf { num, den })) },
+                    pb::Block { kind: Some(Kind::Delay(tau)) },
+                ],
+            })),
     ]
     .prop_map(|k| pb::Block { kind: Some(k) })
     .boxed()

@@ -68,6 +68,15 @@ const MAX_REFINED_PEAKS: usize = 32;
 pub fn analyze_discrete(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<AnalysisReport> {
     let w = frequencies(l, opts)?;
     let v: Vec<Complex64> = w.iter().map(|&wk| l.response(wk)).collect();
+    if let Some(k) = v.iter().position(|x| x.re.is_nan() || x.im.is_nan()) {
+        return Err(Error::precondition(
+            "loop",
+            format!(
+                "L(e^(jωT)) is not a number at ω = {} rad/s: the model's scaling is beyond f64; rescale it",
+                w[k]
+            ),
+        ));
+    }
     let mut warnings = Vec::new();
     let nyquist = l.nyquist_frequency();
     let dt = l.dt();
@@ -96,6 +105,7 @@ pub fn analyze_discrete(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Anal
     }
 
     let margins = unit_circle_crossovers(l, &w, &v);
+    warnings.extend(margins.warnings.iter().cloned());
     let (mut ms, mut mt) = (
         unit_circle_peak(l, &w, &v, |x| 1.0 / (1.0 + x).norm()),
         unit_circle_peak(l, &w, &v, |x| x.norm() / (1.0 + x).norm()),
@@ -116,6 +126,14 @@ pub fn analyze_discrete(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Anal
             freq,
         };
     }
+    for (what, peak) in [("M_s", &ms), ("M_t", &mt)] {
+        if peak.value.is_nan() || peak.value <= 0.0 {
+            return Err(Error::precondition(
+                "loop",
+                format!("{what} is {} on the unit circle: the loop's response is not representable in f64; rescale the model", peak.value),
+            ));
+        }
+    }
     let skews = opts.disk_skews.as_deref().unwrap_or(&DEFAULT_DISK_SKEWS);
     super::disk::check_skews(skews, "disk_skews")?;
     debug_assert!(skews.len() <= MAX_DISK_SKEWS);
@@ -129,6 +147,26 @@ pub fn analyze_discrete(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Anal
             "the discrete Bode integral spent its evaluation budget: it is approximate".into(),
         );
     }
+    let finite = [
+        bode.numeric,
+        bode.theory,
+        bode.positive_area,
+        bode.negative_area,
+        bode.relative_error,
+        bode.error_estimate,
+    ]
+    .iter()
+    .all(|x| x.is_finite());
+    let bode = if finite {
+        Some(bode)
+    } else {
+        warnings.push(format!(
+            "Bode integral not computed: ln|S| on the unit circle is not finite everywhere \
+             (numeric {}, theory {}); the model's scaling is beyond f64",
+            bode.numeric, bode.theory
+        ));
+        None
+    };
     let mut margins = margins;
     for m in &mut margins.phase_margins {
         m.delay_margin_samples = Some(m.delay_margin / dt);
@@ -148,7 +186,7 @@ pub fn analyze_discrete(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Anal
         stability_margin: (1.0 / ms.value).min(f64::MAX),
         guaranteed: guaranteed_margins(ms.value),
         disk_margins: disks,
-        bode_integral: Some(bode),
+        bode_integral: bode,
         relative_degree: l.relative_degree(),
         delay: l.delay_samples() as f64 * dt,
         grid: GridInfo {
@@ -243,6 +281,13 @@ fn closed_loop_poles(l: &DiscreteLoop) -> Result<Vec<Complex64>> {
     }
     let n = r.order();
     let a_cl = DMatrix::from_fn(n, n, |i, j| r.a[(i, j)] - r.b[i] * r.c[j] / gain);
+    if a_cl.iter().any(|x| !x.is_finite()) {
+        return Err(Error::precondition(
+            "loop",
+            "the closed loop's state matrix overflows f64 (coefficients too far apart in scale); \
+             rescale the model",
+        ));
+    }
     crate::numerics::eigen::eigenvalues(a_cl, "closed-loop poles of the discrete loop")
 }
 
@@ -292,11 +337,21 @@ fn unit_circle_crossovers(l: &DiscreteLoop, w: &[f64], v: &[Complex64]) -> Margi
     if end.re < 0.0 && end.im == 0.0 && end.re.is_finite() && !found && !pole_at(-1.0) {
         gms.push(gain_margin(end, w[last]));
     }
+    let mut warnings = Vec::new();
+    let before = gms.len();
+    gms.retain(|m| m.representable());
+    if gms.len() < before {
+        warnings.push(format!(
+            "{} phase crossover(s) where |L| is outside the f64 range: their gain margins \
+             (beyond 1.8e308) are not listed",
+            before - gms.len()
+        ));
+    }
     mark_critical(&mut gms, &mut pms);
     Margins {
         gain_margins: gms,
         phase_margins: pms,
-        warnings: Vec::new(),
+        warnings,
     }
 }
 
@@ -404,7 +459,7 @@ fn discrete_bode_integral(
         .filter(|p| (p.norm() - 1.0).abs() < ON_CIRCLE_POLE_TOL)
         .collect();
     let compensation: f64 = on_circle.iter().map(|p| p.norm().max(1.0).ln()).sum();
-    let ln_s = |theta: f64| ln_sensitivity_of(l.response(theta / dt));
+    let ln_s = |theta: f64| ln_sensitivity_far(l.response(theta / dt));
     let smooth = |theta: f64| {
         let z = Complex64::from_polar(1.0, theta);
         ln_s(theta) - on_circle.iter().map(|&p| (z - p).norm().ln()).sum::<f64>()
@@ -488,6 +543,16 @@ fn discrete_bode_integral(
         error_estimate: error / pi,
         evaluations,
         notes: Vec::new(),
+    }
+}
+
+/// ln|S| from L, also where |L|² overflows (a biproper loop's large
+/// feedthrough): there −ln|1 + L| by `norm`'s scaled hypot.
+fn ln_sensitivity_far(x: Complex64) -> f64 {
+    if x.re.abs() < 1e100 && x.im.abs() < 1e100 {
+        ln_sensitivity_of(x)
+    } else {
+        -(1.0 + x).norm().ln()
     }
 }
 

@@ -429,7 +429,7 @@ fn stretch_warnings(stretches: &[Stretch], gms: &[GainMargin]) -> Vec<String> {
 
 impl GainMargin {
     /// Factor and dB both finite numbers (|L| neither under- nor overflowed).
-    fn representable(&self) -> bool {
+    pub(crate) fn representable(&self) -> bool {
         self.factor.is_finite() && self.factor > 0.0 && self.db.is_finite()
     }
 }

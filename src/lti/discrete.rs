@@ -55,11 +55,16 @@ pub struct DiscreteBlock {
     dt: f64,
 }
 
+/// Sample times accepted, s: from a picosecond to ~30 000 years (π/T and
+/// ωT stay well inside f64).
+pub const SAMPLE_TIME_RANGE: (f64, f64) = (1e-12, 1e12);
+
 fn check_dt(dt: f64, field: &str) -> Result<()> {
-    if !(dt.is_finite() && dt > 0.0) {
+    let (lo, hi) = SAMPLE_TIME_RANGE;
+    if !(dt.is_finite() && (lo..=hi).contains(&dt)) {
         return Err(Error::invalid(
             field,
-            format!("is {dt}; the sample time must be a positive number of seconds"),
+            format!("is {dt}; the sample time must be between {lo:e} and {hi:e} seconds"),
         ));
     }
     Ok(())
@@ -385,6 +390,10 @@ fn to_block(r: &Realization) -> Result<Block> {
             Error::InvalidInput { reason, .. } | Error::Precondition { reason, .. } => {
                 Error::invalid("blocks", format!("the sampled model: {reason}"))
             }
+            Error::Numerical { reason, .. } => Error::invalid(
+                "blocks",
+                format!("the sampled model is beyond f64 ({reason}); rescale the blocks or the sample time"),
+            ),
             other => other,
         })
 }
