@@ -151,6 +151,35 @@ def waterbed_step(spec):
     return np.asarray(json.loads(out)["time_response"]["reference"]["y"])
 
 
+def discrete_timings():
+    """python-control on docs/examples/analyze_digital.json (the loop at
+    40 Hz: Tustin controller, ZOH plant with the delay as one sample), as
+    benches/analysis.rs times waterbed (c2d_demo_loop_40hz,
+    full_discrete_analysis_demo_40hz): sample_system of both parts, then
+    stability_margins and |S| on 10^4 points uniform in theta."""
+    sys.path.insert(0, os.path.join(os.path.dirname(HERE), "tests", "golden"))
+    import gen_discrete
+
+    blocks = dict(gen_discrete.LOOPS)["demo_40hz"]
+
+    def sampled():
+        L = None
+        for b in blocks:
+            part = gen_discrete.discrete_system(b)
+            L = part if L is None else L * part
+        return L
+
+    L = sampled()
+    z = np.exp(1j * np.linspace(1e-4, math.pi, GRID_POINTS))
+
+    def analysis():
+        return control.stability_margins(L, returnall=True), float(
+            np.max(1.0 / np.abs(1.0 + L(z))))
+
+    return {"sample_system": time_us(sampled), "margins_and_ms": time_us(analysis),
+            "ms_grid": analysis()[1]}
+
+
 def main():
     if "--write-data" in sys.argv:
         write_data()
@@ -220,6 +249,7 @@ def main():
             "disk_margin_alpha": float(disk()[0]),
         },
     }
+    out["discrete_40hz"] = discrete_timings()
     exact = waterbed_step(spec)
     if exact is not None:
         # How far python-control's Padé loop is from the exact delay.

@@ -519,6 +519,29 @@ fn demo_reports_the_distance_to_the_limit() {
         text.contains("Stein's M_s") && text.contains("rigorous floor"),
         "{text}"
     );
+    // Both controllers at 40 Hz: stable, M_s above the continuous loop's,
+    // equal to the library's unit-circle analysis of the same loop, and the
+    // discrete Bode integral met.
+    let digital = r["digital"].as_array().expect("digital section");
+    assert_eq!(digital.len(), 2);
+    let (kp, ki, z, p) = waterbed::job::DEMO_CONTROLLER;
+    let spec = waterbed::job::examples::demo_digital_loop_spec(
+        waterbed::job::pi_lead2(kp, ki, z, p),
+        40.0,
+    );
+    let l = spec.to_discrete_loop("loop").unwrap();
+    let want = waterbed::analysis::analyze_discrete(&l, &Default::default()).unwrap();
+    let hand = &digital[0];
+    assert_eq!(hand["ms"].as_f64().unwrap(), want.ms);
+    assert!(want.ms > r["analysis"]["ms"].as_f64().unwrap());
+    for d in digital {
+        assert_eq!(d["closed_loop_stable"], true);
+        assert_eq!(d["sample_time"], 0.025);
+        let rel = d["bode_integral"]["relative_error"].as_f64().unwrap();
+        assert!(rel < 1e-9, "{rel}");
+    }
+    assert!(digital[1]["ms"].as_f64().unwrap() > r["design"]["ms"].as_f64().unwrap());
+    assert!(text.contains("At 40 Hz"), "{text}");
 }
 
 #[test]

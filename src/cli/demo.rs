@@ -18,9 +18,9 @@ use super::render::{
 use super::serve::{connect, runtime, start_in_process};
 use super::{to_json, CliError};
 use crate::job::examples::{
-    demo_design_job, demo_hardware, demo_loop_spec, synthetic_envelope,
-    synthetic_scheduled_envelope, DEMO_BANDWIDTH_CAP, DEMO_ENVELOPE_CASES, DEMO_OMEGA_1,
-    ENVELOPE_BANDWIDTH_CAP,
+    demo_design_job, demo_digital_loop_spec, demo_hardware, demo_loop_spec, pi_lead2,
+    synthetic_envelope, synthetic_scheduled_envelope, DEMO_BANDWIDTH_CAP, DEMO_CONTROLLER,
+    DEMO_ENVELOPE_CASES, DEMO_OMEGA_1, ENVELOPE_BANDWIDTH_CAP,
 };
 use crate::plot::step::{step_figure, StepCurve};
 use crate::service::json::reply_to_json;
@@ -48,6 +48,9 @@ struct DemoOutput {
     scheduled_cases: Vec<Value>,
     /// Its summary, with the law's table.
     scheduled: Option<Value>,
+    /// The hand-tuned and the designed controller run at 40 Hz (Tustin
+    /// controller, zero-order-hold plant, the delay as one sample).
+    digital: Vec<Value>,
     /// The SVG files written.
     figures: Vec<String>,
 }
@@ -108,6 +111,7 @@ pub(super) fn run_demo(
         let (progress, design) =
             design_live(&mut client, json, &dir, &mut saved, analysis.ms).await?;
         compare_steps(&analysis, &design, json, &dir, &mut saved)?;
+        let digital = digital_live(&mut client, json, &analysis, &design).await?;
         let (cases, summary) = envelope_live(&mut client, json, &dir, &mut saved).await?;
         let (law_cases, law) = scheduled_live(&mut client, json, &dir, &mut saved, &cases).await?;
         say(json, &format!("\nFigures of this run ({}): {}", dir.display(), saved.join(", ")));
@@ -136,6 +140,10 @@ pub(super) fn run_demo(
                         .as_ref()
                         .map(|s| reply("EnvelopeSummary", s))
                         .transpose()?,
+                    digital: digital
+                        .iter()
+                        .map(|d| reply("AnalyzeResponse", d))
+                        .collect::<Result<_, _>>()?,
                     figures: saved,
                 },
                 true,
@@ -189,6 +197,67 @@ async fn analyze_hand_tuned(
         say(quiet, &render_limit(l));
     }
     Ok(analysis)
+}
+
+/// The hand-tuned and the designed controller run digitally at the demo's
+/// 40 Hz (see [`demo_digital_loop_spec`]), analysed on the unit circle:
+/// what sampling and one sample of computation cost in M_s against the
+/// continuous loops, printed (unless `quiet`).
+async fn digital_live(
+    client: &mut WaterbedServiceClient<Channel>,
+    quiet: bool,
+    hand: &pb::AnalyzeResponse,
+    design: &pb::DesignResponse,
+) -> Result<Vec<pb::AnalyzeResponse>, CliError> {
+    let rate = demo_hardware().sample_rate_hz.unwrap_or(40.0);
+    let (kp, ki, z, p) = DEMO_CONTROLLER;
+    let designed = design.controller.as_ref().ok_or_else(|| CliError {
+        code: 1,
+        message: "the design report has no controller".into(),
+    })?;
+    let designed = pi_lead2(
+        designed.kp,
+        designed.ki,
+        designed.lead_zero.unwrap_or(1.0),
+        designed.lead_pole.unwrap_or(1.0),
+    );
+    say(quiet, &format!(
+        "\nAt {rate} Hz (Tustin controller, zero-order-hold plant, the 25 ms delay as one sample), on the unit circle:"
+    ));
+    let mut out = Vec::new();
+    for (label, controller, continuous) in [
+        ("hand-tuned", pi_lead2(kp, ki, z, p), hand.ms),
+        ("optimal design", designed, design.ms),
+    ] {
+        let r = client
+            .analyze(pb::AnalyzeRequest {
+                r#loop: Some(convert::loop_message(&demo_digital_loop_spec(
+                    controller, rate,
+                ))),
+                ..Default::default()
+            })
+            .await
+            .map_err(rpc("Analyze"))?
+            .into_inner();
+        let bode = r
+            .bode_integral
+            .as_ref()
+            .map(|b| {
+                format!(
+                    "discrete Bode integral {:.6} vs Σ ln|λᵤ| {:.6}",
+                    b.numeric, b.theory
+                )
+            })
+            .unwrap_or_default();
+        say(quiet, &format!(
+            "  {label:<15} M_s {:.4} (continuous {continuous:.4}, {:+.1} %), closed loop {}, {bode}",
+            r.ms,
+            100.0 * (r.ms / continuous - 1.0),
+            if r.closed_loop_stable { "stable" } else { "UNSTABLE" },
+        ));
+        out.push(r);
+    }
+    Ok(out)
 }
 
 /// The demo's step responses: 5 s at the default step; the hand-tuned

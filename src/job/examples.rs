@@ -11,7 +11,9 @@
 
 use super::{DesignJob, EnvelopeJob};
 use crate::limits::HardwareLimits;
-use crate::lti::{BlockSpec, LoopSpec, OpenLoop, OutputSpec, Poly, ShortPeriodSpec};
+use crate::lti::{
+    BlockSpec, C2dMethod, C2dSpec, LoopSpec, OpenLoop, OutputSpec, Poly, ShortPeriodSpec,
+};
 use crate::{Error, Result};
 
 /// Controller gains of the demo loop: (k_p, k_i 1/s, lead zero rad/s, lead pole rad/s).
@@ -86,6 +88,32 @@ pub fn demo_hardware() -> HardwareLimits {
         sample_rate_hz: Some(40.0),
         available_bandwidth: None,
         sample_divisor: None,
+    }
+}
+
+/// The demo loop as the flight computer runs it, at `sample_rate_hz`:
+/// `controller` mapped by Tustin, the plant (actuator, airframe, gyro and
+/// the 25 ms delay) sampled behind a zero-order hold — at 40 Hz the delay
+/// is one sample of computation.
+pub fn demo_digital_loop_spec(controller: BlockSpec, sample_rate_hz: f64) -> LoopSpec {
+    let dt = 1.0 / sample_rate_hz;
+    let mut plant = demo_loop_spec().blocks;
+    plant.remove(0);
+    LoopSpec {
+        blocks: vec![
+            BlockSpec::C2d(C2dSpec {
+                dt,
+                method: C2dMethod::Tustin,
+                prewarp: None,
+                blocks: vec![controller],
+            }),
+            BlockSpec::C2d(C2dSpec {
+                dt,
+                method: C2dMethod::Zoh,
+                prewarp: None,
+                blocks: plant,
+            }),
+        ],
     }
 }
 
