@@ -59,6 +59,7 @@ fn problem() -> DesignProblem {
                 sample_rate_hz: Some(40.0),
                 ..HardwareLimits::default()
             },
+            w_plane_sample_time: None,
         },
         spec: DesignSpec {
             objective: Objective::MinMs,

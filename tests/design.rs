@@ -922,6 +922,7 @@ fn outer_suite() -> Vec<(String, DesignJob)> {
             design: env.design.expect("envelope design"),
             time_response: None,
             requirements: None,
+            implementation: None,
         };
         out.push((case.name.clone().unwrap_or_default(), j));
     }
@@ -1037,6 +1038,7 @@ fn envelope_continuation_matches_cold_designs_for_any_worker_count() {
             design: job.design.expect("design"),
             time_response: None,
             requirements: None,
+            implementation: None,
         });
         let ms = c.ms.expect("designed");
         assert!(

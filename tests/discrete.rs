@@ -497,3 +497,147 @@ fn fuzzer_found_discrete_inputs_stay_fixed() {
         }
     }
 }
+
+fn digital_design_job() -> waterbed::job::DesignJob {
+    // The docs example is in protobuf's JSON mapping, which the CLI reads.
+    waterbed::cli::parse_job(include_str!("../docs/examples/design_digital.json"), "-").unwrap()
+}
+
+/// The digital design of the docs example (40 Hz, Tustin, one sample of
+/// computation): the law in z, rebuilt by the test from the reported
+/// coefficients, gives on the unit circle the M_s the w-plane design
+/// reached (the bilinear map is exact), with every closed-loop pole inside
+/// the circle and the discrete Bode integral met; the law is the Tustin
+/// map of the reported continuous controller.
+#[test]
+fn digital_design_is_rechecked_on_the_unit_circle() {
+    let job = digital_design_job();
+    let r = waterbed::job::run_design(&job).unwrap();
+    let imp = r.implementation.as_ref().expect("implementation section");
+    assert!(r.constraints.verified, "{:?}", r.warnings);
+    assert_eq!(imp.sample_time, 0.025);
+    common::assert_rel(
+        "unit-circle M_s vs w-plane M_s",
+        imp.ms,
+        imp.w_plane_ms,
+        1e-9,
+    );
+    let law = DiscreteBlock::tf(&imp.controller_num, &imp.controller_den, 0.025).unwrap();
+    let plant = job.plant.as_ref().unwrap().to_open_loop("plant").unwrap();
+    let sampled =
+        waterbed::lti::c2d(plant.blocks(), 0.025, waterbed::lti::Discretization::Zoh).unwrap();
+    let delay = DiscreteBlock::delay(1, 0.025).unwrap();
+    let l = DiscreteLoop::new(vec![law, sampled, delay]).unwrap();
+    let again = analyze_discrete(&l, &AnalysisOptions::default()).unwrap();
+    assert!(again.closed_loop_stable);
+    common::assert_rel("rebuilt loop's M_s", again.ms, imp.ms, 1e-9);
+    assert!(again
+        .closed_loop_poles
+        .iter()
+        .all(|p| p[0].hypot(p[1]) < 1.0));
+    assert!(again.bode_integral.unwrap().relative_error < 1e-9);
+    assert_eq!(r.analysis.sample_time, Some(0.025));
+    assert_eq!(r.analysis.ms, imp.ms);
+    // The law is the Tustin map of the continuous controller reported.
+    let c = r.controller.to_block().unwrap();
+    let tustin = waterbed::lti::c2d(
+        std::slice::from_ref(&c),
+        0.025,
+        waterbed::lti::Discretization::Tustin { prewarp: None },
+    )
+    .unwrap();
+    let law = DiscreteBlock::tf(&imp.controller_num, &imp.controller_den, 0.025).unwrap();
+    for theta in [0.01, 0.5, 2.0, 3.1] {
+        let z = Complex64::from_polar(1.0, theta);
+        let (a, b) = (law.eval(z), tustin.eval(z));
+        assert!((a - b).norm() < 1e-9 * b.norm(), "θ = {theta}: {a} vs {b}");
+    }
+    // The continuous optimum of the same plant with the 25 ms delay, run
+    // at 40 Hz in the same way, is worse than the digital design (here:
+    // its closed loop is unstable).
+    let continuous: waterbed::job::DesignJob =
+        waterbed::cli::parse_job(include_str!("../docs/examples/design.json"), "-").unwrap();
+    let cont = waterbed::job::run_design(&continuous).unwrap();
+    assert!(cont.ms < imp.ms, "the continuous model is optimistic");
+    let c = cont.controller.to_block().unwrap();
+    let law = waterbed::lti::c2d(
+        std::slice::from_ref(&c),
+        0.025,
+        waterbed::lti::Discretization::Tustin { prewarp: None },
+    )
+    .unwrap();
+    let sampled =
+        waterbed::lti::c2d(plant.blocks(), 0.025, waterbed::lti::Discretization::Zoh).unwrap();
+    let l = DiscreteLoop::new(vec![law, sampled, DiscreteBlock::delay(1, 0.025).unwrap()]).unwrap();
+    let run = analyze_discrete(&l, &AnalysisOptions::default()).unwrap();
+    assert!(
+        !run.closed_loop_stable || run.ms > imp.ms,
+        "{} vs {}",
+        run.ms,
+        imp.ms
+    );
+}
+
+/// Sampled fast enough, the digital design approaches the continuous one
+/// of the same (delay-free) plant.
+#[test]
+fn digital_design_converges_to_the_continuous_one_as_the_rate_grows() {
+    let mut job = digital_design_job();
+    let mut continuous = job.clone();
+    continuous.implementation = None;
+    let c = waterbed::job::run_design(&continuous).unwrap();
+    job.implementation = Some(waterbed::job::digital::Implementation {
+        sample_rate_hz: 2000.0,
+        discretization: Default::default(),
+        computation_delay_samples: 0,
+    });
+    let d = waterbed::job::run_design(&job).unwrap();
+    let rel = (d.implementation.as_ref().unwrap().ms / c.ms - 1.0).abs();
+    assert!(rel < 0.01, "2 kHz digital {} vs continuous {}", d.ms, c.ms);
+}
+
+#[test]
+fn digital_design_refusals_name_the_field() {
+    let cases = [
+        (
+            r#""implementation": {"sample_rate_hz": 0}"#,
+            "implementation.sample_rate_hz:",
+        ),
+        (
+            r#""implementation": {"sample_rate_hz": 40, "computation_delay_samples": 500}"#,
+            "implementation.computation_delay_samples:",
+        ),
+        (
+            r#""implementation": {"sample_rate_hz": 40, "discretization": "zoh"}"#,
+            "",
+        ),
+        (
+            r#""implementation": {"sample_rate_hz": 0.5}"#,
+            "limits.bandwidth_cap:",
+        ),
+        (
+            r#""implementation": {"sample_rate_hz": 40}, "time_response": {"t_final": 1}"#,
+            "time_response:",
+        ),
+    ];
+    let plant = r#"{"plant": {"blocks": [{"tf": {"num": [20.2], "den": [1, 20.2]}}, {"short_period": {"z_alpha": -1.2, "m_alpha": 18, "m_q": -1, "z_delta": -0.15, "m_delta": 25}}]},
+        "limits": {"bandwidth_cap": 6.5}, "design": {"controller": {"structure": "pi_lead2"}, "omega_1": 2}, "#;
+    for (extra, field) in cases {
+        let text = format!("{plant}{extra}}}");
+        let job: Result<waterbed::job::DesignJob, _> = serde_json::from_str(&text);
+        if field.is_empty() {
+            assert!(job.is_err(), "{text}");
+            continue;
+        }
+        let e = waterbed::job::run_design(&job.unwrap())
+            .expect_err(&text)
+            .to_string();
+        assert!(e.starts_with(field), "{text}\n→ {e}");
+    }
+    let multi = r#"{"plants": [{"blocks": [{"tf": {"num": [1], "den": [1, 1, 0]}}]}, {"blocks": [{"tf": {"num": [2], "den": [1, 1, 0]}}]}],
+        "limits": {"bandwidth_cap": 2}, "design": {"controller": {"structure": "pi"}, "omega_1": 0.5},
+        "implementation": {"sample_rate_hz": 40}}"#;
+    let job: waterbed::job::DesignJob = serde_json::from_str(multi).unwrap();
+    let e = waterbed::job::run_design(&job).unwrap_err().to_string();
+    assert!(e.starts_with("implementation:"), "{e}");
+}

@@ -565,10 +565,22 @@ fn design_job() -> impl Strategy<Value = Value> {
         mutation(),
         // A multi-model job now and then: the plant and up to two more.
         prop::option::weighted(0.2, prop::collection::vec(small_plant(), 1..3)),
-        (time_response(), requirements()),
+        (
+            time_response(),
+            requirements(),
+            // A digital design now and then (rates that put the cap or Ω₁
+            // beyond π/T included).
+            prop::option::weighted(
+                0.15,
+                (
+                    prop_oneof![3 => 5.0f64..400.0, 1 => positive_extreme()],
+                    0usize..3,
+                ),
+            ),
+        ),
     )
         .prop_map(
-            |(plant, cap, w1, c, mt, iters, starts, ki_ms, m, more, (tr, req))| {
+            |(plant, cap, w1, c, mt, iters, starts, ki_ms, m, more, (tr, req, imp))| {
                 let mut design = json!({"controller": c, "omega_1": w1,
                 "optimizer": {"max_iters": iters, "multistart": starts}});
                 if let Some(mt) = mt {
@@ -584,6 +596,10 @@ fn design_job() -> impl Strategy<Value = Value> {
                 }
                 if let Some(r) = req {
                     job["requirements"] = r;
+                }
+                if let Some((f, k)) = imp {
+                    job["implementation"] =
+                        json!({"sample_rate_hz": f, "computation_delay_samples": k});
                 }
                 match more {
                     Some(more) => {
@@ -643,6 +659,7 @@ fn run_json(kind: &'static str, job: &Value) -> Result<(), TestCaseError> {
                 "design",
                 "disk_skews",
                 "requirements",
+                "implementation",
                 "time_response",
                 "-",
             ];
@@ -815,45 +832,62 @@ fn pb_design() -> impl Strategy<Value = pb::DesignRequest> {
         1u32..4,
         prop::option::weighted(0.2, prop::collection::vec(pb_loop(), 1..3)),
         pb_time_response(),
-        pb_requirements(0.2),
-    )
-        .prop_map(|(plant, cap, w1, structure, ratio, iters, more, tr, req)| {
-            // A multi-model request now and then: the plant and up to
-            // two more in `plants`, `plant` unset.
-            let (plant, plants) = match (plant, more) {
-                (Some(p), Some(more)) => (
-                    None,
-                    std::iter::once(p)
-                        .chain(more.into_iter().flatten())
-                        .collect(),
+        (
+            pb_requirements(0.2),
+            prop::option::weighted(
+                0.2,
+                (
+                    prop_oneof![3 => 20.0f64..400.0, 1 => extreme()],
+                    0u32..3,
+                    0i32..3,
                 ),
-                (plant, _) => (plant, Vec::new()),
-            };
-            pb::DesignRequest {
-                plant,
-                plants,
-                limits: Some(pb::DesignLimits {
-                    bandwidth_cap: cap,
-                    ..Default::default()
-                }),
-                design: Some(pb::DesignSection {
-                    controller: Some(pb::ControllerSpec {
-                        structure,
-                        lead_ratio_max: ratio,
+            ),
+        ),
+    )
+        .prop_map(
+            |(plant, cap, w1, structure, ratio, iters, more, tr, (req, imp))| {
+                // A multi-model request now and then: the plant and up to
+                // two more in `plants`, `plant` unset.
+                let (plant, plants) = match (plant, more) {
+                    (Some(p), Some(more)) => (
+                        None,
+                        std::iter::once(p)
+                            .chain(more.into_iter().flatten())
+                            .collect(),
+                    ),
+                    (plant, _) => (plant, Vec::new()),
+                };
+                pb::DesignRequest {
+                    implementation: imp.map(|(f, k, d)| pb::Implementation {
+                        sample_rate_hz: f,
+                        computation_delay_samples: k,
+                        discretization: d,
+                    }),
+                    plant,
+                    plants,
+                    limits: Some(pb::DesignLimits {
+                        bandwidth_cap: cap,
                         ..Default::default()
                     }),
-                    omega_1: w1,
-                    optimizer: Some(pb::OptimizerSpec {
-                        max_iters: Some(iters),
+                    design: Some(pb::DesignSection {
+                        controller: Some(pb::ControllerSpec {
+                            structure,
+                            lead_ratio_max: ratio,
+                            ..Default::default()
+                        }),
+                        omega_1: w1,
+                        optimizer: Some(pb::OptimizerSpec {
+                            max_iters: Some(iters),
+                            ..Default::default()
+                        }),
                         ..Default::default()
                     }),
-                    ..Default::default()
-                }),
-                plots: false,
-                time_response: tr,
-                requirements: req,
-            }
-        })
+                    plots: false,
+                    time_response: tr,
+                    requirements: req,
+                }
+            },
+        )
 }
 
 /// Numbers of an analysis report that must be finite (M_s and M_t are +∞

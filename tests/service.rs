@@ -1379,3 +1379,24 @@ async fn discrete_loops_over_grpc_are_the_runners() {
         .unwrap_err();
     assert_status(&e, Code::FailedPrecondition, "loop.blocks");
 }
+
+/// A digital design (`implementation`) over gRPC is the runner's, with the
+/// law in z; a bad sample rate is INVALID_ARGUMENT naming it.
+#[tokio::test]
+async fn digital_design_over_grpc_is_the_runners() {
+    let (addr, _stop) = start().await;
+    let mut client = WaterbedServiceClient::new(channel(addr).await);
+    let job: waterbed::job::DesignJob =
+        waterbed::cli::parse_job(include_str!("../docs/examples/design_digital.json"), "-")
+            .unwrap();
+    let got = design_equal_to_runner(&mut client, &job).await;
+    let imp = got.implementation.as_ref().expect("implementation section");
+    assert_eq!(imp.sample_time, 0.025);
+    assert_eq!(imp.computation_delay_samples, 1);
+    assert!((imp.ms / imp.w_plane_ms - 1.0).abs() < 1e-9);
+    assert_eq!(got.analysis.as_ref().unwrap().sample_time, Some(0.025));
+    let mut bad = convert::design_request(&job);
+    bad.implementation.as_mut().unwrap().sample_rate_hz = f64::NAN;
+    let e = client.design(bad).await.unwrap_err();
+    assert_status(&e, Code::InvalidArgument, "implementation.sample_rate_hz");
+}

@@ -157,6 +157,18 @@ fn default_grid(problem: &DesignProblem) -> Vec<f64> {
         .collect();
     w.push(cap);
     w.push(o1);
+    // A w-plane plant (a sampled loop) is biproper: ω' → ∞ is the Nyquist
+    // frequency, where L tends to a nonzero limit. The band up to 10⁶·2/T
+    // (ω within 2e-6 rad of π/T) and a point beyond it stand for it.
+    if let Some(dt) = problem.limits.w_plane_sample_time {
+        let top = 2.0 / dt * 1e6;
+        if top > w_hi {
+            let m = ((top / w_hi).log10() * 30.0).ceil().max(1.0) as usize;
+            let step = (top / w_hi).ln() / m as f64;
+            w.extend((1..=m).map(|i| w_hi * (step * i as f64).exp()));
+        }
+        w.push(top * 1e2);
+    }
     // |S|·Ω₁/ω tends to a constant as ω → 0 (integral action), with a
     // relative O(ω²) error: two far points catch a supremum at ω → 0.
     w.push(w_lo * 1e-2);

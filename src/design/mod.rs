@@ -49,7 +49,8 @@ pub use problem::{
     MAX_OUTER_ITERS, PSO_PARTICLES, VERIFY_TOL,
 };
 pub use report::{
-    ConstraintReport, ControllerReport, DesignReport, PlantResult, Totals, BINDING_TOL,
+    ConstraintReport, ControllerReport, DesignReport, ImplementationReport, PlantResult, Totals,
+    BINDING_TOL,
 };
 pub use structure::{Structure, StructureKind};
 pub use sweep::{sweep, SweepPoint, SweepVariable, MAX_SWEEP_VALUES};
@@ -219,6 +220,7 @@ pub(crate) fn design_reporting_from(
         requirements: Vec::new(),
         plants,
         smoothing,
+        implementation: None,
     };
     Ok((report, stein))
 }

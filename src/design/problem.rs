@@ -64,6 +64,11 @@ pub struct DesignLimits {
     pub structural_modes: Vec<StructuralModeBound>,
     /// Hardware limits for the distance-to-limit report (Ω_a).
     pub hardware: HardwareLimits,
+    /// The plant is the w-plane model of a loop sampled every T seconds
+    /// (`crate::job::digital`): biproper, since ω' = ∞ is the Nyquist
+    /// frequency, where |L| ≤ 1 is then enforced like any frequency above
+    /// the cap. `None`: a continuous plant, strictly proper.
+    pub w_plane_sample_time: Option<f64>,
 }
 
 /// What to optimise.
@@ -307,6 +312,7 @@ impl DesignProblem {
                 bandwidth_cap,
                 structural_modes: Vec::new(),
                 hardware: crate::limits::HardwareLimits::default(),
+                w_plane_sample_time: None,
             },
             spec: DesignSpec {
                 objective: Objective::MinMs,
@@ -413,7 +419,7 @@ impl DesignProblem {
 
 /// One plant's checks (field paths relative to the plant): proper,
 /// strictly proper, no unstable pole–zero cancellation.
-fn validate_plant(plant: &OpenLoop) -> Result<()> {
+fn validate_plant(plant: &OpenLoop, biproper_allowed: bool) -> Result<()> {
     plant.require_proper("")?;
     if let Some(c) = plant.cancellations().iter().find(|c| c.unstable) {
         let zero_at = if c.zero_block == c.pole_block {
@@ -432,7 +438,7 @@ fn validate_plant(plant: &OpenLoop) -> Result<()> {
                 ),
             ));
     }
-    if plant.relative_degree() < 1 {
+    if plant.relative_degree() < 1 && !biproper_allowed {
         return Err(Error::precondition(
                 "",
                 "the plant must be strictly proper: the PI, lead and filtered-PID controllers are biproper, and only a strictly proper plant gives |L(j∞)| = 0 so that |L| ≤ 1 can hold above the cap",
@@ -501,7 +507,8 @@ impl DesignProblem {
         self.validate_settings()?;
         for (i, plant) in self.plants().enumerate() {
             let field = self.plant_field(i);
-            validate_plant(plant).map_err(|e| e.within(&field))?;
+            validate_plant(plant, self.limits.w_plane_sample_time.is_some())
+                .map_err(|e| e.within(&field))?;
         }
         self.validate_schedule()?;
         self.validate_leads()

@@ -134,6 +134,33 @@ pub struct DesignReport {
     /// What smoothing the scheduled table did (`schedule.smoothness`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub smoothing: Option<super::smoothing::SmoothingReport>,
+    /// The digital law of a design for the sampled-data loop (the job's
+    /// `implementation`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub implementation: Option<ImplementationReport>,
+}
+
+/// The digital law of a sampled-data design and what it achieves on the
+/// unit circle (see `crate::job::digital`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ImplementationReport {
+    /// Sample rate, Hz.
+    pub sample_rate_hz: f64,
+    /// Sample time T, s.
+    pub sample_time: f64,
+    /// How the controller is discretized: `tustin`.
+    pub discretization: String,
+    /// Samples of computation delay in the loop.
+    pub computation_delay_samples: usize,
+    /// The law C_d(z): numerator, descending powers of z.
+    pub controller_num: Vec<f64>,
+    /// Its denominator, descending powers of z.
+    pub controller_den: Vec<f64>,
+    /// M_s the w-plane design reached.
+    pub w_plane_ms: f64,
+    /// M_s of the digital loop, rechecked on the unit circle (equal to the
+    /// w-plane value up to the two peak searches' tolerances).
+    pub ms: f64,
 }
 
 /// Relative distance to the worst M_s (or to `ms_max`) within which a plant

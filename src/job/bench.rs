@@ -195,6 +195,7 @@ fn envelope_problems(indices: &[usize]) -> Result<Vec<BenchProblem>> {
                     design,
                     time_response: None,
                     requirements: None,
+                    implementation: None,
                 },
             })
         })

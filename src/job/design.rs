@@ -62,6 +62,8 @@ use crate::limits::HardwareLimits;
 use crate::lti::LoopSpec;
 use crate::Error;
 
+use super::digital::{DigitalPlan, Implementation};
+
 /// `limits` of the design job: rad/s, sample rate in Hz.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -173,16 +175,23 @@ pub struct DesignJob {
     /// Clearance requirements checked on the designed loop(s).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub requirements: Option<Requirements>,
+    /// Design for the sampled-data loop at this sample rate (see
+    /// [`super::digital`]); one `plant` only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implementation: Option<Implementation>,
 }
 
 /// The sections of a design job computed on the designed loops once the
 /// design is done.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct ReportSections {
     /// `time_response`.
     pub time_response: Option<TimeResponseSpec>,
     /// `requirements`.
     pub requirements: Option<Requirements>,
+    /// The sampled plant of a digital design, to recheck the law on the
+    /// unit circle.
+    pub digital: Option<DigitalPlan>,
 }
 
 impl DesignJob {
@@ -193,6 +202,13 @@ impl DesignJob {
         }
         if let Some(r) = &self.requirements {
             r.validate()?;
+        }
+        if let Some(plan) = self.digital_plan()? {
+            let limits = plan.warp_limits(&self.limits)?;
+            let design = plan.warp_design(&self.design)?;
+            let mut problem = design_problem(plan.w_plane_plant()?, &limits, &design)?;
+            problem.limits.w_plane_sample_time = Some(plan.dt());
+            return Ok(problem);
         }
         let mut plants = self.open_loops()?.into_iter();
         let first = plants
@@ -206,7 +222,32 @@ impl DesignJob {
         ReportSections {
             time_response: self.time_response,
             requirements: self.requirements,
+            digital: self.digital_plan().ok().flatten(),
         }
+    }
+
+    /// The digital design's plan (`implementation`): one `plant`, no
+    /// `time_response` (continuous loops only so far).
+    fn digital_plan(&self) -> Result<Option<DigitalPlan>, Error> {
+        let Some(imp) = &self.implementation else {
+            return Ok(None);
+        };
+        if !self.plants.is_empty() {
+            return Err(Error::invalid(
+                "implementation",
+                "applies to one plant (plant); a multi-model digital design is not available yet",
+            ));
+        }
+        if self.time_response.is_some() {
+            return Err(Error::precondition(
+                "time_response",
+                "step responses of a digital design are not available yet (continuous loops only)",
+            ));
+        }
+        let plant = self.plant.as_ref().ok_or_else(|| {
+            Error::invalid("plant", "is missing; a digital design needs the plant")
+        })?;
+        imp.plan(plant).map(Some)
     }
 
     /// The plant (`plant`) or the plants (`plants`), exactly one of the two.
@@ -289,6 +330,7 @@ pub fn design_problem(
                 available_bandwidth: limits.available_bandwidth,
                 sample_divisor: None,
             },
+            w_plane_sample_time: None,
         },
         spec: DesignSpec {
             objective: design.objective,
@@ -341,8 +383,17 @@ pub fn run_design(job: &DesignJob) -> crate::Result<DesignReport> {
     Ok(report)
 }
 
-/// Adds the job's `requirements` and `time_response` sections to `report`.
+/// Adds the job's `requirements` and `time_response` sections to `report`
+/// and, for a digital design, rechecks the law on the unit circle first
+/// (the requirements are then the digital loop's).
 pub fn add_report_sections(problem: &DesignProblem, s: &ReportSections, report: &mut DesignReport) {
+    if let Some(plan) = &s.digital {
+        if let Err(e) = plan.finish(report) {
+            report
+                .warnings
+                .push(format!("digital law not rechecked on the unit circle: {e}"));
+        }
+    }
     if let Some(req) = &s.requirements {
         add_requirements(req, report);
     }

@@ -15,6 +15,7 @@
 pub mod analyze;
 pub mod bench;
 pub mod design;
+pub mod digital;
 pub mod envelope;
 pub mod examples;
 pub mod limit;

@@ -251,7 +251,7 @@ pub fn c2d(blocks: &[Block], dt: f64, method: Discretization) -> Result<Discrete
         }
     };
     Ok(DiscreteBlock {
-        rational: to_block(&sampled)?,
+        rational: realization_block(&sampled)?,
         delay_samples,
         dt,
     })
@@ -356,9 +356,44 @@ fn tustin(r: &Realization, dt: f64, prewarp: Option<f64>) -> Result<Realization>
     })
 }
 
+/// The inverse of Tustin's map (no prewarping): the continuous realization
+/// G(s) = H(z) at z = (1 + sT/2)/(1 − sT/2) — the w-plane model of a
+/// discrete one, rational in s, stable exactly when H is (the unit disk
+/// maps onto the left half plane) and equal to H on the unit circle at
+/// ω' = (2/T)·tan(ωT/2). With M = A_d + I: A = (2/T)(A_d − I)M⁻¹,
+/// B = (2/T)M⁻¹B_d, C = 2C_dM⁻¹, D = D_d − C_dM⁻¹B_d. Refused (naming
+/// `dt`) with a pole at z = −1, which maps to s = ∞.
+pub fn d2c_tustin(r: &Realization, dt: f64) -> Result<Realization> {
+    check_dt(dt, "dt")?;
+    let n = r.order();
+    if n == 0 {
+        return Ok(r.clone());
+    }
+    let id = DMatrix::<f64>::identity(n, n);
+    let m = &r.a + &id;
+    let lu = m.clone().lu();
+    let singular = || {
+        Error::precondition(
+            "dt",
+            "the sampled model has a pole at z = −1, which the w-plane maps to infinity",
+        )
+    };
+    let m_inv = lu.try_inverse().ok_or_else(singular)?;
+    let a = (&r.a - &id) * &m_inv * (2.0 / dt);
+    let m_inv_b = &m_inv * &r.b;
+    let b = &m_inv_b * (2.0 / dt);
+    let c = (r.c.transpose() * &m_inv).transpose() * 2.0;
+    let d = r.d - r.c.dot(&m_inv_b);
+    let out = Realization { a, b, c, d };
+    if out.iter_entries().any(|x| !x.is_finite()) {
+        return Err(singular());
+    }
+    Ok(out)
+}
+
 /// A realization as a state-space block (a static gain as a transfer
 /// function).
-fn to_block(r: &Realization) -> Result<Block> {
+pub fn realization_block(r: &Realization) -> Result<Block> {
     let n = r.order();
     if r.iter_entries().any(|x| !x.is_finite()) {
         return Err(Error::invalid(
@@ -625,6 +660,19 @@ mod tests {
         let z = Complex64::new(0.0, wp * dt).exp();
         let want = g.eval(Complex64::new(0.0, wp));
         assert!((d.eval(z) - want).norm() < 1e-12 * want.norm());
+    }
+
+    #[test]
+    fn inverse_tustin_undoes_tustin() {
+        let dt = 0.025;
+        let g = Block::Tf(TransferFunction::new(&[1.0, 2.0], &[1.0, 0.7, 25.0]).unwrap());
+        let r = realize_series(std::slice::from_ref(&g)).unwrap();
+        let back = d2c_tustin(&tustin(&r, dt, None).unwrap(), dt).unwrap();
+        for w in [0.1, 3.0, 40.0] {
+            let s = Complex64::new(0.0, w);
+            let (a, b) = (back.eval(s), g.eval(s));
+            assert!((a - b).norm() < 1e-12 * b.norm(), "{a} vs {b}");
+        }
     }
 
     #[test]

@@ -17,8 +17,8 @@ mod state_space;
 
 pub use block::{Block, Delay, PitchOutput, ShortPeriod, TransferFunction, Zpk, MAX_ORDER};
 pub use discrete::{
-    c2d, DiscreteBlock, DiscreteLoop, Discretization, MAX_DELAY_SAMPLES, SAMPLE_TIME_RANGE,
-    SAMPLE_TIME_TOL,
+    c2d, d2c_tustin, realization_block, DiscreteBlock, DiscreteLoop, Discretization,
+    MAX_DELAY_SAMPLES, SAMPLE_TIME_RANGE, SAMPLE_TIME_TOL,
 };
 pub(crate) use factored::Factored;
 pub use grid::{

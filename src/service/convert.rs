@@ -18,6 +18,7 @@ use crate::design::{
     Totals,
 };
 use crate::error::{Error, Result};
+use crate::job::digital::{ControllerDiscretization, Implementation};
 use crate::job::{
     AnalyzeJob, AnalyzeLimits, AnalyzeOutput, BenchJob, BenchOutcome, BenchRun, CaseSpec,
     DesignJob, DesignLimitsSpec, DesignSection, EnvelopeJob, FitCloudJob, FitPrototypeJob,
@@ -293,6 +294,28 @@ pub fn design_job(r: &pb::DesignRequest) -> Result<DesignJob> {
         design,
         time_response: r.time_response.as_ref().map(time_response_spec),
         requirements: r.requirements.as_ref().map(requirements_spec),
+        implementation: r
+            .implementation
+            .as_ref()
+            .map(implementation_spec)
+            .transpose()?,
+    })
+}
+
+/// The `implementation` section of a design request.
+fn implementation_spec(i: &pb::Implementation) -> Result<Implementation> {
+    Ok(Implementation {
+        sample_rate_hz: i.sample_rate_hz,
+        discretization: match pb::ControllerDiscretization::try_from(i.discretization) {
+            Ok(_) => ControllerDiscretization::Tustin,
+            Err(_) => {
+                return Err(Error::invalid(
+                    "implementation.discretization",
+                    format!("unknown value {}", i.discretization),
+                ))
+            }
+        },
+        computation_delay_samples: i.computation_delay_samples as usize,
     })
 }
 
@@ -1096,6 +1119,16 @@ pub fn design_report(r: &DesignReport) -> pb::DesignResponse {
         binding_plants: r.binding_plants.iter().map(|&i| count(i)).collect(),
         time_response: r.time_response.as_ref().map(time_response),
         requirements: requirement_results(&r.requirements),
+        implementation: r.implementation.as_ref().map(|i| pb::ImplementationReport {
+            sample_rate_hz: i.sample_rate_hz,
+            sample_time: i.sample_time,
+            discretization: i.discretization.clone(),
+            computation_delay_samples: count(i.computation_delay_samples),
+            controller_num: i.controller_num.clone(),
+            controller_den: i.controller_den.clone(),
+            w_plane_ms: i.w_plane_ms,
+            ms: i.ms,
+        }),
     }
 }
 
@@ -1196,6 +1229,7 @@ impl From<pb::DesignRequest> for pb::DesignStreamRequest {
             plants,
             time_response,
             requirements,
+            implementation,
         } = r;
         pb::DesignStreamRequest {
             plant,
@@ -1205,6 +1239,7 @@ impl From<pb::DesignRequest> for pb::DesignStreamRequest {
             plants,
             time_response,
             requirements,
+            implementation,
         }
     }
 }
@@ -1219,6 +1254,7 @@ impl From<pb::DesignStreamRequest> for pb::DesignRequest {
             plants,
             time_response,
             requirements,
+            implementation,
         } = r;
         pb::DesignRequest {
             plant,
@@ -1228,6 +1264,7 @@ impl From<pb::DesignStreamRequest> for pb::DesignRequest {
             plants,
             time_response,
             requirements,
+            implementation,
         }
     }
 }
@@ -1246,6 +1283,11 @@ pub fn design_request(j: &DesignJob) -> pb::DesignRequest {
             gain_margin_db: Some(r.gain_margin_db),
             phase_margin_deg: Some(r.phase_margin_deg),
             ms_max: r.ms_max,
+        }),
+        implementation: j.implementation.map(|i| pb::Implementation {
+            sample_rate_hz: i.sample_rate_hz,
+            discretization: pb::ControllerDiscretization::Tustin as i32,
+            computation_delay_samples: count(i.computation_delay_samples),
         }),
     }
 }

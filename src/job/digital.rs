@@ -1,0 +1,210 @@
+//! The `implementation` section of a design job: design the gains for the
+//! sampled-data loop the flight computer runs, `{"sample_rate_hz": 40,
+//! "discretization": "tustin", "computation_delay_samples": 1}`.
+//!
+//! Method (the w-plane design of digital control): the plant is sampled
+//! behind a zero-order hold (its delay exactly, by the modified
+//! z-transform), the computation delay adds z^{−k}, and the sampled plant
+//! P_d(z) is mapped to the w-plane by the inverse of Tustin's map,
+//! P̃(s) = P_d((1 + sT/2)/(1 − sT/2)) — rational in s. The controller C(s)
+//! whose Tustin map C_d(z) = C(2(z − 1)/(T(z + 1))) flies gives on the unit
+//! circle exactly C(jω')·P̃(jω') with ω' = (2/T)·tan(ωT/2), and the unit
+//! disk maps onto the left half plane: M_s, margins and closed-loop
+//! stability of the digital loop are those of the continuous loop C·P̃. So
+//! the ordinary design (the CCP of SOCPs; the gains stay linear) runs on
+//! P̃ with the frequency limits (cap, Ω₁, lead box, structural modes)
+//! warped to ω'. The designed law is then rechecked on the unit circle by
+//! the discrete analysis, independently of the w-plane: the report's
+//! `analysis` is that of the digital loop (frequencies in rad/s, poles in
+//! z, the discrete Bode integral), and `implementation` gives the law in z.
+
+use serde::{Deserialize, Serialize};
+
+use crate::analysis::{analyze_discrete, AnalysisOptions};
+use crate::design::{ControllerReport, DesignReport, ImplementationReport};
+use crate::lti::{
+    c2d, d2c_tustin, Block, DiscreteBlock, DiscreteLoop, Discretization, LoopSpec, OpenLoop,
+    MAX_DELAY_SAMPLES,
+};
+use crate::{Error, Result};
+
+use super::design::{DesignLimitsSpec, DesignSection};
+
+/// How the digital controller is obtained from the continuous one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerDiscretization {
+    /// Tustin's bilinear map (the only one so far).
+    #[default]
+    #[serde(alias = "CONTROLLER_DISCRETIZATION_TUSTIN")]
+    Tustin,
+}
+
+/// `implementation`: the sample rate, the controller's discretization and
+/// the computation delay.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Implementation {
+    /// The control law's sample rate, Hz.
+    pub sample_rate_hz: f64,
+    /// `"tustin"` (default).
+    #[serde(default)]
+    pub discretization: ControllerDiscretization,
+    /// Whole samples between reading the sensor and writing the actuator
+    /// (default 0).
+    #[serde(default)]
+    pub computation_delay_samples: usize,
+}
+
+/// The sampled plant of a digital design and the frequency warp.
+#[derive(Debug, Clone)]
+pub struct DigitalPlan {
+    spec: Implementation,
+    dt: f64,
+    plant: Vec<DiscreteBlock>,
+}
+
+impl Implementation {
+    /// The plan for `plant` (continuous blocks); errors name
+    /// `implementation.…` or `plant.…`.
+    pub fn plan(&self, plant: &LoopSpec) -> Result<DigitalPlan> {
+        let f = self.sample_rate_hz;
+        if !(f.is_finite() && (1e-12..=1e12).contains(&f)) {
+            return Err(Error::invalid(
+                "implementation.sample_rate_hz",
+                format!("is {f}; the sample rate must be a positive number of Hz (1e-12 to 1e12)"),
+            ));
+        }
+        if self.computation_delay_samples > MAX_DELAY_SAMPLES {
+            return Err(Error::invalid(
+                "implementation.computation_delay_samples",
+                format!(
+                    "is {}; at most {MAX_DELAY_SAMPLES} samples",
+                    self.computation_delay_samples
+                ),
+            ));
+        }
+        let dt = 1.0 / f;
+        let blocks = plant.to_open_loop("plant")?.blocks().to_vec();
+        let sampled = c2d(&blocks, dt, Discretization::Zoh).map_err(|e| e.within("plant"))?;
+        let mut plant = vec![sampled];
+        if self.computation_delay_samples > 0 {
+            plant.push(DiscreteBlock::delay(self.computation_delay_samples, dt)?);
+        }
+        DiscreteLoop::new(plant.clone()).map_err(|e| e.within("plant"))?;
+        Ok(DigitalPlan {
+            spec: *self,
+            dt,
+            plant,
+        })
+    }
+}
+
+impl DigitalPlan {
+    /// Sample time T, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// P̃(s) = P_d((1 + sT/2)/(1 − sT/2)), the w-plane plant.
+    pub fn w_plane_plant(&self) -> Result<OpenLoop> {
+        let l = DiscreteLoop::new(self.plant.clone())?;
+        let r = l.realization().map_err(|e| e.within("plant"))?;
+        let w = d2c_tustin(&r, self.dt).map_err(|e| e.within("plant"))?;
+        let block: Block = crate::lti::realization_block(&w).map_err(|e| e.within("plant"))?;
+        OpenLoop::new(vec![block]).map_err(|e| e.within("plant"))
+    }
+
+    /// ω' = (2/T)·tan(ωT/2) for a frequency ω rad/s below π/T; `field`
+    /// names it in the error.
+    pub fn warp(&self, w: f64, field: &str) -> Result<f64> {
+        let nyquist = std::f64::consts::PI / self.dt;
+        if !(w.is_finite() && w > 0.0 && w < nyquist) {
+            return Err(Error::invalid(
+                field,
+                format!(
+                    "is {w}; with implementation.sample_rate_hz = {} a frequency must lie in (0, π/T) = (0, {nyquist}) rad/s",
+                    self.spec.sample_rate_hz
+                ),
+            ));
+        }
+        Ok(2.0 / self.dt * (w * self.dt / 2.0).tan())
+    }
+
+    /// ω = (2/T)·atan(ω'T/2), the inverse of [`DigitalPlan::warp`].
+    pub fn unwarp(&self, w: f64) -> f64 {
+        2.0 / self.dt * (w * self.dt / 2.0).atan()
+    }
+
+    /// The limits with their frequencies warped (the hardware fields feed
+    /// the limit report and keep their units).
+    pub fn warp_limits(&self, limits: &DesignLimitsSpec) -> Result<DesignLimitsSpec> {
+        let mut out = limits.clone();
+        out.bandwidth_cap = self.warp(limits.bandwidth_cap, "limits.bandwidth_cap")?;
+        for (i, m) in out.structural_modes.iter_mut().enumerate() {
+            m.freq = self.warp(m.freq, &format!("limits.structural_modes[{i}].freq"))?;
+        }
+        Ok(out)
+    }
+
+    /// The design section with Ω₁ and the lead box warped.
+    pub fn warp_design(&self, design: &DesignSection) -> Result<DesignSection> {
+        let mut out = *design;
+        out.omega_1 = self.warp(design.omega_1, "design.omega_1")?;
+        if let Some([lo, hi]) = design.controller.lead_zero {
+            out.controller.lead_zero = Some([
+                self.warp(lo, "design.controller.lead_zero")?,
+                self.warp(hi, "design.controller.lead_zero")?,
+            ]);
+        }
+        Ok(out)
+    }
+
+    /// Rechecks the designed law on the unit circle: the report's
+    /// `analysis` becomes the digital loop's, `ms_freq` is unwarped, and
+    /// `implementation` gives the law in z and both M_s values.
+    pub fn finish(&self, report: &mut DesignReport) -> Result<()> {
+        let law = digital_law(&report.controller, self.dt)?;
+        let (num, den) = law.rational().rational();
+        let mut blocks = vec![law];
+        blocks.extend(self.plant.iter().cloned());
+        let l = DiscreteLoop::new(blocks)?;
+        let analysis = analyze_discrete(&l, &AnalysisOptions::default())?;
+        let w_plane_ms = report.ms;
+        report.implementation = Some(ImplementationReport {
+            sample_rate_hz: self.spec.sample_rate_hz,
+            sample_time: self.dt,
+            discretization: "tustin".into(),
+            computation_delay_samples: self.spec.computation_delay_samples,
+            controller_num: num.coeffs().to_vec(),
+            controller_den: den.coeffs().to_vec(),
+            w_plane_ms,
+            ms: analysis.ms,
+        });
+        report.ms_freq = report.ms_freq.map(|w| self.unwarp(w));
+        report.warnings.push(format!(
+            "digital design at {} Hz: the controller gains and lead (rad/s) are those of the \
+             continuous C(s) whose Tustin map at T = {} s is the law (implementation.controller_num/den, in z); \
+             `analysis` is the digital loop's on the unit circle; `constraints` and `limit` are in \
+             the w-plane (ω' = (2/T)tan(ωT/2))",
+            self.spec.sample_rate_hz, self.dt
+        ));
+        // The w-plane analysis's own warnings (e.g. no Bode integral for its
+        // biproper loop) give way to the digital loop's.
+        let stale = std::mem::take(&mut report.analysis.warnings);
+        report.warnings.retain(|w| !stale.contains(w));
+        report.warnings.extend(analysis.warnings.iter().cloned());
+        report.analysis = analysis;
+        Ok(())
+    }
+}
+
+/// The Tustin map of the designed controller at `dt`.
+fn digital_law(c: &ControllerReport, dt: f64) -> Result<DiscreteBlock> {
+    let block = c.to_block()?;
+    c2d(
+        std::slice::from_ref(&block),
+        dt,
+        Discretization::Tustin { prewarp: None },
+    )
+}
