@@ -523,7 +523,7 @@ fn demo_reports_the_distance_to_the_limit() {
     // equal to the library's unit-circle analysis of the same loop, and the
     // discrete Bode integral met.
     let digital = r["digital"].as_array().expect("digital section");
-    assert_eq!(digital.len(), 2);
+    assert_eq!(digital.len(), 3);
     let (kp, ki, z, p) = waterbed::job::DEMO_CONTROLLER;
     let spec = waterbed::job::examples::demo_digital_loop_spec(
         waterbed::job::pi_lead2(kp, ki, z, p),
@@ -541,6 +541,10 @@ fn demo_reports_the_distance_to_the_limit() {
         assert!(rel < 1e-9, "{rel}");
     }
     assert!(digital[1]["ms"].as_f64().unwrap() > r["design"]["ms"].as_f64().unwrap());
+    // The gains designed for the 40 Hz loop beat the continuous optimum run
+    // at 40 Hz (on this plant; the w-plane cap is a different constraint).
+    assert!(digital[2]["ms"].as_f64().unwrap() < digital[1]["ms"].as_f64().unwrap());
+    assert!(text.contains("digital design"), "{text}");
     assert!(text.contains("At 40 Hz"), "{text}");
 }
 

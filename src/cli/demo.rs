@@ -257,6 +257,38 @@ async fn digital_live(
         ));
         out.push(r);
     }
+    // The gains designed for the sampled-data loop itself: the plant
+    // sampled behind a hold, its 25 ms delay replaced by the one sample.
+    let mut job = demo_design_job()?;
+    if let Some(p) = job.plant.as_mut() {
+        p.blocks
+            .retain(|b| !matches!(b, crate::lti::BlockSpec::Delay(_)));
+    }
+    job.implementation = Some(crate::job::digital::Implementation {
+        sample_rate_hz: rate,
+        discretization: Default::default(),
+        computation_delay_samples: 1,
+    });
+    let digital = client
+        .design(convert::design_request(&job))
+        .await
+        .map_err(rpc("Design"))?
+        .into_inner();
+    let stable = digital
+        .analysis
+        .as_ref()
+        .is_some_and(|a| a.closed_loop_stable);
+    say(quiet, &format!(
+        "  {:<15} M_s {:.4} (continuous design {:.4}, {:+.1} %), closed loop {}: the gains designed for the {rate} Hz loop (Design with implementation)",
+        "digital design",
+        digital.ms,
+        design.ms,
+        100.0 * (digital.ms / design.ms - 1.0),
+        if stable { "stable" } else { "UNSTABLE" },
+    ));
+    if let Some(a) = digital.analysis.clone() {
+        out.push(a);
+    }
     Ok(out)
 }
 
