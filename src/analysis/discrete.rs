@@ -28,7 +28,7 @@
 use nalgebra::DMatrix;
 use num_complex::Complex64;
 
-use super::disk::disk_of;
+use super::disk::disk_of_peak;
 use super::margins::{gain_margin, mark_critical, phase_margin, Margins};
 use super::report::{AnalysisOptions, AnalysisReport, GridInfo, DEFAULT_POINTS_PER_DECADE};
 use super::sensitivity::ln_sensitivity_of;
@@ -426,17 +426,10 @@ fn unit_circle_disks(
     skews
         .iter()
         .map(|&skew| {
-            if !stable {
-                return disk_of(skew, 0.0, None);
-            }
-            let shift = (skew - 1.0) / 2.0;
-            let peak = unit_circle_peak(l, w, v, |x| (1.0 / (1.0 + x) + shift).norm());
-            let alpha = if peak.value > 0.0 {
-                1.0 / peak.value
-            } else {
-                f64::INFINITY
-            };
-            disk_of(skew, alpha, peak.freq)
+            disk_of_peak(skew, stable, || {
+                let shift = (skew - 1.0) / 2.0;
+                unit_circle_peak(l, w, v, |x| (1.0 / (1.0 + x) + shift).norm())
+            })
         })
         .collect()
 }
@@ -478,38 +471,15 @@ fn discrete_bode_integral(
     breaks.retain(|&x| (0.0..=pi).contains(&x));
     breaks.sort_by(f64::total_cmp);
     breaks.dedup_by(|a, b| (*a - *b).abs() <= 1e-15 * pi);
-    let (mut total, mut error, mut evaluations) = (0.0, 0.0, 0usize);
-    let left = |used: usize| MAX_INTEGRAND_EVALS.saturating_sub(used).max(15);
-    for piece in breaks.windows(2) {
-        let q = gauss_kronrod_bounded(
-            &mut { smooth },
-            piece[0],
-            piece[1],
-            1e-13,
-            1e-11,
-            50,
-            left(evaluations),
-        );
-        total += q.value;
-        error += q.error;
-        evaluations += q.evaluations;
-    }
+    let (mut error, mut evaluations) = (0.0, 0usize);
+    let total = integrate_pieces(smooth, &breaks, &mut error, &mut evaluations);
     let positive_breaks = sign_change_breaks(&breaks, &ln_s);
-    let mut positive = 0.0;
-    for piece in positive_breaks.windows(2) {
-        let q = gauss_kronrod_bounded(
-            &mut |t| ln_s(t).max(0.0),
-            piece[0],
-            piece[1],
-            1e-13,
-            1e-11,
-            50,
-            left(evaluations),
-        );
-        positive += q.value;
-        error += q.error;
-        evaluations += q.evaluations;
-    }
+    let positive = integrate_pieces(
+        |t| ln_s(t).max(0.0),
+        &positive_breaks,
+        &mut error,
+        &mut evaluations,
+    );
     let numeric = total / pi + compensation;
     let positive = positive / pi;
     let at_inf = l.at_infinity();
@@ -544,6 +514,27 @@ fn discrete_bode_integral(
         evaluations,
         notes: Vec::new(),
     }
+}
+
+/// ∫ f over consecutive `breaks` by adaptive Gauss–Kronrod (1e-13
+/// absolute or 1e-11 relative per piece), adding each piece's error bound
+/// and evaluations to the tallies; all pieces together stay within
+/// [`MAX_INTEGRAND_EVALS`].
+fn integrate_pieces<F: FnMut(f64) -> f64>(
+    mut f: F,
+    breaks: &[f64],
+    error: &mut f64,
+    evaluations: &mut usize,
+) -> f64 {
+    let mut total = 0.0;
+    for piece in breaks.windows(2) {
+        let budget = MAX_INTEGRAND_EVALS.saturating_sub(*evaluations).max(15);
+        let q = gauss_kronrod_bounded(&mut f, piece[0], piece[1], 1e-13, 1e-11, 50, budget);
+        total += q.value;
+        *error += q.error;
+        *evaluations += q.evaluations;
+    }
+    total
 }
 
 /// ln|S| from L, also where |L|² overflows (a biproper loop's large

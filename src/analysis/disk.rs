@@ -18,7 +18,7 @@
 use serde::Serialize;
 
 use super::peaks::peak_disk_sensitivity;
-use super::GridResponse;
+use super::{GridResponse, Peak};
 use crate::error::{Error, Result};
 use crate::lti::OpenLoop;
 
@@ -80,18 +80,27 @@ pub fn disk_margins(
     skews
         .iter()
         .map(|&skew| {
-            if !stable {
-                return disk_of(skew, 0.0, None);
-            }
-            let peak = peak_disk_sensitivity(l, g, resonances, skew);
-            let alpha = if peak.value > 0.0 {
-                1.0 / peak.value
-            } else {
-                f64::INFINITY
-            };
-            disk_of(skew, alpha, peak.freq)
+            disk_of_peak(skew, stable, || {
+                peak_disk_sensitivity(l, g, resonances, skew)
+            })
         })
         .collect()
+}
+
+/// The disk at `skew` whose size is 1/sup|S + (σ − 1)/2|, the supremum
+/// from `peak` (called only for a `stable` loop: an unstable closed loop
+/// tolerates no disk, α = 0).
+pub(crate) fn disk_of_peak(skew: f64, stable: bool, peak: impl FnOnce() -> Peak) -> DiskMargin {
+    if !stable {
+        return disk_of(skew, 0.0, None);
+    }
+    let peak = peak();
+    let alpha = if peak.value > 0.0 {
+        1.0 / peak.value
+    } else {
+        f64::INFINITY
+    };
+    disk_of(skew, alpha, peak.freq)
 }
 
 /// The margins of the disk of size `alpha` at skew `skew`.

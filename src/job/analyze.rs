@@ -116,19 +116,10 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
         return run_discrete_analyze(job);
     }
     let l = job.loop_spec.to_open_loop("loop")?;
-    let grid = job_grid(job)?;
     if let Some(t) = &job.time_response {
         super::response::check_time_response(t, Some(l.blocks().len()))?;
     }
-    if let Some(lim) = &job.limits {
-        check_limits(lim)?;
-    }
-    let opts = AnalysisOptions {
-        grid,
-        points_per_decade: None,
-        disk_skews: job.disk_skews.clone(),
-    };
-    let mut analysis = analyze(&l, &opts)?;
+    let mut analysis = analyze(&l, &job_options(job)?)?;
     let limit = match &job.limits {
         None => None,
         Some(lim) => match limit_report(&l, &analysis, None, &lim.hardware(), lim.omega_1) {
@@ -169,9 +160,11 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
     })
 }
 
-/// The job's explicit grid, and its skews and requirements checked (the
-/// validation both kinds of loop share).
-fn job_grid(job: &AnalyzeJob) -> crate::Result<Option<FrequencyGrid>> {
+/// The analysis options of the job (its grid and skews), with its skews,
+/// requirements and limits checked: the validation both kinds of loop
+/// share. Invalid limits are the user's to fix, so they are refused before
+/// any work.
+fn job_options(job: &AnalyzeJob) -> crate::Result<AnalysisOptions> {
     let grid = match job.grid {
         Some(g) => Some(FrequencyGrid::log(g.w_min, g.w_max, g.points)?),
         None => None,
@@ -182,10 +175,17 @@ fn job_grid(job: &AnalyzeJob) -> crate::Result<Option<FrequencyGrid>> {
     if let Some(r) = &job.requirements {
         r.validate()?;
     }
-    Ok(grid)
+    if let Some(lim) = &job.limits {
+        check_limits(lim)?;
+    }
+    Ok(AnalysisOptions {
+        grid,
+        points_per_decade: None,
+        disk_skews: job.disk_skews.clone(),
+    })
 }
 
-/// Invalid limits are the user's to fix: rejected before any work.
+/// The limits' hardware fields and Ω₁, checked.
 fn check_limits(lim: &AnalyzeLimits) -> crate::Result<()> {
     hardware_bandwidth(&lim.hardware()).map_err(|e| e.within("limits"))?;
     if let Some(w) = lim.omega_1 {
@@ -206,21 +206,13 @@ fn check_limits(lim: &AnalyzeLimits) -> crate::Result<()> {
 /// left out with a warning (both are continuous-time only so far).
 fn run_discrete_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
     let l = job.loop_spec.to_discrete_loop("loop")?;
-    let grid = job_grid(job)?;
+    let opts = job_options(job)?;
     if job.time_response.is_some() {
         return Err(crate::Error::precondition(
             "time_response",
             "step responses of a discrete loop are not available yet (continuous loops only)",
         ));
     }
-    if let Some(lim) = &job.limits {
-        check_limits(lim)?;
-    }
-    let opts = AnalysisOptions {
-        grid,
-        points_per_decade: None,
-        disk_skews: job.disk_skews.clone(),
-    };
     let mut analysis = analyze_discrete(&l, &opts)?;
     if job.limits.is_some() {
         analysis.warnings.push(
