@@ -439,3 +439,43 @@ fn bad_envelope_time_responses_name_the_field() {
     );
     assert!(e.contains("20 cases × 200001 samples"), "{e}");
 }
+
+/// A step response stops at its next checkpoint when the job on its thread
+/// is cancelled or past its deadline, and reports the interruption, never
+/// a partial trace: rational and delayed loops alike (the service turns
+/// the error into CANCELLED / DEADLINE_EXCEEDED).
+#[test]
+fn step_responses_stop_when_the_job_is_interrupted() {
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+    use waterbed::numerics::interrupt::{watch, Watch};
+    let plant = r#"{"blocks": [{"tf": {"num": [1], "den": [1, 1]}}]}"#;
+    let delayed = r#"{"blocks": [{"tf": {"num": [1], "den": [1, 1]}}, {"delay": 0.013}]}"#;
+    let spec = TimeResponseSpec {
+        t_final: 50.0,
+        dt: Some(1e-3),
+        controller_blocks: None,
+        max_error: None,
+    };
+    for loop_json in [plant, delayed] {
+        let cancelled = Watch {
+            cancel: Some(Arc::new(AtomicBool::new(true))),
+            deadline: None,
+        };
+        let guard = watch(cancelled);
+        let e = time_response(None, &blocks(loop_json), &spec).unwrap_err();
+        assert!(matches!(e, waterbed::Error::Cancelled { .. }), "{e}");
+        drop(guard);
+        let expired = Watch {
+            cancel: None,
+            deadline: Some(std::time::Instant::now()),
+        };
+        let guard = watch(expired);
+        let e = time_response(None, &blocks(loop_json), &spec).unwrap_err();
+        assert!(matches!(e, waterbed::Error::DeadlineExceeded { .. }), "{e}");
+        drop(guard);
+        // Without a watch the same run completes.
+        let r = time_response(None, &blocks(loop_json), &spec).unwrap();
+        assert!((r.reference.final_value - 0.5).abs() < 1e-6);
+    }
+}

@@ -21,6 +21,22 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::error::{Error, Result};
 use crate::lti::Realization;
+use crate::numerics::interrupt;
+
+/// Steps between two looks at the job's cancellation and deadline (a few
+/// milliseconds of work at order 200).
+const STEPS_PER_CHECK: usize = 1024;
+
+/// `Err` (cancelled or past the deadline) when step `k` is a checkpoint and
+/// the job on this thread has been interrupted: the run stops there and
+/// reports no partial trace.
+#[inline]
+fn checkpoint(k: usize) -> Result<()> {
+    if k.is_multiple_of(STEPS_PER_CHECK) && interrupt::requested() {
+        interrupt::check()?;
+    }
+    Ok(())
+}
 
 /// Which unit step drives the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -209,6 +225,7 @@ impl LoopModel {
             u: Vec::with_capacity(steps + 1),
         };
         for k in 0..=steps {
+            checkpoint(k)?;
             trace.y.push(cl.c_y.dot(&x) + cl.d_y);
             trace.u.push(cl.c_u.dot(&x) + cl.d_u);
             if k < steps {
@@ -255,6 +272,7 @@ impl LoopModel {
         let mut tmp = DVector::zeros(n);
         sim.record(&x, 0.0);
         for k in 0..steps as i64 {
+            checkpoint(k as usize)?;
             let mut pieces = sim.delayed_pieces(k).into_iter();
             for hold in &holds[..holds.len() - 1] {
                 let (w0, w1) = pieces.next().unwrap_or((0.0, 0.0));

@@ -200,8 +200,13 @@ pub fn time_response(
     let target = spec.max_error.unwrap_or(DEFAULT_MAX_ERROR);
     let sampler = Sampler::new(&model, dt, steps, target)?;
     let t: Vec<f64> = (0..=steps).map(|k| k as f64 * dt).collect();
-    // The inputs are independent runs: side by side on the rayon pool.
-    let run = |input| sampler.run(&model, input);
+    // The inputs are independent runs: side by side on the rayon pool, each
+    // under this thread's watch (cancellation and deadline).
+    let watch = crate::numerics::interrupt::current();
+    let run = |input| {
+        let _guard = watch.clone().map(crate::numerics::interrupt::watch);
+        sampler.run(&model, input)
+    };
     let ((reference, output), input) = rayon::join(
         || {
             rayon::join(
