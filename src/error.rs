@@ -102,13 +102,19 @@ impl Error {
                 format!("{prefix}.{field}")
             }
         };
+        self.map_field(join)
+    }
+
+    /// The same error with its field path rewritten by `f` (errors without
+    /// a field unchanged).
+    pub fn map_field(self, f: impl FnOnce(String) -> String) -> Self {
         match self {
             Error::InvalidInput { field, reason } => Error::InvalidInput {
-                field: join(field),
+                field: f(field),
                 reason,
             },
             Error::Precondition { field, reason } => Error::Precondition {
-                field: join(field),
+                field: f(field),
                 reason,
             },
             other => other,

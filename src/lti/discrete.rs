@@ -73,21 +73,10 @@ fn check_dt(dt: f64, field: &str) -> Result<()> {
 /// `e` with the leading `from` of its field replaced by `to` (the blocks in
 /// z reuse the validation of their continuous twins).
 fn renamed(e: Error, from: &str, to: &str) -> Error {
-    let swap = |field: String| match field.strip_prefix(from) {
+    e.map_field(|field| match field.strip_prefix(from) {
         Some(rest) => format!("{to}{rest}"),
         None => field,
-    };
-    match e {
-        Error::InvalidInput { field, reason } => Error::InvalidInput {
-            field: swap(field),
-            reason,
-        },
-        Error::Precondition { field, reason } => Error::Precondition {
-            field: swap(field),
-            reason,
-        },
-        other => other,
-    }
+    })
 }
 
 impl DiscreteBlock {
