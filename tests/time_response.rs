@@ -85,6 +85,20 @@ fn first_order_loop_matches_its_closed_form() {
     assert!(r.output_disturbance.final_value.abs() < 1e-14);
 }
 
+/// Found by fuzzing: a subnormal delay over a 4 s step divides to τ/dt = 0
+/// and indexed a sample not yet computed. A delay below 1e-9·dt is none:
+/// the response is the undelayed one, to the last bit.
+#[test]
+fn a_delay_that_divides_to_zero_steps_is_no_delay() {
+    let plant = r#"{"blocks": [{"tf": {"num": [1], "den": [1, 1]}}]}"#;
+    let delayed = r#"{"blocks": [{"tf": {"num": [1], "den": [1, 1]}}, {"delay": 5e-324}]}"#;
+    let controller = r#"{"blocks": [{"tf": {"num": [2], "den": [1]}}]}"#;
+    let a = respond(controller, delayed, 40.0, 4.0);
+    let b = respond(controller, plant, 40.0, 4.0);
+    assert_eq!(a.reference.y, b.reference.y);
+    assert_eq!(a.output_disturbance.y, b.output_disturbance.y);
+}
+
 #[test]
 fn second_order_loop_matches_overshoot_and_peak_time() {
     // L = ωn²/(s(s + 2ζωn)): the standard second-order closed loop.

@@ -313,13 +313,14 @@ struct DelaySplit {
 }
 
 impl DelaySplit {
-    /// `None` for no delay. A fractional part within 1e-9 of an integer is
-    /// snapped to it (a change of the delay below 1e-9·dt).
+    /// `None` for no delay, or one below 1e-9·dt (a subnormal delay over
+    /// a long step divides to 0). A fractional part within 1e-9 of an
+    /// integer is snapped to it (a change of the delay below 1e-9·dt).
     fn new(delay: f64, dt: f64, steps: usize) -> Option<Self> {
-        if delay <= 0.0 {
+        let ratio = delay / dt;
+        if ratio.is_nan() || ratio <= 1e-9 {
             return None;
         }
-        let ratio = delay / dt;
         let cap = steps as f64 + 2.0;
         if ratio >= cap {
             return Some(DelaySplit {
