@@ -96,6 +96,7 @@ fn bench(c: &mut Criterion) {
 /// controller, zero-order-hold plant with the 25 ms delay as one sample):
 /// sampling it, and its whole unit-circle analysis.
 fn bench_discrete(c: &mut Criterion) {
+    use waterbed::analysis::discrete_response::discrete_time_response;
     let job: waterbed::job::AnalyzeJob =
         serde_json::from_str(include_str!("../docs/examples/analyze_digital.json"))
             .expect("docs example parses");
@@ -109,6 +110,25 @@ fn bench_discrete(c: &mut Criterion) {
     });
     c.bench_function("full_discrete_analysis_demo_40hz", |b| {
         b.iter(|| black_box(analyze_discrete(black_box(&l), &AnalysisOptions::default())))
+    });
+    // The four step responses over 10 s (400 samples), controller = the
+    // first block.
+    let (controller, plant) = l.blocks().split_at(1);
+    let tr = TimeResponseSpec {
+        t_final: 10.0,
+        dt: None,
+        controller_blocks: None,
+        max_error: None,
+    };
+    c.bench_function("discrete_step_response_10s_demo_40hz", |b| {
+        b.iter(|| {
+            black_box(discrete_time_response(
+                Some(black_box(controller)),
+                plant,
+                l.dt(),
+                &tr,
+            ))
+        })
     });
 }
 

@@ -151,12 +151,18 @@ def waterbed_step(spec):
     return np.asarray(json.loads(out)["time_response"]["reference"]["y"])
 
 
+DT_40HZ = 0.025
+
+
 def discrete_timings():
     """python-control on docs/examples/analyze_digital.json (the loop at
     40 Hz: Tustin controller, ZOH plant with the delay as one sample), as
     benches/analysis.rs times waterbed (c2d_demo_loop_40hz,
     full_discrete_analysis_demo_40hz): sample_system of both parts, then
-    stability_margins and |S| on 10^4 points uniform in theta."""
+    stability_margins and |S| on 10^4 points uniform in theta; and the
+    three closed-loop step responses over 10 s (400 samples) by
+    step_response, as discrete_step_response_10s_demo_40hz times them
+    (controller = the first block)."""
     sys.path.insert(0, os.path.join(os.path.dirname(HERE), "tests", "golden"))
     import gen_discrete
 
@@ -176,8 +182,19 @@ def discrete_timings():
         return control.stability_margins(L, returnall=True), float(
             np.max(1.0 / np.abs(1.0 + L(z))))
 
+    c = gen_discrete.discrete_system(blocks[0])
+    p = gen_discrete.discrete_system(blocks[1])
+    for b in blocks[2:]:
+        p = p * gen_discrete.discrete_system(b)
+    t = np.arange(401) * DT_40HZ
+    one = control.tf([1.0], [1.0], DT_40HZ)
+
+    def steps():
+        return [control.step_response(sys_, T=t) for sys_ in
+                (control.feedback(c * p, 1), control.feedback(one, c * p), control.feedback(p, c))]
+
     return {"sample_system": time_us(sampled), "margins_and_ms": time_us(analysis),
-            "ms_grid": analysis()[1]}
+            "step_responses_10s": time_us(steps), "ms_grid": analysis()[1]}
 
 
 def main():

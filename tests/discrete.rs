@@ -219,40 +219,6 @@ fn biproper_loop_integral_includes_the_feedthrough() {
     assert!(b.formula.contains("L(∞)"));
 }
 
-/// A random discrete loop: k·Π(z − zᵢ)/Π(z − pᵢ) with real and complex
-/// roots inside and outside the unit circle, and optional delay samples.
-fn random_loop() -> impl Strategy<Value = (Vec<f64>, Vec<f64>, usize, f64)> {
-    (
-        prop::collection::vec((0.05f64..1.6, 0.0f64..3.1), 1..5),
-        prop::collection::vec((0.05f64..1.3, 0.0f64..3.1), 0..3),
-        0usize..3,
-        0.01f64..3.0,
-    )
-        .prop_map(|(poles, zeros, delay, k)| {
-            let poly = |roots: &[(f64, f64)]| {
-                let mut c = vec![1.0];
-                for &(r, a) in roots {
-                    let factor: Vec<f64> = if a < 0.3 {
-                        vec![1.0, -r]
-                    } else {
-                        vec![1.0, -2.0 * r * a.cos(), r * r]
-                    };
-                    let mut next = vec![0.0; c.len() + factor.len() - 1];
-                    for (i, x) in c.iter().enumerate() {
-                        for (j, y) in factor.iter().enumerate() {
-                            next[i + j] += x * y;
-                        }
-                    }
-                    c = next;
-                }
-                c
-            };
-            let den = poly(&poles);
-            let num: Vec<f64> = poly(&zeros).iter().map(|x| x * k).collect();
-            (num, den, delay, k)
-        })
-}
-
 proptest! {
     #![proptest_config(ProptestConfig { cases: 96, max_global_rejects: 100_000, ..ProptestConfig::default() })]
 
@@ -260,7 +226,7 @@ proptest! {
     /// of its scale on every closed-loop stable random loop; S + T = 1
     /// bounds M_t by M_s + 1.
     #[test]
-    fn discrete_bode_integral_holds_on_random_loops((num, den, delay, _k) in random_loop()) {
+    fn discrete_bode_integral_holds_on_random_loops((num, den, delay, _k) in common::random_discrete_tf()) {
         let causal = num.len() <= den.len();
         prop_assume!(causal);
         let dt = 0.01;
@@ -340,8 +306,8 @@ fn bad_discrete_loops_are_refused_naming_the_field() {
             "loop.blocks[0].c2d.blocks:",
         ),
         (
-            r#"{"loop": {"blocks": [{"dtf": {"num": [1], "den": [1, -0.5], "dt": 0.1}}]}, "time_response": {"t_final": 1}}"#,
-            "time_response:",
+            r#"{"loop": {"blocks": [{"dtf": {"num": [1], "den": [1, -0.5], "dt": 0.1}}]}, "time_response": {"t_final": 1, "dt": 0.01}}"#,
+            "time_response.dt:",
         ),
         (
             r#"{"loop": {"blocks": [{"dtf": {"num": [1], "den": [1, 1], "dt": 0.1}}]}, "grid": {"w_min": 40, "w_max": 50, "points": 10}}"#,
@@ -616,8 +582,8 @@ fn digital_design_refusals_name_the_field() {
             "limits.bandwidth_cap:",
         ),
         (
-            r#""implementation": {"sample_rate_hz": 40}, "time_response": {"t_final": 1}"#,
-            "time_response:",
+            r#""implementation": {"sample_rate_hz": 40}, "time_response": {"t_final": 1, "dt": 0.001}"#,
+            "time_response.dt:",
         ),
     ];
     let plant = r#"{"plant": {"blocks": [{"tf": {"num": [20.2], "den": [1, 20.2]}}, {"short_period": {"z_alpha": -1.2, "m_alpha": 18, "m_q": -1, "z_delta": -0.15, "m_delta": 25}}]},

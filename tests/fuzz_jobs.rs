@@ -498,6 +498,41 @@ fn time_response() -> impl Strategy<Value = Option<Value>> {
     )
 }
 
+/// Hardware limits and Ω₁ for the `limit` section, each absent or extreme.
+fn limit_fields() -> impl Strategy<Value = [Option<f64>; 4]> {
+    (
+        prop::option::of(positive_extreme()),
+        prop::option::of(positive_extreme()),
+        prop::option::of(extreme()),
+        prop::option::of(extreme()),
+    )
+        .prop_map(|(actuator, rate, available, omega_1)| [actuator, rate, available, omega_1])
+}
+
+/// An analyze job's `limits` section now and then.
+fn analyze_limits() -> impl Strategy<Value = Option<Value>> {
+    prop::option::weighted(
+        0.3,
+        limit_fields().prop_map(|f| {
+            let mut v = json!({});
+            for (name, x) in [
+                "actuator_bandwidth",
+                "sample_rate_hz",
+                "available_bandwidth",
+                "omega_1",
+            ]
+            .iter()
+            .zip(f)
+            {
+                if let Some(x) = x {
+                    v[*name] = json!(x);
+                }
+            }
+            v
+        }),
+    )
+}
+
 fn analyze_job() -> impl Strategy<Value = Value> {
     (
         prop_oneof![3 => loop_spec(), 1 => discrete_loop_spec()],
@@ -505,10 +540,14 @@ fn analyze_job() -> impl Strategy<Value = Value> {
         disk_skews(),
         requirements(),
         time_response(),
+        analyze_limits(),
         mutation(),
     )
-        .prop_map(|(l, g, skews, req, tr, m)| {
+        .prop_map(|(l, g, skews, req, tr, lim, m)| {
             let mut job = json!({"loop": l});
+            if let Some(lim) = lim {
+                job["limits"] = lim;
+            }
             if let Some(t) = tr {
                 job["time_response"] = t;
             }
@@ -770,11 +809,18 @@ fn pb_analyze() -> impl Strategy<Value = pb::AnalyzeRequest> {
         disk_skews(),
         pb_requirements(0.25),
         pb_time_response(),
+        prop::option::weighted(0.3, limit_fields()),
     )
-        .prop_map(|(l, grid, skews, req, tr)| pb::AnalyzeRequest {
+        .prop_map(|(l, grid, skews, req, tr, lim)| pb::AnalyzeRequest {
             r#loop: l,
             grid,
-            limits: None,
+            limits: lim.map(|[actuator, rate, available, omega_1]| pb::AnalyzeLimits {
+                actuator_bandwidth: actuator,
+                sample_rate_hz: rate,
+                available_bandwidth: available,
+                omega_1,
+                ..Default::default()
+            }),
             plots: false,
             disk_skews: skews.unwrap_or_default(),
             requirements: req,

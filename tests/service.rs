@@ -1320,6 +1320,39 @@ async fn discrete_loops_over_grpc_are_the_runners() {
     assert!(b.formula.contains("discrete") && b.relative_error < 1e-9);
     assert!(got.phase_margins[0].delay_margin_samples.is_some());
 
+    // With limits, the distance to the limit in discrete form.
+    let mut limited = job.clone();
+    limited.limits = Some(AnalyzeLimits {
+        actuator_bandwidth: Some(20.2),
+        omega_1: Some(2.0),
+        ..Default::default()
+    });
+    let got = client
+        .analyze(pb::AnalyzeRequest {
+            limits: Some(pb::AnalyzeLimits {
+                actuator_bandwidth: Some(20.2),
+                omega_1: Some(2.0),
+                ..Default::default()
+            }),
+            ..request.clone()
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let want = waterbed::job::run_analyze(&limited).unwrap();
+    assert_eq!(got, convert::analyze_output(&want));
+    let limit = got.limit.as_ref().expect("discrete limit section");
+    assert_eq!(limit.sample_time, Some(0.025));
+    let omega_a = limit.omega_a.as_ref().unwrap();
+    assert_eq!(omega_a.nyquist, Some(std::f64::consts::PI / 0.025));
+    assert_eq!(omega_a.used_for_stein, "hardware");
+    assert!(limit
+        .decomposition
+        .as_ref()
+        .unwrap()
+        .ms_floor_above_omega_1
+        .is_some());
+
     let plotted = client
         .analyze(pb::AnalyzeRequest {
             plots: true,
@@ -1395,6 +1428,9 @@ async fn digital_design_over_grpc_is_the_runners() {
     assert_eq!(imp.computation_delay_samples, 1);
     assert!((imp.ms / imp.w_plane_ms - 1.0).abs() < 1e-9);
     assert_eq!(got.analysis.as_ref().unwrap().sample_time, Some(0.025));
+    let limit = got.limit.as_ref().expect("limit in discrete form");
+    assert_eq!(limit.sample_time, Some(0.025));
+    assert_eq!(limit.floor.as_ref().unwrap().basis, "plant");
     let mut bad = convert::design_request(&job);
     bad.implementation.as_mut().unwrap().sample_rate_hz = f64::NAN;
     let e = client.design(bad).await.unwrap_err();

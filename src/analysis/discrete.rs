@@ -42,6 +42,10 @@ use crate::{Error, Result};
 /// circle (marginal): the loop is reported unstable and M_s infinite.
 pub const UNIT_CIRCLE_TOL: f64 = 1e-10;
 
+/// An open-loop pole or zero with |z| above 1 + this lies outside the unit
+/// circle (unstable pole, non-minimum-phase zero).
+pub const UNSTABLE_POLE_TOL: f64 = 1e-12;
+
 /// An open-loop pole with ||p| − 1| below this is on the circle: its
 /// logarithmic singularity is subtracted from the Bode integrand.
 const ON_CIRCLE_POLE_TOL: f64 = 1e-6;
@@ -85,7 +89,7 @@ pub fn analyze_discrete(l: &DiscreteLoop, opts: &AnalysisOptions) -> Result<Anal
         .poles()
         .iter()
         .copied()
-        .filter(|p| p.norm() > 1.0 + 1e-12)
+        .filter(|p| p.norm() > 1.0 + UNSTABLE_POLE_TOL)
         .collect();
     let sum_ln: f64 = unstable.iter().map(|p| p.norm().ln()).sum::<f64>() + 0.0;
     let cl = closed_loop_poles(l)?;
@@ -539,7 +543,7 @@ fn integrate_pieces<F: FnMut(f64) -> f64>(
 
 /// ln|S| from L, also where |L|² overflows (a biproper loop's large
 /// feedthrough): there −ln|1 + L| by `norm`'s scaled hypot.
-fn ln_sensitivity_far(x: Complex64) -> f64 {
+pub(crate) fn ln_sensitivity_far(x: Complex64) -> f64 {
     if x.re.abs() < 1e100 && x.im.abs() < 1e100 {
         ln_sensitivity_of(x)
     } else {

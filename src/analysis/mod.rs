@@ -10,6 +10,7 @@
 pub mod bode_integral;
 pub mod closed_loop;
 pub mod discrete;
+pub mod discrete_response;
 pub mod disk;
 pub mod margins;
 pub mod peaks;

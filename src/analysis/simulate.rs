@@ -31,7 +31,7 @@ const STEPS_PER_CHECK: usize = 1024;
 /// the job on this thread has been interrupted: the run stops there and
 /// reports no partial trace.
 #[inline]
-fn checkpoint(k: usize) -> Result<()> {
+pub(crate) fn checkpoint(k: usize) -> Result<()> {
     if k.is_multiple_of(STEPS_PER_CHECK) && interrupt::requested() {
         interrupt::check()?;
     }

@@ -261,7 +261,7 @@ impl TimeResponse {
     /// give an IAE, a rate or a DC gain beyond it (a plant gain of 1e300):
     /// such a response is refused rather than reported with an ∞ where a
     /// number belongs.
-    fn check_finite(&self) -> Result<()> {
+    pub(crate) fn check_finite(&self) -> Result<()> {
         let r = &self.reference;
         let disturbances = std::iter::once(&self.output_disturbance).chain(&self.input_disturbance);
         let mut numbers = vec![r.final_value, r.overshoot_pct, r.peak, r.peak_time, r.iae];
@@ -308,7 +308,7 @@ const MAX_SUBSTEPS: usize = 1024;
 
 /// Multiply-adds of one response's first runs beyond which a job is
 /// refused (a few seconds here).
-const MAX_WORK: f64 = 2e9;
+pub(crate) const MAX_WORK: f64 = 2e9;
 
 /// How the reported samples are computed. A loop without delay is exact
 /// at any step: one run at `dt`. A delayed loop's error falls as the
@@ -478,7 +478,7 @@ pub fn disturbance_metrics(t: &[f64], y: Vec<f64>, y_final: f64) -> DisturbanceR
     }
 }
 
-fn actuator_metrics(t: &[f64], trace: Trace, delay: f64) -> ActuatorDemand {
+pub(crate) fn actuator_metrics(t: &[f64], trace: Trace, delay: f64) -> ActuatorDemand {
     let u = trace.u;
     let (peak, peak_time) = peak_of(t, &u);
     let peak_rate = t

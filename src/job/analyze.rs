@@ -3,12 +3,15 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::analysis::discrete_response::{discrete_steps, discrete_time_response};
 use crate::analysis::requirements::{
     check_requirements, LoopMargins, RequirementResult, Requirements,
 };
 use crate::analysis::time_response::{TimeResponse, TimeResponseSpec};
 use crate::analysis::{analyze, analyze_discrete, AnalysisOptions, AnalysisReport};
-use crate::limits::{hardware_bandwidth, limit_report, HardwareLimits, LimitReport};
+use crate::limits::{
+    discrete_limit_report, hardware_bandwidth, limit_report, HardwareLimits, LimitReport,
+};
 use crate::lti::{FrequencyGrid, LoopSpec};
 
 /// Optional explicit grid: `points` log-spaced frequencies on [w_min, w_max] rad/s.
@@ -201,34 +204,59 @@ fn check_limits(lim: &AnalyzeLimits) -> crate::Result<()> {
     Ok(())
 }
 
-/// The analyze job of a loop in z: the unit-circle analysis and the
-/// requirements; time responses are refused and the `limit` section is
-/// left out with a warning (both are continuous-time only so far).
+/// The analyze job of a loop in z: the unit-circle analysis, the
+/// requirements, the `limit` section in discrete form and the step
+/// responses at the sample instants.
 fn run_discrete_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
     let l = job.loop_spec.to_discrete_loop("loop")?;
     let opts = job_options(job)?;
-    if job.time_response.is_some() {
-        return Err(crate::Error::precondition(
-            "time_response",
-            "step responses of a discrete loop are not available yet (continuous loops only)",
-        ));
+    if let Some(w) = job.limits.as_ref().and_then(|lim| lim.omega_1) {
+        if w >= l.nyquist_frequency() {
+            return Err(crate::Error::invalid(
+                "limits.omega_1",
+                format!(
+                    "is {w} rad/s; a discrete loop's Ω₁ must lie below its Nyquist frequency \
+                     π/T = {} rad/s",
+                    l.nyquist_frequency()
+                ),
+            ));
+        }
+    }
+    if let Some(t) = &job.time_response {
+        super::response::check_time_response(t, Some(l.blocks().len()))?;
+        discrete_steps(t, l.dt())?;
     }
     let mut analysis = analyze_discrete(&l, &opts)?;
-    if job.limits.is_some() {
-        analysis.warnings.push(
-            "limit section not computed: the distance to Stein's limit is computed for \
-             continuous loops only; the discrete Bode integral is in bode_integral"
-                .into(),
-        );
-    }
+    let limit = job.limits.as_ref().and_then(|lim| {
+        match discrete_limit_report(&l, &analysis, None, &lim.hardware(), lim.omega_1) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                analysis
+                    .warnings
+                    .push(format!("limit section not computed: {e}"));
+                None
+            }
+        }
+    });
     let requirements = job
         .requirements
         .map(|r| check_requirements(&r, &LoopMargins::of_analysis(&analysis)))
         .unwrap_or_default();
     Ok(AnalyzeOutput {
+        time_response: job.time_response.as_ref().and_then(|spec| {
+            let blocks = l.blocks();
+            let (controller, plant) = match spec.controller_blocks {
+                Some(k) => (Some(&blocks[..k]), &blocks[k..]),
+                None => (None, blocks),
+            };
+            super::response::respond_with_or_warn(
+                analysis.closed_loop_stable,
+                &mut analysis.warnings,
+                || discrete_time_response(controller, plant, l.dt(), spec),
+            )
+        }),
         analysis,
-        limit: None,
+        limit,
         requirements,
-        time_response: None,
     })
 }

@@ -204,6 +204,9 @@ impl DesignJob {
             r.validate()?;
         }
         if let Some(plan) = self.digital_plan()? {
+            if let Some(t) = &self.time_response {
+                crate::analysis::discrete_response::discrete_steps(t, plan.dt())?;
+            }
             let limits = plan.warp_limits(&self.limits)?;
             let design = plan.warp_design(&self.design)?;
             let mut problem = design_problem(plan.w_plane_plant()?, &limits, &design)?;
@@ -226,8 +229,8 @@ impl DesignJob {
         }
     }
 
-    /// The digital design's plan (`implementation`): one `plant`, no
-    /// `time_response` (continuous loops only so far).
+    /// The digital design's plan (`implementation`): one `plant`; a
+    /// `time_response` is then simulated at the sample time.
     fn digital_plan(&self) -> Result<Option<DigitalPlan>, Error> {
         let Some(imp) = &self.implementation else {
             return Ok(None);
@@ -236,12 +239,6 @@ impl DesignJob {
             return Err(Error::invalid(
                 "implementation",
                 "applies to one plant (plant); a multi-model digital design is not available yet",
-            ));
-        }
-        if self.time_response.is_some() {
-            return Err(Error::precondition(
-                "time_response",
-                "step responses of a digital design are not available yet (continuous loops only)",
             ));
         }
         let plant = self.plant.as_ref().ok_or_else(|| {
@@ -388,7 +385,8 @@ pub fn run_design(job: &DesignJob) -> crate::Result<DesignReport> {
 /// (the requirements are then the digital loop's).
 pub fn add_report_sections(problem: &DesignProblem, s: &ReportSections, report: &mut DesignReport) {
     if let Some(plan) = &s.digital {
-        if let Err(e) = plan.finish(report) {
+        let omega_1 = plan.unwarp(problem.spec.omega_1);
+        if let Err(e) = plan.finish(report, &problem.limits.hardware, omega_1) {
             report
                 .warnings
                 .push(format!("digital law not rechecked on the unit circle: {e}"));
@@ -397,8 +395,10 @@ pub fn add_report_sections(problem: &DesignProblem, s: &ReportSections, report: 
     if let Some(req) = &s.requirements {
         add_requirements(req, report);
     }
-    if let Some(spec) = &s.time_response {
-        add_time_responses(problem, spec, report);
+    match (&s.time_response, &s.digital) {
+        (Some(spec), Some(plan)) => plan.add_time_response(spec, report),
+        (Some(spec), None) => add_time_responses(problem, spec, report),
+        (None, _) => {}
     }
 }
 

@@ -20,8 +20,11 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::analysis::discrete_response::discrete_time_response;
+use crate::analysis::time_response::TimeResponseSpec;
 use crate::analysis::{analyze_discrete, AnalysisOptions};
 use crate::design::{ControllerReport, DesignReport, ImplementationReport};
+use crate::limits::{discrete_limit_report, HardwareLimits};
 use crate::lti::{
     c2d, d2c_tustin, Block, DiscreteBlock, DiscreteLoop, Discretization, LoopSpec, OpenLoop,
     MAX_DELAY_SAMPLES,
@@ -161,9 +164,16 @@ impl DigitalPlan {
     }
 
     /// Rechecks the designed law on the unit circle: the report's
-    /// `analysis` becomes the digital loop's, `ms_freq` is unwarped, and
-    /// `implementation` gives the law in z and both M_s values.
-    pub fn finish(&self, report: &mut DesignReport) -> Result<()> {
+    /// `analysis` becomes the digital loop's, `ms_freq` is unwarped,
+    /// `implementation` gives the law in z and both M_s values, and `limit`
+    /// is the digital loop's distance to the limit in discrete form (with
+    /// the hardware limits `hw` and Ω₁ = `omega_1` rad/s, unwarped).
+    pub fn finish(
+        &self,
+        report: &mut DesignReport,
+        hw: &HardwareLimits,
+        omega_1: f64,
+    ) -> Result<()> {
         let law = digital_law(&report.controller, self.dt)?;
         let (num, den) = law.rational().rational();
         let mut blocks = vec![law];
@@ -185,8 +195,8 @@ impl DigitalPlan {
         report.warnings.push(format!(
             "digital design at {} Hz: the controller gains and lead (rad/s) are those of the \
              continuous C(s) whose Tustin map at T = {} s is the law (implementation.controller_num/den, in z); \
-             `analysis` is the digital loop's on the unit circle; `constraints` and `limit` are in \
-             the w-plane (ω' = (2/T)tan(ωT/2))",
+             `analysis` is the digital loop's on the unit circle and `limit` its distance to the \
+             limit in discrete form; `constraints` are in the w-plane (ω' = (2/T)tan(ωT/2))",
             self.spec.sample_rate_hz, self.dt
         ));
         // The w-plane analysis's own warnings (e.g. no Bode integral for its
@@ -194,8 +204,40 @@ impl DigitalPlan {
         let stale = std::mem::take(&mut report.analysis.warnings);
         report.warnings.retain(|w| !stale.contains(w));
         report.warnings.extend(analysis.warnings.iter().cloned());
+        let plant = DiscreteLoop::new(self.plant.clone())?;
+        report.limit = match discrete_limit_report(&l, &analysis, Some(&plant), hw, Some(omega_1)) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                report
+                    .warnings
+                    .push(format!("limit section not computed: {e}"));
+                None
+            }
+        };
         report.analysis = analysis;
         Ok(())
+    }
+}
+
+impl DigitalPlan {
+    /// The step responses of the digital loop at its sample instants (the
+    /// law in z on the sampled plant), or `None` with the reason in the
+    /// report's warnings. Call after [`DigitalPlan::finish`].
+    pub fn add_time_response(&self, spec: &TimeResponseSpec, report: &mut DesignReport) {
+        let law = match digital_law(&report.controller, self.dt) {
+            Ok(law) => law,
+            Err(e) => {
+                report
+                    .warnings
+                    .push(format!("time_response not computed: {e}"));
+                return;
+            }
+        };
+        let stable = report.analysis.closed_loop_stable;
+        report.time_response =
+            super::response::respond_with_or_warn(stable, &mut report.warnings, || {
+                discrete_time_response(Some(&[law]), &self.plant, self.dt, spec)
+            });
     }
 }
 

@@ -9,13 +9,15 @@
 use serde::{Deserialize, Serialize};
 
 use super::GridSpec;
-use crate::analysis::{analyze, guaranteed_margins, AnalysisOptions, GuaranteedMargins};
+use crate::analysis::{
+    analyze, analyze_discrete, guaranteed_margins, AnalysisOptions, GuaranteedMargins,
+};
 use crate::error::Error;
 use crate::limits::{
-    fit_cloud, fit_ideal, fit_ideal_fixed_omega_1, fit_realizable, limit_report, plant_floor,
-    stein_max_sum_pu, stein_ms, stein_omega_1, stein_omega_a, stein_terms, CloudFit, CloudPoint,
-    FitOptions, HardwareLimits, IdealFit, LimitReport, RealizableFit, SensitivityFloor,
-    SensitivitySamples, SteinTerms,
+    discrete_limit_report, discrete_plant_floor, fit_cloud, fit_ideal, fit_ideal_fixed_omega_1,
+    fit_realizable, limit_report, plant_floor, stein_max_sum_pu, stein_ms, stein_omega_1,
+    stein_omega_a, stein_terms, CloudFit, CloudPoint, FitOptions, HardwareLimits, IdealFit,
+    LimitReport, RealizableFit, SensitivityFloor, SensitivitySamples, SteinTerms,
 };
 use crate::lti::{FrequencyGrid, LoopSpec};
 
@@ -207,7 +209,11 @@ pub struct FloorJob {
 }
 
 /// `ms_floor`, `mt_floor`, the theorem behind each and every bound.
+/// A plant in z gets the unit-circle floors.
 pub fn run_floor(job: &FloorJob) -> crate::Result<SensitivityFloor> {
+    if job.plant.is_discrete() {
+        return discrete_plant_floor(&job.plant.to_discrete_loop("plant")?);
+    }
     plant_floor(&job.plant.to_open_loop("plant")?)
 }
 
@@ -236,8 +242,12 @@ pub struct LimitReportJob {
     pub grid: Option<GridSpec>,
 }
 
-/// The distance-to-limit report of the job's loop.
+/// The distance-to-limit report of the job's loop (in discrete form for a
+/// loop in z, whose plant must then be in z too).
 pub fn run_limit_report(job: &LimitReportJob) -> crate::Result<LimitReport> {
+    if job.loop_spec.is_discrete() {
+        return run_discrete_limit_report(job);
+    }
     let l = job.loop_spec.to_open_loop("loop")?;
     let plant = match &job.plant {
         Some(p) => Some(p.to_open_loop("plant")?),
@@ -257,6 +267,28 @@ pub fn run_limit_report(job: &LimitReportJob) -> crate::Result<LimitReport> {
     )?;
     let hw = job.hardware.unwrap_or_default();
     limit_report(&l, &analysis, plant.as_ref(), &hw, job.omega_1)
+}
+
+fn run_discrete_limit_report(job: &LimitReportJob) -> crate::Result<LimitReport> {
+    let l = job.loop_spec.to_discrete_loop("loop")?;
+    let plant = match &job.plant {
+        Some(p) => Some(p.to_discrete_loop("plant")?),
+        None => None,
+    };
+    let grid = match job.grid {
+        Some(g) => Some(FrequencyGrid::log(g.w_min, g.w_max, g.points)?),
+        None => None,
+    };
+    let analysis = analyze_discrete(
+        &l,
+        &AnalysisOptions {
+            grid,
+            points_per_decade: None,
+            disk_skews: None,
+        },
+    )?;
+    let hw = job.hardware.unwrap_or_default();
+    discrete_limit_report(&l, &analysis, plant.as_ref(), &hw, job.omega_1)
 }
 
 #[cfg(test)]

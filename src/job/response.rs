@@ -37,6 +37,18 @@ pub(crate) fn respond_or_warn(
     closed_loop_stable: bool,
     warnings: &mut Vec<String>,
 ) -> Option<TimeResponse> {
+    respond_with_or_warn(closed_loop_stable, warnings, || {
+        time_response(controller, plant, spec)
+    })
+}
+
+/// The responses `respond` computes, or `None` with the reason in
+/// `warnings` (an unstable closed loop, a loop the simulation refuses).
+pub(crate) fn respond_with_or_warn(
+    closed_loop_stable: bool,
+    warnings: &mut Vec<String>,
+    respond: impl FnOnce() -> Result<TimeResponse>,
+) -> Option<TimeResponse> {
     if !closed_loop_stable {
         warnings.push(
             "time_response not computed: the closed loop is unstable, its step responses diverge"
@@ -44,7 +56,7 @@ pub(crate) fn respond_or_warn(
         );
         return None;
     }
-    match time_response(controller, plant, spec) {
+    match respond() {
         Ok(r) => Some(r),
         Err(e) => {
             warnings.push(format!("time_response not computed: {e}"));

@@ -127,7 +127,7 @@ fn is_rhp(v: &Complex64) -> bool {
     v.re > AXIS_TOL * v.norm().max(1.0)
 }
 
-fn pair(v: &Complex64) -> [f64; 2] {
+pub(super) fn pair(v: &Complex64) -> [f64; 2] {
     [v.re, v.im]
 }
 
@@ -144,9 +144,21 @@ pub fn sensitivity_floor(
     check_floor_inputs(poles, zeros, delay)?;
     let rp: Vec<Complex64> = poles.iter().copied().filter(is_rhp).collect();
     let rz: Vec<Complex64> = zeros.iter().copied().filter(is_rhp).collect();
-    refuse_unstable_cancellation(&rp, &rz)?;
+    refuse_unstable_cancellation(&rp, &rz, "RHP")?;
     let mut bounds = direct_bounds(&rp, &rz, delay, strictly_proper);
     add_cross_bounds(&mut bounds);
+    Ok(assemble(bounds, &rz, &rp, delay))
+}
+
+/// The floor from every bound considered (`bounds`, direct and cross): the
+/// largest per function, with the zeros and poles `rz`, `rp` and delay (s)
+/// they came from; basis `plant` (the caller relabels a loop's).
+pub(super) fn assemble(
+    bounds: Vec<FloorBound>,
+    rz: &[Complex64],
+    rp: &[Complex64],
+    delay: f64,
+) -> SensitivityFloor {
     let pick = |f: BoundedFunction| {
         bounds
             .iter()
@@ -160,7 +172,7 @@ pub fn sensitivity_floor(
     };
     let (ms_floor, ms_theorem) = pick(BoundedFunction::Sensitivity);
     let (mt_floor, mt_theorem) = pick(BoundedFunction::Complementary);
-    Ok(SensitivityFloor {
+    SensitivityFloor {
         ms_floor,
         ms_theorem,
         mt_floor,
@@ -170,12 +182,16 @@ pub fn sensitivity_floor(
         rhp_poles: rp.iter().map(pair).collect(),
         delay,
         bounds,
-    })
+    }
 }
 
 /// Refuses non-finite poles or zeros and a delay (s) that is not finite
 /// and ≥ 0.
-fn check_floor_inputs(poles: &[Complex64], zeros: &[Complex64], delay: f64) -> Result<()> {
+pub(super) fn check_floor_inputs(
+    poles: &[Complex64],
+    zeros: &[Complex64],
+    delay: f64,
+) -> Result<()> {
     for (name, list) in [("poles", poles), ("zeros", zeros)] {
         for (i, v) in list.iter().enumerate() {
             if !v.re.is_finite() || !v.im.is_finite() {
@@ -195,17 +211,23 @@ fn check_floor_inputs(poles: &[Complex64], zeros: &[Complex64], delay: f64) -> R
     Ok(())
 }
 
-/// Refuses an RHP zero on an RHP pole (`rz`, `rp`; to 1e-9 relative): an
-/// unstable cancellation no LTI controller can stabilise.
-fn refuse_unstable_cancellation(rp: &[Complex64], rz: &[Complex64]) -> Result<()> {
+/// Refuses an unstable zero on an unstable pole (`rz`, `rp`, in the
+/// `region` named, RHP or |z| > 1; to 1e-9 relative): an unstable
+/// cancellation no LTI controller can stabilise.
+pub(super) fn refuse_unstable_cancellation(
+    rp: &[Complex64],
+    rz: &[Complex64],
+    region: &str,
+) -> Result<()> {
     for p in rp {
         for z in rz {
             if (p - z).norm() <= 1e-9 * p.norm().max(1.0) {
                 return Err(Error::precondition(
                     "plant",
                     format!(
-                        "RHP zero [{}, {}] coincides with RHP pole [{}, {}]: an unstable \
-                         cancellation, which no LTI controller can stabilise (the floors are infinite)",
+                        "{region} zero [{}, {}] coincides with {region} pole [{}, {}]: an \
+                         unstable cancellation, which no LTI controller can stabilise (the floors \
+                         are infinite)",
                         z.re, z.im, p.re, p.im
                     ),
                 ));
@@ -261,7 +283,7 @@ fn direct_bounds(
 
 /// Adds the cross bounds from S + T = 1 on the axis to the direct ones
 /// (kept only when informative, > 0).
-fn add_cross_bounds(bounds: &mut Vec<FloorBound>) {
+pub(super) fn add_cross_bounds(bounds: &mut Vec<FloorBound>) {
     let best = |f: BoundedFunction, b: &[FloorBound]| {
         b.iter()
             .filter(|x| x.function == f)

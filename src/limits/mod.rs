@@ -17,7 +17,8 @@
 //! from the plant's RHP zeros, RHP poles and delay that no controller can
 //! beat. [`report`] puts it together for one loop: achieved vs Stein's M_s,
 //! the Ω_a behind it, the plant's floor, and where the loop spends the
-//! integral compared with Eq. 12b.
+//! integral compared with Eq. 12b. [`discrete`] and [`discrete_floors`] give
+//! the same on the unit circle for a discrete loop.
 //!
 //! Units throughout: rad/s for frequencies and pole real parts, Hz only for
 //! sample rates, M_s absolute (not dB) unless a name says `db`, degrees for
@@ -27,6 +28,8 @@ mod checks;
 
 pub mod bandwidth;
 pub mod cloud;
+pub mod discrete;
+pub mod discrete_floors;
 pub mod floors;
 pub mod prototype;
 pub mod report;
@@ -40,6 +43,8 @@ pub use cloud::{
     fit_cloud, CloudFit, CloudLine, CloudPoint, LineResiduals, MAX_CLOUD_MS, MAX_CLOUD_POINTS,
     MAX_CLOUD_P_U, ON_LINE_TOL,
 };
+pub use discrete::discrete_limit_report;
+pub use discrete_floors::{discrete_loop_floor, discrete_plant_floor, discrete_sensitivity_floor};
 pub use floors::{
     loop_floor, plant_floor, sensitivity_floor, BoundedFunction, FloorBasis, FloorBound,
     SensitivityFloor,

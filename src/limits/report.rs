@@ -61,6 +61,8 @@ pub enum OmegaASource {
     Hardware,
     /// The ideal-prototype fit (Eq. 11).
     Fitted,
+    /// A discrete loop's Nyquist frequency π/T (no hardware limit below it).
+    Nyquist,
 }
 
 /// The available bandwidths, rad/s.
@@ -76,6 +78,10 @@ pub struct OmegaA {
     pub used_for_stein: Option<OmegaASource>,
     /// The Ω_a in Stein's M_s.
     pub value_for_stein: Option<f64>,
+    /// A discrete loop's Nyquist frequency π/T, rad/s: the largest Ω_a
+    /// its finite band allows (absent for a continuous loop).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nyquist: Option<f64>,
 }
 
 /// Achieved ∫ ln|S| dω by band beside Stein's Eq. 12b terms (rad/s).
@@ -97,6 +103,11 @@ pub struct Decomposition {
     pub theory_total: f64,
     /// Eq. 12b at Stein's M_s (they sum to π Σp_u).
     pub stein: Option<SteinTerms>,
+    /// A discrete loop only: the least M_s any loop with this loop's
+    /// ∫₀^Ω₁ ln|S| dω can have, exp((π p̄_u − achieved_low)/(π/T − Ω₁)) —
+    /// a theorem, since the band of the discrete integral is finite.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ms_floor_above_omega_1: Option<f64>,
 }
 
 /// The distance-to-limit report; field names are a contract (CLI JSON).
@@ -116,7 +127,8 @@ pub struct LimitReport {
     pub achieved_ms: f64,
     /// achieved_ms / stein_ms.
     pub ratio: Option<f64>,
-    /// ln achieved_ms / ln stein_ms.
+    /// ln achieved_ms / ln stein_ms (absent when Stein's M_s is 1: no
+    /// log-peak to compare with).
     pub log_ratio: Option<f64>,
     /// Rigorous floor on M_s (and M_t) of the plant, or of the loop when no
     /// plant is given (see `floor.basis`).
@@ -125,15 +137,26 @@ pub struct LimitReport {
     pub decomposition: Decomposition,
     /// What could not be computed or looks inconsistent, in words.
     pub warnings: Vec<String>,
+    /// A discrete loop's sample time T, s (absent for a continuous loop).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sample_time: Option<f64>,
 }
 
-/// ln|S(jω)| = −ln|1 + L(jω)|.
-fn ln_s(l: &OpenLoop, w: f64) -> f64 {
-    crate::analysis::ln_sensitivity(l, w)
-}
+/// ω ↦ ln|S| of a loop (ω rad/s): ln|S(jω)| or ln|S(e^{jωT})|.
+pub(super) type LnS<'a> = &'a dyn Fn(f64) -> f64;
 
 /// Ω₁ by the definition in the module docs; returns (Ω₁, warnings).
 pub fn estimate_omega_1(l: &OpenLoop, ms: f64, w_peak: f64) -> Result<(f64, Vec<String>)> {
+    estimate_omega_1_from(&|w| (1.0 + l.response(w)).norm(), ms, w_peak)
+}
+
+/// [`estimate_omega_1`] for any loop given by `return_difference`, ω ↦
+/// |1 + L| (ω rad/s).
+pub(super) fn estimate_omega_1_from(
+    return_difference: &dyn Fn(f64) -> f64,
+    ms: f64,
+    w_peak: f64,
+) -> Result<(f64, Vec<String>)> {
     positive("ms", ms, "M_s")?;
     positive("ms_freq", w_peak, "the frequency of M_s")?;
     const DECADES: f64 = 4.0;
@@ -143,7 +166,7 @@ pub fn estimate_omega_1(l: &OpenLoop, ms: f64, w_peak: f64) -> Result<(f64, Vec<
     let hi = w_peak.ln();
     let g = |x: f64| {
         let w = x.exp();
-        ms * w * (1.0 + l.response(w)).norm()
+        ms * w * return_difference(w)
     };
     let xs: Vec<f64> = (0..n)
         .map(|k| lo + (hi - lo) * k as f64 / (n - 1) as f64)
@@ -171,7 +194,7 @@ pub fn estimate_omega_1(l: &OpenLoop, ms: f64, w_peak: f64) -> Result<(f64, Vec<
 
 /// ∫ₐᵇ ln|S| dω in u = ln ω, split at decades and at `splits` (rad/s):
 /// (value, whether a piece hit the quadrature's evaluation cap).
-fn integrate_log(l: &OpenLoop, a: f64, b: f64, splits: &[f64], scale: f64) -> (f64, bool) {
+fn integrate_log(ln_s: LnS, a: f64, b: f64, splits: &[f64], scale: f64) -> (f64, bool) {
     let mut edges = vec![a, b];
     let mut w = a;
     // Decades over at most the whole f64 range (a start at 0 has none).
@@ -191,7 +214,7 @@ fn integrate_log(l: &OpenLoop, a: f64, b: f64, splits: &[f64], scale: f64) -> (f
             gauss_kronrod_adaptive(
                 |u: f64| {
                     let w = u.exp();
-                    ln_s(l, w) * w
+                    ln_s(w) * w
                 },
                 e[0].ln(),
                 e[1].ln(),
@@ -207,10 +230,10 @@ fn integrate_log(l: &OpenLoop, a: f64, b: f64, splits: &[f64], scale: f64) -> (f
 
 /// ∫₀^Ω₁ ln|S| dω: a plain panel at the bottom (log singularity allowed at
 /// ω = 0), then the log substitution.
-fn integrate_low(l: &OpenLoop, omega_1: f64, splits: &[f64], scale: f64) -> (f64, bool) {
+fn integrate_low(ln_s: LnS, omega_1: f64, splits: &[f64], scale: f64) -> (f64, bool) {
     let eps = omega_1 * 1e-3;
-    let bottom = gauss_kronrod_adaptive(|w| ln_s(l, w), 0.0, eps, 1e-14 * scale, 1e-10, 60);
-    let (rest, capped) = integrate_log(l, eps, omega_1, splits, scale);
+    let bottom = gauss_kronrod_adaptive(ln_s, 0.0, eps, 1e-14 * scale, 1e-10, 60);
+    let (rest, capped) = integrate_log(ln_s, eps, omega_1, splits, scale);
     (
         bottom.value + rest,
         capped || bottom.evaluations >= MAX_ADAPTIVE_EVALS,
@@ -231,6 +254,13 @@ fn fit_options(w_peak: f64) -> FitOptions {
     }
 }
 
+/// ln `ms` / ln `stein` when Stein's M_s exceeds 1 and the quotient is a
+/// number: at M_s = 1 there is no log-peak to compare with.
+pub(super) fn log_ratio(ms: f64, stein: f64) -> Option<f64> {
+    let v = ms.ln() / stein.ln();
+    (stein > 1.0 && v.is_finite()).then_some(v)
+}
+
 /// The report for loop `l` with its analysis; `plant` (for the floor),
 /// hardware limits (for Ω_a) and Ω₁ (rad/s) are optional. Errors when the
 /// closed loop is unstable, when M_s is not attained at a finite non-zero
@@ -248,7 +278,7 @@ pub fn limit_report(
     let ms = st.ms;
     let stein = st.stein;
     let ratio = stein.map(|s| ms / s);
-    let log_ratio = stein.map(|s| ms.ln() / s.ln());
+    let log_ratio = stein.and_then(|s| log_ratio(ms, s));
     let floor = floor_of(l, plant, ms, &mut warnings);
     let decomposition = decompose(
         l,
@@ -270,6 +300,7 @@ pub fn limit_report(
         floor,
         decomposition,
         warnings,
+        sample_time: None,
     })
 }
 
@@ -411,6 +442,7 @@ fn available_bandwidths(
         fitted,
         used_for_stein,
         value_for_stein,
+        nyquist: None,
     })
 }
 
@@ -425,14 +457,24 @@ fn floor_of(
     let floor = match plant {
         Some(p) => plant_floor(p),
         None => {
-            warnings.push(
-                "no plant given: the floor uses the loop's own poles and zeros and holds for \
-                 this loop only"
-                    .into(),
-            );
+            warnings.push(NO_PLANT.into());
             loop_floor(l)
         }
     };
+    checked_floor(floor, ms, warnings)
+}
+
+/// The warning of a floor computed from the loop itself.
+pub(super) const NO_PLANT: &str =
+    "no plant given: the floor uses the loop's own poles and zeros and holds for this loop only";
+
+/// The floor when it could be computed, with a warning when the achieved
+/// `ms` lies below it or it could not be.
+pub(super) fn checked_floor(
+    floor: Result<SensitivityFloor>,
+    ms: f64,
+    warnings: &mut Vec<String>,
+) -> Option<SensitivityFloor> {
     match floor {
         Ok(f) => {
             if ms < f.ms_floor * (1.0 - 1e-6) {
@@ -475,19 +517,52 @@ fn decompose(
     stein: Option<f64>,
     warnings: &mut Vec<String>,
 ) -> Decomposition {
-    let p_u = analysis.sum_unstable_real;
+    let ln_s = |w: f64| crate::analysis::ln_sensitivity(l, w);
+    let bands = Bands {
+        omega_1,
+        omega_a,
+        stein,
+        total: analysis.bode_integral.as_ref().map(|b| b.numeric),
+        theory_total: std::f64::consts::PI * analysis.sum_unstable_real,
+        top: "∞",
+    };
+    decompose_bands(&ln_s, analysis, &bands, warnings)
+}
+
+/// What a decomposition splits: the band edges Ω₁ and Ω_a (rad/s), Stein's
+/// M_s, the loop's achieved ∫ ln|S| dω over its whole band (`total`, None
+/// when not computed) and its theoretical value, and the band's top (`∞`
+/// or `π/T`) for the warnings.
+pub(super) struct Bands {
+    pub omega_1: f64,
+    pub omega_a: Option<f64>,
+    pub stein: Option<f64>,
+    pub total: Option<f64>,
+    pub theory_total: f64,
+    pub top: &'static str,
+}
+
+/// The achieved ∫ ln|S| dω on [0, Ω₁], [Ω₁, Ω_a] and [Ω_a, top] (the last
+/// as the total minus the other two) of the loop whose ln|S| is `ln_s`,
+/// split also at the analysis' peak and crossovers.
+pub(super) fn decompose_bands(
+    ln_s: LnS,
+    analysis: &AnalysisReport,
+    b: &Bands,
+    warnings: &mut Vec<String>,
+) -> Decomposition {
+    let omega_1 = b.omega_1;
     let w_peak = analysis.ms_freq.filter(|w| *w > 0.0 && w.is_finite());
     let mut splits: Vec<f64> = w_peak.into_iter().collect();
     splits.extend(analysis.phase_margins.iter().map(|m| m.freq));
-    let scale = (std::f64::consts::PI * p_u).abs().max(1.0);
-    let (low, capped_low) = integrate_low(l, omega_1, &splits, scale);
+    let scale = b.theory_total.abs().max(1.0);
+    let (low, capped_low) = integrate_low(ln_s, omega_1, &splits, scale);
     let achieved_low = finite_band(low, "[0, Ω₁]", warnings);
-    let achieved_total = analysis.bode_integral.as_ref().map(|b| b.numeric);
-    let band_a = omega_a.filter(|&oa| oa > omega_1);
-    if omega_a.is_some() && band_a.is_none() {
+    let band_a = b.omega_a.filter(|&oa| oa > omega_1);
+    if b.omega_a.is_some() && band_a.is_none() {
         warnings.push("Ω_a ≤ Ω₁: the [Ω₁, Ω_a] band is empty, decomposition not split".into());
     }
-    let mid = band_a.map(|oa| integrate_log(l, omega_1, oa, &splits, scale));
+    let mid = band_a.map(|oa| integrate_log(ln_s, omega_1, oa, &splits, scale));
     let achieved_mid = mid.and_then(|m| finite_band(m.0, "[Ω₁, Ω_a]", warnings));
     if capped_low || mid.is_some_and(|m| m.1) {
         warnings.push(format!(
@@ -495,17 +570,17 @@ fn decompose(
              per piece (rounding noise of a badly scaled model?): the decomposition is approximate"
         ));
     }
-    let achieved_high = match (achieved_total, achieved_mid) {
+    let achieved_high = match (b.total, achieved_mid) {
         (Some(t), Some(m)) => achieved_low.map(|low| t - low - m),
         _ => None,
     };
-    if achieved_total.is_none() {
-        warnings.push(
-            "the analysis has no Bode integral (biproper loop?): the [Ω_a, ∞) band is unknown"
-                .into(),
-        );
+    if b.total.is_none() {
+        warnings.push(format!(
+            "the analysis has no Bode integral (biproper loop?): the [Ω_a, {}) band is unknown",
+            b.top
+        ));
     }
-    let stein_split = match (stein, band_a) {
+    let stein_split = match (b.stein, band_a) {
         (Some(s), Some(oa)) => stein_terms(omega_1, oa, s).ok(),
         _ => None,
     };
@@ -515,8 +590,9 @@ fn decompose(
         achieved_low,
         achieved_mid,
         achieved_high,
-        achieved_total,
-        theory_total: std::f64::consts::PI * p_u,
+        achieved_total: b.total,
+        theory_total: b.theory_total,
         stein: stein_split,
+        ms_floor_above_omega_1: None,
     }
 }

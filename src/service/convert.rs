@@ -747,6 +747,7 @@ pub fn limit_report(r: &LimitReport) -> pb::DistanceReport {
                 .map(json_name)
                 .unwrap_or_default(),
             value_for_stein: r.omega_a.value_for_stein,
+            nyquist: r.omega_a.nyquist,
         }),
         stein_ms: r.stein_ms,
         achieved_ms: r.achieved_ms,
@@ -762,8 +763,10 @@ pub fn limit_report(r: &LimitReport) -> pb::DistanceReport {
             achieved_total: d.achieved_total,
             theory_total: d.theory_total,
             stein: d.stein.as_ref().map(stein_terms),
+            ms_floor_above_omega_1: d.ms_floor_above_omega_1,
         }),
         warnings: r.warnings.clone(),
+        sample_time: r.sample_time,
     }
 }
 

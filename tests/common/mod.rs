@@ -185,3 +185,39 @@ pub fn hat(b: &[f64], i: usize, v: f64) -> f64 {
         0.0
     }
 }
+
+/// A random discrete loop: k·Π(z − zᵢ)/Π(z − pᵢ) with real and complex
+/// roots inside and outside the unit circle, and optional delay samples.
+pub fn random_discrete_tf(
+) -> impl proptest::strategy::Strategy<Value = (Vec<f64>, Vec<f64>, usize, f64)> {
+    use proptest::strategy::Strategy as _;
+    (
+        proptest::collection::vec((0.05f64..1.6, 0.0f64..3.1), 1..5),
+        proptest::collection::vec((0.05f64..1.3, 0.0f64..3.1), 0..3),
+        0usize..3,
+        0.01f64..3.0,
+    )
+        .prop_map(|(poles, zeros, delay, k)| {
+            let poly = |roots: &[(f64, f64)]| {
+                let mut c = vec![1.0];
+                for &(r, a) in roots {
+                    let factor: Vec<f64> = if a < 0.3 {
+                        vec![1.0, -r]
+                    } else {
+                        vec![1.0, -2.0 * r * a.cos(), r * r]
+                    };
+                    let mut next = vec![0.0; c.len() + factor.len() - 1];
+                    for (i, x) in c.iter().enumerate() {
+                        for (j, y) in factor.iter().enumerate() {
+                            next[i + j] += x * y;
+                        }
+                    }
+                    c = next;
+                }
+                c
+            };
+            let den = poly(&poles);
+            let num: Vec<f64> = poly(&zeros).iter().map(|x| x * k).collect();
+            (num, den, delay, k)
+        })
+}

@@ -34,6 +34,15 @@ Two parts:
   fallback) can report a crossover where Im L is far from zero (the
   "resonant" loop: 0.28 at its wpc), and the Rust test only holds waterbed
   to python-control's gm where that residual is below 1e-6.
+
+* "responses": step responses of stable loops split into controller C (the
+  first `controller_blocks` blocks) and plant P, by control.step_response
+  at the sample instants k*dt, k = 0..steps: reference y of
+  feedback(C*P, 1), output disturbance of feedback(1, C*P), input
+  disturbance of feedback(P, C), and the actuator demand feedback(C, P)
+  delayed by the plant's delay samples (what the actuator receives; a
+  delay block, here a continuous delay of one sample inside a c2d, not a
+  1/z factor, which is part of the plant's dynamics).
 """
 
 import json
@@ -129,6 +138,59 @@ LOOPS = [
                   one_sample_delay(0.01)]),
     ("third_order", [{"dtf": {"num": [0.05, 0.04], "den": [1.0, -2.2, 1.61, -0.39], "dt": 0.2}}]),
 ]
+
+
+RESPONSES = [
+    # (loop name in LOOPS, controller blocks, plant delay samples, steps)
+    ("demo_40hz", 1, 0, 120),
+    ("demo_40hz_no_delay", 1, 0, 120),
+    ("pi_on_lag", 1, 0, 100),
+    ("demo_40hz_delay_block", 1, 1, 120),
+]
+
+# The demo loop with its computation delay as a delay block: waterbed
+# samples {"delay": DT} inside the c2d exactly (one sample); python-control
+# gets the same z^-1 appended to the sampled plant.
+DELAY_BLOCK_LOOP = [c2d_block([PI, LEAD2], DT, "tustin"),
+                    c2d_block([ACTUATOR, AIRFRAME, GYRO, {"delay": DT}], DT, "zoh")]
+
+
+def step_samples(sys, steps):
+    t = np.arange(steps + 1) * sys.dt
+    r = control.step_response(sys, T=t)
+    return [float(x) for x in np.asarray(r.outputs).ravel()]
+
+
+def responses():
+    loops = dict(LOOPS)
+    out = []
+    for name, k, delay, steps in RESPONSES:
+        if name == "demo_40hz_delay_block":
+            blocks = DELAY_BLOCK_LOOP
+            parts = [sampled([PI, LEAD2], DT, "tustin"),
+                     sampled([ACTUATOR, AIRFRAME, GYRO], DT, "zoh"),
+                     control.tf([1.0], [1.0, 0.0], DT)]
+        else:
+            blocks = loops[name]
+            parts = [discrete_system(b) for b in blocks]
+        c, p = parts[0], parts[1]
+        for extra in parts[2:]:
+            p = p * extra
+        for extra in parts[1:k]:
+            c = c * extra
+        z_delay = control.tf([1.0], [1.0] + [0.0] * delay, c.dt)
+        out.append({
+            "name": name,
+            "loop": {"blocks": blocks},
+            "controller_blocks": k,
+            "dt": c.dt,
+            "steps": steps,
+            "reference": step_samples(control.feedback(c * p, 1), steps),
+            "output_disturbance": step_samples(control.feedback(control.tf([1.0], [1.0], c.dt), c * p), steps),
+            "input_disturbance": step_samples(control.feedback(p, c), steps),
+            "actuator": step_samples(control.feedback(c, p) * z_delay, steps),
+        })
+    return out
 
 
 def discrete_system(block):
@@ -244,7 +306,8 @@ def main():
     with open(OUT, "w") as f:
         json.dump({"generator": "tests/golden/gen_discrete.py",
                    "python_control": control.__version__,
-                   "sampled": sampled_out, "loops": loops_out}, f, indent=1)
+                   "sampled": sampled_out, "loops": loops_out,
+                   "responses": responses()}, f, indent=1)
         f.write("\n")
 
 
