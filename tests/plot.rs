@@ -255,6 +255,79 @@ fn analysis_figures_carry_sensitivity_prototypes_and_nyquist() {
     assert!(series(n, "disk |1 + L|").points >= 3);
 }
 
+/// A discrete loop's figures are drawn on the unit circle up to π/T: the
+/// |S| curve ends at the Nyquist frequency on |S(−1)| and peaks at M_s, the
+/// Nyquist curve ends on the real axis at L(−1), the Nichols curve at
+/// −180°, and no continuous prototype is fitted.
+#[test]
+fn discrete_loop_figures_end_at_the_nyquist_frequency() {
+    let job: waterbed::job::AnalyzeJob =
+        serde_json::from_str(include_str!("../docs/examples/analyze_digital.json")).unwrap();
+    let out = waterbed::job::run_analyze(&job).unwrap();
+    let l = job.loop_spec.to_discrete_loop("loop").unwrap();
+    let data = waterbed::plot::analysis_figure_data(&l, &out.analysis, None, None).unwrap();
+    let top = std::f64::consts::PI / 0.025;
+    let at_top = l.eval(Complex64::new(-1.0, 0.0));
+    let s = data.sensitivity.as_ref().unwrap();
+    assert_eq!(s.w_range[1], top);
+    let last = s.s_db.last().unwrap();
+    let want = -20.0 * (1.0 + at_top).norm().log10();
+    assert!((last[0] - top).abs() < 1e-5 * top && (last[1] - want).abs() < 1e-5);
+    let peak = s.s_db.iter().map(|p| p[1]).fold(f64::MIN, f64::max);
+    let ms_db = 20.0 * out.analysis.ms.log10();
+    assert!(
+        peak <= ms_db + 1e-5 && peak > ms_db - 0.01,
+        "{peak} vs {ms_db}"
+    );
+    assert!(s.ideal.is_none() && s.realizable.is_none());
+    let n = data.nyquist.as_ref().unwrap().l.last().unwrap();
+    assert!(
+        (n[1] - at_top.re).abs() < 1e-6 && n[2] == 0.0,
+        "{n:?} vs {at_top}"
+    );
+    let c = data.nichols.as_ref().unwrap().l.last().unwrap();
+    assert!((c[1] + 180.0).abs() < 1e-9, "{c:?}");
+    let figs = data.render().unwrap();
+    let names: Vec<&str> = figs.iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(names, ["sensitivity", "nyquist", "nichols"]);
+    for f in &figs {
+        check_figure(f);
+    }
+}
+
+/// A digital design's figures are its loop on the unit circle: each Nyquist
+/// sample equals the loop rebuilt from the reported law in z and the
+/// sampled plant, and the |S| curve peaks at the digital M_s.
+#[test]
+fn digital_design_figures_are_the_sampled_loop() {
+    use waterbed::lti::{c2d, DiscreteBlock, DiscreteLoop, Discretization};
+    let job: waterbed::job::DesignJob =
+        waterbed::cli::parse_job(include_str!("../docs/examples/design_digital.json"), "-")
+            .unwrap();
+    let r = waterbed::job::run_design(&job).unwrap();
+    let data = waterbed::plot::design_figure_data(&job.to_problem().unwrap(), &r).unwrap();
+    let imp = r.implementation.as_ref().unwrap();
+    let law = DiscreteBlock::tf(&imp.controller_num, &imp.controller_den, 0.025).unwrap();
+    let plant = job.plant.as_ref().unwrap().to_open_loop("plant").unwrap();
+    let sampled = c2d(plant.blocks(), 0.025, Discretization::Zoh).unwrap();
+    let l = DiscreteLoop::new(vec![law, sampled, DiscreteBlock::delay(1, 0.025).unwrap()]).unwrap();
+    let n = &data.nyquist.as_ref().unwrap().l;
+    for p in n.iter().step_by(97) {
+        let want = l.response(p[0]);
+        // The samples are saved to 7 significant digits (frequency too).
+        let got = Complex64::new(p[1], p[2]);
+        assert!(
+            (got - want).norm() < 1e-5 * want.norm().max(1.0),
+            "ω = {}: {got} vs {want}",
+            p[0]
+        );
+    }
+    let s = data.sensitivity.as_ref().unwrap();
+    let peak = s.s_db.iter().map(|p| p[1]).fold(f64::MIN, f64::max);
+    assert!((peak - 20.0 * imp.ms.log10()).abs() < 1e-5, "{peak}");
+    assert_eq!(s.omega_1, Some(2.0));
+}
+
 #[test]
 fn cloud_figure_has_points_fits_stein_curves_and_eq7_lines() {
     let pts = x29_points();

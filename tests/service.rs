@@ -1299,7 +1299,7 @@ async fn time_responses_over_grpc_are_the_runners() {
 }
 
 /// A discrete loop over gRPC: the runner's report (poles in z, the
-/// discrete Bode integral, `sample_time`), plots refused with a warning,
+/// discrete Bode integral, `sample_time`), its figures on the unit circle,
 /// and bad discrete blocks INVALID_ARGUMENT / FAILED_PRECONDITION naming
 /// the field.
 #[tokio::test]
@@ -1361,15 +1361,8 @@ async fn discrete_loops_over_grpc_are_the_runners() {
         .await
         .unwrap()
         .into_inner();
-    assert!(plotted.figures.is_empty());
-    assert!(
-        plotted
-            .warnings
-            .iter()
-            .any(|w| w.contains("discrete loops")),
-        "{:?}",
-        plotted.warnings
-    );
+    let names: Vec<&str> = plotted.figures.iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(names, ["sensitivity", "nyquist", "nichols"]);
 
     let mut lp = request.r#loop.clone().unwrap();
     let Some(pb::block::Kind::C2d(c)) = lp.blocks[0].kind.as_mut() else {

@@ -103,25 +103,26 @@ fn write(
 }
 
 fn analyze_data(job: &AnalyzeJob, out: &AnalyzeOutput) -> Result<FigureData, CliError> {
-    let l = job.loop_spec.to_open_loop("loop")?;
     let (o1, oa) = match &out.limit {
         Some(r) => (Some(r.omega_1), r.omega_a.value_for_stein),
         None => (None, None),
     };
+    if job.loop_spec.is_discrete() {
+        let l = job.loop_spec.to_discrete_loop("loop")?;
+        return Ok(analysis_figure_data(&l, &out.analysis, o1, oa)?);
+    }
+    let l = job.loop_spec.to_open_loop("loop")?;
     Ok(analysis_figure_data(&l, &out.analysis, o1, oa)?)
 }
 
 /// `waterbed analyze --plot DIR`: `sensitivity`, `nyquist` and `nichols` (Ω₁ and Ω_a
-/// from the limit section when the job has limits).
+/// from the limit section when the job has limits), on the unit circle for
+/// a discrete loop.
 pub(crate) fn plot_analyze(
     job: &AnalyzeJob,
     out: &AnalyzeOutput,
     dir: &Path,
 ) -> Result<(), CliError> {
-    if job.loop_spec.is_discrete() {
-        eprintln!("warning: figures are not drawn for discrete loops yet; none written");
-        return Ok(());
-    }
     let data = analyze_data(job, out)?;
     write(dir, &data.render()?, Some(("analyze", &data)))
 }

@@ -24,6 +24,10 @@
 //! - [`profile`]: the Dolan–Moré performance profile of the optimizer
 //!   benchmark (ρ_s(τ) per outer method, log τ).
 //!
+//! The sensitivity, Nyquist and Nichols figures draw any [`LoopResponse`]:
+//! a continuous loop on s = jω, or a discrete loop on z = e^{jωT} up to
+//! its Nyquist frequency π/T (without the prototype fits).
+//!
 //! Every figure is 800 × 500 px, axes labelled with units, one legend below
 //! the plot, styles distinct in greyscale (see [`common`]). [`FigureData`]
 //! gathers the data of several figures; the CLI saves it beside the SVGs so
@@ -35,6 +39,7 @@ pub mod convergence;
 pub mod nichols;
 pub mod nyquist;
 pub mod profile;
+pub mod response;
 pub mod schedule;
 pub mod sensitivity;
 pub mod step;
@@ -62,6 +67,7 @@ pub use nyquist::{
     PhaseMarginPoint,
 };
 pub use profile::{profile_figure, PROFILE_FIGURE};
+pub use response::LoopResponse;
 pub use schedule::{
     render_schedule_gains, schedule_gains_data, schedule_gains_figure, GainCase, GainCurvePoint,
     ScheduleGainsData, GAINS_FIGURE,
@@ -176,20 +182,31 @@ impl FigureData {
 /// Sensitivity, Nyquist and Nichols data of an analysed loop; Ω₁ and Ω_a (rad/s)
 /// for the vertical lines default to the fitted ideal prototype's.
 pub fn analysis_figure_data(
-    l: &OpenLoop,
+    l: &dyn LoopResponse,
     report: &AnalysisReport,
     omega_1: Option<f64>,
     omega_a: Option<f64>,
 ) -> Result<FigureData> {
+    // A discrete loop's figures say they are on the unit circle.
+    let on_circle = |title: &str| l.top_frequency().map(|_| title.to_string());
     let opts = SensitivityPlotOptions {
         omega_1,
         omega_a,
+        title: on_circle("Sensitivity magnitude |S(e^jωT)| up to π/T (cf. Grauer Figs. 6, 9)"),
         ..SensitivityPlotOptions::default()
+    };
+    let nyquist = NyquistPlotOptions {
+        title: on_circle("Nyquist plot of L(e^jωT), ω up to π/T, window around the unit circle"),
+        ..NyquistPlotOptions::default()
+    };
+    let nichols = NicholsPlotOptions {
+        title: on_circle("Nichols chart of L(e^jωT), ω up to π/T"),
+        ..NicholsPlotOptions::default()
     };
     Ok(FigureData {
         sensitivity: Some(sensitivity_data(l, report, &opts)?),
-        nyquist: Some(nyquist_data(l, report, &NyquistPlotOptions::default())?),
-        nichols: Some(nichols_data(l, report, &NicholsPlotOptions::default())?),
+        nyquist: Some(nyquist_data(l, report, &nyquist)?),
+        nichols: Some(nichols_data(l, report, &nichols)?),
         ..FigureData::default()
     })
 }
@@ -197,7 +214,7 @@ pub fn analysis_figure_data(
 /// `sensitivity`, `nyquist` and `nichols` figures of an analysed loop (see
 /// [`analysis_figure_data`]).
 pub fn analysis_figures(
-    l: &OpenLoop,
+    l: &dyn LoopResponse,
     report: &AnalysisReport,
     omega_1: Option<f64>,
     omega_a: Option<f64>,
@@ -221,18 +238,30 @@ pub fn design_open_loop(problem: &DesignProblem, report: &DesignReport) -> Resul
 
 /// Sensitivity, Nyquist, Nichols and convergence data of a design (Ω₁ the design's,
 /// Ω_a the one behind Stein's estimate in its limit report).
+///
+/// A digital design's figures are its loop on the unit circle (the law in z
+/// on the sampled plant, by [`response::WarpedLoop`]) with the unwarped Ω₁
+/// of its discrete limit report.
 pub fn design_figure_data(problem: &DesignProblem, report: &DesignReport) -> Result<FigureData> {
     let l = design_open_loop(problem, report)?;
     let omega_a = report
         .limit
         .as_ref()
         .and_then(|r| r.omega_a.value_for_stein);
-    let mut data = analysis_figure_data(
-        &l,
-        &report.analysis,
-        Some(report.constraints.omega_1),
-        omega_a,
-    )?;
+    let mut data = match problem.limits.w_plane_sample_time {
+        Some(dt) => analysis_figure_data(
+            &response::WarpedLoop { w_plane: &l, dt },
+            &report.analysis,
+            report.limit.as_ref().map(|r| r.omega_1),
+            omega_a,
+        )?,
+        None => analysis_figure_data(
+            &l,
+            &report.analysis,
+            Some(report.constraints.omega_1),
+            omega_a,
+        )?,
+    };
     if let Some(s) = &mut data.sensitivity {
         s.title = "Designed loop: sensitivity magnitude (cf. Grauer Figs. 6, 9)".into();
     }

@@ -20,10 +20,10 @@ use num_complex::Complex64;
 use serde::{Deserialize, Serialize};
 
 use super::common::{num, render, sig, Axis, Figure, Mark, Note, Panel, Series, Shape, Styles};
+use super::response::{below_top, LoopResponse};
 use crate::analysis::AnalysisReport;
 use crate::error::{Error, Result};
 use crate::limits::{ms_for_gain_margin_db, ms_for_phase_margin_deg};
-use crate::lti::OpenLoop;
 
 /// Vertices of each contour (closed curves).
 const CONTOUR_POINTS: usize = 360;
@@ -188,20 +188,20 @@ fn check_window(w: &[f64; 4], field: &str) -> Result<()> {
 /// Samples L(jω) and collects the margin points and the disk margin of
 /// `report`.
 pub fn nichols_data(
-    l: &OpenLoop,
+    l: &dyn LoopResponse,
     report: &AnalysisReport,
     opts: &NicholsPlotOptions,
 ) -> Result<NicholsData> {
     if let Some(w) = &opts.window {
         check_window(w, "window")?;
     }
-    let w = super::nyquist::polar_frequencies(report, opts.points)?;
+    let w = below_top(l, super::nyquist::polar_frequencies(report, opts.points)?);
     let samples: Vec<[f64; 3]> = w
         .iter()
-        .zip(l.response_on(&w))
+        .zip(l.on(&w))
         .filter_map(|(&wk, z)| nichols_point(z).map(|[p, g]| [wk, saved_phase(p), sig(g)]))
         .collect();
-    let at = |freq: f64| nichols_point(l.response(freq));
+    let at = |freq: f64| nichols_point(l.at(freq));
     let gain_margins: Vec<NicholsPoint> = report
         .gain_margins
         .iter()
@@ -427,7 +427,7 @@ fn margin_marks(d: &NicholsData, st: &mut Styles, series: &mut Vec<Series>, note
 
 /// Nichols chart of `l` with the margins of `report`.
 pub fn nichols_figure(
-    l: &OpenLoop,
+    l: &dyn LoopResponse,
     report: &AnalysisReport,
     opts: &NicholsPlotOptions,
 ) -> Result<Figure> {

@@ -15,9 +15,9 @@ use serde::{Deserialize, Serialize};
 use super::common::{
     logspace, num, render, sig, Axis, Figure, Mark, Note, Panel, Series, Shape, Styles,
 };
+use super::response::{below_top, LoopResponse};
 use crate::analysis::AnalysisReport;
 use crate::error::{Error, Result};
-use crate::lti::OpenLoop;
 
 /// Default number of frequency samples.
 pub const DEFAULT_POINTS: usize = 2000;
@@ -126,7 +126,7 @@ fn default_window(gms: &[GainMarginPoint]) -> [f64; 4] {
 
 /// Samples L(jω) and collects the margin points of `report`.
 pub fn nyquist_data(
-    l: &OpenLoop,
+    l: &dyn LoopResponse,
     report: &AnalysisReport,
     opts: &NyquistPlotOptions,
 ) -> Result<NyquistData> {
@@ -138,8 +138,8 @@ pub fn nyquist_data(
             ));
         }
     }
-    let w = polar_frequencies(report, opts.points)?;
-    let resp = l.response_on(&w);
+    let w = below_top(l, polar_frequencies(report, opts.points)?);
+    let resp = l.on(&w);
     let samples: Vec<[f64; 3]> = w
         .iter()
         .zip(&resp)
@@ -161,7 +161,7 @@ pub fn nyquist_data(
         .phase_margins
         .iter()
         .map(|p| {
-            let z: Complex64 = l.response(p.freq);
+            let z: Complex64 = l.at(p.freq);
             PhaseMarginPoint {
                 re: z.re,
                 im: z.im,
@@ -174,7 +174,7 @@ pub fn nyquist_data(
         .collect();
     let nearest = report
         .ms_freq
-        .map(|wk| l.response(wk))
+        .map(|wk| l.at(wk))
         .filter(|z| z.re.is_finite() && z.im.is_finite())
         .map(|z| [z.re, z.im]);
     let window = opts.window.unwrap_or_else(|| default_window(&gain_margins));
@@ -337,7 +337,7 @@ fn margin_marks(d: &NyquistData, st: &mut Styles, series: &mut Vec<Series>, note
 
 /// Nyquist plot of `l` with the margins of `report` (paper Fig. 3).
 pub fn nyquist_figure(
-    l: &OpenLoop,
+    l: &dyn LoopResponse,
     report: &AnalysisReport,
     opts: &NyquistPlotOptions,
 ) -> Result<Figure> {

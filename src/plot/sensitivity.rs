@@ -9,6 +9,7 @@ use super::common::{
     db, decades, finite_range, logspace, num, render, sig, Axis, Figure, Mark, Note, Panel, Series,
     Styles,
 };
+use super::response::{below_top, LoopResponse};
 use crate::analysis::AnalysisReport;
 use crate::error::{Error, Result};
 use crate::limits::{
@@ -230,19 +231,31 @@ fn frequency_range(
 /// Samples the loop and fits the prototypes. Errors name `w_min`, `w_max`,
 /// `points`, `omega_1`, `omega_a`; a failed prototype fit is a warning.
 pub fn sensitivity_data(
-    l: &OpenLoop,
+    l: &dyn LoopResponse,
     report: &AnalysisReport,
     opts: &SensitivityPlotOptions,
 ) -> Result<SensitivityData> {
     check_options(opts)?;
     let mut warnings = Vec::new();
-    let (ideal, realizable) = fit_curves(l, report, opts, &mut warnings);
+    let (ideal, realizable) = match l.continuous() {
+        Some(c) => fit_curves(c, report, opts, &mut warnings),
+        None => (None, None),
+    };
     let omega_1 = opts.omega_1.or(ideal.map(|f| f.omega_1));
     let omega_a = opts.omega_a.or(ideal.map(|f| f.omega_a));
     let wpk = report.ms_freq.filter(|w| w.is_finite() && *w > 0.0);
-    let [w_min, w_max] = frequency_range(opts, omega_1, omega_a, wpk)?;
-    let w = logspace(w_min, w_max, opts.points);
-    let resp = l.response_on(&w);
+    let [w_min, mut w_max] = frequency_range(opts, omega_1, omega_a, wpk)?;
+    if let Some(top) = l.top_frequency() {
+        if w_min >= top {
+            return Err(Error::invalid(
+                "w_min",
+                format!("is {w_min}; a discrete loop's figure ends at π/T = {top} rad/s"),
+            ));
+        }
+        w_max = w_max.min(top);
+    }
+    let w = below_top(l, logspace(w_min, w_max, opts.points));
+    let resp = l.on(&w);
     let finite = |v: Vec<[f64; 2]>| -> Vec<[f64; 2]> {
         v.into_iter()
             .filter(|p| p[0].is_finite() && p[1].is_finite())
@@ -494,7 +507,7 @@ pub fn render_sensitivity(d: &SensitivityData) -> Result<Figure> {
 
 /// |S(jω)| of `l` with its fitted prototypes (paper Figs. 6, 9).
 pub fn sensitivity_figure(
-    l: &OpenLoop,
+    l: &dyn LoopResponse,
     report: &AnalysisReport,
     opts: &SensitivityPlotOptions,
 ) -> Result<Figure> {

@@ -36,19 +36,17 @@ pub fn or_warning(figures: Result<Vec<Figure>>, warnings: &mut Vec<String>) -> V
 }
 
 /// `sensitivity`, `nyquist` and `nichols` of an analysed loop (Ω₁ and Ω_a from its
-/// limit section when there is one).
+/// limit section when there is one; on the unit circle for a discrete loop).
 pub fn analyze(job: &AnalyzeJob, out: &AnalyzeOutput) -> Result<Vec<Figure>> {
-    if job.loop_spec.is_discrete() {
-        return Err(crate::Error::precondition(
-            "plots",
-            "figures are not drawn for discrete loops yet",
-        ));
-    }
-    let l = job.loop_spec.to_open_loop("loop")?;
     let (o1, oa) = match &out.limit {
         Some(r) => (Some(r.omega_1), r.omega_a.value_for_stein),
         None => (None, None),
     };
+    if job.loop_spec.is_discrete() {
+        let l = job.loop_spec.to_discrete_loop("loop")?;
+        return analysis_figures(&l, &out.analysis, o1, oa);
+    }
+    let l = job.loop_spec.to_open_loop("loop")?;
     analysis_figures(&l, &out.analysis, o1, oa)
 }
 
