@@ -600,10 +600,95 @@ fn digital_design_refusals_name_the_field() {
             .to_string();
         assert!(e.starts_with(field), "{text}\n→ {e}");
     }
-    let multi = r#"{"plants": [{"blocks": [{"tf": {"num": [1], "den": [1, 1, 0]}}]}, {"blocks": [{"tf": {"num": [2], "den": [1, 1, 0]}}]}],
+    // A bad plant of a multi-model digital design is named by its index.
+    let multi = r#"{"plants": [{"blocks": [{"tf": {"num": [1], "den": [1, 1, 0]}}]}, {"blocks": [{"tf": {"num": [2], "den": [0, 0]}}]}],
         "limits": {"bandwidth_cap": 2}, "design": {"controller": {"structure": "pi"}, "omega_1": 0.5},
         "implementation": {"sample_rate_hz": 40}}"#;
     let job: waterbed::job::DesignJob = serde_json::from_str(multi).unwrap();
     let e = waterbed::job::run_design(&job).unwrap_err().to_string();
-    assert!(e.starts_with("implementation:"), "{e}");
+    assert!(e.starts_with("plants[1]"), "{e}");
+}
+
+/// The docs example's plant with M_α = `m_alpha` (1/s²).
+fn airframe(m_alpha: f64) -> serde_json::Value {
+    serde_json::json!({"blocks": [
+        {"tf": {"num": [20.2], "den": [1, 20.2]}},
+        {"short_period": {"z_alpha": -1.2, "m_alpha": m_alpha, "m_q": -1, "z_delta": -0.15, "m_delta": 25}},
+        {"tf": {"num": [1], "den": [0.02, 1]}}]})
+}
+
+fn digital_job(plants: serde_json::Value) -> waterbed::job::DesignJob {
+    serde_json::from_value(serde_json::json!({
+        "plants": plants,
+        "limits": {"bandwidth_cap": 6.5, "actuator_bandwidth": 20.2},
+        "design": {"controller": {"structure": "pi_lead2", "lead_zero": [0.5, 30]}, "omega_1": 2},
+        "implementation": {"sample_rate_hz": 40, "computation_delay_samples": 1},
+        "time_response": {"t_final": 3}}))
+    .unwrap()
+}
+
+/// One digital law for three airframes (M_α = 12, 18, 24): every plant's
+/// digital loop, rebuilt here from the reported law in z, has the reported
+/// M_s; the worst is the law's, at least each airframe's own digital
+/// optimum; each plant has its discrete limit (p̄_u its short-period pole)
+/// and step responses; over one plant it is the single digital design.
+#[test]
+fn multi_model_digital_design_is_rechecked_plant_by_plant() {
+    let alphas = [12.0, 18.0, 24.0];
+    let job = digital_job(serde_json::json!(alphas.map(airframe)));
+    let r = waterbed::job::run_design(&job).unwrap();
+    let imp = r.implementation.as_ref().unwrap();
+    assert_eq!(r.plants.len(), 3);
+    common::assert_rel("w-plane vs unit circle", imp.ms, imp.w_plane_ms, 1e-9);
+    let mut worst: f64 = 0.0;
+    for (p, m_alpha) in r.plants.iter().zip(alphas) {
+        let law = DiscreteBlock::tf(&imp.controller_num, &imp.controller_den, 0.025).unwrap();
+        let plant: LoopSpec = serde_json::from_value(airframe(m_alpha)).unwrap();
+        let plant = plant.to_open_loop("plant").unwrap();
+        let sampled =
+            waterbed::lti::c2d(plant.blocks(), 0.025, waterbed::lti::Discretization::Zoh).unwrap();
+        let l =
+            DiscreteLoop::new(vec![law, sampled, DiscreteBlock::delay(1, 0.025).unwrap()]).unwrap();
+        let a = analyze_discrete(&l, &AnalysisOptions::default()).unwrap();
+        assert!(a.closed_loop_stable);
+        common::assert_rel(&format!("M_α = {m_alpha}: M_s"), p.ms, a.ms, 1e-9);
+        let limit = p.limit.as_ref().expect("per-plant limit");
+        assert_eq!(limit.sample_time, Some(0.025));
+        // Eigenvalue of [[Z_α, 1], [M_α, M_q]]: trace −2.2, det 1.2 − M_α.
+        let p_u = (-2.2 + (0.04f64 + 4.0 * m_alpha).sqrt()) / 2.0;
+        common::assert_rel("p̄_u", limit.sum_unstable_real, p_u, 1e-9);
+        assert!(p.time_response.is_some());
+        worst = worst.max(a.ms);
+    }
+    common::assert_rel("worst plant", imp.ms, worst, 1e-9);
+    assert_eq!(r.analysis.ms, imp.ms);
+    assert!(r.time_response.is_some());
+    for m_alpha in alphas {
+        let own = waterbed::job::run_design(&digital_job(serde_json::json!([airframe(m_alpha)])))
+            .unwrap();
+        assert!(own.plants.is_empty() || own.plants.len() == 1);
+        let own_ms = own.implementation.unwrap().ms;
+        assert!(
+            imp.ms >= own_ms * (1.0 - 1e-3),
+            "M_α = {m_alpha}: {} < own {own_ms}",
+            imp.ms
+        );
+    }
+    // One plant in `plants` is the single design.
+    let single = digital_job_single(airframe(18.0));
+    let one = waterbed::job::run_design(&digital_job(serde_json::json!([airframe(18.0)]))).unwrap();
+    let s = waterbed::job::run_design(&single).unwrap();
+    common::assert_rel(
+        "plants: [P] vs plant: P",
+        one.implementation.unwrap().ms,
+        s.implementation.unwrap().ms,
+        1e-9,
+    );
+}
+
+fn digital_job_single(plant: serde_json::Value) -> waterbed::job::DesignJob {
+    let mut job = digital_job(serde_json::json!([]));
+    job.plants.clear();
+    job.plant = Some(serde_json::from_value(plant).unwrap());
+    job
 }

@@ -232,3 +232,28 @@ fn the_digital_design_reports_the_step_response_of_its_law() {
         got.reference.settling_time
     );
 }
+
+/// Found by fuzzing: a static loop (no states) panicked in the steady
+/// state's LU of a 0 × 0 matrix. Now T = k/(1 + k) at every sample, and
+/// with the gain as the controller, PS = 1/(1 + k) and CS = k/(1 + k).
+#[test]
+fn a_static_discrete_loop_has_its_closed_forms() {
+    let k = -0.6;
+    let gain = DiscreteBlock::tf(&[k], &[1.0], 0.1).unwrap();
+    let r = discrete_time_response(None, std::slice::from_ref(&gain), 0.1, &spec(1.0)).unwrap();
+    assert!(r
+        .reference
+        .y
+        .iter()
+        .all(|&y| (y - k / (1.0 + k)).abs() < 1e-15));
+    assert!((r.reference.final_value - k / (1.0 + k)).abs() < 1e-15);
+    let r = discrete_time_response(Some(&[gain]), &[], 0.1, &spec(1.0)).unwrap();
+    let input = r.input_disturbance.unwrap();
+    assert!((input.final_value - 1.0 / (1.0 + k)).abs() < 1e-15);
+    let u = r.actuator.unwrap();
+    assert!(
+        u.u.iter().all(|&v| (v - k / (1.0 + k)).abs() < 1e-15),
+        "{:?}",
+        &u.u[..3]
+    );
+}

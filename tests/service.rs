@@ -1424,6 +1424,28 @@ async fn digital_design_over_grpc_is_the_runners() {
     let limit = got.limit.as_ref().expect("limit in discrete form");
     assert_eq!(limit.sample_time, Some(0.025));
     assert_eq!(limit.floor.as_ref().unwrap().basis, "plant");
+    // One digital law for two airframes, with step responses per plant.
+    let mut multi = job.clone();
+    let plant = multi.plant.take().unwrap();
+    let mut other = plant.clone();
+    if let waterbed::lti::BlockSpec::ShortPeriod(sp) = &mut other.blocks[1] {
+        sp.m_alpha = 24.0;
+    } else {
+        panic!("the example's second block is the short period");
+    }
+    multi.plants = vec![plant, other];
+    multi.time_response = Some(waterbed::analysis::time_response::TimeResponseSpec {
+        t_final: 2.0,
+        dt: None,
+        controller_blocks: None,
+        max_error: None,
+    });
+    let got = design_equal_to_runner(&mut client, &multi).await;
+    assert_eq!(got.plants.len(), 2);
+    assert!(got.plants.iter().all(|p| p.time_response.is_some()
+        && p.limit
+            .as_ref()
+            .is_some_and(|l| l.sample_time == Some(0.025))));
     let mut bad = convert::design_request(&job);
     bad.implementation.as_mut().unwrap().sample_rate_hz = f64::NAN;
     let e = client.design(bad).await.unwrap_err();

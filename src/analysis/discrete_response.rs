@@ -17,7 +17,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::simulate::{checkpoint, StepInput, Trace};
+use super::simulate::{affine_run, StepInput, Trace};
 use super::time_response::{
     actuator_metrics, disturbance_metrics, reference_metrics, TimeResponse, TimeResponseSpec,
     MAX_WORK,
@@ -113,30 +113,21 @@ impl ClosedLoop {
 }
 
 impl SteppedLoop<'_> {
-    /// y_k and u_k for k = 0..=steps from rest.
+    /// y_k and u_k for k = 0..=steps from rest; u = C_c x_c + D_c (r − y)
+    /// is affine in x too.
     fn run(&self, steps: usize) -> Result<Trace> {
-        let n = self.a.nrows();
-        let mut x = DVector::zeros(n);
-        let mut next = DVector::zeros(n);
-        let mut trace = Trace {
-            y: Vec::with_capacity(steps + 1),
-            u: Vec::with_capacity(steps + 1),
-        };
-        for k in 0..=steps {
-            checkpoint(k)?;
-            let y = self.h.dot(&x) + self.j;
-            trace.y.push(y);
-            trace.u.push(self.cu.dot(&x) + self.du * (self.r - y));
-            next.gemv(1.0, self.a, &x, 0.0);
-            next += &self.b;
-            std::mem::swap(&mut x, &mut next);
-        }
-        Ok(trace)
+        let c_u = self.cu - self.h * self.du;
+        let d_u = self.du * (self.r - self.j);
+        affine_run(self.a, &self.b, (self.h, self.j), (&c_u, d_u), steps)
     }
 
     /// y in steady state, from x = (I − A)⁻¹ b.
     fn steady_state(&self) -> Result<f64> {
         let n = self.a.nrows();
+        if n == 0 {
+            // A static loop (nalgebra's LU does not take 0 × 0).
+            return Ok(self.j);
+        }
         let x = (DMatrix::identity(n, n) - self.a)
             .lu()
             .solve(&self.b)

@@ -38,6 +38,37 @@ pub(crate) fn checkpoint(k: usize) -> Result<()> {
     Ok(())
 }
 
+/// y_k = c_y·x_k + d_y and u_k = c_u·x_k + d_u for k = 0..=steps of
+/// x_{k+1} = Φ x_k + γ from rest: the exact samples of a rational loop
+/// (continuous after its ZOH, or discrete), stopping at the job's
+/// interruption.
+pub(crate) fn affine_run(
+    phi: &DMatrix<f64>,
+    gamma: &DVector<f64>,
+    (c_y, d_y): (&DVector<f64>, f64),
+    (c_u, d_u): (&DVector<f64>, f64),
+    steps: usize,
+) -> Result<Trace> {
+    let n = phi.nrows();
+    let mut x = DVector::zeros(n);
+    let mut next = DVector::zeros(n);
+    let mut trace = Trace {
+        y: Vec::with_capacity(steps + 1),
+        u: Vec::with_capacity(steps + 1),
+    };
+    for k in 0..=steps {
+        checkpoint(k)?;
+        trace.y.push(c_y.dot(&x) + d_y);
+        trace.u.push(c_u.dot(&x) + d_u);
+        if k < steps {
+            next.copy_from(gamma);
+            next.gemv(1.0, phi, &x, 1.0);
+            std::mem::swap(&mut x, &mut next);
+        }
+    }
+    Ok(trace)
+}
+
 /// Which unit step drives the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StepInput {
@@ -217,24 +248,7 @@ impl LoopModel {
     fn simulate_rational(&self, input: StepInput, dt: f64, steps: usize) -> Result<Trace> {
         let cl = self.closed(input)?;
         let (phi, gamma) = zoh(&cl.a, &cl.b, dt)?;
-        let n = cl.a.nrows();
-        let mut x = DVector::zeros(n);
-        let mut next = DVector::zeros(n);
-        let mut trace = Trace {
-            y: Vec::with_capacity(steps + 1),
-            u: Vec::with_capacity(steps + 1),
-        };
-        for k in 0..=steps {
-            checkpoint(k)?;
-            trace.y.push(cl.c_y.dot(&x) + cl.d_y);
-            trace.u.push(cl.c_u.dot(&x) + cl.d_u);
-            if k < steps {
-                next.copy_from(&gamma);
-                next.gemv(1.0, &phi, &x, 1.0);
-                std::mem::swap(&mut x, &mut next);
-            }
-        }
-        Ok(trace)
+        affine_run(&phi, &gamma, (&cl.c_y, cl.d_y), (&cl.c_u, cl.d_u), steps)
     }
 
     fn simulate_delayed(

@@ -123,20 +123,10 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
         super::response::check_time_response(t, Some(l.blocks().len()))?;
     }
     let mut analysis = analyze(&l, &job_options(job)?)?;
-    let limit = match &job.limits {
-        None => None,
-        Some(lim) => match limit_report(&l, &analysis, None, &lim.hardware(), lim.omega_1) {
-            Ok(r) => Some(r),
-            // A loop the limit analysis cannot describe (e.g. an unstable
-            // closed loop) still gets its analysis, with the reason.
-            Err(e) => {
-                analysis
-                    .warnings
-                    .push(format!("limit section not computed: {e}"));
-                None
-            }
-        },
-    };
+    let limit = job.limits.as_ref().and_then(|lim| {
+        let r = limit_report(&l, &analysis, None, &lim.hardware(), lim.omega_1);
+        limit_or_warn(r, &mut analysis.warnings)
+    });
     let requirements = job
         .requirements
         .map(|r| check_requirements(&r, &LoopMargins::of_analysis(&analysis)))
@@ -161,6 +151,14 @@ pub fn run_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
         requirements,
         time_response,
     })
+}
+
+/// The limit section, or `None` with the reason in `warnings`: a loop the
+/// limit analysis cannot describe (e.g. an unstable closed loop) still
+/// gets its analysis.
+fn limit_or_warn(r: crate::Result<LimitReport>, warnings: &mut Vec<String>) -> Option<LimitReport> {
+    r.map_err(|e| warnings.push(format!("limit section not computed: {e}")))
+        .ok()
 }
 
 /// The analysis options of the job (its grid and skews), with its skews,
@@ -228,15 +226,8 @@ fn run_discrete_analyze(job: &AnalyzeJob) -> crate::Result<AnalyzeOutput> {
     }
     let mut analysis = analyze_discrete(&l, &opts)?;
     let limit = job.limits.as_ref().and_then(|lim| {
-        match discrete_limit_report(&l, &analysis, None, &lim.hardware(), lim.omega_1) {
-            Ok(r) => Some(r),
-            Err(e) => {
-                analysis
-                    .warnings
-                    .push(format!("limit section not computed: {e}"));
-                None
-            }
-        }
+        let r = discrete_limit_report(&l, &analysis, None, &lim.hardware(), lim.omega_1);
+        limit_or_warn(r, &mut analysis.warnings)
     });
     let requirements = job
         .requirements

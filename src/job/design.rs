@@ -209,7 +209,12 @@ impl DesignJob {
             }
             let limits = plan.warp_limits(&self.limits)?;
             let design = plan.warp_design(&self.design)?;
-            let mut problem = design_problem(plan.w_plane_plant()?, &limits, &design)?;
+            let mut plants = plan.w_plane_plants()?.into_iter();
+            let first = plants
+                .next()
+                .ok_or_else(|| Error::invalid("plants", "is empty; give at least one plant"))?;
+            let mut problem =
+                design_problem(first, &limits, &design)?.with_other_plants(plants.collect());
             problem.limits.w_plane_sample_time = Some(plan.dt());
             return Ok(problem);
         }
@@ -229,28 +234,28 @@ impl DesignJob {
         }
     }
 
-    /// The digital design's plan (`implementation`): one `plant`; a
-    /// `time_response` is then simulated at the sample time.
+    /// The digital design's plan (`implementation`) of its plant or
+    /// plants; a `time_response` is then simulated at the sample time.
     fn digital_plan(&self) -> Result<Option<DigitalPlan>, Error> {
         let Some(imp) = &self.implementation else {
             return Ok(None);
         };
-        if !self.plants.is_empty() {
-            return Err(Error::invalid(
-                "implementation",
-                "applies to one plant (plant); a multi-model digital design is not available yet",
-            ));
-        }
-        let plant = self.plant.as_ref().ok_or_else(|| {
-            Error::invalid("plant", "is missing; a digital design needs the plant")
-        })?;
-        imp.plan(plant).map(Some)
+        imp.plan(&self.plant_specs()?).map(Some)
     }
 
     /// The plant (`plant`) or the plants (`plants`), exactly one of the two.
     fn open_loops(&self) -> Result<Vec<crate::lti::OpenLoop>, Error> {
+        self.plant_specs()?
+            .into_iter()
+            .map(|(p, field)| p.to_open_loop(&field))
+            .collect()
+    }
+
+    /// The plant (`plant`) or the plants (`plants`), exactly one of the two,
+    /// each with its field path.
+    fn plant_specs(&self) -> Result<Vec<(&LoopSpec, String)>, Error> {
         match (&self.plant, self.plants.is_empty()) {
-            (Some(p), true) => Ok(vec![p.to_open_loop("plant")?]),
+            (Some(p), true) => Ok(vec![(p, "plant".to_string())]),
             (None, false) => {
                 if self.plants.len() > MAX_DESIGN_PLANTS {
                     return Err(Error::invalid(
@@ -261,11 +266,12 @@ impl DesignJob {
                         ),
                     ));
                 }
-                self.plants
+                Ok(self
+                    .plants
                     .iter()
                     .enumerate()
-                    .map(|(i, p)| p.to_open_loop(&format!("plants[{i}]")))
-                    .collect()
+                    .map(|(i, p)| (p, format!("plants[{i}]")))
+                    .collect())
             }
             (Some(_), false) => Err(Error::invalid(
                 "plants",

@@ -21,10 +21,10 @@
 use serde::{Deserialize, Serialize};
 
 use crate::analysis::discrete_response::discrete_time_response;
-use crate::analysis::time_response::TimeResponseSpec;
-use crate::analysis::{analyze_discrete, AnalysisOptions};
+use crate::analysis::time_response::{TimeResponse, TimeResponseSpec};
+use crate::analysis::{analyze_discrete, AnalysisOptions, AnalysisReport};
 use crate::design::{ControllerReport, DesignReport, ImplementationReport};
-use crate::limits::{discrete_limit_report, HardwareLimits};
+use crate::limits::{discrete_limit_report, HardwareLimits, LimitReport};
 use crate::lti::{
     c2d, d2c_tustin, Block, DiscreteBlock, DiscreteLoop, Discretization, LoopSpec, OpenLoop,
     MAX_DELAY_SAMPLES,
@@ -59,18 +59,20 @@ pub struct Implementation {
     pub computation_delay_samples: usize,
 }
 
-/// The sampled plant of a digital design and the frequency warp.
+/// The sampled plants of a digital design and the frequency warp.
 #[derive(Debug, Clone)]
 pub struct DigitalPlan {
     spec: Implementation,
     dt: f64,
-    plant: Vec<DiscreteBlock>,
+    /// Each plant sampled, with the computation delay appended.
+    plants: Vec<Vec<DiscreteBlock>>,
 }
 
 impl Implementation {
-    /// The plan for `plant` (continuous blocks); errors name
-    /// `implementation.…` or `plant.…`.
-    pub fn plan(&self, plant: &LoopSpec) -> Result<DigitalPlan> {
+    /// The plan for `plants` (continuous blocks, each with the field path
+    /// its errors name: `plant` or `plants[i]`); other errors name
+    /// `implementation.…`.
+    pub fn plan(&self, plants: &[(&LoopSpec, String)]) -> Result<DigitalPlan> {
         let f = self.sample_rate_hz;
         if !(f.is_finite() && (1e-12..=1e12).contains(&f)) {
             return Err(Error::invalid(
@@ -88,18 +90,28 @@ impl Implementation {
             ));
         }
         let dt = 1.0 / f;
-        let blocks = plant.to_open_loop("plant")?.blocks().to_vec();
-        let sampled = c2d(&blocks, dt, Discretization::Zoh).map_err(|e| e.within("plant"))?;
-        let mut plant = vec![sampled];
-        if self.computation_delay_samples > 0 {
-            plant.push(DiscreteBlock::delay(self.computation_delay_samples, dt)?);
-        }
-        DiscreteLoop::new(plant.clone()).map_err(|e| e.within("plant"))?;
+        let plants = plants
+            .iter()
+            .map(|(spec, field)| self.sample(spec, field, dt))
+            .collect::<Result<Vec<_>>>()?;
         Ok(DigitalPlan {
             spec: *self,
             dt,
-            plant,
+            plants,
         })
+    }
+
+    /// `plant` behind a zero-order hold at `dt` s, then the computation
+    /// delay; errors name `field`.
+    fn sample(&self, plant: &LoopSpec, field: &str, dt: f64) -> Result<Vec<DiscreteBlock>> {
+        let blocks = plant.to_open_loop(field)?.blocks().to_vec();
+        let sampled = c2d(&blocks, dt, Discretization::Zoh).map_err(|e| e.within(field))?;
+        let mut out = vec![sampled];
+        if self.computation_delay_samples > 0 {
+            out.push(DiscreteBlock::delay(self.computation_delay_samples, dt)?);
+        }
+        DiscreteLoop::new(out.clone()).map_err(|e| e.within(field))?;
+        Ok(out)
     }
 }
 
@@ -109,13 +121,22 @@ impl DigitalPlan {
         self.dt
     }
 
-    /// P̃(s) = P_d((1 + sT/2)/(1 − sT/2)), the w-plane plant.
-    pub fn w_plane_plant(&self) -> Result<OpenLoop> {
-        let l = DiscreteLoop::new(self.plant.clone())?;
-        let r = l.realization().map_err(|e| e.within("plant"))?;
-        let w = d2c_tustin(&r, self.dt).map_err(|e| e.within("plant"))?;
-        let block: Block = crate::lti::realization_block(&w).map_err(|e| e.within("plant"))?;
-        OpenLoop::new(vec![block]).map_err(|e| e.within("plant"))
+    /// P̃(s) = P_d((1 + sT/2)/(1 − sT/2)) of each plant, the w-plane
+    /// plants (errors name `plants[i]`, or `plant` for a single one).
+    pub fn w_plane_plants(&self) -> Result<Vec<OpenLoop>> {
+        let single = self.plants.len() == 1;
+        self.plants
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let field = if single {
+                    "plant".to_string()
+                } else {
+                    format!("plants[{i}]")
+                };
+                w_plane_plant(p).map_err(|e| e.within(&field))
+            })
+            .collect()
     }
 
     /// ω' = (2/T)·tan(ωT/2) for a frequency ω rad/s below π/T; `field`
@@ -163,11 +184,12 @@ impl DigitalPlan {
         Ok(out)
     }
 
-    /// Rechecks the designed law on the unit circle: the report's
-    /// `analysis` becomes the digital loop's, `ms_freq` is unwarped,
-    /// `implementation` gives the law in z and both M_s values, and `limit`
-    /// is the digital loop's distance to the limit in discrete form (with
-    /// the hardware limits `hw` and Ω₁ = `omega_1` rad/s, unwarped).
+    /// Rechecks the designed law on the unit circle, plant by plant: the
+    /// report's `analysis` becomes the digital loop's (the worst plant's),
+    /// `ms_freq` is unwarped, `implementation` gives the law in z and both
+    /// M_s values, and `limit` is the digital loop's distance to the limit
+    /// in discrete form (with the hardware limits `hw` and Ω₁ = `omega_1`
+    /// rad/s, unwarped); each of `plants` gets its own.
     pub fn finish(
         &self,
         report: &mut DesignReport,
@@ -176,11 +198,28 @@ impl DigitalPlan {
     ) -> Result<()> {
         let law = digital_law(&report.controller, self.dt)?;
         let (num, den) = law.rational().rational();
-        let mut blocks = vec![law];
-        blocks.extend(self.plant.iter().cloned());
-        let l = DiscreteLoop::new(blocks)?;
-        let analysis = analyze_discrete(&l, &AnalysisOptions::default())?;
-        let w_plane_ms = report.ms;
+        let multi = self.plants.len() > 1;
+        let mut checked = Vec::with_capacity(self.plants.len());
+        for (i, plant) in self.plants.iter().enumerate() {
+            let controller = report
+                .plants
+                .get(i)
+                .and_then(|p| p.controller.as_ref())
+                .unwrap_or(&report.controller);
+            let field = format!("plants[{i}]");
+            checked.push(self.recheck(controller, plant, hw, omega_1).map_err(|e| {
+                if multi {
+                    e.within(&field)
+                } else {
+                    e
+                }
+            })?);
+        }
+        let (mut analyses, limits): (Vec<AnalysisReport>, Vec<Result<LimitReport>>) =
+            checked.into_iter().unzip();
+        let worst = (0..analyses.len())
+            .max_by(|&a, &b| analyses[a].ms.total_cmp(&analyses[b].ms).then(b.cmp(&a)))
+            .unwrap_or(0);
         report.implementation = Some(ImplementationReport {
             sample_rate_hz: self.spec.sample_rate_hz,
             sample_time: self.dt,
@@ -188,8 +227,8 @@ impl DigitalPlan {
             computation_delay_samples: self.spec.computation_delay_samples,
             controller_num: num.coeffs().to_vec(),
             controller_den: den.coeffs().to_vec(),
-            w_plane_ms,
-            ms: analysis.ms,
+            w_plane_ms: report.ms,
+            ms: analyses[worst].ms,
         });
         report.ms_freq = report.ms_freq.map(|w| self.unwarp(w));
         report.warnings.push(format!(
@@ -203,42 +242,130 @@ impl DigitalPlan {
         // biproper loop) give way to the digital loop's.
         let stale = std::mem::take(&mut report.analysis.warnings);
         report.warnings.retain(|w| !stale.contains(w));
-        report.warnings.extend(analysis.warnings.iter().cloned());
-        let plant = DiscreteLoop::new(self.plant.clone())?;
-        report.limit = match discrete_limit_report(&l, &analysis, Some(&plant), hw, Some(omega_1)) {
-            Ok(r) => Some(r),
-            Err(e) => {
-                report
-                    .warnings
-                    .push(format!("limit section not computed: {e}"));
-                None
-            }
-        };
-        report.analysis = analysis;
+        report
+            .warnings
+            .extend(analyses[worst].warnings.iter().cloned());
+        let mut limits: Vec<Option<LimitReport>> = limits
+            .into_iter()
+            .enumerate()
+            .map(|(i, limit)| {
+                limit
+                    .map_err(|e| {
+                        let which = if multi {
+                            format!(" for plants[{i}]")
+                        } else {
+                            String::new()
+                        };
+                        report
+                            .warnings
+                            .push(format!("limit section{which} not computed: {e}"));
+                    })
+                    .ok()
+            })
+            .collect();
+        for (p, (a, limit)) in report.plants.iter_mut().zip(analyses.iter().zip(&limits)) {
+            p.ms = a.ms;
+            p.ms_freq = a.ms_freq;
+            p.mt = a.mt;
+            p.analysis = a.clone();
+            p.limit.clone_from(limit);
+        }
+        report.limit = limits.swap_remove(worst);
+        report.analysis = analyses.swap_remove(worst);
         Ok(())
+    }
+
+    /// The unit-circle analysis of `controller`'s Tustin law on one sampled
+    /// plant, and that loop's distance to the limit.
+    fn recheck(
+        &self,
+        controller: &ControllerReport,
+        plant: &[DiscreteBlock],
+        hw: &HardwareLimits,
+        omega_1: f64,
+    ) -> Result<(AnalysisReport, Result<LimitReport>)> {
+        let mut blocks = vec![digital_law(controller, self.dt)?];
+        blocks.extend(plant.iter().cloned());
+        let l = DiscreteLoop::new(blocks)?;
+        let analysis = analyze_discrete(&l, &AnalysisOptions::default())?;
+        let sampled = DiscreteLoop::new(plant.to_vec())?;
+        let limit = discrete_limit_report(&l, &analysis, Some(&sampled), hw, Some(omega_1));
+        Ok((analysis, limit))
     }
 }
 
 impl DigitalPlan {
-    /// The step responses of the digital loop at its sample instants (the
-    /// law in z on the sampled plant), or `None` with the reason in the
-    /// report's warnings. Call after [`DigitalPlan::finish`].
+    /// The step responses of the digital loops at their sample instants
+    /// (the law in z on each sampled plant), or `None` with the reason in
+    /// the warnings; the top-level one is the worst plant's, as `analysis`.
+    /// Call after [`DigitalPlan::finish`].
     pub fn add_time_response(&self, spec: &TimeResponseSpec, report: &mut DesignReport) {
-        let law = match digital_law(&report.controller, self.dt) {
+        if report.plants.is_empty() {
+            let Some(plant) = self.plants.first() else {
+                return;
+            };
+            let stable = report.analysis.closed_loop_stable;
+            let controller = report.controller.clone();
+            report.time_response =
+                self.respond(&controller, plant, spec, stable, &mut report.warnings);
+            return;
+        }
+        let mut notes = Vec::new();
+        for p in report.plants.iter_mut() {
+            let Some(plant) = self.plants.get(p.index) else {
+                continue;
+            };
+            let controller = p
+                .controller
+                .clone()
+                .unwrap_or_else(|| report.controller.clone());
+            let mut mine = Vec::new();
+            let stable = p.analysis.closed_loop_stable;
+            p.time_response = self.respond(&controller, plant, spec, stable, &mut mine);
+            notes.extend(
+                mine.into_iter()
+                    .map(|n| format!("plants[{}]: {n}", p.index)),
+            );
+        }
+        report.warnings.extend(notes);
+        let worst = report
+            .plants
+            .iter()
+            .filter(|p| p.analysis == report.analysis)
+            .find_map(|p| p.time_response.clone());
+        report.time_response = worst;
+    }
+
+    /// The responses of `controller`'s law on one sampled plant.
+    fn respond(
+        &self,
+        controller: &ControllerReport,
+        plant: &[DiscreteBlock],
+        spec: &TimeResponseSpec,
+        stable: bool,
+        warnings: &mut Vec<String>,
+    ) -> Option<TimeResponse> {
+        let law = match digital_law(controller, self.dt) {
             Ok(law) => law,
             Err(e) => {
-                report
-                    .warnings
-                    .push(format!("time_response not computed: {e}"));
-                return;
+                warnings.push(format!("time_response not computed: {e}"));
+                return None;
             }
         };
-        let stable = report.analysis.closed_loop_stable;
-        report.time_response =
-            super::response::respond_with_or_warn(stable, &mut report.warnings, || {
-                discrete_time_response(Some(&[law]), &self.plant, self.dt, spec)
-            });
+        super::response::respond_with_or_warn(stable, warnings, || {
+            discrete_time_response(Some(&[law]), plant, self.dt, spec)
+        })
     }
+}
+
+/// P̃(s) of one sampled plant: its realization through the inverse
+/// Tustin map, as one exact rational block.
+fn w_plane_plant(plant: &[DiscreteBlock]) -> Result<OpenLoop> {
+    let dt = plant.first().map_or(1.0, DiscreteBlock::dt);
+    let r = DiscreteLoop::new(plant.to_vec())?.realization()?;
+    let w = d2c_tustin(&r, dt)?;
+    let block: Block = crate::lti::realization_block(&w)?;
+    OpenLoop::new(vec![block])
 }
 
 /// The Tustin map of the designed controller at `dt`.

@@ -253,18 +253,7 @@ pub fn run_limit_report(job: &LimitReportJob) -> crate::Result<LimitReport> {
         Some(p) => Some(p.to_open_loop("plant")?),
         None => None,
     };
-    let grid = match job.grid {
-        Some(g) => Some(FrequencyGrid::log(g.w_min, g.w_max, g.points)?),
-        None => None,
-    };
-    let analysis = analyze(
-        &l,
-        &AnalysisOptions {
-            grid,
-            points_per_decade: None,
-            disk_skews: None,
-        },
-    )?;
+    let analysis = analyze(&l, &report_options(job)?)?;
     let hw = job.hardware.unwrap_or_default();
     limit_report(&l, &analysis, plant.as_ref(), &hw, job.omega_1)
 }
@@ -275,20 +264,22 @@ fn run_discrete_limit_report(job: &LimitReportJob) -> crate::Result<LimitReport>
         Some(p) => Some(p.to_discrete_loop("plant")?),
         None => None,
     };
+    let analysis = analyze_discrete(&l, &report_options(job)?)?;
+    let hw = job.hardware.unwrap_or_default();
+    discrete_limit_report(&l, &analysis, plant.as_ref(), &hw, job.omega_1)
+}
+
+/// The analysis options of a report job: its grid, if any.
+fn report_options(job: &LimitReportJob) -> crate::Result<AnalysisOptions> {
     let grid = match job.grid {
         Some(g) => Some(FrequencyGrid::log(g.w_min, g.w_max, g.points)?),
         None => None,
     };
-    let analysis = analyze_discrete(
-        &l,
-        &AnalysisOptions {
-            grid,
-            points_per_decade: None,
-            disk_skews: None,
-        },
-    )?;
-    let hw = job.hardware.unwrap_or_default();
-    discrete_limit_report(&l, &analysis, plant.as_ref(), &hw, job.omega_1)
+    Ok(AnalysisOptions {
+        grid,
+        points_per_decade: None,
+        disk_skews: None,
+    })
 }
 
 #[cfg(test)]

@@ -25,10 +25,9 @@ use super::bandwidth::{effective_bandwidth, hardware_bandwidth, HardwareLimits};
 use super::checks::positive;
 use super::discrete_floors::{discrete_loop_floor, discrete_plant_floor};
 use super::report::{
-    checked_floor, decompose_bands, estimate_omega_1_from, log_ratio, Bands, LimitReport,
-    Omega1Source, OmegaA, OmegaASource, NO_PLANT,
+    checked_floor, decompose_bands, estimate_omega_1_from, log_ratio, stein_or_warn, Bands,
+    LimitReport, Omega1Source, OmegaA, OmegaASource, NO_PLANT,
 };
-use super::stein::stein_ms;
 use crate::analysis::discrete::ln_sensitivity_far;
 use crate::analysis::AnalysisReport;
 use crate::error::{Error, Result};
@@ -58,15 +57,7 @@ pub fn discrete_limit_report(
     let mut warnings = Vec::new();
     let (omega_1, omega_1_source) = resolve_omega_1(l, analysis, ms, omega_1, &mut warnings)?;
     let omega_a = bandwidths(hw, p_bar, omega_1, ms, nyquist, &mut warnings)?;
-    let stein = omega_a
-        .value_for_stein
-        .and_then(|oa| match stein_ms(p_bar, omega_1, oa) {
-            Ok(v) => Some(v),
-            Err(e) => {
-                warnings.push(format!("Stein's M_s not computed: {e}"));
-                None
-            }
-        });
+    let stein = stein_or_warn(p_bar, omega_1, omega_a.value_for_stein, &mut warnings);
     let floor = match plant {
         Some(p) => discrete_plant_floor(p),
         None => {

@@ -34,7 +34,7 @@
 use num_complex::Complex64;
 
 use super::floors::{
-    add_cross_bounds, assemble, check_floor_inputs, pair, refuse_unstable_cancellation,
+    add_cross_bounds, assemble, bound, check_floor_inputs, refuse_unstable_cancellation,
     BoundedFunction, FloorBasis, FloorBound, SensitivityFloor,
 };
 use crate::analysis::discrete::UNSTABLE_POLE_TOL;
@@ -98,20 +98,11 @@ fn direct_bounds(up: &[Complex64], uz: &[Complex64], r: i64) -> Vec<FloorBound> 
             .iter()
             .map(|p| (1.0 - p.conj() * z).norm() / (z - p).norm())
             .product();
-        bounds.push(FloorBound {
-            function: BoundedFunction::Sensitivity,
-            value,
-            at: Some(pair(z)),
-            theorem: S_ZERO.into(),
-        });
+        bounds.push(bound(BoundedFunction::Sensitivity, value, Some(z), S_ZERO));
     }
     if r >= 1 {
-        bounds.push(FloorBound {
-            function: BoundedFunction::Sensitivity,
-            value: up.iter().map(|p| p.norm()).product(),
-            at: None,
-            theorem: S_INFINITY.into(),
-        });
+        let value = up.iter().map(|p| p.norm()).product();
+        bounds.push(bound(BoundedFunction::Sensitivity, value, None, S_INFINITY));
     }
     let order = r.max(0) as i32;
     for p in up {
@@ -119,12 +110,12 @@ fn direct_bounds(up: &[Complex64], uz: &[Complex64], r: i64) -> Vec<FloorBound> 
             * uz.iter()
                 .map(|z| (1.0 - z.conj() * p).norm() / (p - z).norm())
                 .product::<f64>();
-        bounds.push(FloorBound {
-            function: BoundedFunction::Complementary,
+        bounds.push(bound(
+            BoundedFunction::Complementary,
             value,
-            at: Some(pair(p)),
-            theorem: T_POLE.into(),
-        });
+            Some(p),
+            T_POLE,
+        ));
     }
     bounds
 }

@@ -251,34 +251,40 @@ fn direct_bounds(
             .iter()
             .map(|p| (z + p.conj()).norm() / (z - p).norm())
             .product();
-        bounds.push(FloorBound {
-            function: BoundedFunction::Sensitivity,
-            value,
-            at: Some(pair(z)),
-            theorem: S_ZERO.into(),
-        });
+        bounds.push(bound(BoundedFunction::Sensitivity, value, Some(z), S_ZERO));
     }
     for p in rp {
         let value: f64 = (p.re * delay).exp()
             * rz.iter()
                 .map(|z| (p + z.conj()).norm() / (p - z).norm())
                 .product::<f64>();
-        bounds.push(FloorBound {
-            function: BoundedFunction::Complementary,
+        bounds.push(bound(
+            BoundedFunction::Complementary,
             value,
-            at: Some(pair(p)),
-            theorem: T_POLE.into(),
-        });
+            Some(p),
+            T_POLE,
+        ));
     }
     if strictly_proper {
-        bounds.push(FloorBound {
-            function: BoundedFunction::Sensitivity,
-            value: 1.0,
-            at: None,
-            theorem: S_PROPER.into(),
-        });
+        bounds.push(bound(BoundedFunction::Sensitivity, 1.0, None, S_PROPER));
     }
     bounds
+}
+
+/// A bound on `function` evaluated at the zero or pole `at` (None: at no
+/// point, e.g. at infinity).
+pub(super) fn bound(
+    function: BoundedFunction,
+    value: f64,
+    at: Option<&Complex64>,
+    theorem: &str,
+) -> FloorBound {
+    FloorBound {
+        function,
+        value,
+        at: at.map(pair),
+        theorem: theorem.into(),
+    }
 }
 
 /// Adds the cross bounds from S + T = 1 on the axis to the direct ones

@@ -345,15 +345,7 @@ fn stein_part(
     let w_peak = analysis.ms_freq.filter(|w| *w > 0.0 && w.is_finite());
     let (omega_1, omega_1_source) = resolve_omega_1(l, ms, w_peak, omega_1, warnings)?;
     let omega_a = available_bandwidths(l, hw, p_u, omega_1, ms, w_peak, warnings)?;
-    let stein = omega_a
-        .value_for_stein
-        .and_then(|oa| match stein_ms(p_u, omega_1, oa) {
-            Ok(v) => Some(v),
-            Err(e) => {
-                warnings.push(format!("Stein's M_s not computed: {e}"));
-                None
-            }
-        });
+    let stein = stein_or_warn(p_u, omega_1, omega_a.value_for_stein, warnings);
     Ok(SteinPart {
         ms,
         p_u,
@@ -362,6 +354,20 @@ fn stein_part(
         omega_a,
         stein,
     })
+}
+
+/// Stein's M_s (Eq. 12c) at Ω_a = `omega_a` when there is one, or `None`
+/// with the reason in `warnings`.
+pub(super) fn stein_or_warn(
+    p_u: f64,
+    omega_1: f64,
+    omega_a: Option<f64>,
+    warnings: &mut Vec<String>,
+) -> Option<f64> {
+    let oa = omega_a?;
+    stein_ms(p_u, omega_1, oa)
+        .map_err(|e| warnings.push(format!("Stein's M_s not computed: {e}")))
+        .ok()
 }
 
 /// Ω₁ (rad/s): `given` when there is one, else estimated from the loop's
