@@ -442,6 +442,9 @@ fn fuzzer_found_discrete_inputs_stay_fixed() {
         r#"{"loop":{"blocks":[{"dtf":{"num":[1.0000000000000002e+155],"den":[5.560877660128002],"dt":0.001}}]}}"#,
         r#"{"loop":{"blocks":[{"c2d":{"dt":0.1637,"method":"tustin","blocks":[{"short_period":{"z_alpha":0.0,"m_alpha":0.0,"m_q":0.0,"m_delta":1.7976931348623157e+308,"output":"alpha"}},{"zpk":{"zeros":[],"poles":[[7.22,0.0],[-7.34,0.0],[1.0,-1e-156],[1.0,1e-156]],"gain":-8.86}}]}}]}}"#,
         r#"{"loop":{"blocks":[{"dtf":{"num":[-2.395804020530959],"den":[0.0,1.7976931348623157e+308],"dt":0.14774471118286472}},{"c2d":{"dt":0.14774471118286472,"method":"zoh","blocks":[{"short_period":{"z_alpha":-0.0,"m_alpha":-7.109848440420282,"m_q":1e-300,"m_delta":-9.143373123466866,"output":"alpha"}}]}}]}}"#,
+        // A triple integrator under a 2e-51 gain with a fractional delay:
+        // balanced, the closed-loop Schur iteration stalled (INTERNAL).
+        r#"{"loop":{"blocks":[{"c2d":{"dt":0.45502329175390666,"blocks":[{"tf":{"num":[0.23403725590094432],"den":[-1e50,0.0,0.0,0.0]}},{"delay":0.29779391304636577}]}}]}}"#,
     ];
     for text in corpus {
         let job: AnalyzeJob = serde_json::from_str(text).unwrap();

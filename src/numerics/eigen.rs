@@ -46,17 +46,23 @@ pub fn eigenvalues(m: DMatrix<f64>, what: &str) -> Result<Vec<Complex64>> {
     // Entries of order one: the QR iteration's norms and shifts cannot
     // overflow; the power-of-two factor is undone exactly at the end.
     let unit = power_of_two_near(big);
-    let mut m = m / unit;
+    let unbalanced = m / unit;
+    let mut m = unbalanced.clone();
     balance(&mut m);
-    let ev = schur_eigenvalues(&m).ok_or_else(|| {
-        Error::numerical(
-            what,
-            format!(
-                "the Schur (QR) iteration did not converge within {MAX_QR_ITERATIONS} \
-                 iterations (three starts)"
-            ),
-        )
-    })?;
+    // Balancing can lift entries at the rounding level of a nearly
+    // defective cluster (a sampled triple integrator under a 1e-51 gain) to
+    // where Francis' shifts stall; the unbalanced matrix then converges.
+    let ev = schur_eigenvalues(&m)
+        .or_else(|| schur_eigenvalues(&unbalanced))
+        .ok_or_else(|| {
+            Error::numerical(
+                what,
+                format!(
+                    "the Schur (QR) iteration did not converge within {MAX_QR_ITERATIONS} \
+                     iterations (three starts, balanced and not)"
+                ),
+            )
+        })?;
     let mut ev: Vec<Complex64> = ev.iter().map(|z| z * unit).collect();
     if ev.iter().any(|z| !z.re.is_finite() || !z.im.is_finite()) {
         // Every entry was finite: the eigenvalue itself is beyond f64.
@@ -102,6 +108,38 @@ fn schur_eigenvalues(m: &DMatrix<f64>) -> Option<Vec<Complex64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Found by fuzzing (proto Analyze): the closed loop of a triple
+    /// integrator sampled with a fractional delay under a gain of 2e-51.
+    /// Balanced, Francis QR stalls on it; unbalanced it converges, to the
+    /// triple pole at 1 and the delay's pole at 0.
+    #[test]
+    fn a_nearly_defective_cluster_converges_unbalanced() {
+        let v = [
+            1.0,
+            7.930962348371591e-10,
+            0.0,
+            0.0,
+            2.0679515313825692e-25,
+            1.0000000000000002,
+            2.220446049250313e-16,
+            -4.837739719134799e-26,
+            1.6950938543450337e-9,
+            2.220446049250313e-16,
+            1.0000000000000002,
+            -1.0741940046654181e-41,
+            -2.53026930671365e-18,
+            0.0,
+            -2.218737550425275e-9,
+            0.0,
+        ];
+        let mut ev = eigenvalues(DMatrix::from_column_slice(4, 4, &v), "test").unwrap();
+        ev.sort_by(|a, b| a.re.total_cmp(&b.re));
+        assert!(ev[0].norm() < 1e-12, "{ev:?}");
+        for z in &ev[1..] {
+            assert!((z - 1.0).norm() < 1e-5, "{ev:?}");
+        }
+    }
 
     #[test]
     fn triple_imaginary_pair_converges() {
