@@ -56,6 +56,72 @@ impl Cone {
     }
 }
 
+/// The cones as the iteration kernels sweep them: the nonnegative rows of
+/// one cone, or a run of `count` consecutive second-order cones of one
+/// dimension (η of the k-th in `eta[cone + k]`). Runs of dimension 3 (the
+/// subproblems' cap and M_t rows) go through fixed-size kernels, with the
+/// same operations in the same order as the general ones.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Block {
+    Nonnegative {
+        start: usize,
+        dim: usize,
+    },
+    SecondOrder {
+        start: usize,
+        dim: usize,
+        count: usize,
+        cone: usize,
+    },
+}
+
+impl Block {
+    fn rows(&self) -> std::ops::Range<usize> {
+        match *self {
+            Block::Nonnegative { start, dim } => start..start + dim,
+            Block::SecondOrder {
+                start, dim, count, ..
+            } => start..start + dim * count,
+        }
+    }
+}
+
+/// The blocks of `cones` (which cover the rows in order).
+fn blocks_of(cones: &[Cone]) -> Vec<Block> {
+    let mut out: Vec<Block> = Vec::new();
+    for (i, c) in cones.iter().enumerate() {
+        match (*c, out.last_mut()) {
+            (
+                Cone::SecondOrder { start, dim },
+                Some(Block::SecondOrder {
+                    start: s0,
+                    dim: d0,
+                    count,
+                    ..
+                }),
+            ) if *d0 == dim && *s0 + dim * *count == start => *count += 1,
+            (Cone::SecondOrder { start, dim }, _) => out.push(Block::SecondOrder {
+                start,
+                dim,
+                count: 1,
+                cone: i,
+            }),
+            (Cone::Nonnegative { start, dim }, _) => out.push(Block::Nonnegative { start, dim }),
+        }
+    }
+    out
+}
+
+/// The dimension of a run's cones: `D` when it is fixed (3), else `dim`.
+#[inline(always)]
+fn run_dim<const D: usize>(dim: usize) -> usize {
+    if D == 0 {
+        dim
+    } else {
+        D
+    }
+}
+
 /// The program: `a` row-major m × n.
 #[derive(Debug, Clone)]
 pub(crate) struct DenseConic<'a> {
@@ -89,59 +155,126 @@ impl Scalings {
     }
 
     /// The scalings at (s, y); false when either leaves the cone's interior.
-    fn update(&mut self, cones: &[Cone], s: &[f64], y: &[f64]) -> bool {
-        for (c, eta) in cones.iter().zip(&mut self.eta) {
-            let r = c.range();
-            let winv = &mut self.winv[r.clone()];
-            let (s, y, w) = (&s[r.clone()], &y[r.clone()], &mut self.w[r]);
-            match c {
-                Cone::Nonnegative { .. } => {
-                    for (((w, wi), s), y) in w.iter_mut().zip(winv).zip(s).zip(y) {
-                        *w = (s / y).sqrt();
-                        *wi = 1.0 / *w;
-                        if !(w.is_finite() && *w > 0.0 && wi.is_finite()) {
-                            return false;
-                        }
+    fn update(&mut self, blocks: &[Block], s: &[f64], y: &[f64]) -> bool {
+        for b in blocks {
+            let r = b.rows();
+            let (s, y) = (&s[r.clone()], &y[r.clone()]);
+            let inside = match *b {
+                Block::Nonnegative { .. } => {
+                    nonnegative_scalings(s, y, &mut self.w[r.clone()], &mut self.winv[r])
+                }
+                Block::SecondOrder {
+                    dim, count, cone, ..
+                } => {
+                    let (w, eta) = (&mut self.w[r], &mut self.eta[cone..cone + count]);
+                    if dim == 3 {
+                        soc_scalings::<3>(dim, s, y, w, eta)
+                    } else {
+                        soc_scalings::<0>(dim, s, y, w, eta)
                     }
                 }
-                Cone::SecondOrder { .. } => {
-                    let (Some(sn), Some(yn)) = (soc_norm(s), soc_norm(y)) else {
-                        return false;
-                    };
-                    let gamma = ((1.0 + dot(s, y) / (sn * yn)) / 2.0).sqrt();
-                    w[0] = (s[0] / sn + y[0] / yn) / (2.0 * gamma);
-                    for i in 1..w.len() {
-                        w[i] = (s[i] / sn - y[i] / yn) / (2.0 * gamma);
-                    }
-                    *eta = (sn / yn).sqrt();
-                    if !(eta.is_finite() && *eta > 0.0 && w.iter().all(|v| v.is_finite())) {
-                        return false;
-                    }
-                }
+            };
+            if !inside {
+                return false;
             }
         }
         true
     }
 
     /// out = W x (`inverse`: W⁻¹ x) over all cones.
-    fn apply(&self, cones: &[Cone], x: &[f64], out: &mut [f64], inverse: bool) {
-        for (c, &eta) in cones.iter().zip(&self.eta) {
-            let r = c.range();
-            let scale = if inverse { &self.winv } else { &self.w };
-            let (x, o, w) = (&x[r.clone()], &mut out[r.clone()], &self.w[r.clone()]);
-            match c {
-                Cone::Nonnegative { .. } => {
-                    for ((o, x), f) in o.iter_mut().zip(x).zip(&scale[r]) {
+    fn apply(&self, blocks: &[Block], x: &[f64], out: &mut [f64], inverse: bool) {
+        for b in blocks {
+            let r = b.rows();
+            let (x, o) = (&x[r.clone()], &mut out[r.clone()]);
+            match *b {
+                Block::Nonnegative { .. } => {
+                    let scale = if inverse { &self.winv[r] } else { &self.w[r] };
+                    for ((o, x), f) in o.iter_mut().zip(x).zip(scale) {
                         *o = x * f;
                     }
                 }
-                Cone::SecondOrder { .. } => soc_apply(eta, w, x, o, inverse),
+                Block::SecondOrder {
+                    dim, count, cone, ..
+                } => {
+                    let (w, eta) = (&self.w[r], &self.eta[cone..cone + count]);
+                    if dim == 3 {
+                        soc_apply_run::<3>(dim, eta, w, x, o, inverse);
+                    } else {
+                        soc_apply_run::<0>(dim, eta, w, x, o, inverse);
+                    }
+                }
             }
         }
     }
 }
 
+/// w = √(s/y) and 1/w on nonnegative rows; false when a row leaves the
+/// interior.
+fn nonnegative_scalings(s: &[f64], y: &[f64], w: &mut [f64], winv: &mut [f64]) -> bool {
+    for (((w, wi), s), y) in w.iter_mut().zip(winv).zip(s).zip(y) {
+        *w = (s / y).sqrt();
+        *wi = 1.0 / *w;
+        if !(w.is_finite() && *w > 0.0 && wi.is_finite()) {
+            return false;
+        }
+    }
+    true
+}
+
+/// The scalings of a run of second-order cones (dimension
+/// [`run_dim`]`::<D>(dim)`); false when one leaves the interior.
+fn soc_scalings<const D: usize>(
+    dim: usize,
+    s: &[f64],
+    y: &[f64],
+    w: &mut [f64],
+    eta: &mut [f64],
+) -> bool {
+    let d = run_dim::<D>(dim);
+    let cones = s.chunks_exact(d).zip(y.chunks_exact(d));
+    for ((s, y), (w, eta)) in cones.zip(w.chunks_exact_mut(d).zip(eta)) {
+        if !soc_scaling(s, y, w, eta) {
+            return false;
+        }
+    }
+    true
+}
+
+/// The Nesterov–Todd scaling (v in `w`, η) of one second-order cone at
+/// (s, y); false when either leaves the interior.
+#[inline(always)]
+fn soc_scaling(s: &[f64], y: &[f64], w: &mut [f64], eta: &mut f64) -> bool {
+    let (Some(sn), Some(yn)) = (soc_norm(s), soc_norm(y)) else {
+        return false;
+    };
+    let gamma = ((1.0 + dot(s, y) / (sn * yn)) / 2.0).sqrt();
+    w[0] = (s[0] / sn + y[0] / yn) / (2.0 * gamma);
+    for i in 1..w.len() {
+        w[i] = (s[i] / sn - y[i] / yn) / (2.0 * gamma);
+    }
+    *eta = (sn / yn).sqrt();
+    eta.is_finite() && *eta > 0.0 && w.iter().all(|v| v.is_finite())
+}
+
+/// W x (or W⁻¹ x) on a run of second-order cones (dimension
+/// [`run_dim`]`::<D>(dim)`, η per cone, v in `w`).
+fn soc_apply_run<const D: usize>(
+    dim: usize,
+    eta: &[f64],
+    w: &[f64],
+    x: &[f64],
+    out: &mut [f64],
+    inverse: bool,
+) {
+    let d = run_dim::<D>(dim);
+    let cones = w.chunks_exact(d).zip(x.chunks_exact(d));
+    for ((v, x), (o, &eta)) in cones.zip(out.chunks_exact_mut(d).zip(eta)) {
+        soc_apply(eta, v, x, o, inverse);
+    }
+}
+
 /// W x (or W⁻¹ x = J W J x / η²) on one second-order cone.
+#[inline(always)]
 fn soc_apply(eta: f64, v: &[f64], x: &[f64], out: &mut [f64], inverse: bool) {
     let sign = if inverse { -1.0 } else { 1.0 };
     let f = if inverse { 1.0 / eta } else { eta };
@@ -155,6 +288,7 @@ fn soc_apply(eta: f64, v: &[f64], x: &[f64], out: &mut [f64], inverse: bool) {
 
 /// Σ aᵢbᵢ over the shorter length, in four interleaved partial sums (so
 /// the compiler can keep them in vector registers).
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -176,6 +310,7 @@ fn axpy(t: f64, x: &[f64], out: &mut [f64]) {
 }
 
 /// √(x₀² − ‖x₁‖²) for x strictly inside the cone.
+#[inline(always)]
 fn soc_norm(x: &[f64]) -> Option<f64> {
     let t = x[1..].iter().map(|v| v * v).sum::<f64>().sqrt();
     if x[0] <= t {
@@ -185,77 +320,87 @@ fn soc_norm(x: &[f64]) -> Option<f64> {
     (d.is_finite() && d > 0.0).then_some(d)
 }
 
-/// The Jordan product u ∘ v on one cone.
-fn product(cone: &Cone, u: &[f64], v: &[f64], out: &mut [f64]) {
-    match cone {
-        Cone::Nonnegative { .. } => {
-            for ((o, a), b) in out.iter_mut().zip(u).zip(v) {
-                *o = a * b;
-            }
-        }
-        Cone::SecondOrder { .. } => {
-            out[0] = dot(u, v);
-            for i in 1..u.len() {
-                out[i] = u[0] * v[i] + v[0] * u[i];
-            }
-        }
+/// The Jordan product u ∘ v on one second-order cone.
+#[inline(always)]
+fn soc_product(u: &[f64], v: &[f64], out: &mut [f64]) {
+    out[0] = dot(u, v);
+    for i in 1..u.len() {
+        out[i] = u[0] * v[i] + v[0] * u[i];
     }
 }
 
-/// x with λ ∘ x = d on one cone (λ inside it).
-fn divide(cone: &Cone, lambda: &[f64], d: &[f64], out: &mut [f64]) {
-    match cone {
-        Cone::Nonnegative { .. } => {
-            for ((o, l), d) in out.iter_mut().zip(lambda).zip(d) {
-                *o = d / l;
-            }
-        }
-        Cone::SecondOrder { .. } => {
-            let l0 = lambda[0];
-            let l1d1 = dot(&lambda[1..], &d[1..]);
-            let det = lambda[0] * lambda[0] - dot(&lambda[1..], &lambda[1..]);
-            let x0 = (l0 * d[0] - l1d1) / det;
-            out[0] = x0;
-            for i in 1..d.len() {
-                out[i] = (d[i] - x0 * lambda[i]) / l0;
-            }
-        }
+/// x with λ ∘ x = d on one second-order cone (λ inside it).
+#[inline(always)]
+fn soc_divide(lambda: &[f64], d: &[f64], out: &mut [f64]) {
+    let l0 = lambda[0];
+    let l1d1 = dot(&lambda[1..], &d[1..]);
+    let det = lambda[0] * lambda[0] - dot(&lambda[1..], &lambda[1..]);
+    let x0 = (l0 * d[0] - l1d1) / det;
+    out[0] = x0;
+    for i in 1..d.len() {
+        out[i] = (d[i] - x0 * lambda[i]) / l0;
     }
 }
 
-/// Largest α ≤ `cap` with x + α dx in the cone (x inside it).
-fn max_step(cone: &Cone, x: &[f64], dx: &[f64], cap: f64) -> f64 {
-    match cone {
-        Cone::Nonnegative { .. } => {
-            // x + α·dx ≥ 0 binds where dx < 0 at α = x/(−dx); dividing only
-            // where that beats the best so far (x/(−dx) < α ⇔ x < α·(−dx)).
-            let mut alpha = cap;
-            for (&x, &d) in x.iter().zip(dx) {
-                if d < 0.0 && x < alpha * -d {
-                    alpha = x / -d;
-                }
-            }
-            alpha
+/// Largest α ≤ `cap` with x + α dx ≥ 0 (x > 0).
+fn nonnegative_max_step(x: &[f64], dx: &[f64], cap: f64) -> f64 {
+    // x + α·dx ≥ 0 binds where dx < 0 at α = x/(−dx); dividing only where
+    // that beats the best so far (x/(−dx) < α ⇔ x < α·(−dx)).
+    let mut alpha = cap;
+    for (&x, &d) in x.iter().zip(dx) {
+        if d < 0.0 && x < alpha * -d {
+            alpha = x / -d;
         }
-        Cone::SecondOrder { .. } => {
-            // (x₀ + αd₀)² − ‖x₁ + αd₁‖² = aα² + bα + c with c > 0.
-            let a = dx[0] * dx[0] - dot(&dx[1..], &dx[1..]);
-            let b = 2.0 * (x[0] * dx[0] - dot(&x[1..], &dx[1..]));
-            let c = x[0] * x[0] - dot(&x[1..], &x[1..]);
-            let mut alpha = cap;
-            if dx[0] < 0.0 {
-                alpha = alpha.min(-x[0] / dx[0]);
+    }
+    alpha
+}
+
+/// Largest α ≤ `cap` with x + α dx in one second-order cone (x inside it).
+#[inline(always)]
+fn soc_max_step(x: &[f64], dx: &[f64], cap: f64) -> f64 {
+    // (x₀ + αd₀)² − ‖x₁ + αd₁‖² = aα² + bα + c with c > 0.
+    let a = dx[0] * dx[0] - dot(&dx[1..], &dx[1..]);
+    let b = 2.0 * (x[0] * dx[0] - dot(&x[1..], &dx[1..]));
+    let c = x[0] * x[0] - dot(&x[1..], &x[1..]);
+    let mut alpha = cap;
+    if dx[0] < 0.0 {
+        alpha = alpha.min(-x[0] / dx[0]);
+    }
+    let disc = b * b - 4.0 * a * c;
+    if disc >= 0.0 {
+        let qq = -0.5 * (b + b.signum() * disc.sqrt());
+        for root in [qq / a, c / qq] {
+            if root.is_finite() && root > 0.0 {
+                alpha = alpha.min(root);
             }
-            let disc = b * b - 4.0 * a * c;
-            if disc >= 0.0 {
-                let qq = -0.5 * (b + b.signum() * disc.sqrt());
-                for root in [qq / a, c / qq] {
-                    if root.is_finite() && root > 0.0 {
-                        alpha = alpha.min(root);
-                    }
-                }
-            }
-            alpha
+        }
+    }
+    alpha
+}
+
+/// Largest α ≤ `cap` keeping s + α ds and y + α dy in a run of
+/// second-order cones (dimension [`run_dim`]`::<D>(dim)`), cone by cone.
+fn soc_run_max_step<const D: usize>(dim: usize, it: [&[f64]; 2], d: [&[f64]; 2], cap: f64) -> f64 {
+    let n = run_dim::<D>(dim);
+    let mut alpha = cap;
+    let s = it[0].chunks_exact(n).zip(d[0].chunks_exact(n));
+    for ((s, ds), (y, dy)) in s.zip(it[1].chunks_exact(n).zip(d[1].chunks_exact(n))) {
+        alpha = soc_max_step(s, ds, alpha);
+        alpha = soc_max_step(y, dy, alpha);
+    }
+    alpha
+}
+
+/// u ∘ v (`divide`: x with u ∘ x = v) on a run of second-order cones
+/// (dimension [`run_dim`]`::<D>(dim)`).
+fn soc_run_jordan<const D: usize>(dim: usize, u: &[f64], v: &[f64], out: &mut [f64], divide: bool) {
+    let n = run_dim::<D>(dim);
+    let cones = u.chunks_exact(n).zip(v.chunks_exact(n));
+    for ((u, v), o) in cones.zip(out.chunks_exact_mut(n)) {
+        if divide {
+            soc_divide(u, v, o);
+        } else {
+            soc_product(u, v, o);
         }
     }
 }
@@ -333,6 +478,7 @@ struct Scaled {
     h: Vec<f64>,
     q: Vec<f64>,
     cones: Vec<Cone>,
+    blocks: Vec<Block>,
     /// z = col ∘ z̃.
     col: Vec<f64>,
 }
@@ -391,6 +537,7 @@ impl Scaled {
             h,
             q,
             cones: p.cones.to_vec(),
+            blocks: blocks_of(p.cones),
             col,
         })
     }
@@ -451,17 +598,30 @@ impl Scaled {
 
     /// The cone's Jordan product u ∘ v, cone by cone.
     fn product(&self, u: &[f64], v: &[f64], out: &mut [f64]) {
-        for c in &self.cones {
-            let r = c.range();
-            product(c, &u[r.clone()], &v[r.clone()], &mut out[r]);
-        }
+        self.jordan(u, v, out, false);
     }
 
     /// x with λ ∘ x = d, cone by cone.
     fn divide(&self, lambda: &[f64], d: &[f64], out: &mut [f64]) {
-        for c in &self.cones {
-            let r = c.range();
-            divide(c, &lambda[r.clone()], &d[r.clone()], &mut out[r]);
+        self.jordan(lambda, d, out, true);
+    }
+
+    /// u ∘ v, or with `divide` x with u ∘ x = v.
+    fn jordan(&self, u: &[f64], v: &[f64], out: &mut [f64], divide: bool) {
+        for b in &self.blocks {
+            let r = b.rows();
+            let (u, v, o) = (&u[r.clone()], &v[r.clone()], &mut out[r]);
+            match *b {
+                Block::Nonnegative { .. } => {
+                    for ((o, a), b) in o.iter_mut().zip(u).zip(v) {
+                        *o = if divide { b / a } else { a * b };
+                    }
+                }
+                Block::SecondOrder { dim, .. } if dim == 3 => {
+                    soc_run_jordan::<3>(dim, u, v, o, divide);
+                }
+                Block::SecondOrder { dim, .. } => soc_run_jordan::<0>(dim, u, v, o, divide),
+            }
         }
     }
 
@@ -546,23 +706,30 @@ impl Work {
     /// matrix (W⁻¹A)ᵀ(W⁻¹A); false on a numerical breakdown.
     fn factor(&mut self, p: &Scaled, it: &Iterate) -> bool {
         let n = p.n;
-        if !self.scalings.update(&p.cones, &it.s, &it.y) {
+        if !self.scalings.update(&p.blocks, &it.s, &it.y) {
             return false;
         }
         let m = p.m;
+        let sc = &self.scalings;
         for (src, dst) in p.a.chunks_exact(m).zip(self.wa.chunks_exact_mut(m)) {
-            for (c, &eta) in p.cones.iter().zip(&self.scalings.eta) {
-                let r = c.range();
-                let w = &self.scalings.w[r.clone()];
-                match c {
-                    Cone::Nonnegative { .. } => {
-                        let winv = &self.scalings.winv[r.clone()];
-                        for ((d, a), wi) in dst[r.clone()].iter_mut().zip(&src[r]).zip(winv) {
+            for b in &p.blocks {
+                let r = b.rows();
+                let (src, dst) = (&src[r.clone()], &mut dst[r.clone()]);
+                match *b {
+                    Block::Nonnegative { .. } => {
+                        for ((d, a), wi) in dst.iter_mut().zip(src).zip(&sc.winv[r]) {
                             *d = a * wi;
                         }
                     }
-                    Cone::SecondOrder { .. } => {
-                        soc_apply(eta, w, &src[r.clone()], &mut dst[r], true);
+                    Block::SecondOrder {
+                        dim, count, cone, ..
+                    } => {
+                        let (w, eta) = (&sc.w[r], &sc.eta[cone..cone + count]);
+                        if dim == 3 {
+                            soc_apply_run::<3>(dim, eta, w, src, dst, true);
+                        } else {
+                            soc_apply_run::<0>(dim, eta, w, src, dst, true);
+                        }
                     }
                 }
             }
@@ -575,7 +742,7 @@ impl Work {
     /// `self.step`: AᵀΔy = −rd, AΔz + Δs = −rp.
     fn solve(&mut self, p: &Scaled) {
         let n = p.n;
-        self.scalings.apply(&p.cones, &self.rp, &mut self.u, true);
+        self.scalings.apply(&p.blocks, &self.rp, &mut self.u, true);
         self.u.iter_mut().zip(&self.t).for_each(|(u, t)| *u += t);
         self.rhs.iter_mut().zip(&self.rd).for_each(|(r, d)| *r = -d);
         for (r, column) in self.rhs.iter_mut().zip(self.wa.chunks_exact(p.m)) {
@@ -594,7 +761,7 @@ impl Work {
             axpy(*dzj, column, &mut self.u);
         }
         self.scalings
-            .apply(&p.cones, &self.u, &mut self.step.y, true);
+            .apply(&p.blocks, &self.u, &mut self.step.y, true);
         p.a_times(dz, &mut self.step.s);
         self.step
             .s
@@ -608,10 +775,20 @@ impl Work {
 /// [`STEP_FRACTION`] when the boundary is within reach.
 fn step_length(p: &Scaled, it: &Iterate, d: &Iterate) -> f64 {
     let mut alpha = f64::INFINITY;
-    for c in &p.cones {
-        let r = c.range();
-        alpha = max_step(c, &it.s[r.clone()], &d.s[r.clone()], alpha);
-        alpha = max_step(c, &it.y[r.clone()], &d.y[r], alpha);
+    for b in &p.blocks {
+        let r = b.rows();
+        let its = [&it.s[r.clone()], &it.y[r.clone()]];
+        let ds = [&d.s[r.clone()], &d.y[r]];
+        alpha = match *b {
+            Block::Nonnegative { .. } => {
+                let a = nonnegative_max_step(its[0], ds[0], alpha);
+                nonnegative_max_step(its[1], ds[1], a)
+            }
+            Block::SecondOrder { dim, .. } if dim == 3 => {
+                soc_run_max_step::<3>(dim, its, ds, alpha)
+            }
+            Block::SecondOrder { dim, .. } => soc_run_max_step::<0>(dim, its, ds, alpha),
+        };
     }
     (STEP_FRACTION * alpha).min(1.0)
 }
@@ -670,7 +847,7 @@ fn mehrotra_step(p: &Scaled, work: &mut Work, it: &Iterate, mu: f64) -> Option<f
         return None;
     }
     work.scalings
-        .apply(&p.cones, &it.y, &mut work.lambda, false);
+        .apply(&p.blocks, &it.y, &mut work.lambda, false);
     // Predictor: complementarity target λ ∘ λ → 0.
     p.product(&work.lambda, &work.lambda, &mut work.lsq);
     work.d.iter_mut().zip(&work.lsq).for_each(|(d, l)| *d = -l);
@@ -683,9 +860,9 @@ fn mehrotra_step(p: &Scaled, work: &mut Work, it: &Iterate, mu: f64) -> Option<f
     let sigma = (sy / dot(&it.s, &it.y)).clamp(0.0, 1.0).powi(3);
     // Corrector: −λ∘λ − (W⁻¹Δs_a)∘(WΔy_a) + σμe.
     work.scalings
-        .apply(&p.cones, &work.step.s, &mut work.ws, true);
+        .apply(&p.blocks, &work.step.s, &mut work.ws, true);
     work.scalings
-        .apply(&p.cones, &work.step.y, &mut work.wy, false);
+        .apply(&p.blocks, &work.step.y, &mut work.wy, false);
     p.product(&work.ws, &work.wy, &mut work.d);
     work.d
         .iter_mut()
@@ -717,7 +894,7 @@ mod tests {
 
     #[test]
     fn nt_scaling_maps_y_and_s_to_one_point() {
-        let cones = [Cone::SecondOrder { start: 0, dim: 3 }];
+        let cones = blocks_of(&[Cone::SecondOrder { start: 0, dim: 3 }]);
         let s = [2.0, 0.5, -1.0];
         let y = [3.0, -1.0, 1.5];
         let mut w = Scalings::zeros(3, 1);
@@ -738,13 +915,12 @@ mod tests {
 
     #[test]
     fn jordan_division_inverts_the_product() {
-        let cone = Cone::SecondOrder { start: 0, dim: 3 };
         let l = [2.0, 0.3, -0.7];
         let x = [0.4, -1.2, 2.5];
         let mut d = [0.0; 3];
-        product(&cone, &l, &x, &mut d);
+        soc_product(&l, &x, &mut d);
         let mut back = [0.0; 3];
-        divide(&cone, &l, &d, &mut back);
+        soc_divide(&l, &d, &mut back);
         for i in 0..3 {
             assert!((back[i] - x[i]).abs() < 1e-12, "{back:?}");
         }
