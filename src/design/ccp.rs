@@ -1441,42 +1441,62 @@ pub fn run_ccp(
     tol: f64,
     max_iter: usize,
 ) -> Result<CcpOutcome> {
-    let mut run = CcpRun::new(ws, signs, objective, tol);
     // The grid's count almost never disagrees with the exact check, which
     // costs ~100× more: steps are screened on the grid, the end proven.
-    let out = ccp_steps(ws, &run, x0, max_iter)?;
-    if out.x == x0 || ws.is_stable(&out.x) {
-        return Ok(out);
-    }
-    run.exact_steps = true;
-    ccp_steps(ws, &run, x0, max_iter)
+    let start = CcpStart {
+        x0,
+        signs,
+        proven: true,
+    };
+    run_ccp_proving_if(ws, start, objective, (tol, max_iter), |_| true)?
+        .map(|(out, _)| out)
+        .ok_or_else(|| Error::numerical("design", "a proven CCP start was refuted"))
 }
 
-/// [`run_ccp`] from an x0 that only the grid's count found stable (a warm
-/// start): the run's end is proven, and x0 only when the end is not, so a
-/// warm start costs no exact check of its own. `Ok(None)` when x0 is not
-/// stable after all (the caller then needs another start).
-pub fn run_ccp_from_screened(
+/// Where a CCP run starts: the gains, their signs and whether the exact
+/// check proved x0 stable (otherwise only the grid's count screened it).
+#[derive(Debug, Clone, Copy)]
+pub struct CcpStart<'a> {
+    pub x0: &'a [f64],
+    pub signs: &'a [f64],
+    pub proven: bool,
+}
+
+/// A CCP run (tolerance and iteration limit `limits`) whose end is proven
+/// by the exact check only where `worth_proving` says the end matters —
+/// the outer search asks for it only where the end improves on the best
+/// design so far, since the others only steer the search. When the proof
+/// fails the run repeats with an exact check at every step (from x0, once
+/// x0 itself is proven; `Ok(None)` when a screened x0 is not stable). The
+/// outcome and whether its end is proven. A screened x0 costs no exact
+/// check of its own: it is proven only when the end is not.
+pub fn run_ccp_proving_if(
     ws: &mut Workspace,
-    x0: &[f64],
-    signs: &[f64],
+    start: CcpStart,
     objective: Objective,
-    tol: f64,
-    max_iter: usize,
-) -> Result<Option<CcpOutcome>> {
+    (tol, max_iter): (f64, usize),
+    worth_proving: impl Fn(&CcpOutcome) -> bool,
+) -> Result<Option<(CcpOutcome, bool)>> {
+    let CcpStart { x0, signs, proven } = start;
     let mut run = CcpRun::new(ws, signs, objective, tol);
     let out = ccp_steps(ws, &run, x0, max_iter)?;
-    if out.x != x0 && ws.is_stable(&out.x) {
-        return Ok(Some(out));
+    if !worth_proving(&out) {
+        return Ok(Some((out, false)));
     }
-    if !ws.is_stable(x0) {
+    if out.x == x0 && proven {
+        return Ok(Some((out, true)));
+    }
+    if out.x != x0 && ws.is_stable(&out.x) {
+        return Ok(Some((out, true)));
+    }
+    if !proven && !ws.is_stable(x0) {
         return Ok(None);
     }
     if out.x == x0 {
-        return Ok(Some(out));
+        return Ok(Some((out, true)));
     }
     run.exact_steps = true;
-    ccp_steps(ws, &run, x0, max_iter).map(Some)
+    ccp_steps(ws, &run, x0, max_iter).map(|out| Some((out, true)))
 }
 
 /// The steps of one CCP run from x0 (at most `max_iter`).
@@ -2014,10 +2034,53 @@ fn loop_of<const N: usize>(b: &[Complex64], x: &[f64; N]) -> Complex64 {
     v
 }
 
+/// Im L = Σ Im(bᵢ)·xᵢ, to the bits of [`loop_of`]'s imaginary part.
+#[inline(always)]
+fn im_loop_of<const N: usize>(b: &[Complex64], x: &[f64; N]) -> f64 {
+    let mut v = 0.0;
+    for i in 0..N {
+        v += b[i].im * x[i];
+    }
+    v
+}
+
 /// [`phase_change_of`] over grid rows of `N` basis values each, with the
 /// gains `x`.
 fn phase_change_of_rows<const N: usize>(rows: &[Complex64], x: &[f64; N]) -> f64 {
-    phase_change_of(rows.chunks_exact(N).map(|b| loop_of(b, x)))
+    finite_phase_change_of_rows(rows, x)
+        .unwrap_or_else(|| phase_change_of(rows.chunks_exact(N).map(|b| loop_of(b, x))))
+}
+
+/// [`phase_change_of_rows`] when the samples it reads are finite (`None`
+/// otherwise): a crossing of the negative real axis needs Im L to change
+/// sign, so Re L is formed only there and at the ends. The same tests on
+/// the same bits: a sample with a non-finite real part between two of one
+/// sign changes no crossing, as when [`phase_change_of`] skips it.
+fn finite_phase_change_of_rows<const N: usize>(rows: &[Complex64], x: &[f64; N]) -> Option<f64> {
+    let mut samples = rows.chunks_exact(N);
+    let first_row = samples.next()?;
+    let finite = |v: Complex64| (v.re.is_finite() && v.im.is_finite()).then_some(v);
+    let first = finite(loop_of(first_row, x) + 1.0)?;
+    let (mut prev_row, mut prev_im) = (first_row, first.im);
+    let mut crossings = 0i64;
+    for b in samples {
+        let im = im_loop_of(b, x);
+        if !im.is_finite() {
+            return None;
+        }
+        let (up_p, up_v) = (prev_im >= 0.0, im >= 0.0);
+        if up_p != up_v {
+            let p = finite(loop_of(prev_row, x) + 1.0)?;
+            let v = finite(loop_of(b, x) + 1.0)?;
+            let cross = p.re * v.im - v.re * p.im;
+            if cross / (v.im - p.im) < 0.0 {
+                crossings += if up_p { 1 } else { -1 };
+            }
+        }
+        (prev_row, prev_im) = (b, im);
+    }
+    let last = finite(loop_of(prev_row, x) + 1.0)?;
+    Some(last.arg() - first.arg() + std::f64::consts::TAU * crossings as f64)
 }
 
 /// The phase change of 1 + L along the samples `l` of L (steps below π):
@@ -2048,5 +2111,48 @@ fn phase_change_of(l: impl Iterator<Item = Complex64>) -> f64 {
     match (first, prev) {
         (Some(a), Some(b)) => b.arg() - a.arg() + std::f64::consts::TAU * crossings as f64,
         _ => 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand_xoshiro::rand_core::{RngCore, SeedableRng};
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    fn unit(rng: &mut Xoshiro256PlusPlus) -> f64 {
+        (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+
+    /// The count that forms Re L only where Im L changes sign gives the
+    /// general count's bits on random loops circling −1, and defers to it
+    /// when a sample is not finite.
+    #[test]
+    fn sign_change_count_equals_the_general_count() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        for case in 0..400 {
+            let n = 2 + case % 300;
+            let mut rows: Vec<Complex64> = (0..3 * n)
+                .map(|_| Complex64::new(3.0 * unit(&mut rng), 3.0 * unit(&mut rng)))
+                .collect();
+            if case % 5 == 0 {
+                let k = (rng.next_u64() as usize) % rows.len();
+                rows[k] = if case % 10 == 0 {
+                    Complex64::new(f64::INFINITY, 0.5)
+                } else {
+                    Complex64::new(0.5, f64::NAN)
+                };
+            }
+            let x = [unit(&mut rng), unit(&mut rng), unit(&mut rng)];
+            let general = phase_change_of(rows.chunks_exact(3).map(|b| loop_of(b, &x)));
+            let fast = phase_change_of_rows(&rows, &x);
+            assert_eq!(fast.to_bits(), general.to_bits(), "case {case}");
+            if case % 5 != 0 {
+                assert!(
+                    finite_phase_change_of_rows(&rows, &x).is_some(),
+                    "case {case}"
+                );
+            }
+        }
     }
 }

@@ -26,7 +26,7 @@ use rand_xoshiro::rand_core::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Serialize;
 
-use super::ccp::{ki_objective, run_ccp, run_ccp_from_screened, InnerStep, Workspace};
+use super::ccp::{ki_objective, run_ccp, run_ccp_proving_if, CcpStart, InnerStep, Workspace};
 use super::control::{Progress, RunControl};
 use super::problem::{Objective, OptimizerOptions, OuterMethod, PSO_PARTICLES};
 use super::start::{find_start, Start};
@@ -65,6 +65,10 @@ pub struct OuterEval {
     pub warm_start: bool,
     /// Per inner iteration: M_s bound and r.
     pub inner: Vec<InnerStep>,
+    /// Whether the exact check proved this θ's design stable. It runs only
+    /// where the design improves on the best so far; elsewhere the grid's
+    /// encirclement count screened it (such a θ only steers the search).
+    pub proven: bool,
     /// Outer run: the Nelder–Mead start (0-based) or, for the particle
     /// swarm, 0 for the swarm and 1 for the polish.
     pub run: usize,
@@ -84,6 +88,18 @@ pub struct Evaluated {
     pub cost: f64,
     /// The outer run that first evaluated it.
     pub run: usize,
+    /// Whether the exact check proved the design stable (it runs where the
+    /// cost improves on the best so far: only those can become the result).
+    pub proven: bool,
+}
+
+/// The min-M_s CCP's result at one θ: the start it ran from, the gains,
+/// their grid M_s bound and whether the exact check proved them stable.
+struct MinMsFound {
+    start: Start,
+    x: Vec<f64>,
+    j: f64,
+    proven: bool,
 }
 
 /// What the inner optimum at one θ depends on besides θ.
@@ -224,7 +240,7 @@ impl<'a> Search<'a> {
     /// `exact`, a cached design must pass the core's exact stability check;
     /// otherwise the grid's count suffices and the start is marked unproven
     /// (the CCP's end proof then covers it, see
-    /// [`run_ccp_from_screened`]).
+    /// [`run_ccp_proving_if`]).
     fn start(&self, y: &[f64], exact: bool) -> Result<(Start, bool)> {
         let mut ws = self.ws.borrow_mut();
         let mut near: Vec<(f64, Vec<f64>, Vec<f64>)> = self
@@ -285,6 +301,7 @@ impl<'a> Search<'a> {
             socp_solves: 0,
             elapsed_us: 0,
             warm_start: false,
+            proven: false,
             inner: Vec::new(),
             run: self.phase.get().0,
             phase: self.phase.get().1,
@@ -304,6 +321,7 @@ impl<'a> Search<'a> {
                 j: f64::INFINITY,
                 cost: PENALTY,
                 run: self.phase.get().0,
+                proven: false,
             },
         };
         self.share(&ev);
@@ -333,14 +351,29 @@ impl<'a> Search<'a> {
             return Ok(None);
         };
         record.warm_start = warm;
-        let (start, mut x, mut j) = if objective == Objective::MinMs || start.ms > ms_max {
-            match self.min_ms_from(y, start, max_inner, record)? {
+        // A min-M_s design no better than the best so far cannot become the
+        // result (its cost is at least its grid bound): its end goes
+        // unproven. max_ki's start must be proven.
+        let lazy = objective == Objective::MinMs;
+        let found = if objective == Objective::MinMs || start.ms > ms_max {
+            match self.min_ms_from(y, start, max_inner, record, lazy)? {
                 Some(found) => found,
                 None => return Ok(None),
             }
         } else {
-            (start.clone(), start.x, start.ms)
+            MinMsFound {
+                x: start.x.clone(),
+                j: start.ms,
+                proven: start.proven,
+                start,
+            }
         };
+        let MinMsFound {
+            start,
+            mut x,
+            mut j,
+            mut proven,
+        } = found;
         let mut ws = self.ws.borrow_mut();
         let ccp = |ws: &mut Workspace, x: &[f64], objective, record: &mut OuterEval| {
             let out = run_ccp(ws, x, &start.signs, objective, self.inner_tol, max_inner)?;
@@ -355,6 +388,7 @@ impl<'a> Search<'a> {
                     return Ok(None);
                 }
                 (x, j) = ccp(&mut ws, &x, Objective::MaxKi, record)?;
+                proven = true;
                 -ki_objective(&x, &start.signs)
             }
         };
@@ -368,6 +402,7 @@ impl<'a> Search<'a> {
         };
         record.ms = Some(j);
         record.ki = Some(x[1]);
+        record.proven = proven;
         Ok(Some(Evaluated {
             y: y.to_vec(),
             theta: theta.to_vec(),
@@ -376,6 +411,7 @@ impl<'a> Search<'a> {
             j,
             cost,
             run: self.phase.get().0,
+            proven,
         }))
     }
 
@@ -396,41 +432,48 @@ impl<'a> Search<'a> {
 
     /// The min-M_s CCP from `start` at θ (`y`): the start (replaced by a
     /// proven one when the exact check refutes a screened warm start), the
-    /// optimum's gains and grid M_s bound; `None` when θ has no stable start.
+    /// optimum's gains, grid M_s bound and whether its stability is proven
+    /// (with `lazy`, the end is proven only where it beats the best proven
+    /// cost so far); `None` when θ has no stable start.
     fn min_ms_from(
         &self,
         y: &[f64],
         start: Start,
         max_inner: usize,
         record: &mut OuterEval,
-    ) -> Result<Option<(Start, Vec<f64>, f64)>> {
-        let (x, signs, tol) = (&start.x, &start.signs, self.inner_tol);
+        lazy: bool,
+    ) -> Result<Option<MinMsFound>> {
+        let limits = (self.inner_tol, max_inner);
         let objective = Objective::MinMs;
-        let out = if start.proven {
-            Some(run_ccp(
-                &mut self.ws.borrow_mut(),
-                x,
-                signs,
-                objective,
-                tol,
-                max_inner,
-            )?)
+        let incumbent = if lazy {
+            self.best().map_or(f64::INFINITY, |b| b.cost)
         } else {
-            run_ccp_from_screened(
-                &mut self.ws.borrow_mut(),
-                x,
-                signs,
-                objective,
-                tol,
-                max_inner,
-            )?
+            f64::INFINITY
         };
-        let (start, out) = match out {
-            Some(out) => (start, out),
+        let ccp_start = CcpStart {
+            x0: &start.x,
+            signs: &start.signs,
+            proven: start.proven,
+        };
+        let out = run_ccp_proving_if(
+            &mut self.ws.borrow_mut(),
+            ccp_start,
+            objective,
+            limits,
+            |out| {
+                !matches!(
+                    out.eval.j.partial_cmp(&incumbent),
+                    Some(std::cmp::Ordering::Greater | std::cmp::Ordering::Equal)
+                )
+            },
+        )?;
+        let (start, out, proven) = match out {
+            Some((out, proven)) => (start, out, proven),
             None => {
                 let Some((proven, _)) = self.start_or_none(y, true)? else {
                     return Ok(None);
                 };
+                let (tol, max_inner) = limits;
                 let out = run_ccp(
                     &mut self.ws.borrow_mut(),
                     &proven.x,
@@ -439,11 +482,16 @@ impl<'a> Search<'a> {
                     tol,
                     max_inner,
                 )?;
-                (proven, out)
+                (proven, out, true)
             }
         };
         record.inner.extend(out.steps.iter().copied());
-        Ok(Some((start, out.x, out.eval.j)))
+        Ok(Some(MinMsFound {
+            start,
+            x: out.x,
+            j: out.eval.j,
+            proven,
+        }))
     }
 
     /// Keeps the smallest M_s bound `j` reached at a θ that missed ms_max
@@ -474,12 +522,13 @@ impl<'a> Search<'a> {
         }
     }
 
-    /// The best evaluation so far (lowest cost), if any was feasible.
+    /// The best proven evaluation so far (lowest cost), if any was
+    /// feasible.
     pub fn best(&self) -> Option<Evaluated> {
         self.cache
             .borrow()
             .iter()
-            .filter(|e| e.cost < PENALTY)
+            .filter(|e| e.cost < PENALTY && e.proven)
             .min_by(|a, b| a.cost.total_cmp(&b.cost))
             .cloned()
     }
