@@ -49,7 +49,8 @@ pub struct Counters {
     pub response_evaluations: u64,
     /// Exact (core) stability checks.
     pub stability_checks: u64,
-    /// Candidates rejected by the grid's encirclement count.
+    /// Candidates rejected by the grid's encirclement count (start candidates
+    /// also by the real-axis parity test).
     pub grid_rejections: u64,
     /// CCP iterations summed over the runs.
     pub inner_iterations: u64,

@@ -24,6 +24,7 @@ pub mod envelope;
 pub mod evaluator;
 pub mod lead_regions;
 pub(crate) mod outer;
+pub(crate) mod parity;
 pub mod problem;
 pub mod report;
 pub mod schedule;

@@ -61,8 +61,8 @@ pub struct Totals {
     pub response_evaluations: u64,
     /// Exact (core) closed-loop stability checks.
     pub stability_checks: u64,
-    /// Candidates rejected by the free grid encirclement count before an
-    /// exact check.
+    /// Candidates rejected by the free grid encirclement count (start
+    /// candidates also by the real-axis parity test) before an exact check.
     pub grid_rejections: u64,
     /// Rows (sensitivity rows + cones) summed over all subproblems.
     pub socp_rows: u64,

@@ -10,6 +10,7 @@
 //! CCP.
 
 use super::ccp::Workspace;
+use super::parity::RealAxisParity;
 use crate::analysis::unstable_poles;
 use crate::error::{Error, Result};
 use crate::limits::plant_floor;
@@ -67,11 +68,14 @@ fn candidates(ws: &Workspace) -> Vec<Vec<f64>> {
 /// (best first; sweep order on ties), those with a finite bound under the
 /// cap. Screening before ranking spares the bound of the many candidates
 /// the count rejects; the ranking of the rest is that of all candidates.
+/// The real-axis parity test ([`RealAxisParity`]) first drops, at the cost
+/// of a sign, the integral gains of the sign that cannot stabilise.
 fn ranked_candidates(ws: &mut Workspace) -> Result<Vec<(f64, Vec<f64>)>> {
     let mut ranked = Vec::new();
+    let parity = RealAxisParity::of(ws);
     for z in candidates(ws) {
         ws.control.check()?;
-        if z.iter().any(|v| !v.is_finite()) || !ws.grid_says_stable(&z) {
+        if z.iter().any(|v| !v.is_finite()) || !parity.allows(ws, &z) || !ws.grid_says_stable(&z) {
             ws.counters.grid_rejections += 1;
             continue;
         }
