@@ -171,9 +171,10 @@ impl SensitivitySamples {
     pub fn from_loop(l: &OpenLoop, opts: &FitOptions) -> Result<Self> {
         l.require_proper("loop")?;
         let w = opts.frequencies()?;
+        let response = l.response_on(&w);
         let mut pairs = Vec::with_capacity(w.len());
-        for wk in w {
-            let mag = 1.0 / (1.0 + l.response(wk)).norm();
+        for (&wk, lk) in w.iter().zip(response) {
+            let mag = 1.0 / (1.0 + lk).norm();
             if !mag.is_finite() {
                 return Err(Error::precondition(
                     "loop",
