@@ -148,17 +148,17 @@ mod tests {
             vec![tf(&[3.0], &[1.0, -2.0]), BlockSpec::Delay(0.05)],
             vec![tf(&[-1.0, 6.0], &[1.0, 3.0, -10.0])],
             vec![tf(&[-4.0], &[1.0, 1.0, -6.0]), tf(&[20.0], &[1.0, 20.0])],
-            // The demo airframe's short period (a state-space block: the
-            // sign comes from P(0) and the right-half-plane poles).
+            // An unstable short period (a state-space block: the sign
+            // comes from P(0) and the right-half-plane poles).
             vec![
                 tf(&[20.0], &[1.0, 20.0]),
                 BlockSpec::ShortPeriod(ShortPeriodSpec {
-                    z_alpha: -1.2,
+                    z_alpha: -0.9,
                     z_q: 0.0,
-                    m_alpha: 18.0,
-                    m_q: -1.0,
-                    z_delta: -0.15,
-                    m_delta: 25.0,
+                    m_alpha: 12.0,
+                    m_q: -1.4,
+                    z_delta: -0.1,
+                    m_delta: 20.0,
                     output: OutputSpec::Q,
                 }),
                 BlockSpec::Delay(0.02),

@@ -710,29 +710,8 @@ impl Work {
             return false;
         }
         let m = p.m;
-        let sc = &self.scalings;
         for (src, dst) in p.a.chunks_exact(m).zip(self.wa.chunks_exact_mut(m)) {
-            for b in &p.blocks {
-                let r = b.rows();
-                let (src, dst) = (&src[r.clone()], &mut dst[r.clone()]);
-                match *b {
-                    Block::Nonnegative { .. } => {
-                        for ((d, a), wi) in dst.iter_mut().zip(src).zip(&sc.winv[r]) {
-                            *d = a * wi;
-                        }
-                    }
-                    Block::SecondOrder {
-                        dim, count, cone, ..
-                    } => {
-                        let (w, eta) = (&sc.w[r], &sc.eta[cone..cone + count]);
-                        if dim == 3 {
-                            soc_apply_run::<3>(dim, eta, w, src, dst, true);
-                        } else {
-                            soc_apply_run::<0>(dim, eta, w, src, dst, true);
-                        }
-                    }
-                }
-            }
+            self.scalings.apply(&p.blocks, src, dst, true);
         }
         gram(&self.wa, m, n, &mut self.hmat);
         cholesky(&self.hmat, n, &mut self.l).is_some()
