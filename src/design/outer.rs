@@ -446,7 +446,7 @@ impl<'a> Search<'a> {
         let limits = (self.inner_tol, max_inner);
         let objective = Objective::MinMs;
         let incumbent = if lazy {
-            self.best().map_or(f64::INFINITY, |b| b.cost)
+            self.best_cost()
         } else {
             f64::INFINITY
         };
@@ -520,6 +520,15 @@ impl<'a> Search<'a> {
                 sh.ki = ev.x.get(1).copied();
             }
         }
+    }
+
+    /// The cost of [`Self::best`] (∞ without one).
+    fn best_cost(&self) -> f64 {
+        self.cache
+            .borrow()
+            .iter()
+            .filter(|e| e.cost < PENALTY && e.proven)
+            .fold(f64::INFINITY, |b, e| b.min(e.cost))
     }
 
     /// The best proven evaluation so far (lowest cost), if any was
